@@ -1,0 +1,55 @@
+"""The error catalogue: every fault a user can cause, in one place.
+
+Each class is a :class:`RegroundError`; the CLI turns any of them into one ``error: …`` line on
+stderr and exit code 2 (CONTRACT.md). Anything else escaping is a bug (exit 1).
+"""
+
+from __future__ import annotations
+
+__all__ = [
+    "RegroundError",
+    "VocabularyError",
+    "SceneError",
+    "ParseError",
+    "ProgramError",
+    "GridError",
+    "WeightsError",
+    "InferenceError",
+    "SimulationError",
+]
+
+
+class RegroundError(ValueError):
+    """Base of every bad-input error. ``str(err)`` is the one line shown to the user."""
+
+
+class VocabularyError(RegroundError):
+    """A word that is not in the vocabulary (or the vocabulary file is inconsistent)."""
+
+
+class SceneError(RegroundError):
+    """A scene document that does not follow CONTRACT.md's scene format."""
+
+
+class ParseError(RegroundError):
+    """An instruction the parser cannot turn into steps; the message names the word or part."""
+
+
+class ProgramError(RegroundError):
+    """A module program that names an unknown module word or has an impossible shape."""
+
+
+class GridError(RegroundError):
+    """A scene the grid preprocessor cannot encode (outside the grid, unknown attribute)."""
+
+
+class WeightsError(RegroundError):
+    """Weights whose checksum, vocabulary or grid geometry do not match this build."""
+
+
+class InferenceError(RegroundError):
+    """An inference request that cannot be honoured (budget exceeded, bad method or sizes)."""
+
+
+class SimulationError(RegroundError):
+    """A simulation request with absurd parameters (object count, seeds, sizes)."""

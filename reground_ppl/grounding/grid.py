@@ -1,0 +1,126 @@
+"""The grid preprocessor (paper §2.2, "Preprocessor"): anchors → a ``(W, H, L, C)`` tensor.
+
+Each anchor becomes a multi-hot vector over the ``C = 128`` channels of the vocabulary (102 noun
+channels, then 26 adjective channels) placed in the cell its position falls in:
+
+* its category channel (the label chosen for it — the top label, or the one a label configuration
+  assigns) and the generic ``object`` channel, which every anchor has;
+* its colour / size / shape channels: 1 for a word, the probabilities for a distribution
+  (a *soft* multi-hot); a size also sets its near-synonyms (``big`` sets ``large``).
+
+**Two anchors in one cell** are not lost: the cell holds the element-wise maximum (the multi-hot
+union) of both vectors, and :attr:`SceneEncoding.collisions` lists such cells so a caller can warn or
+choose a finer grid. Because labels are the only thing a configuration changes, a scene is encoded
+once (:func:`encode_scene`) and any batch of label configurations is then a cheap scatter
+(:func:`grids`), leading dimension ``B``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Sequence
+
+import torch
+
+from ..anchoring.scene import Scene
+from ..errors import GridError, VocabularyError
+from ..frame import GridSpec
+from ..vocabulary import Vocabulary, vocabulary
+
+__all__ = ["SceneEncoding", "encode_scene", "grids", "grid", "label_indices", "attribute_vector"]
+
+
+@dataclass(frozen=True)
+class SceneEncoding:
+    """What a scene contributes to every grid, whatever the labels.
+
+    ``cells[j]`` is anchor ``j``'s flat cell index; ``attributes[j]`` its ``(C,)`` channel vector
+    without a category (object + colour + size + shape)."""
+
+    spec: GridSpec
+    ids: tuple[str, ...]
+    cells: torch.Tensor  # (N,) long
+    attributes: torch.Tensor  # (N, C) float
+    collisions: tuple[tuple[int, tuple[str, ...]], ...]  # (flat cell, anchor ids) with ≥ 2 anchors
+
+    @property
+    def n_anchors(self) -> int:
+        return len(self.ids)
+
+
+def attribute_vector(anchor, vocab: Vocabulary) -> torch.Tensor:
+    """An anchor's channels apart from its category: ``object``, colour, size and shape."""
+    v = torch.zeros(vocab.n_channels)
+    for n in vocab.nouns:
+        if n.generic:
+            v[vocab.noun_channel(n.name)] = 1.0
+    for key in ("color", "size", "shape"):
+        for word, p in anchor.attribute(key).items():
+            try:
+                group = vocab.group_of(word)
+            except VocabularyError:
+                raise GridError(f"anchor {anchor.id!r}: attribute {word!r} has no grid channel") from None
+            for w in group:
+                c = vocab.adjective_channel(w)
+                v[c] = max(float(v[c]), float(p))
+    return v
+
+
+def encode_scene(scene: Scene, spec: GridSpec | None = None, vocab: Vocabulary | None = None) -> SceneEncoding:
+    """Encode the label-independent part of a scene; the grid spans the scene's workspace."""
+    vocab = vocab or vocabulary()
+    shape = spec.shape if spec is not None else GridSpec().shape
+    spec = GridSpec(shape, scene.workspace)
+    cells, attrs, by_cell = [], [], {}
+    for a in scene.anchors:
+        if not scene.workspace.contains(a.position):
+            raise GridError(f"anchor {a.id!r}: position {list(a.position)} is outside the grid")
+        c = spec.flat_index(spec.cell_of(a.position))
+        cells.append(c)
+        attrs.append(attribute_vector(a, vocab))
+        by_cell.setdefault(c, []).append(a.id)
+    collisions = tuple((c, tuple(ids)) for c, ids in sorted(by_cell.items()) if len(ids) > 1)
+    attributes = torch.stack(attrs) if attrs else torch.zeros(0, vocab.n_channels)
+    return SceneEncoding(spec, scene.ids, torch.tensor(cells, dtype=torch.long), attributes, collisions)
+
+
+def label_indices(scene: Scene, labels: Sequence[str] | None = None, vocab: Vocabulary | None = None) -> torch.Tensor:
+    """Noun index per anchor: ``labels`` (one per anchor) or each anchor's top label. ``(N,)``."""
+    vocab = vocab or vocabulary()
+    labels = [a.top_label for a in scene.anchors] if labels is None else list(labels)
+    if len(labels) != len(scene):
+        raise GridError(f"expected {len(scene)} labels (one per anchor), got {len(labels)}")
+    out = []
+    for a, name in zip(scene.anchors, labels):
+        if name not in vocab.categories:
+            raise GridError(f"anchor {a.id!r}: label {name!r} is not a category of the vocabulary")
+        out.append(vocab.noun_channel(name))
+    return torch.tensor(out, dtype=torch.long)
+
+
+def grids(enc: SceneEncoding, configs: torch.Tensor) -> torch.Tensor:
+    """Grids for a batch of label configurations.
+
+    ``configs``: ``(B, N)`` noun channels (one per anchor). Returns ``(B, W, H, L, C)``.
+    Anchors sharing a cell are merged by element-wise max (the multi-hot union)."""
+    if configs.dim() != 2 or configs.shape[1] != enc.n_anchors:
+        raise GridError(f"configurations must have shape (B, {enc.n_anchors}), got {tuple(configs.shape)}")
+    B, N = configs.shape
+    C = enc.attributes.shape[1]
+    W, H, L = enc.spec.shape
+    out = torch.zeros(B, W * H * L, C)
+    if N:
+        # per-anchor vectors (B, N, C): attributes plus a one-hot category
+        vec = enc.attributes.unsqueeze(0).expand(B, N, C).clone()
+        vec.scatter_(2, configs.unsqueeze(2), 1.0)
+        index = enc.cells.view(1, N, 1).expand(B, N, C)
+        out.scatter_reduce_(1, index, vec, reduce="amax", include_self=True)
+    return out.view(B, W, H, L, C)
+
+
+def grid(scene: Scene, labels: Sequence[str] | None = None, spec: GridSpec | None = None,
+         vocab: Vocabulary | None = None) -> torch.Tensor:
+    """One scene under one labelling (default: top labels) → ``(W, H, L, C)``."""
+    vocab = vocab or vocabulary()
+    enc = encode_scene(scene, spec, vocab)
+    return grids(enc, label_indices(scene, labels, vocab).unsqueeze(0))[0]
