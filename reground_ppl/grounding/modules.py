@@ -1,0 +1,154 @@
+"""The neural modules of the program executor (paper §2.2, "Program Executor", Eqs. 1–3).
+
+Every module works on a batch: a leading dimension ``B`` of grids ``x`` of shape ``(B, W, H, L, C)``
+or attention maps ``a`` of shape ``(B, W, H, L)``. A module *bank* holds one filter per word; each
+sample of a batch names its word by index, so one call serves programs that differ only in words.
+
+* :class:`Detect` — Eq. (1), ``Detect(w, b, x) = relu(w ⊗ x + b)`` with ``w`` of size ``(1, 1, 1, C)``:
+  one filter per noun and one per adjective.
+* :func:`and_` — Eq. (2), ``And(a1, a2) = a1 ⊙ a2``.
+* :class:`Shift` — Eq. (3), ``Shift(w, a) = relu(w ⊗ a)`` with ``w`` of size ``(2W+1, 2H+1, 2L+1, 1)``
+  and padding equal to the input size, so the output has the input's size. Convention (used by the
+  fast likelihood too): ``Shift(w, a)[i] = relu(Σ_j w[i − j + (W, H, L)] · a[j])`` — the kernel is
+  indexed by the offset ``d = i − j`` from a source cell ``j`` to an output cell ``i``. The big
+  convolution is evaluated exactly by FFT (a linear convolution of size ``3W × 3H × 3L``), which is
+  several times faster than ``conv3d`` here (``python -m reground_ppl.grounding.bench --shift``);
+  ``impl="conv3d"`` keeps the direct evaluation as the reference.
+* :class:`Locate` — a softmax over the ``W·H·L`` cells *plus one "no referent" (null) logit*: logits
+  ``(α · a, β)`` with a learned scale ``α > 0`` and null logit ``β``. The null class makes absence
+  expressible; two equally good cells split the mass, which expresses ambiguity (the definite
+  article's presupposition fails).
+
+Placement (the paper's *Position* module) is pure geometry: :mod:`.position`.
+"""
+
+from __future__ import annotations
+
+import math
+
+import torch
+import torch.nn.functional as F
+from torch import nn
+
+__all__ = ["Detect", "Shift", "Locate", "and_", "shift_conv"]
+
+
+class Detect(nn.Module):
+    """A bank of ``n_words`` Detect filters over ``n_channels`` grid channels (paper Eq. 1).
+
+    :param init_weight: initial value of every filter entry. A small positive value makes every
+        occupied cell respond at first (so no filter starts dead under the relu); empty cells give
+        ``relu(b)``, with ``b`` initialised to 0.
+    """
+
+    def __init__(self, n_words: int, n_channels: int, init_weight: float = 0.25, generator: torch.Generator | None = None):
+        super().__init__()
+        noise = 0.01 * torch.randn(n_words, n_channels, generator=generator)
+        self.weight = nn.Parameter(torch.full((n_words, n_channels), init_weight) + noise)
+        self.bias = nn.Parameter(torch.zeros(n_words))
+
+    @property
+    def n_words(self) -> int:
+        return self.weight.shape[0]
+
+    def forward(self, x: torch.Tensor, words: torch.Tensor) -> torch.Tensor:
+        """``x``: ``(B, W, H, L, C)``; ``words``: ``(B,)`` word indices → ``(B, W, H, L)``."""
+        w = self.weight[words]  # (B, C)
+        b = self.bias[words]
+        return torch.relu(torch.einsum("bwhlc,bc->bwhl", x, w) + b.view(-1, 1, 1, 1))
+
+
+def and_(*maps: torch.Tensor) -> torch.Tensor:
+    """Paper Eq. (2): the element-wise product (conjunction) of attention maps."""
+    out = maps[0]
+    for m in maps[1:]:
+        out = out * m
+    return out
+
+
+def shift_conv(a: torch.Tensor, kernels: torch.Tensor, impl: str = "fft") -> torch.Tensor:
+    """The linear part of Shift: ``y[b, i] = Σ_j kernels[b, i − j + P] · a[b, j]``, ``P = (W, H, L)``.
+
+    ``a``: ``(B, W, H, L)``; ``kernels``: ``(B, 2W+1, 2H+1, 2L+1)`` (one per sample) or
+    ``(2W+1, 2H+1, 2L+1)`` (shared). ``impl``: ``"fft"`` (exact linear convolution through
+    ``torch.fft.rfftn`` of size ``3W × 3H × 3L``) or ``"conv3d"`` (the direct reference).
+    """
+    B, W, H, L = a.shape
+    if kernels.dim() == 3:
+        kernels = kernels.expand(B, *kernels.shape)
+    if impl == "fft":
+        size = (3 * W, 3 * H, 3 * L)  # ≥ W + (2W+1) − 1: circular = linear convolution
+        fa = torch.fft.rfftn(a, s=size, dim=(1, 2, 3))
+        fk = torch.fft.rfftn(kernels, s=size, dim=(1, 2, 3))
+        y = torch.fft.irfftn(fa * fk, s=size, dim=(1, 2, 3))
+        return y[:, W:2 * W, H:2 * H, L:2 * L]
+    if impl == "conv3d":
+        # conv3d is a cross-correlation: weight[k] multiplies a[i + k − P], so flip the kernel
+        weight = kernels.flip(1, 2, 3).unsqueeze(1)  # (B, 1, kW, kH, kL)
+        y = F.conv3d(a.unsqueeze(0), weight, padding=(W, H, L), groups=B)
+        return y[0]
+    raise ValueError(f"unknown Shift implementation {impl!r}")
+
+
+class Shift(nn.Module):
+    """A bank of ``n_words`` Shift kernels of size ``(2W+1, 2H+1, 2L+1)`` (paper Eq. 3).
+
+    :param init_value: initial value of every kernel entry. A small positive constant means an
+        offset never seen in training still passes a little attention (relu stays alive), less than
+        any trained offset does.
+    """
+
+    def __init__(self, n_words: int, shape: tuple[int, int, int], init_value: float = 0.1,
+                 generator: torch.Generator | None = None):
+        super().__init__()
+        W, H, L = shape
+        self.shape = tuple(shape)
+        noise = 0.001 * torch.randn(n_words, 2 * W + 1, 2 * H + 1, 2 * L + 1, generator=generator)
+        self.kernel = nn.Parameter(torch.full((n_words, 2 * W + 1, 2 * H + 1, 2 * L + 1), init_value) + noise)
+
+    @property
+    def n_words(self) -> int:
+        return self.kernel.shape[0]
+
+    def forward(self, a: torch.Tensor, words: torch.Tensor, impl: str = "fft") -> torch.Tensor:
+        """``a``: ``(B, W, H, L)``; ``words``: ``(B,)`` → ``relu(kernel[words] ⊗ a)``, ``(B, W, H, L)``."""
+        if impl == "fft":
+            # transform each distinct kernel of the batch once
+            W, H, L = self.shape
+            size = (3 * W, 3 * H, 3 * L)
+            uniq, inverse = torch.unique(words, return_inverse=True)
+            fk = torch.fft.rfftn(self.kernel[uniq], s=size, dim=(1, 2, 3))[inverse]
+            fa = torch.fft.rfftn(a, s=size, dim=(1, 2, 3))
+            y = torch.fft.irfftn(fa * fk, s=size, dim=(1, 2, 3))[:, W:2 * W, H:2 * H, L:2 * L]
+        else:
+            y = shift_conv(a, self.kernel[words], impl)
+        return torch.relu(y)
+
+
+class Locate(nn.Module):
+    """Softmax over cells plus a learned null ("no referent") logit.
+
+    ``forward(a)`` returns the logits ``(B, W·H·L + 1)``: ``α · a`` flattened in
+    :meth:`~reground_ppl.frame.GridSpec.flat_index` order, then ``β``. ``p = softmax(logits)``;
+    the last entry is the probability that the expression refers to nothing.
+    """
+
+    def __init__(self, scale: float = 5.0, null_logit: float = 0.0):
+        super().__init__()
+        self.log_scale = nn.Parameter(torch.tensor(math.log(scale)))
+        self.null_logit = nn.Parameter(torch.tensor(float(null_logit)))
+
+    @property
+    def scale(self) -> torch.Tensor:
+        return self.log_scale.exp()
+
+    def forward(self, a: torch.Tensor) -> torch.Tensor:
+        B = a.shape[0]
+        cells = self.scale * a.reshape(B, -1)
+        return torch.cat([cells, self.null_logit.expand(B, 1)], dim=1)
+
+    @staticmethod
+    def cells(logits: torch.Tensor, shape: tuple[int, int, int]) -> torch.Tensor:
+        """The cell probabilities (null excluded) as a map ``(B, W, H, L)`` — the input a Shift gets."""
+        p = torch.softmax(logits, dim=1)[:, :-1]
+        return p.reshape(logits.shape[0], *shape)

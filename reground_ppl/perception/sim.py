@@ -1,0 +1,615 @@
+"""A simulated kitchen table in pybullet (``p.DIRECT``, TinyRenderer: no GPU, no window).
+
+The world is the table frame of CONTRACT.md: the table top is the plane ``z = 0``, the person stands
+at low ``x`` looking along ``+x``; the camera (:mod:`.camera`) stands on the person's side. Objects
+of :data:`CATALOGUE`'s 18 vocabulary categories are built from pybullet primitives, from the meshes
+``pybullet_data`` ships (the mug, the duck) and from procedural surfaces of revolution
+(:mod:`.meshes`). Each object has a colour word of the vocabulary (albedo from :data:`PALETTE`,
+jittered), a size word (``small`` or ``big``: a scale band relative to its category's nominal size)
+and a shape word. Some categories are confusable from the camera on purpose: a mug whose handle is
+turned away looks like the pot, a lidded takeaway cup like a can, an orange ball like an orange.
+
+:func:`random_scene` draws a seeded scene without overlap; :func:`random_sequence` a seeded sequence
+of frames in which one object is carried across the table, one is hidden under the person's hand for
+several frames, one is nudged, one may be taken away and one put down. :class:`World` renders
+RGB-D frames; its segmentation mask is ground truth for evaluation, never an input to perception.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from dataclasses import dataclass, field, replace
+from typing import Callable
+
+import numpy as np
+import pybullet as p
+import pybullet_data
+
+from ..errors import SimulationError
+from ..frame import DEFAULT_WORKSPACE
+from .camera import DEFAULT_CAMERA, Camera
+from .meshes import Mesh, ellipsoid_profile, lathe, load_obj, rotate, swept_tube
+
+__all__ = [
+    "PALETTE",
+    "CATALOGUE",
+    "CATEGORIES",
+    "CategoryModel",
+    "SimObject",
+    "Lighting",
+    "Frame",
+    "TruthObject",
+    "World",
+    "random_scene",
+    "random_sequence",
+    "Sequence",
+    "FrameState",
+    "MAX_OBJECTS",
+    "SIZE_BANDS",
+]
+
+MAX_OBJECTS = 12
+DATA = pybullet_data.getDataPath()
+
+# Albedo of each colour word (linear RGB in [0, 1]); objects jitter around these.
+PALETTE: dict[str, tuple[float, float, float]] = {
+    "white": (0.93, 0.93, 0.92),
+    "gray": (0.50, 0.50, 0.52),
+    "black": (0.07, 0.07, 0.08),
+    "magenta": (0.88, 0.10, 0.78),
+    "pink": (1.00, 0.62, 0.76),
+    "red": (0.82, 0.07, 0.07),
+    "brown": (0.45, 0.26, 0.11),
+    "orange": (1.00, 0.50, 0.04),
+    "yellow": (0.96, 0.86, 0.10),
+    "green": (0.13, 0.62, 0.18),
+    "cyan": (0.10, 0.80, 0.85),
+    "blue": (0.10, 0.20, 0.85),
+    "violet": (0.62, 0.48, 0.95),
+    "purple": (0.42, 0.08, 0.52),
+}
+ALL_COLOURS = tuple(PALETTE)
+# A size word is a scale band relative to the category's nominal size.
+SIZE_BANDS = {"small": (0.74, 0.88), "big": (1.14, 1.32)}
+
+
+@dataclass(frozen=True)
+class CategoryModel:
+    """How to build one category: ``mesh(rng)`` returns the geometry at scale 1, or a primitive."""
+
+    name: str
+    shape: str
+    colours: tuple[str, ...]
+    build: Callable[[np.random.Generator], "Geometry"]
+
+
+@dataclass(frozen=True)
+class Geometry:
+    kind: str  # "mesh" | "box" | "sphere"
+    mesh: Mesh | None = None
+    half_extents: tuple[float, float, float] | None = None
+    radius: float | None = None
+
+    def scaled(self, s: float) -> "Geometry":
+        if self.kind == "mesh":
+            V, T, N = self.mesh  # type: ignore[misc]
+            return replace(self, mesh=(V * s, T, N))
+        if self.kind == "box":
+            return replace(self, half_extents=tuple(h * s for h in self.half_extents))  # type: ignore[union-attr]
+        return replace(self, radius=self.radius * s)  # type: ignore[operator]
+
+    def corners(self) -> np.ndarray:
+        """Points whose hull contains the geometry (object frame, origin on the table)."""
+        if self.kind == "mesh":
+            return self.mesh[0]  # type: ignore[index]
+        if self.kind == "box":
+            hx, hy, hz = self.half_extents  # type: ignore[misc]
+            return np.array([[sx * hx, sy * hy, hz + sz * hz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)])
+        r = self.radius
+        ang = np.linspace(0, 2 * math.pi, 32, endpoint=False)
+        ring = np.stack([r * np.cos(ang), r * np.sin(ang), np.full(32, r)], axis=1)
+        return np.vstack([ring, [[0, 0, 0], [0, 0, 2 * r]]])
+
+
+def _box(h: tuple[float, float, float], jitter: float = 0.12):
+    def build(rng: np.random.Generator) -> Geometry:
+        return Geometry("box", half_extents=tuple(float(v * rng.uniform(1 - jitter, 1 + jitter)) for v in h))
+
+    return build
+
+
+def _lathe(profile, segments: int = 28):
+    mesh = lathe(profile, segments)
+    return lambda rng: Geometry("mesh", mesh=mesh)
+
+
+def _lying(profile, segments: int = 20):
+    """A body of revolution laid on its side (axis along x), resting on the table."""
+    V, T, N = lathe(profile, segments)
+    zc = 0.5 * (V[:, 2].max() + V[:, 2].min())
+    V = V - [0, 0, zc]
+    R = np.array([[0, 0, 1.0], [0, 1.0, 0], [-1.0, 0, 0]])  # z axis → x axis
+    V, T, N = rotate((V, T, N), R)
+    V = V - [0, 0, V[:, 2].min()]
+    mesh = (V, T, N)
+    return lambda rng: Geometry("mesh", mesh=mesh)
+
+
+def _obj(path: str, scale: float, R: np.ndarray | None = None):
+    def build(rng: np.random.Generator) -> Geometry:
+        V, T, N = load_obj(path)
+        if R is not None:
+            V, T, N = rotate((V, T, N), R)
+        V = V * scale
+        c = 0.5 * (V.min(0) + V.max(0))
+        V = V - [c[0], c[1], V[:, 2].min()]
+        return Geometry("mesh", mesh=(V, T, N))
+
+    return build
+
+
+def _banana(rng: np.random.Generator) -> Geometry:
+    bend = rng.uniform(0.9, 1.3)  # radians of arc
+    R = 0.095
+    s = np.linspace(-bend / 2, bend / 2, 18)
+    path = np.stack([R * np.sin(s), R * (1 - np.cos(s)), np.zeros_like(s)], axis=1)
+    u = np.linspace(0, 1, len(s))
+    radii = 0.019 * np.sin(np.pi * np.clip(u, 0.04, 0.96)) ** 0.55
+    V, T, N = swept_tube(path, radii)
+    c = 0.5 * (V.min(0) + V.max(0))
+    V = V - [c[0], c[1], V[:, 2].min()]
+    return Geometry("mesh", mesh=(V, T, N))
+
+
+def _sphere(radius: float):
+    return lambda rng: Geometry("sphere", radius=radius)
+
+
+def _open(outer: list[tuple[float, float]], wall: float) -> list[tuple[float, float]]:
+    """Profile of an open container: floor, outer wall up, over the rim, inner wall down, inner floor."""
+    inner = [(max(r - wall, 0.0), max(z, wall)) for r, z in outer]
+    return [(0.0, 0.0)] + list(outer) + list(reversed(inner)) + [(0.0, wall)]
+
+
+_POT = _open([(0.049, 0.0), (0.050, 0.092)], 0.004)
+_BOWL = _open([(0.035, 0.0), (0.055, 0.012), (0.068, 0.030), (0.076, 0.055)], 0.004)
+_PLATE = [(0.0, 0.0), (0.075, 0.0), (0.110, 0.016), (0.106, 0.018), (0.072, 0.005), (0.0, 0.005)]
+_CUP = [(0.0, 0.0), (0.029, 0.0), (0.038, 0.100), (0.040, 0.100), (0.040, 0.106), (0.030, 0.109), (0.0, 0.109)]
+_CAN = [(0.0, 0.0), (0.029, 0.0), (0.033, 0.006), (0.033, 0.112), (0.030, 0.117), (0.027, 0.117), (0.026, 0.114), (0.0, 0.114)]
+_BOTTLE = [(0.0, 0.0), (0.034, 0.0), (0.034, 0.125), (0.026, 0.148), (0.014, 0.162), (0.013, 0.195), (0.015, 0.196), (0.015, 0.205), (0.0, 0.205)]
+_JAR = [(0.0, 0.0), (0.046, 0.0), (0.046, 0.088), (0.040, 0.094), (0.043, 0.095), (0.043, 0.115), (0.0, 0.115)]
+_APPLE = [(0.0, 0.012)] + [(0.041 * math.sin(t) ** 0.8, 0.036 - 0.034 * math.cos(t)) for t in np.linspace(0.25, math.pi - 0.35, 12)] + [(0.0, 0.062)]
+_ORANGE = ellipsoid_profile(0.040, 0.037)
+_LEMON = ellipsoid_profile(0.030, 0.043, pointed=0.6)
+_EGG = [(0.023 * math.sin(t) * (1 + 0.12 * math.cos(t)), 0.029 * (1 - math.cos(t))) for t in np.linspace(0, math.pi, 14)]
+_MUG = os.path.join(DATA, "objects", "mug.obj")
+_DUCK = os.path.join(DATA, "duck.obj")
+_Y_UP = np.array([[1.0, 0, 0], [0, 0, -1.0], [0, 1.0, 0]])  # the duck's y-up → z-up
+
+_ARTEFACT = ALL_COLOURS
+CATALOGUE: dict[str, CategoryModel] = {
+    m.name: m
+    for m in [
+        CategoryModel("mug", "cylindrical", _ARTEFACT, _obj(_MUG, 1.0)),
+        CategoryModel("pot", "cylindrical", _ARTEFACT, _lathe(_POT)),
+        CategoryModel("cup", "cylindrical", _ARTEFACT, _lathe(_CUP)),
+        CategoryModel("can", "cylindrical", _ARTEFACT, _lathe(_CAN)),
+        CategoryModel("bowl", "round", _ARTEFACT, _lathe(_BOWL, 32)),
+        CategoryModel("plate", "flat", _ARTEFACT, _lathe(_PLATE, 36)),
+        CategoryModel("box", "rectangular", _ARTEFACT, _box((0.070, 0.050, 0.045))),
+        CategoryModel("book", "rectangular", _ARTEFACT, _box((0.100, 0.075, 0.016), 0.08)),
+        CategoryModel("block", "cubic", _ARTEFACT, _box((0.024, 0.024, 0.024), 0.03)),
+        CategoryModel("bottle", "cylindrical", _ARTEFACT, _lathe(_BOTTLE)),
+        CategoryModel("jar", "cylindrical", _ARTEFACT, _lathe(_JAR)),
+        CategoryModel("ball", "spherical", _ARTEFACT, _sphere(0.038)),
+        CategoryModel("apple", "round", ("red", "green", "yellow"), _lathe(_APPLE, 24)),
+        CategoryModel("orange", "spherical", ("orange",), _lathe(_ORANGE, 24)),
+        CategoryModel("lemon", "long", ("yellow",), _lying(_LEMON)),
+        CategoryModel("egg", "round", ("white", "brown"), _lying(_EGG)),
+        CategoryModel("banana", "long", ("yellow", "green"), _banana),
+        CategoryModel("toy", "round", ("yellow", "red", "blue", "green", "orange", "pink"), _obj(_DUCK, 0.05, _Y_UP)),
+    ]
+}
+CATEGORIES: tuple[str, ...] = tuple(CATALOGUE)
+
+
+@dataclass(frozen=True)
+class SimObject:
+    """One simulated object: what it is and where it stands (its footprint centre, yaw)."""
+
+    id: str
+    category: str
+    color: str
+    size: str
+    scale: float
+    rgb: tuple[float, float, float]
+    x: float
+    y: float
+    yaw: float
+    geometry: Geometry = field(repr=False, compare=False, default=None)  # type: ignore[assignment]
+
+    @property
+    def radius(self) -> float:
+        """Footprint radius about ``(x, y)``: the placement keeps these discs apart."""
+        V = self.geometry.corners()
+        return float(np.max(np.hypot(V[:, 0], V[:, 1])))
+
+    @property
+    def height(self) -> float:
+        return float(self.geometry.corners()[:, 2].max())
+
+
+@dataclass(frozen=True)
+class Lighting:
+    direction: tuple[float, float, float] = (0.4, 0.6, 1.0)
+    ambient: float = 0.55
+    diffuse: float = 0.45
+    specular: float = 0.12
+    shadow: bool = True
+
+    @staticmethod
+    def random(rng: np.random.Generator) -> "Lighting":
+        az, el = rng.uniform(0, 2 * math.pi), rng.uniform(0.5, 1.45)
+        return Lighting(
+            (math.cos(az) * math.cos(el), math.sin(az) * math.cos(el), math.sin(el)),
+            float(rng.uniform(0.4, 0.7)),
+            float(rng.uniform(0.3, 0.6)),
+            float(rng.uniform(0.0, 0.3)),
+            bool(rng.random() < 0.7),
+        )
+
+
+@dataclass(frozen=True)
+class Frame:
+    """One RGB-D image: ``rgb`` (H, W, 3) uint8, ``depth`` (H, W) metres along the optical axis.
+
+    ``truth`` (H, W) holds the index into ``objects`` of the object seen at each pixel (−1: table,
+    hand or background) — ground truth for evaluation only.
+    """
+
+    rgb: np.ndarray
+    depth: np.ndarray
+    camera: Camera
+    truth: np.ndarray
+    objects: tuple["TruthObject", ...]
+
+
+@dataclass(frozen=True)
+class TruthObject:
+    id: str
+    category: str
+    color: str
+    size: str
+    shape: str
+    position: tuple[float, float, float]  # centre of the object's bounding box, table frame
+
+    def to_json(self) -> dict:
+        return {"id": self.id, "category": self.category, "color": self.color, "size": self.size,
+                "position": [round(v, 4) for v in self.position]}
+
+
+def _yaw_matrix(yaw: float) -> np.ndarray:
+    c, s = math.cos(yaw), math.sin(yaw)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+def make_object(obj_id: str, category: str, rng: np.random.Generator, color: str | None = None,
+                size: str | None = None) -> SimObject:
+    """Draw an object of ``category`` (colour, size band, shape variation) at the origin."""
+    if category not in CATALOGUE:
+        raise SimulationError(f"unknown simulated category {category!r}")
+    model = CATALOGUE[category]
+    color = color or str(rng.choice(model.colours))
+    size = size or str(rng.choice(list(SIZE_BANDS)))
+    scale = float(rng.uniform(*SIZE_BANDS[size]))
+    rgb = tuple(float(np.clip(c + rng.normal(0, 0.025), 0.0, 1.0)) for c in PALETTE[color])
+    geometry = model.build(rng).scaled(scale)
+    return SimObject(obj_id, category, color, size, scale, rgb, 0.0, 0.0, float(rng.uniform(-math.pi, math.pi)), geometry)
+
+
+# Where objects may stand: inside the workspace with a margin, and inside the camera's view.
+PLACEMENT_X = (0.07, 0.72)
+PLACEMENT_Y = (-0.30, 0.30)
+GAP = 0.02
+
+
+def _free(x: float, y: float, r: float, placed: list[SimObject]) -> bool:
+    return all(math.hypot(x - o.x, y - o.y) >= r + o.radius + GAP for o in placed)
+
+
+def _place(obj: SimObject, placed: list[SimObject], rng: np.random.Generator, tries: int = 400) -> SimObject | None:
+    r = obj.radius
+    for _ in range(tries):
+        x = rng.uniform(PLACEMENT_X[0] + r, PLACEMENT_X[1] - r)
+        y = rng.uniform(PLACEMENT_Y[0] + r, PLACEMENT_Y[1] - r)
+        if _free(x, y, r, placed):
+            return replace(obj, x=float(x), y=float(y))
+    return None
+
+
+def check_request(n_objects: int, seed: int) -> None:
+    """Refuse absurd requests with a :class:`SimulationError` naming the parameter."""
+    if isinstance(n_objects, bool) or not isinstance(n_objects, (int, np.integer)):
+        raise SimulationError(f"objects: expected an integer, got {n_objects!r}")
+    if not 1 <= n_objects <= MAX_OBJECTS:
+        raise SimulationError(f"objects: {n_objects} is outside 1..{MAX_OBJECTS}")
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or not 0 <= seed < 2**32:
+        raise SimulationError(f"scene-seed: expected an integer in 0..2**32-1, got {seed!r}")
+
+
+def random_scene(seed: int, n_objects: int = 6, categories: tuple[str, ...] | None = None,
+                 distinct: bool = False) -> list[SimObject]:
+    """A seeded scene: ``n_objects`` objects on the table, footprints at least ``GAP`` apart.
+
+    Same seed → same scene. ``distinct`` draws categories without replacement.
+    """
+    check_request(n_objects, seed)
+    cats = tuple(categories or CATEGORIES)
+    for attempt in range(50):
+        rng = np.random.default_rng([int(seed), attempt])
+        names = rng.choice(cats, size=n_objects, replace=not distinct or n_objects > len(cats))
+        placed: list[SimObject] = []
+        # place large footprints first: they are the hardest to fit
+        drawn = [make_object(f"sim-{k + 1}", str(c), rng) for k, c in enumerate(names)]
+        for obj in sorted(drawn, key=lambda o: -o.radius):
+            put = _place(obj, placed, rng)
+            if put is None:
+                break
+            placed.append(put)
+        else:
+            return sorted(placed, key=lambda o: int(o.id.split("-")[1]))
+    raise SimulationError(f"objects: cannot place {n_objects} objects without overlap (seed {seed})")
+
+
+# --- sequences ---------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class FrameState:
+    """Where every present object stands at one frame (``z`` lifts a carried object)."""
+
+    t: float
+    poses: dict[str, tuple[float, float, float, float]]  # id → (x, y, z, yaw)
+    hand: tuple[float, float, float] | None = None  # the person's hand, above the workspace
+
+
+@dataclass(frozen=True)
+class Sequence:
+    objects: tuple[SimObject, ...]
+    frames: tuple[FrameState, ...]
+    events: dict[str, object]
+
+
+def _hand_over(camera: Camera, target: tuple[float, float, float], z: float = 0.40) -> tuple[float, float, float]:
+    """A point on the camera ray to ``target`` at height ``z``: a hand there hides the target."""
+    eye = np.asarray(camera.eye)
+    tgt = np.asarray(target)
+    s = (eye[2] - z) / (eye[2] - tgt[2])
+    h = eye + s * (tgt - eye)
+    return (float(h[0]), float(h[1]), float(z))
+
+
+def random_sequence(seed: int, n_objects: int = 6, n_frames: int = 24, dt: float = 0.2,
+                    camera: Camera = DEFAULT_CAMERA) -> Sequence:
+    """A seeded sequence: one object carried across the table, one hidden under the hand for
+    several frames, one nudged; with probability ½ one taken away and one put down later."""
+    if not 8 <= n_frames <= 1000:
+        raise SimulationError(f"frames: {n_frames} is outside 8..1000")
+    rng = np.random.default_rng([int(seed), 7])
+    objects = random_scene(seed, n_objects)
+    extra = None
+    if rng.random() < 0.5:
+        extra = make_object(f"sim-{n_objects + 1}", str(rng.choice(CATEGORIES)), rng)
+    present = {o.id: o for o in objects}
+    ids = [o.id for o in objects]
+    order = list(rng.permutation(ids))
+    carried, occluded, nudged = order[0], order[1], order[2 % len(order)]
+    removed = order[3] if (extra is not None and len(order) > 3) else None
+
+    # the carry: a straight path to a free spot on the other side, clear of everything else
+    start = present[carried]
+    path_end = None
+    others = [o for o in objects if o.id != carried]
+    for _ in range(300):
+        x = rng.uniform(PLACEMENT_X[0] + start.radius, PLACEMENT_X[1] - start.radius)
+        y = -np.sign(start.y or 1.0) * rng.uniform(0.05, PLACEMENT_Y[1] - start.radius)
+        if math.hypot(x - start.x, y - start.y) < 0.25 or not _free(x, y, start.radius, others):
+            continue
+        if all(_segment_distance((start.x, start.y), (x, y), (o.x, o.y)) >= start.radius + o.radius + 0.01 for o in others):
+            path_end = (float(x), float(y))
+            break
+    if path_end is None:  # nothing clear: carry it back and forth in place (still a move)
+        path_end = (start.x, start.y)
+    c0 = int(rng.integers(3, max(4, n_frames // 3)))
+    c1 = min(c0 + int(rng.integers(6, 10)), n_frames - 2)
+    o0 = int(rng.integers(3, max(4, n_frames - 9)))
+    o1 = min(o0 + int(rng.integers(4, 8)), n_frames - 1)
+    nudge_at = int(rng.integers(2, n_frames - 1))
+    nudge = rng.normal(0, 1, 2)
+    nudge = 0.06 * nudge / np.linalg.norm(nudge)
+    if not _free(present[nudged].x + nudge[0], present[nudged].y + nudge[1], present[nudged].radius,
+                 [o for o in objects if o.id not in (nudged, carried)]):
+        nudge = nudge * 0.0
+    remove_at = int(rng.integers(n_frames // 3, n_frames - 3)) if removed else None
+    arrive_at = int(rng.integers(n_frames // 3, n_frames - 4)) if extra is not None else None
+    if extra is not None:
+        placed = _place(extra, [o for o in objects if o.id not in (carried,)] +
+                        [replace(start, x=path_end[0], y=path_end[1])], rng)
+        extra = placed
+        if extra is None:
+            arrive_at = None
+
+    frames = []
+    for k in range(n_frames):
+        poses: dict[str, tuple[float, float, float, float]] = {}
+        for o in objects:
+            if removed == o.id and remove_at is not None and k >= remove_at:
+                continue
+            x, y, z = o.x, o.y, 0.0
+            if o.id == carried and k >= c0:
+                s = min(1.0, (k - c0) / max(1, c1 - c0))
+                x = start.x + s * (path_end[0] - start.x)
+                y = start.y + s * (path_end[1] - start.y)
+                z = 0.03 * math.sin(math.pi * s)
+            if o.id == nudged and k >= nudge_at and o.id != carried:
+                x, y = x + float(nudge[0]), y + float(nudge[1])
+            poses[o.id] = (float(x), float(y), float(z), o.yaw)
+        if extra is not None and arrive_at is not None and k >= arrive_at:
+            poses[extra.id] = (extra.x, extra.y, 0.0, extra.yaw)
+        hand = None
+        if o0 <= k < o1 and occluded in poses:
+            ox, oy, _, _ = poses[occluded]
+            hand = _hand_over(camera, (ox, oy, present[occluded].height / 2))
+        frames.append(FrameState(k * dt, poses, hand))
+    all_objects = tuple(objects) + ((extra,) if extra is not None and arrive_at is not None else ())
+    events = {"carried": carried, "carry_frames": (c0, c1), "occluded": occluded, "occlusion_frames": (o0, o1),
+              "nudged": nudged, "nudge_frame": nudge_at, "removed": removed, "remove_frame": remove_at,
+              "arrived": extra.id if extra is not None and arrive_at is not None else None, "arrive_frame": arrive_at}
+    return Sequence(all_objects, tuple(frames), events)
+
+
+def _segment_distance(a, b, p) -> float:
+    a, b, p = (np.asarray(v, dtype=float) for v in (a, b, p))
+    ab = b - a
+    t = 0.0 if not ab.any() else float(np.clip(np.dot(p - a, ab) / np.dot(ab, ab), 0.0, 1.0))
+    return float(np.linalg.norm(a + t * ab - p))
+
+
+# --- the world -----------------------------------------------------------------------------------
+
+
+class World:
+    """A pybullet ``DIRECT`` client holding the table, the objects and the person's hand.
+
+    Use as a context manager (or call :meth:`close`): each world owns its own physics client.
+    """
+
+    def __init__(self, camera: Camera = DEFAULT_CAMERA, noise_seed: int = 0, depth_noise: float = 0.0012):
+        self.camera = camera
+        self.client = p.connect(p.DIRECT)
+        self._rng = np.random.default_rng(noise_seed)
+        self.depth_noise = depth_noise
+        p.setAdditionalSearchPath(DATA, physicsClientId=self.client)
+        # table.urdf's top is 1.5 × 1 m at z = 0.625: lower it so its top is the plane z = 0 and put
+        # its near edge 5 cm in front of the workspace (x = 0).
+        self.table = p.loadURDF("table/table.urdf", basePosition=[0.70, 0.0, -0.625], useFixedBase=True,
+                                physicsClientId=self.client)
+        self.objects: dict[str, SimObject] = {}
+        self._bodies: dict[str, int] = {}
+        self._poses: dict[str, tuple[float, float, float, float]] = {}
+        self._hand: int | None = None
+
+    # context management
+    def __enter__(self) -> "World":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    def close(self) -> None:
+        if self.client is not None and self.client >= 0:
+            try:
+                p.disconnect(physicsClientId=self.client)
+            except p.error:
+                pass
+            self.client = -1
+
+    # objects
+    def add(self, obj: SimObject, pose: tuple[float, float, float, float] | None = None) -> None:
+        g = obj.geometry
+        rgba = [*obj.rgb, 1.0]
+        c = self.client
+        if g.kind == "mesh":
+            V, T, N = g.mesh
+            vs = p.createVisualShape(p.GEOM_MESH, vertices=V.tolist(), indices=T.reshape(-1).tolist(),
+                                     normals=N.tolist(), rgbaColor=rgba, specularColor=[0.3, 0.3, 0.3], physicsClientId=c)
+        elif g.kind == "box":
+            vs = p.createVisualShape(p.GEOM_BOX, halfExtents=list(g.half_extents), rgbaColor=rgba,
+                                     visualFramePosition=[0, 0, g.half_extents[2]], specularColor=[0.2, 0.2, 0.2],
+                                     physicsClientId=c)
+        else:
+            vs = p.createVisualShape(p.GEOM_SPHERE, radius=g.radius, rgbaColor=rgba,
+                                     visualFramePosition=[0, 0, g.radius], specularColor=[0.3, 0.3, 0.3], physicsClientId=c)
+        body = p.createMultiBody(baseMass=0, baseVisualShapeIndex=vs, physicsClientId=c)
+        self.objects[obj.id] = obj
+        self._bodies[obj.id] = body
+        self.set_pose(obj.id, pose or (obj.x, obj.y, 0.0, obj.yaw))
+
+    def set_pose(self, obj_id: str, pose: tuple[float, float, float, float]) -> None:
+        x, y, z, yaw = pose
+        p.resetBasePositionAndOrientation(self._bodies[obj_id], [x, y, z], p.getQuaternionFromEuler([0, 0, yaw]),
+                                          physicsClientId=self.client)
+        self._poses[obj_id] = (float(x), float(y), float(z), float(yaw))
+
+    def remove(self, obj_id: str) -> None:
+        p.removeBody(self._bodies.pop(obj_id), physicsClientId=self.client)
+        self.objects.pop(obj_id)
+        self._poses.pop(obj_id)
+
+    def set_hand(self, position: tuple[float, float, float] | None) -> None:
+        """Hold the person's hand (a skin-coloured slab) at ``position``, or take it away."""
+        if position is None:
+            if self._hand is not None:
+                p.removeBody(self._hand, physicsClientId=self.client)
+                self._hand = None
+            return
+        if self._hand is None:
+            vs = p.createVisualShape(p.GEOM_BOX, halfExtents=[0.075, 0.085, 0.02], rgbaColor=[0.87, 0.68, 0.55, 1],
+                                     physicsClientId=self.client)
+            self._hand = p.createMultiBody(baseMass=0, baseVisualShapeIndex=vs, physicsClientId=self.client)
+        p.resetBasePositionAndOrientation(self._hand, list(position), [0, 0, 0, 1], physicsClientId=self.client)
+
+    def apply(self, state: FrameState, sequence: Sequence) -> None:
+        """Make the world match one frame of a sequence (objects put down, taken away, moved)."""
+        by_id = {o.id: o for o in sequence.objects}
+        for obj_id in list(self.objects):
+            if obj_id not in state.poses:
+                self.remove(obj_id)
+        for obj_id, pose in state.poses.items():
+            if obj_id in self.objects:
+                self.set_pose(obj_id, pose)
+            else:
+                self.add(by_id[obj_id], pose)
+        self.set_hand(state.hand)
+
+    def truth(self) -> tuple[TruthObject, ...]:
+        out = []
+        for obj_id, obj in self.objects.items():
+            x, y, z, yaw = self._poses[obj_id]
+            V = obj.geometry.corners() @ _yaw_matrix(yaw).T + [x, y, z]
+            c = 0.5 * (V.min(0) + V.max(0))
+            out.append(TruthObject(obj_id, obj.category, obj.color, obj.size, CATALOGUE[obj.category].shape,
+                                   (float(c[0]), float(c[1]), float(c[2]))))
+        return tuple(out)
+
+    # rendering
+    def render(self, lighting: Lighting = Lighting(), camera: Camera | None = None, noise: bool = True) -> Frame:
+        cam = camera or self.camera
+        _, _, rgba, depth_buf, seg = p.getCameraImage(
+            cam.width, cam.height, cam.view_matrix(), cam.projection_matrix(),
+            renderer=p.ER_TINY_RENDERER, shadow=int(lighting.shadow), lightDirection=list(lighting.direction),
+            lightAmbientCoeff=lighting.ambient, lightDiffuseCoeff=lighting.diffuse,
+            lightSpecularCoeff=lighting.specular, physicsClientId=self.client,
+        )
+        rgb = np.asarray(rgba, dtype=np.uint8).reshape(cam.height, cam.width, 4)[:, :, :3].copy()
+        depth = cam.metric_depth(np.asarray(depth_buf, dtype=np.float64).reshape(cam.height, cam.width))
+        if noise and self.depth_noise > 0:
+            # a structured-light sensor's error grows with the square of the distance
+            depth = depth + self._rng.normal(0.0, 1.0, depth.shape) * self.depth_noise * depth**2
+        seg = np.asarray(seg, dtype=np.int64).reshape(cam.height, cam.width)
+        truth_objects = self.truth()
+        body_to_index = {self._bodies[t.id]: k for k, t in enumerate(truth_objects)}
+        lut_keys = np.array(list(body_to_index) or [-99])
+        truth = np.full(seg.shape, -1, dtype=np.int32)
+        body = seg & ((1 << 24) - 1)
+        body[seg < 0] = -1
+        for b, k in body_to_index.items():
+            truth[body == b] = k
+        del lut_keys
+        return Frame(rgb, depth.astype(np.float32), cam, truth, truth_objects)
+
+
+def workspace_bounds() -> tuple[tuple[float, float], tuple[float, float], tuple[float, float]]:
+    ws = DEFAULT_WORKSPACE
+    return ws.x, ws.y, ws.z
