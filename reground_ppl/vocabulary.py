@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import hashlib
 import json
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from functools import lru_cache
 from importlib import resources
 
@@ -60,7 +60,7 @@ class Vocabulary:
     adjectives: tuple[Adjective, ...]
     prepositions: tuple[Preposition, ...]
     verbs: tuple[tuple[str, tuple[str, ...]], ...]  # (action, verb phrases)
-    digest: str  # sha256 of the data file's canonical JSON: keys weights to this vocabulary
+    digest: str  # sha256 of the channel layout and prepositions: keys trained weights to this vocabulary
 
     # --- indices -------------------------------------------------------------------------
     @property
@@ -207,8 +207,19 @@ def load_vocabulary(path: str | None = None) -> Vocabulary:
         doc = json.loads(text)
     except json.JSONDecodeError as exc:
         raise VocabularyError(f"vocabulary file is not JSON: {exc}") from None
-    canonical = json.dumps({k: doc[k] for k in ("nouns", "adjectives", "prepositions", "verbs") if k in doc}, sort_keys=True)
-    return _parse(doc, hashlib.sha256(canonical.encode()).hexdigest()[:16])
+    vocab = _parse(doc, "")
+    return replace(vocab, digest=_digest(vocab))
+
+
+def _digest(v: Vocabulary) -> str:
+    """Hash of what trained weights depend on: the channel order (nouns, adjectives and their size
+    groups) and the prepositions with their meaning. Aliases and verbs only touch the parser."""
+    key = {
+        "nouns": [[n.name, n.generic] for n in v.nouns],
+        "adjectives": [[a.name, a.kind, a.group] for a in v.adjectives],
+        "prepositions": [[p.name, p.kind, list(p.direction)] for p in v.prepositions],
+    }
+    return hashlib.sha256(json.dumps(key, sort_keys=True).encode()).hexdigest()[:16]
 
 
 @lru_cache(maxsize=1)

@@ -99,9 +99,15 @@ def test_bad_vocabulary_files(tmp_path):
         load_vocabulary(str(bad))
 
 
-def test_digest_changes_with_content(tmp_path):
-    doc = json.loads((Path(__file__).parents[1] / "reground_ppl/data/vocabulary.json").read_text())
-    doc["nouns"][0]["aliases"].append("fishy")
+def test_digest_tracks_channels_not_aliases(tmp_path):
+    base = json.loads((Path(__file__).parents[1] / "reground_ppl/data/vocabulary.json").read_text())
     p = tmp_path / "v.json"
+    doc = json.loads(json.dumps(base))
+    doc["nouns"][0]["aliases"].append("fishy")
     p.write_text(json.dumps(doc))
-    assert load_vocabulary(str(p)).digest != vocabulary().digest
+    assert load_vocabulary(str(p)).digest == vocabulary().digest
+    doc = json.loads(json.dumps(base))
+    doc["nouns"].append({"name": "teapot", "aliases": ["tea pot"]})
+    p.write_text(json.dumps(doc))
+    v = load_vocabulary(str(p))
+    assert v.digest != vocabulary().digest and v.canonical_noun("tea pot") == "teapot"
