@@ -25,12 +25,13 @@ Placement (the paper's *Position* module) is pure geometry: :mod:`.position`.
 from __future__ import annotations
 
 import math
+from functools import lru_cache
 
 import torch
 import torch.nn.functional as F
 from torch import nn
 
-__all__ = ["Detect", "Shift", "Locate", "and_", "shift_conv"]
+__all__ = ["Detect", "Shift", "Locate", "and_", "shift_conv", "kernel_box_sums", "offset_index"]
 
 
 class Detect(nn.Module):
@@ -56,6 +57,17 @@ class Detect(nn.Module):
         w = self.weight[words]  # (B, C)
         b = self.bias[words]
         return torch.relu(torch.einsum("bwhlc,bc->bwhl", x, w) + b.view(-1, 1, 1, 1))
+
+    def sparse(self, vectors: torch.Tensor, cells: torch.Tensor, n_cells: int, words: torch.Tensor):
+        """The same map from the occupied cells only: ``vectors`` ``(B, M, C)`` at flat ``cells``
+        ``(B, M)`` (padding: index ``n_cells``); every other cell holds 0, so it gets ``relu(b)``.
+        Returns the flat map ``(B, n_cells)`` and ``relu(b)`` ``(B,)``."""
+        w = self.weight[words]
+        b = self.bias[words]
+        occ = torch.relu(torch.einsum("bmc,bc->bm", vectors, w) + b.unsqueeze(1))
+        bg = torch.relu(b)
+        full = bg.unsqueeze(1).expand(-1, n_cells + 1).scatter(1, cells, occ)
+        return full[:, :n_cells], bg
 
 
 def and_(*maps: torch.Tensor) -> torch.Tensor:
@@ -88,6 +100,31 @@ def shift_conv(a: torch.Tensor, kernels: torch.Tensor, impl: str = "fft") -> tor
         y = F.conv3d(a.unsqueeze(0), weight, padding=(W, H, L), groups=B)
         return y[0]
     raise ValueError(f"unknown Shift implementation {impl!r}")
+
+
+def offset_index(shape: tuple[int, int, int]) -> torch.Tensor:
+    """``(n, n)`` flat kernel index of the offset ``c_i − c_j`` between flat cells ``i`` and ``j``."""
+    return _offset_index(tuple(shape))
+
+
+@lru_cache(maxsize=4)
+def _offset_index(shape: tuple[int, int, int]) -> torch.Tensor:
+    W, H, L = shape
+    xyz = torch.stack(torch.meshgrid(torch.arange(W), torch.arange(H), torch.arange(L), indexing="ij"), -1).view(-1, 3)
+    d = xyz.view(-1, 1, 3) - xyz.view(1, -1, 3) + torch.tensor([W, H, L])
+    return (d[..., 0] * (2 * H + 1) + d[..., 1]) * (2 * L + 1) + d[..., 2]
+
+
+def kernel_box_sums(kernels: torch.Tensor, shape: tuple[int, int, int]) -> torch.Tensor:
+    """``Σ_{j ∈ grid} K[i − j + P]`` for every cell ``i``: the Shift of an all-ones map, before the
+    relu — ``(n_kernels, W·H·L)``, by summed-area tables (in float64)."""
+    W, H, L = shape
+    k = F.pad(kernels.double(), (1, 0, 1, 0, 1, 0)).cumsum(1).cumsum(2).cumsum(3)
+    # window [i+1, i+W] of kernel indices per axis → S[i+W+1] − S[i+1]
+    def ax(t, dim, n):
+        return t.narrow(dim, n + 1, n) - t.narrow(dim, 1, n)
+    out = ax(ax(ax(k, 1, W), 2, H), 3, L)
+    return out.reshape(kernels.shape[0], -1).to(kernels.dtype)
 
 
 class Shift(nn.Module):
@@ -123,6 +160,44 @@ class Shift(nn.Module):
         else:
             y = shift_conv(a, self.kernel[words], impl)
         return torch.relu(y)
+
+    def sparse(self, p: torch.Tensor, cells: torch.Tensor, empty: torch.Tensor, words: torch.Tensor,
+               occupied_only: bool = False) -> torch.Tensor:
+        """The same Shift for a flat map ``p`` ``(B, n)`` that is constant off the occupied ``cells``
+        ``(B, M)`` (padding ``n``); ``empty`` ``(B,)`` is one unoccupied cell of each grid::
+
+            (K ⊗ p)(i) = p_0 Σ_j K[i − j + P] + Σ_m (p(c_m) − p_0) K[i − c_m + P]
+
+        — exact, and far cheaper than a full convolution. Returns ``relu`` of it at every cell
+        ``(B, n)``, or with ``occupied_only`` at the occupied cells ``(B, M)`` (padding rows: 0)."""
+        B, n = p.shape
+        W, H, L = self.shape
+        uniq, inverse = torch.unique(words, return_inverse=True)
+        sums = kernel_box_sums(self.kernel[uniq], self.shape)[inverse]  # (B, n)
+        valid = cells < n
+        safe = torch.where(valid, cells, torch.zeros_like(cells))
+        p0 = p.gather(1, empty.view(B, 1))
+        coef = (p.gather(1, safe) - p0) * valid  # (B, M)
+        # the flat kernel index of an offset is linear in the two cells' flat coordinates
+        lin = _linear_coords(self.shape).to(cells.device)
+        src = lin[safe]  # (B, M)
+        dst = src if occupied_only else lin.view(1, -1).expand(B, -1)  # (B, n_out)
+        centre = (W * (2 * H + 1) + H) * (2 * L + 1) + L
+        idx = dst.unsqueeze(1) - src.unsqueeze(2) + centre  # (B, M, n_out): K[c_out − c_m + P]
+        flat = self.kernel.reshape(self.kernel.shape[0], -1)
+        ksel = flat[words.view(B, 1, 1), idx]
+        base = sums.gather(1, safe) if occupied_only else sums
+        y = p0 * base + torch.einsum("bm,bmo->bo", coef, ksel)
+        y = torch.relu(y)
+        return y * valid if occupied_only else y
+
+
+@lru_cache(maxsize=4)
+def _linear_coords(shape: tuple[int, int, int]) -> torch.Tensor:
+    """Per flat cell ``(x, y, z)``: ``x (2H+1)(2L+1) + y (2L+1) + z`` (offsets then add up)."""
+    W, H, L = shape
+    xyz = torch.stack(torch.meshgrid(torch.arange(W), torch.arange(H), torch.arange(L), indexing="ij"), -1).view(-1, 3)
+    return xyz[:, 0] * (2 * H + 1) * (2 * L + 1) + xyz[:, 1] * (2 * L + 1) + xyz[:, 2]
 
 
 class Locate(nn.Module):

@@ -73,7 +73,7 @@ def _table(phrases) -> dict[tuple[str, ...], str]:
     return {_toks(p): p for p in phrases}
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class Lexicon:
     """Token-sequence tables for one vocabulary. Every map goes token tuple → canonical name."""
 
@@ -87,9 +87,6 @@ class Lexicon:
     separators: frozenset[tuple[str, ...]]
     rel_verbs: frozenset[tuple[str, ...]]
     known_words: frozenset[str]  # every single token the grammar knows (for "unknown word" messages)
-
-    def __hash__(self) -> int:  # dict fields: hash by identity (one lexicon per vocabulary)
-        return id(self)
 
 
 @lru_cache(maxsize=8)

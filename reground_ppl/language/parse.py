@@ -66,9 +66,9 @@ MAX_LENGTH = 500  # characters; longer input is refused, not truncated
 @dataclass
 class _Tok:
     text: str  # lower case
+    ws: str  # the whitespace after it (for messages)
     lemma: str
-    tag: str
-    dep: str
+    tag: str  # Penn tag: only for messages ("unknown action verb" vs "unknown noun")
 
 
 @dataclass
@@ -99,6 +99,7 @@ class _Item:
 def _normalise(text: str) -> str:
     text = text.replace("\u2019", "'").replace("\u2018", "'").lower()
     text = re.sub(r"(?<=[a-z])-(?=[a-z])", " ", text)  # "left-hand side" = "left hand side"
+    text = re.sub(r"\bon to\b", "onto", text)  # "put it on to the plate"
     return " ".join(text.split())
 
 
@@ -121,7 +122,7 @@ def parse_instruction(text: str, vocab: Vocabulary | None = None) -> Program:
     if not norm:
         raise ParseError("empty instruction: say what to do, e.g. 'pick up the red mug'")
     doc = nlp()(norm)
-    toks = [_Tok(t.text, t.lemma_.lower(), t.tag_, t.dep_) for t in doc]
+    toks = [_Tok(t.text, t.whitespace_, t.lemma_.lower(), t.tag_) for t in doc]
     return _Parser(toks, lexicon(vocab), vocab, norm).instruction()
 
 
@@ -143,6 +144,10 @@ class _Parser:
         changed = True
         while changed and self.n:
             changed = False
+            if re.fullmatch(r"[.!?,;]+", self.t[self.n - 1]):  # "!!!", "?!"
+                self.n -= 1
+                changed = True
+                continue
             for k in range(min(4, self.n), 0, -1):
                 if tuple(self.t[self.n - k:self.n]) in self.lex.trailers:
                     self.n -= k
@@ -177,7 +182,7 @@ class _Parser:
 
     def context(self, start: int, stop: int | None = None) -> str:
         stop = self.n if stop is None else stop
-        return " ".join(self.t[start:stop])
+        return "".join(t.text + t.ws for t in self.toks[start:stop]).strip()
 
     def fail_at(self, i: int, expected: str) -> ParseError:
         """A ParseError naming the token at i (unknown word, or where it is not expected)."""
@@ -225,7 +230,7 @@ class _Parser:
     def verb_at(self, i: int) -> tuple[tuple[str, str] | None, int]:
         """The verb phrase at i → ((action, phrase), length). A gerund matches by lemma
         ("would you mind picking up …")."""
-        v, k = self.match(self.lex.verbs, i, maxlen=3)
+        v, k = self.match(self.lex.verbs, i)
         if v is not None:
             return v, k
         tok = self.toks[i] if i < self.n else None
@@ -233,7 +238,7 @@ class _Parser:
             saved = self.t[i]
             self.t[i] = tok.lemma
             try:
-                v, k = self.match(self.lex.verbs, i, maxlen=3)
+                v, k = self.match(self.lex.verbs, i)
             finally:
                 self.t[i] = saved
             if v is not None:
@@ -317,8 +322,7 @@ class _Parser:
 
     def noun_at(self, i: int) -> tuple[str | None, int]:
         """Longest noun spelling at i; the last word may be a plural / lemma ("cherries", "pepper shakers")."""
-        best: tuple[str | None, int] = (None, 0)
-        for k in range(min(4, self.n - i), 0, -1):
+        for k in range(min(6, self.n - i), 0, -1):
             words = tuple(self.t[i:i + k])
             name = self.lex.nouns.get(words)
             if name is None:
@@ -328,14 +332,14 @@ class _Parser:
                         break
             if name is not None:
                 return name, k
-        return best
+        return None, 0
 
     def adjective_at(self, i: int) -> str | None:
         return self.lex.adjectives.get((self.word(i),)) if i < self.n else None
 
     def np_word_at(self, i: int) -> bool:
         """Does i start an adjective or noun (or the generic 'one')? Used for 'orange' / 'lime'."""
-        while i < self.n and (self.t[i] in INTENSIFIERS or self.t[i] == ","):
+        while i < self.n and (self.t[i] in INTENSIFIERS or self.t[i] in COLOUR_SUFFIXES or self.t[i] == ","):
             i += 1
         return i < self.n and (self.adjective_at(i) is not None or self.noun_at(i)[0] is not None
                                or self.t[i] == GENERIC_ONE)
@@ -421,7 +425,11 @@ class _Parser:
                 break
             words_start = self.i
             self.i += k
-            if self.at_end() or (self.word() in self.lex.known_words and not self.np_start_at(self.i)):
+            if self.it_at(self.i) and not self.np_start_at(self.i):
+                raise ParseError(f"{self.word()!r} after {self.context(words_start, words_start + k)!r} in {self.text!r}: "
+                                 f"'it' can only be the object a put step places; name the object instead")
+            bare_det = self.word() in DETERMINERS and self.i + 1 >= self.n
+            if self.at_end() or bare_det or (self.word() in self.lex.known_words and not self.np_start_at(self.i)):
                 raise ParseError(f"relation {self.context(words_start, words_start + k)!r} has no object in "
                                  f"{self.text!r}: say what it is relative to")
             node = self.noun_phrase(f"the object of {self.context(words_start, words_start + k)!r}")

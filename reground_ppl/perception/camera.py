@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, replace
+from functools import lru_cache
 
 import numpy as np
 
@@ -108,12 +109,8 @@ class Camera:
     def backproject(self, depth: np.ndarray) -> np.ndarray:
         """Metric depth ``(H, W)`` → points ``(H, W, 3)`` in the table frame."""
         h, w = depth.shape
-        f = self.focal * (h / self.height)
-        u = (np.arange(w) + 0.5 - w / 2.0) / f
-        v = (np.arange(h) + 0.5 - h / 2.0) / f
-        rays = np.stack(np.broadcast_arrays(u[None, :], v[:, None], np.ones((h, w))), axis=-1)
-        cam = rays * depth[..., None]
-        return cam @ self.rotation.T + self.translation
+        rays = _rays(self, h, w)  # unit-depth rays, already rotated into the table frame
+        return rays * depth[..., None] + self.translation
 
     def project(self, points: np.ndarray) -> np.ndarray:
         """Table-frame points ``(N, 3)`` → pixel coordinates ``(N, 2)`` (u, v; continuous)."""
@@ -122,6 +119,17 @@ class Camera:
         u = f * cam[:, 0] / cam[:, 2] + self.width / 2.0 - 0.5
         v = f * cam[:, 1] / cam[:, 2] + self.height / 2.0 - 0.5
         return np.stack([u, v], axis=1)
+
+
+@lru_cache(maxsize=16)
+def _rays(camera: Camera, h: int, w: int) -> np.ndarray:
+    f = camera.focal * (h / camera.height)
+    u = (np.arange(w) + 0.5 - w / 2.0) / f
+    v = (np.arange(h) + 0.5 - h / 2.0) / f
+    rays = np.stack(np.broadcast_arrays(u[None, :], v[:, None], np.ones((h, w))), axis=-1)
+    out = rays @ camera.rotation.T
+    out.setflags(write=False)
+    return out
 
 
 DEFAULT_CAMERA = Camera()

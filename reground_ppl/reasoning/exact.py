@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import hashlib
 import math
+import warnings
 
 import pyro
 import torch
@@ -34,7 +35,7 @@ from pyro.infer import TraceEnum_ELBO, infer_discrete
 
 from ..errors import InferenceError
 from .model import DEFAULT_CHUNK, Candidates, LogLikelihood, chunked, label_model, site_name
-from .posterior import Posterior, WeightedSum
+from .posterior import Posterior, ReferentPattern, WeightedSum
 
 __all__ = ["exact_posterior", "pyro_posterior", "DEFAULT_BUDGET", "PYRO_MAX_SITES", "check_budget"]
 
@@ -53,19 +54,21 @@ def check_budget(cands: Candidates, budget: int) -> int:
 
 
 def exact_posterior(cands: Candidates, loglik: LogLikelihood, budget: int = DEFAULT_BUDGET,
-                    chunk: int = DEFAULT_CHUNK) -> Posterior:
+                    chunk: int = DEFAULT_CHUNK, nouns: set[str] | None = None) -> Posterior:
     """Exact marginals, joint MAP and log evidence by streaming all configurations.
 
     :param cands: the anchors' candidate labels and priors.
     :param loglik: batched ``(B, N)`` noun indices → ``(B,)`` log p(g | c, i).
     :param budget: refuse (``InferenceError``) when :math:`N_c` exceeds it.
     :param chunk: configurations per likelihood call.
+    :param nouns: the instruction's nouns; if given, the posterior mass of the MAP's referent
+        pattern (:class:`~.posterior.ReferentPattern`) is computed too.
     """
     total = check_budget(cands, budget)
     if chunk < 1:
         raise InferenceError(f"chunk must be >= 1, got {chunk}")
     ll = chunked(loglik, chunk)
-    acc = WeightedSum(cands)
+    acc = WeightedSum(cands, ReferentPattern(cands, nouns) if nouns else None)
     for start in range(0, total, chunk):
         idx = cands.decode(torch.arange(start, min(total, start + chunk), dtype=torch.long))
         log_joint = ll(cands.to_nouns(idx)) + cands.log_prior_of(idx)
@@ -73,7 +76,8 @@ def exact_posterior(cands: Candidates, loglik: LogLikelihood, budget: int = DEFA
     log_z = acc.log_total
     if log_z == -math.inf:
         raise InferenceError("the instruction has zero likelihood under every label configuration")
-    return Posterior(cands, acc.marginals(), acc.best_index, acc.best_score, log_z, "exact", configurations=total)
+    return Posterior(cands, acc.marginals(), acc.best_index, acc.best_score, log_z, "exact", configurations=total,
+                     referent_probability=acc.pattern_probability(acc.best_index))
 
 
 class _Memo:
@@ -113,7 +117,9 @@ def pyro_posterior(cands: Candidates, loglik: LogLikelihood, budget: int = DEFAU
     model = label_model(cands, memo, parallel=True, chunk=chunk)
     guide = lambda: None  # noqa: E731 — every latent site is enumerated in the model
     elbo = TraceEnum_ELBO(max_plate_nesting=0)
-    with torch.no_grad():
+    with torch.no_grad(), warnings.catch_warnings():
+        # every anchor with one candidate: nothing to enumerate, which Pyro warns about
+        warnings.filterwarnings("ignore", message=".*no sample sites configured for enumeration")
         marg = elbo.compute_marginals(model, guide)
         marginals = torch.zeros(cands.n_anchors, cands.k_max, dtype=torch.float64)
         for j, anchor_id in enumerate(cands.ids):

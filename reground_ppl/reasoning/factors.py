@@ -131,3 +131,34 @@ class SymbolicLikelihood:
         return torch.cat([self.log_prob(configs[b : b + 1]) for b in range(configs.shape[0])])
 
     __call__ = log_prob
+
+    def ground(self, labels: list[str], step: float = 0.1) -> dict:
+        """The rule-based grounding under ``labels`` in ``ground --json`` form: targets/references
+        are the unique members (``None`` if not unique); a place position is ``step`` metres from
+        the reference in the preposition's direction, clipped to the workspace."""
+        configs = torch.tensor([[self.vocab.noun_index(n) for n in labels]], dtype=torch.long)
+        p = math.exp(float(self.log_prob(configs)[0]))
+
+        def unique(ref: Ref) -> str | None:
+            m = self._members(ref, configs)[0]
+            return self.scene.ids[int(m.nonzero()[0])] if int(m.sum()) == 1 else None
+
+        steps, grounded = [], True
+        for s in self.program.steps:
+            if isinstance(s, Place):
+                obj = self.held if s.object == IT else unique(s.object)
+                ref = unique(s.reference)
+                pos = None
+                if ref is not None:
+                    d = self.vocab.preposition(s.relation).direction
+                    base = self.scene.anchor(ref).position
+                    lo, hi = self.scene.workspace.lo, self.scene.workspace.hi
+                    pos = [min(max(b + step * di, l), h) for b, di, l, h in zip(base, d, lo, hi)]
+                grounded &= obj is not None and ref is not None
+                steps.append({"action": "place", "object": obj, "reference": ref, "relation": s.relation,
+                              "position": pos, "probability": p})
+            else:
+                t = unique(s.object)
+                grounded &= t is not None
+                steps.append({"action": "pick", "target": t, "probability": p})
+        return {"instruction": self.program.layout(), "steps": steps, "grounded": bool(grounded)}

@@ -18,7 +18,38 @@ import torch
 
 from .model import Candidates
 
-__all__ = ["Posterior", "WeightedSum"]
+__all__ = ["Posterior", "WeightedSum", "ReferentPattern"]
+
+
+class ReferentPattern:
+    r"""Which anchors carry the instruction's nouns: the part of a configuration that decides what
+    the referring expressions can refer to.
+
+    For every (anchor, candidate) pair whose label is one of ``nouns`` (and whose prior is
+    positive) one bit, :math:`[c_j = l]`; a configuration's pattern is that bit vector, packed into
+    ``int64`` words. Its posterior mass (:attr:`Posterior.referent_probability`) says how sure the
+    model is about the referents, whatever the other anchors' labels."""
+
+    def __init__(self, cands: Candidates, nouns: set[str]) -> None:
+        pairs = [(j, k) for j, row in enumerate(cands.labels) for k, name in enumerate(row)
+                 if name in nouns and float(cands.log_prior[j, k]) > -math.inf]
+        self.anchors = torch.tensor([j for j, _ in pairs], dtype=torch.long)
+        self.positions = torch.tensor([k for _, k in pairs], dtype=torch.long)
+        self.pairs = pairs
+
+    @property
+    def n_bits(self) -> int:
+        return len(self.pairs)
+
+    def codes(self, idx: torch.Tensor) -> torch.Tensor:
+        """``(B, N)`` candidate positions → ``(B, W)`` packed bit words (``W ≥ 1``)."""
+        bits = (idx[:, self.anchors] == self.positions).to(torch.long) if self.pairs else idx.new_zeros(idx.shape[0], 0)
+        words = []
+        for s in range(0, max(self.n_bits, 1), 62):
+            chunk = bits[:, s : s + 62]
+            weights = torch.ones(chunk.shape[1], dtype=torch.long) << torch.arange(chunk.shape[1])
+            words.append((chunk * weights).sum(1))
+        return torch.stack(words, 1)
 
 
 @dataclass
@@ -34,6 +65,7 @@ class Posterior:
     ess: float | None = None
     pareto_k: float | None = None
     warning: str | None = None
+    referent_probability: float | None = None  # mass of the MAP's referent pattern
     extra: dict = field(default_factory=dict)
 
     @property
@@ -60,8 +92,11 @@ class WeightedSum:
     weights (the log joint for exact enumeration), ``score`` ``(B,)`` what the MAP maximises
     (default ``log_w``). Ties in the score go to the first configuration seen."""
 
-    def __init__(self, cands: Candidates) -> None:
+    def __init__(self, cands: Candidates, pattern: "ReferentPattern | None" = None) -> None:
         self.cands = cands
+        self.pattern = pattern
+        self.pattern_codes: torch.Tensor | None = None  # (P, W) distinct patterns seen
+        self.pattern_w = torch.zeros(0, dtype=torch.float64)  # their weights (same shift)
         self.shift = -math.inf  # running max of log_w
         self.total = torch.zeros((), dtype=torch.float64)  # Σ exp(log_w − shift)
         self.per = torch.zeros(cands.n_anchors * cands.k_max, dtype=torch.float64)
@@ -87,12 +122,21 @@ class WeightedSum:
             scale = math.exp(self.shift - new)
             self.total *= scale
             self.per *= scale
+            self.pattern_w *= scale
         self.shift = new
         w = torch.exp(log_w - new)
         self.total += w.sum()
         n = self.cands.n_anchors
         if n:
             self.per.index_add_(0, self.cands.flat(idx).reshape(-1), w.unsqueeze(1).expand(-1, n).reshape(-1))
+        if self.pattern is not None:
+            codes = self.pattern.codes(idx)
+            if self.pattern_codes is not None:
+                codes = torch.cat([self.pattern_codes, codes])
+                w = torch.cat([self.pattern_w, w])
+            uniq, inverse = torch.unique(codes, dim=0, return_inverse=True)
+            self.pattern_codes = uniq
+            self.pattern_w = torch.zeros(uniq.shape[0], dtype=torch.float64).index_add_(0, inverse, w)
 
     @property
     def log_total(self) -> float:
@@ -101,6 +145,14 @@ class WeightedSum:
     def log_per(self) -> torch.Tensor:
         """``(N, K_max)`` log of the per-(anchor, candidate) sums."""
         return (self.per.log() + self.shift).reshape(self.cands.n_anchors, self.cands.k_max)
+
+    def pattern_probability(self, idx: torch.Tensor) -> float | None:
+        """Posterior mass of the referent pattern of configuration ``idx`` ``(N,)``."""
+        if self.pattern is None or self.pattern_codes is None or float(self.total) <= 0:
+            return None
+        code = self.pattern.codes(idx.unsqueeze(0))
+        hit = (self.pattern_codes == code).all(1)
+        return float(self.pattern_w[hit].sum() / self.total)
 
     def marginals(self) -> torch.Tensor:
         per = self.per.reshape(self.cands.n_anchors, self.cands.k_max)

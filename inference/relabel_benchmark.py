@@ -1,0 +1,72 @@
+"""The relabelling benchmark: 1,000 generated inconsistent scenes (the implicated anchor's true label
+is its second candidate; the instruction names it) and 1,000 consistent ones; % correctly relabelled
+and % of scenes with a wrong flip, for proper Bayes (joint MAP), Eq. 13 (per-anchor argmax), the
+uniform-prior posterior (Eq. 7), perception only, and importance sampling.
+Writes ``relabel_benchmark.csv`` (summary), ``relabel_benchmark_cases.csv`` and ``relabel_benchmark.png``.
+
+    python inference/relabel_benchmark.py
+    python inference/relabel_benchmark.py --quick      # 40 + 40 scenes
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from _common import machine, parser, setup, table  # noqa: E402
+
+from reground_ppl.reasoning.bench import relabel_benchmark, write_csv  # noqa: E402
+
+
+def main(argv=None):
+    p = parser(__doc__.split("\n")[0])
+    p.add_argument("--scenes", type=int, default=1000, help="scenes per set")
+    p.add_argument("--seed", type=int, default=0)
+    args = p.parse_args(argv)
+    grounder = setup(args)
+    n = 40 if args.quick else args.scenes
+    cases, summary = relabel_benchmark(grounder, n, seed=args.seed, progress=not args.no_progress)
+    name = "relabel_benchmark_quick" if args.quick else "relabel_benchmark"
+    write_csv(summary, os.path.join(args.out, f"{name}.csv"))
+    write_csv(cases, os.path.join(args.out, f"{name}_cases.csv"))
+    by_kind = []
+    for kind in dict.fromkeys(c["kind"] for c in cases):
+        for method in dict.fromkeys(c["method"] for c in cases):
+            sel = [c for c in cases if c["kind"] == kind and c["method"] == method and c["set"] == "inconsistent"]
+            if sel:
+                by_kind.append({"kind": kind, "method": method, "scenes": len(sel),
+                                "correct_pct": 100.0 * sum(c["correct"] for c in sel) / len(sel)})
+    write_csv(by_kind, os.path.join(args.out, f"{name}_by_kind.csv"))
+    plot(summary, os.path.join(args.out, f"{name}.png"))
+    print(f"# relabelling benchmark, {n} + {n} scenes, seed {args.seed} ({machine()})")
+    table(summary, ["set", "method", "scenes", "correct_pct", "wrong_flip_scenes_pct", "wrong_flips"])
+    print()
+    table(by_kind, ["kind", "method", "scenes", "correct_pct"])
+    return cases, summary
+
+
+def plot(summary, path):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    methods = list(dict.fromkeys(r["method"] for r in summary))
+    fig, axes = plt.subplots(1, 2, figsize=(10, 3.8))
+    for ax, (set_name, key, title) in zip(axes, (("inconsistent", "correct_pct", "inconsistent: % correctly relabelled"),
+                                                 ("consistent", "wrong_flip_scenes_pct", "consistent: % scenes with a wrong flip"))):
+        vals = [next(r[key] for r in summary if r["set"] == set_name and r["method"] == m) for m in methods]
+        ax.barh(methods, vals)
+        for y, v in enumerate(vals):
+            ax.text(v, y, f" {v:.1f}", va="center")
+        ax.set_xlim(0, 110)
+        ax.set_title(title)
+        ax.invert_yaxis()
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+if __name__ == "__main__":
+    main()

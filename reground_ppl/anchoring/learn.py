@@ -1,0 +1,118 @@
+"""Learning the match function from simulated sequences where the truth is known.
+
+The anchoring system runs over rendered sequences (:func:`~reground_ppl.perception.sim.random_sequence`)
+in *oracle* mode: each percept goes to the anchor of the simulated object it shows (the
+simulator's mask says which — training only). Every anchor–percept pair inside the Kalman gate is
+a training example: its similarity vector (:data:`~.matching.FEATURES`) and whether it is the
+true pair. A logistic regression on those examples is the match function
+(:func:`~.matching.fit_match_function`); the acceptance threshold is the one that maximises the
+pairs' F1 score on the same data.
+
+``python -m reground_ppl.anchoring.learn [--sequences 30] [--seed 0] [--out models/matcher.json]``
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+
+import numpy as np
+
+from ..perception.pipeline import Perceiver, perceive_sequence, truth_of
+from ..perception.sim import random_sequence
+from .matching import DEFAULT_MATCHER, FEATURES, MatchFunction, fit_match_function
+from .system import AnchoringSystem
+
+__all__ = ["collect_pairs", "train_matcher", "TRAIN_SEED_BASE"]
+
+TRAIN_SEED_BASE = 100_000  # training sequences never share a seed with the benchmark's
+
+
+def oracle_for(observations, frame, truth_to_anchor: dict[str, str], alive) -> tuple[dict[int, str | None], list]:
+    """Which anchor each percept truly belongs to (the largest percept of an object wins)."""
+    tids = []
+    for o in observations:
+        k = truth_of(o.mask, frame.truth)
+        tids.append(frame.objects[k].id if k is not None else None)
+    oracle: dict[int, str | None] = {}
+    seen = set()
+    for j in sorted(range(len(observations)), key=lambda j: -int(observations[j].mask.sum())):
+        tid = tids[j]
+        aid = truth_to_anchor.get(tid) if tid is not None else None
+        if tid is None or tid in seen or aid not in alive:
+            oracle[j] = None
+        else:
+            oracle[j] = aid
+        if tid is not None:
+            seen.add(tid)
+    return oracle, tids
+
+
+def collect_pairs(seeds, perceiver: Perceiver, n_objects=(4, 9), n_frames: int = 24, log=None) -> tuple[np.ndarray, np.ndarray]:
+    X, y = [], []
+    null = MatchFunction((0.0,) * len(FEATURES), 0.0)
+    for n, seed in enumerate(seeds):
+        rng = np.random.default_rng(seed)
+        seq = random_sequence(int(seed), int(rng.integers(n_objects[0], n_objects[1] + 1)), n_frames)
+        system = AnchoringSystem(perceiver.model.categories, match=null)
+        truth_to_anchor: dict[str, str] = {}
+        for state, frame, obs, _ in perceive_sequence(seq, perceiver, noise_seed=int(seed)):
+            oracle, tids = oracle_for(obs, frame, truth_to_anchor, system.anchors)
+            result = system.step(obs, state.t, oracle)
+            for j, aid in enumerate(result.assignment):
+                if tids[j] is not None and (oracle[j] is not None or tids[j] not in truth_to_anchor
+                                            or truth_to_anchor[tids[j]] not in system.anchors):
+                    truth_to_anchor[tids[j]] = aid
+        for _, _, row in system.training_pairs:
+            X.append(row[:-1])
+            y.append(row[-1])
+        if log:
+            log(f"  sequence {n + 1}/{len(seeds)}: {len(y)} pairs")
+    return np.asarray(X), np.asarray(y)
+
+
+def _best_threshold(p: np.ndarray, y: np.ndarray) -> tuple[float, float]:
+    best = (0.5, -1.0)
+    for th in np.linspace(0.05, 0.95, 91):
+        pred = p > th
+        tp = float(np.sum(pred & (y > 0.5)))
+        f1 = 2 * tp / max(1.0, float(pred.sum()) + float((y > 0.5).sum()))
+        if f1 > best[1] + 1e-12:
+            best = (float(th), f1)
+    return best
+
+
+def train_matcher(out_path=DEFAULT_MATCHER, seed: int = 0, n_sequences: int = 30, perceiver: Perceiver | None = None,
+                  log=print) -> tuple[MatchFunction, dict]:
+    t0 = time.time()
+    perceiver = perceiver or Perceiver()
+    rng = np.random.default_rng(seed)
+    seeds = [TRAIN_SEED_BASE + int(s) for s in rng.choice(100_000, size=n_sequences, replace=False)]
+    X, y = collect_pairs(seeds, perceiver, log=log)
+    fn = fit_match_function(X, y)
+    p = fn.probability(X)
+    th, f1 = _best_threshold(p, y)
+    fn = MatchFunction(fn.weights, fn.bias, th)
+    metrics = {"seed": seed, "sequences": n_sequences, "pairs": int(len(y)), "positives": int(y.sum()),
+               "threshold": th, "train_f1": round(f1, 5),
+               "train_accuracy": round(float(((p > th) == (y > 0.5)).mean()), 5),
+               "seconds": round(time.time() - t0, 1), "classifier_sha256": perceiver.model.sha256}
+    fn.save(out_path, metrics)
+    log(json.dumps({**fn.to_json(), **metrics}, indent=1))
+    return fn, metrics
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m reground_ppl.anchoring.learn")
+    ap.add_argument("--sequences", type=int, default=30)
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--out", default=str(DEFAULT_MATCHER))
+    args = ap.parse_args(argv)
+    train_matcher(args.out, args.seed, args.sequences)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

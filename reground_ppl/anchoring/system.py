@@ -1,0 +1,269 @@
+"""The anchoring system: acquire and re-acquire anchors from percepts, frame after frame (paper §2.1).
+
+An **anchor** links a percept stream to a symbol with a stable id (``mug-2``: the category it was
+first perceived as, and a counter). At each frame, every anchor's Kalman filter
+(:mod:`.tracker`) predicts its position; anchor–percept pairs inside the Mahalanobis gate are
+scored by the learned match function over their similarities (:mod:`.matching`), and the
+Hungarian algorithm assigns many percepts to many anchors at once. A matched anchor is
+**re-acquired**: its filter is updated and its attributes fused. A percept left over **acquires** a
+new anchor. An anchor unseen for ``timeout`` seconds is retired; until then it survives occlusion
+at its predicted position.
+
+**Category fusion.** The perceptual category distribution is the running mean of the classifier's
+outputs over re-observations, ``p̄_n = (1/n) Σ_k p_k`` (as in the authors' system). A product of the
+outputs would treat successive frames of one view as independent evidence and grow
+overconfident; the mean stays calibrated where the views are correlated.
+
+**Belief revision.** The reasoning layer may overwrite an anchor's label distribution with its
+posterior ``π`` over candidate labels ``K`` (those it was given). That is kept as the evidence it
+implies, a likelihood ratio ``L(c) = π(c) / b_K(c)`` against the belief ``b`` it revised
+(``b_K``: ``b`` renormalised over ``K``; ``L = 1`` off ``K``), and the label belief is
+
+.. math:: b(c) ∝ \\bar p_n(c) \\prod_j L_j(c),
+
+so later frames refine ``p̄`` without erasing what the instruction implied: the revision survives
+fusion, and a second revision multiplies in.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Mapping
+
+import numpy as np
+
+from ..errors import SceneError
+from ..frame import DEFAULT_WORKSPACE, Workspace
+from ..perception.attributes import COLOUR_WORDS, Observation, top_words
+from .matching import FEATURES, MatchFunction, assign, load_match_function, pair_features
+from .scene import Anchor, Scene
+from .tracker import GATE_CHI2, AnchorTracker
+
+__all__ = ["AnchorRecord", "AnchoringSystem", "StepResult", "candidate_count"]
+
+
+def candidate_count(p_max: float) -> int:
+    """The authors' rule for how many candidate labels an anchor keeps: 1, 2 or 3."""
+    return 1 if p_max > 0.95 else 2 if p_max > 0.65 else 3
+
+
+@dataclass
+class AnchorRecord:
+    """One anchor's state: tracker, fused attributes, revision, bookkeeping."""
+
+    id: str
+    tracker: AnchorTracker
+    categories: tuple[str, ...]
+    category_sum: np.ndarray
+    colour_hist: np.ndarray
+    colour_sum: np.ndarray
+    big_sum: float
+    shape_sum: dict[str, float]
+    extent: float
+    created: float
+    last_seen: float
+    n_obs: int = 1
+    revision: np.ndarray | None = None  # likelihood ratio L(c) from belief revisions
+    revisions: int = 0
+
+    @property
+    def perceptual(self) -> np.ndarray:
+        """``p̄_n``: the running mean of the classifier's distributions."""
+        return self.category_sum / self.n_obs
+
+    def belief(self) -> np.ndarray:
+        """The label belief: ``p̄_n`` times the revisions' likelihood ratios, normalised."""
+        b = self.perceptual
+        if self.revision is not None:
+            b = b * self.revision
+        total = b.sum()
+        return b / total if total > 0 else np.full(len(b), 1.0 / len(b))
+
+    def labels(self, k: int | None = None) -> dict[str, float]:
+        """The top candidate labels (``k`` by default from :func:`candidate_count`), rounded down."""
+        b = self.belief()
+        order = np.argsort(-b, kind="stable")
+        k = k or candidate_count(float(b[order[0]]))
+        return {self.categories[i]: float(np.floor(b[i] * 1e4) / 1e4) for i in order[:k]}
+
+    @property
+    def position(self) -> np.ndarray:
+        return self.tracker.position
+
+    def colour(self) -> dict[str, float]:
+        return {w: float(v) for w, v in zip(COLOUR_WORDS, self.colour_sum / self.n_obs)}
+
+    def size(self) -> dict[str, float]:
+        p = self.big_sum / self.n_obs
+        return {"big": p, "small": 1.0 - p}
+
+    def shape(self) -> dict[str, float]:
+        return {w: v / self.n_obs for w, v in self.shape_sum.items()}
+
+    def fuse(self, obs: Observation, t: float) -> None:
+        self.tracker.update(obs.position)
+        self.category_sum = self.category_sum + obs.category
+        self.colour_hist = 0.7 * self.colour_hist + 0.3 * obs.colour_hist
+        self.colour_sum = self.colour_sum + np.array([obs.colour.get(w, 0.0) for w in COLOUR_WORDS])
+        self.big_sum += obs.size.get("big", 0.5)
+        for w, v in obs.shape.items():
+            self.shape_sum[w] = self.shape_sum.get(w, 0.0) + v
+        self.extent = 0.8 * self.extent + 0.2 * obs.extent
+        self.last_seen = t
+        self.n_obs += 1
+
+
+@dataclass
+class StepResult:
+    """What one frame did: ``assignment[j]`` is the anchor id percept ``j`` went to."""
+
+    t: float
+    assignment: list[str]
+    acquired: list[str] = field(default_factory=list)
+    reacquired: list[str] = field(default_factory=list)
+    retired: list[str] = field(default_factory=list)
+
+
+class AnchoringSystem:
+    """Acquire / re-acquire / retire anchors from a stream of observations."""
+
+    def __init__(self, categories: tuple[str, ...], match: MatchFunction | None = None, timeout: float = 3.0,
+                 gate: float = GATE_CHI2, sigma_measure: float = 0.01, sigma_accel: float = 1.0):
+        self.categories = tuple(categories)
+        self.match = match if match is not None else load_match_function()
+        self.timeout = float(timeout)
+        self.gate = float(gate)
+        self.sigma_measure = sigma_measure
+        self.sigma_accel = sigma_accel
+        self.anchors: dict[str, AnchorRecord] = {}
+        self.retired: dict[str, AnchorRecord] = {}
+        self._counters: dict[str, int] = {}
+        self.t: float | None = None
+        self.training_pairs: list[tuple[str, int, np.ndarray]] = []  # filled in oracle mode
+
+    # --- one frame ------------------------------------------------------------------------
+    def similarities(self, observations: list[Observation]) -> tuple[list[str], np.ndarray, np.ndarray]:
+        """``(anchor ids, features (A, Q, F), squared Mahalanobis (A, Q))`` at the current time."""
+        ids = list(self.anchors)
+        A, Q = len(ids), len(observations)
+        feats = np.zeros((A, Q, len(FEATURES)))
+        d2 = np.zeros((A, Q))
+        if A and Q:
+            positions = np.stack([o.position for o in observations])
+            for i, aid in enumerate(ids):
+                a = self.anchors[aid]
+                d2[i] = a.tracker.mahalanobis2(positions)
+                cat = a.perceptual
+                for j, o in enumerate(observations):
+                    feats[i, j] = pair_features(cat, o.category, a.colour_hist, o.colour_hist, d2[i, j], a.extent,
+                                                o.extent, o.t - a.last_seen)
+        return ids, feats, d2
+
+    def step(self, observations: list[Observation], t: float, oracle: Mapping[int, str | None] | None = None) -> StepResult:
+        """Process one frame's observations at time ``t`` (seconds, non-decreasing).
+
+        ``oracle`` (training only) maps a percept index to the anchor id it truly belongs to
+        (``None``: a new object); the system then follows it and records every gated pair's
+        features with its truth in :attr:`training_pairs`.
+        """
+        if self.t is not None and t < self.t:
+            raise SceneError(f"anchoring: time went backwards ({t} < {self.t})")
+        self.t = float(t)
+        for o in observations:
+            o.t = float(t)
+        for a in self.anchors.values():
+            a.tracker.predict(t)
+        ids, feats, d2 = self.similarities(observations)
+        feasible = d2 <= self.gate
+        if oracle is None:
+            prob = self.match.probability(feats) if feats.size else np.zeros(d2.shape)
+            pairs = assign(prob, feasible, self.match.threshold)
+        else:
+            index = {aid: i for i, aid in enumerate(ids)}
+            pairs = [(index[aid], j) for j, aid in oracle.items() if aid is not None and aid in index]
+            truth = {(i, j) for i, j in pairs}
+            for i in range(len(ids)):
+                for j in range(len(observations)):
+                    if feasible[i, j]:
+                        self.training_pairs.append((ids[i], j, np.append(feats[i, j], float((i, j) in truth))))
+        result = StepResult(float(t), [""] * len(observations))
+        matched = set()
+        for i, j in pairs:
+            a = self.anchors[ids[i]]
+            a.fuse(observations[j], t)
+            result.assignment[j] = a.id
+            result.reacquired.append(a.id)
+            matched.add(j)
+        for j, o in enumerate(observations):
+            if j not in matched:
+                a = self._acquire(o, t)
+                result.assignment[j] = a.id
+                result.acquired.append(a.id)
+        for aid in list(self.anchors):
+            if t - self.anchors[aid].last_seen > self.timeout:
+                self.retired[aid] = self.anchors.pop(aid)
+                result.retired.append(aid)
+        return result
+
+    def _acquire(self, o: Observation, t: float) -> AnchorRecord:
+        top = self.categories[int(np.argmax(o.category))]
+        self._counters[top] = self._counters.get(top, 0) + 1
+        aid = f"{top}-{self._counters[top]}"
+        a = AnchorRecord(
+            id=aid,
+            tracker=AnchorTracker(o.position, t, self.sigma_measure, self.sigma_accel),
+            categories=self.categories,
+            category_sum=np.asarray(o.category, dtype=float).copy(),
+            colour_hist=np.asarray(o.colour_hist, dtype=float).copy(),
+            colour_sum=np.array([o.colour.get(w, 0.0) for w in COLOUR_WORDS]),
+            big_sum=float(o.size.get("big", 0.5)),
+            shape_sum=dict(o.shape),
+            extent=float(o.extent),
+            created=float(t),
+            last_seen=float(t),
+        )
+        self.anchors[aid] = a
+        return a
+
+    # --- belief revision ----------------------------------------------------------------------
+    def revise(self, anchor_id: str, posterior: Mapping[str, float]) -> None:
+        """Overwrite an anchor's label distribution over the candidates in ``posterior``.
+
+        The listed candidates' share of the belief is redistributed as ``posterior`` says; the
+        rest of the belief is untouched; the change persists through later fusion.
+        """
+        if anchor_id not in self.anchors:
+            raise SceneError(f"revise: no anchor {anchor_id!r}")
+        a = self.anchors[anchor_id]
+        index = {c: k for k, c in enumerate(self.categories)}
+        unknown = [c for c in posterior if c not in index]
+        if unknown:
+            raise SceneError(f"revise: {unknown[0]!r} is not one of the classifier's categories")
+        total = sum(float(v) for v in posterior.values())
+        if not posterior or not np.isfinite(total) or total <= 0 or any(float(v) < 0 for v in posterior.values()):
+            raise SceneError("revise: the posterior must be a non-empty distribution with positive mass")
+        b = a.belief()
+        listed = np.array([index[c] for c in posterior])
+        post = np.array([float(posterior[c]) for c in posterior]) / total
+        b_k = np.maximum(b[listed], 1e-9)
+        b_k = b_k / b_k.sum()
+        ratio = np.ones(len(self.categories))
+        ratio[listed] = np.clip(post / b_k, 1e-6, 1e6)
+        a.revision = ratio if a.revision is None else np.clip(a.revision * ratio, 1e-12, 1e12)
+        a.revisions += 1
+
+    def revise_scene(self, labels: Mapping[str, Mapping[str, float]]) -> None:
+        """Apply a reasoning layer's posteriors ``{anchor id: {label: p}}`` (as ``relabel`` gives)."""
+        for aid, post in labels.items():
+            self.revise(aid, post)
+
+    # --- the world model ----------------------------------------------------------------------
+    def scene(self, workspace: Workspace = DEFAULT_WORKSPACE, held: str | None = None) -> Scene:
+        """The anchors as a :class:`Scene` (CONTRACT.md): positions clipped into the workspace."""
+        anchors = []
+        lo, hi = np.asarray(workspace.lo), np.asarray(workspace.hi)
+        for a in self.anchors.values():
+            pos = tuple(float(round(v, 4)) for v in np.clip(a.position, lo, hi))
+            anchors.append(Anchor(a.id, pos, a.labels(), color=top_words(a.colour()),
+                                  size=top_words(a.size(), k=2), shape=top_words(a.shape(), k=2)))
+        return Scene(tuple(anchors), workspace, held, workspace_given=workspace != DEFAULT_WORKSPACE)

@@ -1,0 +1,87 @@
+"""Each anchor's position tracker: a filterpy ``KalmanFilter`` with a constant-velocity model in 3-D.
+
+State ``x = [p_x, v_x, p_y, v_y, p_z, v_z]`` (filterpy's ``order_by_dim`` layout), measurement
+``z = H x = [p_x, p_y, p_z]`` (the percept's position in the table frame). Between frames,
+
+.. math:: x_{t+Δ} = F(Δ)\\,x_t,\\quad F(Δ) = \\mathrm{diag}_3\\begin{pmatrix}1 & Δ\\\\ 0 & 1\\end{pmatrix},
+   \\qquad Q(Δ) = σ_a^2\\,\\mathrm{diag}_3\\begin{pmatrix}Δ^4/4 & Δ^3/2\\\\ Δ^3/2 & Δ^2\\end{pmatrix},
+
+(white-noise acceleration of variance ``σ_a²``). A candidate percept at ``z`` is gated by its
+squared Mahalanobis distance under the prediction,
+
+.. math:: d^2 = (z - Hx)^T S^{-1} (z - Hx),\\qquad S = H P H^T + R,
+
+accepted when ``d² ≤ χ²_3(1 − α)``. While an anchor goes unseen (occluded) only the prediction
+runs, so ``P`` and hence the gate grow with the time since it was last seen: an object put back a
+little away from where it vanished is still re-acquired.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from filterpy.common import Q_discrete_white_noise
+from filterpy.kalman import KalmanFilter
+from scipy.stats import chi2
+
+__all__ = ["AnchorTracker", "GATE_CHI2"]
+
+GATE_CHI2 = float(chi2.ppf(0.9999, df=3))  # ≈ 21.1: a true match falls outside once in 10⁴
+
+
+class AnchorTracker:
+    """Constant-velocity Kalman filter over an anchor's 3-D position (table frame)."""
+
+    def __init__(self, position, t: float, sigma_measure: float = 0.01, sigma_accel: float = 1.0,
+                 sigma_velocity: float = 0.3, max_speed: float = 2.0):
+        self.kf = KalmanFilter(dim_x=6, dim_z=3)
+        p = np.asarray(position, dtype=float)
+        self.kf.x = np.array([p[0], 0.0, p[1], 0.0, p[2], 0.0])
+        self.kf.P = np.diag([sigma_measure**2, sigma_velocity**2] * 3)
+        self.kf.H = np.zeros((3, 6))
+        self.kf.H[0, 0] = self.kf.H[1, 2] = self.kf.H[2, 4] = 1.0
+        self.kf.R = np.eye(3) * sigma_measure**2
+        self.sigma_accel = sigma_accel
+        self.max_speed = max_speed
+        self.t = float(t)
+
+    # --- the filter --------------------------------------------------------------------------
+    def predict(self, t: float) -> None:
+        """Advance the state to time ``t`` (no-op when ``t`` is not later)."""
+        dt = float(t) - self.t
+        if dt <= 0:
+            return
+        F = np.kron(np.eye(3), np.array([[1.0, dt], [0.0, 1.0]]))
+        Q = Q_discrete_white_noise(dim=2, dt=dt, var=self.sigma_accel**2, block_size=3, order_by_dim=True)
+        self.kf.predict(F=F, Q=Q)
+        self.t = float(t)
+
+    def update(self, position) -> None:
+        self.kf.update(np.asarray(position, dtype=float))
+        # a kitchen object is not a projectile: cap the velocity so a noisy jump is not extrapolated
+        v = self.kf.x[[1, 3, 5]]
+        speed = float(np.linalg.norm(v))
+        if speed > self.max_speed:
+            self.kf.x[[1, 3, 5]] = v * (self.max_speed / speed)
+
+    # --- gating ------------------------------------------------------------------------------
+    @property
+    def position(self) -> np.ndarray:
+        return self.kf.x[[0, 2, 4]].copy()
+
+    @property
+    def velocity(self) -> np.ndarray:
+        return self.kf.x[[1, 3, 5]].copy()
+
+    def innovation_covariance(self) -> np.ndarray:
+        H, P, R = self.kf.H, self.kf.P, self.kf.R
+        return H @ P @ H.T + R
+
+    def mahalanobis2(self, positions) -> np.ndarray:
+        """Squared Mahalanobis distances of ``(N, 3)`` positions from the predicted measurement."""
+        z = np.atleast_2d(np.asarray(positions, dtype=float))
+        y = z - self.position
+        S_inv = np.linalg.inv(self.innovation_covariance())
+        return np.einsum("ni,ij,nj->n", y, S_inv, y)
+
+    def gate(self, positions, threshold: float = GATE_CHI2) -> np.ndarray:
+        return self.mahalanobis2(positions) <= threshold

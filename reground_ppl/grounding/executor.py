@@ -1,0 +1,230 @@
+"""The program executor (paper §2.2): runs a module program on a batch of grids.
+
+A referring expression ``Ref(n, (a1, …), ((p1, r1), …))`` (see :mod:`reground_ppl.language.program`)
+is executed as the layout the parser produces::
+
+    A = And(Detect[n](x), Detect[a1](x), …, Shift[p1](Locate?(r1)), …)
+    Locate(A) = softmax(α·A, β)                      # cells + the null ("no referent") class
+
+where ``Locate?(r)`` is the cell part of the nested expression's Locate distribution (null mass
+excluded, so a nested expression that refers to nothing shifts nothing). Every Locate of an
+expression tree is returned, outermost first (the order of :meth:`Ref.walk`), so training can
+supervise each one and the likelihood can ask each one whether it resolved.
+
+Programs are batched by *structure* (the shape of the relation tree, :func:`structure`): samples
+whose expressions have the same structure share one pass; their words are index tensors and
+missing adjectives are padded with ``-1`` (an identity factor).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Sequence
+
+import torch
+from torch import nn
+
+from ..errors import ProgramError
+from ..frame import GridSpec
+from ..language.program import IT, Pick, Place, Program, Ref
+from ..vocabulary import Vocabulary, vocabulary
+from .modules import Detect, Locate, Shift
+
+__all__ = ["RefBatch", "SparseGrids", "structure", "batch_refs", "Grounder", "program_refs"]
+
+
+@dataclass(frozen=True)
+class RefBatch:
+    """``B`` referring expressions of one structure, as word indices."""
+
+    noun: torch.Tensor  # (B,) noun index
+    adjectives: torch.Tensor  # (B, A) adjective index, -1 = none
+    relations: tuple[tuple[torch.Tensor, "RefBatch"], ...]  # ((B,) preposition index, nested)
+
+    @property
+    def size(self) -> int:
+        return int(self.noun.shape[0])
+
+    def expand(self, B: int) -> "RefBatch":
+        """A batch of one expression repeated ``B`` times (no copy)."""
+        return RefBatch(self.noun.expand(B), self.adjectives.expand(B, -1),
+                        tuple((p.expand(B), r.expand(B)) for p, r in self.relations))
+
+
+@dataclass(frozen=True)
+class SparseGrids:
+    """A batch of grids given by their occupied cells (the synthetic worlds hold ≤ 10 of 1,024).
+
+    ``vectors[b, m]`` is the (union) channel vector of flat cell ``cells[b, m]``; padding rows have
+    ``cells = n_cells`` and zero vectors. ``empty[b]`` is one unoccupied cell of grid ``b``. The
+    executor evaluates the very same modules on this form (Detect per occupied cell, Shift by
+    :meth:`~.modules.Shift.sparse`); :meth:`dense` gives the ``(B, W, H, L, C)`` tensor."""
+
+    vectors: torch.Tensor  # (B, M, C)
+    cells: torch.Tensor  # (B, M) long
+    empty: torch.Tensor  # (B,) long
+    shape: tuple[int, int, int]
+
+    @property
+    def n_cells(self) -> int:
+        W, H, L = self.shape
+        return W * H * L
+
+    def __len__(self) -> int:
+        return int(self.cells.shape[0])
+
+    def rows(self, index: torch.Tensor) -> "SparseGrids":
+        return SparseGrids(self.vectors[index], self.cells[index], self.empty[index], self.shape)
+
+    def dense(self) -> torch.Tensor:
+        B, M, C = self.vectors.shape
+        out = torch.zeros(B, self.n_cells + 1, C, dtype=self.vectors.dtype)
+        out.scatter_(1, self.cells.unsqueeze(2).expand(B, M, C), self.vectors)
+        return out[:, :-1].reshape(B, *self.shape, C)
+
+
+def structure(ref: Ref) -> tuple:
+    """The shape of a relation tree: refs with equal structure batch together."""
+    return tuple(structure(r.object) for r in ref.relations)
+
+
+def batch_refs(refs: Sequence[Ref], vocab: Vocabulary | None = None) -> RefBatch:
+    """Index a list of expressions of one :func:`structure`; unknown words → :class:`ProgramError`."""
+    vocab = vocab or vocabulary()
+    if not refs:
+        raise ProgramError("no referring expressions to batch")
+    shape = structure(refs[0])
+    if any(structure(r) != shape for r in refs):
+        raise ProgramError("expressions of different structure cannot share a batch")
+    nouns, adjs = _indices(vocab)
+    try:
+        noun = torch.tensor([nouns[r.noun] for r in refs], dtype=torch.long)
+    except KeyError as exc:
+        raise ProgramError(f"program: unknown noun {exc.args[0]!r}") from None
+    width = max(len(r.adjectives) for r in refs)
+    adj = torch.full((len(refs), width), -1, dtype=torch.long)
+    for n, r in enumerate(refs):
+        for k, a in enumerate(r.adjectives):
+            if a not in adjs:
+                raise ProgramError(f"program: unknown adjective {a!r}")
+            adj[n, k] = adjs[a]
+    preps = {p: i for i, p in enumerate(vocab.preposition_names)}
+    relations = []
+    for k in range(len(shape)):
+        try:
+            p = torch.tensor([preps[r.relations[k].preposition] for r in refs], dtype=torch.long)
+        except KeyError as exc:
+            raise ProgramError(f"program: unknown preposition {exc.args[0]!r}") from None
+        relations.append((p, batch_refs([r.relations[k].object for r in refs], vocab)))
+    return RefBatch(noun, adj, tuple(relations))
+
+
+_INDEX_CACHE: dict[str, tuple[dict[str, int], dict[str, int]]] = {}
+
+
+def _indices(vocab: Vocabulary) -> tuple[dict[str, int], dict[str, int]]:
+    if vocab.digest not in _INDEX_CACHE:
+        _INDEX_CACHE[vocab.digest] = ({n: i for i, n in enumerate(vocab.noun_names)},
+                                      {a: i for i, a in enumerate(vocab.adjective_names)})
+    return _INDEX_CACHE[vocab.digest]
+
+
+def program_refs(program: Program) -> list[Ref]:
+    """The top-level referring expressions of a program, step by step ("it" is none)."""
+    out: list[Ref] = []
+    for step in program.steps:
+        out.extend(step.refs())
+    return out
+
+
+class Grounder(nn.Module):
+    """The paper's module network: Detect banks for the 102 nouns and 26 adjectives, a Shift
+    bank for the 27 prepositions, one Locate; plus the likelihood's calibration (Platt scaling,
+    ``p = σ(a·z + b)``, see :mod:`.likelihood`), stored with the weights.
+
+    :param impl: the Shift convolution (``"fft"`` or ``"conv3d"``).
+    """
+
+    def __init__(self, vocab: Vocabulary | None = None, spec: GridSpec | None = None, seed: int = 0,
+                 impl: str = "fft"):
+        super().__init__()
+        self.vocab = vocab or vocabulary()
+        self.spec = spec or GridSpec()
+        g = torch.Generator().manual_seed(seed)
+        C = self.vocab.n_channels
+        self.nouns = Detect(len(self.vocab.nouns), C, generator=g)
+        self.adjectives = Detect(len(self.vocab.adjectives), C, generator=g)
+        self.shifts = Shift(len(self.vocab.prepositions), self.spec.shape, generator=g)
+        self.locate = Locate()
+        self.register_buffer("calibration", torch.tensor([1.0, 0.0]))  # Platt (a, b)
+        self.impl = impl
+
+    @property
+    def shape(self) -> tuple[int, int, int]:
+        return self.spec.shape
+
+    # --- execution ------------------------------------------------------------------------
+    def _detect(self, bank, x, words):
+        if isinstance(x, SparseGrids):
+            return bank.sparse(x.vectors, x.cells, x.n_cells, words)
+        d = bank(x, words)
+        return d.reshape(d.shape[0], -1), torch.relu(bank.bias[words])
+
+    def attend(self, ref: RefBatch, x) -> tuple[torch.Tensor, list[torch.Tensor], bool]:
+        """The flat attention map ``(B, W·H·L)`` of an expression, its nested Locate logits, and
+        whether the map is constant off the occupied cells (what the sparse Shift needs).
+
+        ``x``: dense grids ``(B, W, H, L, C)`` or :class:`SparseGrids` (the same numbers)."""
+        a, bg = self._detect(self.nouns, x, ref.noun)
+        for k in range(ref.adjectives.shape[1]):
+            col = ref.adjectives[:, k]
+            d, dbg = self._detect(self.adjectives, x, col.clamp(min=0))
+            on = col >= 0
+            a = a * torch.where(on.unsqueeze(1), d, torch.ones_like(d))
+            bg = bg * torch.where(on, dbg, torch.ones_like(dbg))
+        nested: list[torch.Tensor] = []
+        B = a.shape[0]
+        for prep, sub in ref.relations:
+            sub_logits, sub_const = self._resolve(sub, x)
+            p = torch.softmax(sub_logits[0], dim=1)[:, :-1]
+            if isinstance(x, SparseGrids) and sub_const:
+                if bool((bg == 0).all()):
+                    # this map is 0 off the occupied cells whatever the Shift says there
+                    occ = self.shifts.sparse(p, x.cells, x.empty, prep, occupied_only=True)
+                    s = occ.new_zeros(B, x.n_cells + 1).scatter(1, x.cells, occ)[:, :-1]
+                else:
+                    s = self.shifts.sparse(p, x.cells, x.empty, prep)
+            else:
+                s = self.shifts(p.reshape(B, *self.shape), prep, self.impl).reshape(B, -1)
+            a = a * s
+            nested.extend(sub_logits)
+        const = not ref.relations or bool((bg == 0).all())
+        return a, nested, const
+
+    def _resolve(self, ref: RefBatch, x) -> tuple[list[torch.Tensor], bool]:
+        a, nested, const = self.attend(ref, x)
+        return [self.locate(a)] + nested, const
+
+    def resolve(self, ref: RefBatch, x) -> list[torch.Tensor]:
+        """Locate logits ``(B, W·H·L + 1)`` of every expression of the tree, outermost first."""
+        return self._resolve(ref, x)[0]
+
+    def execute(self, program: Program, x: torch.Tensor) -> list[list[torch.Tensor]]:
+        """Run one program on ``B`` grids ``(B, W, H, L, C)`` (or :class:`SparseGrids`): for each top-level expression (in
+        :func:`program_refs` order) the list of Locate logits of its tree."""
+        if isinstance(x, SparseGrids):
+            B = len(x)
+        elif x.dim() != 5 or tuple(x.shape[1:4]) != tuple(self.shape):
+            raise ProgramError(f"grids must have shape (B, {', '.join(map(str, self.shape))}, C), got {tuple(x.shape)}")
+        else:
+            B = x.shape[0]
+        return [self.resolve(batch_refs([r], self.vocab).expand(B), x) for r in program_refs(program)]
+
+
+def _check_program(program: Program, vocab: Vocabulary) -> None:
+    program.validate(vocab)
+    for step in program.steps:
+        if isinstance(step, Place) and isinstance(step.object, str) and step.object != IT:
+            raise ProgramError(f"program: unknown place object {step.object!r}")
+        if not isinstance(step, (Pick, Place)):
+            raise ProgramError(f"program: unknown step {step!r}")

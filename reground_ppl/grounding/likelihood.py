@@ -1,0 +1,392 @@
+r"""The grounding likelihood ``log p(g | c, i)`` — the reasoning layer's factor (paper §4, Eq. 11–12).
+
+Given a scene, a program (the parsed instruction ``i``) and a batch of label configurations ``c``
+(one noun index per anchor), :class:`GroundingLikelihood` returns for each configuration the
+log-probability that the instruction is *grounded*: every referring expression — the targets, the
+place references and every nested reference — resolves to exactly one anchor.
+
+For an expression ``r`` the grounder's Locate gives a distribution over the cells and the null class;
+its largest cell probability ``q_r = max_cells softmax(α·A_r, β)`` is near 1 when exactly one cell
+matches, about ``1/k`` when ``k`` cells match equally well (the definite article's uniqueness
+presupposition fails) and near 0 when nothing matches (the null class or the empty cells win).
+With ``s = Σ_r log q_r`` and ``z = logit(e^s)``, Platt scaling fitted on held-out positive, absent
+and ambiguous worlds (:mod:`.train`) gives
+
+.. math::  \log p(g \mid c, i) = \max\bigl(\log σ(a z + b),\ \log 10^{-6}\bigr),
+
+floored so that a posterior stays defined. ``"it"`` (the held object) contributes no factor.
+
+**Fast path.** A configuration changes only the category channel of each anchor, and the modules
+are local: Detect and And act per cell, and Shift is linear before its relu. So a scene is
+compiled once — per Detect word ``w`` and occupied cell ``m`` the base pre-activation
+``w·u_m + b`` (``u_m`` the label-free union vector of the anchors in ``m``) and a table
+``T_w[l, m] = w_l (1 − u_{m,l})`` — and a configuration then costs a table look-up per anchor
+(adding each *distinct* label of a shared cell once: grid.py's union semantics). Empty cells have
+the constant ``relu(b)``. Where some Detect of an expression has ``b ≤ 0`` its attention is exactly 0
+on every empty cell, so only the ``M`` occupied cells matter; a Shift from a map that is constant
+(``p_0``) on empty cells is then
+
+.. math:: (K ⊗ p)(c_m) = p_0 \, Σ_{c'} K(c_m − c') + Σ_{m'} (p_{m'} − p_0) K(c_m − c_{m'}),
+
+a ``(B, M) × (M, M)`` product. Expressions without that zero fall back to exact per-configuration
+maps over all cells (never to a full 128-channel grid pass). :meth:`GroundingLikelihood.log_prob_plain`
+is the reference: one full grid and executor pass per configuration.
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+from dataclasses import dataclass
+
+import torch
+import torch.nn.functional as F
+
+from ..anchoring.scene import Scene
+from ..errors import GridError, ProgramError
+from ..language.program import Program, Ref
+from .executor import Grounder, program_refs
+from .grid import encode_scene, grids
+from .modules import shift_conv
+
+__all__ = ["GroundingLikelihood", "LOG_FLOOR", "resolution_feature", "calibrated_log_prob", "log_q_dense"]
+
+LOG_FLOOR = math.log(1e-6)
+
+
+# --- the shared arithmetic --------------------------------------------------------------------
+
+
+def log_q_dense(logits: torch.Tensor) -> torch.Tensor:
+    """``log max_cells softmax(logits)`` for Locate logits ``(B, n_cells + 1)`` (last = null),
+    computed as ``−softplus(lse(others) − max)`` so that it stays accurate when ``q → 1``."""
+    cells = logits[:, :-1]
+    top, arg = cells.max(dim=1)
+    others = logits.scatter(1, arg.unsqueeze(1), float("-inf"))
+    return -F.softplus(torch.logsumexp(others, dim=1) - top)
+
+
+def resolution_feature(log_q: torch.Tensor) -> torch.Tensor:
+    """``z = logit(Π_r q_r)`` from ``log q`` of shape ``(B, R)``."""
+    s = log_q.sum(dim=1).clamp(max=0.0)
+    return s - torch.log(-torch.expm1(s))
+
+
+def calibrated_log_prob(z: torch.Tensor, calibration: torch.Tensor) -> torch.Tensor:
+    """Platt scaling ``log σ(a z + b)``, floored at ``log 1e-6``."""
+    a, b = calibration[0].to(z.dtype), calibration[1].to(z.dtype)
+    out = F.logsigmoid(a * z + b)
+    return torch.nan_to_num(out, nan=LOG_FLOOR).clamp(min=LOG_FLOOR)
+
+
+# --- compiled scene ------------------------------------------------------------------------------
+
+
+@dataclass
+class _Sparse:
+    """A map known on the ``M`` occupied cells plus one value shared by all empty cells."""
+
+    occ: torch.Tensor  # (B, M)
+    bg: torch.Tensor  # (B,)
+
+
+@dataclass
+class _Dense:
+    full: torch.Tensor  # (B, n_cells)
+
+
+class GroundingLikelihood:
+    """``log p(g | c, i)`` for batches of label configurations of one scene and one program.
+
+    :param grounder: a trained :class:`~reground_ppl.grounding.executor.Grounder` (its weights are
+        read once, here).
+    :param scene: the anchors; ``configs`` columns follow ``scene.anchors``.
+    :param program: the instruction's program (validated: an unknown word → ProgramError).
+    :param held: the anchor "it" names (default ``scene.held``); it contributes no factor.
+    :param dtype: arithmetic precision (``torch.float32``; ``float64`` for reference comparisons).
+    :param chunk: configurations per internal batch of the fast path (memory stays bounded).
+    """
+
+    def __init__(self, grounder: Grounder, scene: Scene, program: Program, held: str | None = None,
+                 dtype: torch.dtype = torch.float32, chunk: int = 65536, plain_chunk: int = 32):
+        program.validate(grounder.vocab)
+        self.grounder = grounder
+        self.scene = scene
+        self.program = program
+        self.held = held if held is not None else scene.held
+        if self.held is not None:
+            scene.anchor(self.held)  # SceneError if it names no anchor
+        self.dtype = dtype
+        self.chunk = int(chunk)
+        self.plain_chunk = int(plain_chunk)
+        self.enc = encode_scene(scene, grounder.spec, grounder.vocab)
+        self.refs = program_refs(program)
+        self.n_nouns = len(grounder.vocab.nouns)
+        self._compile()
+
+    @property
+    def n_anchors(self) -> int:
+        return self.enc.n_anchors
+
+    # --- compilation (once per scene × program) ---------------------------------------------
+    def _compile(self) -> None:
+        g, dt = self.grounder, self.dtype
+        spec = self.enc.spec
+        W, H, L = spec.shape
+        self.n_cells = spec.n_cells
+        cells = self.enc.cells
+        uniq, inverse = torch.unique(cells, sorted=True, return_inverse=True)
+        self.occupied = uniq  # (M,) flat cell indices
+        self.cell_of_anchor = inverse  # (N,) → 0..M-1
+        M, N = len(uniq), len(cells)
+        self.M = M
+        self.n_empty = self.n_cells - M
+        C = self.enc.attributes.shape[1] if N else g.vocab.n_channels
+        union = torch.zeros(M, C, dtype=torch.float64)
+        if N:
+            union.scatter_reduce_(0, inverse.view(N, 1).expand(N, C), self.enc.attributes.double(),
+                                  reduce="amax", include_self=True)
+        self.union = union
+        # earlier anchors of the same cell: a label counts once per cell (multi-hot union)
+        self.same_cell_pairs = [(i, j) for j in range(N) for i in range(j) if int(cells[i]) == int(cells[j])]
+        self.shared = bool(self.same_cell_pairs)
+        # offsets between cells, as flat kernel indices
+        coords = torch.stack(torch.meshgrid(torch.arange(W), torch.arange(H), torch.arange(L), indexing="ij"), -1).view(-1, 3)
+        occ_xyz = coords[uniq]  # (M, 3)
+        dims = torch.tensor([2 * W + 1, 2 * H + 1, 2 * L + 1])
+        pad = torch.tensor([W, H, L])
+
+        def kflat(d: torch.Tensor) -> torch.Tensor:  # offsets (..., 3) → flat kernel index
+            k = d + pad
+            return (k[..., 0] * dims[1] + k[..., 1]) * dims[2] + k[..., 2]
+
+        # K[c_m − c_{m'}]: output at occupied m from source m'
+        self._idx_mm = kflat(occ_xyz.view(M, 1, 3) - occ_xyz.view(1, M, 3))  # (M, M)
+        # K[c_m − c'] for every grid cell c' (sum → the empty-cell background's contribution)
+        self._idx_m_all = kflat(occ_xyz.view(M, 1, 3) - coords.view(1, -1, 3))  # (M, n_cells)
+        # K[c − c_{m'}]: output at any cell c from source m'
+        self._idx_all_m = kflat(coords.view(-1, 1, 3) - occ_xyz.view(1, M, 3))  # (n_cells, M)
+        self._idx_all_all = None  # built lazily (dense Shift from a dense map uses FFT instead)
+        self._detect_cache: dict[tuple[str, int], tuple[torch.Tensor, torch.Tensor, float]] = {}
+        self._shift_cache: dict[int, dict[str, torch.Tensor]] = {}
+        with torch.no_grad():
+            self.scale = math.exp(float(g.locate.log_scale))
+            self.null = float(g.locate.null_logit)
+            self.calibration = g.calibration.detach().to(dt).clone()
+            self._plan = [self._compile_ref(r) for r in self.refs]
+
+    def _detect(self, bank: str, word: int):
+        key = (bank, word)
+        if key not in self._detect_cache:
+            det = getattr(self.grounder, bank)
+            w = det.weight[word].detach().double()
+            b = float(det.bias[word].detach())
+            base = (self.union @ w + b).to(self.dtype)  # (M,)
+            nouns = w[: self.n_nouns]
+            table = (nouns.view(-1, 1) * (1.0 - self.union[:, : self.n_nouns].T)).to(self.dtype)  # (n_nouns, M)
+            self._detect_cache[key] = (base, table, max(b, 0.0))
+        return key
+
+    def _shift(self, prep: int) -> dict[str, torch.Tensor]:
+        if prep not in self._shift_cache:
+            K = self.grounder.shifts.kernel[prep].detach().to(self.dtype)
+            flat = K.reshape(-1)
+            self._shift_cache[prep] = {
+                "kernel": K,
+                "mm": flat[self._idx_mm],  # (M, M)
+                "m_sum": flat[self._idx_m_all].sum(dim=1),  # (M,)
+                "all_m": flat[self._idx_all_m],  # (n_cells, M)
+                "all_sum": None,  # Σ_{c'} K[c − c'] for every c, lazily
+            }
+        return self._shift_cache[prep]
+
+    def _compile_ref(self, ref: Ref) -> dict:
+        v = self.grounder.vocab
+        words = [self._detect("nouns", v.noun_names.index(ref.noun))]
+        words += [self._detect("adjectives", v.adjective_names.index(a)) for a in ref.adjectives]
+        relations = [(v.preposition_names.index(r.preposition), self._compile_ref(r.object)) for r in ref.relations]
+        for p, _ in relations:
+            self._shift(p)
+        bg = 1.0
+        for key in words:
+            bg *= self._detect_cache[key][2]
+        # sparse: the map is exactly 0 on empty cells (some relu(b) = 0), or constant (no relations)
+        sparse = bg == 0.0 or not relations
+        return {"words": words, "relations": relations, "bg": bg, "sparse": sparse}
+
+    # --- evaluation ---------------------------------------------------------------------------
+    def _check(self, configs: torch.Tensor) -> torch.Tensor:
+        if not isinstance(configs, torch.Tensor) or configs.dim() != 2 or configs.shape[1] != self.n_anchors:
+            shape = tuple(configs.shape) if isinstance(configs, torch.Tensor) else type(configs).__name__
+            raise GridError(f"configurations must be a (B, {self.n_anchors}) tensor of noun indices, got {shape}")
+        if configs.dtype not in (torch.int64, torch.int32, torch.int16, torch.uint8):
+            raise GridError(f"configurations must hold integer noun indices, got {configs.dtype}")
+        configs = configs.long()
+        if configs.numel() and (int(configs.min()) < 0 or int(configs.max()) >= self.n_nouns):
+            raise GridError(f"configurations: noun indices must lie in 0..{self.n_nouns - 1}")
+        return configs
+
+    def log_prob(self, configs: torch.LongTensor) -> torch.Tensor:
+        """``(B,)`` log p(g | c, i), fast path (see the module docstring)."""
+        configs = self._check(configs)
+        out = [self._fast_chunk(configs[s:s + self.chunk]) for s in range(0, configs.shape[0], self.chunk)]
+        return torch.cat(out) if out else torch.zeros(0, dtype=self.dtype)
+
+    def log_prob_plain(self, configs: torch.LongTensor) -> torch.Tensor:
+        """``(B,)`` log p(g | c, i): one full grid + executor pass per configuration (reference)."""
+        configs = self._check(configs)
+        g = self.grounder if self.dtype == torch.float32 else copy.deepcopy(self.grounder).to(self.dtype)
+        out = []
+        with torch.no_grad():
+            for s in range(0, configs.shape[0], self.plain_chunk):
+                x = grids(self.enc, configs[s:s + self.plain_chunk]).to(self.dtype)
+                logits = [lg for tree in g.execute(self.program, x) for lg in tree]
+                log_q = torch.stack([log_q_dense(lg) for lg in logits], dim=1)
+                out.append(calibrated_log_prob(resolution_feature(log_q), g.calibration))
+        return torch.cat(out) if out else torch.zeros(0, dtype=self.dtype)
+
+    def log_q(self, configs: torch.LongTensor) -> torch.Tensor:
+        """``(B, R)`` uncalibrated ``log q_r`` of every expression (walk order), fast path."""
+        configs = self._check(configs)
+        with torch.no_grad():
+            return torch.cat([self._log_q_chunk(configs[s:s + self.chunk]) for s in range(0, configs.shape[0], self.chunk)])
+
+    def _fast_chunk(self, configs: torch.Tensor) -> torch.Tensor:
+        with torch.no_grad():
+            return calibrated_log_prob(resolution_feature(self._log_q_chunk(configs)), self.calibration)
+
+    def _log_q_chunk(self, configs: torch.Tensor) -> torch.Tensor:
+        B = configs.shape[0]
+        keep = None
+        if self.shared:  # a label already present in the cell adds nothing (union)
+            keep = torch.ones(B, self.n_anchors, dtype=self.dtype)
+            for i, j in self.same_cell_pairs:
+                keep[:, j] *= (configs[:, i] != configs[:, j]).to(self.dtype)
+        ctx = {"configs": configs, "keep": keep, "B": B, "detect": {}}
+        log_qs: list[torch.Tensor] = []
+        for plan in self._plan:
+            self._eval_ref(plan, ctx, log_qs)
+        return torch.stack(log_qs, dim=1)
+
+    def _detect_occ(self, key, ctx) -> torch.Tensor:
+        """``relu`` of a Detect word at the occupied cells: ``(B, M)``."""
+        if key not in ctx["detect"]:
+            base, table, _ = self._detect_cache[key]
+            configs, B = ctx["configs"], ctx["B"]
+            if self.n_anchors == 0:
+                pre = base.expand(B, 0)
+            else:
+                look = table[configs, self.cell_of_anchor.view(1, -1)]  # (B, N)
+                if ctx["keep"] is not None:
+                    look = look * ctx["keep"]
+                    pre = base.expand(B, -1).index_add(1, self.cell_of_anchor, look)
+                elif self.M == self.n_anchors:
+                    pre = base + look[:, torch.argsort(self.cell_of_anchor)]
+                else:  # pragma: no cover - distinct cells imply a permutation
+                    pre = base.expand(B, -1).index_add(1, self.cell_of_anchor, look)
+            ctx["detect"][key] = torch.relu(pre)
+        return ctx["detect"][key]
+
+    def _eval_ref(self, plan: dict, ctx: dict, log_qs: list) -> _Sparse | _Dense:
+        """Evaluate an expression tree; append ``log q`` of each expression (walk order)."""
+        B = ctx["B"]
+        occ = None
+        for key in plan["words"]:
+            d = self._detect_occ(key, ctx)
+            occ = d if occ is None else occ * d
+        bg = torch.full((B,), plan["bg"], dtype=self.dtype)
+        slot = len(log_qs)
+        log_qs.append(None)  # this expression's own log q comes first (walk order)
+        subs = []
+        for prep, sub_plan in plan["relations"]:
+            sub = self._eval_ref(sub_plan, ctx, log_qs)
+            subs.append((prep, self._locate_probs(sub)))
+        if plan["sparse"]:
+            for prep, probs in subs:
+                occ = occ * self._shift_at_occupied(prep, probs)
+            if subs:
+                bg = torch.zeros(B, dtype=self.dtype)
+            out: _Sparse | _Dense = _Sparse(occ, bg)
+        else:
+            full = torch.full((B, self.n_cells), plan["bg"], dtype=self.dtype)
+            full[:, self.occupied] = occ
+            for prep, probs in subs:
+                full = full * self._shift_full(prep, probs)
+            out = _Dense(full)
+        log_qs[slot] = self._log_q(out)
+        return out
+
+    # Locate statistics of a map: probabilities of the cells, and log q
+    def _logits(self, m: _Sparse | _Dense):
+        null = torch.full((m.occ.shape[0] if isinstance(m, _Sparse) else m.full.shape[0],), self.null, dtype=self.dtype)
+        return null
+
+    def _locate_probs(self, m: _Sparse | _Dense):
+        a = self.scale
+        if isinstance(m, _Dense):
+            logits = torch.cat([a * m.full, self._logits(m).unsqueeze(1)], dim=1)
+            return ("dense", torch.softmax(logits, dim=1)[:, :-1])
+        parts = [a * m.occ, self._logits(m).unsqueeze(1)]
+        if self.n_empty:
+            parts.append((a * m.bg + math.log(self.n_empty)).unsqueeze(1))
+        log_z = torch.logsumexp(torch.cat(parts, dim=1), dim=1, keepdim=True)
+        return ("sparse", torch.exp(a * m.occ - log_z), torch.exp(a * m.bg.unsqueeze(1) - log_z).squeeze(1))
+
+    def _log_q(self, m: _Sparse | _Dense) -> torch.Tensor:
+        a = self.scale
+        null = self._logits(m)
+        if isinstance(m, _Dense):
+            return log_q_dense(torch.cat([a * m.full, null.unsqueeze(1)], dim=1))
+        occ = a * m.occ
+        bg = a * m.bg
+        neg = torch.full_like(bg, float("-inf"))
+        if self.M:
+            top_occ, arg = occ.max(dim=1)
+        else:
+            top_occ, arg = neg, None
+        bg_is_top = (bg > top_occ) if self.n_empty else torch.zeros_like(bg, dtype=torch.bool)
+        top = torch.where(bg_is_top, bg, top_occ)
+        # the other entries: all occupied cells but the top one (unless an empty cell is on top),
+        # the empty cells (one fewer if one of them is on top) and the null class
+        if self.M:
+            occ_others = occ.scatter(1, arg.unsqueeze(1), float("-inf"))
+            occ_lse_wo = torch.logsumexp(occ_others, dim=1)
+            occ_lse_all = torch.logsumexp(occ, dim=1)
+            occ_part = torch.where(bg_is_top, occ_lse_all, occ_lse_wo)
+        else:
+            occ_part = neg
+        if self.n_empty:
+            n_all = math.log(self.n_empty)
+            n_wo = math.log(self.n_empty - 1) if self.n_empty > 1 else float("-inf")
+            empty_part = bg + torch.where(bg_is_top, torch.full_like(bg, n_wo), torch.full_like(bg, n_all))
+        else:
+            empty_part = neg
+        others = torch.logsumexp(torch.stack([occ_part, empty_part, null], dim=1), dim=1)
+        return -F.softplus(others - top)
+
+    def _shift_at_occupied(self, prep: int, probs) -> torch.Tensor:
+        S = self._shift_cache[prep]
+        if probs[0] == "sparse":
+            _, p_occ, p_bg = probs
+            y = p_bg.unsqueeze(1) * S["m_sum"] + (p_occ - p_bg.unsqueeze(1)) @ S["mm"].T
+        else:
+            y = self._conv_dense(prep, probs[1])[:, self.occupied]
+        return torch.relu(y)
+
+    def _shift_full(self, prep: int, probs) -> torch.Tensor:
+        S = self._shift_cache[prep]
+        if probs[0] == "sparse":
+            _, p_occ, p_bg = probs
+            if S["all_sum"] is None:
+                W, H, L = self.enc.spec.shape
+                ones = torch.ones(1, W, H, L, dtype=self.dtype)
+                S["all_sum"] = shift_conv(ones, S["kernel"], "conv3d").reshape(-1)
+            y = p_bg.unsqueeze(1) * S["all_sum"] + (p_occ - p_bg.unsqueeze(1)) @ S["all_m"].T
+        else:
+            y = self._conv_dense(prep, probs[1])
+        return torch.relu(y)
+
+    def _conv_dense(self, prep: int, p: torch.Tensor) -> torch.Tensor:
+        W, H, L = self.enc.spec.shape
+        K = self._shift_cache[prep]["kernel"]
+        return shift_conv(p.reshape(-1, W, H, L), K, "fft").reshape(p.shape[0], -1)

@@ -1,0 +1,234 @@
+"""Curriculum training of the module grounder (paper §5.2) and the likelihood's calibration.
+
+Scenario 1 → 6 in turn, each on a stream of *constrained* samples (:class:`~.data.Constraints`)
+with Adam (lr 0.001, betas 0.9 / 0.999, the paper's settings). Every ``eval_every`` steps the model
+is tested on fresh *unconstrained* samples of the current scenario; training moves on when the
+moving average of that test error over the last ``window`` evaluations falls to ``threshold``
+(the paper used 1e-5 with its own period; here the window of evaluations is what makes a small
+threshold measurable), or after ``max_steps`` steps.
+
+The loss is the cross-entropy of every Locate of every expression tree — the target, the place
+reference and each nested reference — against the oracle's answer (:func:`~.data.resolve`): the
+one cell, the null class when nothing fits (absent variants) or an even split over the matching
+cells (ambiguous variants; a share ``negative_rate`` of the stream). Supervising the nested
+Locates too (the paper supervises the action's output) makes each expression's Locate an
+estimate of whether *it* resolved, which the likelihood needs.
+
+After the curriculum, Platt scaling ``σ(a z + b)`` of the resolution feature ``z`` (see
+:mod:`.likelihood`) is fitted on fresh constrained positive / absent / ambiguous worlds.
+"""
+
+from __future__ import annotations
+
+import math
+import random
+import time
+from dataclasses import asdict, dataclass, field
+from typing import Callable
+
+import torch
+import torch.nn.functional as F
+
+from ..vocabulary import vocabulary
+from .data import Constraints, GridBuilder, Sample, generate_batch
+from .executor import Grounder, batch_refs, structure
+from .likelihood import log_q_dense, resolution_feature
+
+__all__ = ["TrainConfig", "train", "collate", "tree_logits", "batch_loss", "accuracy", "predictions", "fit_platt", "calibration_features"]
+
+
+@dataclass
+class TrainConfig:
+    scenarios: tuple[int, ...] = (1, 2, 3, 4, 5, 6)
+    seed: int = 0
+    batch: int = 64
+    lr: float = 1e-3
+    betas: tuple[float, float] = (0.9, 0.999)
+    eval_every: int = 20
+    eval_samples: int = 200
+    window: int = 5
+    threshold: float = 1e-3
+    min_steps: int = 100
+    max_steps: dict[int, int] = field(default_factory=lambda: {1: 1500, 2: 1500, 3: 4000, 4: 2500, 5: 2500, 6: 2500})
+    negative_rate: float = 0.1
+    calibration_samples: int = 3000
+    threads: int = 2
+
+
+# --- batches ---------------------------------------------------------------------------------------
+
+
+def collate(samples: list[Sample], builder: GridBuilder, dense: bool = False) -> tuple:
+    """Grids of the samples' worlds, and their expression trees grouped by structure."""
+    worlds = [s.world for s in samples]
+    x = builder(worlds) if dense else builder.sparse(worlds)
+    groups: dict[tuple, dict] = {}
+    for n, s in enumerate(samples):
+        t = 0
+        for step in s.program.steps:
+            for ref in step.refs():
+                g = groups.setdefault(structure(ref), {"refs": [], "rows": [], "targets": [], "trees": []})
+                g["refs"].append(ref)
+                g["rows"].append(n)
+                g["targets"].append(s.targets[t])
+                g["trees"].append(t)
+                t += 1
+    return x, list(groups.values())
+
+
+def tree_logits(grounder: Grounder, x: torch.Tensor, group: dict) -> list[torch.Tensor]:
+    """Locate logits of every node of a group's trees (walk order), each ``(n, cells + 1)``."""
+    rb = batch_refs(group["refs"], grounder.vocab)
+    rows = torch.tensor(group["rows"])
+    return grounder.resolve(rb, x.rows(rows) if hasattr(x, "rows") else x[rows])
+
+
+def _target_dist(sets: list[frozenset[int]], n_classes: int) -> torch.Tensor:
+    t = torch.zeros(len(sets), n_classes)
+    for i, s in enumerate(sets):
+        if not s:
+            t[i, -1] = 1.0
+        else:
+            for c in s:
+                t[i, c] = 1.0 / len(s)
+    return t
+
+
+def batch_loss(grounder: Grounder, x: torch.Tensor, groups: list[dict]) -> torch.Tensor:
+    total, n = 0.0, 0
+    for g in groups:
+        logits = tree_logits(grounder, x, g)
+        for node, lg in enumerate(logits):
+            t = _target_dist([tg[node] for tg in g["targets"]], lg.shape[1])
+            total = total + -(t * F.log_softmax(lg, dim=1)).sum()
+        n += len(g["refs"])
+    return total / max(n, 1)
+
+
+@torch.no_grad()
+def predictions(grounder: Grounder, samples: list[Sample], builder: GridBuilder, chunk: int = 256):
+    """Per sample, per top-level tree: (predicted cell of the outermost Locate — ``n_cells`` is null —,
+    the expected cell set, ``log q`` of every node)."""
+    out: list[list] = [[None] * len(s.targets) for s in samples]
+    for start in range(0, len(samples), chunk):
+        part = samples[start:start + chunk]
+        x, groups = collate(part, builder)
+        for g in groups:
+            logits = tree_logits(grounder, x, g)
+            pred = logits[0].argmax(dim=1)
+            log_q = torch.stack([log_q_dense(lg) for lg in logits], dim=1)
+            for k, (row, tree) in enumerate(zip(g["rows"], g["trees"])):
+                out[start + row][tree] = (int(pred[k]), g["targets"][k][0], log_q[k])
+    return out
+
+
+def accuracy(grounder: Grounder, samples: list[Sample], builder: GridBuilder) -> float:
+    """Share of samples whose every top-level expression (target; for a place also the reference)
+    is located in its one expected cell."""
+    preds = predictions(grounder, samples, builder)
+    ok = sum(all(len(exp) == 1 and p == next(iter(exp)) for p, exp, _ in trees) for trees in preds)
+    return ok / max(len(samples), 1)
+
+
+# --- calibration ------------------------------------------------------------------------------------
+
+
+def calibration_features(grounder: Grounder, samples: list[Sample], builder: GridBuilder) -> tuple[torch.Tensor, torch.Tensor]:
+    """``z`` (the likelihood's resolution feature) and the label *grounded* of each sample."""
+    preds = predictions(grounder, samples, builder)
+    z = torch.stack([resolution_feature(torch.cat([lq for _, _, lq in trees]).unsqueeze(0))[0] for trees in preds])
+    y = torch.tensor([float(s.grounded) for s in samples])
+    return z, y
+
+
+def fit_platt(z: torch.Tensor, y: torch.Tensor, iters: int = 200) -> tuple[float, float]:
+    """Logistic regression of ``y`` on ``z`` (two parameters), by L-BFGS; ``z`` clipped to ±40."""
+    z = z.double().clamp(-40, 40)
+    y = y.double()
+    ab = torch.tensor([1.0, 0.0], dtype=torch.float64, requires_grad=True)
+    opt = torch.optim.LBFGS([ab], max_iter=iters, line_search_fn="strong_wolfe")
+
+    def closure():
+        opt.zero_grad()
+        loss = F.binary_cross_entropy_with_logits(ab[0] * z + ab[1], y) + 1e-4 * (ab ** 2).sum()
+        loss.backward()
+        return loss
+
+    opt.step(closure)
+    return float(ab[0]), float(ab[1])
+
+
+# --- the curriculum ------------------------------------------------------------------------------------
+
+
+def train(config: TrainConfig, progress: bool = True, log: Callable[[str], None] | None = None) -> tuple[Grounder, dict]:
+    """Run the curriculum; returns the trained grounder and the training record (learning curves,
+    steps, seconds, calibration)."""
+    from tqdm import tqdm
+
+    torch.set_num_threads(config.threads)
+    torch.manual_seed(config.seed)
+    vocab = vocabulary()
+    grounder = Grounder(vocab, seed=config.seed)
+    constraints = Constraints.draw(config.seed)
+    builder = GridBuilder(grounder.spec, vocab)
+    opt = torch.optim.Adam(grounder.parameters(), lr=config.lr, betas=config.betas)
+    seeds = random.Random(config.seed)
+    record: dict = {"config": {k: (list(v) if isinstance(v, tuple) else v) for k, v in asdict(config).items()},
+                    "scenarios": {}}
+    total_steps = sum(config.max_steps.get(s, 2000) for s in config.scenarios)
+    bar = tqdm(total=total_steps, disable=not progress, unit="step", dynamic_ncols=True)
+    t0 = time.perf_counter()
+    grounder.train()
+    for scenario in config.scenarios:
+        curve: list[tuple[int, float]] = []
+        errors: list[float] = []
+        ts = time.perf_counter()
+        max_steps = config.max_steps.get(scenario, 2000)
+        step = 0
+        while step < max_steps:
+            step += 1
+            samples = generate_batch(scenario, config.batch, seeds.getrandbits(62), constraints,
+                                     negative_rate=config.negative_rate)
+            x, groups = collate(samples, builder)
+            loss = batch_loss(grounder, x, groups)
+            opt.zero_grad()
+            loss.backward()
+            opt.step()
+            bar.update(1)
+            if step % config.eval_every == 0:
+                grounder.eval()
+                test = generate_batch(scenario, config.eval_samples, seeds.getrandbits(62), None)
+                err = 1.0 - accuracy(grounder, test, builder)
+                grounder.train()
+                errors.append(err)
+                curve.append((step * config.batch, err))
+                avg = sum(errors[-config.window:]) / len(errors[-config.window:])
+                bar.set_postfix(scenario=scenario, loss=f"{float(loss):.3f}", err=f"{err:.3f}", avg=f"{avg:.4f}")
+                if log:
+                    log(f"scenario {scenario} step {step} loss {float(loss):.4f} test error {err:.4f} moving {avg:.4f}")
+                if len(errors) >= config.window and avg <= config.threshold and step >= config.min_steps:
+                    break
+        bar.update(max_steps - step)
+        record["scenarios"][str(scenario)] = {"steps": step, "samples": step * config.batch,
+                                              "seconds": round(time.perf_counter() - ts, 1), "curve": curve,
+                                              "final_moving_error": sum(errors[-config.window:]) / max(len(errors[-config.window:]), 1)}
+    bar.close()
+    grounder.eval()
+    # Platt scaling on fresh constrained worlds: half positive, a quarter absent, a quarter ambiguous
+    tc = time.perf_counter()
+    cal = generate_batch(6, config.calibration_samples, seeds.getrandbits(62), constraints, negative_rate=0.5)
+    z, y = calibration_features(grounder, cal, builder)
+    a, b = fit_platt(z, y)
+    grounder.calibration.copy_(torch.tensor([a, b]))
+    record["calibration"] = {"a": a, "b": b, "samples": len(cal), "seconds": round(time.perf_counter() - tc, 1)}
+    record["seconds"] = round(time.perf_counter() - t0, 1)
+    grounder.constraints = constraints  # type: ignore[attr-defined]
+    if log:
+        log(f"done in {record['seconds']} s; Platt a={a:.4f} b={b:.4f}")
+    return grounder, record
+
+
+def mean(xs) -> float:
+    xs = list(xs)
+    return sum(xs) / len(xs) if xs else math.nan

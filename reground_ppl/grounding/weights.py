@@ -1,0 +1,153 @@
+"""Saving and loading the grounder's weights, safely.
+
+A weights file is a ``torch.save`` of plain tensors and strings, read back with
+``torch.load(..., weights_only=True)`` (no pickled code), and a sidecar ``<name>.sha256`` holding
+its SHA-256: a file whose checksum does not match is refused. The file records the vocabulary's
+digest and the grid shape it was trained for; either differing from this build's →
+:class:`~reground_ppl.errors.WeightsError` naming what differs. It also holds the constrained
+generator's masks (:class:`~reground_ppl.grounding.data.Constraints`), the calibration, the seed,
+the command and the training record.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import io
+import json
+import os
+import tempfile
+from functools import lru_cache
+from pathlib import Path
+from typing import Any
+
+import torch
+
+from ..errors import WeightsError
+from ..frame import GridSpec, Workspace
+from ..vocabulary import Vocabulary, vocabulary
+from .data import Constraints
+from .executor import Grounder
+
+__all__ = ["FORMAT", "DEFAULT_WEIGHTS", "save_grounder", "load_grounder", "checksum_path", "sha256_of"]
+
+FORMAT = "reground-grounder/1"
+DEFAULT_WEIGHTS = Path(__file__).resolve().parents[2] / "models" / "grounder.pt"
+_PARAMS = ("nouns.weight", "nouns.bias", "adjectives.weight", "adjectives.bias", "shifts.kernel",
+           "locate.log_scale", "locate.null_logit", "calibration")
+
+
+def checksum_path(path: str | os.PathLike) -> Path:
+    """``models/grounder.pt`` → ``models/grounder.sha256``."""
+    return Path(path).with_suffix(".sha256")
+
+
+def sha256_of(data: bytes) -> str:
+    return hashlib.sha256(data).hexdigest()
+
+
+def _atomic_write(path: Path, data: bytes) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}-")
+    try:
+        with os.fdopen(fd, "wb") as f:
+            f.write(data)
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
+def save_grounder(grounder: Grounder, path: str | os.PathLike, constraints: Constraints | None = None,
+                  meta: dict[str, Any] | None = None) -> str:
+    """Write the weights and their checksum (each atomically: nothing half-written). Returns the sha256."""
+    state = grounder.state_dict()
+    doc: dict[str, Any] = {k: state[k].detach().clone().contiguous() for k in _PARAMS}
+    if constraints is not None:
+        doc.update({k: v.to(torch.uint8) for k, v in constraints.tensors().items()})
+    info = {"format": FORMAT, "vocabulary": grounder.vocab.digest, "grid": grounder.spec.to_json(),
+            "constraints_seed": None if constraints is None else constraints.seed, **(meta or {})}
+    doc["meta"] = json.dumps(info, sort_keys=True)
+    buf = io.BytesIO()
+    torch.save(doc, buf)
+    data = buf.getvalue()
+    digest = sha256_of(data)
+    path = Path(path)
+    _atomic_write(path, data)
+    _atomic_write(checksum_path(path), f"{digest}  {path.name}\n".encode())
+    load_grounder.cache_clear()
+    return digest
+
+
+def _read(path: Path, verify: bool) -> dict[str, Any]:
+    try:
+        data = path.read_bytes()
+    except OSError as exc:
+        raise WeightsError(f"weights file {str(path)!r}: {exc.strerror or exc}") from None
+    if verify:
+        side = checksum_path(path)
+        try:
+            expected = side.read_text().split()[0]
+        except (OSError, IndexError):
+            raise WeightsError(f"weights file {str(path)!r}: no checksum file {str(side)!r}") from None
+        if sha256_of(data) != expected:
+            raise WeightsError(f"weights file {str(path)!r}: sha256 does not match {str(side)!r} (corrupt or altered)")
+    try:
+        doc = torch.load(io.BytesIO(data), weights_only=True, map_location="cpu")
+    except Exception as exc:  # noqa: BLE001 - any unpickling fault is a bad file
+        raise WeightsError(f"weights file {str(path)!r} cannot be read: {type(exc).__name__}") from None
+    if not isinstance(doc, dict) or "meta" not in doc:
+        raise WeightsError(f"weights file {str(path)!r}: not a grounder weights file")
+    return doc
+
+
+def load_grounder(path: str | os.PathLike | None = None, vocab: Vocabulary | None = None,
+                  spec: GridSpec | None = None, verify: bool = True) -> Grounder:
+    """Load a grounder (default: the shipped ``models/grounder.pt``), checked against this build.
+
+    Raises :class:`WeightsError` on a missing / altered file, another vocabulary or grid shape.
+    Loaded grounders are cached per (path, modification time); treat them as read-only.
+    """
+    path = Path(path) if path is not None else DEFAULT_WEIGHTS
+    try:
+        mtime = path.stat().st_mtime_ns
+    except OSError as exc:
+        raise WeightsError(f"weights file {str(path)!r}: {exc.strerror or exc}") from None
+    vocab = vocab or vocabulary()
+    spec = spec or GridSpec()
+    return _load(str(path.resolve()), mtime, vocab, spec, verify)
+
+
+@lru_cache(maxsize=4)
+def _load(path: str, mtime: int, vocab: Vocabulary, spec: GridSpec, verify: bool) -> Grounder:
+    doc = _read(Path(path), verify)
+    try:
+        meta = json.loads(doc["meta"])
+    except (TypeError, ValueError):
+        raise WeightsError(f"weights file {path!r}: unreadable metadata") from None
+    if meta.get("format") != FORMAT:
+        raise WeightsError(f"weights file {path!r}: format {meta.get('format')!r}, expected {FORMAT!r}")
+    if meta.get("vocabulary") != vocab.digest:
+        raise WeightsError(f"weights file {path!r} was trained for vocabulary {meta.get('vocabulary')!r}, "
+                           f"this build has {vocab.digest!r}: retrain with `reground train`")
+    shape = tuple(meta.get("grid", {}).get("shape", ()))
+    if shape != tuple(spec.shape):
+        raise WeightsError(f"weights file {path!r} was trained for a {shape} grid, this build uses {tuple(spec.shape)}")
+    ws = meta["grid"].get("workspace", {})
+    g = Grounder(vocab, GridSpec(spec.shape, Workspace(**{k: tuple(v) for k, v in ws.items()}) if ws else spec.workspace))
+    state = g.state_dict()
+    for k in _PARAMS:
+        if k not in doc or tuple(doc[k].shape) != tuple(state[k].shape):
+            raise WeightsError(f"weights file {path!r}: tensor {k!r} missing or of the wrong shape")
+        state[k] = doc[k].float()
+    g.load_state_dict(state)
+    g.eval()
+    for p in g.parameters():
+        p.requires_grad_(False)
+    g.meta = meta  # type: ignore[attr-defined]
+    ckeys = [k for k in doc if k.startswith("constraints.")]
+    g.constraints = Constraints.from_tensors(doc, meta["constraints_seed"]) if ckeys else None  # type: ignore[attr-defined]
+    return g
+
+
+load_grounder.cache_clear = _load.cache_clear  # type: ignore[attr-defined]

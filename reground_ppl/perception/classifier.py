@@ -1,0 +1,457 @@
+"""The object classifier: a small CNN over RGB-D crops of percepts → a distribution over categories.
+
+Input: a ``4 × 40 × 40`` crop (RGB and height above the table, each masked to the percept) and the
+percept's metric extent (:meth:`Geometry.features`). Four 3 × 3 convolution blocks (batch norm,
+ReLU, max-pool), global average pooling, the extent appended, two linear layers; a softmax with a
+temperature ``T`` fitted on a validation split (so that the anchoring system's rule
+``max > 0.95 → 1 label, > 0.65 → 2, else 3`` reads calibrated probabilities).
+
+The same training run fits the colour model of :mod:`.attributes` (softmax regression on HSV
+histograms) and each category's nominal extent (the median of ``m / scale`` over its training
+percepts), and stores all of it in one safetensors file whose sha256 is kept beside it in
+``classifier.json``; :func:`load_classifier` refuses a file whose checksum differs.
+
+Training data: rendered scenes (:mod:`.sim`) with random objects, colours, sizes, yaws, lighting and
+viewpoints, segmented by the same perception that runs at test time; each percept takes the
+category of the simulated object covering most of its pixels (the simulator's mask is used here, to
+label training data, and nowhere at test time). Reproducible from ``seed``.
+
+``python -m reground_ppl.perception.classifier --train [--out models/classifier.safetensors]``
+"""
+
+from __future__ import annotations
+
+import argparse
+import hashlib
+import json
+import os
+import sys
+import tempfile
+import time
+from dataclasses import dataclass
+from functools import lru_cache
+from pathlib import Path
+
+import cv2
+import numpy as np
+import torch
+from torch import nn
+
+from ..errors import WeightsError
+from ..vocabulary import vocabulary
+from .attributes import COLOUR_WORDS, HIST_BINS, Geometry, colour_features, geometry, hsv_histogram
+from .camera import DEFAULT_CAMERA
+from .segment import Percept, segment
+from .sim import CATALOGUE, CATEGORIES, MAX_OBJECTS, Lighting, World, random_scene
+
+__all__ = [
+    "CROP",
+    "ClassifierNet",
+    "PerceptionModel",
+    "crop",
+    "render_dataset",
+    "train_classifier",
+    "load_classifier",
+    "default_model",
+    "DEFAULT_PATH",
+]
+
+CROP = 40
+HEIGHT_SCALE = 0.25  # metres → crop channel value
+REPO = Path(__file__).resolve().parents[2]
+DEFAULT_PATH = REPO / "models" / "classifier.safetensors"
+
+
+def crop(rgb: np.ndarray, height: np.ndarray, percept: Percept, size: int = CROP) -> np.ndarray:
+    """``(4, size, size)`` uint8: the percept's square box (15 % margin), RGB and height, masked."""
+    x0, y0, x1, y1 = percept.bbox
+    cx, cy = 0.5 * (x0 + x1), 0.5 * (y0 + y1)
+    half = 0.5 * max(x1 - x0, y1 - y0) * 1.15 + 1
+    H, W = percept.mask.shape
+    a0, b0 = int(round(cx - half)), int(round(cy - half))
+    a1, b1 = int(round(cx + half)), int(round(cy + half))
+    pad = max(0, -a0, -b0, a1 - W, b1 - H)
+    m = percept.mask
+    img = np.concatenate([rgb, np.clip(height / HEIGHT_SCALE * 255.0, 0, 255)[..., None]], axis=-1)
+    img = np.where(m[..., None], img, 0.0).astype(np.float32)
+    if pad:
+        img = np.pad(img, ((pad, pad), (pad, pad), (0, 0)))
+        a0, a1, b0, b1 = a0 + pad, a1 + pad, b0 + pad, b1 + pad
+    patch = img[b0:b1, a0:a1]
+    patch = cv2.resize(patch, (size, size), interpolation=cv2.INTER_AREA)
+    return np.clip(patch, 0, 255).astype(np.uint8).transpose(2, 0, 1)
+
+
+class ClassifierNet(nn.Module):
+    def __init__(self, n_classes: int, n_geo: int = 4, width: int = 16):
+        super().__init__()
+
+        def block(cin: int, cout: int, pool: bool = True) -> list[nn.Module]:
+            layers: list[nn.Module] = [nn.Conv2d(cin, cout, 3, padding=1, bias=False), nn.BatchNorm2d(cout), nn.ReLU()]
+            return layers + ([nn.MaxPool2d(2)] if pool else [])
+
+        w = width
+        self.features = nn.Sequential(*block(4, w), *block(w, 2 * w), *block(2 * w, 4 * w), *block(4 * w, 4 * w, False))
+        self.head = nn.Sequential(nn.Linear(4 * w + n_geo, 96), nn.ReLU(), nn.Dropout(0.2), nn.Linear(96, n_classes))
+
+    def forward(self, x: torch.Tensor, geo: torch.Tensor) -> torch.Tensor:
+        f = self.features(x).mean(dim=(2, 3))
+        return self.head(torch.cat([f, geo], dim=1))
+
+
+@dataclass
+class PerceptionModel:
+    """Everything perception learned: the CNN, its temperature, the colour model, nominal extents."""
+
+    net: ClassifierNet
+    categories: tuple[str, ...]
+    temperature: float
+    colour_weight: np.ndarray  # (B, 14)
+    colour_bias: np.ndarray  # (14,)
+    nominal_extent: np.ndarray  # (C,)
+    sha256: str = ""
+
+    @property
+    def shapes(self) -> tuple[str, ...]:
+        return tuple(CATALOGUE[c].shape if c in CATALOGUE else "round" for c in self.categories)
+
+    @torch.no_grad()
+    def predict(self, crops: np.ndarray, geo: np.ndarray) -> np.ndarray:
+        """``(N, 4, S, S)`` uint8 crops and ``(N, 4)`` extents → ``(N, C)`` probabilities."""
+        if len(crops) == 0:
+            return np.zeros((0, len(self.categories)))
+        self.net.eval()
+        x = torch.from_numpy(np.ascontiguousarray(crops)).float() / 255.0
+        logits = self.net(x, torch.from_numpy(np.asarray(geo, dtype=np.float32)))
+        return torch.softmax(logits / self.temperature, dim=1).double().numpy()
+
+
+# --- data ----------------------------------------------------------------------------------------
+
+
+def render_dataset(seed: int, n_scenes: int, jitter: bool = True, log=None) -> dict[str, np.ndarray]:
+    """Render ``n_scenes`` random scenes, segment them, label each percept from the simulator.
+
+    A percept is kept when one object covers ≥ 80 % of its pixels and it covers ≥ 50 % of that
+    object's visible pixels (fragments and merged pairs would only teach noise).
+    """
+    rng = np.random.default_rng(seed)
+    out: dict[str, list] = {k: [] for k in ("crops", "geo", "hist", "category", "colour", "big", "scale", "extent", "err")}
+    t0 = time.time()
+    cat_index = {c: k for k, c in enumerate(CATEGORIES)}
+    for i in range(n_scenes):
+        scene_seed = int(rng.integers(0, 2**31))
+        n = int(rng.integers(3, MAX_OBJECTS - 1))
+        objects = random_scene(scene_seed, n)
+        cam = DEFAULT_CAMERA.jittered(rng) if jitter else DEFAULT_CAMERA
+        light = Lighting.random(rng) if jitter else Lighting()
+        with World(cam, noise_seed=scene_seed) as world:
+            for o in objects:
+                world.add(o)
+            frame = world.render(light)
+        percepts, height, _ = segment(frame.rgb, frame.depth, cam, seed=scene_seed)
+        by_id = {o.id: o for o in objects}
+        for pc in percepts:
+            labels = frame.truth[pc.mask]
+            ks, cs = np.unique(labels, return_counts=True)
+            k = int(ks[np.argmax(cs)])
+            if k < 0 or cs.max() < 0.8 * pc.area or cs.max() < 0.5 * int((frame.truth == k).sum()):
+                continue
+            t = frame.objects[k]
+            obj = by_id[t.id]
+            g = geometry(pc.points)
+            out["crops"].append(crop(frame.rgb, height, pc))
+            out["geo"].append(g.features())
+            out["hist"].append(hsv_histogram(pc.rgb))
+            out["category"].append(cat_index[t.category])
+            out["colour"].append(COLOUR_WORDS.index(t.color))
+            out["big"].append(t.size == "big")
+            out["scale"].append(obj.scale)
+            out["extent"].append(g.extent)
+            out["err"].append(float(np.linalg.norm(np.asarray(g.position) - np.asarray(t.position))))
+        if log and (i + 1) % 100 == 0:
+            log(f"  rendered {i + 1}/{n_scenes} scenes, {len(out['crops'])} percepts, {time.time() - t0:.0f} s")
+    return {k: np.asarray(v) for k, v in out.items()}
+
+
+# --- training ------------------------------------------------------------------------------------
+
+
+def _fit_colour(feats: np.ndarray, labels: np.ndarray, seed: int, steps: int = 400) -> tuple[np.ndarray, np.ndarray]:
+    """Multinomial logistic regression (L2, full-batch L-BFGS)."""
+    g = torch.Generator().manual_seed(seed)
+    X = torch.from_numpy(feats).float()
+    y = torch.from_numpy(labels).long()
+    W = (0.01 * torch.randn(X.shape[1], len(COLOUR_WORDS), generator=g)).requires_grad_()
+    b = torch.zeros(len(COLOUR_WORDS), requires_grad=True)
+    opt = torch.optim.LBFGS([W, b], max_iter=steps, line_search_fn="strong_wolfe")
+
+    def closure():
+        opt.zero_grad()
+        loss = nn.functional.cross_entropy(X @ W + b, y) + 1e-4 * (W**2).sum()
+        loss.backward()
+        return loss
+
+    opt.step(closure)
+    return W.detach().double().numpy(), b.detach().double().numpy()
+
+
+def _fit_temperature(logits: torch.Tensor, y: torch.Tensor) -> float:
+    log_t = torch.zeros(1, requires_grad=True)
+    opt = torch.optim.LBFGS([log_t], max_iter=100, line_search_fn="strong_wolfe")
+
+    def closure():
+        opt.zero_grad()
+        loss = nn.functional.cross_entropy(logits / log_t.exp(), y)
+        loss.backward()
+        return loss
+
+    opt.step(closure)
+    return float(log_t.exp())
+
+
+def _logits(net: ClassifierNet, crops: np.ndarray, geo: np.ndarray, batch: int = 512) -> torch.Tensor:
+    net.eval()
+    out = []
+    with torch.no_grad():
+        for i in range(0, len(crops), batch):
+            x = torch.from_numpy(crops[i : i + batch]).float() / 255.0
+            out.append(net(x, torch.from_numpy(geo[i : i + batch]).float()))
+    return torch.cat(out)
+
+
+def evaluate(model: PerceptionModel, data: dict[str, np.ndarray]) -> dict:
+    """Top-1 / top-2 accuracy, per-category top-1, confusion matrix, colour and size accuracy."""
+    probs = model.predict(data["crops"], data["geo"])
+    y = data["category"]
+    order = np.argsort(-probs, axis=1)
+    top1 = order[:, 0] == y
+    top2 = (order[:, :2] == y[:, None]).any(axis=1)
+    C = len(model.categories)
+    confusion = np.zeros((C, C), dtype=np.int64)
+    np.add.at(confusion, (y, order[:, 0]), 1)
+    per_cat = {c: float(top1[y == k].mean()) if (y == k).any() else None for k, c in enumerate(model.categories)}
+    feats = colour_features(data["hist"])
+    zc = feats @ model.colour_weight + model.colour_bias
+    colour_acc = float((zc.argmax(1) == data["colour"]).mean())
+    from .attributes import size_distribution
+
+    big_pred = np.array([size_distribution(e, p, model.nominal_extent)["big"] > 0.5 for e, p in zip(data["extent"], probs)])
+    size_acc = float((big_pred == data["big"]).mean())
+    idx = {c: k for k, c in enumerate(model.categories)}
+
+    def pair(a: str, b: str) -> dict:
+        m = np.isin(y, [idx[a], idx[b]])
+        return {"n": int(m.sum()), "top1": float(top1[m].mean()), "top2": float(top2[m].mean()),
+                "confused": int(confusion[idx[a], idx[b]] + confusion[idx[b], idx[a]])}
+
+    confusable = {f"{a}/{b}": pair(a, b) for a, b in (("mug", "pot"), ("cup", "can"), ("ball", "orange"))}
+    in_pairs = np.isin(y, [idx[c] for c in ("mug", "pot", "cup", "can", "ball", "orange")])
+    return {
+        "n": int(len(y)),
+        "top1": float(top1.mean()),
+        "top2": float(top2.mean()),
+        "top1_confusable": float(top1[in_pairs].mean()),
+        "top1_others": float(top1[~in_pairs].mean()),
+        "per_category_top1": per_cat,
+        "confusable_pairs": confusable,
+        "colour_top1": colour_acc,
+        "size_accuracy": size_acc,
+        "position_error_mean_m": float(np.mean(data["err"])),
+        "position_error_p95_m": float(np.percentile(data["err"], 95)),
+        "position_error_max_m": float(np.max(data["err"])),
+        "confusion": confusion.tolist(),
+        "mean_max_probability": float(probs.max(1).mean()),
+    }
+
+
+def train_classifier(out_path: str | os.PathLike = DEFAULT_PATH, seed: int = 0, train_scenes: int = 1200,
+                     val_scenes: int = 150, test_scenes: int = 300, epochs: int = 12, threads: int = 2,
+                     cache: str | None = None, log=print) -> dict:
+    """Render data, train the CNN, fit temperature, colour model and nominal extents, save.
+
+    Writes ``out_path`` (safetensors), ``<stem>.json`` (sha256 + metrics) and
+    ``<stem>_confusion.png``; returns the metrics on the held-out test scenes.
+    """
+    torch.set_num_threads(threads)
+    torch.manual_seed(seed)
+    t_start = time.time()
+    sets = {}
+    for name, n, offset in (("train", train_scenes, 1), ("val", val_scenes, 2), ("test", test_scenes, 3)):
+        path = f"{cache}-{name}-{seed}-{n}.npz" if cache else None
+        if path and os.path.exists(path):
+            sets[name] = dict(np.load(path))
+            continue
+        log(f"rendering {name}: {n} scenes")
+        sets[name] = render_dataset(seed * 1000 + offset, n, log=log)
+        if path:
+            np.savez_compressed(path, **sets[name])
+    t_data = time.time() - t_start
+    tr, va = sets["train"], sets["val"]
+    log(f"data: {len(tr['category'])} train, {len(va['category'])} val, {len(sets['test']['category'])} test percepts ({t_data:.0f} s)")
+
+    net = ClassifierNet(len(CATEGORIES))
+    opt = torch.optim.AdamW(net.parameters(), lr=3e-3, weight_decay=1e-4)
+    n = len(tr["category"])
+    batch = 128
+    steps = epochs * ((n + batch - 1) // batch)
+    sched = torch.optim.lr_scheduler.OneCycleLR(opt, max_lr=3e-3, total_steps=steps)
+    X = torch.from_numpy(tr["crops"])
+    G = torch.from_numpy(tr["geo"]).float()
+    Y = torch.from_numpy(tr["category"]).long()
+    gen = torch.Generator().manual_seed(seed)
+    t0 = time.time()
+    for epoch in range(epochs):
+        net.train()
+        perm = torch.randperm(n, generator=gen)
+        total = 0.0
+        for i in range(0, n, batch):
+            idx = perm[i : i + batch]
+            x = X[idx].float() / 255.0
+            # augmentation: mirror (the world is mirror-symmetric), brightness and contrast
+            flip = torch.rand(len(idx), generator=gen) < 0.5
+            x[flip] = x[flip].flip(-1)
+            gain = 0.8 + 0.4 * torch.rand(len(idx), 1, 1, 1, generator=gen)
+            x[:, :3] = (x[:, :3] * gain).clamp(0, 1)
+            loss = nn.functional.cross_entropy(net(x, G[idx]), Y[idx])
+            opt.zero_grad()
+            loss.backward()
+            opt.step()
+            sched.step()
+            total += loss.item() * len(idx)
+        val_acc = float((_logits(net, va["crops"], va["geo"]).argmax(1).numpy() == va["category"]).mean())
+        log(f"  epoch {epoch + 1}/{epochs}: loss {total / n:.4f}, val top-1 {val_acc:.4f} ({time.time() - t0:.0f} s)")
+    t_train = time.time() - t0
+    T = _fit_temperature(_logits(net, va["crops"], va["geo"]), torch.from_numpy(va["category"]).long())
+    cw, cb = _fit_colour(colour_features(tr["hist"]), tr["colour"], seed)
+    nominal = np.array([float(np.median(tr["extent"][tr["category"] == k] / tr["scale"][tr["category"] == k]))
+                        for k in range(len(CATEGORIES))])
+    model = PerceptionModel(net, CATEGORIES, T, cw, cb, nominal)
+    metrics = evaluate(model, sets["test"])
+    metrics.update({"seed": seed, "train_percepts": int(n), "val_percepts": int(len(va["category"])),
+                    "temperature": T, "epochs": epochs, "data_seconds": round(t_data, 1),
+                    "train_seconds": round(t_train, 1), "threads": threads,
+                    "parameters": int(sum(p.numel() for p in net.parameters()))})
+    save_classifier(model, out_path, metrics)
+    _confusion_png(np.asarray(metrics["confusion"]), CATEGORIES, Path(out_path).with_name(Path(out_path).stem + "_confusion.png"))
+    log(f"test: top-1 {metrics['top1']:.4f}, top-2 {metrics['top2']:.4f}, colour {metrics['colour_top1']:.4f}, "
+        f"size {metrics['size_accuracy']:.4f}")
+    return metrics
+
+
+def _confusion_png(conf: np.ndarray, names: tuple[str, ...], path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    rates = conf / np.maximum(conf.sum(1, keepdims=True), 1)
+    fig, ax = plt.subplots(figsize=(8, 7))
+    ax.imshow(rates, cmap="Blues", vmin=0, vmax=1)
+    ax.set_xticks(range(len(names)), names, rotation=90)
+    ax.set_yticks(range(len(names)), names)
+    for i in range(len(names)):
+        for j in range(len(names)):
+            if conf[i, j]:
+                ax.text(j, i, str(conf[i, j]), ha="center", va="center", fontsize=6,
+                        color="white" if rates[i, j] > 0.5 else "black")
+    ax.set_xlabel("predicted")
+    ax.set_ylabel("true")
+    ax.set_title("classifier confusion (held-out rendered percepts)")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+# --- saving and loading --------------------------------------------------------------------------
+
+
+def _sha256(path: str | os.PathLike) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for chunk in iter(lambda: f.read(1 << 20), b""):
+            h.update(chunk)
+    return h.hexdigest()
+
+
+def save_classifier(model: PerceptionModel, path: str | os.PathLike, metrics: dict | None = None) -> None:
+    from safetensors.torch import save_file
+
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tensors = {f"net.{k}": v.detach().contiguous() for k, v in model.net.state_dict().items()}
+    tensors["colour.weight"] = torch.from_numpy(np.ascontiguousarray(model.colour_weight)).float()
+    tensors["colour.bias"] = torch.from_numpy(np.ascontiguousarray(model.colour_bias)).float()
+    tensors["nominal_extent"] = torch.from_numpy(np.ascontiguousarray(model.nominal_extent)).float()
+    meta = {"categories": json.dumps(list(model.categories)), "temperature": repr(model.temperature),
+            "colour_words": json.dumps(list(COLOUR_WORDS)), "hist_bins": json.dumps(list(HIST_BINS)),
+            "crop": str(CROP), "vocabulary": vocabulary().digest}
+    fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".tmp")
+    os.close(fd)
+    save_file(tensors, tmp, metadata=meta)
+    os.chmod(tmp, 0o644)
+    os.replace(tmp, path)
+    card = {"file": path.name, "sha256": _sha256(path), **({"metrics": metrics} if metrics else {})}
+    with open(path.with_suffix(".json"), "w", encoding="utf-8") as f:
+        json.dump(card, f, indent=1)
+        f.write("\n")
+
+
+def load_classifier(path: str | os.PathLike = DEFAULT_PATH) -> PerceptionModel:
+    """Load and verify (sha256 against ``<stem>.json``, categories against the vocabulary)."""
+    from safetensors import safe_open
+    from safetensors.torch import load_file
+
+    path = Path(path)
+    card_path = path.with_suffix(".json")
+    if not path.exists() or not card_path.exists():
+        raise WeightsError(f"classifier weights {str(path)!r} or their checksum file are missing "
+                           "(train with `python -m reground_ppl.perception.classifier --train`)")
+    with open(card_path, encoding="utf-8") as f:
+        expected = json.load(f).get("sha256")
+    actual = _sha256(path)
+    if actual != expected:
+        raise WeightsError(f"classifier weights {str(path)!r}: sha256 {actual[:12]}… does not match the recorded {str(expected)[:12]}…")
+    with safe_open(str(path), framework="pt") as f:
+        meta = f.metadata()
+    tensors = load_file(str(path))
+    categories = tuple(json.loads(meta["categories"]))
+    unknown = [c for c in categories if c not in vocabulary().categories]
+    if unknown:
+        raise WeightsError(f"classifier weights name category {unknown[0]!r}, not in the vocabulary")
+    if tuple(json.loads(meta["colour_words"])) != COLOUR_WORDS or tuple(json.loads(meta["hist_bins"])) != HIST_BINS:
+        raise WeightsError("classifier weights were trained for other colour words or histogram bins")
+    net = ClassifierNet(len(categories))
+    net.load_state_dict({k[4:]: v for k, v in tensors.items() if k.startswith("net.")})
+    net.eval()
+    return PerceptionModel(net, categories, float(meta["temperature"]), tensors["colour.weight"].double().numpy(),
+                           tensors["colour.bias"].double().numpy(), tensors["nominal_extent"].double().numpy(), actual)
+
+
+@lru_cache(maxsize=2)
+def default_model(path: str = str(DEFAULT_PATH)) -> PerceptionModel:
+    return load_classifier(path)
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m reground_ppl.perception.classifier")
+    ap.add_argument("--train", action="store_true", help="render data and train")
+    ap.add_argument("--out", default=str(DEFAULT_PATH))
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--train-scenes", type=int, default=1200)
+    ap.add_argument("--epochs", type=int, default=12)
+    ap.add_argument("--threads", type=int, default=2)
+    ap.add_argument("--cache", default=None, help="prefix for cached rendered data (npz)")
+    args = ap.parse_args(argv)
+    if not args.train:
+        m = load_classifier(args.out)
+        print(f"{args.out}: {len(m.categories)} categories, sha256 {m.sha256}")
+        return 0
+    metrics = train_classifier(args.out, seed=args.seed, train_scenes=args.train_scenes, epochs=args.epochs,
+                               threads=args.threads, cache=args.cache)
+    print(json.dumps({k: v for k, v in metrics.items() if k != "confusion"}, indent=1))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,189 @@
+"""Segmentation of object percepts from one RGB-D image (opencv + numpy; no simulator truth).
+
+1. **Back-projection.** Every pixel becomes a point in the table frame through the known camera
+   model (:meth:`Camera.backproject`).
+2. **Table plane.** RANSAC on the points near the calibrated plane ``z = 0`` finds the supporting
+   plane ``n·p + d = 0`` (so a slightly wrong extrinsic calibration is absorbed); a least-squares
+   refit on its inliers fixes it. Each point's height above the table is ``h = n·p + d``.
+3. **Object mask.** Points ``h ∈ (h_min, z_max]`` above the table and inside the workspace's
+   footprint; points above the workspace (the person's hand) are not objects.
+4. **Percepts.** Neighbouring pixels belong together when their 3-D points are closer than
+   ``τ(Z) = τ_0 + τ_1 Z``: a depth discontinuity separates an object from the one it occludes
+   (objects on the table do not touch). Connected components are the percepts; fragments too small
+   to be an object join the nearest component within 2 cm in 3-D, or are dropped.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from ..frame import DEFAULT_WORKSPACE, Workspace
+from .camera import Camera
+
+__all__ = ["Plane", "Percept", "fit_table_plane", "height_above", "object_mask", "segment"]
+
+
+@dataclass(frozen=True)
+class Plane:
+    """``normal · p + offset = 0``; ``normal`` points up (into the half-space of the objects)."""
+
+    normal: tuple[float, float, float]
+    offset: float
+    inliers: int
+
+
+@dataclass
+class Percept:
+    """One segmented region: its pixels, its 3-D points (table frame) and its image box."""
+
+    index: int
+    mask: np.ndarray  # (H, W) bool
+    points: np.ndarray  # (N, 3) table frame, heights above the fitted plane in column 2
+    pixels: np.ndarray  # (N, 2) (row, col)
+    bbox: tuple[int, int, int, int]  # x0, y0, x1, y1 (exclusive)
+    rgb: np.ndarray  # (N, 3) uint8
+
+    @property
+    def area(self) -> int:
+        return int(len(self.pixels))
+
+
+def fit_table_plane(points: np.ndarray, rng: np.random.Generator, iterations: int = 60,
+                    threshold: float = 0.004, prior_band: float = 0.05) -> Plane:
+    """RANSAC plane through points within ``prior_band`` of the calibrated table plane.
+
+    A candidate plane is three random points; its score is the number of points within
+    ``threshold``; the winner is refitted by least squares (SVD) on its inliers.
+    """
+    pts = points[np.abs(points[:, 2]) < prior_band]
+    if len(pts) < 50:
+        return Plane((0.0, 0.0, 1.0), 0.0, 0)
+    sample = pts[rng.integers(0, len(pts), size=min(len(pts), 4000))]
+    best_n, best_d, best_count = np.array([0.0, 0.0, 1.0]), 0.0, -1
+    for _ in range(iterations):
+        a, b, c = sample[rng.choice(len(sample), 3, replace=False)]
+        n = np.cross(b - a, c - a)
+        norm = np.linalg.norm(n)
+        if norm < 1e-9:
+            continue
+        n = n / norm
+        if n[2] < 0:
+            n = -n
+        if n[2] < 0.9:  # a table is close to horizontal in the calibrated frame
+            continue
+        d = -float(n @ a)
+        count = int(np.sum(np.abs(sample @ n + d) < threshold))
+        if count > best_count:
+            best_n, best_d, best_count = n, d, count
+    inl = pts[np.abs(pts @ best_n + best_d) < threshold]
+    if len(inl) >= 3:
+        inl = inl[:: max(1, len(inl) // 5000)]
+        centroid = inl.mean(0)
+        _, _, vt = np.linalg.svd(inl - centroid, full_matrices=False)
+        n = vt[-1]
+        if n[2] < 0:
+            n = -n
+        best_n, best_d = n, -float(n @ centroid)
+    return Plane(tuple(float(v) for v in best_n), float(best_d), int(len(inl)))
+
+
+def height_above(points: np.ndarray, plane: Plane) -> np.ndarray:
+    return points @ np.asarray(plane.normal) + plane.offset
+
+
+def object_mask(points: np.ndarray, height: np.ndarray, workspace: Workspace = DEFAULT_WORKSPACE,
+                min_height: float = 0.006, valid: np.ndarray | None = None) -> np.ndarray:
+    """Pixels whose points stand on the table inside the workspace (not the table, not the hand)."""
+    x, y = points[..., 0], points[..., 1]
+    m = (height > min_height) & (height <= workspace.z[1])
+    m &= (x >= workspace.x[0]) & (x <= workspace.x[1]) & (y >= workspace.y[0]) & (y <= workspace.y[1])
+    if valid is not None:
+        m &= valid
+    return m
+
+
+def _cuts(points: np.ndarray, depth: np.ndarray, mask: np.ndarray, tau0: float, tau1: float) -> np.ndarray:
+    """Pixels on the far side of a depth discontinuity: 4-neighbours whose 3-D points are farther
+    apart than ``τ(Z) = τ_0 + τ_1 Z``. Marking the farther pixel of each such pair leaves every
+    object's silhouette whole and puts a one-pixel barrier in front of what it occludes."""
+    tau = tau0 + tau1 * depth
+    cut = np.zeros(mask.shape, dtype=bool)
+    for axis in (0, 1):
+        a = (slice(None, -1), slice(None)) if axis == 0 else (slice(None), slice(None, -1))
+        b = (slice(1, None), slice(None)) if axis == 0 else (slice(None), slice(1, None))
+        diff = points[b] - points[a]
+        gap = np.sqrt(np.einsum("ijk,ijk->ij", diff, diff))
+        broken = (gap > tau[a]) & mask[a] & mask[b]
+        far_b = depth[b] > depth[a]
+        cut[b] |= broken & far_b
+        cut[a] |= broken & ~far_b
+    return cut
+
+
+def _groups(labels: np.ndarray, n: int) -> list[np.ndarray]:
+    """Flat pixel indices of each label ``0 … n−1`` (one sort instead of ``n`` scans)."""
+    flat = labels.ravel()
+    order = np.argsort(flat, kind="stable")
+    bounds = np.searchsorted(flat[order], np.arange(n + 1))
+    return [order[bounds[k]: bounds[k + 1]] for k in range(n)]
+
+
+def segment(rgb: np.ndarray, depth: np.ndarray, camera: Camera, workspace: Workspace = DEFAULT_WORKSPACE,
+            seed: int = 0, min_area: int | None = None, tau0: float = 0.006, tau1: float = 0.008) -> tuple[list[Percept], np.ndarray, Plane]:
+    """Percepts of one RGB-D frame: ``(percepts, height map (H, W), table plane)``.
+
+    ``min_area`` (pixels, default scaled to 150 at 640 × 480) separates objects from fragments.
+    """
+    h, w = depth.shape
+    if min_area is None:
+        min_area = max(12, int(150 * (h * w) / (640 * 480)))
+    valid = np.isfinite(depth) & (depth > camera.near) & (depth < camera.far * 0.999)
+    pts = camera.backproject(np.where(valid, depth, camera.far).astype(np.float64))
+    plane = fit_table_plane(pts[::3, ::3][valid[::3, ::3]], np.random.default_rng(seed))  # a ninth is plenty
+    height = height_above(pts, plane)
+    mask = object_mask(pts, height, workspace, valid=valid)
+    # open the mask a little: lone noisy pixels at silhouettes are not objects
+    mask = cv2.morphologyEx(mask.astype(np.uint8), cv2.MORPH_OPEN, np.ones((2, 2), np.uint8)).astype(bool)
+    cut = _cuts(pts, depth, mask, tau0, tau1)
+    n, labels = cv2.connectedComponents((mask & ~cut).astype(np.uint8), connectivity=4)
+    labels = labels.astype(np.int32) - 1  # −1: not an object pixel
+    groups = _groups(labels + 1, n)[1:]
+    flat_pts = pts.reshape(-1, 3)
+    big = [g for g in groups if len(g) >= min_area]
+    small = [g for g in groups if 0 < len(g) < min_area]
+    keep = np.full(labels.size, -1, dtype=np.int32)
+    for k, g in enumerate(big):
+        keep[g] = k
+    # a fragment (a rim, a sliver cut off by noise) joins the object within 2 cm of it in 3-D
+    small = [g for g in small if len(g) >= 4]
+    if big and small:
+        from scipy.spatial import cKDTree
+
+        sub = [g[:: max(1, len(g) // 300)] for g in big]
+        tree = cKDTree(flat_pts[np.concatenate(sub)])
+        owner = np.concatenate([np.full(len(g), k) for k, g in enumerate(sub)])
+        dist, nearest = tree.query(np.stack([flat_pts[g].mean(0) for g in small]), distance_upper_bound=0.02)
+        for g, d, j in zip(small, dist, nearest):
+            if np.isfinite(d):
+                keep[g] = owner[j]
+    labels = keep.reshape(labels.shape)
+    percepts: list[Percept] = []
+    points_up = pts.copy()
+    points_up[..., 2] = height
+    for k in range(len(big)):
+        m = labels == k
+        rows, cols = np.nonzero(m)
+        percepts.append(
+            Percept(
+                index=k,
+                mask=m,
+                points=points_up[m],
+                pixels=np.stack([rows, cols], axis=1),
+                bbox=(int(cols.min()), int(rows.min()), int(cols.max()) + 1, int(rows.max()) + 1),
+                rgb=rgb[m],
+            )
+        )
+    return percepts, np.where(valid, height, 0.0).astype(np.float32), plane

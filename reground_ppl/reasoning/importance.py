@@ -1,0 +1,264 @@
+r"""Approximate inference: self-normalised importance sampling, vectorised.
+
+Where :math:`N_c = \prod_j K_j` is beyond enumeration (many anchors, large K, or the whole
+vocabulary), draw :math:`S` configurations from a proposal :math:`q(c) = \prod_j q_j(l_j)` —
+independent per anchor, so sampling is one ``torch.multinomial`` per chunk — evaluate the batched
+likelihood on all of them at once (in chunks), and weight
+
+.. math::
+
+    \log w_s = \log p(g \mid c_s, i) + \log p(c_s) - \log q(c_s), \qquad
+    \tilde w_s = w_s / \textstyle\sum_t w_t .
+
+Estimates: :math:`\hat p(l_a = l \mid g, i) = \sum_s \tilde w_s [c_{s,a} = l]`;
+:math:`\log \hat p(g \mid i) = \operatorname{logsumexp}_s \log w_s - \log S` (unbiased for
+:math:`p(g \mid i)` itself); the MAP estimate is the sample of highest log joint. Diagnostics: the
+effective sample size :math:`\mathrm{ESS} = (\sum_s w_s)^2 / \sum_s w_s^2` and the Pareto
+:math:`\hat k` of the weights' upper tail (PSIS; Vehtari et al.): :math:`\hat k > 0.7` means the
+estimates are unreliable. A ``warning`` is set when ESS < :data:`ESS_WARN` or :math:`\hat k > 0.7`.
+
+Proposals (all put mass wherever the target does, so the estimator is consistent):
+
+(a) :func:`prior_proposal` — :math:`q_j = p_j`, the perception; the weights are the likelihood.
+
+(b) :func:`instruction_proposal` — raises the candidates the instruction names. For a noun
+    :math:`n` named in the program let :math:`m_n` be the number of anchors having :math:`n` among
+    their candidates; anchor :math:`j` mixes its (tempered) prior with a point mass on each such
+    candidate, :math:`q_j = (1-\alpha_j)\,p_j^{1/T}/Z + \sum_n (\alpha/m_n)\,\delta_n`,
+    :math:`\alpha_j = \sum_n \alpha / m_n`. Sharing :math:`\alpha` among the :math:`m_n` contenders
+    keeps the expected number of anchors labelled :math:`n` near what uniqueness wants (one), and
+    anchors naming nothing keep their prior (the likelihood barely depends on them).
+
+(c) :func:`vocabulary_proposal` — labels beyond the top-K: the target becomes the full-vocabulary
+    model (:meth:`Candidates.full_vocabulary`: every one of the 101 categories, the scene's
+    remainder mass :math:`1 - \sum_\text{listed}` spread over the unlisted ones) and
+    :math:`q_j = (1-\varepsilon)\,p_j^{\text{top-}K} + \varepsilon / 101`.
+
+Everything is seeded (a ``torch.Generator``); the same seed, sizes and chunk give the same numbers.
+:func:`pyro_importance` computes the same weights through Pyro's
+``pyro.infer.importance.vectorized_importance_weights`` (with a guide that samples the proposal),
+as a cross-check.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import pyro
+import pyro.distributions as dist
+import torch
+from pyro.infer.importance import vectorized_importance_weights
+from pyro.ops.stats import fit_generalized_pareto
+
+from ..anchoring.scene import Scene
+from ..errors import InferenceError
+from ..language.program import Program
+from ..vocabulary import vocabulary
+from .model import DEFAULT_CHUNK, Candidates, LogLikelihood, chunked, label_model, site_name
+from .posterior import Posterior, ReferentPattern, WeightedSum
+
+__all__ = [
+    "Proposal",
+    "prior_proposal",
+    "instruction_proposal",
+    "vocabulary_proposal",
+    "make_proposal",
+    "program_nouns",
+    "importance_posterior",
+    "pyro_importance",
+    "pareto_k",
+    "effective_sample_size",
+    "PROPOSALS",
+    "DEFAULT_SAMPLES",
+    "ESS_WARN",
+]
+
+PROPOSALS = ("prior", "instruction", "vocabulary")
+DEFAULT_SAMPLES = 10_000
+ESS_WARN = 100.0  # below this the marginals' standard error can exceed 0.05
+K_HAT_WARN = 0.7
+
+
+@dataclass(frozen=True)
+class Proposal:
+    """A product proposal over ``target``'s candidates: ``log_q[j, k]`` = log q_j(k)."""
+
+    name: str
+    target: Candidates
+    log_q: torch.Tensor  # (N, K_max) float64, -inf at the padding
+
+    def log_q_of(self, idx: torch.Tensor) -> torch.Tensor:
+        return self.log_q.reshape(-1)[self.target.flat(idx)].sum(1)
+
+
+def program_nouns(program: Program) -> set[str]:
+    """The category nouns a program names (every referring expression, nested ones too)."""
+    generic = {n.name for n in vocabulary().nouns if n.generic}
+    return {r.noun for step in program.steps for ref in step.refs() for r in ref.walk()} - generic
+
+
+def prior_proposal(target: Candidates) -> Proposal:
+    """(a) :math:`q = p(c)`."""
+    return Proposal("prior", target, target.log_prior.clone())
+
+
+def instruction_proposal(target: Candidates, nouns: set[str], weight: float = 0.5,
+                         temperature: float = 1.0) -> Proposal:
+    """(b) the prior with the candidates named in the instruction raised (see the module docs).
+
+    :param weight: :math:`\\alpha \\in [0, 1)`, the mass moved to the named candidates of one noun.
+    :param temperature: :math:`T \\ge 1` flattens the prior part of the named anchors."""
+    if not 0.0 <= weight < 1.0 or temperature <= 0:
+        raise InferenceError("instruction proposal: weight must be in [0, 1) and temperature > 0")
+    prior = target.prior
+    q = prior.clone()
+    named = target.named_mask(nouns) & (prior > 0)
+    contenders = {n: sum(1 for j, row in enumerate(target.labels) for k, name in enumerate(row)
+                         if name == n and bool(named[j, k])) for n in nouns}
+    for j, row in enumerate(target.labels):
+        boost = torch.zeros(target.k_max, dtype=torch.float64)
+        for k, name in enumerate(row):
+            if bool(named[j, k]):
+                boost[k] = weight / contenders[name]
+        alpha = float(boost.sum())
+        if alpha == 0.0:
+            continue
+        if alpha >= 1.0:  # several named candidates on one anchor: keep some prior mass
+            boost *= weight / alpha
+            alpha = weight
+        tempered = prior[j] ** (1.0 / temperature)
+        tempered = tempered / tempered.sum()
+        q[j] = (1.0 - alpha) * tempered + boost
+    return Proposal("instruction", target, q.log())
+
+
+def vocabulary_proposal(scene: Scene, k: int, epsilon: float = 0.1) -> Proposal:
+    """(c) over the full vocabulary: :math:`(1-\\varepsilon)` top-K prior + :math:`\\varepsilon` uniform."""
+    if not 0.0 < epsilon <= 1.0:
+        raise InferenceError("vocabulary proposal: epsilon must be in (0, 1]")
+    target = Candidates.full_vocabulary(scene)
+    top = Candidates.from_scene(scene, k)
+    n_cat = target.k_max
+    q = torch.full((target.n_anchors, n_cat), epsilon / n_cat, dtype=torch.float64)
+    position = {name: i for i, name in enumerate(target.labels[0])} if target.n_anchors else {}
+    for j, row in enumerate(top.labels):
+        for kk, name in enumerate(row):
+            q[j, position[name]] += (1.0 - epsilon) * float(top.prior[j, kk])
+    return Proposal("vocabulary", target, q.log())
+
+
+def make_proposal(name: str, scene: Scene, program: Program | None, k: int, cands: Candidates | None = None,
+                  **options) -> Proposal:
+    """The proposal called ``name`` (one of :data:`PROPOSALS`) for ``scene`` at top-``k``."""
+    if name not in PROPOSALS:
+        raise InferenceError(f"proposal: expected one of {', '.join(PROPOSALS)}, got {name!r}")
+    if name == "vocabulary":
+        return vocabulary_proposal(scene, k, **options)
+    cands = cands if cands is not None else Candidates.from_scene(scene, k)
+    if name == "prior":
+        return prior_proposal(cands)
+    return instruction_proposal(cands, program_nouns(program) if program is not None else set(), **options)
+
+
+def effective_sample_size(log_w: torch.Tensor) -> float:
+    """:math:`(\\sum w)^2 / \\sum w^2`, computed in log space."""
+    finite = log_w[log_w > -math.inf]
+    if finite.numel() == 0:
+        return 0.0
+    return float(torch.exp(2 * torch.logsumexp(finite, 0) - torch.logsumexp(2 * finite, 0)))
+
+
+def pareto_k(log_w: torch.Tensor) -> float | None:
+    """PSIS :math:`\\hat k`: a generalized Pareto fit (``pyro.ops.stats.fit_generalized_pareto``)
+    to the weights above the :math:`M = \\lceil\\min(0.2 S, 3\\sqrt S)\\rceil`-th largest. ``None``
+    when the tail is degenerate (fewer than 10 distinct exceedances: the weights are bounded)."""
+    s = log_w.numel()
+    m = int(math.ceil(min(0.2 * s, 3.0 * math.sqrt(s))))
+    if m < 10 or s <= m:
+        return None
+    lw = torch.sort(log_w - log_w.max()).values
+    cutoff = float(lw[-m - 1])
+    if cutoff == -math.inf:
+        cutoff = math.log(1e-300)
+    exceed = torch.exp(lw[-m:]) - math.exp(cutoff)
+    if int((exceed > 1e-12).sum()) < 10 or torch.unique(exceed).numel() < 10:
+        return None
+    try:
+        k, _ = fit_generalized_pareto(exceed)
+    except (ZeroDivisionError, ValueError, RuntimeError):
+        return None
+    return float(k) if math.isfinite(k) else None
+
+
+def importance_posterior(proposal: Proposal, loglik: LogLikelihood, samples: int = DEFAULT_SAMPLES,
+                         seed: int = 0, chunk: int = DEFAULT_CHUNK, nouns: set[str] | None = None) -> Posterior:
+    """Self-normalised importance sampling of the label posterior over ``proposal.target``.
+
+    All ``samples`` configurations go through the batched likelihood, ``chunk`` at a time (the
+    sampled indices of one chunk are all that is held, so 200 anchors × 10⁶ samples is fine)."""
+    if isinstance(samples, bool) or not isinstance(samples, int) or samples < 1:
+        raise InferenceError(f"samples: expected an integer >= 1, got {samples!r}")
+    if chunk < 1:
+        raise InferenceError(f"chunk must be >= 1, got {chunk}")
+    target = proposal.target
+    q = proposal.log_q.exp()
+    gen = torch.Generator().manual_seed(int(seed))
+    ll = chunked(loglik, chunk)
+    acc = WeightedSum(target, ReferentPattern(target, nouns) if nouns else None)
+    log_ws = []
+    for start in range(0, samples, chunk):
+        b = min(chunk, samples - start)
+        if target.n_anchors:
+            idx = torch.multinomial(q, b, replacement=True, generator=gen).T.contiguous()
+        else:
+            idx = torch.zeros(b, 0, dtype=torch.long)
+        log_joint = ll(target.to_nouns(idx)) + target.log_prior_of(idx)
+        log_w = log_joint - proposal.log_q_of(idx)
+        acc.add(idx, log_w, score=log_joint)
+        log_ws.append(log_w)
+    log_w = torch.cat(log_ws)
+    if acc.log_total == -math.inf:
+        raise InferenceError(f"importance sampling: all {samples} samples have zero weight; "
+                             "the instruction has no support under the proposal")
+    log_z = acc.log_total - math.log(samples)
+    ess = effective_sample_size(log_w)
+    k_hat = pareto_k(log_w)
+    warnings = []
+    if ess < ESS_WARN:
+        warnings.append(f"low effective sample size {ess:.1f} of {samples}")
+    if k_hat is not None and k_hat > K_HAT_WARN:
+        warnings.append(f"Pareto k-hat {k_hat:.2f} > {K_HAT_WARN}: weights heavy-tailed")
+    return Posterior(target, acc.marginals(), acc.best_index, acc.best_score, log_z, "importance",
+                     samples=samples, ess=ess, pareto_k=k_hat,
+                     warning="; ".join(warnings) + "; increase --samples" if warnings else None,
+                     referent_probability=acc.pattern_probability(acc.best_index),
+                     extra={"proposal": proposal.name})
+
+
+def pyro_importance(proposal: Proposal, loglik: LogLikelihood, samples: int,
+                    seed: int = 0) -> tuple[torch.Tensor, torch.Tensor]:
+    """Log importance weights through ``pyro.infer.importance.vectorized_importance_weights``.
+
+    The guide samples the product proposal (one site per anchor with more than one candidate);
+    the model is :func:`~.model.label_model` without enumeration, run under Pyro's vectorised
+    particle plate. Returns ``(log_w (S,), idx (S, N))`` — the weights Pyro computed and the
+    configurations it drew, so they can be checked against :meth:`Proposal.log_q_of` and the
+    likelihood. (``normalized=True`` of that function fails in Pyro 1.9 — it calls ``logsumexp``
+    without a dim — so self-normalise the result.)"""
+    target = proposal.target
+    q = proposal.log_q.exp()
+    multi = [j for j, k in enumerate(target.sizes) if k > 1]
+
+    def guide():
+        for j in multi:
+            pyro.sample(site_name(target.ids[j]), dist.Categorical(probs=q[j, : target.sizes[j]]))
+
+    model = label_model(target, loglik, parallel=False)
+    pyro.set_rng_seed(seed)
+    with torch.no_grad():
+        log_w, model_trace, _ = vectorized_importance_weights(model, guide, num_samples=samples, max_plate_nesting=0)
+    cols = [model_trace.nodes[site_name(a)]["value"].expand(samples) if k > 1
+            else torch.zeros(samples, dtype=torch.long) for a, k in zip(target.ids, target.sizes)]
+    idx = torch.stack(cols, 1) if cols else torch.zeros(samples, 0, dtype=torch.long)
+    return log_w.to(torch.float64), idx
