@@ -23,11 +23,22 @@ def main(argv=None):
     p = parser(__doc__.split("\n")[0])
     p.add_argument("--scenes", type=int, default=1000, help="scenes per set")
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--symbolic", action="store_true",
+                   help="use the rule-based likelihood instead of the grounder (checks the cases are solvable)")
     args = p.parse_args(argv)
-    grounder = setup(args)
     n = 40 if args.quick else args.scenes
-    cases, summary = relabel_benchmark(grounder, n, seed=args.seed, progress=not args.no_progress)
-    name = "relabel_benchmark_quick" if args.quick else "relabel_benchmark"
+    if args.symbolic:
+        import torch
+
+        from reground_ppl.reasoning.factors import SymbolicLikelihood
+
+        torch.set_num_threads(args.threads)
+        os.makedirs(args.out, exist_ok=True)
+        cases, summary = relabel_benchmark(None, n, seed=args.seed, progress=not args.no_progress,
+                                           likelihood_factory=lambda s, p: SymbolicLikelihood(s, p))
+    else:
+        cases, summary = relabel_benchmark(setup(args), n, seed=args.seed, progress=not args.no_progress)
+    name = ("relabel_benchmark_symbolic" if args.symbolic else "relabel_benchmark") + ("_quick" if args.quick else "")
     write_csv(summary, os.path.join(args.out, f"{name}.csv"))
     write_csv(cases, os.path.join(args.out, f"{name}_cases.csv"))
     by_kind = []

@@ -128,7 +128,7 @@ class AnchoringSystem:
     """Acquire / re-acquire / retire anchors from a stream of observations."""
 
     def __init__(self, categories: tuple[str, ...], match: MatchFunction | None = None, timeout: float = 3.0,
-                 gate: float = GATE_CHI2, sigma_measure: float = 0.01, sigma_accel: float = 1.0):
+                 gate: float = GATE_CHI2, sigma_measure: float = 0.01, sigma_accel: float = 0.5):
         self.categories = tuple(categories)
         self.match = match if match is not None else load_match_function()
         self.timeout = float(timeout)

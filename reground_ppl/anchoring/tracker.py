@@ -13,7 +13,10 @@ squared Mahalanobis distance under the prediction,
 
 accepted when ``d² ≤ χ²_3(1 − α)``. While an anchor goes unseen (occluded) only the prediction
 runs, so ``P`` and hence the gate grow with the time since it was last seen: an object put back a
-little away from where it vanished is still re-acquired.
+little away from where it vanished is still re-acquired. The growth is capped: a kitchen object
+does not wander off on its own, so each position standard deviation is limited to ``σ_max``
+(by the congruence ``P ← D P D`` with ``D`` diagonal, which keeps ``P`` positive definite) and an
+object reappearing across the table is a new percept, not the lost anchor.
 """
 
 from __future__ import annotations
@@ -31,8 +34,8 @@ GATE_CHI2 = float(chi2.ppf(0.9999, df=3))  # ≈ 21.1: a true match falls outsid
 class AnchorTracker:
     """Constant-velocity Kalman filter over an anchor's 3-D position (table frame)."""
 
-    def __init__(self, position, t: float, sigma_measure: float = 0.01, sigma_accel: float = 1.0,
-                 sigma_velocity: float = 0.3, max_speed: float = 2.0):
+    def __init__(self, position, t: float, sigma_measure: float = 0.01, sigma_accel: float = 0.5,
+                 sigma_velocity: float = 0.2, max_speed: float = 2.0, sigma_max: float = 0.06):
         self.kf = KalmanFilter(dim_x=6, dim_z=3)
         p = np.asarray(position, dtype=float)
         self.kf.x = np.array([p[0], 0.0, p[1], 0.0, p[2], 0.0])
@@ -42,6 +45,7 @@ class AnchorTracker:
         self.kf.R = np.eye(3) * sigma_measure**2
         self.sigma_accel = sigma_accel
         self.max_speed = max_speed
+        self.sigma_max = sigma_max
         self.t = float(t)
 
     # --- the filter --------------------------------------------------------------------------
@@ -53,6 +57,13 @@ class AnchorTracker:
         F = np.kron(np.eye(3), np.array([[1.0, dt], [0.0, 1.0]]))
         Q = Q_discrete_white_noise(dim=2, dt=dt, var=self.sigma_accel**2, block_size=3, order_by_dim=True)
         self.kf.predict(F=F, Q=Q)
+        sd = np.sqrt(np.diag(self.kf.P))
+        scale = np.ones(6)
+        for i in (0, 2, 4):
+            if sd[i] > self.sigma_max:
+                scale[i] = self.sigma_max / sd[i]
+        if (scale < 1).any():
+            self.kf.P = self.kf.P * np.outer(scale, scale)
         self.t = float(t)
 
     def update(self, position) -> None:

@@ -117,14 +117,14 @@ def _offset_index(shape: tuple[int, int, int]) -> torch.Tensor:
 
 def kernel_box_sums(kernels: torch.Tensor, shape: tuple[int, int, int]) -> torch.Tensor:
     """``Σ_{j ∈ grid} K[i − j + P]`` for every cell ``i``: the Shift of an all-ones map, before the
-    relu — ``(n_kernels, W·H·L)``, by summed-area tables (in float64)."""
+    relu — ``(n_kernels, W·H·L)``, by summed-area tables (in the kernels' precision)."""
     W, H, L = shape
-    k = F.pad(kernels.double(), (1, 0, 1, 0, 1, 0)).cumsum(1).cumsum(2).cumsum(3)
+    k = F.pad(kernels, (1, 0, 1, 0, 1, 0)).cumsum(1).cumsum(2).cumsum(3)
     # window [i+1, i+W] of kernel indices per axis → S[i+W+1] − S[i+1]
     def ax(t, dim, n):
         return t.narrow(dim, n + 1, n) - t.narrow(dim, 1, n)
     out = ax(ax(ax(k, 1, W), 2, H), 3, L)
-    return out.reshape(kernels.shape[0], -1).to(kernels.dtype)
+    return out.reshape(kernels.shape[0], -1)
 
 
 class Shift(nn.Module):

@@ -52,7 +52,7 @@ class TrainConfig:
     max_steps: dict[int, int] = field(default_factory=lambda: {1: 1500, 2: 1500, 3: 4000, 4: 2500, 5: 2500, 6: 2500})
     negative_rate: float = 0.1
     calibration_samples: int = 3000
-    threads: int = 2
+    threads: int = 1  # 1 beats 2 on shared cores: OpenMP threads spin when the other core is busy
 
 
 # --- batches ---------------------------------------------------------------------------------------

@@ -404,8 +404,8 @@ def random_sequence(seed: int, n_objects: int = 6, n_frames: int = 24, dt: float
     present = {o.id: o for o in objects}
     ids = [o.id for o in objects]
     order = list(rng.permutation(ids))
-    carried, occluded, nudged = order[0], order[1], order[2 % len(order)]
-    removed = order[3] if (extra is not None and len(order) > 3) else None
+    carried, occluded, nudged = str(order[0]), str(order[1]), str(order[2 % len(order)])
+    removed = str(order[3]) if (extra is not None and len(order) > 3) else None
 
     # the carry: a straight path to a free spot on the other side, clear of everything else
     start = present[carried]

@@ -327,15 +327,18 @@ def _reference(scene, program, lik, cands, k, vocab_target, budget, reference_sa
 
 
 def relabel_benchmark(grounder, n_scenes: int = 1000, seed: int = 0, samples: int = 2000,
-                      progress: bool = True) -> tuple[list[dict], list[dict]]:
-    """Per-case rows and a summary per (set, method): % correct, % with a wrong flip."""
+                      progress: bool = True, likelihood_factory: Callable | None = None) -> tuple[list[dict], list[dict]]:
+    """Per-case rows and a summary per (set, method): % correct, % with a wrong flip.
+
+    The likelihood is the grounder's, or ``likelihood_factory(scene, program)`` (e.g. the
+    rule-based :class:`~.factors.SymbolicLikelihood`, to check that the cases are solvable)."""
     from tqdm import tqdm
 
     per_case = []
     jobs = [(False, seed + i) for i in range(n_scenes)] + [(True, seed + 10**6 + i) for i in range(n_scenes)]
     for inconsistent, s in tqdm(jobs, desc="relabel benchmark", disable=not progress):
         case = make_case(s, inconsistent)
-        lik = _likelihood(grounder, case.scene, case.program)
+        lik = (likelihood_factory or (lambda sc, pr: _likelihood(grounder, sc, pr)))(case.scene, case.program)
         cands = Candidates.from_scene(case.scene, 2)
         nouns = program_nouns(case.program)
         before = [a.top_label for a in case.scene.anchors]

@@ -10,7 +10,7 @@ configuration at a time) so that comparing paths exercises both.
 * :class:`SymbolicLikelihood` — a rule-based grounder of a :class:`~reground_ppl.language.Program`:
   :math:`p(g \mid c, i)` is ``hit`` when every referring expression resolves to exactly one
   anchor under the labels ``c`` (noun, adjectives and spatial relations checked geometrically in
-  the table frame), ``miss`` otherwise. The definite article's uniqueness is built in.
+  the grid as the grounder's training data defines them), ``miss`` otherwise. The definite article's uniqueness is built in.
 """
 
 from __future__ import annotations
@@ -21,6 +21,7 @@ import torch
 import torch.nn.functional as F
 
 from ..anchoring.scene import Scene
+from ..frame import GridSpec
 from ..language.program import IT, Place, Program, Ref
 from ..vocabulary import Vocabulary, vocabulary
 
@@ -62,20 +63,18 @@ class TableLikelihood:
 class SymbolicLikelihood:
     """A rule-based grounding likelihood of ``program`` in ``scene`` (see the module docstring).
 
-    A direction preposition ("in front of", …) holds of ``a`` relative to ``b`` when the
-    displacement ``a − b`` projects positively on the preposition's direction by more than
-    ``margin`` and more than on the other axes; the other kinds hold within ``near`` metres
-    ("far from": beyond). An adjective holds when the anchor's attribute gives it (or a
-    near-synonym) probability ≥ 0.5. ``it`` must name the held anchor."""
+    A preposition holds between two anchors as in the grounder's training data
+    (:mod:`reground_ppl.grounding.semantics`, on the anchors' grid cells). An adjective holds when
+    the anchor's attribute gives it (or a near-synonym) probability ≥ 0.5. ``it`` must name the
+    held anchor."""
 
     def __init__(self, scene: Scene, program: Program, held: str | None = None, hit: float = 0.98,
-                 miss: float = 0.01, margin: float = 0.02, near: float = 0.2,
-                 vocab: Vocabulary | None = None) -> None:
+                 miss: float = 0.01, vocab: Vocabulary | None = None) -> None:
         self.scene, self.program = scene, program
         self.held = held if held is not None else scene.held
         self.log_hit, self.log_miss = math.log(hit), math.log(miss)
-        self.margin, self.near = margin, near
         self.vocab = vocab or vocabulary()
+        self.spec = GridSpec(GridSpec().shape, scene.workspace)
         self.pos = torch.tensor([a.position for a in scene.anchors], dtype=torch.float64).reshape(-1, 3)
         self.refs = [r for step in program.steps for ref in step.refs() for r in ref.walk()]
         self.needs_held = any(isinstance(s, Place) and s.object == IT for s in program.steps)
@@ -92,19 +91,18 @@ class SymbolicLikelihood:
         return ok
 
     def relation(self, preposition: str) -> torch.Tensor:
-        """``R[a, b]``: anchor ``a`` is ``preposition`` anchor ``b``."""
+        """``R[a, b]``: anchor ``a`` is ``preposition`` anchor ``b`` — the grid semantics the
+        grounder is trained on (:func:`reground_ppl.grounding.semantics.holds` on cell offsets)."""
+        from ..grounding.semantics import holds
+
         p = self.vocab.preposition(preposition)
-        d = self.pos[:, None, :] - self.pos[None, :, :]  # a − b
-        if p.kind in ("direction", "vertical", "support"):
-            u = torch.tensor(p.direction, dtype=torch.float64)
-            along = d @ u
-            across = (d - along[..., None] * u).abs().amax(-1)
-            r = (along > self.margin) & (along > across)
-        elif p.kind == "distance":
-            r = d.norm(dim=-1) > self.near
-        else:
-            r = d.norm(dim=-1) <= self.near
-        r.fill_diagonal_(False)
+        cells = [self.spec.cell_of(a.position) for a in self.scene.anchors]
+        n = len(cells)
+        r = torch.zeros(n, n, dtype=torch.bool)
+        for i in range(n):
+            for j in range(n):
+                if i != j:
+                    r[i, j] = holds(p, tuple(x - y for x, y in zip(cells[i], cells[j])))
         return r
 
     # --- evaluation ---------------------------------------------------------------------------

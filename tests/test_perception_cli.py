@@ -1,0 +1,89 @@
+"""``reground perceive`` through the CLI: the good path (CONTRACT.md) and bad inputs (exit 2)."""
+
+from __future__ import annotations
+
+import json
+import os
+
+import numpy as np
+import pytest
+
+from reground_ppl.anchoring.scene import parse_scene
+from reground_ppl.cli import main
+
+
+@pytest.fixture(scope="module")
+def seed1():
+    import contextlib
+    import io
+
+    buf = io.StringIO()
+    with contextlib.redirect_stdout(buf):
+        rc = main(["perceive", "--scene-seed", "1", "--with-truth", "--json"])
+    assert rc == 0
+    return json.loads(buf.getvalue())
+
+
+def test_perceive_seed1_matches_the_truth(seed1):
+    doc = seed1
+    truth = doc.pop("truth")
+    scene = parse_scene(doc)  # without "truth" the output is a scene document
+    assert len(scene.anchors) == len(truth)
+    by_id = {a.id: a for a in scene.anchors}
+    matched = [t["anchor"] for t in truth]
+    assert None not in matched and len(set(matched)) == len(matched)
+    for t in truth:
+        a = by_id[t["anchor"]]
+        assert np.linalg.norm(np.subtract(a.position, t["position"])) <= 0.02
+        assert 1 <= len(a.labels) <= 3 and sum(a.labels.values()) <= 1 + 1e-6
+        assert set(t) == {"id", "category", "color", "size", "position", "anchor"}
+
+
+def test_perceive_labels_follow_the_candidate_rule(seed1):
+    for a in seed1["anchors"]:
+        top = max(a["labels"].values())
+        n = len(a["labels"])
+        assert n == (1 if top > 0.95 else 2 if top > 0.65 else 3) or top > 0.9499
+
+
+def test_perceive_writes_pngs_and_text(tmp_path, capsys):
+    out = tmp_path / "pics"
+    assert main(["perceive", "--scene-seed", "2", "--objects", "4", "--frames", "1", "--out", str(out)]) == 0
+    assert sorted(os.listdir(out)) == ["anchors.png", "rgb.png", "segmentation.png"]
+    text = capsys.readouterr().out
+    assert "4 anchors from 4 objects" in text or "anchors from 4 objects" in text
+
+
+@pytest.mark.parametrize("argv", [
+    ["--objects", "0"],
+    ["--objects", "-3"],
+    ["--objects", "500"],
+    ["--scene-seed", "-1"],
+    ["--scene-seed", str(2**40)],
+    ["--frames", "0"],
+    ["--frames", "100000"],
+    ["--objects", "three"],
+])
+def test_perceive_bad_inputs_exit_2(argv, capsys):
+    assert _run(["perceive", *argv, "--json"]) == 2
+    cap = capsys.readouterr()
+    assert cap.err.startswith("error:") and len(cap.err.strip().splitlines()) == 1
+    assert cap.out == ""
+
+
+def test_perceive_out_that_is_a_file_exits_2_and_writes_nothing(tmp_path, capsys):
+    f = tmp_path / "file.txt"
+    f.write_text("keep me")
+    assert _run(["perceive", "--out", str(f)]) == 2
+    assert capsys.readouterr().err.startswith("error: out:")
+    assert f.read_text() == "keep me"
+    missing = tmp_path / "no" / "such" / "dir"
+    assert _run(["perceive", "--out", str(missing)]) == 2
+    assert not (tmp_path / "no").exists()
+
+
+def _run(argv):
+    try:
+        return main(argv)
+    except SystemExit as exc:  # argparse's own usage errors
+        return int(exc.code)
