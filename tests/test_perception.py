@@ -54,7 +54,7 @@ def test_rendering_agrees_with_the_camera_model():
             # the depth back-projects onto the ball's surface
             pts = DEFAULT_CAMERA.backproject(f.depth.astype(float))[f.truth == 0]
             r = np.linalg.norm(pts - centre, axis=1)
-            assert np.median(np.abs(r - ball.geometry.radius)) < 0.002
+            assert np.median(np.abs(r - ball.geometry.radius)) < 0.004  # the sphere is tessellated
 
 
 # --- the simulated table ----------------------------------------------------------------------------

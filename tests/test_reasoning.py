@@ -173,3 +173,27 @@ def test_the_model_is_a_pyro_program_with_one_site_per_anchor_and_a_joint_factor
     assert float(tr.log_prob_sum()) == pytest.approx(expected, abs=1e-9)
     # no plate over anchors: nothing in the trace is a plate
     assert not any(s["type"] == "sample" and s["cond_indep_stack"] for s in tr.nodes.values())
+
+
+@pytest.mark.parametrize("dense_bits", [22, 0])
+def test_referent_probability_equals_brute_force(monkeypatch, dense_bits):
+    import reground_ppl.reasoning.posterior as posterior
+
+    monkeypatch.setattr(posterior, "DENSE_BITS", dense_bits)
+    labels = [("mug", "pot"), ("bowl", "mug"), ("can", "cup"), ("mug", "cup", "pot")]
+    priors = [[0.6, 0.4], [0.7, 0.3], [0.5, 0.5], [0.2, 0.5, 0.3]]
+    cands = Candidates.build(list("abcd"), labels, priors)
+    lik = TableLikelihood(4, seed=9)
+    post = exact_posterior(cands, lik.log_prob, chunk=7, nouns={"mug", "cup"})
+    configs = list(itertools.product(*(range(k) for k in cands.sizes)))
+    idx = torch.tensor(configs)
+    joint = lik.log_prob_plain(cands.to_nouns(idx)) + cands.log_prior_of(idx)
+    p = torch.softmax(joint, 0)
+    names = [cands.labels_of(c) for c in configs]
+    mp = post.map_labels
+
+    def pattern(ls):
+        return tuple(l in ("mug", "cup") and l for l in ls)
+
+    expected = sum(float(p[n]) for n, ls in enumerate(names) if pattern(ls) == pattern(mp))
+    assert post.referent_probability == pytest.approx(expected, abs=1e-9)

@@ -160,3 +160,24 @@ def test_cli_bad_scene_exits_2(tmp_path, capsys):
     out = tmp_path / "out.json"
     assert main(["relabel", str(bad), "pick up the mug", "--out", str(out)]) == 2
     assert not out.exists()
+
+
+from hypothesis import given  # noqa: E402
+from hypothesis import strategies as st  # noqa: E402
+
+from reground_ppl.errors import InferenceError  # noqa: E402
+
+
+@given(top_k=st.integers(-3, 4), samples=st.integers(-3, 50), method=st.sampled_from(
+    ["auto", "exact", "importance", "paper", "pyro", "brute", "", "EXACT"]))
+def test_option_validation_property(top_k, samples, method):
+    scene = load_scene(str(__import__("pathlib").Path(__file__).parent / "data" / "showcase_held.json"))
+    bad = top_k < 1 or samples < 1 or method not in ("auto", "exact", "importance", "paper", "pyro")
+    try:
+        r = run(scene, DROP_MUG, method=method, top_k=top_k, samples=samples)
+    except InferenceError as exc:
+        assert bad, exc
+    else:
+        assert not bad
+        assert r.method in ("exact", "importance", "paper", "pyro")
+        assert all(len(a.posterior) == min(top_k, 2) for a in r.anchors)

@@ -6,7 +6,8 @@ first perceived as, and a counter). At each frame, every anchor's Kalman filter
 scored by the learned match function over their similarities (:mod:`.matching`), and the
 Hungarian algorithm assigns many percepts to many anchors at once. A matched anchor is
 **re-acquired**: its filter is updated and its attributes fused. A percept left over **acquires** a
-new anchor. An anchor unseen for ``timeout`` seconds is retired; until then it survives occlusion
+new anchor. (Pairs within ``reach`` of the prediction are candidates too: a pushed object jumps
+further than its filter expects.) An anchor unseen for ``timeout`` seconds is retired; until then it survives occlusion
 at its predicted position.
 
 **Category fusion.** The perceptual category distribution is the running mean of the classifier's
@@ -128,11 +129,12 @@ class AnchoringSystem:
     """Acquire / re-acquire / retire anchors from a stream of observations."""
 
     def __init__(self, categories: tuple[str, ...], match: MatchFunction | None = None, timeout: float = 3.0,
-                 gate: float = GATE_CHI2, sigma_measure: float = 0.01, sigma_accel: float = 0.5):
+                 gate: float = GATE_CHI2, reach: float = 0.10, sigma_measure: float = 0.01, sigma_accel: float = 0.5):
         self.categories = tuple(categories)
         self.match = match if match is not None else load_match_function()
         self.timeout = float(timeout)
         self.gate = float(gate)
+        self.reach = float(reach)
         self.sigma_measure = sigma_measure
         self.sigma_accel = sigma_accel
         self.anchors: dict[str, AnchorRecord] = {}
@@ -142,22 +144,29 @@ class AnchoringSystem:
         self.training_pairs: list[tuple[str, int, np.ndarray]] = []  # filled in oracle mode
 
     # --- one frame ------------------------------------------------------------------------
-    def similarities(self, observations: list[Observation]) -> tuple[list[str], np.ndarray, np.ndarray]:
-        """``(anchor ids, features (A, Q, F), squared Mahalanobis (A, Q))`` at the current time."""
+    def similarities(self, observations: list[Observation]) -> tuple[list[str], np.ndarray, np.ndarray, np.ndarray]:
+        """``(anchor ids, features (A, Q, F), squared Mahalanobis (A, Q), feasible (A, Q))`` now.
+
+        A pair is feasible inside the Kalman gate ``d² ≤ gate``, or within ``reach`` metres of the
+        prediction: an object pushed by the person jumps further than its filter expects, and the
+        match function (which sees ``d``) decides whether the appearance makes up for it.
+        """
         ids = list(self.anchors)
         A, Q = len(ids), len(observations)
         feats = np.zeros((A, Q, len(FEATURES)))
         d2 = np.zeros((A, Q))
+        feasible = np.zeros((A, Q), dtype=bool)
         if A and Q:
             positions = np.stack([o.position for o in observations])
             for i, aid in enumerate(ids):
                 a = self.anchors[aid]
                 d2[i] = a.tracker.mahalanobis2(positions)
+                feasible[i] = (d2[i] <= self.gate) | (np.linalg.norm(positions - a.position, axis=1) <= self.reach)
                 cat = a.perceptual
                 for j, o in enumerate(observations):
                     feats[i, j] = pair_features(cat, o.category, a.colour_hist, o.colour_hist, d2[i, j], a.extent,
                                                 o.extent, o.t - a.last_seen)
-        return ids, feats, d2
+        return ids, feats, d2, feasible
 
     def step(self, observations: list[Observation], t: float, oracle: Mapping[int, str | None] | None = None) -> StepResult:
         """Process one frame's observations at time ``t`` (seconds, non-decreasing).
@@ -173,8 +182,7 @@ class AnchoringSystem:
             o.t = float(t)
         for a in self.anchors.values():
             a.tracker.predict(t)
-        ids, feats, d2 = self.similarities(observations)
-        feasible = d2 <= self.gate
+        ids, feats, d2, feasible = self.similarities(observations)
         if oracle is None:
             prob = self.match.probability(feats) if feats.size else np.zeros(d2.shape)
             pairs = assign(prob, feasible, self.match.threshold)

@@ -61,7 +61,7 @@ N_DISTRACTORS = 2
 SIZES = ("big", "small")  # an anchor's size; the grid also sets the group ("large", "little")
 COLUMNAR = ("support", "vertical", "containment")
 SOFT_COLOUR_RATE = 0.15  # share of objects whose colour is a distribution
-TALL_RATE = 0.15  # share of free-standing objects whose centre lies in the second layer
+TALL_RATE = 0.05  # share of free-standing objects whose centre lies in the second layer
 
 
 # --- worlds -------------------------------------------------------------------------------------------

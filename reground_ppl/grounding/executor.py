@@ -3,13 +3,18 @@
 A referring expression ``Ref(n, (a1, …), ((p1, r1), …))`` (see :mod:`reground_ppl.language.program`)
 is executed as the layout the parser produces::
 
-    A = And(Detect[n](x), Detect[a1](x), …, Shift[p1](Locate?(r1)), …)
+    A(r) = And(Detect[n](x), Detect[a1](x), …, Shift[p1](A(r1)), …)
     Locate(A) = softmax(α·A, β)                      # cells + the null ("no referent") class
 
-where ``Locate?(r)`` is the cell part of the nested expression's Locate distribution (null mass
-excluded, so a nested expression that refers to nothing shifts nothing). Every Locate of an
-expression tree is returned, outermost first (the order of :meth:`Ref.walk`), so training can
-supervise each one and the likelihood can ask each one whether it resolved.
+As in the paper, a Shift remaps the nested noun phrase's *attention map* ``A(r1)`` ("an output of
+a subgraph for a noun phrase is an attention map that highlights the positions for the
+corresponding objects"); the ``Locate?`` of the layout string is that nested expression's own
+Locate, evaluated alongside — not fed forward — so that training can supervise it and the
+likelihood can ask whether the reference resolved. (Feeding the softmax forward instead spreads
+a tiny background over every cell, whose gradients Adam amplifies until every kernel entry never
+seen in training has decayed: measured, the dz = +3 layer of "left of" fell from 0.1 to 0.007.)
+An absent reference has a zero map, so it shifts nothing. Every Locate of an expression tree is
+returned, outermost first (the order of :meth:`Ref.walk`).
 
 Programs are batched by *structure* (the shape of the relation tree, :func:`structure`): samples
 whose expressions have the same structure share one pass; their words are index tensors and
@@ -185,8 +190,8 @@ class Grounder(nn.Module):
         nested: list[torch.Tensor] = []
         B = a.shape[0]
         for prep, sub in ref.relations:
-            sub_logits, sub_const = self._resolve(sub, x)
-            p = torch.softmax(sub_logits[0], dim=1)[:, :-1]
+            p, sub_nested, sub_const = self.attend(sub, x)
+            sub_logits = [self.locate(p)] + sub_nested
             if isinstance(x, SparseGrids) and sub_const:
                 if bool((bg == 0).all()):
                     # this map is 0 off the occupied cells whatever the Shift says there

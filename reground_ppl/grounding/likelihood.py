@@ -23,10 +23,10 @@ compiled once — per Detect word ``w`` and occupied cell ``m`` the base pre-act
 ``T_w[l, m] = w_l (1 − u_{m,l})`` — and a configuration then costs a table look-up per anchor
 (adding each *distinct* label of a shared cell once: grid.py's union semantics). Empty cells have
 the constant ``relu(b)``. Where some Detect of an expression has ``b ≤ 0`` its attention is exactly 0
-on every empty cell, so only the ``M`` occupied cells matter; a Shift from a map that is constant
-(``p_0``) on empty cells is then
+on every empty cell, so only the ``M`` occupied cells matter; a Shift from a map ``a`` that is constant
+(``a_0``) on empty cells is then
 
-.. math:: (K ⊗ p)(c_m) = p_0 \, Σ_{c'} K(c_m − c') + Σ_{m'} (p_{m'} − p_0) K(c_m − c_{m'}),
+.. math:: (K ⊗ a)(c_m) = a_0 \, Σ_{c'} K(c_m − c') + Σ_{m'} (a_{m'} − a_0) K(c_m − c_{m'}),
 
 a ``(B, M) × (M, M)`` product. Expressions without that zero fall back to exact per-configuration
 maps over all cells (never to a full 128-channel grid pass). :meth:`GroundingLikelihood.log_prob_plain`
@@ -300,7 +300,7 @@ class GroundingLikelihood:
         subs = []
         for prep, sub_plan in plan["relations"]:
             sub = self._eval_ref(sub_plan, ctx, log_qs)
-            subs.append((prep, self._locate_probs(sub)))
+            subs.append((prep, self._as_input(sub)))
         if plan["sparse"]:
             for prep, probs in subs:
                 occ = occ * self._shift_at_occupied(prep, probs)
@@ -321,16 +321,12 @@ class GroundingLikelihood:
         null = torch.full((m.occ.shape[0] if isinstance(m, _Sparse) else m.full.shape[0],), self.null, dtype=self.dtype)
         return null
 
-    def _locate_probs(self, m: _Sparse | _Dense):
-        a = self.scale
+    @staticmethod
+    def _as_input(m: _Sparse | _Dense):
+        """A nested expression's attention map as a Shift input (the map itself, as in the paper)."""
         if isinstance(m, _Dense):
-            logits = torch.cat([a * m.full, self._logits(m).unsqueeze(1)], dim=1)
-            return ("dense", torch.softmax(logits, dim=1)[:, :-1])
-        parts = [a * m.occ, self._logits(m).unsqueeze(1)]
-        if self.n_empty:
-            parts.append((a * m.bg + math.log(self.n_empty)).unsqueeze(1))
-        log_z = torch.logsumexp(torch.cat(parts, dim=1), dim=1, keepdim=True)
-        return ("sparse", torch.exp(a * m.occ - log_z), torch.exp(a * m.bg.unsqueeze(1) - log_z).squeeze(1))
+            return ("dense", m.full)
+        return ("sparse", m.occ, m.bg)
 
     def _log_q(self, m: _Sparse | _Dense) -> torch.Tensor:
         a = self.scale

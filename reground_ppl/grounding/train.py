@@ -107,15 +107,16 @@ def batch_loss(grounder: Grounder, x: torch.Tensor, groups: list[dict]) -> torch
 
 @torch.no_grad()
 def predictions(grounder: Grounder, samples: list[Sample], builder: GridBuilder, chunk: int = 256):
-    """Per sample, per top-level tree: (predicted cell of the outermost Locate — ``n_cells`` is null —,
-    the expected cell set, ``log q`` of every node)."""
+    """Per sample, per top-level tree: (the predicted cell — the outermost Locate's most probable
+    *cell*, as the paper predicts; the null class is the likelihood's business —, the expected cell
+    set, ``log q`` of every node)."""
     out: list[list] = [[None] * len(s.targets) for s in samples]
     for start in range(0, len(samples), chunk):
         part = samples[start:start + chunk]
         x, groups = collate(part, builder)
         for g in groups:
             logits = tree_logits(grounder, x, g)
-            pred = logits[0].argmax(dim=1)
+            pred = logits[0][:, :-1].argmax(dim=1)
             log_q = torch.stack([log_q_dense(lg) for lg in logits], dim=1)
             for k, (row, tree) in enumerate(zip(g["rows"], g["trees"])):
                 out[start + row][tree] = (int(pred[k]), g["targets"][k][0], log_q[k])

@@ -90,7 +90,7 @@ class ClassifierNet(nn.Module):
             layers: list[nn.Module] = [nn.Conv2d(cin, cout, 3, padding=1, bias=False), nn.BatchNorm2d(cout), nn.ReLU()]
             return layers + ([nn.MaxPool2d(2)] if pool else [])
 
-        w = width
+        w = self.width = width
         self.features = nn.Sequential(*block(4, w), *block(w, 2 * w), *block(2 * w, 4 * w), *block(4 * w, 4 * w, False))
         self.head = nn.Sequential(nn.Linear(4 * w + n_geo, 96), nn.ReLU(), nn.Dropout(0.2), nn.Linear(96, n_classes))
 
@@ -207,7 +207,7 @@ def _fit_temperature(logits: torch.Tensor, y: torch.Tensor) -> float:
         return loss
 
     opt.step(closure)
-    return float(log_t.exp())
+    return float(log_t.detach().exp())
 
 
 def _logits(net: ClassifierNet, crops: np.ndarray, geo: np.ndarray, batch: int = 512) -> torch.Tensor:
@@ -385,7 +385,7 @@ def save_classifier(model: PerceptionModel, path: str | os.PathLike, metrics: di
     tensors["nominal_extent"] = torch.from_numpy(np.ascontiguousarray(model.nominal_extent)).float()
     meta = {"categories": json.dumps(list(model.categories)), "temperature": repr(model.temperature),
             "colour_words": json.dumps(list(COLOUR_WORDS)), "hist_bins": json.dumps(list(HIST_BINS)),
-            "crop": str(CROP), "vocabulary": vocabulary().digest}
+            "crop": str(CROP), "width": str(model.net.width), "vocabulary": vocabulary().digest}
     fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".tmp")
     os.close(fd)
     save_file(tensors, tmp, metadata=meta)
@@ -421,8 +421,13 @@ def load_classifier(path: str | os.PathLike = DEFAULT_PATH) -> PerceptionModel:
         raise WeightsError(f"classifier weights name category {unknown[0]!r}, not in the vocabulary")
     if tuple(json.loads(meta["colour_words"])) != COLOUR_WORDS or tuple(json.loads(meta["hist_bins"])) != HIST_BINS:
         raise WeightsError("classifier weights were trained for other colour words or histogram bins")
-    net = ClassifierNet(len(categories))
-    net.load_state_dict({k[4:]: v for k, v in tensors.items() if k.startswith("net.")})
+    if int(meta.get("crop", CROP)) != CROP:
+        raise WeightsError(f"classifier weights {str(path)!r} were trained on {meta['crop']}-pixel crops, not {CROP}")
+    net = ClassifierNet(len(categories), width=int(meta.get("width", 16)))
+    try:
+        net.load_state_dict({k[4:]: v for k, v in tensors.items() if k.startswith("net.")})
+    except RuntimeError as exc:
+        raise WeightsError(f"classifier weights {str(path)!r} do not fit the network: {str(exc).splitlines()[0]}") from None
     net.eval()
     return PerceptionModel(net, categories, float(meta["temperature"]), tensors["colour.weight"].double().numpy(),
                            tensors["colour.bias"].double().numpy(), tensors["nominal_extent"].double().numpy(), actual)

@@ -9,8 +9,9 @@
    footprint; points above the workspace (the person's hand) are not objects.
 4. **Percepts.** Neighbouring pixels belong together when their 3-D points are closer than
    ``τ(Z) = τ_0 + τ_1 Z``: a depth discontinuity separates an object from the one it occludes
-   (objects on the table do not touch). Connected components are the percepts; fragments too small
-   to be an object join the nearest component within 2 cm in 3-D, or are dropped.
+   (objects on the table do not touch). Connected components closer than ``merge_gap`` in 3-D are
+   one object cut by its own depth steps (a mug's handle) and are merged; fragments too small to be
+   an object join the nearest component within 2 cm in 3-D, or are dropped.
 """
 
 from __future__ import annotations
@@ -123,6 +124,39 @@ def _cuts(points: np.ndarray, depth: np.ndarray, mask: np.ndarray, tau0: float, 
     return cut
 
 
+def _merge_touching(groups: list[np.ndarray], flat_pts: np.ndarray, gap: float) -> list[np.ndarray]:
+    """Merge components whose 3-D points come within ``gap`` of each other: parts of one object
+    that a depth step cut apart (a mug's handle). Objects on the table stand further apart."""
+    from scipy.spatial import cKDTree
+
+    n = len(groups)
+    if n < 2:
+        return groups
+    subs = [flat_pts[g[:: max(1, len(g) // 600)]] for g in groups]
+    trees = [cKDTree(s_) for s_ in subs]
+    lo = np.stack([s_.min(0) for s_ in subs])
+    hi = np.stack([s_.max(0) for s_ in subs])
+    parent = list(range(n))
+
+    def root(i: int) -> int:
+        while parent[i] != i:
+            parent[i] = parent[parent[i]]
+            i = parent[i]
+        return i
+
+    for i in range(n):
+        for j in range(i + 1, n):
+            if np.any(lo[i] - hi[j] > gap) or np.any(lo[j] - hi[i] > gap):
+                continue  # boxes apart: no point pair can be close
+            d, _ = trees[i].query(subs[j], distance_upper_bound=gap)
+            if np.isfinite(d).any():
+                parent[root(j)] = root(i)
+    merged: dict[int, list[np.ndarray]] = {}
+    for i, g in enumerate(groups):
+        merged.setdefault(root(i), []).append(g)
+    return [np.concatenate(v) for v in merged.values()]
+
+
 def _groups(labels: np.ndarray, n: int) -> list[np.ndarray]:
     """Flat pixel indices of each label ``0 … n−1`` (one sort instead of ``n`` scans)."""
     flat = labels.ravel()
@@ -132,7 +166,8 @@ def _groups(labels: np.ndarray, n: int) -> list[np.ndarray]:
 
 
 def segment(rgb: np.ndarray, depth: np.ndarray, camera: Camera, workspace: Workspace = DEFAULT_WORKSPACE,
-            seed: int = 0, min_area: int | None = None, tau0: float = 0.006, tau1: float = 0.008) -> tuple[list[Percept], np.ndarray, Plane]:
+            seed: int = 0, min_area: int | None = None, tau0: float = 0.006, tau1: float = 0.008,
+            merge_gap: float = 0.008) -> tuple[list[Percept], np.ndarray, Plane]:
     """Percepts of one RGB-D frame: ``(percepts, height map (H, W), table plane)``.
 
     ``min_area`` (pixels, default scaled to 150 at 640 × 480) separates objects from fragments.
@@ -152,7 +187,7 @@ def segment(rgb: np.ndarray, depth: np.ndarray, camera: Camera, workspace: Works
     labels = labels.astype(np.int32) - 1  # −1: not an object pixel
     groups = _groups(labels + 1, n)[1:]
     flat_pts = pts.reshape(-1, 3)
-    big = [g for g in groups if len(g) >= min_area]
+    big = _merge_touching([g for g in groups if len(g) >= min_area], flat_pts, merge_gap)
     small = [g for g in groups if 0 < len(g) < min_area]
     keep = np.full(labels.size, -1, dtype=np.int32)
     for k, g in enumerate(big):

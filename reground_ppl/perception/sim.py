@@ -172,10 +172,10 @@ def _open(outer: list[tuple[float, float]], wall: float) -> list[tuple[float, fl
     return [(0.0, 0.0)] + list(outer) + list(reversed(inner)) + [(0.0, wall)]
 
 
-_POT = _open([(0.049, 0.0), (0.050, 0.092)], 0.004)
+_POT = _open([(0.041, 0.0), (0.041, 0.100)], 0.004)  # the mug's body without its handle
 _BOWL = _open([(0.035, 0.0), (0.055, 0.012), (0.068, 0.030), (0.076, 0.055)], 0.004)
 _PLATE = [(0.0, 0.0), (0.075, 0.0), (0.110, 0.017), (0.106, 0.019), (0.072, 0.010), (0.0, 0.010)]
-_CUP = [(0.0, 0.0), (0.029, 0.0), (0.038, 0.100), (0.040, 0.100), (0.040, 0.106), (0.030, 0.109), (0.0, 0.109)]
+_CUP = [(0.0, 0.0), (0.031, 0.0), (0.035, 0.108), (0.036, 0.108), (0.036, 0.113), (0.030, 0.116), (0.0, 0.116)]  # lidded, barely tapered
 _CAN = [(0.0, 0.0), (0.029, 0.0), (0.033, 0.006), (0.033, 0.112), (0.030, 0.117), (0.027, 0.117), (0.026, 0.114), (0.0, 0.114)]
 _BOTTLE = [(0.0, 0.0), (0.034, 0.0), (0.034, 0.125), (0.026, 0.148), (0.014, 0.162), (0.013, 0.195), (0.015, 0.196), (0.015, 0.205), (0.0, 0.205)]
 _JAR = [(0.0, 0.0), (0.046, 0.0), (0.046, 0.088), (0.040, 0.094), (0.043, 0.095), (0.043, 0.115), (0.0, 0.115)]
@@ -381,7 +381,7 @@ class Sequence:
     events: dict[str, object]
 
 
-def _hand_over(camera: Camera, target: tuple[float, float, float], z: float = 0.40) -> tuple[float, float, float]:
+def _hand_over(camera: Camera, target: tuple[float, float, float], z: float = 0.37) -> tuple[float, float, float]:
     """A point on the camera ray to ``target`` at height ``z``: a hand there hides the target."""
     eye = np.asarray(camera.eye)
     tgt = np.asarray(target)
@@ -555,7 +555,7 @@ class World:
                 self._hand = None
             return
         if self._hand is None:
-            vs = p.createVisualShape(p.GEOM_BOX, halfExtents=[0.075, 0.085, 0.02], rgbaColor=[0.87, 0.68, 0.55, 1],
+            vs = p.createVisualShape(p.GEOM_BOX, halfExtents=[0.055, 0.065, 0.015], rgbaColor=[0.87, 0.68, 0.55, 1],
                                      physicsClientId=self.client)
             self._hand = p.createMultiBody(baseMass=0, baseVisualShapeIndex=vs, physicsClientId=self.client)
         p.resetBasePositionAndOrientation(self._hand, list(position), [0, 0, 0, 1], physicsClientId=self.client)

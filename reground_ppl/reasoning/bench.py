@@ -132,8 +132,9 @@ def make_case(seed: int, inconsistent: bool, n_range: tuple[int, int] = (3, 8), 
 
     The named category is unique under the true labels. In an inconsistent case the implicated
     anchor's top label is wrong (p ∈ [0.5, 0.75]) and its true label is the second candidate; with
-    probability ``decoy`` another anchor also lists the named label as its second candidate (less
-    probable than the implicated's), so that the prior or the relation must decide."""
+    probability ``decoy`` another anchor also lists the named label as its second candidate, at
+    prior odds below 0.8 × the implicated's (so that the case has one right answer), and the prior
+    or the relation must decide."""
     rng = random.Random(seed)
     spec = GridSpec()
     v = vocabulary()
@@ -171,20 +172,20 @@ def make_case(seed: int, inconsistent: bool, n_range: tuple[int, int] = (3, 8), 
         unused = [c for c in cats if c not in truth]
         labelled = []
         decoy_at = rng.choice([i for i in others if anchors[i].id != held]) if others and rng.random() < decoy else None
-        p_true_second = None
+        odds = None
         if inconsistent:
             wrong = rng.choice(unused)
             p1 = rng.uniform(0.5, 0.75)
-            p2 = rng.uniform(0.15, 1.0 - p1)
-            p_true_second = p2
-            labels_j = {wrong: p1, named: min(p2, p1 - 1e-3)}
+            p2 = min(rng.uniform(0.15, 1.0 - p1), p1 - 1e-3)
+            odds = p2 / p1
+            labels_j = {wrong: p1, named: p2}
         for i, a in enumerate(anchors):
             if i == j and inconsistent:
                 labels = labels_j
             elif i == decoy_at:
                 labels = _labels(rng, truth[i], 2, unused, (0.55, 0.95), second=named)
-                if p_true_second is not None:
-                    labels[named] = min(labels[named], 0.8 * p_true_second)
+                if odds is not None:  # the decoy's prior odds for the named label stay below the implicated's
+                    labels[named] = min(labels[named], 0.8 * odds * labels[truth[i]])
             else:
                 labels = _labels(rng, truth[i], 2, unused, (0.55, 0.95))
             labelled.append(Anchor(a.id, a.position, labels, a.color, a.size, a.shape))
@@ -289,7 +290,7 @@ def importance_study(grounder, samples=(100, 1_000, 10_000, 100_000), ns=(8, 12,
         program = _study_program(scene, seed + n)
         lik = _likelihood(grounder, scene, program)
         cands = Candidates.from_scene(scene, k)
-        nouns = program_nouns(program)
+        lik.log_prob(cands.to_nouns(cands.decode(torch.arange(1))))  # warm the likelihood's caches
         for name in proposals:
             key = (n, k, name == "vocabulary")
             if key not in refs:
@@ -298,7 +299,7 @@ def importance_study(grounder, samples=(100, 1_000, 10_000, 100_000), ns=(8, 12,
             ref, how = refs[key]
             q = make_proposal(name, scene, program, k, cands)
             t = time.perf_counter()
-            post = importance_posterior(q, lik.log_prob, s, seed=seed + 1, nouns=nouns)
+            post = importance_posterior(q, lik.log_prob, s, seed=seed + 1)
             dt = time.perf_counter() - t
             rows.append({"sweep": sweep, "proposal": name, "n": n, "k": k, "samples": s,
                          "max_abs_error": float((post.marginals - ref.marginals).abs().max()),
@@ -400,6 +401,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--out", default="inference/results")
     p.add_argument("--weights", default=None)
     p.add_argument("--threads", type=int, default=1)
+    p.add_argument("--untrained", action="store_true", help="time with an untrained grounder")
     args = p.parse_args(argv)
     import importlib.util
     import sys
@@ -414,7 +416,8 @@ def main(argv: list[str] | None = None) -> int:
         mod = importlib.util.module_from_spec(spec)
         spec.loader.exec_module(mod)
         mod.main(["--out", args.out, "--threads", str(args.threads)] + (["--quick"] if args.quick else [])
-                 + (["--weights", args.weights] if args.weights else []))
+                 + (["--weights", args.weights] if args.weights else [])
+                 + (["--untrained"] if args.untrained and study != "relabel" else []))
     return 0
 
 

@@ -9,8 +9,9 @@ configuration at a time) so that comparing paths exercises both.
   for every label that several anchors share, squashed to a log-probability.
 * :class:`SymbolicLikelihood` — a rule-based grounder of a :class:`~reground_ppl.language.Program`:
   :math:`p(g \mid c, i)` is ``hit`` when every referring expression resolves to exactly one
-  anchor under the labels ``c`` (noun, adjectives and spatial relations checked geometrically in
-  the grid as the grounder's training data defines them), ``miss`` otherwise. The definite article's uniqueness is built in.
+  anchor under the labels ``c`` (noun, adjectives and spatial relations checked on the grid as
+  the grounder's training data defines them), ``miss`` otherwise. The definite article's
+  uniqueness is built in.
 """
 
 from __future__ import annotations
@@ -75,7 +76,6 @@ class SymbolicLikelihood:
         self.log_hit, self.log_miss = math.log(hit), math.log(miss)
         self.vocab = vocab or vocabulary()
         self.spec = GridSpec(GridSpec().shape, scene.workspace)
-        self.pos = torch.tensor([a.position for a in scene.anchors], dtype=torch.float64).reshape(-1, 3)
         self.refs = [r for step in program.steps for ref in step.refs() for r in ref.walk()]
         self.needs_held = any(isinstance(s, Place) and s.object == IT for s in program.steps)
 

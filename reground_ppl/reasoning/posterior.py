@@ -20,6 +20,8 @@ from .model import Candidates
 
 __all__ = ["Posterior", "WeightedSum", "ReferentPattern"]
 
+DENSE_BITS = 22  # up to 4M patterns kept densely (32 MB)
+
 
 class ReferentPattern:
     r"""Which anchors carry the instruction's nouns: the part of a configuration that decides what
@@ -97,6 +99,10 @@ class WeightedSum:
         self.pattern = pattern
         self.pattern_codes: torch.Tensor | None = None  # (P, W) distinct patterns seen
         self.pattern_w = torch.zeros(0, dtype=torch.float64)  # their weights (same shift)
+        # few bits: one dense slot per pattern (index_add, no sorting)
+        self.dense = pattern is not None and pattern.n_bits <= DENSE_BITS
+        if self.dense:
+            self.pattern_w = torch.zeros(1 << pattern.n_bits, dtype=torch.float64)
         self.shift = -math.inf  # running max of log_w
         self.total = torch.zeros((), dtype=torch.float64)  # Σ exp(log_w − shift)
         self.per = torch.zeros(cands.n_anchors * cands.k_max, dtype=torch.float64)
@@ -129,7 +135,9 @@ class WeightedSum:
         n = self.cands.n_anchors
         if n:
             self.per.index_add_(0, self.cands.flat(idx).reshape(-1), w.unsqueeze(1).expand(-1, n).reshape(-1))
-        if self.pattern is not None:
+        if self.dense:
+            self.pattern_w.index_add_(0, self.pattern.codes(idx)[:, 0], w)
+        elif self.pattern is not None:
             codes = self.pattern.codes(idx)
             if self.pattern_codes is not None:
                 codes = torch.cat([self.pattern_codes, codes])
@@ -148,9 +156,13 @@ class WeightedSum:
 
     def pattern_probability(self, idx: torch.Tensor) -> float | None:
         """Posterior mass of the referent pattern of configuration ``idx`` ``(N,)``."""
-        if self.pattern is None or self.pattern_codes is None or float(self.total) <= 0:
+        if self.pattern is None or float(self.total) <= 0:
             return None
         code = self.pattern.codes(idx.unsqueeze(0))
+        if self.dense:
+            return float(self.pattern_w[int(code[0, 0])] / self.total)
+        if self.pattern_codes is None:
+            return None
         hit = (self.pattern_codes == code).all(1)
         return float(self.pattern_w[hit].sum() / self.total)
 

@@ -88,7 +88,7 @@ class RelabelResult:
 
     @property
     def method(self) -> str:
-        return {"brute": "exact", "pyro": "pyro"}.get(self.posterior.method, self.posterior.method)
+        return self.posterior.method
 
     @property
     def map_configuration(self) -> dict[str, str]:

@@ -1,0 +1,128 @@
+"""Grounding an instruction under one labelling: which anchor each step acts on, and where.
+
+:func:`ground` runs the program on the scene's grid under one label per anchor (default: each
+anchor's top label) and returns CONTRACT.md's ``ground --json`` document: for a *pick* the target
+anchor and its probability; for a *place* the object ("it": the object picked in an earlier step,
+else ``held``, else the scene's held anchor), the reference anchor, the relation and the
+placement position (:mod:`.position`).
+
+An expression *has a referent* when its Locate puts more mass on its best cell than on the null
+class; ``"grounded"`` is false when some expression (nested ones included) has none, or when
+"it" names nothing, and that step then says which (``"target": null``, ``"reference": null``…).
+A step's ``probability`` is the product, over the step's expressions and their nested ones, of the
+probability of the chosen cell. Where two anchors share the chosen cell, the one whose own
+features fit the expression's Detect words best is named.
+"""
+
+from __future__ import annotations
+
+from typing import Mapping, Sequence
+
+import torch
+
+from ..anchoring.scene import Scene
+from ..errors import GridError
+from ..language.program import IT, Pick, Place, Program, Ref
+from .executor import Grounder
+from .grid import attribute_vector, encode_scene, grids, label_indices
+from .likelihood import calibrated_log_prob, log_q_dense, resolution_feature
+from .position import place_position
+
+__all__ = ["ground"]
+
+
+def _labels(scene: Scene, labels) -> list[str] | None:
+    if labels is None:
+        return None
+    if isinstance(labels, Mapping):
+        unknown = set(labels) - set(scene.ids)
+        if unknown:
+            raise GridError(f"labels: {sorted(unknown)[0]!r} names no anchor")
+        return [labels.get(a.id, a.top_label) for a in scene.anchors]
+    return list(labels)
+
+
+def ground(grounder: Grounder, scene: Scene, program: Program, labels: Sequence[str] | Mapping[str, str] | None = None,
+           held: str | None = None, instruction: str | None = None) -> dict:
+    """The grounding of ``program`` in ``scene`` under ``labels`` (CONTRACT.md ``ground --json``)."""
+    vocab = grounder.vocab
+    program.validate(vocab)
+    if held is not None:
+        scene.anchor(held)
+    names = _labels(scene, labels)
+    enc = encode_scene(scene, grounder.spec, vocab)
+    cfg = label_indices(scene, names, vocab)
+    label_of = {a.id: vocab.noun_names[int(c)] for a, c in zip(scene.anchors, cfg)}
+    with torch.no_grad():
+        x = grids(enc, cfg.unsqueeze(0))
+        trees = grounder.execute(program, x)
+    spec = enc.spec
+    cells = [int(c) for c in enc.cells]
+
+    def anchor_at(cell: int, ref: Ref) -> str | None:
+        ids = [a.id for a, c in zip(scene.anchors, cells) if c == cell]
+        if len(ids) <= 1:
+            return ids[0] if ids else None
+        return max(ids, key=lambda i: _own_score(grounder, scene.anchor(i), label_of[i], ref))
+
+    results = []  # per top-level expression: (anchor id or None, probability, all resolved)
+    all_log_q = []
+    for tree, ref in zip(trees, [r for s in program.steps for r in s.refs()]):
+        prob, resolved, target = 1.0, True, None
+        nodes = list(ref.walk())
+        for k, (lg, node) in enumerate(zip(tree, nodes)):
+            p = torch.softmax(lg[0], dim=0)
+            best = int(p[:-1].argmax())
+            prob *= float(p[best])
+            has = bool(p[best] > p[-1])
+            resolved = resolved and has
+            if k == 0:
+                target = anchor_at(best, node) if has else None
+        all_log_q.extend(float(log_q_dense(lg)[0]) for lg in tree)
+        results.append((target, prob, resolved))
+
+    steps, grounded = [], True
+    it = held if held is not None else scene.held
+    r = iter(results)
+    for step in program.steps:
+        if isinstance(step, Pick):
+            target, prob, ok = next(r)
+            steps.append({"action": "pick", "target": target, "probability": round(prob, 6)})
+            grounded &= ok and target is not None
+            if target is not None:
+                it = target
+            continue
+        if step.object == IT:
+            obj, prob, ok_obj = it, 1.0, it is not None
+        else:
+            obj, prob, ok_obj = next(r)
+        ref_id, rprob, ok_ref = next(r)
+        doc = {"action": "place", "object": obj, "reference": ref_id, "relation": step.relation,
+               "position": None, "probability": round(prob * rprob, 6)}
+        if ref_id is not None:
+            placement = place_position(scene, obj, step.relation, ref_id, spec, vocab)
+            doc["position"] = list(placement.position)
+            doc["fits"] = placement.fits
+        grounded &= ok_obj and ok_ref and obj is not None and ref_id is not None
+        steps.append(doc)
+        it = obj
+    log_q = torch.tensor([all_log_q], dtype=torch.float32)
+    out = {"instruction": instruction if instruction is not None else program.layout(), "steps": steps,
+           "grounded": bool(grounded),
+           "log_likelihood": round(float(calibrated_log_prob(resolution_feature(log_q), grounder.calibration)[0]), 6),
+           "labels": label_of}
+    return out
+
+
+def _own_score(grounder: Grounder, anchor, label: str, ref: Ref) -> float:
+    """The Detect product of ``ref``'s words on one anchor alone (ties inside a shared cell)."""
+    vocab = grounder.vocab
+    v = attribute_vector(anchor, vocab)
+    v[vocab.noun_channel(label)] = 1.0
+    with torch.no_grad():
+        i = vocab.noun_names.index(ref.noun)
+        s = torch.relu(grounder.nouns.weight[i] @ v + grounder.nouns.bias[i])
+        for a in ref.adjectives:
+            j = vocab.adjective_names.index(a)
+            s = s * torch.relu(grounder.adjectives.weight[j] @ v + grounder.adjectives.bias[j])
+    return float(s)

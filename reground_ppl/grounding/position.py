@@ -1,0 +1,146 @@
+"""The Position module (paper §2.2): where to put an object, relative to a reference anchor.
+
+"It merely calculates the position available in the direction of the preposition from the target
+anchor, where the source anchor can fit." Pure geometry in the table frame (+x behind, −x in
+front, +y left, −y right, +z up), following the preposition's ``kind`` and ``direction`` in the
+vocabulary and the grid meaning of :mod:`.semantics`:
+
+* ``direction``: along the direction's unit vector from the reference, at increasing distance
+  (10 cm, 15 cm, …), trying small lateral offsets too — the first spot that is free;
+* ``adjacent`` / ``proximity``: the free spot on a ring around the reference (8–10 cm / 12–20 cm)
+  nearest the direction of the workspace centre;
+* ``distance``: the free spot of a 5 cm lattice that is farthest from the reference;
+* ``support`` and ``vertical`` upward: on top of the reference (its top taken as twice its centre
+  height above the table); ``vertical`` downward: at the reference's footprint on the table;
+* ``containment``: at the reference's centre.
+
+A spot is *free* when no other anchor's centre lies within ``clearance`` (horizontally) and it is
+inside the workspace; the moved object itself never blocks, nor does the reference for the
+support / vertical / containment kinds. The object keeps its resting height (its centre height
+above the table) when put on the table. Where nothing is free, the least crowded candidate is
+returned with ``fits=False``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from ..anchoring.scene import Anchor, Scene
+from ..errors import ProgramError
+from ..frame import GridSpec
+from ..vocabulary import Vocabulary, vocabulary
+from .semantics import holds
+
+__all__ = ["Placement", "place_position", "CLEARANCE"]
+
+CLEARANCE = 0.06  # metres between centres, horizontally
+_DEFAULT_HEIGHT = 0.04  # resting centre height of an unknown object
+
+
+@dataclass(frozen=True)
+class Placement:
+    position: tuple[float, float, float]
+    fits: bool  # a free spot satisfying the relation was found
+
+
+def _resting_height(obj: Anchor | None, scene: Scene) -> float:
+    if obj is None:
+        return _DEFAULT_HEIGHT
+    h = obj.position[2] - scene.workspace.z[0]
+    return min(max(h, 0.01), 0.15)
+
+
+def place_position(scene: Scene, obj: str | None, relation: str, reference: str,
+                   spec: GridSpec | None = None, vocab: Vocabulary | None = None,
+                   clearance: float = CLEARANCE) -> Placement:
+    """Where to put anchor ``obj`` (``None``: an unknown object) ``relation`` the anchor ``reference``."""
+    vocab = vocab or vocabulary()
+    try:
+        prep = vocab.preposition(relation)
+    except Exception:  # noqa: BLE001 - VocabularyError names it; report as a program fault
+        raise ProgramError(f"program: unknown preposition {relation!r}") from None
+    ws = scene.workspace
+    spec = GridSpec((spec or GridSpec()).shape, ws)
+    ref = scene.anchor(reference)
+    moved = scene.anchor(obj) if obj is not None else None
+    h = _resting_height(moved, scene)
+    z_table = ws.z[0] + h
+    rx, ry, rz = ref.position
+    stack = prep.kind in ("support", "vertical", "containment")
+    blockers = [a.position for a in scene.anchors
+                if a.id != obj and not (stack and a.id == reference)]
+
+    def inside(p) -> bool:
+        return ws.contains(p)
+
+    def free(p) -> bool:
+        return all(math.hypot(p[0] - q[0], p[1] - q[1]) >= clearance for q in blockers)
+
+    def related(p) -> bool:
+        # the grid meaning of the relation (for a stack: the reference's column)
+        t, r = spec.cell_of(p), spec.cell_of(ref.position)
+        if stack:
+            return t[:2] == r[:2]
+        return holds(prep, (t[0] - r[0], t[1] - r[1], t[2] - r[2]))
+
+    def crowd(p) -> float:
+        return min((math.hypot(p[0] - q[0], p[1] - q[1]) for q in blockers), default=math.inf)
+
+    def clamp(p):
+        return tuple(min(max(v, lo), hi) for v, lo, hi in zip(p, ws.lo, ws.hi))
+
+    def choose(cands) -> Placement:
+        cands = [clamp(c) for c in cands if inside(c)]
+        for c in cands:
+            if free(c) and related(c):
+                return Placement(_round(c), True)
+        if not cands:
+            return Placement(_round(clamp((rx, ry, z_table))), False)
+        rel = [c for c in cands if related(c)] or cands
+        return Placement(_round(max(rel, key=crowd)), False)
+
+    if prep.kind == "direction":
+        ux, uy, _ = prep.direction
+        n = math.hypot(ux, uy)
+        ux, uy = ux / n, uy / n
+        cands = []
+        s = 0.10
+        while s < 1.2:
+            for lat in (0.0, 0.04, -0.04, 0.08, -0.08):
+                cands.append((rx + s * ux - lat * uy, ry + s * uy + lat * ux, z_table))
+            s += 0.05
+        return choose(cands)
+    if prep.kind in ("adjacent", "proximity"):
+        radii = (0.08, 0.10) if prep.kind == "adjacent" else (0.12, 0.16, 0.20)
+        cx, cy = (ws.x[0] + ws.x[1]) / 2, (ws.y[0] + ws.y[1]) / 2
+        toward = math.atan2(cy - ry, cx - rx)
+        cands = []
+        for r in radii:
+            for k in range(24):
+                # alternate around the direction of the workspace centre
+                step = (k + 1) // 2 * (1 if k % 2 else -1)
+                a = toward + step * (2 * math.pi / 24)
+                cands.append((rx + r * math.cos(a), ry + r * math.sin(a), z_table))
+        return choose(cands)
+    if prep.kind == "distance":
+        cands = []
+        x = ws.x[0] + 0.025
+        while x < ws.x[1]:
+            y = ws.y[0] + 0.025
+            while y < ws.y[1]:
+                cands.append((x, y, z_table))
+                y += 0.05
+            x += 0.05
+        cands.sort(key=lambda c: -math.hypot(c[0] - rx, c[1] - ry))
+        return choose(cands)
+    top = 2 * rz - ws.z[0]  # the reference's top: twice its centre height above the table
+    if prep.kind == "support" or (prep.kind == "vertical" and prep.direction[2] > 0):
+        return choose([(rx, ry, min(top + h, ws.z[1]))])
+    if prep.kind == "vertical":
+        return choose([(rx, ry, z_table)])
+    return choose([(rx, ry, rz)])  # containment
+
+
+def _round(p) -> tuple[float, float, float]:
+    return tuple(round(float(v), 4) for v in p)  # type: ignore[return-value]
