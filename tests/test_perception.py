@@ -236,3 +236,31 @@ def test_shipped_classifier_loads_and_is_verified(tmp_path):
 def test_camera_scaled_keeps_the_field_of_view():
     small = DEFAULT_CAMERA.scaled(320, 240)
     assert isinstance(small, Camera) and small.focal == pytest.approx(DEFAULT_CAMERA.focal / 2)
+
+
+def _naive_crop(rgb, height, percept, size):
+    """Reference for :func:`crop`: mask and pad the whole frame, then cut the window."""
+    import cv2
+
+    from reground_ppl.perception.classifier import HEIGHT_SCALE
+
+    x0, y0, x1, y1 = percept.bbox
+    cx, cy = 0.5 * (x0 + x1), 0.5 * (y0 + y1)
+    half = 0.5 * max(x1 - x0, y1 - y0) * 1.15 + 1
+    H, W = percept.mask.shape
+    a0, b0, a1, b1 = (int(round(v)) for v in (cx - half, cy - half, cx + half, cy + half))
+    pad = max(0, -a0, -b0, a1 - W, b1 - H)
+    img = np.concatenate([rgb, np.clip(height / HEIGHT_SCALE * 255.0, 0, 255)[..., None]], axis=-1)
+    img = np.where(percept.mask[..., None], img, 0.0).astype(np.float32)
+    img = np.pad(img, ((pad, pad), (pad, pad), (0, 0)))
+    patch = cv2.resize(img[b0 + pad:b1 + pad, a0 + pad:a1 + pad], (size, size), interpolation=cv2.INTER_AREA)
+    return np.clip(patch, 0, 255).astype(np.uint8).transpose(2, 0, 1)
+
+
+def test_windowed_crop_equals_the_naive_full_frame_crop(rendered):
+    from reground_ppl.perception.classifier import CROP, crop
+
+    _, frame, _ = rendered
+    percepts, height, _ = segment(frame.rgb, frame.depth, frame.camera)
+    for pc in percepts:
+        assert np.array_equal(crop(frame.rgb, height, pc), _naive_crop(frame.rgb, height, pc, CROP))

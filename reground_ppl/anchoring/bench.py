@@ -33,6 +33,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..errors import SimulationError
 from ..perception.pipeline import Perceiver, perceive_sequence, truth_of
 from ..perception.sim import random_sequence
 from .system import AnchoringSystem, StepResult
@@ -180,6 +181,19 @@ def _evaluate_frame(track: _Track, result: StepResult, tids: list, visible: set,
         track.carry_done = True
 
 
+def _sequence_seeds(seed_base: int, n: int, n_frames: int):
+    """The first ``n`` seeds from ``seed_base`` on whose scene has somewhere to carry an object."""
+    out, seed = [], seed_base
+    while len(out) < n:
+        rng = np.random.default_rng([seed, 3])
+        try:
+            out.append((seed, random_sequence(seed, int(rng.integers(5, 10)), n_frames)))
+        except SimulationError:
+            pass
+        seed += 1
+    return out
+
+
 def run_benchmark(n_sequences: int = 50, n_frames: int = 24, seed_base: int = 0, out_dir: str | os.PathLike | None = OUT,
                   perceiver: Perceiver | None = None, log=print) -> dict:
     """Run the benchmark; write CSV / JSON / PNG under ``out_dir`` (``None``: write nothing)."""
@@ -194,10 +208,8 @@ def run_benchmark(n_sequences: int = 50, n_frames: int = 24, seed_base: int = 0,
     rows = []
     example = None
     t_start = time.time()
-    for n in range(n_sequences):
-        seed = seed_base + n
-        rng = np.random.default_rng([seed, 3])
-        seq = random_sequence(seed, int(rng.integers(5, 10)), n_frames)
+    seeds = _sequence_seeds(seed_base, n_sequences, n_frames)
+    for n, (seed, seq) in enumerate(seeds):
         tracks = {"anchoring": _Track(AnchoringSystem(cats)), "nearest": _Track(NearestAnchoring(cats))}
         t_render = time.perf_counter()
         for k, (state, frame, obs, secs) in enumerate(perceive_sequence(seq, perceiver, noise_seed=seed)):

@@ -20,6 +20,7 @@ import time
 
 import numpy as np
 
+from ..errors import SimulationError
 from ..perception.pipeline import Perceiver, perceive_sequence, truth_of
 from ..perception.sim import random_sequence
 from .matching import DEFAULT_MATCHER, FEATURES, MatchFunction, fit_match_function
@@ -55,7 +56,10 @@ def collect_pairs(seeds, perceiver: Perceiver, n_objects=(4, 9), n_frames: int =
     null = MatchFunction((0.0,) * len(FEATURES), 0.0)
     for n, seed in enumerate(seeds):
         rng = np.random.default_rng(seed)
-        seq = random_sequence(int(seed), int(rng.integers(n_objects[0], n_objects[1] + 1)), n_frames)
+        try:
+            seq = random_sequence(int(seed), int(rng.integers(n_objects[0], n_objects[1] + 1)), n_frames)
+        except SimulationError:  # nowhere to carry an object: not a usable sequence
+            continue
         system = AnchoringSystem(perceiver.model.categories, match=null)
         truth_to_anchor: dict[str, str] = {}
         for state, frame, obs, _ in perceive_sequence(seq, perceiver, noise_seed=int(seed)):

@@ -70,14 +70,14 @@ def crop(rgb: np.ndarray, height: np.ndarray, percept: Percept, size: int = CROP
     H, W = percept.mask.shape
     a0, b0 = int(round(cx - half)), int(round(cy - half))
     a1, b1 = int(round(cx + half)), int(round(cy + half))
-    pad = max(0, -a0, -b0, a1 - W, b1 - H)
-    m = percept.mask
-    img = np.concatenate([rgb, np.clip(height / HEIGHT_SCALE * 255.0, 0, 255)[..., None]], axis=-1)
-    img = np.where(m[..., None], img, 0.0).astype(np.float32)
-    if pad:
-        img = np.pad(img, ((pad, pad), (pad, pad), (0, 0)))
-        a0, a1, b0, b1 = a0 + pad, a1 + pad, b0 + pad, b1 + pad
-    patch = img[b0:b1, a0:a1]
+    # the window, clipped to the image, then zero-padded to its square (only the window is copied)
+    ca0, cb0, ca1, cb1 = max(a0, 0), max(b0, 0), min(a1, W), min(b1, H)
+    m = percept.mask[cb0:cb1, ca0:ca1, None]
+    win = np.concatenate([rgb[cb0:cb1, ca0:ca1].astype(np.float32),
+                          np.clip(height[cb0:cb1, ca0:ca1] / HEIGHT_SCALE * 255.0, 0, 255)[..., None]], axis=-1)
+    win = np.where(m, win, 0.0).astype(np.float32)
+    patch = np.zeros((b1 - b0, a1 - a0, 4), dtype=np.float32)
+    patch[cb0 - b0: cb1 - b0, ca0 - a0: ca1 - a0] = win
     patch = cv2.resize(patch, (size, size), interpolation=cv2.INTER_AREA)
     return np.clip(patch, 0, 255).astype(np.uint8).transpose(2, 0, 1)
 

@@ -124,9 +124,12 @@ def _cuts(points: np.ndarray, depth: np.ndarray, mask: np.ndarray, tau0: float, 
     return cut
 
 
-def _merge_touching(groups: list[np.ndarray], flat_pts: np.ndarray, gap: float) -> list[np.ndarray]:
-    """Merge components whose 3-D points come within ``gap`` of each other: parts of one object
-    that a depth step cut apart (a mug's handle). Objects on the table stand further apart."""
+def _merge_touching(groups: list[np.ndarray], flat_pts: np.ndarray, gap: float, part_gap: float = 0.03,
+                    part_ratio: float = 0.34) -> list[np.ndarray]:
+    """Merge components that are parts of one object cut apart by its own depth steps: those whose
+    3-D points come within ``gap``, and a small part (under ``part_ratio`` of the other's pixels)
+    within ``part_gap`` — a mug's handle seen beside its body. Objects on the table stand further
+    apart than that (:data:`~.sim.GAP`)."""
     from scipy.spatial import cKDTree
 
     n = len(groups)
@@ -146,9 +149,11 @@ def _merge_touching(groups: list[np.ndarray], flat_pts: np.ndarray, gap: float) 
 
     for i in range(n):
         for j in range(i + 1, n):
-            if np.any(lo[i] - hi[j] > gap) or np.any(lo[j] - hi[i] > gap):
-                continue  # boxes apart: no point pair can be close
-            d, _ = trees[i].query(subs[j], distance_upper_bound=gap)
+            small = min(len(groups[i]), len(groups[j])) < part_ratio * max(len(groups[i]), len(groups[j]))
+            reach = part_gap if small else gap
+            if np.any(lo[i] - hi[j] > reach) or np.any(lo[j] - hi[i] > reach):
+                continue
+            d, _ = trees[i].query(subs[j], distance_upper_bound=reach)
             if np.isfinite(d).any():
                 parent[root(j)] = root(i)
     merged: dict[int, list[np.ndarray]] = {}

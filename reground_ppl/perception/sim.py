@@ -311,7 +311,7 @@ def make_object(obj_id: str, category: str, rng: np.random.Generator, color: str
 # Where objects may stand: inside the workspace with a margin, and inside the camera's view.
 PLACEMENT_X = (0.07, 0.72)
 PLACEMENT_Y = (-0.30, 0.30)
-GAP = 0.02
+GAP = 0.035  # footprints this far apart: perception merges an object's parts closer than 3 cm
 
 
 def _free(x: float, y: float, r: float, placed: list[SimObject]) -> bool:
@@ -404,23 +404,32 @@ def random_sequence(seed: int, n_objects: int = 6, n_frames: int = 24, dt: float
     present = {o.id: o for o in objects}
     ids = [o.id for o in objects]
     order = list(rng.permutation(ids))
-    carried, occluded, nudged = str(order[0]), str(order[1]), str(order[2 % len(order)])
-    removed = str(order[3]) if (extra is not None and len(order) > 3) else None
-
-    # the carry: a straight path to a free spot on the other side, clear of everything else
-    start = present[carried]
-    path_end = None
-    others = [o for o in objects if o.id != carried]
-    for _ in range(300):
-        x = rng.uniform(PLACEMENT_X[0] + start.radius, PLACEMENT_X[1] - start.radius)
-        y = -np.sign(start.y or 1.0) * rng.uniform(0.05, PLACEMENT_Y[1] - start.radius)
-        if math.hypot(x - start.x, y - start.y) < 0.25 or not _free(x, y, start.radius, others):
-            continue
-        if all(_segment_distance((start.x, start.y), (x, y), (o.x, o.y)) >= start.radius + o.radius + 0.01 for o in others):
-            path_end = (float(x), float(y))
+    # the carry: a straight path of at least 25 cm to a free spot, clear of everything else; the
+    # first object (in a seeded order) that has one is carried, the clearest path wins otherwise
+    best = None
+    for cand in order:
+        start = present[str(cand)]
+        others = [o for o in objects if o.id != start.id]
+        for _ in range(150):
+            x = rng.uniform(PLACEMENT_X[0] + start.radius, PLACEMENT_X[1] - start.radius)
+            y = rng.uniform(PLACEMENT_Y[0] + start.radius, PLACEMENT_Y[1] - start.radius)
+            if math.hypot(x - start.x, y - start.y) < 0.25 or not _free(x, y, start.radius, others):
+                continue
+            clear = min((_segment_distance((start.x, start.y), (x, y), (o.x, o.y)) - start.radius - o.radius
+                         for o in others), default=1.0)
+            if best is None or clear > best[0]:
+                best = (clear, start.id, (float(x), float(y)))
+            if clear >= 0.02:
+                break
+        if best is not None and best[0] >= 0.02:
             break
-    if path_end is None:  # nothing clear: carry it back and forth in place (still a move)
-        path_end = (start.x, start.y)
+    if best is None:
+        raise SimulationError(f"sequence {seed}: no free spot to carry an object to")
+    _, carried, path_end = best
+    start = present[carried]
+    rest = [str(c) for c in order if str(c) != carried]
+    occluded, nudged = rest[0], rest[1 % len(rest)]
+    removed = rest[2] if (extra is not None and len(rest) > 2) else None
     c0 = int(rng.integers(3, max(4, n_frames // 3)))
     c1 = min(c0 + int(rng.integers(6, 10)), n_frames - 2)
     o0 = int(rng.integers(3, max(4, n_frames - 9)))

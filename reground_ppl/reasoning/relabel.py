@@ -180,6 +180,8 @@ def relabel(scene: Scene, program: Program, likelihood: Any = None, *, grounder:
     anchors = _revisions(scene, cands, post)
     labels = [a.after for a in anchors]
     grounding = ground_fn(scene, program, labels) if ground_fn is not None else None
+    if grounding is not None and instruction is not None:
+        grounding = {**grounding, "instruction": instruction}
     question = clarification(scene, post, program, clarify_threshold) if method != "paper" else None
     return RelabelResult(instruction if instruction is not None else program.layout(), scene, program, post,
                          top_k, seconds, anchors, grounding, question)

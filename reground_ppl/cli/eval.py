@@ -1,0 +1,47 @@
+"""``reground eval [--scenarios 1-6] [--samples N] [--seed N] [--json]``: accuracy of the grounder
+on fresh unconstrained worlds, per scenario, with ground-truth programs and through the parser."""
+
+from __future__ import annotations
+
+import argparse
+
+from . import print_json
+from .train import _positive, scenario_range
+
+HELP = "evaluate the grounder on fresh unconstrained synthetic worlds, per scenario"
+
+__all__ = ["HELP", "add_arguments", "run"]
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--scenarios", type=scenario_range, default=(1, 2, 3, 4, 5, 6), metavar="RANGE",
+                   help="scenarios to evaluate (default 1-6)")
+    p.add_argument("--samples", type=_positive, default=2000, metavar="N", help="worlds per scenario (default 2000)")
+    p.add_argument("--seed", type=int, default=7, metavar="N", help="seed of the test worlds (default 7)")
+    p.add_argument("--weights", metavar="PATH", default=None, help="grounder weights (default: the shipped ones)")
+    p.add_argument("--no-parser", action="store_true", help="skip the accuracy through the spaCy parser")
+    p.add_argument("--calibration", action="store_true",
+                   help="also report the likelihood's ECE / AUROC on held-out positive, absent and ambiguous worlds")
+    p.add_argument("--json", action="store_true", help="print one JSON document")
+
+
+def run(args: argparse.Namespace) -> int:
+    from ..grounding.evaluate import calibration_report, evaluate
+    from ..grounding.weights import load_grounder
+
+    grounder = load_grounder(args.weights)
+    doc = evaluate(grounder, args.scenarios, args.samples, args.seed, parser=not args.no_parser)
+    if args.calibration:
+        doc["calibration"] = calibration_report(grounder, samples=2 * args.samples, seed=args.seed + 1)
+    if args.json:
+        print_json(doc)
+        return 0
+    for s, r in doc["scenarios"].items():
+        line = f"scenario {s}: accuracy {r['accuracy']:.4f} on {r['samples']} worlds"
+        if "parser_accuracy" in r:
+            line += f"; through the parser {r['parser_accuracy']:.4f} (parsed exactly {r['parse_exact']:.4f})"
+        print(line)
+    if "calibration" in doc:
+        c = doc["calibration"]
+        print(f"likelihood: ECE {c['ece']:.4f}, AUROC {c['auroc']:.4f} on {c['samples']} held-out worlds")
+    return 0

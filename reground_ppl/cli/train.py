@@ -1,0 +1,106 @@
+"""``reground train [--scenarios 1-6] [--out models/grounder.pt] [--seed N]``: the curriculum
+(paper §5.2), the likelihood's calibration, and the weights written atomically with their sha256."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import time
+from pathlib import Path
+
+from ..errors import WeightsError
+
+HELP = "train the module grounder on the synthetic curriculum (scenarios 1-6)"
+
+__all__ = ["HELP", "add_arguments", "run", "scenario_range"]
+
+
+def scenario_range(text: str) -> tuple[int, ...]:
+    """``"1-6"``, ``"3"``, ``"1,2,5"`` or ``"2-4,6"`` → scenarios in 1..6 (argparse type)."""
+    out: list[int] = []
+    try:
+        for part in text.split(","):
+            part = part.strip()
+            if "-" in part:
+                lo, hi = (int(v) for v in part.split("-", 1))
+                if lo > hi:
+                    raise ValueError
+                out.extend(range(lo, hi + 1))
+            else:
+                out.append(int(part))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a scenario range such as 1-6 or 1,3") from None
+    if not out or any(s < 1 or s > 6 for s in out):
+        raise argparse.ArgumentTypeError(f"{text!r}: scenarios are 1 to 6")
+    if len(set(out)) != len(out):
+        raise argparse.ArgumentTypeError(f"{text!r}: a scenario is listed twice")
+    return tuple(out)
+
+
+def _positive(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
+    if v < 1:
+        raise argparse.ArgumentTypeError(f"{text!r}: must be at least 1")
+    return v
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--scenarios", type=scenario_range, default=(1, 2, 3, 4, 5, 6), metavar="RANGE",
+                   help="curriculum scenarios, in order (default 1-6)")
+    p.add_argument("--out", default="models/grounder.pt", metavar="PATH",
+                   help="weights file (default models/grounder.pt; its checksum goes to <stem>.sha256)")
+    p.add_argument("--seed", type=int, default=0, metavar="N", help="seed of weights, constraints and data (default 0)")
+    p.add_argument("--max-steps", type=_positive, default=None, metavar="N",
+                   help="cap every scenario at N steps (smoke runs; default: the curriculum's caps)")
+    p.add_argument("--results", default=None, metavar="DIR",
+                   help="where the learning curve PNG and the training record go (default: beside --out)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+
+
+def _check_writable(path: Path) -> None:
+    parent = path.parent if str(path.parent) else Path(".")
+    if path.exists() and path.is_dir():
+        raise WeightsError(f"--out {str(path)!r} is a directory")
+    if not parent.is_dir():
+        raise WeightsError(f"--out {str(path)!r}: directory {str(parent)!r} does not exist")
+    if not os.access(parent, os.W_OK):
+        raise WeightsError(f"--out {str(path)!r}: directory {str(parent)!r} is not writable")
+
+
+def run(args: argparse.Namespace) -> int:
+    out = Path(args.out)
+    _check_writable(out)  # fail before half an hour of training, not after
+    results = Path(args.results) if args.results else out.parent
+    if results.exists() and not results.is_dir():
+        raise WeightsError(f"--results {str(results)!r} is not a directory")
+    from ..grounding.train import TrainConfig, train
+    from ..grounding.weights import save_grounder
+    from ..grounding.plots import plot_learning_curve
+
+    config = TrainConfig(scenarios=args.scenarios, seed=args.seed)
+    if args.max_steps is not None:
+        config.max_steps = {s: args.max_steps for s in range(1, 7)}
+        config.min_steps = min(config.min_steps, args.max_steps)
+        config.calibration_samples = min(config.calibration_samples, 50 * args.max_steps)
+    t0 = time.perf_counter()
+    grounder, record = train(config, progress=not args.quiet,
+                             log=None if not args.quiet else (lambda m: print(m, file=sys.stderr)))
+    command = "reground train " + " ".join(sys.argv[2:]) if sys.argv[1:2] == ["train"] else "reground train"
+    meta = {"seed": args.seed, "scenarios": list(args.scenarios), "command": command,
+            "train_seconds": round(time.perf_counter() - t0, 1),
+            "steps": {k: v["steps"] for k, v in record["scenarios"].items()}}
+    digest = save_grounder(grounder, out, grounder.constraints, meta)
+    results.mkdir(parents=True, exist_ok=True)
+    stem = out.stem
+    plot_learning_curve(record, results / f"{stem}-learning-curve.png")
+    tmp = results / f".{stem}-record.json.tmp"
+    tmp.write_text(json.dumps(record, indent=1) + "\n")
+    os.replace(tmp, results / f"{stem}-record.json")
+    print(f"wrote {out} (sha256 {digest[:16]}…) in {meta['train_seconds']} s; "
+          f"learning curve {results / f'{stem}-learning-curve.png'}")
+    return 0
