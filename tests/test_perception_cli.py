@@ -87,3 +87,14 @@ def _run(argv):
         return main(argv)
     except SystemExit as exc:  # argparse's own usage errors
         return int(exc.code)
+
+
+def test_bad_input_through_the_console_script_is_one_error_line():
+    import subprocess
+    import sys
+
+    proc = subprocess.run([sys.executable, "-m", "reground_ppl", "perceive", "--objects", "0", "--json"],
+                          capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 2
+    assert proc.stdout == ""
+    assert proc.stderr.splitlines() == ["error: objects: 0 is outside 1..12"]

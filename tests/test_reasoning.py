@@ -197,3 +197,34 @@ def test_referent_probability_equals_brute_force(monkeypatch, dense_bits):
 
     expected = sum(float(p[n]) for n, ls in enumerate(names) if pattern(ls) == pattern(mp))
     assert post.referent_probability == pytest.approx(expected, abs=1e-9)
+
+
+@st.composite
+def scenes(draw, max_anchors=5):
+    """Scene documents: random positions, 1–3 listed labels (zeros allowed, sums ≤ 1)."""
+    n = draw(st.integers(1, max_anchors))
+    anchors = []
+    for j in range(n):
+        k = draw(st.integers(1, 3))
+        names = draw(st.lists(st.sampled_from(CATS[:12]), min_size=k, max_size=k, unique=True))
+        w = draw(st.lists(st.integers(0, 5), min_size=k, max_size=k))
+        total = max(sum(w), 1) * draw(st.sampled_from([1.0, 1.25, 2.0]))
+        anchors.append({"id": f"o{j}", "position": [draw(st.floats(0.0, 0.8)), draw(st.floats(-0.4, 0.4)), 0.03],
+                        "labels": {nm: x / total for nm, x in zip(names, w)}})
+    return parse_scene({"anchors": anchors})
+
+
+@settings(max_examples=40)
+@given(scenes(), st.sampled_from(CATS[:12]), st.integers(1, 3))
+def test_exact_equals_brute_force_on_generated_scenes(scene, noun, k):
+    from reground_ppl.language.program import Pick, Program, Ref
+    from reground_ppl.reasoning.factors import SymbolicLikelihood
+
+    lik = SymbolicLikelihood(scene, Program((Pick(Ref(noun)),)))
+    cands = Candidates.from_scene(scene, k)
+    fast, brute = exact_posterior(cands, lik.log_prob, chunk=4), brute_posterior(cands, lik.log_prob_plain)
+    assert_same(fast, brute)  # ties (two-valued likelihood) go to the first configuration in both
+    pyr = pyro_posterior(cands, lik.log_prob) if cands.n_configurations <= 64 else None
+    if pyr is not None:
+        assert_same(pyr, brute, map_too=False)
+        assert abs(pyr.map_log_joint - brute.map_log_joint) < TOL  # a MAP (ties may differ)

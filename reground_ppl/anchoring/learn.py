@@ -4,9 +4,10 @@ The anchoring system runs over rendered sequences (:func:`~reground_ppl.percepti
 in *oracle* mode: each percept goes to the anchor of the simulated object it shows (the
 simulator's mask says which — training only). Every anchor–percept pair inside the Kalman gate is
 a training example: its similarity vector (:data:`~.matching.FEATURES`) and whether it is the
-true pair. A logistic regression on those examples is the match function
-(:func:`~.matching.fit_match_function`); the acceptance threshold is the one that maximises the
-pairs' F1 score on the same data.
+true pair. A logistic regression on those examples, weighted so that matches and non-matches
+have equal mass within each bin of elapsed time (:func:`~.matching.time_balanced_weights`), is the
+match function (:func:`~.matching.fit_match_function`); the acceptance threshold is the one that
+maximises the pairs' weighted F1 score on the same data.
 
 ``python -m reground_ppl.anchoring.learn [--sequences 30] [--seed 0] [--out models/matcher.json]``
 """
@@ -15,6 +16,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 import time
 
@@ -23,7 +25,7 @@ import numpy as np
 from ..errors import SimulationError
 from ..perception.pipeline import Perceiver, perceive_sequence, truth_of
 from ..perception.sim import random_sequence
-from .matching import DEFAULT_MATCHER, FEATURES, MatchFunction, fit_match_function
+from .matching import DEFAULT_MATCHER, FEATURES, MatchFunction, fit_match_function, time_balanced_weights
 from .system import AnchoringSystem
 
 __all__ = ["collect_pairs", "train_matcher", "TRAIN_SEED_BASE"]
@@ -31,18 +33,22 @@ __all__ = ["collect_pairs", "train_matcher", "TRAIN_SEED_BASE"]
 TRAIN_SEED_BASE = 100_000  # training sequences never share a seed with the benchmark's
 
 
-def oracle_for(observations, frame, truth_to_anchor: dict[str, str], alive) -> tuple[dict[int, str | None], list]:
-    """Which anchor each percept truly belongs to (the largest percept of an object wins)."""
+def oracle_for(observations, frame, truth_to_anchor: dict[str, str], alive) -> tuple[dict[int, str | None | bool], list]:
+    """Which anchor each percept truly belongs to (the largest percept of an object wins; a
+    second percept of it, or one of an object without a live anchor, starts a new anchor; a
+    percept of no object is skipped)."""
     tids = []
     for o in observations:
         k = truth_of(o.mask, frame.truth)
         tids.append(frame.objects[k].id if k is not None else None)
-    oracle: dict[int, str | None] = {}
+    oracle: dict[int, str | None | bool] = {}
     seen = set()
     for j in sorted(range(len(observations)), key=lambda j: -int(observations[j].mask.sum())):
         tid = tids[j]
         aid = truth_to_anchor.get(tid) if tid is not None else None
-        if tid is None or tid in seen or aid not in alive:
+        if tid is None:
+            oracle[j] = False  # no object: not an anchor to learn from
+        elif tid in seen or aid not in alive:
             oracle[j] = None
         else:
             oracle[j] = aid
@@ -66,7 +72,7 @@ def collect_pairs(seeds, perceiver: Perceiver, n_objects=(4, 9), n_frames: int =
             oracle, tids = oracle_for(obs, frame, truth_to_anchor, system.anchors)
             result = system.step(obs, state.t, oracle)
             for j, aid in enumerate(result.assignment):
-                if tids[j] is not None and (oracle[j] is not None or tids[j] not in truth_to_anchor
+                if aid and tids[j] is not None and (oracle[j] is not None or tids[j] not in truth_to_anchor
                                             or truth_to_anchor[tids[j]] not in system.anchors):
                     truth_to_anchor[tids[j]] = aid
         for _, _, row in system.training_pairs:
@@ -77,31 +83,49 @@ def collect_pairs(seeds, perceiver: Perceiver, n_objects=(4, 9), n_frames: int =
     return np.asarray(X), np.asarray(y)
 
 
-def _best_threshold(p: np.ndarray, y: np.ndarray) -> tuple[float, float]:
+def _best_threshold(p: np.ndarray, y: np.ndarray, weight: np.ndarray) -> tuple[float, float]:
+    """The threshold maximising the (weighted) F1 score of the pairs."""
     best = (0.5, -1.0)
+    pos = y > 0.5
     for th in np.linspace(0.05, 0.95, 91):
         pred = p > th
-        tp = float(np.sum(pred & (y > 0.5)))
-        f1 = 2 * tp / max(1.0, float(pred.sum()) + float((y > 0.5).sum()))
+        tp = float(np.sum(weight[pred & pos]))
+        f1 = 2 * tp / max(1e-12, float(np.sum(weight[pred])) + float(np.sum(weight[pos])))
         if f1 > best[1] + 1e-12:
             best = (float(th), f1)
     return best
 
 
 def train_matcher(out_path=DEFAULT_MATCHER, seed: int = 0, n_sequences: int = 30, perceiver: Perceiver | None = None,
-                  log=print) -> tuple[MatchFunction, dict]:
+                  log=print, pairs: str | None = None) -> tuple[MatchFunction, dict]:
+    """Collect pairs from ``n_sequences`` training sequences, fit, pick the threshold, save.
+
+    ``pairs``: an ``.npz`` path that caches the collected pairs (re-fitting without rendering).
+    """
     t0 = time.time()
     perceiver = perceiver or Perceiver()
     rng = np.random.default_rng(seed)
     seeds = [TRAIN_SEED_BASE + int(s) for s in rng.choice(100_000, size=n_sequences, replace=False)]
-    X, y = collect_pairs(seeds, perceiver, log=log)
-    fn = fit_match_function(X, y)
+    if pairs and os.path.exists(pairs):
+        data = np.load(pairs)
+        X, y = data["X"], data["y"]
+    else:
+        X, y = collect_pairs(seeds, perceiver, log=log)
+        if pairs:
+            np.savez_compressed(pairs, X=X, y=y)
+    weight = time_balanced_weights(X, y)
+    fn = fit_match_function(X, y, weight=weight)
     p = fn.probability(X)
-    th, f1 = _best_threshold(p, y)
+    th, f1 = _best_threshold(p, y, weight)
     fn = MatchFunction(fn.weights, fn.bias, th)
+    long = X[:, FEATURES.index("time")] < 0.8  # unseen for more than ~0.45 s: back from an occlusion
     metrics = {"seed": seed, "sequences": n_sequences, "pairs": int(len(y)), "positives": int(y.sum()),
-               "threshold": th, "train_f1": round(f1, 5),
+               "threshold": th, "train_weighted_f1": round(f1, 5),
                "train_accuracy": round(float(((p > th) == (y > 0.5)).mean()), 5),
+               "matches_accepted": round(float((p[y > 0.5] > th).mean()), 5),
+               "matches_after_an_absence_accepted": round(float((p[(y > 0.5) & long] > th).mean()), 5),
+               "matches_after_an_absence": int(((y > 0.5) & long).sum()),
+               "non_matches_rejected": round(float((p[y < 0.5] <= th).mean()), 5),
                "seconds": round(time.time() - t0, 1), "classifier_sha256": perceiver.model.sha256}
     fn.save(out_path, metrics)
     log(json.dumps({**fn.to_json(), **metrics}, indent=1))
@@ -113,8 +137,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--sequences", type=int, default=30)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--out", default=str(DEFAULT_MATCHER))
+    ap.add_argument("--pairs", default=None, help="cache of the collected pairs (.npz)")
     args = ap.parse_args(argv)
-    train_matcher(args.out, args.seed, args.sequences)
+    train_matcher(args.out, args.seed, args.sequences, pairs=args.pairs)
     return 0
 
 

@@ -44,6 +44,7 @@ __all__ = [
     "pair_features",
     "MatchFunction",
     "fit_match_function",
+    "time_balanced_weights",
     "assign",
     "load_match_function",
     "DEFAULT_MATCHER",
@@ -139,23 +140,46 @@ def load_match_function(path: str | os.PathLike = DEFAULT_MATCHER) -> MatchFunct
     return MatchFunction(tuple(float(w) for w in doc["weights"]), float(doc["bias"]), float(doc["threshold"]))
 
 
-def fit_match_function(X: np.ndarray, y: np.ndarray, l2: float = 1e-3, iterations: int = 50) -> MatchFunction:
-    """Logistic regression by Newton's method (IRLS) with an L2 penalty on the weights."""
+def fit_match_function(X: np.ndarray, y: np.ndarray, l2: float = 1e-3, iterations: int = 50,
+                       weight: np.ndarray | None = None) -> MatchFunction:
+    """Weighted logistic regression by Newton's method (IRLS) with an L2 penalty on the weights."""
     X = np.asarray(X, dtype=float)
     y = np.asarray(y, dtype=float)
+    sw = np.ones(len(y)) if weight is None else np.asarray(weight, dtype=float)
     A = np.hstack([X, np.ones((len(X), 1))])
     w = np.zeros(A.shape[1])
-    reg = np.full(A.shape[1], l2 * len(X))
+    reg = np.full(A.shape[1], l2 * sw.sum())
     reg[-1] = 0.0
     for _ in range(iterations):
         p = 1.0 / (1.0 + np.exp(-np.clip(A @ w, -50, 50)))
-        grad = A.T @ (p - y) + reg * w
-        Hm = (A * (p * (1 - p))[:, None]).T @ A + np.diag(reg) + 1e-9 * np.eye(A.shape[1])
+        grad = A.T @ (sw * (p - y)) + reg * w
+        Hm = (A * (sw * p * (1 - p))[:, None]).T @ A + np.diag(reg) + 1e-9 * np.eye(A.shape[1])
         step = np.linalg.solve(Hm, grad)
         w -= step
         if np.max(np.abs(step)) < 1e-9:
             break
     return MatchFunction(tuple(float(v) for v in w[:-1]), float(w[-1]))
+
+
+def time_balanced_weights(X: np.ndarray, y: np.ndarray, bins: int = 6) -> np.ndarray:
+    """Weights giving matches and non-matches equal mass within each bin of the time similarity.
+
+    In the training sequences the anchors unseen for long (occluded, taken away) meet many more
+    wrong percepts than right ones, so elapsed time alone would look like evidence against a
+    match, and an occluded object coming back would not be re-acquired. Balancing within time
+    bins removes that marginal association; time still acts through its interactions with the
+    other similarities (and through the Kalman gate, which widens with it).
+    """
+    t = np.asarray(X, dtype=float)[:, FEATURES.index("time")]
+    edges = np.quantile(t, np.linspace(0, 1, bins + 1)[1:-1])
+    b = np.digitize(t, edges)
+    w = np.zeros(len(y))
+    for k in np.unique(b):
+        for label in (0.0, 1.0):
+            m = (b == k) & (np.asarray(y) == label)
+            if m.any():
+                w[m] = 0.5 / m.sum()
+    return w * len(y) / w.sum()
 
 
 def _logit(p: np.ndarray) -> np.ndarray:

@@ -168,12 +168,13 @@ class AnchoringSystem:
                                                 o.extent, o.t - a.last_seen)
         return ids, feats, d2, feasible
 
-    def step(self, observations: list[Observation], t: float, oracle: Mapping[int, str | None] | None = None) -> StepResult:
+    def step(self, observations: list[Observation], t: float,
+             oracle: Mapping[int, str | None | bool] | None = None) -> StepResult:
         """Process one frame's observations at time ``t`` (seconds, non-decreasing).
 
         ``oracle`` (training only) maps a percept index to the anchor id it truly belongs to
-        (``None``: a new object); the system then follows it and records every gated pair's
-        features with its truth in :attr:`training_pairs`.
+        (``None``: a new object; ``False``: no object, skip it); the system then follows it and
+        records every gated pair's features with its truth in :attr:`training_pairs`.
         """
         if self.t is not None and t < self.t:
             raise SceneError(f"anchoring: time went backwards ({t} < {self.t})")
@@ -188,11 +189,11 @@ class AnchoringSystem:
             pairs = assign(prob, feasible, self.match.threshold)
         else:
             index = {aid: i for i, aid in enumerate(ids)}
-            pairs = [(index[aid], j) for j, aid in oracle.items() if aid is not None and aid in index]
+            pairs = [(index[aid], j) for j, aid in oracle.items() if isinstance(aid, str) and aid in index]
             truth = {(i, j) for i, j in pairs}
             for i in range(len(ids)):
                 for j in range(len(observations)):
-                    if feasible[i, j]:
+                    if feasible[i, j] and oracle.get(j) is not False:
                         self.training_pairs.append((ids[i], j, np.append(feats[i, j], float((i, j) in truth))))
         result = StepResult(float(t), [""] * len(observations))
         matched = set()
@@ -203,7 +204,7 @@ class AnchoringSystem:
             result.reacquired.append(a.id)
             matched.add(j)
         for j, o in enumerate(observations):
-            if j not in matched:
+            if j not in matched and not (oracle is not None and oracle.get(j) is False):
                 a = self._acquire(o, t)
                 result.assignment[j] = a.id
                 result.acquired.append(a.id)

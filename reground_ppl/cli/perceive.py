@@ -23,7 +23,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def _validate(args: argparse.Namespace) -> None:
-    from ..perception.sim import check_request
+    from ..perception.requests import check_request
 
     check_request(args.objects, args.scene_seed)
     if not 1 <= args.frames <= MAX_FRAMES:

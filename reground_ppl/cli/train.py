@@ -59,7 +59,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="cap every scenario at N steps (smoke runs; default: the curriculum's caps)")
     p.add_argument("--results", default=None, metavar="DIR",
                    help="where the learning curve PNG and the training record go (default: beside --out)")
-    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument("--quiet", action="store_true", help="no progress bar (one log line per evaluation on stderr)")
 
 
 def _check_writable(path: Path) -> None:
@@ -85,7 +85,7 @@ def run(args: argparse.Namespace) -> int:
     config = TrainConfig(scenarios=args.scenarios, seed=args.seed)
     if args.max_steps is not None:
         config.max_steps = {s: args.max_steps for s in range(1, 7)}
-        config.min_steps = min(config.min_steps, args.max_steps)
+        config.min_steps = {s: min(v, args.max_steps) for s, v in config.min_steps.items()}
         config.calibration_samples = min(config.calibration_samples, 50 * args.max_steps)
     t0 = time.perf_counter()
     grounder, record = train(config, progress=not args.quiet,

@@ -558,8 +558,6 @@ def _negative(sample_world: World, program: Program, info: dict, variant: str, r
     b = _Builder(rng, pal, world.spec)
     b.objects = world.objects
     b.columns = {x.cell[:2] for x in world.objects}
-    table = _cell_table(world, vocab)
-
     def fits(c: tuple[int, int]) -> bool:
         probe = World(world.objects + [Obj(o.category, o.colour, o.size, o.shape, (*c, o.cell[2]))], world.spec)
         cell = world.spec.flat_index((*c, o.cell[2]))
@@ -574,7 +572,6 @@ def _negative(sample_world: World, program: Program, info: dict, variant: str, r
             break
     else:
         raise _Retry
-    del table
     if len(world.objects) > MAX_OBJECTS:  # drop a noise object (one no expression names)
         named = {n for _, n in owners} | {len(world.objects) - 1}
         named |= {info.get("reference")} | {info.get("dest")} | {info.get("target")}

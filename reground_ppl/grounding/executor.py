@@ -31,7 +31,7 @@ from torch import nn
 
 from ..errors import ProgramError
 from ..frame import GridSpec
-from ..language.program import IT, Pick, Place, Program, Ref
+from ..language.program import Program, Ref
 from ..vocabulary import Vocabulary, vocabulary
 from .modules import Detect, Locate, Shift
 
@@ -225,11 +225,3 @@ class Grounder(nn.Module):
             B = x.shape[0]
         return [self.resolve(batch_refs([r], self.vocab).expand(B), x) for r in program_refs(program)]
 
-
-def _check_program(program: Program, vocab: Vocabulary) -> None:
-    program.validate(vocab)
-    for step in program.steps:
-        if isinstance(step, Place) and isinstance(step.object, str) and step.object != IT:
-            raise ProgramError(f"program: unknown place object {step.object!r}")
-        if not isinstance(step, (Pick, Place)):
-            raise ProgramError(f"program: unknown step {step!r}")

@@ -150,6 +150,7 @@ class GroundingLikelihood:
         # earlier anchors of the same cell: a label counts once per cell (multi-hot union)
         self.same_cell_pairs = [(i, j) for j in range(N) for i in range(j) if int(cells[i]) == int(cells[j])]
         self.shared = bool(self.same_cell_pairs)
+        self._cell_order = torch.argsort(inverse)  # anchor of each occupied cell (one a cell)
         # offsets between cells, as flat kernel indices
         coords = torch.stack(torch.meshgrid(torch.arange(W), torch.arange(H), torch.arange(L), indexing="ij"), -1).view(-1, 3)
         occ_xyz = coords[uniq]  # (M, 3)
@@ -280,10 +281,8 @@ class GroundingLikelihood:
                 if ctx["keep"] is not None:
                     look = look * ctx["keep"]
                     pre = base.expand(B, -1).index_add(1, self.cell_of_anchor, look)
-                elif self.M == self.n_anchors:
-                    pre = base + look[:, torch.argsort(self.cell_of_anchor)]
-                else:  # pragma: no cover - distinct cells imply a permutation
-                    pre = base.expand(B, -1).index_add(1, self.cell_of_anchor, look)
+                else:  # one anchor a cell: a permutation
+                    pre = base + look[:, self._cell_order]
             ctx["detect"][key] = torch.relu(pre)
         return ctx["detect"][key]
 
@@ -316,10 +315,10 @@ class GroundingLikelihood:
         log_qs[slot] = self._log_q(out)
         return out
 
-    # Locate statistics of a map: probabilities of the cells, and log q
-    def _logits(self, m: _Sparse | _Dense):
-        null = torch.full((m.occ.shape[0] if isinstance(m, _Sparse) else m.full.shape[0],), self.null, dtype=self.dtype)
-        return null
+    def _null(self, m: _Sparse | _Dense) -> torch.Tensor:
+        """The null logit, one per configuration."""
+        B = m.occ.shape[0] if isinstance(m, _Sparse) else m.full.shape[0]
+        return torch.full((B,), self.null, dtype=self.dtype)
 
     @staticmethod
     def _as_input(m: _Sparse | _Dense):
@@ -330,7 +329,7 @@ class GroundingLikelihood:
 
     def _log_q(self, m: _Sparse | _Dense) -> torch.Tensor:
         a = self.scale
-        null = self._logits(m)
+        null = self._null(m)
         if isinstance(m, _Dense):
             return log_q_dense(torch.cat([a * m.full, null.unsqueeze(1)], dim=1))
         occ = a * m.occ

@@ -31,7 +31,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-__all__ = ["Detect", "Shift", "Locate", "and_", "shift_conv", "kernel_box_sums", "offset_index"]
+__all__ = ["Detect", "Shift", "Locate", "and_", "shift_conv", "kernel_box_sums"]
 
 
 class Detect(nn.Module):
@@ -100,19 +100,6 @@ def shift_conv(a: torch.Tensor, kernels: torch.Tensor, impl: str = "fft") -> tor
         y = F.conv3d(a.unsqueeze(0), weight, padding=(W, H, L), groups=B)
         return y[0]
     raise ValueError(f"unknown Shift implementation {impl!r}")
-
-
-def offset_index(shape: tuple[int, int, int]) -> torch.Tensor:
-    """``(n, n)`` flat kernel index of the offset ``c_i − c_j`` between flat cells ``i`` and ``j``."""
-    return _offset_index(tuple(shape))
-
-
-@lru_cache(maxsize=4)
-def _offset_index(shape: tuple[int, int, int]) -> torch.Tensor:
-    W, H, L = shape
-    xyz = torch.stack(torch.meshgrid(torch.arange(W), torch.arange(H), torch.arange(L), indexing="ij"), -1).view(-1, 3)
-    d = xyz.view(-1, 1, 3) - xyz.view(1, -1, 3) + torch.tensor([W, H, L])
-    return (d[..., 0] * (2 * H + 1) + d[..., 1]) * (2 * L + 1) + d[..., 2]
 
 
 def kernel_box_sums(kernels: torch.Tensor, shape: tuple[int, int, int]) -> torch.Tensor:

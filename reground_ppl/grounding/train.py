@@ -46,11 +46,12 @@ class TrainConfig:
     betas: tuple[float, float] = (0.9, 0.999)
     eval_every: int = 20
     eval_samples: int = 200
-    window: int = 5
+    window: int = 10  # evaluations: the moving error is over 2,000 fresh worlds
     threshold: float = 1e-3
-    min_steps: int = 100
-    max_steps: dict[int, int] = field(default_factory=lambda: {1: 1500, 2: 1500, 3: 4000, 4: 2500, 5: 2500, 6: 2500})
-    negative_rate: float = 0.1
+    # the last scenario keeps training past the threshold: it sharpens the Locates the likelihood reads
+    min_steps: dict[int, int] = field(default_factory=lambda: {1: 300, 2: 300, 3: 1000, 4: 1000, 5: 1000, 6: 3000})
+    max_steps: dict[int, int] = field(default_factory=lambda: {1: 2000, 2: 2000, 3: 12000, 4: 8000, 5: 8000, 6: 8000})
+    negative_rate: float = 0.15
     calibration_samples: int = 3000
     threads: int = 1  # 1 beats 2 on shared cores: OpenMP threads spin when the other core is busy
 
@@ -156,6 +157,7 @@ def fit_platt(z: torch.Tensor, y: torch.Tensor, iters: int = 200) -> tuple[float
         return loss
 
     opt.step(closure)
+    ab = ab.detach()
     return float(ab[0]), float(ab[1])
 
 
@@ -205,10 +207,11 @@ def train(config: TrainConfig, progress: bool = True, log: Callable[[str], None]
                 errors.append(err)
                 curve.append((step * config.batch, err))
                 avg = sum(errors[-config.window:]) / len(errors[-config.window:])
-                bar.set_postfix(scenario=scenario, loss=f"{float(loss):.3f}", err=f"{err:.3f}", avg=f"{avg:.4f}")
+                lv = float(loss.detach())
+                bar.set_postfix(scenario=scenario, loss=f"{lv:.3f}", err=f"{err:.3f}", avg=f"{avg:.4f}")
                 if log:
-                    log(f"scenario {scenario} step {step} loss {float(loss):.4f} test error {err:.4f} moving {avg:.4f}")
-                if len(errors) >= config.window and avg <= config.threshold and step >= config.min_steps:
+                    log(f"scenario {scenario} step {step} loss {lv:.4f} test error {err:.4f} moving {avg:.4f}")
+                if len(errors) >= config.window and avg <= config.threshold and step >= config.min_steps.get(scenario, 0):
                     break
         bar.update(max_steps - step)
         record["scenarios"][str(scenario)] = {"steps": step, "samples": step * config.batch,

@@ -23,8 +23,34 @@ from dataclasses import dataclass, field, replace
 from typing import Callable
 
 import numpy as np
-import pybullet as p
-import pybullet_data
+
+from .requests import MAX_OBJECTS, check_request
+
+
+def _import_pybullet():
+    """Import pybullet with its build-time banner (written to file descriptor 2) silenced, so a
+    command's stderr carries only its own messages."""
+    import sys
+
+    try:
+        fd = sys.stderr.fileno()
+    except (AttributeError, OSError, ValueError):
+        import pybullet
+
+        return pybullet
+    saved = os.dup(fd)
+    try:
+        with open(os.devnull, "w") as null:
+            os.dup2(null.fileno(), fd)
+            import pybullet
+    finally:
+        os.dup2(saved, fd)
+        os.close(saved)
+    return pybullet
+
+
+p = _import_pybullet()
+import pybullet_data  # noqa: E402
 
 from ..errors import SimulationError
 from ..frame import DEFAULT_WORKSPACE
@@ -49,7 +75,6 @@ __all__ = [
     "SIZE_BANDS",
 ]
 
-MAX_OBJECTS = 12
 DATA = pybullet_data.getDataPath()
 
 # Albedo of each colour word (linear RGB in [0, 1]); objects jitter around these.
@@ -326,16 +351,6 @@ def _place(obj: SimObject, placed: list[SimObject], rng: np.random.Generator, tr
         if _free(x, y, r, placed):
             return replace(obj, x=float(x), y=float(y))
     return None
-
-
-def check_request(n_objects: int, seed: int) -> None:
-    """Refuse absurd requests with a :class:`SimulationError` naming the parameter."""
-    if isinstance(n_objects, bool) or not isinstance(n_objects, (int, np.integer)):
-        raise SimulationError(f"objects: expected an integer, got {n_objects!r}")
-    if not 1 <= n_objects <= MAX_OBJECTS:
-        raise SimulationError(f"objects: {n_objects} is outside 1..{MAX_OBJECTS}")
-    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or not 0 <= seed < 2**32:
-        raise SimulationError(f"scene-seed: expected an integer in 0..2**32-1, got {seed!r}")
 
 
 def random_scene(seed: int, n_objects: int = 6, categories: tuple[str, ...] | None = None,
