@@ -49,11 +49,25 @@ def main(argv=None):
                 by_kind.append({"kind": kind, "method": method, "scenes": len(sel),
                                 "correct_pct": 100.0 * sum(c["correct"] for c in sel) / len(sel)})
     write_csv(by_kind, os.path.join(args.out, f"{name}_by_kind.csv"))
+    # relational cases by the distance between target and reference (the grounder's Shift weakens with it)
+    by_distance = []
+    for lo, hi in ((1, 4), (5, 8), (9, 99)):
+        for method in dict.fromkeys(c["method"] for c in cases):
+            sel = [c for c in cases if c["method"] == method and c["distance"] is not None and lo <= c["distance"] <= hi]
+            if sel:
+                by_distance.append({"distance_cells": f"{lo}-{hi}" if hi < 99 else f">={lo}", "method": method,
+                                    "scenes": len(sel),
+                                    "correct_pct": 100.0 * sum(c["correct"] for c in sel) / len(sel),
+                                    "wrong_flips": sum(c["wrong_flips"] for c in sel)})
+    write_csv(by_distance, os.path.join(args.out, f"{name}_by_distance.csv"))
     plot(summary, os.path.join(args.out, f"{name}.png"))
     print(f"# relabelling benchmark, {n} + {n} scenes, seed {args.seed} ({machine()})")
     table(summary, ["set", "method", "scenes", "correct_pct", "wrong_flip_scenes_pct", "wrong_flips"])
     print()
     table(by_kind, ["kind", "method", "scenes", "correct_pct"])
+    print()
+    table([r for r in by_distance if r["method"] in ("bayes (joint MAP)", "uniform prior (eq7)")],
+          ["distance_cells", "method", "scenes", "correct_pct", "wrong_flips"])
     return cases, summary
 
 

@@ -134,6 +134,23 @@ def test_assignment_is_optimal_against_brute_force(A, Q, seed):
     assert sum(gain[r, c] for r, c in pairs) == pytest.approx(_brute_force(prob, feasible, 0.5), abs=1e-9)
 
 
+def test_time_balanced_weights_remove_the_marginal_time_effect():
+    from reground_ppl.anchoring.matching import time_balanced_weights
+
+    rng = np.random.default_rng(1)
+    n = 2000
+    t = rng.uniform(0.2, 1.0, n)
+    y = (rng.random(n) < np.where(t < 0.5, 0.05, 0.7)).astype(float)  # time predicts the label
+    X = np.zeros((n, len(FEATURES)))
+    X[:, FEATURES.index("time")] = t
+    w = time_balanced_weights(X, y)
+    assert w.sum() == pytest.approx(n)
+    plain = fit_match_function(X, y)
+    balanced = fit_match_function(X, y, weight=w)
+    k = FEATURES.index("time")
+    assert abs(plain.weights[k]) > 3 and abs(balanced.weights[k]) < 0.5
+
+
 def test_fit_match_function_separates_matches_from_non_matches():
     rng = np.random.default_rng(0)
     pos = rng.normal(0.8, 0.1, (300, len(FEATURES)))
@@ -147,8 +164,10 @@ def test_shipped_match_function_is_verified(tmp_path):
     fn = load_match_function()
     assert len(fn.weights) == len(FEATURES) and 0 < fn.threshold < 1
     # a pair that agrees on everything is a match, one that disagrees on everything is not
-    assert fn.probability(np.array([1.0, 1.0, 1.0, 0.0, 1.0, 0.9])) > 0.9
+    assert fn.probability(np.array([1.0, 1.0, 1.0, 0.0, 1.0, 0.9])) > 0.8
     assert fn.probability(np.array([0.0, 0.0, 0.0, 1.0, 0.2, 0.5])) < 0.1
+    # the same object back from under the hand after 1.4 s (time similarity 0.39) is re-acquired
+    assert fn.probability(np.array([0.9, 0.99, 0.85, 0.08, 0.9, 0.39])) > fn.threshold
     bad = tmp_path / "matcher.json"
     bad.write_text('{"features": [], "weights": [], "bias": 0, "threshold": 0.5}\n')
     (tmp_path / "matcher.sha256").write_text("0" * 64 + "\n")

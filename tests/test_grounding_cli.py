@@ -5,6 +5,7 @@ import json
 import shutil
 
 import pytest
+import torch
 
 from reground_ppl.cli import main
 from reground_ppl.grounding.weights import DEFAULT_WEIGHTS, checksum_path, load_grounder
@@ -74,12 +75,22 @@ def test_mismatched_weights_exit_2(tmp_path, capsys):
 
 
 def test_eval_json(capsys):
-    assert main(["eval", "--scenarios", "1,3", "--samples", "60", "--seed", "3", "--json"]) == 0
+    assert main(["eval", "--samples", "150", "--seed", "3", "--json"]) == 0
     doc = _json(capsys)
-    assert doc["split"] == "unconstrained" and doc["seed"] == 3 and set(doc["scenarios"]) == {"1", "3"}
+    assert doc["split"] == "unconstrained" and doc["seed"] == 3 and set(doc["scenarios"]) == set("123456")
     for r in doc["scenarios"].values():
-        assert r["samples"] == 60 and 0.9 <= r["accuracy"] <= 1.0
-        assert 0.9 <= r["parser_accuracy"] <= 1.0 and r["parse_exact"] == 1.0
+        assert r["samples"] == 150 and r["accuracy"] >= 0.98
+        assert r["parser_accuracy"] >= 0.98 and r["parse_exact"] == 1.0
+    assert main(["eval", "--scenarios", "2", "--samples", "20", "--no-parser"]) == 0
+    assert capsys.readouterr().out.startswith("scenario 2: accuracy")
+
+
+@pytest.mark.slow
+def test_eval_done_when(capsys):
+    """The issue's bar: ≥ 99.5 % on every scenario over 2,000 fresh unconstrained worlds each."""
+    assert main(["eval", "--json", "--samples", "2000"]) == 0
+    for r in _json(capsys)["scenarios"].values():
+        assert r["accuracy"] >= 0.995 and r["parser_accuracy"] >= 0.995
 
 
 def test_train_smoke_and_bad_ranges(tmp_path, capsys):
@@ -96,3 +107,8 @@ def test_train_smoke_and_bad_ranges(tmp_path, capsys):
     assert g.meta["scenarios"] == [1, 2] and g.meta["steps"] == {"1": 3, "2": 3}
     assert (tmp_path / "g-learning-curve.png").stat().st_size > 1000
     assert json.loads((tmp_path / "g-record.json").read_text())["scenarios"]["1"]["steps"] == 3
+    # same seed, same weights
+    assert main(["train", "--scenarios", "1-2", "--max-steps", "3", "--out", str(tmp_path / "h.pt"), "--quiet"]) == 0
+    h = load_grounder(tmp_path / "h.pt")
+    for (k, a), (_, b) in zip(g.state_dict().items(), h.state_dict().items()):
+        assert torch.equal(a, b), k

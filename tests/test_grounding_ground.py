@@ -89,13 +89,13 @@ def test_position_is_inside_free_and_related(case):
     spec = GridSpec((16, 16, 4), scene.workspace)
     r = scene.anchor(ref).position
     if stack:
-        assert math.hypot(p.position[0] - r[0], p.position[1] - r[1]) < 1e-9
+        assert math.hypot(p.position[0] - r[0], p.position[1] - r[1]) < 1e-4  # rounded to 0.1 mm
         if prep.kind == "support" or prep.direction[2] > 0:
             assert p.position[2] > r[2]
     if p.fits:
         for a in scene.anchors:
             if a.id != obj and not (stack and a.id == ref):
-                assert math.hypot(p.position[0] - a.position[0], p.position[1] - a.position[1]) >= CLEARANCE - 1e-9
+                assert math.hypot(p.position[0] - a.position[0], p.position[1] - a.position[1]) >= CLEARANCE - 1e-4
         if not stack:
             t, c = spec.cell_of(p.position), spec.cell_of(r)
             assert holds(prep, (t[0] - c[0], t[1] - c[1], t[2] - c[2]))

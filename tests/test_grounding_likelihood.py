@@ -144,3 +144,11 @@ def test_shipped_fast_equals_plain_float32(shipped):
     top2 = [[V.noun_index(n) for n, _ in a.top_labels(2)] for a in scene.anchors]
     configs = torch.tensor([[top2[j][(k >> j) & 1] for j in range(len(scene))] for k in range(2 ** len(scene))])
     torch.testing.assert_close(lk.log_prob(configs), lk.log_prob_plain(configs), atol=1e-5, rtol=0)
+
+
+def test_calibration_on_held_out_worlds(shipped):
+    from reground_ppl.grounding.evaluate import calibration_report
+
+    r = calibration_report(shipped, samples=600, seed=123)
+    assert r["ece"] < 0.05 and r["auroc"] > 0.98
+    assert r["mean_p"]["positive"] > 0.9 > 0.2 > r["mean_p"]["ambiguous"] > r["mean_p"]["absent"]

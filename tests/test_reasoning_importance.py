@@ -100,12 +100,26 @@ def test_instruction_proposal_raises_named_candidates_and_keeps_support():
     cands = Candidates.build(["a", "b", "c"], [("pot", "mug"), ("bowl", "mug"), ("can", "cup")],
                              [[0.6, 0.4], [0.9, 0.1], [0.8, 0.2]])
     q = instruction_proposal(cands, {"mug"}, weight=0.5).log_q.exp()
-    # α = 0.5 shared by the two "mug" contenders: q = (1 − 0.25) p + 0.25 δ_mug
-    assert float(q[0, 1]) == pytest.approx(0.75 * 0.4 + 0.25)
-    assert float(q[1, 1]) == pytest.approx(0.75 * 0.1 + 0.25)
+    # α = 0.5 shared by the two "mug" contenders in proportion to their prior 0.4 : 0.1
+    a, b = 0.5 * 0.4 / 0.5, 0.5 * 0.1 / 0.5
+    assert float(q[0, 1]) == pytest.approx((1 - a) * 0.4 + a)
+    assert float(q[1, 1]) == pytest.approx((1 - b) * 0.1 + b)
     assert torch.allclose(q[2], cands.prior[2])  # names nothing: its prior
     assert bool((q[cands.prior > 0] > 0).all())
     assert torch.allclose(q.sum(1), torch.ones(3, dtype=torch.float64))
+
+
+def test_vocabulary_proposal_matches_the_prior_beyond_the_top_k():
+    scene = parse_scene({"anchors": [
+        {"id": "x", "position": [0.3, 0.0, 0.05], "labels": {"apple": 0.5, "pear": 0.2, "peach": 0.1}},
+        {"id": "y", "position": [0.5, 0.1, 0.05], "labels": {"mug": 0.7, "pot": 0.3}}]})
+    q = vocabulary_proposal(scene, 2).log_q.exp()
+    full = Candidates.full_vocabulary(scene).prior
+    assert torch.allclose(q[0], full[0], atol=1e-12)  # 0.3 beyond the top-2 ≥ ε: q = the prior
+    pos = {n: i for i, n in enumerate(Candidates.full_vocabulary(scene).labels[0])}
+    assert float(q[1, pos["mug"]]) == pytest.approx(0.7) and float(q[1, pos["cup"]]) == 0.0  # nothing beyond
+    boosted = vocabulary_proposal(scene, 2, {"cup"}).log_q.exp()
+    assert float(boosted[0, pos["cup"]]) > 0.4  # the only anchor where "cup" has prior mass
 
 
 def test_ess_and_low_ess_warning():

@@ -133,7 +133,8 @@ class _Track:
     carry_done: bool = False
 
 
-def _evaluate_frame(track: _Track, result: StepResult, tids: list, visible: set, k: int, events: dict) -> None:
+def _evaluate_frame(track: _Track, result: StepResult, tids: list, visible: set, k: int, events: dict,
+                    areas: list[int]) -> None:
     ty = track.tally
     ty.gt += len(visible)
     by_truth: dict[str, list[int]] = {}
@@ -160,7 +161,7 @@ def _evaluate_frame(track: _Track, result: StepResult, tids: list, visible: set,
             ty.fn += 1
             continue
         ty.fp += len(js) - 1  # a second percept of one object is a false positive
-        aid = result.assignment[js[0]]
+        aid = result.assignment[max(js, key=lambda j: areas[j])]  # the object is its largest percept
         if tid in track.last and track.last[tid] != aid:
             ty.idsw += 1
         track.last[tid] = aid
@@ -195,11 +196,16 @@ def _sequence_seeds(seed_base: int, n: int, n_frames: int):
 
 
 def run_benchmark(n_sequences: int = 50, n_frames: int = 24, seed_base: int = 0, out_dir: str | os.PathLike | None = OUT,
-                  perceiver: Perceiver | None = None, log=print) -> dict:
-    """Run the benchmark; write CSV / JSON / PNG under ``out_dir`` (``None``: write nothing)."""
+                  perceiver: Perceiver | None = None, log=print, systems: dict | None = None) -> dict:
+    """Run the benchmark; write CSV / JSON / PNG under ``out_dir`` (``None``: write nothing).
+
+    ``systems`` maps a name to a factory ``categories → system`` (default: the anchoring system
+    and the nearest-neighbour baseline); every system sees the same observations.
+    """
     perceiver = perceiver or Perceiver()
     cats = perceiver.model.categories
-    totals = {"anchoring": Tally(), "nearest": Tally()}
+    systems = systems or {"anchoring": AnchoringSystem, "nearest": NearestAnchoring}
+    totals = {name: Tally() for name in systems}
     det = {"visible": 0, "found": 0, "percepts": 0, "true_percepts": 0}
     cls = {"n": 0, "top1": 0, "top2": 0, "conf_n": 0, "conf_top1": 0, "conf_top2": 0}
     fused = {"n": 0, "top1": 0, "conf_n": 0, "conf_top1": 0}
@@ -210,7 +216,7 @@ def run_benchmark(n_sequences: int = 50, n_frames: int = 24, seed_base: int = 0,
     t_start = time.time()
     seeds = _sequence_seeds(seed_base, n_sequences, n_frames)
     for n, (seed, seq) in enumerate(seeds):
-        tracks = {"anchoring": _Track(AnchoringSystem(cats)), "nearest": _Track(NearestAnchoring(cats))}
+        tracks = {name: _Track(factory(cats)) for name, factory in systems.items()}
         t_render = time.perf_counter()
         for k, (state, frame, obs, secs) in enumerate(perceive_sequence(seq, perceiver, noise_seed=seed)):
             perception_s += secs
@@ -251,14 +257,14 @@ def run_benchmark(n_sequences: int = 50, n_frames: int = 24, seed_base: int = 0,
                 t0 = time.perf_counter()
                 result = tr.system.step(obs, state.t)
                 tr.tally.seconds += time.perf_counter() - t0
-                _evaluate_frame(tr, result, tids, visible, k, seq.events)
-                if name == "anchoring" and n == 0 and k == (seq.events["carry_frames"][0] + seq.events["carry_frames"][1]) // 2:
+                _evaluate_frame(tr, result, tids, visible, k, seq.events, [int(o.mask.sum()) for o in obs])
+                if name == next(iter(systems)) and n == 0 and k == (seq.events["carry_frames"][0] + seq.events["carry_frames"][1]) // 2:
                     example = (frame.rgb.copy(), [o.mask for o in obs],
                                [f"{a}\n" + " ".join(f"{c} {p:.2f}" for c, p in list(tr.system.anchors[a].labels().items())[:2])
                                 for a in result.assignment])
         render_s += time.perf_counter() - t_render
         # fused category of each object's anchor at the end vs its truth
-        anch = tracks["anchoring"]
+        anch = tracks[next(iter(systems))]
         truth_cat = {o.id: o.category for o in seq.objects}
         for tid, aid in anch.last.items():
             if aid in anch.system.anchors:
@@ -275,7 +281,7 @@ def run_benchmark(n_sequences: int = 50, n_frames: int = 24, seed_base: int = 0,
                          **{k: s[k] for k in ("gt", "misses", "false_positives", "id_switches", "false_acquisitions",
                                               "mota", "occlusion_id_kept", "carry_id_kept")}})
         if log and (n + 1) % 10 == 0:
-            a = totals["anchoring"].summary()
+            a = totals[next(iter(systems))].summary()
             log(f"  {n + 1}/{n_sequences} sequences: MOTA {a['mota']:.4f}, IDSW {a['id_switches']}, "
                 f"false acq {a['false_acquisitions']} ({time.time() - t_start:.0f} s)")
     summary = {
@@ -300,7 +306,7 @@ def run_benchmark(n_sequences: int = 50, n_frames: int = 24, seed_base: int = 0,
         s = ty.summary()
         s["anchoring_ms_per_frame"] = 1000 * ty.seconds / max(frames, 1)
         summary["systems"][name] = s
-    a_ms = summary["systems"]["anchoring"]["anchoring_ms_per_frame"]
+    a_ms = summary["systems"][next(iter(systems))]["anchoring_ms_per_frame"]
     summary["fps_perception_plus_anchoring"] = 1000.0 / (summary["perception_ms_per_frame"] + a_ms)
     if out_dir is not None:
         _write(Path(out_dir), rows, summary, example)

@@ -167,7 +167,6 @@ class GroundingLikelihood:
         self._idx_m_all = kflat(occ_xyz.view(M, 1, 3) - coords.view(1, -1, 3))  # (M, n_cells)
         # K[c − c_{m'}]: output at any cell c from source m'
         self._idx_all_m = kflat(coords.view(-1, 1, 3) - occ_xyz.view(1, M, 3))  # (n_cells, M)
-        self._idx_all_all = None  # built lazily (dense Shift from a dense map uses FFT instead)
         self._detect_cache: dict[tuple[str, int], tuple[torch.Tensor, torch.Tensor, float]] = {}
         self._shift_cache: dict[int, dict[str, torch.Tensor]] = {}
         with torch.no_grad():

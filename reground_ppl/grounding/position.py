@@ -91,14 +91,14 @@ def place_position(scene: Scene, obj: str | None, relation: str, reference: str,
         return tuple(min(max(v, lo), hi) for v, lo, hi in zip(p, ws.lo, ws.hi))
 
     def choose(cands) -> Placement:
-        cands = [clamp(c) for c in cands if inside(c)]
+        cands = [_round(clamp(c)) for c in cands if inside(c)]  # checked as reported (rounded)
         for c in cands:
             if free(c) and related(c):
-                return Placement(_round(c), True)
+                return Placement(c, True)
         if not cands:
             return Placement(_round(clamp((rx, ry, z_table))), False)
         rel = [c for c in cands if related(c)] or cands
-        return Placement(_round(max(rel, key=crowd)), False)
+        return Placement(max(rel, key=crowd), False)
 
     if prep.kind == "direction":
         ux, uy, _ = prep.direction

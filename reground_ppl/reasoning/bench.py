@@ -116,6 +116,7 @@ class Case:
     truth: dict[str, str]
     implicated: str | None  # the anchor whose top-1 label is wrong (None: consistent scene)
     kind: str  # "target", "reference", "relational-target", "relational-reference"
+    distance: int | None = None  # relational kinds: cells between target and reference (Chebyshev)
 
 
 def _holding(spec: GridSpec, a: Anchor, b: Anchor) -> list[str]:
@@ -148,7 +149,7 @@ def make_case(seed: int, inconsistent: bool, n_range: tuple[int, int] = (3, 8), 
         j = rng.randrange(n)  # the anchor the instruction names
         named = truth[j]
         others = [i for i in range(n) if i != j]
-        held = program = None
+        held = program = distance = None
         if kind == "target":
             program = Program((Pick(Ref(named)),))
         elif kind == "reference":
@@ -164,6 +165,8 @@ def make_case(seed: int, inconsistent: bool, n_range: tuple[int, int] = (3, 8), 
             if not pairs:
                 continue
             i, p = rng.choice(pairs)
+            ci, cj = cells[i], cells[j]
+            distance = max(abs(ci[0] - cj[0]), abs(ci[1] - cj[1]))
             if kind == "relational-target":
                 program = Program((Pick(Ref(named, (), (Relation(p, Ref(truth[i])),))),))
             else:
@@ -191,7 +194,7 @@ def make_case(seed: int, inconsistent: bool, n_range: tuple[int, int] = (3, 8), 
             labelled.append(Anchor(a.id, a.position, labels, a.color, a.size, a.shape))
         scene = Scene(tuple(labelled), held=held)
         return Case(scene, program, {a.id: t for a, t in zip(anchors, truth)},
-                    anchors[j].id if inconsistent else None, kind)
+                    anchors[j].id if inconsistent else None, kind, distance)
     raise RuntimeError("could not generate a case")
 
 
@@ -357,7 +360,7 @@ def relabel_benchmark(grounder, n_scenes: int = 1000, seed: int = 0, samples: in
             wrong = sum(1 for b, a, t in zip(before, after, truth) if b == t and a != t)
             correct = all(a == t for a, t in zip(after, truth))
             per_case.append({"set": "inconsistent" if inconsistent else "consistent", "seed": s, "kind": case.kind,
-                             "n": len(case.scene), "method": method, "correct": correct, "wrong_flips": wrong,
+                             "distance": case.distance, "n": len(case.scene), "method": method, "correct": correct, "wrong_flips": wrong,
                              "relabelled": sum(1 for b, a in zip(before, after) if b != a)})
     summary = []
     for set_name in ("inconsistent", "consistent"):

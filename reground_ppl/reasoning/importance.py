@@ -21,18 +21,24 @@ Proposals (all put mass wherever the target does, so the estimator is consistent
 
 (a) :func:`prior_proposal` — :math:`q_j = p_j`, the perception; the weights are the likelihood.
 
-(b) :func:`instruction_proposal` — raises the candidates the instruction names. For a noun
-    :math:`n` named in the program let :math:`m_n` be the number of anchors having :math:`n` among
-    their candidates; anchor :math:`j` mixes its (tempered) prior with a point mass on each such
-    candidate, :math:`q_j = (1-\alpha_j)\,p_j^{1/T}/Z + \sum_n (\alpha/m_n)\,\delta_n`,
-    :math:`\alpha_j = \sum_n \alpha / m_n`. Sharing :math:`\alpha` among the :math:`m_n` contenders
-    keeps the expected number of anchors labelled :math:`n` near what uniqueness wants (one), and
-    anchors naming nothing keep their prior (the likelihood barely depends on them).
+(b) :func:`instruction_proposal` — raises the candidates the instruction names. For each noun
+    :math:`n` named in the program, a mass :math:`\alpha` is moved onto :math:`n`, shared among the
+    anchors that have it as a candidate in proportion to their prior :math:`p_j(n)`:
+    :math:`q_j = (1-\alpha_j)\,\tilde p_j + \sum_n \alpha\,\frac{p_j(n)}{\sum_i p_i(n)}\,\delta_n`,
+    :math:`\alpha_j` the sum of anchor :math:`j`'s shares, :math:`\tilde p_j = p_j^{1/T}/Z` the
+    (optionally tempered) prior. Sharing :math:`\alpha` keeps the expected number of anchors
+    labelled :math:`n` near what uniqueness wants (about one), and anchors naming nothing keep
+    their prior (the likelihood barely depends on them).
 
 (c) :func:`vocabulary_proposal` — labels beyond the top-K: the target becomes the full-vocabulary
     model (:meth:`Candidates.full_vocabulary`: every one of the 101 categories, the scene's
     remainder mass :math:`1 - \sum_\text{listed}` spread over the unlisted ones) and
-    :math:`q_j = (1-\varepsilon)\,p_j^{\text{top-}K} + \varepsilon / 101`.
+    :math:`q_j = (1-\varepsilon_j)\,p_j^{\text{top-}K} + \varepsilon_j\,u_j` — the top-K prior
+    mixed with :math:`u_j`, the target's own distribution beyond the top-K, at
+    :math:`\varepsilon_j = \max(\varepsilon, p_j(\text{beyond top-}K))` (so the prior part of the
+    weights stays near 1: a fixed uniform :math:`\varepsilon` makes the per-anchor weight ratios
+    multiply up over :math:`N` anchors and the ESS collapse) — then the named nouns raised as in
+    (b), which is what finds a named label that no anchor lists.
 
 Everything is seeded (a ``torch.Generator``); the same seed, sizes and chunk give the same numbers.
 :func:`pyro_importance` computes the same weights through Pyro's
@@ -103,49 +109,69 @@ def prior_proposal(target: Candidates) -> Proposal:
     return Proposal("prior", target, target.log_prior.clone())
 
 
-def instruction_proposal(target: Candidates, nouns: set[str], weight: float = 0.5,
-                         temperature: float = 1.0) -> Proposal:
-    """(b) the prior with the candidates named in the instruction raised (see the module docs).
-
-    :param weight: :math:`\\alpha \\in [0, 1)`, the mass moved to the named candidates of one noun.
-    :param temperature: :math:`T \\ge 1` flattens the prior part of the named anchors."""
-    if not 0.0 <= weight < 1.0 or temperature <= 0:
-        raise InferenceError("instruction proposal: weight must be in [0, 1) and temperature > 0")
+def _boost(target: Candidates, base: torch.Tensor, nouns: set[str], weight: float) -> torch.Tensor:
+    """``base`` with mass ``weight`` per named noun moved onto it, shared across the anchors in
+    proportion to their prior probability of that noun."""
     prior = target.prior
-    q = prior.clone()
     named = target.named_mask(nouns) & (prior > 0)
-    contenders = {n: sum(1 for j, row in enumerate(target.labels) for k, name in enumerate(row)
-                         if name == n and bool(named[j, k])) for n in nouns}
+    share = {n: sum(float(prior[j, k]) for j, row in enumerate(target.labels) for k, name in enumerate(row)
+                    if name == n and bool(named[j, k])) for n in nouns}
+    q = base.clone()
     for j, row in enumerate(target.labels):
         boost = torch.zeros(target.k_max, dtype=torch.float64)
         for k, name in enumerate(row):
             if bool(named[j, k]):
-                boost[k] = weight / contenders[name]
+                boost[k] = weight * float(prior[j, k]) / share[name]
         alpha = float(boost.sum())
         if alpha == 0.0:
             continue
-        if alpha >= 1.0:  # several named candidates on one anchor: keep some prior mass
+        if alpha > weight:  # several named candidates on one anchor: keep the base's share
             boost *= weight / alpha
             alpha = weight
-        tempered = prior[j] ** (1.0 / temperature)
-        tempered = tempered / tempered.sum()
-        q[j] = (1.0 - alpha) * tempered + boost
-    return Proposal("instruction", target, q.log())
+        q[j] = (1.0 - alpha) * base[j] + boost
+    return q
 
 
-def vocabulary_proposal(scene: Scene, k: int, epsilon: float = 0.1) -> Proposal:
-    """(c) over the full vocabulary: :math:`(1-\\varepsilon)` top-K prior + :math:`\\varepsilon` uniform."""
-    if not 0.0 < epsilon <= 1.0:
-        raise InferenceError("vocabulary proposal: epsilon must be in (0, 1]")
+def instruction_proposal(target: Candidates, nouns: set[str], weight: float = 0.5,
+                         temperature: float = 1.0) -> Proposal:
+    r"""(b) the prior with the candidates named in the instruction raised (see the module docs).
+
+    :param weight: :math:`\alpha \in [0, 1)`, the mass moved to the candidates of one named noun.
+    :param temperature: :math:`T \ge 1` flattens the prior part of the anchors that get a boost."""
+    if not 0.0 <= weight < 1.0 or temperature <= 0:
+        raise InferenceError("instruction proposal: weight must be in [0, 1) and temperature > 0")
+    prior = target.prior
+    base = prior.clone()
+    if temperature != 1.0:
+        named = (target.named_mask(nouns) & (prior > 0)).any(1)
+        tempered = prior ** (1.0 / temperature)
+        tempered = tempered / tempered.sum(1, keepdim=True)
+        base[named] = tempered[named]
+    return Proposal("instruction", target, _boost(target, base, nouns, weight).log())
+
+
+def vocabulary_proposal(scene: Scene, k: int, nouns: set[str] = frozenset(), epsilon: float = 0.05,
+                        weight: float = 0.5) -> Proposal:
+    """(c) over the full vocabulary (see the module docs): the top-K prior mixed with the
+    target's own distribution beyond the top-K, then the named nouns raised as in (b)."""
+    if not 0.0 <= epsilon < 1.0 or not 0.0 <= weight < 1.0:
+        raise InferenceError("vocabulary proposal: epsilon and weight must be in [0, 1)")
     target = Candidates.full_vocabulary(scene)
     top = Candidates.from_scene(scene, k)
-    n_cat = target.k_max
-    q = torch.full((target.n_anchors, n_cat), epsilon / n_cat, dtype=torch.float64)
+    prior = target.prior
+    base = torch.zeros_like(prior)
     position = {name: i for i, name in enumerate(target.labels[0])} if target.n_anchors else {}
     for j, row in enumerate(top.labels):
+        in_top = torch.zeros(target.k_max, dtype=torch.bool)
         for kk, name in enumerate(row):
-            q[j, position[name]] += (1.0 - epsilon) * float(top.prior[j, kk])
-    return Proposal("vocabulary", target, q.log())
+            base[j, position[name]] = float(top.prior[j, kk])
+            in_top[position[name]] = True
+        beyond = prior[j].masked_fill(in_top, 0.0)
+        mass = float(beyond.sum())
+        if mass > 0:
+            eps = max(epsilon, mass)
+            base[j] = (1.0 - eps) * base[j] + eps * beyond / mass
+    return Proposal("vocabulary", target, _boost(target, base, set(nouns), weight).log())
 
 
 def make_proposal(name: str, scene: Scene, program: Program | None, k: int, cands: Candidates | None = None,
@@ -154,7 +180,7 @@ def make_proposal(name: str, scene: Scene, program: Program | None, k: int, cand
     if name not in PROPOSALS:
         raise InferenceError(f"proposal: expected one of {', '.join(PROPOSALS)}, got {name!r}")
     if name == "vocabulary":
-        return vocabulary_proposal(scene, k, **options)
+        return vocabulary_proposal(scene, k, program_nouns(program) if program is not None else set(), **options)
     cands = cands if cands is not None else Candidates.from_scene(scene, k)
     if name == "prior":
         return prior_proposal(cands)
