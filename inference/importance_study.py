@@ -52,6 +52,9 @@ def plot(rows, path):
             ax.plot([r[x_key] for r in sel], [r["max_abs_error"] for r in sel], "o-", label=prop)
         if x_key == "samples":
             ax.set_xscale("log")
+            ax.minorticks_off()
+            xs = sorted({r[x_key] for r in rows if r["sweep"] == sweep})
+            ax.set_xticks(xs, [f"{x:.0e}".replace("e+0", "e") for x in xs])
         ax.set_yscale("log")
         ax.axhline(0.02, color="gray", ls=":", lw=1)
         first = next(r for r in rows if r["sweep"] == sweep)

@@ -2,7 +2,8 @@
 is its second candidate; the instruction names it) and 1,000 consistent ones; % correctly relabelled
 and % of scenes with a wrong flip, for proper Bayes (joint MAP), Eq. 13 (per-anchor argmax), the
 uniform-prior posterior (Eq. 7), perception only, and importance sampling.
-Writes ``relabel_benchmark.csv`` (summary), ``relabel_benchmark_cases.csv`` and ``relabel_benchmark.png``.
+Writes ``relabel_benchmark.csv`` (summary), ``…_by_kind.csv``, ``…_by_distance.csv``, ``…_failures.csv``
+(every method on the scenes where Bayes went wrong) and ``relabel_benchmark.png``.
 
     python inference/relabel_benchmark.py
     python inference/relabel_benchmark.py --quick      # 40 + 40 scenes
@@ -40,7 +41,12 @@ def main(argv=None):
         cases, summary = relabel_benchmark(setup(args), n, seed=args.seed, progress=not args.no_progress)
     name = ("relabel_benchmark_symbolic" if args.symbolic else "relabel_benchmark") + ("_quick" if args.quick else "")
     write_csv(summary, os.path.join(args.out, f"{name}.csv"))
-    write_csv(cases, os.path.join(args.out, f"{name}_cases.csv"))
+    # every method's decision on the scenes where proper Bayes went wrong (the full per-case table is
+    # large; rerun with the same seed to get it)
+    failed = {(c["set"], c["seed"]) for c in cases
+              if c["method"] == "bayes (joint MAP)" and (not c["correct"] or c["wrong_flips"])}
+    write_csv([c for c in cases if (c["set"], c["seed"]) in failed] or [{"set": None}],
+              os.path.join(args.out, f"{name}_failures.csv"))
     by_kind = []
     for kind in dict.fromkeys(c["kind"] for c in cases):
         for method in dict.fromkeys(c["method"] for c in cases):
@@ -78,16 +84,16 @@ def plot(summary, path):
     import matplotlib.pyplot as plt
 
     methods = list(dict.fromkeys(r["method"] for r in summary))
-    fig, axes = plt.subplots(1, 2, figsize=(10, 3.8))
-    for ax, (set_name, key, title) in zip(axes, (("inconsistent", "correct_pct", "inconsistent: % correctly relabelled"),
-                                                 ("consistent", "wrong_flip_scenes_pct", "consistent: % scenes with a wrong flip"))):
+    fig, axes = plt.subplots(1, 2, figsize=(10, 3.8), sharey=True)
+    for ax, (set_name, key, title) in zip(axes, (("inconsistent", "correct_pct", "inconsistent scenes: % correct"),
+                                                 ("consistent", "wrong_flip_scenes_pct", "consistent scenes: % wrong flip"))):
         vals = [next(r[key] for r in summary if r["set"] == set_name and r["method"] == m) for m in methods]
         ax.barh(methods, vals)
         for y, v in enumerate(vals):
             ax.text(v, y, f" {v:.1f}", va="center")
         ax.set_xlim(0, 110)
         ax.set_title(title)
-        ax.invert_yaxis()
+    axes[0].invert_yaxis()
     fig.tight_layout()
     fig.savefig(path, dpi=120)
     plt.close(fig)

@@ -5,6 +5,7 @@ from __future__ import annotations
 import csv
 import json
 
+import numpy as np
 import pytest
 
 from reground_ppl.anchoring.bench import run_benchmark
@@ -21,6 +22,22 @@ def test_sequences_are_seeded_and_carry_and_occlude():
     o0, o1 = ev["occlusion_frames"]
     assert o1 - o0 >= 4 and all(a.frames[k].hand is not None for k in range(o0, o1))
     assert a.frames[o0 - 1].hand is None
+
+
+@pytest.mark.parametrize("seed", [0, 17, 52, 63])
+def test_sequences_never_put_two_objects_in_one_place(seed):
+    from reground_ppl.errors import SimulationError
+
+    try:
+        seq = random_sequence(seed, 8, 24)
+    except SimulationError:  # nowhere to carry an object cleanly: refused, not faked
+        return
+    radius = {o.id: o.radius for o in seq.objects}
+    for frame in seq.frames:
+        poses = list(frame.poses.items())
+        for i, (a, pa) in enumerate(poses):
+            for b, pb in poses[i + 1:]:
+                assert np.hypot(pa[0] - pb[0], pa[1] - pb[1]) >= radius[a] + radius[b] + 0.02, (frame.t, a, b)
 
 
 @pytest.fixture(scope="module")

@@ -139,6 +139,9 @@ def test_pareto_k_flags_heavy_tails():
     assert k_light is None or k_light < 0.5
     assert k_heavy is not None and k_heavy > 0.7
     assert pareto_k(torch.zeros(5, dtype=torch.float64)) is None  # too few samples
+    # a finite configuration space: the same few weights drawn again → no meaningful fit
+    clumps = torch.tensor([0.0, -0.5, -1.0, -3.0], dtype=torch.float64).repeat(1250)
+    assert pareto_k(clumps) is None
 
 
 def test_two_hundred_anchors_answer_through_importance():

@@ -279,7 +279,9 @@ def run_benchmark(n_sequences: int = 50, n_frames: int = 24, seed_base: int = 0,
             s = tr.tally.summary()
             rows.append({"seed": seed, "system": name, "objects": len(seq.objects), "frames": n_frames,
                          **{k: s[k] for k in ("gt", "misses", "false_positives", "id_switches", "false_acquisitions",
-                                              "mota", "occlusion_id_kept", "carry_id_kept")}})
+                                              "mota")},
+                         "occlusions_kept": tr.tally.occlusion_kept, "occlusions": tr.tally.occlusion_total,
+                         "carries_kept": tr.tally.carry_kept, "carries": tr.tally.carry_total})
         if log and (n + 1) % 10 == 0:
             a = totals[next(iter(systems))].summary()
             log(f"  {n + 1}/{n_sequences} sequences: MOTA {a['mota']:.4f}, IDSW {a['id_switches']}, "

@@ -39,7 +39,7 @@ from torch import nn
 
 from ..errors import WeightsError
 from ..vocabulary import vocabulary
-from .attributes import COLOUR_WORDS, HIST_BINS, Geometry, colour_features, geometry, hsv_histogram
+from .attributes import COLOUR_WORDS, HIST_BINS, colour_features, geometry, hsv_histogram
 from .camera import DEFAULT_CAMERA
 from .segment import Percept, segment
 from .sim import CATALOGUE, CATEGORIES, MAX_OBJECTS, Lighting, World, random_scene

@@ -24,7 +24,7 @@ from .camera import DEFAULT_CAMERA, Camera
 from .classifier import PerceptionModel, crop, default_model
 from .segment import segment
 
-__all__ = ["Perceiver"]
+__all__ = ["Perceiver", "perceive_sequence", "truth_of"]
 
 
 @dataclass

@@ -9,9 +9,10 @@
    footprint; points above the workspace (the person's hand) are not objects.
 4. **Percepts.** Neighbouring pixels belong together when their 3-D points are closer than
    ``τ(Z) = τ_0 + τ_1 Z``: a depth discontinuity separates an object from the one it occludes
-   (objects on the table do not touch). Connected components closer than ``merge_gap`` in 3-D are
-   one object cut by its own depth steps (a mug's handle) and are merged; fragments too small to be
-   an object join the nearest component within 2 cm in 3-D, or are dropped.
+   (objects on the table do not touch). Components closer than ``merge_gap`` on the table plane
+   (a bottle cut in two by the hand above it), or a small part within 3 cm in 3-D (a mug's handle),
+   are one object and are merged; fragments too small to be an object join the nearest component
+   within 2 cm in 3-D, or are dropped.
 """
 
 from __future__ import annotations
@@ -124,19 +125,24 @@ def _cuts(points: np.ndarray, depth: np.ndarray, mask: np.ndarray, tau0: float, 
     return cut
 
 
-def _merge_touching(groups: list[np.ndarray], flat_pts: np.ndarray, gap: float, part_gap: float = 0.03,
+def _merge_touching(groups: list[np.ndarray], flat_pts: np.ndarray, xy_gap: float = 0.025, part_gap: float = 0.03,
                     part_ratio: float = 0.34) -> list[np.ndarray]:
-    """Merge components that are parts of one object cut apart by its own depth steps: those whose
-    3-D points come within ``gap``, and a small part (under ``part_ratio`` of the other's pixels)
-    within ``part_gap`` — a mug's handle seen beside its body. Objects on the table stand further
-    apart than that (:data:`~.sim.GAP`)."""
+    """Merge components that are parts of one object cut apart by a depth step.
+
+    Objects stand on the table with their footprints at least :data:`~.sim.GAP` apart, so two
+    components whose points come within ``xy_gap`` of each other *on the table plane* are one
+    object: the top and bottom of a bottle seen on either side of the hand above it. A small part
+    (under ``part_ratio`` of the other's pixels) within ``part_gap`` in 3-D is one too: a mug's
+    handle seen beside its body.
+    """
     from scipy.spatial import cKDTree
 
     n = len(groups)
     if n < 2:
         return groups
     subs = [flat_pts[g[:: max(1, len(g) // 600)]] for g in groups]
-    trees = [cKDTree(s_) for s_ in subs]
+    trees3 = [cKDTree(s_) for s_ in subs]
+    trees2 = [cKDTree(s_[:, :2]) for s_ in subs]
     lo = np.stack([s_.min(0) for s_ in subs])
     hi = np.stack([s_.max(0) for s_ in subs])
     parent = list(range(n))
@@ -149,12 +155,14 @@ def _merge_touching(groups: list[np.ndarray], flat_pts: np.ndarray, gap: float, 
 
     for i in range(n):
         for j in range(i + 1, n):
-            small = min(len(groups[i]), len(groups[j])) < part_ratio * max(len(groups[i]), len(groups[j]))
-            reach = part_gap if small else gap
-            if np.any(lo[i] - hi[j] > reach) or np.any(lo[j] - hi[i] > reach):
-                continue
-            d, _ = trees[i].query(subs[j], distance_upper_bound=reach)
-            if np.isfinite(d).any():
+            if np.any(lo[i, :2] - hi[j, :2] > part_gap) or np.any(lo[j, :2] - hi[i, :2] > part_gap):
+                continue  # footprints' boxes apart: no point pair can be close
+            d2, _ = trees2[i].query(subs[j][:, :2], distance_upper_bound=xy_gap)
+            same = np.isfinite(d2).any()
+            if not same and min(len(groups[i]), len(groups[j])) < part_ratio * max(len(groups[i]), len(groups[j])):
+                d3, _ = trees3[i].query(subs[j], distance_upper_bound=part_gap)
+                same = np.isfinite(d3).any()
+            if same:
                 parent[root(j)] = root(i)
     merged: dict[int, list[np.ndarray]] = {}
     for i, g in enumerate(groups):
@@ -172,7 +180,7 @@ def _groups(labels: np.ndarray, n: int) -> list[np.ndarray]:
 
 def segment(rgb: np.ndarray, depth: np.ndarray, camera: Camera, workspace: Workspace = DEFAULT_WORKSPACE,
             seed: int = 0, min_area: int | None = None, tau0: float = 0.006, tau1: float = 0.008,
-            merge_gap: float = 0.008) -> tuple[list[Percept], np.ndarray, Plane]:
+            merge_gap: float = 0.025) -> tuple[list[Percept], np.ndarray, Plane]:
     """Percepts of one RGB-D frame: ``(percepts, height map (H, W), table plane)``.
 
     ``min_area`` (pixels, default scaled to 150 at 640 × 480) separates objects from fragments.

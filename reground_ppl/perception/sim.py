@@ -53,7 +53,6 @@ p = _import_pybullet()
 import pybullet_data  # noqa: E402
 
 from ..errors import SimulationError
-from ..frame import DEFAULT_WORKSPACE
 from .camera import DEFAULT_CAMERA, Camera
 from .meshes import Mesh, ellipsoid_profile, lathe, load_obj, rotate, swept_tube
 
@@ -336,7 +335,8 @@ def make_object(obj_id: str, category: str, rng: np.random.Generator, color: str
 # Where objects may stand: inside the workspace with a margin, and inside the camera's view.
 PLACEMENT_X = (0.07, 0.72)
 PLACEMENT_Y = (-0.30, 0.30)
-GAP = 0.035  # footprints this far apart: perception merges an object's parts closer than 3 cm
+GAP = 0.035  # footprints this far apart: perception merges parts of one object closer than 2.5 cm
+CARRY_CLEARANCE = 0.03  # a carried object passes the others' footprints at least this far
 
 
 def _free(x: float, y: float, r: float, placed: list[SimObject]) -> bool:
@@ -419,29 +419,31 @@ def random_sequence(seed: int, n_objects: int = 6, n_frames: int = 24, dt: float
     present = {o.id: o for o in objects}
     ids = [o.id for o in objects]
     order = list(rng.permutation(ids))
-    # the carry: a straight path of at least 25 cm to a free spot, clear of everything else; the
-    # first object (in a seeded order) that has one is carried, the clearest path wins otherwise
-    best = None
+    # the carry: a path (straight, or bent once at a waypoint) of at least 25 cm to a free spot,
+    # passing every other footprint at least CARRY_CLEARANCE away; the first object in a seeded
+    # order that has one is carried
+    found = None
     for cand in order:
         start = present[str(cand)]
         others = [o for o in objects if o.id != start.id]
-        for _ in range(150):
-            x = rng.uniform(PLACEMENT_X[0] + start.radius, PLACEMENT_X[1] - start.radius)
-            y = rng.uniform(PLACEMENT_Y[0] + start.radius, PLACEMENT_Y[1] - start.radius)
+        for _ in range(120):
+            x, y = _uniform_spot(rng, start.radius)
             if math.hypot(x - start.x, y - start.y) < 0.25 or not _free(x, y, start.radius, others):
                 continue
-            clear = min((_segment_distance((start.x, start.y), (x, y), (o.x, o.y)) - start.radius - o.radius
-                         for o in others), default=1.0)
-            if best is None or clear > best[0]:
-                best = (clear, start.id, (float(x), float(y)))
-            if clear >= 0.02:
+            for path in [[(start.x, start.y), (x, y)]] + [[(start.x, start.y), _uniform_spot(rng, start.radius), (x, y)]
+                                                          for _ in range(12)]:
+                if _clearance(path, start.radius, others) >= CARRY_CLEARANCE:
+                    found = (start.id, path)
+                    break
+            if found:
                 break
-        if best is not None and best[0] >= 0.02:
+        if found:
             break
-    if best is None:
-        raise SimulationError(f"sequence {seed}: no free spot to carry an object to")
-    _, carried, path_end = best
+    if found is None:
+        raise SimulationError(f"sequence {seed}: no clear path to carry an object across the table")
+    carried, path = found
     start = present[carried]
+    path_end = path[-1]
     rest = [str(c) for c in order if str(c) != carried]
     occluded, nudged = rest[0], rest[1 % len(rest)]
     removed = rest[2] if (extra is not None and len(rest) > 2) else None
@@ -452,14 +454,24 @@ def random_sequence(seed: int, n_objects: int = 6, n_frames: int = 24, dt: float
     nudge_at = int(rng.integers(2, n_frames - 1))
     nudge = rng.normal(0, 1, 2)
     nudge = 0.06 * nudge / np.linalg.norm(nudge)
-    if not _free(present[nudged].x + nudge[0], present[nudged].y + nudge[1], present[nudged].radius,
-                 [o for o in objects if o.id not in (nudged, carried)]):
+    pushed_to = replace(present[nudged], x=present[nudged].x + float(nudge[0]), y=present[nudged].y + float(nudge[1]))
+    if nudged == carried or not _free(pushed_to.x, pushed_to.y, pushed_to.radius,
+                                      [o for o in objects if o.id not in (nudged, carried)] +
+                                      [replace(start, x=path_end[0], y=path_end[1])]) \
+            or _clearance(path, start.radius, [pushed_to]) < CARRY_CLEARANCE:
         nudge = nudge * 0.0
     remove_at = int(rng.integers(n_frames // 3, n_frames - 3)) if removed else None
     arrive_at = int(rng.integers(n_frames // 3, n_frames - 4)) if extra is not None else None
     if extra is not None:
-        placed = _place(extra, [o for o in objects if o.id not in (carried,)] +
-                        [replace(start, x=path_end[0], y=path_end[1])], rng)
+        pushed = present[nudged]
+        obstacles = list(objects) + [replace(start, x=path_end[0], y=path_end[1]),
+                                     replace(pushed, x=pushed.x + float(nudge[0]), y=pushed.y + float(nudge[1]))]
+        placed = None
+        for _ in range(30):  # a spot clear of every object, where it stands or will stand, and of the carry
+            placed = _place(extra, obstacles, rng)
+            if placed is None or _clearance(path, start.radius, [placed]) >= GAP:
+                break
+            placed = None
         extra = placed
         if extra is None:
             arrive_at = None
@@ -473,8 +485,7 @@ def random_sequence(seed: int, n_objects: int = 6, n_frames: int = 24, dt: float
             x, y, z = o.x, o.y, 0.0
             if o.id == carried and k >= c0:
                 s = min(1.0, (k - c0) / max(1, c1 - c0))
-                x = start.x + s * (path_end[0] - start.x)
-                y = start.y + s * (path_end[1] - start.y)
+                x, y = _along(path, s)
                 z = 0.03 * math.sin(math.pi * s)
             if o.id == nudged and k >= nudge_at and o.id != carried:
                 x, y = x + float(nudge[0]), y + float(nudge[1])
@@ -489,8 +500,33 @@ def random_sequence(seed: int, n_objects: int = 6, n_frames: int = 24, dt: float
     all_objects = tuple(objects) + ((extra,) if extra is not None and arrive_at is not None else ())
     events = {"carried": carried, "carry_frames": (c0, c1), "occluded": occluded, "occlusion_frames": (o0, o1),
               "nudged": nudged, "nudge_frame": nudge_at, "removed": removed, "remove_frame": remove_at,
-              "arrived": extra.id if extra is not None and arrive_at is not None else None, "arrive_frame": arrive_at}
+              "arrived": extra.id if extra is not None and arrive_at is not None else None, "arrive_frame": arrive_at,
+              "carry_path": [tuple(round(float(v), 4) for v in q) for q in path]}
     return Sequence(all_objects, tuple(frames), events)
+
+
+def _uniform_spot(rng: np.random.Generator, r: float) -> tuple[float, float]:
+    return (float(rng.uniform(PLACEMENT_X[0] + r, PLACEMENT_X[1] - r)),
+            float(rng.uniform(PLACEMENT_Y[0] + r, PLACEMENT_Y[1] - r)))
+
+
+def _clearance(path, r: float, others) -> float:
+    """Smallest gap between the footprint of radius ``r`` moved along ``path`` and the others'."""
+    return min((min(_segment_distance(a, b, (o.x, o.y)) for a, b in zip(path[:-1], path[1:])) - r - o.radius
+                for o in others), default=1.0)
+
+
+def _along(path, s: float) -> tuple[float, float]:
+    """The point a fraction ``s`` of the way along a polyline."""
+    pts = np.asarray(path, dtype=float)
+    seg = np.linalg.norm(np.diff(pts, axis=0), axis=1)
+    target = s * seg.sum()
+    for (a, b), length in zip(zip(pts[:-1], pts[1:]), seg):
+        if target <= length or length == seg[-1]:
+            u = 0.0 if length == 0 else min(1.0, target / length)
+            return float(a[0] + u * (b[0] - a[0])), float(a[1] + u * (b[1] - a[1]))
+        target -= length
+    return float(pts[-1, 0]), float(pts[-1, 1])
 
 
 def _segment_distance(a, b, p) -> float:
@@ -624,16 +660,9 @@ class World:
         seg = np.asarray(seg, dtype=np.int64).reshape(cam.height, cam.width)
         truth_objects = self.truth()
         body_to_index = {self._bodies[t.id]: k for k, t in enumerate(truth_objects)}
-        lut_keys = np.array(list(body_to_index) or [-99])
         truth = np.full(seg.shape, -1, dtype=np.int32)
-        body = seg & ((1 << 24) - 1)
+        body = seg & ((1 << 24) - 1)  # the mask packs (link << 24) | body
         body[seg < 0] = -1
         for b, k in body_to_index.items():
             truth[body == b] = k
-        del lut_keys
         return Frame(rgb, depth.astype(np.float32), cam, truth, truth_objects)
-
-
-def workspace_bounds() -> tuple[tuple[float, float], tuple[float, float], tuple[float, float]]:
-    ws = DEFAULT_WORKSPACE
-    return ws.x, ws.y, ws.z

@@ -312,10 +312,19 @@ def importance_study(grounder, samples=(100, 1_000, 10_000, 100_000), ns=(8, 12,
 
 
 def _study_program(scene: Scene, seed: int) -> Program:
-    """A relational pick naming the *second* candidate of two anchors (so the posterior moves)."""
+    """A relational pick naming the *second* candidates of two anchors that the relation does
+    relate (so the posterior moves, and a top-K configuration grounds it)."""
     rng = random.Random(seed)
-    a, b = rng.sample(list(scene.anchors), 2)
-    return Program((Pick(Ref(a.top_labels(2)[-1][0], (), (Relation("near", Ref(b.top_labels(2)[-1][0])),))),))
+    spec = GridSpec(GridSpec().shape, scene.workspace)
+    anchors = list(scene.anchors)
+    for _ in range(200):
+        a, b = rng.sample(anchors, 2)
+        preps = _holding(spec, a, b)
+        if preps:
+            break
+    else:
+        preps = ["near"]
+    return Program((Pick(Ref(a.top_labels(2)[-1][0], (), (Relation(rng.choice(preps), Ref(b.top_labels(2)[-1][0])),))),))
 
 
 def _reference(scene, program, lik, cands, k, vocab_target, budget, reference_samples, seed):
@@ -394,6 +403,7 @@ def write_csv(rows: list[dict], path: str) -> None:
         w.writeheader()
         for r in rows:
             w.writerow({k: (f"{v:.6g}" if isinstance(v, float) else v) for k, v in r.items()})
+    os.chmod(tmp, 0o644)
     os.replace(tmp, path)
 
 

@@ -198,7 +198,11 @@ def effective_sample_size(log_w: torch.Tensor) -> float:
 def pareto_k(log_w: torch.Tensor) -> float | None:
     """PSIS :math:`\\hat k`: a generalized Pareto fit (``pyro.ops.stats.fit_generalized_pareto``)
     to the weights above the :math:`M = \\lceil\\min(0.2 S, 3\\sqrt S)\\rceil`-th largest. ``None``
-    when the tail is degenerate (fewer than 10 distinct exceedances: the weights are bounded)."""
+    when the tail is not continuous enough for the fit: fewer than 10 distinct values, or (values
+    within 1 % of each other taken as one) fewer than 10 groups or a group holding over a tenth
+    of the tail. In a finite configuration space with a concentrated posterior the tail is made of
+    the same few configurations drawn again, and the fit then returns nonsense (k ≫ 1 at a healthy
+    ESS); the ESS is the diagnostic there."""
     s = log_w.numel()
     m = int(math.ceil(min(0.2 * s, 3.0 * math.sqrt(s))))
     if m < 10 or s <= m:
@@ -209,6 +213,11 @@ def pareto_k(log_w: torch.Tensor) -> float | None:
         cutoff = math.log(1e-300)
     exceed = torch.exp(lw[-m:]) - math.exp(cutoff)
     if int((exceed > 1e-12).sum()) < 10 or torch.unique(exceed).numel() < 10:
+        return None
+    # a finite configuration space makes the tail a few repeated values (the same configurations
+    # drawn again); fitted to such clumps the GPD returns nonsense (k >> 1 at a healthy ESS)
+    _, counts = torch.unique(torch.round(torch.log(exceed.clamp_min(1e-300)) * 100), return_counts=True)
+    if counts.numel() < 10 or int(counts.max()) > 0.1 * m:
         return None
     try:
         k, _ = fit_generalized_pareto(exceed)
