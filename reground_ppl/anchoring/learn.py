@@ -57,15 +57,22 @@ def oracle_for(observations, frame, truth_to_anchor: dict[str, str], alive) -> t
     return oracle, tids
 
 
-def collect_pairs(seeds, perceiver: Perceiver, n_objects=(4, 9), n_frames: int = 24, log=None) -> tuple[np.ndarray, np.ndarray]:
+def collect_pairs(seeds, perceiver: Perceiver, n_objects=(4, 9), n_frames: int = 24, log=None,
+                  n_sequences: int | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Pairs from the sequences of ``seeds`` (the first ``n_sequences`` usable ones: a scene where
+    nothing can be carried cleanly is skipped)."""
     X, y = [], []
     null = MatchFunction((0.0,) * len(FEATURES), 0.0)
-    for n, seed in enumerate(seeds):
+    used = 0
+    for seed in seeds:
+        if n_sequences is not None and used >= n_sequences:
+            break
         rng = np.random.default_rng(seed)
         try:
             seq = random_sequence(int(seed), int(rng.integers(n_objects[0], n_objects[1] + 1)), n_frames)
-        except SimulationError:  # nowhere to carry an object: not a usable sequence
+        except SimulationError:
             continue
+        used += 1
         system = AnchoringSystem(perceiver.model.categories, match=null)
         truth_to_anchor: dict[str, str] = {}
         for state, frame, obs, _ in perceive_sequence(seq, perceiver, noise_seed=int(seed)):
@@ -79,7 +86,7 @@ def collect_pairs(seeds, perceiver: Perceiver, n_objects=(4, 9), n_frames: int =
             X.append(row[:-1])
             y.append(row[-1])
         if log:
-            log(f"  sequence {n + 1}/{len(seeds)}: {len(y)} pairs")
+            log(f"  sequence {used}/{n_sequences or len(seeds)} (seed {seed}): {len(y)} pairs")
     return np.asarray(X), np.asarray(y)
 
 
@@ -105,12 +112,12 @@ def train_matcher(out_path=DEFAULT_MATCHER, seed: int = 0, n_sequences: int = 30
     t0 = time.time()
     perceiver = perceiver or Perceiver()
     rng = np.random.default_rng(seed)
-    seeds = [TRAIN_SEED_BASE + int(s) for s in rng.choice(100_000, size=n_sequences, replace=False)]
+    seeds = [TRAIN_SEED_BASE + int(s) for s in rng.choice(100_000, size=4 * n_sequences, replace=False)]
     if pairs and os.path.exists(pairs):
         data = np.load(pairs)
         X, y = data["X"], data["y"]
     else:
-        X, y = collect_pairs(seeds, perceiver, log=log)
+        X, y = collect_pairs(seeds, perceiver, log=log, n_sequences=n_sequences)
         if pairs:
             np.savez_compressed(pairs, X=X, y=y)
     weight = time_balanced_weights(X, y)

@@ -72,7 +72,7 @@ def _stages():
 
 
 def grounding(scene) -> list:
-    from ..grounding.likelihood import ground
+    from ..grounding.ground import ground
     from ..grounding.weights import load_grounder
     from ..language.parse import parse_instruction
 

@@ -407,8 +407,11 @@ def _hand_over(camera: Camera, target: tuple[float, float, float], z: float = 0.
 
 def random_sequence(seed: int, n_objects: int = 6, n_frames: int = 24, dt: float = 0.2,
                     camera: Camera = DEFAULT_CAMERA) -> Sequence:
-    """A seeded sequence: one object carried across the table, one hidden under the hand for
-    several frames, one nudged; with probability ½ one taken away and one put down later."""
+    """A seeded sequence: one object carried ≥ 25 cm across the table (lifted 3 cm, on a path
+    that keeps ``CARRY_CLEARANCE`` from every other footprint), one hidden under the person's hand
+    for 4–7 frames, one pushed 6 cm; with probability ½ one taken away and one put down later.
+    No two footprints ever come closer than 2 cm. A scene where nothing can be carried cleanly is
+    refused (:class:`SimulationError`), never faked."""
     if not 8 <= n_frames <= 1000:
         raise SimulationError(f"frames: {n_frames} is outside 8..1000")
     rng = np.random.default_rng([int(seed), 7])
