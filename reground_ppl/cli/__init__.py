@@ -11,6 +11,7 @@ import argparse
 import importlib
 import importlib.util
 import json
+import os
 import sys
 from typing import Any, Sequence
 
@@ -51,9 +52,20 @@ def print_json(doc: Any) -> None:
     sys.stdout.write(json.dumps(doc, indent=2, allow_nan=False) + "\n")
 
 
+def _torch_threads() -> None:
+    """One intra-op thread by default: the batched calls here are small, and on 2 shared cores a
+    second thread made them 10–300× slower (measured by the grounder and reasoning benchmarks).
+    ``REGROUND_THREADS=N`` overrides."""
+    import torch
+
+    torch.set_num_threads(max(1, int(os.environ.get("REGROUND_THREADS", "1") or 1)))
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
+    if args.command != "parse":  # parse never touches torch; don't pay for importing it
+        _torch_threads()
     try:
         return int(args._run(args) or 0)
     except RegroundError as exc:

@@ -11,6 +11,7 @@ from pathlib import Path
 HELP = "run the paper's showcase on examples/showcase.json (parse, ground, relabel)"
 
 SHOWCASE_STEPS = ("pick up the ball in front of the can", "drop it in front of the mug")
+# the grounder alone cannot ground the third (no anchor's top label is "mug"); relabelling can
 MORE = (
     "could you please grab the red can?",
     "pick up the apple to the right of the black mug",
@@ -88,6 +89,8 @@ def grounding(scene) -> list:
 
 def _step(s: dict) -> str:
     if s["action"] == "pick":
+        if s.get("target") is None:
+            return "pick: no referent under these labels"
         return f"pick {s['target']} (p={s['probability']:.2f})"
     pos = s.get("position")
     where = f" at {[round(v, 3) for v in pos]}" if pos else ""
@@ -95,24 +98,25 @@ def _step(s: dict) -> str:
 
 
 def relabelling(scene) -> list:
-    from ..reasoning.relabel import relabel
     from ..grounding.weights import load_grounder
-    from ..language.parse import parse_instruction
+    from ..reasoning.relabel import BeliefState
 
-    grounder = load_grounder()
-    print("\nrelabel — the paper's showcase, two instructions in sequence")
+    state = BeliefState(scene, grounder=load_grounder())
+    print("\nrelabel — the paper's showcase, two instructions in sequence (belief revision)")
     out = []
     for text in SHOWCASE_STEPS:
-        result = relabel(grounder, scene, parse_instruction(text))
-        doc = result.to_json(text) if hasattr(result, "to_json") else result
-        changed = [a for a in doc["anchors"] if a["relabelled"]]
-        print(f"  {text!r}: method {doc['method']}, log p(g|i) = {doc['log_evidence']:.3f}")
+        result = state.tell(text)
+        doc = result.to_json()
+        print(f"  {text!r}: method {doc['method']}, {doc['configurations']} configurations, "
+              f"log p(g|i) = {doc['log_evidence']:.3f}, {1000 * doc['seconds']:.1f} ms")
         for a in doc["anchors"]:
             post = ", ".join(f"{k} {v:.3f}" for k, v in a["posterior"].items())
-            mark = "  ← relabelled" if a["relabelled"] else ""
-            print(f"    {a['id']:8s} {a['before']:>8s} → {a['after']:<8s} posterior: {post}{mark}")
-        if not changed:
-            print("    (nothing relabelled)")
-        scene = result.scene if hasattr(result, "scene") else scene
+            mark = "  <- relabelled" if a["relabelled"] else ""
+            print(f"    {a['id']:8s} {a['before']:>6s} -> {a['after']:<6s} posterior: {post}{mark}")
+        g = doc["grounding"] or {}
+        print("    acts: " + "; ".join(_step(s) for s in g.get("steps", [])))
+        if doc["clarification"]:
+            print(f"    asks: {doc['clarification']}")
         out.append(doc)
+    print(f"  now holding: {state.scene.held}; pot-1 labels: {state.scene.anchor('pot-1').labels}")
     return out
