@@ -62,6 +62,7 @@ SIZES = ("big", "small")  # an anchor's size; the grid also sets the group ("lar
 COLUMNAR = ("support", "vertical", "containment")
 SOFT_COLOUR_RATE = 0.15  # share of objects whose colour is a distribution
 TALL_RATE = 0.05  # share of free-standing objects whose centre lies in the second layer
+SPREAD = ("direction", "distance")  # relation kinds whose region reaches across the table
 
 
 # --- worlds -------------------------------------------------------------------------------------------
@@ -355,8 +356,46 @@ def _adjectives(o: Obj, kinds: list[str], rng: random.Random, vocab: Vocabulary)
     return out
 
 
+def _spread_pair(b: _Builder, R: str, T: str, prep, rng: random.Random):
+    """Reference and target columns whose offset has a Chebyshev distance drawn *uniformly* over the
+    distances the relation allows on the table (then a uniform offset at that distance): with a
+    uniform reference, far pairs need the reference near an edge and are rare, so the far entries
+    of a Shift kernel would hardly be trained. ``None`` when no such pair is free."""
+    W, H = b.W, b.H
+    rings = _rings(prep, W, H)
+    if not rings:
+        return None
+    _, _, _, rcols, _ = b.pal.allowed(R)
+    tset = b.pal.allowed(T)[4]
+    for _ in range(20):
+        dx, dy = rng.choice(rng.choice(rings))
+        fits = [c for c in rcols if c not in b.columns and 0 <= c[0] + dx < W and 0 <= c[1] + dy < H
+                and (c[0] + dx, c[1] + dy) in tset and (c[0] + dx, c[1] + dy) not in b.columns]
+        if fits:
+            rc = rng.choice(fits)
+            return rc, (rc[0] + dx, rc[1] + dy)
+    return None
+
+
+_RINGS: dict[tuple, list] = {}
+
+
+def _rings(prep, W: int, H: int) -> list[list[tuple[int, int]]]:
+    """The relation's horizontal offsets on a W × H table, grouped by Chebyshev distance (non-empty
+    groups, nearest first). Only for kinds that ignore ``dz`` (:data:`SPREAD`)."""
+    key = (prep.name, prep.kind, tuple(prep.direction), W, H)
+    if key not in _RINGS:
+        groups: dict[int, list] = {}
+        for dx in range(-(W - 1), W):
+            for dy in range(-(H - 1), H):
+                if holds(prep, (dx, dy, 0)):
+                    groups.setdefault(max(abs(dx), abs(dy)), []).append((dx, dy))
+        _RINGS[key] = [groups[k] for k in sorted(groups)]
+    return _RINGS[key]
+
+
 def _build(kind: int, rng: random.Random, pal: _Palette, spec: GridSpec, vocab: Vocabulary,
-           action: str) -> tuple[World, Program, dict]:
+           action: str, far_rate: float = 0.0) -> tuple[World, Program, dict]:
     b = _Builder(rng, pal, spec)
     cats = pal.categories
     T = rng.choice(cats)
@@ -397,11 +436,15 @@ def _build(kind: int, rng: random.Random, pal: _Palette, spec: GridSpec, vocab: 
         r = b.add(R, b.attrs(R), r_cell)
         t = b.add(T, t_attrs, t_cell)
     else:
-        rcol = b.column(R)
+        pair = _spread_pair(b, R, T, prep, rng) if far_rate > 0 and prep.kind in SPREAD and rng.random() < far_rate else None
+        if pair is None:
+            rcol = b.column(R)
+        else:
+            rcol, tcol = pair
         r = b.add(R, b.attrs(R), (*rcol, b.standing_z()))
         rc = b.objects[r].cell
         tz = b.standing_z()
-        col = b.column(T, lambda c: holds(prep, (c[0] - rc[0], c[1] - rc[1], tz - rc[2])))
+        col = b.column(T, lambda c: holds(prep, (c[0] - rc[0], c[1] - rc[1], tz - rc[2]))) if pair is None else tcol
         t = b.add(T, t_attrs, (*col, tz))
     target = b.objects[t]
 
@@ -595,12 +638,17 @@ def _palette(vocab: Vocabulary, spec: GridSpec, constraints: Constraints | None)
 
 
 def generate(scenario: int, rng: random.Random, constraints: Constraints | None = None, variant: str = "positive",
-             action: str | None = None, spec: GridSpec | None = None, vocab: Vocabulary | None = None) -> Sample:
+             action: str | None = None, spec: GridSpec | None = None, vocab: Vocabulary | None = None,
+             far_rate: float = 0.0) -> Sample:
     """One sample of ``scenario`` (1–6). ``constraints=None`` is the unconstrained (test) generator.
 
     :param variant: ``"positive"`` (every expression resolves to its one intended object),
         ``"absent"`` or ``"ambiguous"`` (some expression has no / two referents).
     :param action: ``"pick"``, ``"place"`` or ``"two-step"``; default a random mix (70/20/10 %).
+    :param far_rate: share of direction / distance relations ("left of", "far from", …) whose
+        target–reference distance is drawn uniformly over the distances the table allows (training
+        uses it so that every offset of a Shift kernel is seen); ``0`` (the test generator): the
+        target is a uniform free column of the relation's region from a uniform reference.
     """
     if scenario not in SCENARIOS:
         raise SimulationError(f"scenario must be one of 1–6, got {scenario!r}")
@@ -613,7 +661,7 @@ def generate(scenario: int, rng: random.Random, constraints: Constraints | None 
         kind = scenario if scenario != 6 else rng.randint(1, 5)
         act = action or rng.choices(("pick", "place", "two-step"), weights=(0.7, 0.2, 0.1))[0]
         try:
-            world, program, info = _build(kind, rng, pal, spec, vocab, act)
+            world, program, info = _build(kind, rng, pal, spec, vocab, act, far_rate)
             expected = _expected(world, program, info)
             targets = _targets(world, program, vocab)
             if targets != expected:

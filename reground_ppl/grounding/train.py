@@ -52,6 +52,9 @@ class TrainConfig:
     min_steps: dict[int, int] = field(default_factory=lambda: {1: 300, 2: 300, 3: 1000, 4: 1000, 5: 1000, 6: 3000})
     max_steps: dict[int, int] = field(default_factory=lambda: {1: 2000, 2: 2000, 3: 12000, 4: 8000, 5: 8000, 6: 8000})
     negative_rate: float = 0.15
+    # share of direction / distance relations drawn with a uniform target–reference distance, so that
+    # the far offsets of the Shift kernels are trained as well as the near ones (data.generate)
+    far_rate: float = 0.5
     calibration_samples: int = 3000
     threads: int = 1  # 1 beats 2 on shared cores: OpenMP threads spin when the other core is busy
 
@@ -192,7 +195,7 @@ def train(config: TrainConfig, progress: bool = True, log: Callable[[str], None]
         while step < max_steps:
             step += 1
             samples = generate_batch(scenario, config.batch, seeds.getrandbits(62), constraints,
-                                     negative_rate=config.negative_rate)
+                                     negative_rate=config.negative_rate, far_rate=config.far_rate)
             x, groups = collate(samples, builder)
             loss = batch_loss(grounder, x, groups)
             opt.zero_grad()
