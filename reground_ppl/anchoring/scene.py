@@ -182,7 +182,8 @@ def parse_scene(doc: Any, vocab: Vocabulary | None = None) -> Scene:
     vocab = vocab or vocabulary()
     if not isinstance(doc, dict):
         raise SceneError("scene: expected a JSON object with an 'anchors' list")
-    unknown = set(doc) - {"workspace", "held", "anchors"}
+    # "truth" is what `reground perceive --with-truth` adds for evaluation: read past, not kept
+    unknown = set(doc) - {"workspace", "held", "anchors", "truth"}
     if unknown:
         raise SceneError(f"scene: unknown field {sorted(unknown)[0]!r}")
     workspace = DEFAULT_WORKSPACE

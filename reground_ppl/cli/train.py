@@ -12,7 +12,13 @@ from pathlib import Path
 
 from ..errors import WeightsError
 
-HELP = "train the module grounder on the synthetic curriculum (scenarios 1-6)"
+HELP = "train the module grounder on the synthetic curriculum (scenarios 1-6), or the perception's classifier / matcher"
+
+MODELS = {  # --model → default --out
+    "grounder": "models/grounder.pt",
+    "classifier": "models/classifier.safetensors",
+    "matcher": "models/matcher.json",
+}
 
 __all__ = ["HELP", "add_arguments", "run", "scenario_range"]
 
@@ -50,10 +56,13 @@ def _positive(text: str) -> int:
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--model", choices=sorted(MODELS), default="grounder",
+                   help="what to train: the grounder (default), the object classifier or the anchoring matcher")
     p.add_argument("--scenarios", type=scenario_range, default=(1, 2, 3, 4, 5, 6), metavar="RANGE",
                    help="curriculum scenarios, in order (default 1-6)")
-    p.add_argument("--out", default="models/grounder.pt", metavar="PATH",
-                   help="weights file (default models/grounder.pt; its checksum goes to <stem>.sha256)")
+    p.add_argument("--out", default=None, metavar="PATH",
+                   help="weights file (default models/grounder.pt, models/classifier.safetensors or "
+                        "models/matcher.json; the checksum goes beside it)")
     p.add_argument("--seed", type=int, default=0, metavar="N", help="seed of weights, constraints and data (default 0)")
     p.add_argument("--max-steps", type=_positive, default=None, metavar="N",
                    help="cap every scenario at N steps (smoke runs; default: the curriculum's caps)")
@@ -73,8 +82,10 @@ def _check_writable(path: Path) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    out = Path(args.out)
+    out = Path(args.out or MODELS[args.model])
     _check_writable(out)  # fail before half an hour of training, not after
+    if args.model != "grounder":
+        return _train_perception(args, out)
     results = Path(args.results) if args.results else out.parent
     if results.exists() and not results.is_dir():
         raise WeightsError(f"--results {str(results)!r} is not a directory")
@@ -103,4 +114,19 @@ def run(args: argparse.Namespace) -> int:
     os.replace(tmp, results / f"{stem}-record.json")
     print(f"wrote {out} (sha256 {digest[:16]}…) in {meta['train_seconds']} s; "
           f"learning curve {results / f'{stem}-learning-curve.png'}")
+    return 0
+
+
+def _train_perception(args: argparse.Namespace, out: Path) -> int:
+    """The perception's learned parts (issue 5): the CNN classifier and the anchoring match function."""
+    if args.model == "classifier":
+        from ..perception.classifier import train_classifier
+
+        metrics = train_classifier(out, seed=args.seed)
+        print(f"wrote {out}: " + ", ".join(f"{k} {v:.3f}" for k, v in metrics.items() if isinstance(v, float)))
+    else:
+        from ..anchoring.learn import train_matcher
+
+        train_matcher(out, seed=args.seed)
+        print(f"wrote {out}")
     return 0

@@ -1,0 +1,57 @@
+"""The command line as a whole: the registry offers CONTRACT.md's commands, usage faults are one
+``error:`` line with exit 2, and the demo runs the showcase end to end."""
+
+import json
+import subprocess
+import sys
+
+import pytest
+
+from reground_ppl.cli import build_parser, main
+
+CONTRACT_COMMANDS = ["parse", "ground", "relabel", "train", "eval", "perceive", "demo"]
+
+
+def test_every_contract_command_is_offered():
+    text = build_parser().format_help()
+    for name in CONTRACT_COMMANDS:
+        assert name in text
+
+
+@pytest.mark.parametrize("argv,needle", [
+    ([], "COMMAND"),
+    (["nope"], "invalid choice"),
+    (["train", "--model", "nope"], "--model"),
+    (["train", "--model", "classifier", "--out", "/nonexistent-dir/c.safetensors"], "does not exist"),
+    (["relabel", "examples/showcase.json", "drop it in front of the mug", "--method", "magic"], "magic"),
+    (["demo", "--scene", "/nonexistent.json"], "nonexistent.json"),
+])
+def test_usage_faults_are_one_error_line(argv, needle, capsys):
+    with pytest.raises(SystemExit) as exc:
+        code = main(argv)
+        raise SystemExit(code)
+    assert exc.value.code == 2
+    out, err = capsys.readouterr()
+    assert out == ""
+    assert err.startswith("error:") and needle in err and err.count("\n") == 1
+
+
+def test_perceived_scene_with_truth_loads(tmp_path):
+    from reground_ppl.anchoring.scene import parse_scene
+
+    doc = {"anchors": [{"id": "mug-1", "position": [0.4, 0.0, 0.05], "labels": {"mug": 0.9}}],
+           "truth": [{"id": "obj-0", "category": "mug", "anchor": "mug-1"}]}
+    assert parse_scene(doc).ids == ("mug-1",)
+
+
+def test_demo_runs_the_showcase(tmp_path):
+    proc = subprocess.run([sys.executable, "-m", "reground_ppl", "demo", "--out", str(tmp_path)],
+                          capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    assert "Position[in front of](it, Locate(Detect[mug]))" in proc.stdout
+    doc = json.loads((tmp_path / "demo.json").read_text())
+    pick, place = doc["relabelling"]
+    assert pick["grounding"]["steps"][0]["target"] == "ball-1"
+    pot = next(a for a in place["anchors"] if a["id"] == "pot-1")
+    assert pot["before"] == "pot" and pot["after"] == "mug" and pot["posterior"]["mug"] >= 0.9
+    assert [a["id"] for a in place["anchors"] if a["relabelled"]] == ["pot-1"]
