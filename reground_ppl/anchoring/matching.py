@@ -26,12 +26,13 @@ import hashlib
 import json
 import math
 import os
-import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 from scipy.optimize import linear_sum_assignment
+
+from ..files import atomic_write
 
 from ..errors import WeightsError
 
@@ -115,11 +116,7 @@ class MatchFunction:
         path.parent.mkdir(parents=True, exist_ok=True)
         text = json.dumps({**self.to_json(), **({"training": extra} if extra else {})}, indent=1) + "\n"
         for target, content in ((path, text), (path.with_suffix(".sha256"), hashlib.sha256(text.encode()).hexdigest() + "\n")):
-            fd, tmp = tempfile.mkstemp(dir=target.parent, suffix=".tmp")
-            with os.fdopen(fd, "w", encoding="utf-8") as f:
-                f.write(content)
-            os.chmod(tmp, 0o644)
-            os.replace(tmp, target)
+            atomic_write(target, content)
 
 
 def load_match_function(path: str | os.PathLike = DEFAULT_MATCHER) -> MatchFunction:

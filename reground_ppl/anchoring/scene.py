@@ -12,13 +12,12 @@ from __future__ import annotations
 
 import json
 import math
-import os
 import sys
-import tempfile
 from dataclasses import dataclass, field, replace
 from typing import Any, Mapping
 
 from ..errors import SceneError
+from ..files import atomic_write
 from ..frame import DEFAULT_WORKSPACE, Workspace
 from ..vocabulary import Vocabulary, vocabulary
 
@@ -267,14 +266,4 @@ def _reject_constant(name: str):
 
 def save_scene(scene: Scene, path: str) -> None:
     """Write a scene atomically (a temporary file renamed into place: nothing half-written)."""
-    directory = os.path.dirname(os.path.abspath(path))
-    fd, tmp = tempfile.mkstemp(dir=directory, prefix=".scene-", suffix=".json")
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as f:
-            json.dump(scene.to_json(), f, indent=2)
-            f.write("\n")
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+    atomic_write(path, json.dumps(scene.to_json(), indent=2) + "\n")

@@ -22,7 +22,7 @@ import torch
 
 from ..anchoring.scene import Scene
 from ..errors import GridError
-from ..language.program import IT, Pick, Place, Program, Ref
+from ..language.program import IT, Pick, Program, Ref
 from .executor import Grounder
 from .grid import attribute_vector, encode_scene, grids, label_indices
 from .likelihood import calibrated_log_prob, log_q_dense, resolution_feature

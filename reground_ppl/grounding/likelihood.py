@@ -43,7 +43,7 @@ import torch
 import torch.nn.functional as F
 
 from ..anchoring.scene import Scene
-from ..errors import GridError, ProgramError
+from ..errors import GridError
 from ..language.program import Program, Ref
 from .executor import Grounder, program_refs
 from .grid import encode_scene, grids

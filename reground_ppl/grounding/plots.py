@@ -3,8 +3,8 @@
 from __future__ import annotations
 
 import os
-import tempfile
-from pathlib import Path
+
+from ..files import atomic_path
 
 __all__ = ["plot_learning_curve"]
 
@@ -48,15 +48,8 @@ def plot_learning_curve(record: dict, path: str | os.PathLike) -> None:
             ax.set_ylabel("test error", fontsize=8)
     fig.suptitle("Curriculum learning curve: error on fresh unconstrained worlds", fontsize=10)
     fig.tight_layout()
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}-", suffix=".png")
-    os.close(fd)
     try:
-        fig.savefig(tmp, dpi=120)
-        os.chmod(tmp, 0o644)
-        os.replace(tmp, path)
+        with atomic_path(path, suffix=".png") as tmp:
+            fig.savefig(tmp, dpi=120)
     finally:
         plt.close(fig)
-        if os.path.exists(tmp):
-            os.unlink(tmp)

@@ -15,13 +15,13 @@ import hashlib
 import io
 import json
 import os
-import tempfile
 from functools import lru_cache
 from pathlib import Path
 from typing import Any
 
 import torch
 
+from ..files import atomic_write
 from ..errors import WeightsError
 from ..frame import GridSpec, Workspace
 from ..vocabulary import Vocabulary, vocabulary
@@ -45,20 +45,6 @@ def sha256_of(data: bytes) -> str:
     return hashlib.sha256(data).hexdigest()
 
 
-def _atomic_write(path: Path, data: bytes) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}-")
-    try:
-        with os.fdopen(fd, "wb") as f:
-            f.write(data)
-        os.chmod(tmp, 0o644)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-
-
 def save_grounder(grounder: Grounder, path: str | os.PathLike, constraints: Constraints | None = None,
                   meta: dict[str, Any] | None = None) -> str:
     """Write the weights and their checksum (each atomically: nothing half-written). Returns the sha256."""
@@ -74,8 +60,8 @@ def save_grounder(grounder: Grounder, path: str | os.PathLike, constraints: Cons
     data = buf.getvalue()
     digest = sha256_of(data)
     path = Path(path)
-    _atomic_write(path, data)
-    _atomic_write(checksum_path(path), f"{digest}  {path.name}\n".encode())
+    atomic_write(path, data)
+    atomic_write(checksum_path(path), f"{digest}  {path.name}\n".encode())
     load_grounder.cache_clear()
     return digest
 

@@ -26,7 +26,6 @@ import hashlib
 import json
 import os
 import sys
-import tempfile
 import time
 from dataclasses import dataclass
 from functools import lru_cache
@@ -38,6 +37,7 @@ import torch
 from torch import nn
 
 from ..errors import WeightsError
+from ..files import atomic_path
 from ..vocabulary import vocabulary
 from .attributes import COLOUR_WORDS, HIST_BINS, colour_features, geometry, hsv_histogram
 from .camera import DEFAULT_CAMERA
@@ -386,11 +386,8 @@ def save_classifier(model: PerceptionModel, path: str | os.PathLike, metrics: di
     meta = {"categories": json.dumps(list(model.categories)), "temperature": repr(model.temperature),
             "colour_words": json.dumps(list(COLOUR_WORDS)), "hist_bins": json.dumps(list(HIST_BINS)),
             "crop": str(CROP), "width": str(model.net.width), "vocabulary": vocabulary().digest}
-    fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".tmp")
-    os.close(fd)
-    save_file(tensors, tmp, metadata=meta)
-    os.chmod(tmp, 0o644)
-    os.replace(tmp, path)
+    with atomic_path(path) as tmp:
+        save_file(tensors, tmp, metadata=meta)
     card = {"file": path.name, "sha256": _sha256(path), **({"metrics": metrics} if metrics else {})}
     with open(path.with_suffix(".json"), "w", encoding="utf-8") as f:
         json.dump(card, f, indent=1)

@@ -2,11 +2,11 @@
 
 from __future__ import annotations
 
-import os
-import tempfile
 
 import cv2
 import numpy as np
+
+from ..files import atomic_write
 
 __all__ = ["overlay", "segmentation_image", "write_png"]
 
@@ -51,14 +51,4 @@ def write_png(path: str, rgb: np.ndarray) -> None:
     ok, buf = cv2.imencode(".png", cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR))
     if not ok:
         raise OSError(f"could not encode {path}")
-    directory = os.path.dirname(os.path.abspath(path))
-    fd, tmp = tempfile.mkstemp(dir=directory, suffix=".png.tmp")
-    try:
-        with os.fdopen(fd, "wb") as f:
-            f.write(buf.tobytes())
-        os.chmod(tmp, 0o644)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+    atomic_write(path, buf.tobytes())

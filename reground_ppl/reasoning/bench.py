@@ -20,7 +20,6 @@ settings and write CSV + PNG to ``inference/results/``; the tests run quick vari
 from __future__ import annotations
 
 import argparse
-import math
 import os
 import random
 import resource
@@ -393,18 +392,16 @@ def _argmax_labels(post) -> tuple[str, ...]:
 def write_csv(rows: list[dict], path: str) -> None:
     """Rows → CSV (columns: the union of keys, first-seen order), written atomically."""
     import csv
-    import tempfile
+
+    from ..files import atomic_path
 
     keys = list(dict.fromkeys(k for r in rows for k in r))
     os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=os.path.dirname(os.path.abspath(path)), suffix=".csv")
-    with os.fdopen(fd, "w", newline="") as f:
+    with atomic_path(path, suffix=".csv") as tmp, open(tmp, "w", newline="") as f:
         w = csv.DictWriter(f, fieldnames=keys)
         w.writeheader()
         for r in rows:
             w.writerow({k: (f"{v:.6g}" if isinstance(v, float) else v) for k, v in r.items()})
-    os.chmod(tmp, 0o644)
-    os.replace(tmp, path)
 
 
 def main(argv: list[str] | None = None) -> int:
