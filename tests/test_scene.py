@@ -4,7 +4,7 @@ import math
 import pytest
 from hypothesis import given, strategies as st
 
-from reground_ppl.anchoring.scene import Anchor, Scene, load_scene, parse_scene, save_scene
+from reground_ppl.anchoring.scene import load_scene, parse_scene, save_scene
 from reground_ppl.errors import SceneError
 from reground_ppl.vocabulary import vocabulary
 
