@@ -357,10 +357,11 @@ def _adjectives(o: Obj, kinds: list[str], rng: random.Random, vocab: Vocabulary)
 
 
 def _spread_pair(b: _Builder, R: str, T: str, prep, rng: random.Random):
-    """Reference and target columns whose offset has a Chebyshev distance drawn *uniformly* over the
-    distances the relation allows on the table (then a uniform offset at that distance): with a
-    uniform reference, far pairs need the reference near an edge and are rare, so the far entries
-    of a Shift kernel would hardly be trained. ``None`` when no such pair is free."""
+    """Reference and target columns whose offset is drawn over everything the relation allows on the
+    table: half the time a uniform Chebyshev distance and then a uniform offset at it, half the time
+    a uniform offset of the whole region. With a uniform reference (the default), far pairs need the
+    reference near an edge and are rare, so the far entries of a Shift kernel — and the wedge's
+    edges — would hardly be trained. ``None`` when no such pair is free."""
     W, H = b.W, b.H
     rings = _rings(prep, W, H)
     if not rings:
@@ -368,7 +369,10 @@ def _spread_pair(b: _Builder, R: str, T: str, prep, rng: random.Random):
     _, _, _, rcols, _ = b.pal.allowed(R)
     tset = b.pal.allowed(T)[4]
     for _ in range(20):
-        dx, dy = rng.choice(rng.choice(rings))
+        if rng.random() < 0.5:  # every distance equally often
+            dx, dy = rng.choice(rng.choice(rings))
+        else:  # every offset equally often
+            dx, dy = rng.choice(_offsets(prep, W, H))
         fits = [c for c in rcols if c not in b.columns and 0 <= c[0] + dx < W and 0 <= c[1] + dy < H
                 and (c[0] + dx, c[1] + dy) in tset and (c[0] + dx, c[1] + dy) not in b.columns]
         if fits:
@@ -378,6 +382,11 @@ def _spread_pair(b: _Builder, R: str, T: str, prep, rng: random.Random):
 
 
 _RINGS: dict[tuple, list] = {}
+
+
+def _offsets(prep, W: int, H: int) -> list[tuple[int, int]]:
+    """All of the relation's horizontal offsets on a W × H table (nearest first)."""
+    return [d for ring in _rings(prep, W, H) for d in ring]
 
 
 def _rings(prep, W: int, H: int) -> list[list[tuple[int, int]]]:

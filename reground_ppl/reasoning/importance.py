@@ -264,11 +264,44 @@ def importance_posterior(proposal: Proposal, loglik: LogLikelihood, samples: int
         warnings.append(f"low effective sample size {ess:.1f} of {samples}")
     if k_hat is not None and k_hat > K_HAT_WARN:
         warnings.append(f"Pareto k-hat {k_hat:.2f} > {K_HAT_WARN}: weights heavy-tailed")
-    return Posterior(target, acc.marginals(), acc.best_index, acc.best_score, log_z, "importance",
+    marginals = acc.marginals()
+    map_index, map_score = refine_map(target, ll, acc.best_index, acc.best_score, marginals)
+    return Posterior(target, marginals, map_index, map_score, log_z, "importance",
                      samples=samples, ess=ess, pareto_k=k_hat,
                      warning="; ".join(warnings) + "; increase --samples" if warnings else None,
-                     referent_probability=acc.pattern_probability(acc.best_index),
+                     referent_probability=acc.pattern_probability(map_index),
                      extra={"proposal": proposal.name})
+
+
+def refine_map(target, loglik: LogLikelihood, best_index: torch.Tensor, best_score: float,
+               marginals: torch.Tensor, max_sweeps: int | None = None) -> tuple[torch.Tensor, float]:
+    """The joint MAP estimate of an importance run: the better of the best sample and the
+    marginal mode, improved by greedy single-anchor moves (iterated conditional modes).
+
+    In a large scene the best *sample* is a poor MAP estimate — each of 200 unrelated anchors is
+    drawn from its prior, so the best of 10⁴ samples still carries dozens of minority labels, each
+    a spurious "relabelled". Every move here is scored exactly,
+    ``log p(g | c, i) + log p(c)``, all single-label changes of the current configuration
+    in one batched call; the result scores at least as well as the best sample."""
+    n = target.n_anchors
+    if n == 0:
+        return best_index, best_score
+    mode = torch.argmax(marginals, dim=1)
+    starts = torch.stack([best_index, mode])
+    scores = loglik(target.to_nouns(starts)) + target.log_prior_of(starts)
+    current, score = (starts[1], float(scores[1])) if float(scores[1]) > best_score else (best_index, best_score)
+    sizes = target.sizes
+    moves = [(j, k) for j in range(n) for k in range(sizes[j])]
+    for _ in range(max_sweeps or 2 * n):
+        cand = current.repeat(len(moves), 1)
+        for row, (j, k) in enumerate(moves):
+            cand[row, j] = k
+        s = loglik(target.to_nouns(cand)) + target.log_prior_of(cand)
+        best = int(torch.argmax(s))
+        if not float(s[best]) > score + 1e-9:
+            break
+        current, score = cand[best].clone(), float(s[best])
+    return current, score
 
 
 def pyro_importance(proposal: Proposal, loglik: LogLikelihood, samples: int,
