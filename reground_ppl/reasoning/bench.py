@@ -38,6 +38,7 @@ from .exact import exact_posterior, pyro_posterior
 from .importance import PROPOSALS, importance_posterior, make_proposal, program_nouns
 from .model import Candidates
 from .paper import eq13, uniform_prior_posterior
+from .relabel import clarification
 
 __all__ = ["Case", "random_scene", "make_case", "exact_scaling", "importance_study", "relabel_benchmark",
            "median_time", "peak_rss_mb", "write_csv", "main"]
@@ -354,8 +355,12 @@ def relabel_benchmark(grounder, n_scenes: int = 1000, seed: int = 0, samples: in
         cands = Candidates.from_scene(case.scene, 2)
         nouns = program_nouns(case.program)
         before = [a.top_label for a in case.scene.anchors]
+        bayes = exact_posterior(cands, lik.log_prob, nouns=nouns)
+        asked = clarification(case.scene, bayes, case.program) is not None
         decisions = {
-            "bayes (joint MAP)": exact_posterior(cands, lik.log_prob, nouns=nouns).map_labels,
+            "bayes (joint MAP)": bayes.map_labels,
+            # what BeliefState commits: no revision when it asks the person instead
+            "bayes + clarification": tuple(before) if asked else bayes.map_labels,
             "eq13 (per-anchor argmax)": eq13(cands, lik.log_prob).map_labels,
             "uniform prior (eq7)": _argmax_labels(uniform_prior_posterior(cands, lik.log_prob)),
             "perception only": tuple(before),
@@ -369,7 +374,8 @@ def relabel_benchmark(grounder, n_scenes: int = 1000, seed: int = 0, samples: in
             correct = all(a == t for a, t in zip(after, truth))
             per_case.append({"set": "inconsistent" if inconsistent else "consistent", "seed": s, "kind": case.kind,
                              "distance": case.distance, "n": len(case.scene), "method": method, "correct": correct, "wrong_flips": wrong,
-                             "relabelled": sum(1 for b, a in zip(before, after) if b != a)})
+                             "relabelled": sum(1 for b, a in zip(before, after) if b != a),
+                             "asked": asked and method == "bayes + clarification"})
     summary = []
     for set_name in ("inconsistent", "consistent"):
         for method in dict.fromkeys(r["method"] for r in per_case):
@@ -377,7 +383,8 @@ def relabel_benchmark(grounder, n_scenes: int = 1000, seed: int = 0, samples: in
             summary.append({"set": set_name, "method": method, "scenes": len(rows),
                             "correct_pct": 100.0 * sum(r["correct"] for r in rows) / len(rows),
                             "wrong_flip_scenes_pct": 100.0 * sum(r["wrong_flips"] > 0 for r in rows) / len(rows),
-                            "wrong_flips": sum(r["wrong_flips"] for r in rows)})
+                            "wrong_flips": sum(r["wrong_flips"] for r in rows),
+                            "asked_pct": 100.0 * sum(r["asked"] for r in rows) / len(rows)})
     return per_case, summary
 
 
