@@ -76,6 +76,8 @@ def test_relabel_benchmark_quick(tmp_path):
     bayes = "bayes (joint MAP)"
     assert s[("inconsistent", bayes)]["correct_pct"] >= 90.0
     assert s[("consistent", bayes)]["wrong_flips"] == 0
+    asking = s[("inconsistent", "bayes + clarification")]
+    assert asking["wrong_flips"] == 0 and asking["correct_pct"] + asking["asked_pct"] >= 99.0
     assert s[("inconsistent", "perception only")]["correct_pct"] == 0.0
     assert (tmp_path / "relabel_benchmark_quick.csv").exists()
 
@@ -94,6 +96,9 @@ def test_full_study(tmp_path):
     # the grid semantics exactly (below); with the learned grounder the remaining flips (0.2 % of
     # consistent scenes when measured) come from its distance-graded relations (README)
     assert s[("consistent", bayes)]["wrong_flip_scenes_pct"] <= 1.0
+    # what the belief-revision loop commits (no revision when it asks): measured 0 + 1 wrong flips
+    asking = "bayes + clarification"
+    assert s[("inconsistent", asking)]["wrong_flips"] + s[("consistent", asking)]["wrong_flips"] <= 2
     _, symbolic = script("relabel_benchmark").main(["--symbolic", "--out", str(tmp_path), "--no-progress"])
     s = {(r["set"], r["method"]): r for r in symbolic}
     assert s[("inconsistent", bayes)]["correct_pct"] == 100.0
