@@ -68,11 +68,7 @@ def holds(prep: Preposition, d: tuple[int, int, int]) -> bool:
     raise ValueError(f"unknown preposition kind {kind!r}")
 
 
-@lru_cache(maxsize=None)
-def _region(name: str, shape: tuple[int, int, int], digest: str) -> torch.Tensor:
-    prep = vocabulary().preposition(name) if digest == vocabulary().digest else None
-    if prep is None:  # pragma: no cover - only the packaged vocabulary is cached
-        raise ValueError("region() caches the packaged vocabulary only")
+def _offsets_map(prep, shape: tuple[int, int, int]) -> torch.Tensor:
     W, H, L = shape
     out = torch.zeros(2 * W + 1, 2 * H + 1, 2 * L + 1, dtype=torch.bool)
     for i in range(2 * W + 1):
@@ -80,18 +76,16 @@ def _region(name: str, shape: tuple[int, int, int], digest: str) -> torch.Tensor
             for k in range(2 * L + 1):
                 out[i, j, k] = holds(prep, (i - W, j - H, k - L))
     return out
+
+
+@lru_cache(maxsize=None)
+def _region(name: str, shape: tuple[int, int, int]) -> torch.Tensor:
+    return _offsets_map(vocabulary().preposition(name), shape)  # the packaged vocabulary only
 
 
 def region(name: str, shape: tuple[int, int, int] = (16, 16, 4), vocab: Vocabulary | None = None) -> torch.Tensor:
     """The relation ``name`` as a boolean map over offsets, shaped like a Shift kernel."""
     vocab = vocab or vocabulary()
     if vocab.digest == vocabulary().digest:
-        return _region(name, tuple(shape), vocab.digest)
-    prep = vocab.preposition(name)
-    W, H, L = shape
-    out = torch.zeros(2 * W + 1, 2 * H + 1, 2 * L + 1, dtype=torch.bool)
-    for i in range(2 * W + 1):
-        for j in range(2 * H + 1):
-            for k in range(2 * L + 1):
-                out[i, j, k] = holds(prep, (i - W, j - H, k - L))
-    return out
+        return _region(name, tuple(shape))
+    return _offsets_map(vocab.preposition(name), tuple(shape))

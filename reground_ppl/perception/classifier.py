@@ -22,7 +22,6 @@ label training data, and nowhere at test time). Reproducible from ``seed``.
 from __future__ import annotations
 
 import argparse
-import hashlib
 import json
 import os
 import sys
@@ -37,7 +36,7 @@ import torch
 from torch import nn
 
 from ..errors import WeightsError
-from ..files import atomic_path
+from ..files import atomic_path, sha256_file
 from ..vocabulary import vocabulary
 from .attributes import COLOUR_WORDS, HIST_BINS, colour_features, geometry, hsv_histogram
 from .camera import DEFAULT_CAMERA
@@ -366,14 +365,6 @@ def _confusion_png(conf: np.ndarray, names: tuple[str, ...], path: Path) -> None
 # --- saving and loading --------------------------------------------------------------------------
 
 
-def _sha256(path: str | os.PathLike) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as f:
-        for chunk in iter(lambda: f.read(1 << 20), b""):
-            h.update(chunk)
-    return h.hexdigest()
-
-
 def save_classifier(model: PerceptionModel, path: str | os.PathLike, metrics: dict | None = None) -> None:
     from safetensors.torch import save_file
 
@@ -388,7 +379,7 @@ def save_classifier(model: PerceptionModel, path: str | os.PathLike, metrics: di
             "crop": str(CROP), "width": str(model.net.width), "vocabulary": vocabulary().digest}
     with atomic_path(path) as tmp:
         save_file(tensors, tmp, metadata=meta)
-    card = {"file": path.name, "sha256": _sha256(path), **({"metrics": metrics} if metrics else {})}
+    card = {"file": path.name, "sha256": sha256_file(path), **({"metrics": metrics} if metrics else {})}
     with open(path.with_suffix(".json"), "w", encoding="utf-8") as f:
         json.dump(card, f, indent=1)
         f.write("\n")
@@ -406,7 +397,7 @@ def load_classifier(path: str | os.PathLike = DEFAULT_PATH) -> PerceptionModel:
                            "(train with `python -m reground_ppl.perception.classifier --train`)")
     with open(card_path, encoding="utf-8") as f:
         expected = json.load(f).get("sha256")
-    actual = _sha256(path)
+    actual = sha256_file(path)
     if actual != expected:
         raise WeightsError(f"classifier weights {str(path)!r}: sha256 {actual[:12]}… does not match the recorded {str(expected)[:12]}…")
     with safe_open(str(path), framework="pt") as f:
