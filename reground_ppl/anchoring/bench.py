@@ -127,10 +127,8 @@ class _Track:
     tally: Tally = field(default_factory=Tally)
     last: dict = field(default_factory=dict)  # truth id → anchor id when last tracked
     first_anchor: dict = field(default_factory=dict)
-    before_occlusion: str | None = None
-    before_carry: str | None = None
-    occlusion_done: bool = False
-    carry_done: bool = False
+    before: dict = field(default_factory=dict)  # event → anchor id of its object when the event began
+    done: set = field(default_factory=set)  # events whose outcome is counted
 
 
 def _evaluate_frame(track: _Track, result: StepResult, tids: list, visible: set, k: int, events: dict,
@@ -166,20 +164,15 @@ def _evaluate_frame(track: _Track, result: StepResult, tids: list, visible: set,
             ty.idsw += 1
         track.last[tid] = aid
         ty.matches += 1
-    occ, (o0, o1) = events["occluded"], events["occlusion_frames"]
-    if k == o0 and occ in track.last:
-        track.before_occlusion = track.last[occ]
-    if k >= o1 and not track.occlusion_done and track.before_occlusion is not None and occ in visible and occ in by_truth:
-        ty.occlusion_total += 1
-        ty.occlusion_kept += int(track.last[occ] == track.before_occlusion)
-        track.occlusion_done = True
-    car, (c0, c1) = events["carried"], events["carry_frames"]
-    if k == c0 and car in track.last:
-        track.before_carry = track.last[car]
-    if k >= c1 and not track.carry_done and track.before_carry is not None and car in visible and car in by_truth:
-        ty.carry_total += 1
-        ty.carry_kept += int(track.last[car] == track.before_carry)
-        track.carry_done = True
+    for event, key, frames in (("occlusion", "occluded", "occlusion_frames"), ("carry", "carried", "carry_frames")):
+        obj, (start, end) = events[key], events[frames]
+        if k == start and obj in track.last:
+            track.before[event] = track.last[obj]
+        if (k >= end and event not in track.done and track.before.get(event) is not None
+                and obj in visible and obj in by_truth):
+            setattr(ty, f"{event}_total", getattr(ty, f"{event}_total") + 1)
+            setattr(ty, f"{event}_kept", getattr(ty, f"{event}_kept") + int(track.last[obj] == track.before[event]))
+            track.done.add(event)
 
 
 def _sequence_seeds(seed_base: int, n: int, n_frames: int):
