@@ -7,7 +7,7 @@ import pytest
 
 PKG = Path(__file__).resolve().parents[1] / "reground_ppl"
 BASE = {"errors", "frame", "vocabulary", "files", "data"}
-ORDER = ["perception", "anchoring", "language", "grounding", "reasoning", "action", "cli"]
+ORDER = ["perception", "anchoring", "language", "grounding", "reasoning", "action", "loop", "viz", "cli"]
 
 
 def stage_of(module: str) -> str | None:
