@@ -16,6 +16,7 @@ __all__ = [
     "WeightsError",
     "InferenceError",
     "SimulationError",
+    "PlotError",
 ]
 
 
@@ -53,3 +54,7 @@ class InferenceError(RegroundError):
 
 class SimulationError(RegroundError):
     """A simulation request with absurd parameters (object count, seeds, sizes)."""
+
+
+class PlotError(RegroundError):
+    """A plot request that cannot be drawn: no rows, a missing column, an unknown anchor or file."""
