@@ -17,6 +17,7 @@ __all__ = [
     "InferenceError",
     "SimulationError",
     "PlotError",
+    "OutputError",
 ]
 
 
@@ -58,3 +59,8 @@ class SimulationError(RegroundError):
 
 class PlotError(RegroundError):
     """A plot request that cannot be drawn: no rows, a missing column, an unknown anchor or file."""
+
+
+class OutputError(RegroundError):
+    """An output that cannot be written (``--out`` unwritable, under a file, a directory where a
+    file goes; standard output closed or full) — found before any work where it can be."""
