@@ -6,7 +6,7 @@ from pathlib import Path
 import pytest
 
 PKG = Path(__file__).resolve().parents[1] / "reground_ppl"
-BASE = {"errors", "frame", "vocabulary", "files", "data"}
+BASE = {"errors", "frame", "vocabulary", "files", "data", "resources"}
 ORDER = ["perception", "anchoring", "language", "grounding", "reasoning", "action", "loop", "viz", "cli"]
 
 

@@ -35,6 +35,7 @@ from scipy.optimize import linear_sum_assignment
 from ..files import atomic_write
 
 from ..errors import WeightsError
+from ..resources import MODELS_ENV, matcher_weights
 
 __all__ = [
     "FEATURES",
@@ -52,8 +53,7 @@ __all__ = [
 ]
 
 FEATURES = ("category", "colour", "position", "distance", "size", "time")
-REPO = Path(__file__).resolve().parents[2]
-DEFAULT_MATCHER = REPO / "models" / "matcher.json"
+DEFAULT_MATCHER = matcher_weights()  # lookup and override: reground_ppl/resources.py
 
 
 def category_similarity(p: np.ndarray, q: np.ndarray, floor: float = 0.05) -> float:
@@ -127,7 +127,8 @@ def load_match_function(path: str | os.PathLike = DEFAULT_MATCHER) -> MatchFunct
         expected = path.with_suffix(".sha256").read_text(encoding="utf-8").strip()
     except OSError as exc:
         raise WeightsError(f"match function {str(path)!r}: {exc.strerror or exc} "
-                           "(train with `python -m reground_ppl.anchoring.learn`)") from None
+                           f"(retrain with `reground train --model matcher --out {path.name}`, or set "
+                           f"{MODELS_ENV} to a folder holding {path.name} and its .sha256)") from None
     actual = hashlib.sha256(text.encode()).hexdigest()
     if actual != expected:
         raise WeightsError(f"match function {str(path)!r}: sha256 {actual[:12]}… does not match {expected[:12]}…")

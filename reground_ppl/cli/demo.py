@@ -8,6 +8,8 @@ import json
 import os
 from pathlib import Path
 
+from ..resources import showcase_example
+
 HELP = "run the paper's showcase on examples/showcase.json (parse, ground, relabel)"
 
 SHOWCASE_STEPS = ("pick up the ball in front of the can", "drop it in front of the mug")
@@ -21,8 +23,7 @@ MORE = (
 
 
 def _showcase() -> Path:
-    here = Path(__file__).resolve().parents[2] / "examples" / "showcase.json"
-    return here
+    return showcase_example()
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:

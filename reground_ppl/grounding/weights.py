@@ -24,6 +24,7 @@ import torch
 from ..files import atomic_write
 from ..errors import WeightsError
 from ..frame import GridSpec, Workspace
+from ..resources import grounder_weights
 from ..vocabulary import Vocabulary, vocabulary
 from .data import Constraints
 from .executor import Grounder
@@ -31,7 +32,7 @@ from .executor import Grounder
 __all__ = ["FORMAT", "DEFAULT_WEIGHTS", "save_grounder", "load_grounder", "checksum_path", "sha256_of"]
 
 FORMAT = "reground-grounder/1"
-DEFAULT_WEIGHTS = Path(__file__).resolve().parents[2] / "models" / "grounder.pt"
+DEFAULT_WEIGHTS = grounder_weights()  # the shipped file; lookup and override: reground_ppl/resources.py
 _PARAMS = ("nouns.weight", "nouns.bias", "adjectives.weight", "adjectives.bias", "shifts.kernel",
            "locate.log_scale", "locate.null_logit", "calibration")
 

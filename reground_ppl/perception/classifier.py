@@ -37,6 +37,7 @@ from torch import nn
 
 from ..errors import WeightsError
 from ..files import atomic_path, sha256_file
+from ..resources import MODELS_ENV, classifier_weights
 from ..vocabulary import vocabulary
 from .attributes import COLOUR_WORDS, HIST_BINS, colour_features, geometry, hsv_histogram
 from .camera import DEFAULT_CAMERA
@@ -57,8 +58,7 @@ __all__ = [
 
 CROP = 40
 HEIGHT_SCALE = 0.25  # metres → crop channel value
-REPO = Path(__file__).resolve().parents[2]
-DEFAULT_PATH = REPO / "models" / "classifier.safetensors"
+DEFAULT_PATH = classifier_weights()  # lookup and override: reground_ppl/resources.py
 
 
 def crop(rgb: np.ndarray, height: np.ndarray, percept: Percept, size: int = CROP) -> np.ndarray:
@@ -393,8 +393,10 @@ def load_classifier(path: str | os.PathLike = DEFAULT_PATH) -> PerceptionModel:
     path = Path(path)
     card_path = path.with_suffix(".json")
     if not path.exists() or not card_path.exists():
-        raise WeightsError(f"classifier weights {str(path)!r} or their checksum file are missing "
-                           "(train with `python -m reground_ppl.perception.classifier --train`)")
+        missing = path if not path.exists() else card_path
+        raise WeightsError(f"classifier weights: {str(missing)!r} is missing (retrain with `reground train "
+                           f"--model classifier --out {path.name}`, or set {MODELS_ENV} to a folder holding "
+                           f"{path.name} and {card_path.name})")
     with open(card_path, encoding="utf-8") as f:
         expected = json.load(f).get("sha256")
     actual = sha256_file(path)
