@@ -72,6 +72,8 @@ __all__ = [
     "FrameState",
     "MAX_OBJECTS",
     "SIZE_BANDS",
+    "PHYSICS_HZ",
+    "MASS",
 ]
 
 DATA = pybullet_data.getDataPath()
@@ -114,11 +116,17 @@ class Geometry:
     mesh: Mesh | None = None
     half_extents: tuple[float, float, float] | None = None
     radius: float | None = None
+    # an open vessel (pot, bowl): its outer profile ``[(r, z), …]`` and wall thickness, so that its
+    # collision shape is a hollow shell (floor + wall slabs) instead of the mesh's convex hull
+    shell: tuple[tuple[float, float], ...] | None = None
+    wall: float | None = None
 
     def scaled(self, s: float) -> "Geometry":
         if self.kind == "mesh":
             V, T, N = self.mesh  # type: ignore[misc]
-            return replace(self, mesh=(V * s, T, N))
+            shell = None if self.shell is None else tuple((r * s, z * s) for r, z in self.shell)
+            wall = None if self.wall is None else self.wall * s
+            return replace(self, mesh=(V * s, T, N), shell=shell, wall=wall)
         if self.kind == "box":
             return replace(self, half_extents=tuple(h * s for h in self.half_extents))  # type: ignore[union-attr]
         return replace(self, radius=self.radius * s)  # type: ignore[operator]
@@ -146,6 +154,12 @@ def _box(h: tuple[float, float, float], jitter: float = 0.12):
 def _lathe(profile, segments: int = 28):
     mesh = lathe(profile, segments)
     return lambda rng: Geometry("mesh", mesh=mesh)
+
+
+def _vessel(outer: list[tuple[float, float]], wall: float, segments: int = 28):
+    """An open container: the rendered surface of :func:`_open`, a hollow collision shell."""
+    mesh = lathe(_open(outer, wall), segments)
+    return lambda rng: Geometry("mesh", mesh=mesh, shell=tuple(outer), wall=wall)
 
 
 def _lying(profile, segments: int = 20):
@@ -196,8 +210,9 @@ def _open(outer: list[tuple[float, float]], wall: float) -> list[tuple[float, fl
     return [(0.0, 0.0)] + list(outer) + list(reversed(inner)) + [(0.0, wall)]
 
 
-_POT = _open([(0.041, 0.0), (0.041, 0.100)], 0.004)  # the mug's body without its handle
-_BOWL = _open([(0.035, 0.0), (0.055, 0.012), (0.068, 0.030), (0.076, 0.055)], 0.004)
+_POT_OUTER = [(0.041, 0.0), (0.041, 0.100)]  # the mug's body without its handle
+_BOWL_OUTER = [(0.035, 0.0), (0.055, 0.012), (0.068, 0.030), (0.076, 0.055)]
+_WALL = 0.004
 _PLATE = [(0.0, 0.0), (0.075, 0.0), (0.110, 0.017), (0.106, 0.019), (0.072, 0.010), (0.0, 0.010)]
 _CUP = [(0.0, 0.0), (0.031, 0.0), (0.035, 0.108), (0.036, 0.108), (0.036, 0.113), (0.030, 0.116), (0.0, 0.116)]  # lidded, barely tapered
 _CAN = [(0.0, 0.0), (0.029, 0.0), (0.033, 0.006), (0.033, 0.112), (0.030, 0.117), (0.027, 0.117), (0.026, 0.114), (0.0, 0.114)]
@@ -216,10 +231,10 @@ CATALOGUE: dict[str, CategoryModel] = {
     m.name: m
     for m in [
         CategoryModel("mug", "cylindrical", _ARTEFACT, _obj(_MUG, 1.0)),
-        CategoryModel("pot", "cylindrical", _ARTEFACT, _lathe(_POT)),
+        CategoryModel("pot", "cylindrical", _ARTEFACT, _vessel(_POT_OUTER, _WALL)),
         CategoryModel("cup", "cylindrical", _ARTEFACT, _lathe(_CUP)),
         CategoryModel("can", "cylindrical", _ARTEFACT, _lathe(_CAN)),
-        CategoryModel("bowl", "round", _ARTEFACT, _lathe(_BOWL, 32)),
+        CategoryModel("bowl", "round", _ARTEFACT, _vessel(_BOWL_OUTER, _WALL, 32)),
         CategoryModel("plate", "flat", _ARTEFACT, _lathe(_PLATE, 36)),
         CategoryModel("box", "rectangular", _ARTEFACT, _box((0.070, 0.050, 0.045))),
         CategoryModel("book", "rectangular", _ARTEFACT, _box((0.100, 0.075, 0.016), 0.08)),
@@ -539,6 +554,74 @@ def _segment_distance(a, b, p) -> float:
     return float(np.linalg.norm(a + t * ab - p))
 
 
+# --- physics ---------------------------------------------------------------------------------------
+
+PHYSICS_HZ = 240
+# Mass (kg) of each category at its nominal size; a scaled object weighs ``mass · scale³``.
+MASS: dict[str, float] = {
+    "mug": 0.30, "pot": 0.30, "cup": 0.12, "can": 0.35, "bowl": 0.30, "plate": 0.40, "box": 0.25,
+    "book": 0.45, "block": 0.05, "bottle": 0.40, "jar": 0.45, "ball": 0.15, "apple": 0.18,
+    "orange": 0.18, "lemon": 0.10, "egg": 0.06, "banana": 0.15, "toy": 0.05,
+}
+FRICTION = 0.9  # objects (rubber-on-wood-like); the table's top below
+TABLE_FRICTION = 0.7
+ROLLING_FRICTION = 0.0005  # a ball comes to rest instead of rolling off
+SHELL_SLABS = 20  # wall slabs around a vessel's axis
+
+
+def _shell_shapes(g: Geometry) -> tuple[list, list, list, list]:
+    """A vessel's hollow collision shape: a floor disc (a short cylinder) and, for every segment of
+    its outer profile, ``SHELL_SLABS`` slabs of the wall's thickness tilted along the segment."""
+    outer, t = g.shell, g.wall
+    types, halves, positions, orientations = [p.GEOM_CYLINDER], [[outer[0][0], outer[0][0], t / 2]], \
+        [[0.0, 0.0, t / 2]], [[0.0, 0.0, 0.0, 1.0]]
+    for (r0, z0), (r1, z1) in zip(outer[:-1], outer[1:]):
+        dr, dz = r1 - r0, z1 - z0
+        length = math.hypot(dr, dz)
+        phi = math.atan2(dr, dz)  # tilt of the wall from the vertical, outwards
+        rm, zm = 0.5 * (r0 + r1), 0.5 * (z0 + z1)
+        # the slab lies inside the outer surface: its centre is t/2 inward along the wall's normal
+        rc, zc = rm - 0.5 * t * math.cos(phi), zm + 0.5 * t * math.sin(phi)
+        half_w = 1.08 * math.pi * max(r0, r1) / SHELL_SLABS  # slabs overlap a little: no gaps
+        for k in range(SHELL_SLABS):
+            th = 2 * math.pi * k / SHELL_SLABS
+            types.append(p.GEOM_BOX)
+            halves.append([t / 2, half_w, length / 2])
+            positions.append([rc * math.cos(th), rc * math.sin(th), zc])
+            orientations.append(list(p.getQuaternionFromEuler([0.0, phi, th])))
+    return types, halves, positions, orientations
+
+
+def _collision_shape(g: Geometry, client: int) -> int:
+    """Primitives where the geometry is one; a hollow shell for a vessel; else the convex hull of
+    the mesh's vertices (pybullet builds the hull from a vertex list without indices)."""
+    if g.kind == "box":
+        return p.createCollisionShape(p.GEOM_BOX, halfExtents=list(g.half_extents),
+                                      collisionFramePosition=[0, 0, g.half_extents[2]], physicsClientId=client)
+    if g.kind == "sphere":
+        return p.createCollisionShape(p.GEOM_SPHERE, radius=g.radius, collisionFramePosition=[0, 0, g.radius],
+                                      physicsClientId=client)
+    if g.shell is not None:
+        types, halves, positions, orientations = _shell_shapes(g)
+        radii = [h[0] for h in halves]
+        lengths = [2 * h[2] for h in halves]
+        return p.createCollisionShapeArray(shapeTypes=types, halfExtents=halves, radii=radii, lengths=lengths,
+                                           collisionFramePositions=positions,
+                                           collisionFrameOrientations=orientations, physicsClientId=client)
+    V = g.mesh[0]  # type: ignore[index]
+    return p.createCollisionShape(p.GEOM_MESH, vertices=V.tolist(), physicsClientId=client)
+
+
+def _centre_of_mass(g: Geometry) -> np.ndarray:
+    """Object frame → its centre of mass, taken as the centre of its bounding box (a vessel's lower:
+    its floor and walls weigh, its air does not)."""
+    V = g.corners()
+    c = 0.5 * (V.min(0) + V.max(0))
+    if g.shell is not None:
+        c[2] *= 0.7
+    return c
+
+
 # --- the world -----------------------------------------------------------------------------------
 
 
@@ -558,10 +641,18 @@ class World:
         # its near edge 5 cm in front of the workspace (x = 0).
         self.table = p.loadURDF("table/table.urdf", basePosition=[0.70, 0.0, -0.625], useFixedBase=True,
                                 physicsClientId=self.client)
+        # physics: gravity, 240 Hz steps; nothing moves until step() or settle() is called, so a
+        # world that is only rendered renders exactly as it did without physics
+        p.setGravity(0, 0, -9.81, physicsClientId=self.client)
+        p.setTimeStep(1.0 / PHYSICS_HZ, physicsClientId=self.client)
+        p.changeDynamics(self.table, -1, lateralFriction=TABLE_FRICTION, physicsClientId=self.client)
         self.objects: dict[str, SimObject] = {}
         self._bodies: dict[str, int] = {}
         self._poses: dict[str, tuple[float, float, float, float]] = {}
+        self._com: dict[str, np.ndarray] = {}
         self._hand: int | None = None
+        self.stepped = False  # once physics has run, poses are read from the simulator
+        self.time = 0.0  # simulated seconds stepped
 
     # context management
     def __enter__(self) -> "World":
@@ -594,21 +685,84 @@ class World:
         else:
             vs = p.createVisualShape(p.GEOM_SPHERE, radius=g.radius, rgbaColor=rgba,
                                      visualFramePosition=[0, 0, g.radius], specularColor=[0.3, 0.3, 0.3], physicsClientId=c)
-        body = p.createMultiBody(baseMass=0, baseVisualShapeIndex=vs, physicsClientId=c)
+        cs = _collision_shape(g, c)
+        com = _centre_of_mass(g)
+        body = p.createMultiBody(baseMass=MASS[obj.category] * obj.scale**3, baseCollisionShapeIndex=cs,
+                                 baseVisualShapeIndex=vs, baseInertialFramePosition=com.tolist(), physicsClientId=c)
+        p.changeDynamics(body, -1, lateralFriction=FRICTION, rollingFriction=ROLLING_FRICTION,
+                         spinningFriction=0.001, physicsClientId=c)
         self.objects[obj.id] = obj
         self._bodies[obj.id] = body
+        self._com[obj.id] = com
         self.set_pose(obj.id, pose or (obj.x, obj.y, 0.0, obj.yaw))
 
+    def body(self, obj_id: str) -> int:
+        """The pybullet body id of an object (for contact queries; moving it is the physics' job)."""
+        return self._bodies[obj_id]
+
     def set_pose(self, obj_id: str, pose: tuple[float, float, float, float]) -> None:
+        """Put an object at ``(x, y, z, yaw)`` (its frame: footprint centre, on the table at z = 0).
+
+        Setting up a scene or a scripted sequence only: a robot task never calls it."""
         x, y, z, yaw = pose
-        p.resetBasePositionAndOrientation(self._bodies[obj_id], [x, y, z], p.getQuaternionFromEuler([0, 0, yaw]),
+        # pybullet's base pose is its centre of mass'; the object frame sits ``com`` below it
+        com = _yaw_matrix(yaw) @ self._com[obj_id] + [x, y, z]
+        p.resetBasePositionAndOrientation(self._bodies[obj_id], com.tolist(), p.getQuaternionFromEuler([0, 0, yaw]),
                                           physicsClientId=self.client)
+        p.resetBaseVelocity(self._bodies[obj_id], [0, 0, 0], [0, 0, 0], physicsClientId=self.client)
         self._poses[obj_id] = (float(x), float(y), float(z), float(yaw))
+
+    def pose(self, obj_id: str) -> tuple[np.ndarray, np.ndarray]:
+        """The object frame's position and rotation matrix, from the simulator once physics ran."""
+        if not self.stepped:
+            x, y, z, yaw = self._poses[obj_id]
+            return np.array([x, y, z]), _yaw_matrix(yaw)
+        pos, quat = p.getBasePositionAndOrientation(self._bodies[obj_id], physicsClientId=self.client)
+        R = np.asarray(p.getMatrixFromQuaternion(quat)).reshape(3, 3)
+        return np.asarray(pos) - R @ self._com[obj_id], R
+
+    def pose4(self, obj_id: str) -> tuple[float, float, float, float]:
+        """``(x, y, z, yaw)`` of an object's frame (yaw about the table's z)."""
+        pos, R = self.pose(obj_id)
+        return (float(pos[0]), float(pos[1]), float(pos[2]), float(math.atan2(R[1, 0], R[0, 0])))
+
+    def tilt(self, obj_id: str) -> float:
+        """Angle (rad) between the object's up axis and the table's: 0 when upright."""
+        _, R = self.pose(obj_id)
+        return float(math.acos(np.clip(R[2, 2], -1.0, 1.0)))
+
+    # physics
+    def step(self, seconds: float, callback: Callable[[], None] | None = None, every: float = 0.1) -> None:
+        """Advance physics by ``seconds`` at :data:`PHYSICS_HZ` (``callback`` every ``every`` s)."""
+        n = max(0, int(round(seconds * PHYSICS_HZ)))
+        k_every = max(1, int(round(every * PHYSICS_HZ)))
+        self.stepped = True
+        for k in range(n):
+            p.stepSimulation(physicsClientId=self.client)
+            self.time += 1.0 / PHYSICS_HZ
+            if callback is not None and (k + 1) % k_every == 0:
+                callback()
+
+    def settle(self, max_seconds: float = 3.0, speed: float = 2e-3, spin: float = 2e-2,
+               callback: Callable[[], None] | None = None) -> float:
+        """Step until every object is at rest (linear speed < ``speed`` m/s and angular < ``spin``
+        rad/s for 0.1 s) or ``max_seconds`` passed; returns the simulated seconds it took."""
+        t, calm = 0.0, 0
+        while t < max_seconds:
+            self.step(0.05, callback)
+            t += 0.05
+            v = [p.getBaseVelocity(b, physicsClientId=self.client) for b in self._bodies.values()]
+            moving = any(np.linalg.norm(lin) > speed or np.linalg.norm(ang) > spin for lin, ang in v)
+            calm = 0 if moving else calm + 1
+            if calm >= 2:
+                break
+        return t
 
     def remove(self, obj_id: str) -> None:
         p.removeBody(self._bodies.pop(obj_id), physicsClientId=self.client)
         self.objects.pop(obj_id)
         self._poses.pop(obj_id)
+        self._com.pop(obj_id)
 
     def set_hand(self, position: tuple[float, float, float] | None) -> None:
         """Hold the person's hand (a skin-coloured slab) at ``position``, or take it away."""
@@ -639,8 +793,8 @@ class World:
     def truth(self) -> tuple[TruthObject, ...]:
         out = []
         for obj_id, obj in self.objects.items():
-            x, y, z, yaw = self._poses[obj_id]
-            V = obj.geometry.corners() @ _yaw_matrix(yaw).T + [x, y, z]
+            pos, R = self.pose(obj_id)
+            V = obj.geometry.corners() @ R.T + pos
             c = 0.5 * (V.min(0) + V.max(0))
             out.append(TruthObject(obj_id, obj.category, obj.color, obj.size, CATALOGUE[obj.category].shape,
                                    (float(c[0]), float(c[1]), float(c[2]))))
