@@ -20,7 +20,7 @@ from ..errors import RegroundError
 __all__ = ["main", "COMMANDS", "print_json"]
 
 # The registry, in CONTRACT.md's order. A command whose module is absent is simply not offered.
-COMMANDS = ("parse", "ground", "relabel", "train", "eval", "perceive", "demo", "bench")
+COMMANDS = ("parse", "ground", "relabel", "train", "eval", "perceive", "run", "demo", "bench")
 
 
 class _Parser(argparse.ArgumentParser):

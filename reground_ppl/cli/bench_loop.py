@@ -1,0 +1,55 @@
+"""``reground bench loop``: the closed-loop benchmark, four conditions on the same seeded tables."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+
+HELP = "closed-loop benchmark: seeded tables, instructions from truth, full / perception_only / paper_eq13 / oracle"
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--tables", type=int, default=300, help="number of seeded tables (default 300)")
+    p.add_argument("--seed", type=int, default=0, help="run seed: tables seed·100000 + k")
+    p.add_argument("--workers", type=int, default=1, help="rollouts in parallel on Ray (1: serial, no Ray)")
+    p.add_argument("--address", default=None, help="a Ray cluster's address (default: start Ray locally)")
+    p.add_argument("--out", default=None, help="directory for rows.csv, summary.json and success.png")
+    p.add_argument("--json", action="store_true", help="print the summary as one JSON document")
+
+
+def run(args: argparse.Namespace) -> int:
+    from ..files import check_writable
+    from ..loop.bench import CONDITIONS, run_bench, summarise, write_results
+    from . import print_json
+
+    if args.out is not None:
+        check_writable(args.out, kind="dir")
+    start = time.perf_counter()
+
+    def progress(done: int, total: int) -> None:
+        if sys.stderr.isatty():
+            sys.stderr.write(f"\r{done}/{total} tables")
+            sys.stderr.flush()
+
+    rows = run_bench(args.tables, args.seed, args.workers, args.address, progress=progress)
+    if sys.stderr.isatty():
+        sys.stderr.write("\n")
+    summary = summarise(rows, time.perf_counter() - start)
+    summary.update({"seed": args.seed, "workers": args.workers})
+    if args.out is not None:
+        write_results(args.out, rows, summary)
+    if args.json:
+        print_json(summary)
+        return 0
+    print(f"closed loop: {summary['tables']} tables, {summary['wall_seconds']:.0f} s with {args.workers} worker(s)")
+    print(f"{'condition':<16}{'success':>9}{'top-2':>9}{'top-1 wrong':>13}{'asked':>7}{'s/task':>8}  failures")
+    for c in CONDITIONS:
+        s = summary[c]
+        pct = lambda v: "-" if v is None else f"{100 * v:.1f}%"  # noqa: E731
+        fails = ", ".join(f"{k} {v}" for k, v in s["failures"].items() if v)
+        print(f"{c:<16}{pct(s['success']):>9}{pct(s['success_top2']):>9}{pct(s['success_top1_wrong']):>13}"
+              f"{s['clarifications']:>7}{s['seconds_per_task'] or 0.0:>8.2f}  {fails or '-'}")
+    if args.out is not None:
+        print(f"wrote {args.out}/ (rows.csv, summary.json, success.png)")
+    return 0

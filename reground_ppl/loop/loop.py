@@ -1,0 +1,320 @@
+r"""The closed loop (paper Fig. 2 and §6): perceive → anchor → instruct → relabel → act → re-acquire.
+
+One :class:`ClosedLoop` holds the simulated :class:`~reground_ppl.perception.sim.World`, the camera
+and :class:`~reground_ppl.perception.pipeline.Perceiver`, the
+:class:`~reground_ppl.anchoring.system.AnchoringSystem` (its Kalman trackers and label beliefs) and
+the :class:`~reground_ppl.action.Robot`.
+
+* :meth:`ClosedLoop.perceive` renders the camera, perceives and steps the anchoring system; the
+  held anchor is not in view (the arm parks out of the image) and follows the gripper by
+  proprioception: its tracker is reset to the forward-kinematics estimate and it is marked seen,
+  so it neither times out nor gets matched to a percept.
+* :meth:`ClosedLoop.tell` parses the instruction and computes the posterior over labellings
+
+  .. math:: p(c \mid g, i) \propto p(g \mid c, i)\, \prod_j p(c_j \mid \text{perception}),
+
+  (the grounding likelihood times the anchors' perception distributions as priors, Eq. 9–12 with
+  proper Bayes; ``paper_eq13`` uses the paper's Eq. 13 instead). An ambiguous referent returns a
+  question and nothing is done; an instruction with no referent is answered and nothing moves;
+  otherwise the posterior is written back into the anchors
+  (:meth:`~reground_ppl.anchoring.system.AnchoringSystem.revise`, a likelihood ratio that survives
+  later fusion), the arm acts on the grounding, parks, and the table is perceived again. The
+  carried object keeps its anchor: after a place its tracker is set to the place spot, and the
+  percept that appears there is re-acquired through the Kalman gate and the learned matcher.
+
+Nothing here reads the simulator's truth. The mode ``perception_only`` grounds under perception's
+top-1 labels and never revises (the benchmark's baseline); ``labeller`` lets a benchmark swap the
+perceived labels for others (the oracle condition) — the loop itself does not know where they come
+from.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any, Callable
+
+import numpy as np
+
+from ..anchoring.scene import Anchor, Scene
+from ..anchoring.system import AnchoringSystem, StepResult
+from ..errors import SimulationError
+
+__all__ = ["ClosedLoop", "StepReport", "MODES", "FRAME_DT", "anchor_rows"]
+
+MODES = ("full", "perception_only", "paper_eq13")
+FRAME_DT = 0.2  # seconds between perceived frames (5 Hz, as the anchoring benchmark)
+Labeller = Callable[["ClosedLoop", Scene], Scene]
+
+
+@dataclass
+class StepReport:
+    """What one instruction did (CONTRACT.md ``run --json`` step)."""
+
+    instruction: str
+    program: str | None = None
+    relabel: dict | None = None
+    grounding: dict | None = None
+    clarification: str | None = None
+    answer: str | None = None
+    actions: list[dict] = field(default_factory=list)
+    revised: dict[str, dict] = field(default_factory=dict)  # anchor id → {before, after, posterior}
+    anchors: list[dict] = field(default_factory=list)
+    held: str | None = None
+    wall_seconds: float = 0.0
+
+    @property
+    def moved(self) -> bool:
+        return any(a["executed"] for a in self.actions)
+
+    def to_json(self) -> dict[str, Any]:
+        return {"instruction": self.instruction, "program": self.program, "relabel": self.relabel,
+                "grounding": self.grounding, "actions": self.actions, "clarification": self.clarification,
+                "answer": self.answer, "revised": self.revised, "anchors": self.anchors, "held": self.held,
+                "wall_seconds": round(self.wall_seconds, 3)}
+
+
+def anchor_rows(scene: Scene) -> list[dict]:
+    """The anchors as CONTRACT.md's step rows: id, labels, position (and colour)."""
+    rows = []
+    for a in scene.anchors:
+        colour = a.attribute("color")
+        rows.append({"id": a.id, "labels": dict(a.labels), "position": [round(v, 4) for v in a.position],
+                     "color": max(colour.items(), key=lambda kv: kv[1])[0] if colour else None})
+    return rows
+
+
+class ClosedLoop:
+    """The world, the camera and perceiver, the anchoring system and the robot, in one loop.
+
+    :param world: the simulated table (with physics); the loop closes it on :meth:`close`.
+    :param robot: the arm acting in ``world`` (default: a :class:`~reground_ppl.action.Robot` on it).
+    :param mode: one of :data:`MODES`.
+    :param frames: frames perceived and fused at each :meth:`perceive`.
+    :param seed: seeds the importance sampler when ``auto`` falls back to it.
+    :param labeller: ``(loop, scene) → scene`` applied to the perceived scene before reasoning.
+    """
+
+    def __init__(self, world, robot=None, perceiver=None, grounder=None, anchoring: AnchoringSystem | None = None,
+                 mode: str = "full", frames: int = 3, seed: int = 0, labeller: Labeller | None = None,
+                 method: str | None = None):
+        if mode not in MODES:
+            raise SimulationError(f"mode: expected one of {', '.join(MODES)}, got {mode!r}")
+        if not 1 <= int(frames) <= 50:
+            raise SimulationError(f"frames: {frames} is outside 1..50")
+        from ..perception.pipeline import Perceiver
+
+        self.world = world
+        self.perceiver = perceiver if perceiver is not None else Perceiver(camera=world.camera)
+        self.anchoring = anchoring if anchoring is not None else AnchoringSystem(self.perceiver.model.categories)
+        if robot is None:
+            from ..action import Robot
+
+            robot = Robot(world, seed=seed)
+        self.robot = robot
+        if grounder is None:
+            from ..grounding.weights import load_grounder
+
+            grounder = load_grounder()
+        self.grounder = grounder
+        self.mode = mode
+        self.method = method or ("paper" if mode == "paper_eq13" else "auto")
+        self.frames = int(frames)
+        self.seed = int(seed)
+        self.labeller = labeller
+        self.t = 0.0
+        self.held: str | None = None
+        self.history: list[StepReport] = []
+        self.last_frame = None  # the last rendered frame, its observations and their anchors (pictures)
+        self.last_observations: list = []
+        self.last_step: StepResult | None = None
+        self._frame_no = 0
+        self._rest_z: dict[str, float] = {}  # a held anchor's centre height when it stood on the table
+
+    # --- life cycle -------------------------------------------------------------------------------
+    def __enter__(self) -> "ClosedLoop":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    def close(self) -> None:
+        self.world.close()
+
+    # --- perception -------------------------------------------------------------------------------
+    def perceive(self, frames: int | None = None) -> Scene:
+        """Render and perceive ``frames`` frames (default :attr:`frames`), step the anchoring system."""
+        from ..perception.sim import Lighting
+
+        for _ in range(frames or self.frames):
+            self._follow_held()
+            frame = self.world.render(Lighting())
+            obs = self.perceiver.perceive(frame.rgb, frame.depth, t=self.t, seed=self._frame_no)
+            self.last_step = self.anchoring.step(obs, self.t)
+            self.last_frame, self.last_observations = frame, obs
+            self._frame_no += 1
+            self.t += FRAME_DT
+        return self.scene()
+
+    def _follow_held(self) -> None:
+        """Proprioception: the held anchor is where forward kinematics says the gripper holds it."""
+        if self.held is None or self.held not in self.anchoring.anchors:
+            return
+        rec = self.anchoring.anchors[self.held]
+        _reset_tracker(rec, self.robot.gripper_position(), self.t)
+
+    def perceived_scene(self) -> Scene:
+        """The anchoring system's world model, with what the robot holds."""
+        held = self.held if self.held in self.anchoring.anchors else None
+        return self.anchoring.scene(held=held)
+
+    def scene(self) -> Scene:
+        """The scene the reasoning sees: :meth:`perceived_scene`, through the ``labeller`` if any."""
+        scene = self.perceived_scene()
+        return self.labeller(self, scene) if self.labeller is not None else scene
+
+    # --- one instruction -------------------------------------------------------------------------
+    def tell(self, instruction: str) -> StepReport:
+        """Parse, reason, act, perceive again (see the module docstring). Parse faults raise
+        :class:`~reground_ppl.errors.ParseError`; everything else is an answer in the report."""
+        import time
+
+        from ..language import parse_instruction
+
+        start = time.perf_counter()
+        program = parse_instruction(instruction)
+        report = StepReport(instruction, program.layout())
+        scene = self.scene()
+        if self.mode == "perception_only":
+            from ..grounding.ground import ground
+
+            grounding = ground(self.grounder, scene, program, held=scene.held, instruction=instruction)
+        else:
+            from ..reasoning.relabel import relabel
+
+            result = relabel(scene, program, grounder=self.grounder, method=self.method, seed=self.seed,
+                             instruction=instruction)
+            report.relabel = result.to_json()
+            grounding = result.grounding
+            report.clarification = result.clarification
+            if result.clarification is None and grounding is not None and grounding.get("grounded"):
+                report.revised = self._revise(result)
+        report.grounding = grounding
+        if report.clarification is not None:
+            report.answer = report.clarification
+        elif grounding is None or not grounding.get("grounded"):
+            report.answer = _no_referent(grounding)
+        else:
+            report.actions = self._act(grounding, scene)
+            self.perceive()
+        report.held = self.held
+        report.anchors = anchor_rows(self.perceived_scene())
+        report.wall_seconds = time.perf_counter() - start
+        self.history.append(report)
+        return report
+
+    def _revise(self, result) -> dict[str, dict]:
+        """Write the posterior into the anchors whose label distribution it moved."""
+        known = set(self.anchoring.categories)
+        out = {}
+        for rev in result.anchors:
+            if rev.id not in self.anchoring.anchors:
+                continue
+            post = {c: p for c, p in rev.posterior.items() if c in known}
+            prior = rev.prior
+            moved = max((abs(post.get(c, 0.0) - prior.get(c, 0.0)) for c in set(post) | set(prior)), default=0.0)
+            if not post or sum(post.values()) <= 0 or moved < 1e-3:
+                continue
+            self.anchoring.revise(rev.id, post)
+            out[rev.id] = {"before": rev.before, "after": rev.after,
+                           "posterior": {c: round(p, 6) for c, p in post.items()}}
+        return out
+
+    # --- acting -----------------------------------------------------------------------------------
+    def _act(self, grounding: dict, scene: Scene) -> list[dict]:
+        anchors = {a.id: a for a in scene.anchors}
+        records: list[dict] = []
+        for step in grounding["steps"]:
+            if step["action"] == "pick":
+                records.append(self._pick(step["target"], anchors))
+                continue
+            obj = step["object"]
+            if self.held != obj:
+                if self.held is not None:
+                    records.append(_refused("place", obj, "holding another object"))
+                    break
+                records.append(self._pick(obj, anchors))
+                if self.held != obj:
+                    break
+            records.append(self._place(obj, step, anchors))
+        return records
+
+    def _others(self, anchors: dict[str, Anchor], *exclude: str) -> list[Anchor]:
+        return [a for i, a in anchors.items() if i not in exclude and i != self.held]
+
+    def _pick(self, aid: str, anchors: dict[str, Anchor]) -> dict:
+        if self.held == aid:
+            return _refused("pick", aid, "already held")
+        if self.held is not None:
+            return _refused("pick", aid, "holding another object")
+        anchor = anchors[aid]
+        res = self.robot.pick(anchor, self._others(anchors, aid))
+        self.t += float(res.seconds_simulated)
+        if self.robot.holding:
+            self.held = aid
+            self._rest_z[aid] = float(anchor.position[2])
+        park = self.robot.park()
+        self.t += float(park.seconds_simulated)
+        return _record(res, aid)
+
+    def _place(self, aid: str, step: dict, anchors: dict[str, Anchor]) -> dict:
+        if step.get("position") is None:
+            return _refused("place", aid, "no place position")
+        ref = anchors.get(step.get("reference"))
+        res = self.robot.place(tuple(float(v) for v in step["position"]), self._others(anchors, aid),
+                               relation=step.get("relation"), reference=ref)
+        self.t += float(res.seconds_simulated)
+        if not self.robot.holding:
+            spot = res.detail.get("place_position") or res.detail.get("spot") or step["position"]
+            if aid in self.anchoring.anchors:
+                z = self._rest_z.get(aid, float(anchors[aid].position[2]))
+                _reset_tracker(self.anchoring.anchors[aid], (float(spot[0]), float(spot[1]), z), self.t)
+            self.held = None
+        park = self.robot.park()
+        self.t += float(park.seconds_simulated)
+        return _record(res, aid)
+
+
+def _reset_tracker(rec, position, t: float) -> None:
+    """Put an anchor's filter at a known position (proprioception: no velocity, measurement-tight)."""
+    kf = rec.tracker.kf
+    p = np.asarray(position, dtype=float)
+    kf.x = np.array([p[0], 0.0, p[1], 0.0, p[2], 0.0])
+    sm = float(np.sqrt(kf.R[0, 0]))
+    kf.P = np.diag([sm**2, 0.2**2] * 3)
+    rec.tracker.t = float(t)
+    rec.last_seen = float(t)
+
+
+def _record(res, aid: str) -> dict:
+    doc = res.to_json() if hasattr(res, "to_json") else {}
+    doc.update({"action": res.action, "anchor": aid, "executed": bool(res.executed), "reason": res.reason,
+                "seconds_simulated": round(float(res.seconds_simulated), 3)})
+    return doc
+
+
+def _refused(action: str, aid: str | None, reason: str) -> dict:
+    return {"action": action, "anchor": aid, "executed": False, "reason": reason, "seconds_simulated": 0.0}
+
+
+def _no_referent(grounding: dict | None) -> str:
+    if not grounding:
+        return "I cannot ground that instruction."
+    for step in grounding.get("steps", []):
+        if step["action"] == "pick" and step.get("target") is None:
+            return "I see no such object to pick up."
+        if step["action"] == "place":
+            if step.get("object") is None:
+                return "I am not holding anything."
+            if step.get("reference") is None:
+                return "I see no such object to put it next to."
+    return "I cannot ground that instruction."

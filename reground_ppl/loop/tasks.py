@@ -1,0 +1,192 @@
+r"""Benchmark tables and instructions generated from the simulator's **truth** (CONTRACT.md, "bench loop").
+
+:func:`bench_table` draws a seeded table of 4–10 objects that always holds a confusable category
+(mug/pot, ball/orange, cup/can; half of the tables hold both members of the pair).
+:func:`make_task` writes one task for it from the true categories, colours and positions:
+
+* ``pick`` — "pick up the (colour) X", X told apart by its category, else by colour;
+* ``relational_pick`` — "pick up the X REL the Y": the relation holds for the target and for no
+  other object of its category, by the grid semantics the grounder was trained on
+  (:func:`reground_ppl.grounding.semantics.holds` on cell offsets);
+* ``pick_place`` — "pick up the X", then "put it REL the Y" (``it`` = the held object);
+* ``put`` — "put the X REL the Y" in one instruction.
+
+Confusable objects are named first (the interesting case: perception's top-1 may be the other
+member of the pair). A place's relation is one of the four directions, chosen so that the spot
+10 cm from the reference that way lies on the table and clear of the other objects.
+
+:func:`satisfied` judges a task on the simulator's final state: a pick holds the target (lifted
+off the table) and nothing else; a place leaves the target resting on the table in the relation's
+90° wedge of the reference, 3–25 cm from it (the grid semantics' "direction" kind in metres).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from ..frame import DEFAULT_GRID
+from ..perception.sim import CATEGORIES, GAP, PLACEMENT_X, PLACEMENT_Y, SimObject, make_object
+
+__all__ = ["Task", "CONFUSABLE", "PLACE_RELATIONS", "bench_table", "make_task", "satisfied", "scatter",
+           "relation_holds_m", "LIFTED"]
+
+CONFUSABLE = (("mug", "pot"), ("ball", "orange"), ("cup", "can"))
+PLACE_RELATIONS = {"in front of": (-1.0, 0.0), "behind": (1.0, 0.0), "left of": (0.0, 1.0), "right of": (0.0, -1.0)}
+PICK_RELATIONS = ("in front of", "behind", "left of", "right of", "next to")
+KINDS = ("pick", "relational_pick", "pick_place", "put")
+KIND_P = (0.3, 0.2, 0.3, 0.2)
+LIFTED = 0.02  # an object frame this far above the table is off it (held)
+PLACE_DISTANCE = 0.10
+
+
+@dataclass(frozen=True)
+class Task:
+    table_seed: int
+    kind: str
+    instructions: tuple[str, ...]
+    target: str  # the simulated object's id
+    reference: str | None = None  # the place step's reference
+    relation: str | None = None  # the place step's relation
+    pick_reference: str | None = None  # a relational pick's reference
+
+    @property
+    def named(self) -> tuple[str, ...]:
+        return tuple(i for i in (self.target, self.pick_reference, self.reference) if i is not None)
+
+    def to_json(self) -> dict:
+        return {"table_seed": self.table_seed, "kind": self.kind, "instructions": list(self.instructions),
+                "target": self.target, "reference": self.reference, "relation": self.relation,
+                "pick_reference": self.pick_reference}
+
+
+def _free(x: float, y: float, r: float, placed: list[SimObject], gap: float = GAP) -> bool:
+    return all(math.hypot(x - o.x, y - o.y) >= r + o.radius + gap for o in placed)
+
+
+def scatter(objects: list[SimObject], rng: np.random.Generator, placed: list[SimObject] | None = None,
+            keep: list[SimObject] = ()) -> list[SimObject] | None:
+    """Place ``objects`` (largest footprint first) clear of ``placed`` and ``keep`` (spots to leave
+    free); ``None`` when one does not fit."""
+    placed = list(placed or [])
+    out = []
+    for o in sorted(objects, key=lambda o: -o.radius):
+        for _ in range(400):
+            x = rng.uniform(PLACEMENT_X[0] + o.radius, PLACEMENT_X[1] - o.radius)
+            y = rng.uniform(PLACEMENT_Y[0] + o.radius, PLACEMENT_Y[1] - o.radius)
+            if _free(x, y, o.radius, placed + list(keep)):
+                o = replace(o, x=float(x), y=float(y))
+                placed.append(o)
+                out.append(o)
+                break
+        else:
+            return None
+    return sorted(out, key=lambda o: int(o.id.split("-")[1]))
+
+
+def bench_table(seed: int) -> list[SimObject]:
+    """A seeded table of 4–10 objects holding a confusable category (see the module docstring)."""
+    for attempt in range(50):
+        rng = np.random.default_rng([int(seed), 23, attempt])
+        n = int(rng.integers(4, 11))
+        pair = CONFUSABLE[int(rng.integers(len(CONFUSABLE)))]
+        cats = [pair[int(rng.integers(2))]] if rng.random() < 0.5 else list(pair)
+        cats += [str(c) for c in rng.choice(CATEGORIES, size=n - len(cats))]
+        objects = [make_object(f"sim-{k + 1}", c, rng) for k, c in enumerate(cats)]
+        table = scatter(objects, rng)
+        if table is not None:
+            return table
+    raise ValueError(f"bench table {seed}: cannot place the objects")  # pragma: no cover
+
+
+def _describe(obj: SimObject, objects: list[SimObject]) -> str | None:
+    """"the X" if X's category is unique, "the C X" if its colour and category are, else None."""
+    name = obj.category.replace("_", " ")
+    same = [o for o in objects if o.category == obj.category]
+    if len(same) == 1:
+        return f"the {name}"
+    if sum(o.color == obj.color for o in same) == 1:
+        return f"the {obj.color} {name}"
+    return None
+
+
+def _centre(o: SimObject) -> tuple[float, float, float]:
+    return (o.x, o.y, o.height / 2)
+
+
+def _holds_grid(rel: str, target: SimObject, reference: SimObject) -> bool:
+    from ..grounding.semantics import holds
+    from ..vocabulary import vocabulary
+
+    t, r = DEFAULT_GRID.cell_of(_centre(target)), DEFAULT_GRID.cell_of(_centre(reference))
+    return holds(vocabulary().preposition(rel), tuple(a - b for a, b in zip(t, r)))
+
+
+def _place_spot(rel: str, target: SimObject, reference: SimObject, objects: list[SimObject]) -> bool:
+    ux, uy = PLACE_RELATIONS[rel]
+    d = PLACE_DISTANCE + reference.radius * 0.5
+    x, y = reference.x + ux * d, reference.y + uy * d
+    if not (PLACEMENT_X[0] <= x <= PLACEMENT_X[1] and PLACEMENT_Y[0] <= y <= PLACEMENT_Y[1]):
+        return False
+    others = [o for o in objects if o.id not in (target.id, reference.id)]
+    return _free(x, y, target.radius, others, gap=0.01)
+
+
+def make_task(seed: int, objects: list[SimObject]) -> Task | None:
+    """One seeded task for the table (``None`` when no object can be named uniquely)."""
+    rng = np.random.default_rng([int(seed), 29])
+    confusable = {c for pair in CONFUSABLE for c in pair}
+    graspable = [o for o in objects if o.category not in ("plate", "book")]  # flat: not top-down graspable
+    order = sorted(graspable, key=lambda o: (o.category not in confusable, rng.random()))
+    kinds = [str(k) for k in rng.choice(KINDS, size=len(KINDS), replace=False, p=KIND_P)]
+    for kind in kinds:
+        for target in order:
+            desc = _describe(target, objects)
+            if kind == "pick" and desc:
+                return Task(seed, kind, (f"pick up {desc}",), target.id)
+            if kind == "relational_pick":
+                for rel in map(str, rng.permutation(PICK_RELATIONS)):
+                    for ref in rng.permutation(np.array(objects, dtype=object)):
+                        rdesc = _describe(ref, objects)
+                        if ref.id == target.id or rdesc is None or not _holds_grid(str(rel), target, ref):
+                            continue
+                        rivals = [o for o in objects if o.category == target.category and o.id != target.id
+                                  and _holds_grid(str(rel), o, ref)]
+                        if not rivals:
+                            name = target.category.replace("_", " ")
+                            return Task(seed, kind, (f"pick up the {name} {rel} {rdesc}",), target.id,
+                                        pick_reference=ref.id)
+            if kind in ("pick_place", "put") and desc:
+                for rel in map(str, rng.permutation(list(PLACE_RELATIONS))):
+                    for ref in rng.permutation(np.array(objects, dtype=object)):
+                        rdesc = _describe(ref, objects)
+                        if ref.id == target.id or rdesc is None or not _place_spot(str(rel), target, ref, objects):
+                            continue
+                        if kind == "put":
+                            text = (f"put {desc} {rel} {rdesc}",)
+                        else:
+                            text = (f"pick up {desc}", f"put it {rel} {rdesc}")
+                        return Task(seed, kind, text, target.id, ref.id, str(rel))
+    return None
+
+
+def relation_holds_m(rel: str, target_xy, reference_xy) -> bool:
+    """A direction relation in metres: 3–25 cm along its axis, within its 90° wedge."""
+    ux, uy = PLACE_RELATIONS[rel]
+    ox, oy = target_xy[0] - reference_xy[0], target_xy[1] - reference_xy[1]
+    along = ox * ux + oy * uy
+    across = abs(-ox * uy + oy * ux)
+    return 0.03 <= along <= 0.25 and across <= along
+
+
+def satisfied(task: Task, poses: dict[str, tuple[float, float, float, float]]) -> bool:
+    """Whether the final simulator poses (id → object frame ``(x, y, z, yaw)``) satisfy the task."""
+    lifted = {i for i, p in poses.items() if p[2] > LIFTED}
+    if task.kind in ("pick", "relational_pick"):
+        return lifted == {task.target}
+    if lifted or task.reference is None:
+        return False
+    t, r = poses[task.target], poses[task.reference]
+    return relation_holds_m(task.relation, t[:2], r[:2]) and -0.01 <= t[2] <= LIFTED

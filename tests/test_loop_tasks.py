@@ -1,0 +1,107 @@
+"""The benchmark's tables and truth-generated tasks, the success rule, the summary, the showcase
+constants (re-checked on the rendered image), and bad input to the loop's commands."""
+
+import math
+
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from reground_ppl.cli import main
+from reground_ppl.language import parse_instruction
+from reground_ppl.loop.bench import CONDITIONS, STAGES, summarise, table_seeds
+from reground_ppl.loop.tasks import CONFUSABLE, PLACE_RELATIONS, bench_table, make_task, relation_holds_m, satisfied
+
+
+def test_tables_are_seeded_and_hold_a_confusable_category():
+    for seed in range(30):
+        a, b = bench_table(seed), bench_table(seed)
+        assert [(o.category, o.x, o.y, o.yaw) for o in a] == [(o.category, o.x, o.y, o.yaw) for o in b]
+        assert 4 <= len(a) <= 10
+        cats = {o.category for o in a}
+        assert any(c in cats for pair in CONFUSABLE for c in pair)
+
+
+def test_tasks_parse_and_name_true_objects():
+    kinds = set()
+    for seed in range(60):
+        objects = bench_table(seed)
+        task = make_task(seed, objects)
+        assert task is not None and task == make_task(seed, objects)
+        kinds.add(task.kind)
+        ids = {o.id for o in objects}
+        assert set(task.named) <= ids
+        for text in task.instructions:
+            parse_instruction(text)
+        if task.kind == "pick_place":
+            assert task.instructions[1].startswith("put it ")
+    assert kinds == {"pick", "relational_pick", "pick_place", "put"}
+
+
+def _poses(objects, **moved):
+    return {o.id: moved.get(o.id.replace("-", "_"), (o.x, o.y, 0.0, o.yaw)) for o in objects}
+
+
+def test_success_rule_on_truth():
+    objects = bench_table(1)
+    task = make_task(1, objects)
+    assert task.kind == "pick_place" and task.relation == "right of"
+    tgt = next(o for o in objects if o.id == task.target)
+    ref = next(o for o in objects if o.id == task.reference)
+    assert not satisfied(task, _poses(objects))  # nothing moved
+    good = {task.target.replace("-", "_"): (ref.x, ref.y - 0.10, 0.0, 0.0)}
+    assert satisfied(task, _poses(objects, **good))
+    wrong_side = {task.target.replace("-", "_"): (ref.x, ref.y + 0.10, 0.0, 0.0)}
+    assert not satisfied(task, _poses(objects, **wrong_side))
+    still_held = {task.target.replace("-", "_"): (ref.x, ref.y - 0.10, 0.3, 0.0)}
+    assert not satisfied(task, _poses(objects, **still_held))
+    assert tgt.id != ref.id
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.sampled_from(sorted(PLACE_RELATIONS)), st.floats(0.0, 0.3), st.floats(-0.3, 0.3))
+def test_relation_in_metres_is_the_wedge(rel, along, across):
+    ux, uy = PLACE_RELATIONS[rel]
+    t = (0.4 + ux * along - uy * across, 0.0 + uy * along + ux * across)
+    expect = 0.03 <= along <= 0.25 and abs(across) <= along
+    if abs(abs(across) - along) > 1e-9 and min(abs(along - 0.03), abs(along - 0.25)) > 1e-9:
+        assert relation_holds_m(rel, t, (0.4, 0.0)) == expect
+
+
+def test_summary_counts_stages_and_subsets():
+    rows = []
+    for k, c in enumerate(CONDITIONS):
+        rows.append({"table_seed": 0, "condition": c, "kind": "pick", "success": k % 2 == 0,
+                     "stage": None if k % 2 == 0 else "wrong_referent", "clarifications": 0, "seconds": 1.0,
+                     "top2": True, "top1_wrong": k == 1})
+    s = summarise(rows, 2.0)
+    assert s["full"]["success"] == 1.0 and s["perception_only"]["success"] == 0.0
+    assert s["perception_only"]["failures"]["wrong_referent"] == 1
+    assert set(s["full"]["failures"]) == set(STAGES)
+    assert s["perception_only"]["success_top1_wrong"] == 0.0 and s["full"]["success_top1_wrong"] is None
+    assert table_seeds(3, 2) == [200000, 200001, 200002]
+
+
+def test_showcase_constants_still_hold_on_the_rendered_image():
+    """The recorded table: the shipped classifier on the rendered image says pot above mug."""
+    from reground_ppl.loop.showcase import SHOWCASE_SEED, SHOWCASE_YAW, perceived_labels, perception_fits
+
+    labels = perceived_labels(SHOWCASE_SEED, SHOWCASE_YAW)
+    assert perception_fits(labels), labels
+    assert math.isclose(SHOWCASE_YAW, math.pi / 2)
+
+
+@pytest.mark.parametrize("argv,needle", [
+    (["run", "--scene-seed", "-1", "pick up the ball"], "scene-seed"),
+    (["run", "--objects", "40", "pick up the ball"], "objects"),
+    (["run", "pick up the ball", "frobnicate the cup"], "frobnicate"),
+    (["run", "--out", "/proc/nope/x", "pick up the ball"], "/proc/nope"),
+    (["bench", "loop", "--tables", "0"], "tables"),
+    (["bench", "loop", "--workers", "0"], "workers"),
+    (["demo", "--out", "/proc/nope/x"], "/proc/nope"),
+])
+def test_bad_input_is_one_error_line(argv, needle, capsys):
+    code = main(argv)
+    assert code == 2
+    out, err = capsys.readouterr()
+    assert out == "" and err.startswith("error:") and needle in err and err.count("\n") == 1
