@@ -251,18 +251,43 @@ class GroundingLikelihood:
         with torch.no_grad():
             return torch.cat([self._log_q_chunk(configs[s:s + self.chunk]) for s in range(0, configs.shape[0], self.chunk)])
 
+    def referent_probabilities(self, configs: torch.LongTensor) -> list[torch.Tensor]:
+        r"""Per expression (walk order), ``(B, M)``: which occupied cell the expression refers to
+        under each configuration — its Locate softmax restricted to the occupied cells,
+        :math:`\pi_m = e^{\alpha A_m} / \sum_{m'} e^{\alpha A_{m'}}` (two equally good cells get
+        one half each). Columns follow :attr:`occupied`; :attr:`cell_of_anchor` maps anchors to them."""
+        configs = self._check(configs)
+        out: list[torch.Tensor] = []
+        with torch.no_grad():
+            for s in range(0, configs.shape[0], self.chunk):
+                part = configs[s:s + self.chunk]
+                maps: dict = {}
+                ctx = {"configs": part, "keep": self._keep(part), "B": part.shape[0], "detect": {}, "maps": maps}
+                log_qs: list = []
+                for plan in self._plan:
+                    self._eval_ref(plan, ctx, log_qs)
+                pis = []
+                for m in (maps[k] for k in sorted(maps)):
+                    occ = m.occ if isinstance(m, _Sparse) else m.full[:, self.occupied]
+                    pis.append(torch.softmax(self.scale * occ.to(torch.float64), dim=1))
+                out.append(pis)
+        return [torch.cat([chunk[r] for chunk in out]) for r in range(len(out[0]))] if out else []
+
     def _fast_chunk(self, configs: torch.Tensor) -> torch.Tensor:
         with torch.no_grad():
             return calibrated_log_prob(resolution_feature(self._log_q_chunk(configs)), self.calibration)
 
+    def _keep(self, configs: torch.Tensor) -> torch.Tensor | None:
+        """``(B, N)`` 0 where an anchor's label is already present in its cell (the union adds it once)."""
+        if not self.shared:
+            return None
+        keep = torch.ones(configs.shape[0], self.n_anchors, dtype=self.dtype)
+        for i, j in self.same_cell_pairs:
+            keep[:, j] *= (configs[:, i] != configs[:, j]).to(self.dtype)
+        return keep
+
     def _log_q_chunk(self, configs: torch.Tensor) -> torch.Tensor:
-        B = configs.shape[0]
-        keep = None
-        if self.shared:  # a label already present in the cell adds nothing (union)
-            keep = torch.ones(B, self.n_anchors, dtype=self.dtype)
-            for i, j in self.same_cell_pairs:
-                keep[:, j] *= (configs[:, i] != configs[:, j]).to(self.dtype)
-        ctx = {"configs": configs, "keep": keep, "B": B, "detect": {}}
+        ctx = {"configs": configs, "keep": self._keep(configs), "B": configs.shape[0], "detect": {}}
         log_qs: list[torch.Tensor] = []
         for plan in self._plan:
             self._eval_ref(plan, ctx, log_qs)
@@ -312,6 +337,8 @@ class GroundingLikelihood:
                 full = full * self._shift_full(prep, probs)
             out = _Dense(full)
         log_qs[slot] = self._log_q(out)
+        if "maps" in ctx:  # referent_probabilities: keep this expression's map (walk order)
+            ctx["maps"][slot] = out
         return out
 
     def _null(self, m: _Sparse | _Dense) -> torch.Tensor:

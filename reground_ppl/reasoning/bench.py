@@ -41,6 +41,7 @@ from .paper import eq13, uniform_prior_posterior
 from .relabel import clarification
 
 __all__ = ["Case", "random_scene", "make_case", "exact_scaling", "importance_study", "relabel_benchmark",
+           "independent_case", "independent_benchmark", "independent_summary",
            "median_time", "peak_rss_mb", "write_csv", "main"]
 
 RELATIONS = ("left of", "right of", "in front of", "behind", "next to", "near")
@@ -386,6 +387,87 @@ def relabel_benchmark(grounder, n_scenes: int = 1000, seed: int = 0, samples: in
                             "wrong_flips": sum(r["wrong_flips"] for r in rows),
                             "asked_pct": 100.0 * sum(r["asked"] for r in rows) / len(rows)})
     return per_case, summary
+
+
+# --- the independent suite (issue 8): the relabel() path on scenes of evalscenes.py ------------------
+
+
+def independent_case(grounder, case, method: str = "auto", seed: int = 0) -> dict:
+    """One :class:`~.evalscenes.EvalCase` through what ``reground relabel --method auto --json`` runs
+    (the spaCy parse of the instruction, then :func:`~.relabel.relabel`), scored against the case.
+
+    ``correct``: for a tie, a question is asked; else no question, every anchor's MAP label is its
+    true category and the step acts on the expected anchor. ``outcome`` names the first failure."""
+    from ..language import parse_instruction
+    from .relabel import relabel
+
+    program = parse_instruction(case.instruction)
+    start = time.perf_counter()
+    result = relabel(case.scene, program, grounder=grounder, method=method, seed=seed, instruction=case.instruction)
+    seconds = time.perf_counter() - start
+    asked = result.clarification is not None
+    truth = case.truth
+    # what is committed: nothing when the answer asks (BeliefState), else the answer's labels
+    flips = 0 if asked else sum(1 for a in result.anchors if a.before == truth[a.id] and a.after != truth[a.id])
+    missed = sum(1 for a in result.anchors if a.before != truth[a.id] and a.after != truth[a.id])
+    steps = (result.grounding or {}).get("steps") or [{}]
+    step = steps[0]
+    acted = step.get("target") if step.get("action") == "pick" else step.get("reference")
+    if case.ask:
+        outcome = "asked" if asked else "no question"
+    elif asked:
+        outcome = "needless question"
+    elif flips:
+        outcome = "wrong flip"
+    elif missed:
+        outcome = "relabel missed"
+    elif acted is None:
+        outcome = "no referent"
+    elif acted != case.expect:
+        outcome = "wrong object"
+    else:
+        outcome = "correct"
+    return {"kind": case.kind, "base": case.base, "seed": case.seed, "n": len(case.scene), "method": result.method,
+            "correct": outcome in ("correct", "asked"), "outcome": outcome, "asked": asked, "wrong_flips": flips,
+            "relabelled": len(result.relabelled), "parsed_as_meant": program == case.program,
+            "relation": case.relation, "partner_distance_m": case.partner_distance,
+            "referent_probability": result.extra.get("referent_probability", result.posterior.referent_probability), "seconds": seconds,
+            "instruction": case.instruction}
+
+
+def independent_benchmark(grounder, n_per_kind: int = 1000, seed: int = 0, kinds: Iterable[str] | None = None,
+                          progress: bool = True) -> tuple[list[dict], list[dict]]:
+    """Per-case rows (:func:`independent_case`) and a summary per kind: % correct, wrong flips,
+    % asked (needless on consistent scenes, due on ties), seconds per scene."""
+    from tqdm import tqdm
+
+    from .evalscenes import KINDS, eval_case
+
+    kinds = tuple(kinds) if kinds is not None else KINDS
+    jobs = [(k, seed + i) for k in kinds for i in range(n_per_kind)]
+    rows = [independent_case(grounder, eval_case(k, s)) for k, s in tqdm(jobs, desc="independent suite",
+                                                                      disable=not progress)]
+    return rows, independent_summary(rows)
+
+
+def independent_summary(rows: list[dict]) -> list[dict]:
+    out = []
+    groups = [(k, [r for r in rows if r["kind"] == k]) for k in dict.fromkeys(r["kind"] for r in rows)]
+    for kind, sel in groups + [("all", rows)]:
+        if not sel:
+            continue
+        n = len(sel)
+        consistent = [r for r in sel if r["kind"] == "consistent" or (r["kind"] == "large" and r["base"] == "consistent")]
+        row = {"kind": kind, "scenes": n, "correct_pct": 100.0 * sum(r["correct"] for r in sel) / n,
+               "wrong_flips": sum(r["wrong_flips"] for r in sel),
+               "wrong_flips_consistent": sum(r["wrong_flips"] for r in consistent),
+               "asked_pct": 100.0 * sum(r["asked"] for r in sel) / n,
+               "seconds_per_scene": sum(r["seconds"] for r in sel) / n}
+        for outcome in ("needless question", "no question", "wrong flip", "relabel missed", "no referent",
+                        "wrong object"):
+            row[outcome.replace(" ", "_")] = sum(r["outcome"] == outcome for r in sel)
+        out.append(row)
+    return out
 
 
 def _argmax_labels(post) -> tuple[str, ...]:

@@ -37,20 +37,22 @@ import time
 from dataclasses import dataclass, field, replace
 from typing import Any, Callable
 
+import torch
+
 from ..anchoring.scene import Scene
 from ..errors import InferenceError
 from ..language.program import Program
 from .exact import DEFAULT_BUDGET, exact_posterior, pyro_posterior
 from .importance import DEFAULT_SAMPLES, PROPOSALS, importance_posterior, make_proposal, program_nouns
+from .limits import MAX_BUDGET, MAX_SAMPLES, MAX_SEED, METHODS, TARGET_ERROR, check_int
 from .model import DEFAULT_CHUNK, DEFAULT_TOP_K, Candidates, LogLikelihood
 from .paper import eq13
 from .posterior import Posterior
 
 __all__ = ["METHODS", "RelabelResult", "relabel", "revise", "clarification", "describe", "BeliefState",
-           "CLARIFY_THRESHOLD"]
+           "CLARIFY_THRESHOLD", "Decision", "decide", "referent_shares", "NO_REFERENT_P", "KEEP_PRIOR"]
 
-METHODS = ("auto", "exact", "importance", "paper", "pyro")
-CLARIFY_THRESHOLD = 0.75
+CLARIFY_THRESHOLD = 2 / 3  # ask when the best reading is less than twice as likely as all others
 CLARIFY_MIN_SHARE = 0.1
 REPORT_MIN = 1e-3  # beyond the top-K (vocabulary proposal), report labels at least this probable
 GroundFn = Callable[[Scene, Program, list[str]], dict]
@@ -142,9 +144,9 @@ def _rounded(d: dict[str, float]) -> dict[str, float]:
 
 def relabel(scene: Scene, program: Program, likelihood: Any = None, *, grounder: Any = None,
             ground_fn: GroundFn | None = None, method: str = "auto", top_k: int = DEFAULT_TOP_K,
-            samples: int = DEFAULT_SAMPLES, seed: int = 0, budget: int = DEFAULT_BUDGET,
+            samples: int | None = None, seed: int = 0, budget: int = DEFAULT_BUDGET,
             proposal: str = "instruction", chunk: int = DEFAULT_CHUNK, instruction: str | None = None,
-            clarify_threshold: float = CLARIFY_THRESHOLD) -> RelabelResult:
+            clarify_threshold: float = CLARIFY_THRESHOLD, target_error: float | None = None) -> RelabelResult:
     """Revise ``scene``'s labels given the instruction ``program``.
 
     :param likelihood: the grounding likelihood — a batched ``loglik(configs)`` or an object with
@@ -154,6 +156,10 @@ def relabel(scene: Scene, program: Program, likelihood: Any = None, *, grounder:
         MAP labels; default: the grounder's ``ground`` when a grounder is in use, else none.
     :param method: one of :data:`METHODS`. ``top_k``, ``samples``, ``seed``, ``budget``,
         ``proposal`` (:data:`~.importance.PROPOSALS`) and ``chunk`` tune them.
+    :param samples: importance samples (default 10,000), or the most to draw with a target error.
+    :param target_error: importance sampling in rounds until the largest marginal's Monte Carlo
+        standard error is at most this (:func:`~.importance.importance_posterior`); ``auto``
+        uses :data:`~.limits.TARGET_ERROR` (0.01) when it samples.
     """
     _validate(method, top_k, samples, seed, budget, proposal)
     if likelihood is None:
@@ -164,7 +170,8 @@ def relabel(scene: Scene, program: Program, likelihood: Any = None, *, grounder:
     loglik: LogLikelihood = likelihood.log_prob if hasattr(likelihood, "log_prob") else likelihood
     nouns = program_nouns(program)
     cands = Candidates.from_scene(scene, top_k)
-    if method == "auto":
+    auto = method == "auto"
+    if auto:
         method = "exact" if cands.n_configurations <= budget else "importance"
     start = time.perf_counter()
     if method == "exact":
@@ -175,26 +182,38 @@ def relabel(scene: Scene, program: Program, likelihood: Any = None, *, grounder:
         post = eq13(cands, loglik, budget, chunk)
     else:
         q = make_proposal(proposal, scene, program, top_k, cands)
-        post = importance_posterior(q, loglik, samples, seed, chunk, nouns=nouns)
-    seconds = time.perf_counter() - start
+        post = importance_posterior(q, loglik, samples, seed, chunk, nouns=nouns,
+                                    target_error=TARGET_ERROR if auto and target_error is None else target_error)
     anchors = _revisions(scene, cands, post)
+    decision = decide(scene, program, post, likelihood if hasattr(likelihood, "referent_probabilities") else None,
+                      clarify_threshold, seed=seed) if method != "paper" else None
+    if decision is not None:
+        kept = set(decision.kept)
+        anchors = [replace(a, after=a.before) if a.id in kept else a for a in anchors]
+    seconds = time.perf_counter() - start
     labels = [a.after for a in anchors]
     grounding = ground_fn(scene, program, labels) if ground_fn is not None else None
     if grounding is not None and instruction is not None:
         grounding = {**grounding, "instruction": instruction}
-    question = clarification(scene, post, program, clarify_threshold) if method != "paper" else None
+    if decision is not None:
+        question = decision.question
+        extra = decision.to_json()
+    else:
+        question, extra = None, {}
     return RelabelResult(instruction if instruction is not None else program.layout(), scene, program, post,
-                         top_k, seconds, anchors, grounding, question)
+                         top_k, seconds, anchors, grounding, question, extra)
 
 
 def _validate(method, top_k, samples, seed, budget, proposal) -> None:
     if method not in METHODS:
         raise InferenceError(f"method: expected one of {', '.join(METHODS)}, got {method!r}")
-    for name, value, low in (("top-k", top_k, 1), ("samples", samples, 1), ("budget", budget, 1)):
-        if isinstance(value, bool) or not isinstance(value, int) or value < low:
-            raise InferenceError(f"{name}: expected an integer >= {low}, got {value!r}")
-    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
-        raise InferenceError(f"seed: expected a non-negative integer, got {seed!r}")
+    if isinstance(top_k, bool) or not isinstance(top_k, int) or top_k < 1:
+        raise InferenceError(f"top-k: expected an integer >= 1, got {top_k!r}")
+    # the limits (reasoning/limits.py), refused before any work
+    if samples is not None:
+        check_int("samples", samples, 1, MAX_SAMPLES)
+    check_int("budget", budget, 1, MAX_BUDGET)
+    check_int("seed", seed, 0, MAX_SEED)
     if proposal not in PROPOSALS:
         raise InferenceError(f"proposal: expected one of {', '.join(PROPOSALS)}, got {proposal!r}")
 
@@ -257,12 +276,199 @@ def _ground_with(grounder) -> GroundFn:
     return fn
 
 
-# --- clarification ----------------------------------------------------------------------------
+# --- the answer: no referent, the uniqueness of "the", clarification ------------------------------
+
+
+@dataclass
+class Decision:
+    """What the answer makes of the posterior (:func:`decide`).
+
+    ``outcome``: ``"grounded"``, ``"no referent"`` (no labelling grounds the instruction: nothing is
+    revised), ``"nothing held"`` ("it" names no object: nothing is revised) or ``"ambiguous"`` (a
+    question is asked). ``kept``: anchors whose MAP relabel the answer withholds. ``referents``: per
+    expression (walk order) the posterior share of each anchor being its referent (≥ 0.001)."""
+
+    outcome: str
+    question: str | None = None
+    reason: str | None = None
+    kept: tuple[str, ...] = ()
+    referents: list[dict[str, float]] = field(default_factory=list)
+    map_likelihood: float | None = None
+
+    @property
+    def referent_probability(self) -> float | None:
+        """How sure the answer is of its referents: the smallest top share over the expressions."""
+        if self.outcome in ("no referent", "nothing held"):
+            return 0.0
+        if not self.referents:
+            return None
+        return min(max(r.values(), default=0.0) for r in self.referents)
+
+    def to_json(self) -> dict[str, Any]:
+        return {"outcome": self.outcome, "reason": self.reason,
+                "referent_probability": _finite(self.referent_probability),
+                "referents": [_rounded(r) for r in self.referents], "withheld": list(self.kept),
+                "map_likelihood": _finite(self.map_likelihood)}
+
+
+NO_REFERENT_P = 0.1  # p(g | c*, i) below this: the instruction fits no labelling
+KEEP_PRIOR = 0.65  # an anchor perceived at least this sure as a named noun is not relabelled away
+REFERENT_ENUM = 4096  # configurations of the instruction's candidate anchors enumerated for referents
+REFERENT_SAMPLES = 4096  # else drawn from the posterior marginals and reweighted
+MATERIAL = 1e-3  # referent shares reported
+
+
+def _nothing_held(scene: Scene, program: Program) -> bool:
+    from ..language.program import IT, Pick
+
+    held = scene.held
+    for step in program.steps:
+        if isinstance(step, Pick):
+            held = "picked"
+        elif step.object == IT and held is None:
+            return True
+    return False
+
+
+def _named_noun_index(likelihood, noun: str) -> int:
+    return likelihood.grounder.vocab.noun_names.index(noun)
+
+
+def referent_shares(likelihood, post: Posterior, program: Program, seed: int = 0,
+                    fixed: dict[int, int] | None = None) -> list[dict[str, float]]:
+    r"""Per expression ``r`` of the program (walk order), :math:`P(\text{ref}_r = a \mid g, i)`.
+
+    .. math:: P(\text{ref}_r = a \mid g, i) = \sum_c p(c \mid g, i)\, \pi_{r,c}(a)
+
+    with :math:`\pi_{r,c}` the Locate softmax over the occupied cells under configuration ``c``
+    (:meth:`GroundingLikelihood.referent_probabilities`; a shared cell's share goes to its anchors
+    carrying the expression's noun). The sum runs over the candidates of the anchors that list a
+    named noun (the others held at their MAP label): all of them while there are at most
+    :data:`REFERENT_ENUM`, else :data:`REFERENT_SAMPLES` draws from the posterior marginals,
+    self-normalised. ``fixed`` pins anchors (index → candidate position)."""
+    cands = post.candidates
+    nouns = program_nouns(program)
+    fixed = fixed or {}
+    relevant = [j for j in range(cands.n_anchors) if j not in fixed and any(n in nouns for n in cands.labels[j])]
+    base = post.map_index.clone()
+    for j, k in fixed.items():
+        base[j] = k
+    sizes = [cands.sizes[j] for j in relevant]
+    total = math.prod(sizes) if relevant else 1
+    log_q = None
+    if total <= REFERENT_ENUM:
+        idx = base.repeat(total, 1)
+        rest = torch.arange(total)
+        for col, size in zip(reversed(relevant), reversed(sizes)):  # mixed radix, last fastest
+            idx[:, col] = rest % size
+            rest = rest // size
+    else:
+        gen = torch.Generator().manual_seed(seed)
+        probs = post.marginals[relevant].clamp(min=1e-12)
+        draws = torch.multinomial(probs, REFERENT_SAMPLES, replacement=True, generator=gen).T  # (S, R)
+        idx = base.repeat(REFERENT_SAMPLES, 1)
+        idx[:, relevant] = draws
+        log_q = torch.log(probs).gather(1, draws.T).sum(0)
+    configs = cands.to_nouns(idx)
+    log_w = likelihood.log_prob(configs).double() + cands.log_prior_of(idx)
+    if log_q is not None:
+        log_w = log_w - log_q
+    w = torch.softmax(log_w, dim=0)
+    pis = likelihood.referent_probabilities(configs)
+    ids = [a.id for a in likelihood.scene.anchors]
+    cell = likelihood.cell_of_anchor
+    out = []
+    for ref, pi in zip(likelihood.refs, pis):
+        carries = (configs == _named_noun_index(likelihood, ref.noun)).double()  # (B, N)
+        per_cell = torch.zeros(pi.shape, dtype=torch.float64).index_add_(1, cell, carries)
+        in_cell = torch.zeros(pi.shape[1], dtype=torch.float64).index_add_(0, cell, torch.ones(len(ids), dtype=torch.float64))
+        frac = torch.where(per_cell[:, cell] > 0, carries / per_cell[:, cell].clamp(min=1),
+                           1.0 / in_cell[cell].expand_as(carries))
+        share = (w.unsqueeze(1) * pi[:, cell] * frac).sum(0)
+        out.append({ids[j]: float(share[j]) for j in torch.argsort(share, descending=True).tolist()
+                    if float(share[j]) >= MATERIAL})
+    return out
+
+
+def _contradicts(anchor, ref) -> bool:
+    """Whether ``anchor`` lacks an adjective the person said (its attribute gives the word < 0.2)."""
+    from ..vocabulary import vocabulary
+
+    v = vocabulary()
+    for word in ref.adjectives:
+        kind = v.adjective(word).kind
+        key = {"colour": "color", "size": "size", "shape": "shape"}.get(kind)
+        dist = anchor.attribute(key) if key else {}
+        if dist and sum(p for w, p in dist.items() if w in v.group_of(word) or w == word) < 0.2:
+            return True
+    return False
+
+
+def decide(scene: Scene, program: Program, post: Posterior, likelihood: Any = None,
+           threshold: float = CLARIFY_THRESHOLD, min_share: float = CLARIFY_MIN_SHARE, seed: int = 0) -> Decision:
+    r"""The answer the posterior supports.
+
+    1. **Nothing held** — a step says "it" and the robot holds nothing: nothing is revised.
+    2. **No referent** — under the MAP configuration :math:`c^*` the grounding probability
+       :math:`p(g \mid c^*, i)` is below :data:`NO_REFERENT_P`: no labelling grounds the instruction,
+       the posterior only redistributes the floor, and nothing is revised.
+    3. **The uniqueness of "the"** — the MAP relabels an anchor *away* from a noun the instruction
+       names although perception gave that noun at least :data:`KEEP_PRIOR`: that relabel serves
+       only to make "the N" unique, so it is withheld and the person is asked which one is meant.
+    4. **Clarification** — per expression, the posterior share of each anchor being its referent
+       (:func:`referent_shares`); when the largest is below ``threshold``, the anchors with a share
+       of at least ``min_share`` that do not contradict a said adjective are offered.
+
+    Without a likelihood that exposes referents (a rule-based one), 2–4 fall back to the label
+    pattern rule of :func:`clarification`."""
+    if _nothing_held(scene, program):
+        return Decision("nothing held", reason="nothing is held: 'it' names no object",
+                        kept=tuple(a.id for a in scene.anchors))
+    cands = post.candidates
+    if likelihood is None:
+        q = clarification(scene, post, program, threshold, min_share)
+        return Decision("ambiguous" if q else "grounded", q)
+    map_nouns = cands.to_nouns(post.map_index.unsqueeze(0))
+    map_lik = math.exp(float(likelihood.log_prob(map_nouns)[0]))
+    ids = [a.id for a in scene.anchors]
+    if map_lik < NO_REFERENT_P:
+        refs = referent_shares(likelihood, post, program, seed)
+        missing = next((r.noun for r, sh in zip(likelihood.refs, refs) if max(sh.values(), default=0) < 0.5),
+                       likelihood.refs[0].noun if likelihood.refs else None)
+        what = f"'the {missing.replace('_', ' ')}'" if missing else "the instruction"
+        return Decision("no referent", reason=f"no object fits {what} under any labelling (p = {map_lik:.3g})",
+                        kept=tuple(ids), referents=refs, map_likelihood=map_lik)
+    nouns = program_nouns(program)
+    fixed = {}
+    for j, a in enumerate(scene.anchors):
+        before, after = a.top_label, cands.labels[j][int(post.map_index[j])]
+        if before != after and before in nouns and before in cands.labels[j] \
+                and a.labels.get(before, 0.0) >= KEEP_PRIOR:
+            fixed[j] = cands.labels[j].index(before)
+    refs = referent_shares(likelihood, post, program, seed, fixed)
+    kept = tuple(ids[j] for j in fixed)
+    for ref, shares in zip(likelihood.refs, refs):
+        top = max(shares.values(), default=0.0)
+        if top >= threshold and not (fixed and ref.noun in {scene.anchors[j].top_label for j in fixed}):
+            continue
+        options = [i for i, p in shares.items() if p >= min_share and not _contradicts(scene.anchor(i), ref)][:3]
+        if len(options) >= 2:
+            return Decision("ambiguous", _question(scene, options, ref), f"'the {ref.noun}' could be any of "
+                            f"{', '.join(options)}", kept, refs, map_lik)
+    return Decision("grounded", None, None, kept, refs, map_lik)
+
+
+def _question(scene: Scene, options: list[str], ref) -> str:
+    names = describe(scene, options)
+    body = names[0] + " or " + names[1] if len(names) == 2 else ", ".join(names[:-1]) + " or " + names[-1]
+    return f"Do you mean {body}?"
 
 
 def describe(scene: Scene, anchor_ids: list[str]) -> list[str]:
-    """Short descriptions "the black pot" (colour + current label), made distinct by the size,
-    then the side of the table, then the id, where two would read the same."""
+    """Descriptions that tell the options apart: colour + current label ("the black pot"), then
+    the size, then the nearest clearly named neighbour ("the banana next to the plate"), then the
+    position in a left-to-right order ("the leftmost banana", "the second banana from the left"),
+    and the id only where all of these read the same."""
     def word(a, key):
         dist = a.attribute(key)
         return max(dist.items(), key=lambda kv: kv[1])[0] if dist else None
@@ -275,16 +481,56 @@ def describe(scene: Scene, anchor_ids: list[str]) -> list[str]:
     if len(set(base)) < len(base):
         base = [" ".join(w for w in (word(a, "size"), word(a, "color"), name(a.top_label)) if w) for a in anchors]
     if len(set(base)) < len(base):
-        sides = ["on the left" if a.position[1] > 0 else "on the right" for a in anchors]
-        base = [f"{b} {s}" for b, s in zip(base, sides)]
+        base = _by_neighbour(scene, anchors, base) or _by_order(anchors, base)
     if len(set(base)) < len(base):
         base = [f"{b} ({a.id})" for b, a in zip(base, anchors)]
     return [f"the {b}" for b in base]
 
 
+def _by_neighbour(scene: Scene, anchors: list, base: list[str]) -> list[str] | None:
+    """``base`` + "next to / near the N", N the nearest anchor whose top label no other anchor has."""
+    counts: dict[str, int] = {}
+    for a in scene.anchors:
+        counts[a.top_label] = counts.get(a.top_label, 0) + 1
+    chosen = {a.id for a in anchors}
+    landmarks = [a for a in scene.anchors if counts[a.top_label] == 1 and a.id not in chosen]
+    if not landmarks:
+        return None
+    out = []
+    for a, b in zip(anchors, base):
+        near = min(landmarks, key=lambda m: math.dist(a.position[:2], m.position[:2]))
+        d = math.dist(a.position[:2], near.position[:2])
+        out.append(f"{b} {'next to' if d <= 0.1 else 'nearest to'} the {near.top_label.replace('_', ' ')}")
+    return out if len(set(out)) == len(out) else None
+
+
+def _by_order(anchors: list, base: list[str]) -> list[str]:
+    """Ordinal position from the left (+y) among the options."""
+    order = sorted(range(len(anchors)), key=lambda i: -anchors[i].position[1])
+    rank = {i: r for r, i in enumerate(order)}
+    words = ["leftmost", "second from the left", "third from the left"]
+    out = []
+    for i, b in enumerate(base):
+        r = rank[i]
+        if r == len(anchors) - 1:
+            out.append(f"rightmost {b}")
+        elif r == 0:
+            out.append(f"leftmost {b}")
+        else:
+            out.append(f"{b} {words[r] if r < len(words) else f'number {r + 1} from the left'}")
+    return out
+
+
 def clarification(scene: Scene, post: Posterior, program: Program, threshold: float = CLARIFY_THRESHOLD,
-                  min_share: float = CLARIFY_MIN_SHARE) -> str | None:
-    """A question when the instruction's referent stays ambiguous (see the module docstring)."""
+                  min_share: float = CLARIFY_MIN_SHARE, likelihood: Any = None) -> str | None:
+    """A question when the instruction's referent stays ambiguous, else ``None``.
+
+    With ``likelihood`` (one that exposes referents, e.g. ``GroundingLikelihood``) this is
+    :func:`decide`'s question. Without, the label pattern rule: when the posterior mass of the MAP's
+    referent pattern is below ``threshold``, the anchors carrying a named noun with posterior at
+    least ``min_share`` are offered."""
+    if likelihood is not None and hasattr(likelihood, "referent_probabilities"):
+        return decide(scene, program, post, likelihood, threshold, min_share).question
     rho = post.referent_probability
     if rho is None or rho >= threshold:
         return None
@@ -308,12 +554,19 @@ def clarification(scene: Scene, post: Posterior, program: Program, threshold: fl
 
 
 def revise(scene: Scene, result: RelabelResult) -> Scene:
-    """The scene with the posterior written back into its anchors' label distributions."""
+    """The scene with the posterior written back into its anchors' label distributions — unchanged
+    where the answer is "no referent" or "nothing held", and for anchors whose relabel it withholds."""
     post = result.posterior
     target = post.candidates
     new: dict[str, dict[str, float]] = {}
     full = post.extra.get("proposal") == "vocabulary"
+    if result.extra.get("outcome") in ("no referent", "nothing held"):
+        return scene  # the evidence supports no labelling: nothing to revise
+    withheld = set(result.extra.get("withheld", ()))
     for j, a in enumerate(scene.anchors):
+        if a.id in withheld:
+            new[a.id] = dict(a.labels)
+            continue
         marginal = post.marginal(j)
         if full:  # the full-vocabulary model replaces the whole distribution
             labels = {n: p for n, p in marginal.items() if p >= 1e-9}
