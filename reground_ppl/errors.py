@@ -16,6 +16,7 @@ __all__ = [
     "WeightsError",
     "InferenceError",
     "SimulationError",
+    "ActionError",
     "PlotError",
     "OutputError",
 ]
@@ -64,3 +65,8 @@ class PlotError(RegroundError):
 class OutputError(RegroundError):
     """An output that cannot be written (``--out`` unwritable, under a file, a directory where a
     file goes; standard output closed or full) — found before any work where it can be."""
+
+
+class ActionError(RegroundError):
+    """A robot request that cannot be meant: NaN or out-of-workspace positions, an unknown anchor,
+    placing with an empty gripper, picking with a full one."""
