@@ -125,7 +125,7 @@ def spacy_attachment(n: int, rng: random.Random, vocab) -> int:
             for piece in pieces:
                 starts.append(pos)
                 pos += len(piece) + 1
-            doc = nlp()(" ".join(pieces))
+            doc = nlp(parser=True)(" ".join(pieces))
             tok = {t.idx: t for t in doc}
             p_tok = tok[starts[p_at]]
             # the head piece's last token (a multi-word noun's head) or, for the verb, its first

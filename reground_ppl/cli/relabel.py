@@ -1,70 +1,143 @@
 """``reground relabel SCENE.json "INSTRUCTION"`` — revise the scene's labels from what the
-instruction implies (CONTRACT.md ``relabel``; paper §4)."""
+instruction implies (CONTRACT.md ``relabel``; paper §4).
+
+Every input is checked before anything heavy is loaded or computed: the limits of
+:mod:`reground_ppl.reasoning.limits` (``--budget`` ≤ 2²⁴ configurations, ``--samples`` ≤ 10⁷,
+``--seed`` in [0, 2⁶⁴ − 1]), ``--out``'s writability (a probe file), the scene, the instruction.
+torch, Pyro and spaCy are imported only after that, in :func:`run`.
+
+Times in ``--json``: ``seconds`` is the inference alone (enumeration or sampling and the MAP
+refinement, as before); ``seconds_total`` is the whole request inside the command — reading the
+scene, parsing, loading the grounder, setting the likelihood up (which grows ~N² with the anchors),
+inference, grounding under the MAP — and ``timings`` splits it. Interpreter start-up and imports
+come before and are in neither (README, "Robustness and cold start").
+"""
 
 from __future__ import annotations
 
 import argparse
+import time
 
-from ..anchoring.scene import load_scene, save_scene
-from ..errors import InferenceError
-from ..reasoning.exact import DEFAULT_BUDGET
-from ..reasoning.importance import DEFAULT_SAMPLES, PROPOSALS
-from ..reasoning.relabel import METHODS, _validate, relabel, revise
+from ..reasoning.limits import (DEFAULT_BUDGET, DEFAULT_SAMPLES, MAX_BUDGET, MAX_SAMPLES, MAX_SEED, METHODS,
+                                PROPOSALS, TARGET_ERROR, TARGET_MAX_SAMPLES, check_int)
 from . import print_json
 
 HELP = "revise perception labels from what an instruction implies (Bayesian belief revision)"
+
+__all__ = ["HELP", "add_arguments", "run"]
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("scene", metavar="SCENE.json", help="scene file, or - for standard input")
     p.add_argument("instruction", metavar="INSTRUCTION")
     p.add_argument("--method", default="auto", metavar="|".join(m for m in METHODS),
-                   help="auto (exact while the configurations fit --budget, else importance), exact, "
-                        "importance, paper (Eq. 13 literally), pyro (exact through Pyro enumeration)")
+                   help="auto (exact while the configurations fit --budget, else importance to a target "
+                        f"error of {TARGET_ERROR}), exact, importance, paper (Eq. 13 literally), "
+                        "pyro (exact through Pyro enumeration)")
     p.add_argument("--top-k", type=int, default=2, metavar="K", help="candidate labels per anchor (default 2)")
-    p.add_argument("--samples", type=int, default=DEFAULT_SAMPLES, metavar="S",
-                   help=f"importance samples (default {DEFAULT_SAMPLES})")
-    p.add_argument("--seed", type=int, default=0, metavar="N", help="importance sampling seed (default 0)")
+    p.add_argument("--samples", type=int, default=None, metavar="S",
+                   help=f"importance samples (default {DEFAULT_SAMPLES:,}; with a target error the most to draw, "
+                        f"default {TARGET_MAX_SAMPLES:,}); at most {MAX_SAMPLES:,}")
+    p.add_argument("--target-error", type=float, default=None, metavar="E",
+                   help="importance: draw samples in rounds until the largest marginal's Monte Carlo standard "
+                        f"error is <= E (auto uses {TARGET_ERROR}); the achieved error is reported")
+    p.add_argument("--seed", type=int, default=0, metavar="N",
+                   help=f"importance sampling seed, any integer in [0, 2^64 - 1] (default 0)")
     p.add_argument("--proposal", default="instruction", metavar="|".join(PROPOSALS),
                    help="importance proposal (default instruction)")
     p.add_argument("--budget", type=int, default=DEFAULT_BUDGET, metavar="N",
-                   help=f"most configurations to enumerate exactly (default {DEFAULT_BUDGET:,})")
+                   help=f"most configurations to enumerate exactly (default {DEFAULT_BUDGET:,}; at most "
+                        f"{MAX_BUDGET:,}, about 35 s)")
     p.add_argument("--held", metavar="ID", default=None, help="the anchor the robot holds (what 'it' means)")
     p.add_argument("--weights", metavar="PATH", default=None, help="grounder weights (default: the shipped ones)")
     p.add_argument("--out", metavar="SCENE.json", default=None,
                    help="also write the revised scene (posterior written back) there")
-    p.add_argument("--json", action="store_true", help="print one JSON document")
+    p.add_argument("--json", action="store_true",
+                   help="print one JSON document (seconds: inference only; seconds_total: the whole request)")
 
 
 def run(args: argparse.Namespace) -> int:
-    # every input is checked before the grounder is loaded or anything is written
+    t0 = time.perf_counter()
+    from ..errors import InferenceError
+    from ..files import check_writable
+
+    # 1. the options, against their limits; the output path — before any file is read
+    if args.method not in METHODS:
+        raise InferenceError(f"method: expected one of {', '.join(METHODS)}, got {args.method!r}")
+    if args.proposal not in PROPOSALS:
+        raise InferenceError(f"proposal: expected one of {', '.join(PROPOSALS)}, got {args.proposal!r}")
+    check_int("top-k", args.top_k, 1, 1 << 16)
+    if args.samples is not None:
+        check_int("samples", args.samples, 1, MAX_SAMPLES)
+    check_int("budget", args.budget, 1, MAX_BUDGET)
+    check_int("seed", args.seed, 0, MAX_SEED)
+    if args.target_error is not None and not 0.0 < args.target_error < 0.5:
+        raise InferenceError(f"target error: expected a number in (0, 0.5), got {args.target_error!r}")
+    if args.target_error is not None and args.method not in ("auto", "importance"):
+        raise InferenceError(f"--target-error applies to importance sampling, not --method {args.method}")
+    if not args.instruction.strip():
+        raise InferenceError("instruction: empty")
+    if args.out:
+        check_writable(args.out, kind="file")
+    timings: dict[str, float] = {}
+
+    def lap(name: str, since: float) -> float:
+        now = time.perf_counter()
+        timings[name] = round(now - since, 6)
+        return now
+
+    # 2. the inputs: the scene (and --held), the instruction — still no torch
+    from ..anchoring.scene import load_scene, save_scene
+
+    t = time.perf_counter()
     scene = load_scene(args.scene)
     if args.held is not None:
         scene = scene.with_held(args.held)  # SceneError: held names no anchor
-    _validate(args.method, args.top_k, args.samples, args.seed, args.budget, args.proposal)
-    if not args.instruction.strip():
-        raise InferenceError("instruction: empty")
-    from ..grounding.weights import load_grounder
+    t = lap("load_scene", t)
     from ..language import parse_instruction
 
     program = parse_instruction(args.instruction)
+    t = lap("parse", t)
+
+    # 3. the model: grounder weights, the likelihood for this scene and program
+    from ..grounding.likelihood import GroundingLikelihood
+    from ..grounding.weights import load_grounder
+    from ..reasoning.relabel import relabel, revise
+
     grounder = load_grounder(args.weights)
-    result = relabel(scene, program, grounder=grounder, method=args.method, top_k=args.top_k,
+    t = lap("load_grounder", t)
+    likelihood = GroundingLikelihood(grounder, scene, program, held=scene.held)
+    t = lap("likelihood_setup", t)
+
+    # 4. inference (its own `seconds`), the grounding under the MAP, the clarification
+    result = relabel(scene, program, likelihood, grounder=grounder, method=args.method, top_k=args.top_k,
                      samples=args.samples, seed=args.seed, budget=args.budget, proposal=args.proposal,
-                     instruction=args.instruction)
+                     instruction=args.instruction, target_error=args.target_error)
+    t = lap("relabel", t)
+    timings["inference"] = round(result.seconds, 6)
     if args.out:
         save_scene(revise(scene, result), args.out)
-    if args.json:
-        print_json(result.to_json())
-        return 0
+        t = lap("write", t)
     doc = result.to_json()
-    size = f"{doc['configurations']:,} configurations" if doc["configurations"] is not None else \
-        f"{doc['samples']:,} samples, ESS {doc['ess']:.0f}"
-    print(f"{doc['method']}: {size}, log p(g|i) = {doc['log_evidence']:.4f}, {doc['seconds'] * 1000:.1f} ms")
+    post = result.posterior
+    if post.extra.get("mc_error") is not None:
+        doc["mc_error"] = post.extra["mc_error"]
+        doc["target_error"] = post.extra.get("target_error")
+    doc["seconds_total"] = round(time.perf_counter() - t0, 6)
+    doc["timings"] = timings
+    if args.json:
+        print_json(doc)
+        return 0
+    size = _count(doc["configurations"], "configuration") if doc["configurations"] is not None else \
+        f"{_count(doc['samples'], 'sample')}, ESS {doc['ess']:.0f}"
+    if doc.get("mc_error") is not None:
+        size += f", Monte Carlo error {doc['mc_error']:.4f}"
+    print(f"{doc['method']}: {size}, log p(g|i) = {doc['log_evidence']:.4f}, "
+          f"{doc['seconds'] * 1000:.1f} ms inference, {doc['seconds_total']:.2f} s in all")
     for a in doc["anchors"]:
-        post = ", ".join(f"{k} {v:.3f}" for k, v in a["posterior"].items())
+        post_s = ", ".join(f"{k} {v:.3f}" for k, v in a["posterior"].items())
         mark = f"  RELABELLED {a['before']} -> {a['after']}" if a["relabelled"] else ""
-        print(f"  {a['id']:<12} {a['after']:<14} [{post}]{mark}")
+        print(f"  {a['id']:<12} {a['after']:<14} [{post_s}]{mark}")
     g = doc["grounding"]
     if g is not None:
         print(f"grounded: {str(g.get('grounded')).lower()}")
@@ -72,4 +145,12 @@ def run(args: argparse.Namespace) -> int:
         print(f"warning: {doc['warning']}")
     if doc["clarification"]:
         print(doc["clarification"])
+    from .ground import robot_would
+
+    print(robot_would(g, doc["clarification"]))
     return 0
+
+
+def _count(n: int, noun: str) -> str:
+    """``1 configuration``, ``1,024 configurations``."""
+    return f"{n:,} {noun}" + ("" if n == 1 else "s")

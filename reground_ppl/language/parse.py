@@ -39,6 +39,7 @@ Every fault raises :class:`~reground_ppl.errors.ParseError` with one line naming
 from __future__ import annotations
 
 import re
+import unicodedata
 from dataclasses import dataclass, field
 
 from ..errors import ParseError
@@ -103,6 +104,21 @@ def _normalise(text: str) -> str:
     return " ".join(text.split())
 
 
+def _check_characters(text: str) -> None:
+    """Refuse what is not text: a lone surrogate (half of a UTF-16 pair, or an undecodable byte of
+    a command-line argument, e.g. from a broken pipe) cannot be encoded, and spaCy's tokenizer
+    fails on it; control characters (other than whitespace) and unassigned code points are no
+    words either. Other unicode (accents, other scripts, emoji) is left to the grammar, which
+    names it as an unknown word."""
+    for i, ch in enumerate(text):
+        cat = unicodedata.category(ch)
+        if cat == "Cs":
+            raise ParseError(f"instruction: invalid character U+{ord(ch):04X} (a lone surrogate, not text) "
+                             f"at position {i}")
+        if (cat == "Cc" and not ch.isspace()) or cat == "Cn":
+            raise ParseError(f"instruction: invalid character U+{ord(ch):04X} at position {i}")
+
+
 def parse_instruction(text: str, vocab: Vocabulary | None = None) -> Program:
     """Parse an English instruction into a module :class:`Program`.
 
@@ -110,14 +126,16 @@ def parse_instruction(text: str, vocab: Vocabulary | None = None) -> Program:
         whitespace do not matter; at most :data:`MAX_LENGTH` characters.
     :param vocab: the vocabulary (default: the packaged one).
     :returns: the program, canonical (so it compares with ``==`` to a ground truth).
-    :raises ParseError: empty or over-long input, no action verb, an unknown word, a relation
-        without an object, a put without a destination — the message names the word or part.
+    :raises ParseError: empty or over-long input, a character that is not text (a lone surrogate,
+        a control character), no action verb, an unknown word, a relation without an object, a put
+        without a destination — the message names the word or part.
     """
     vocab = vocab or vocabulary()
     if not isinstance(text, str):
         raise ParseError(f"instruction must be a string, got {type(text).__name__}")
     if len(text) > MAX_LENGTH:
         raise ParseError(f"instruction is {len(text)} characters long; the limit is {MAX_LENGTH}")
+    _check_characters(text)
     norm = _normalise(text)
     if not norm:
         raise ParseError("empty instruction: say what to do, e.g. 'pick up the red mug'")

@@ -9,14 +9,6 @@
 * :mod:`.relabel` — scene + instruction → relabelled anchors, belief revision, clarification.
 """
 
-from .exact import DEFAULT_BUDGET, exact_posterior, pyro_posterior
-from .importance import (PROPOSALS, importance_posterior, instruction_proposal, make_proposal, prior_proposal,
-                         program_nouns, vocabulary_proposal)
-from .model import Candidates, label_model
-from .paper import eq13
-from .posterior import Posterior
-from .relabel import METHODS, BeliefState, RelabelResult, clarification, relabel, revise
-
 __all__ = [
     "Candidates", "label_model", "Posterior",
     "exact_posterior", "pyro_posterior", "DEFAULT_BUDGET",
@@ -25,3 +17,22 @@ __all__ = [
     "eq13",
     "relabel", "revise", "clarification", "BeliefState", "RelabelResult", "METHODS",
 ]
+
+# Loaded on first use (PEP 562): importing the package for its torch-free ``limits`` (the CLI's
+# --help and argument checks) must not import torch and Pyro.
+_LAZY = {"DEFAULT_BUDGET": ".limits", "PROPOSALS": ".limits", "METHODS": ".limits",
+         "exact_posterior": ".exact", "pyro_posterior": ".exact",
+         "importance_posterior": ".importance", "prior_proposal": ".importance",
+         "instruction_proposal": ".importance", "vocabulary_proposal": ".importance",
+         "make_proposal": ".importance", "program_nouns": ".importance",
+         "Candidates": ".model", "label_model": ".model", "eq13": ".paper", "Posterior": ".posterior",
+         "relabel": ".relabel", "revise": ".relabel", "clarification": ".relabel",
+         "BeliefState": ".relabel", "RelabelResult": ".relabel"}
+
+
+def __getattr__(name: str):
+    if name in _LAZY:
+        import importlib
+
+        return getattr(importlib.import_module(_LAZY[name], __name__), name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -12,7 +12,10 @@ log joint :math:`\log p(g \mid c, i) + \sum_j \log p(l_j)` goes into a streaming
 
 and the joint MAP. Memory is one chunk (``chunk × N`` indices plus whatever the likelihood needs
 for ``chunk`` configurations) plus ``O(N K)`` — bounded whatever :math:`N`. Time is linear in
-:math:`N_c`, so it refuses beyond ``budget`` configurations (use importance sampling there).
+:math:`N_c`, so it refuses beyond ``budget`` configurations (use importance sampling there);
+``budget`` itself is capped at :data:`~.limits.MAX_BUDGET` (2²⁴, ≈ 33 s on 2 shared cores), both
+refused before any work. Long runs show a progress bar on a terminal (tqdm, stderr); Ctrl-C
+stops between chunks and nothing has been written.
 
 :func:`pyro_posterior` — the same numbers through Pyro: the model of :mod:`.model` with every site
 enumerated in parallel; ``TraceEnum_ELBO(max_plate_nesting=0).compute_marginals`` gives the
@@ -27,6 +30,7 @@ from __future__ import annotations
 
 import hashlib
 import math
+import sys
 import warnings
 
 import pyro
@@ -34,16 +38,19 @@ import torch
 from pyro.infer import TraceEnum_ELBO, infer_discrete
 
 from ..errors import InferenceError
+from .limits import DEFAULT_BUDGET, MAX_BUDGET, check_int, threads
 from .model import DEFAULT_CHUNK, Candidates, LogLikelihood, chunked, label_model, site_name
 from .posterior import Posterior, ReferentPattern, WeightedSum
 
-__all__ = ["exact_posterior", "pyro_posterior", "DEFAULT_BUDGET", "PYRO_MAX_SITES", "check_budget"]
+__all__ = ["exact_posterior", "pyro_posterior", "DEFAULT_BUDGET", "MAX_BUDGET", "PYRO_MAX_SITES", "check_budget"]
 
-DEFAULT_BUDGET = 1 << 20  # 1,048,576 configurations: N = 20 anchors at K = 2
+PROGRESS_MIN = 1 << 20  # configurations from which a progress bar is shown (on a terminal)
 PYRO_MAX_SITES = 26  # Pyro's einsum backend fails on more enumerated dimensions
 
 
 def check_budget(cands: Candidates, budget: int) -> int:
+    """The number of configurations, after checking ``budget`` (≤ :data:`MAX_BUDGET`) and that they fit it."""
+    check_int("budget", budget, 1, MAX_BUDGET)
     n = cands.n_configurations
     if n > budget:
         raise InferenceError(
@@ -54,7 +61,8 @@ def check_budget(cands: Candidates, budget: int) -> int:
 
 
 def exact_posterior(cands: Candidates, loglik: LogLikelihood, budget: int = DEFAULT_BUDGET,
-                    chunk: int = DEFAULT_CHUNK, nouns: set[str] | None = None) -> Posterior:
+                    chunk: int = DEFAULT_CHUNK, nouns: set[str] | None = None, progress: bool | None = None,
+                    n_threads: int | None = None) -> Posterior:
     """Exact marginals, joint MAP and log evidence by streaming all configurations.
 
     :param cands: the anchors' candidate labels and priors.
@@ -63,21 +71,42 @@ def exact_posterior(cands: Candidates, loglik: LogLikelihood, budget: int = DEFA
     :param chunk: configurations per likelihood call.
     :param nouns: the instruction's nouns; if given, the posterior mass of the MAP's referent
         pattern (:class:`~.posterior.ReferentPattern`) is computed too.
+    :param progress: a progress bar on stderr (default: on a terminal, from 2²⁰ configurations).
+    :param n_threads: torch threads for the run (default :func:`~.limits.threads`' rule: 1).
     """
     total = check_budget(cands, budget)
-    if chunk < 1:
-        raise InferenceError(f"chunk must be >= 1, got {chunk}")
+    if isinstance(chunk, bool) or not isinstance(chunk, int) or chunk < 1:
+        raise InferenceError(f"chunk must be an integer >= 1, got {chunk!r}")
     ll = chunked(loglik, chunk)
     acc = WeightedSum(cands, ReferentPattern(cands, nouns) if nouns else None)
-    for start in range(0, total, chunk):
-        idx = cands.decode(torch.arange(start, min(total, start + chunk), dtype=torch.long))
-        log_joint = ll(cands.to_nouns(idx)) + cands.log_prior_of(idx)
-        acc.add(idx, log_joint)
+    bar = _progress(total, progress)
+    try:
+        with threads(n_threads):
+            for start in range(0, total, chunk):
+                idx = cands.decode(torch.arange(start, min(total, start + chunk), dtype=torch.long))
+                log_joint = ll(cands.to_nouns(idx)) + cands.log_prior_of(idx)
+                acc.add(idx, log_joint)
+                if bar is not None:
+                    bar.update(idx.shape[0])
+    finally:
+        if bar is not None:
+            bar.close()
     log_z = acc.log_total
     if log_z == -math.inf:
         raise InferenceError("the instruction has zero likelihood under every label configuration")
     return Posterior(cands, acc.marginals(), acc.best_index, acc.best_score, log_z, "exact", configurations=total,
                      referent_probability=acc.pattern_probability(acc.best_index))
+
+
+def _progress(total: int, show: bool | None):
+    """A tqdm bar on stderr when ``show`` (default: stderr is a terminal and the work is long)."""
+    if show is None:
+        show = total >= PROGRESS_MIN and bool(getattr(sys.stderr, "isatty", lambda: False)())
+    if not show:
+        return None
+    from tqdm import tqdm
+
+    return tqdm(total=total, unit="configurations", unit_scale=True, file=sys.stderr, leave=False, dynamic_ncols=True)
 
 
 class _Memo:
@@ -106,18 +135,18 @@ def pyro_posterior(cands: Candidates, loglik: LogLikelihood, budget: int = DEFAU
         log evidence (``TraceEnum_ELBO.loss``); otherwise those fields are NaN / the prior mode.
     :param chunk: configurations per likelihood call inside the model.
     """
-    total = check_budget(cands, budget)
     enumerated = sum(1 for k in cands.sizes if k > 1)
     if enumerated > PYRO_MAX_SITES:
         raise InferenceError(
             f"Pyro enumeration: {enumerated} enumerated anchors exceed its einsum limit of "
             f"{PYRO_MAX_SITES}; use the fast exact path or --method importance"
         )
+    total = check_budget(cands, budget)
     memo = _Memo(loglik)
     model = label_model(cands, memo, parallel=True, chunk=chunk)
     guide = lambda: None  # noqa: E731 — every latent site is enumerated in the model
     elbo = TraceEnum_ELBO(max_plate_nesting=0)
-    with torch.no_grad(), warnings.catch_warnings():
+    with torch.no_grad(), warnings.catch_warnings(), threads(None):
         # every anchor with one candidate: nothing to enumerate, which Pyro warns about
         warnings.filterwarnings("ignore", message=".*no sample sites configured for enumeration")
         marg = elbo.compute_marginals(model, guide)

@@ -40,6 +40,29 @@ Proposals (all put mass wherever the target does, so the estimator is consistent
     multiply up over :math:`N` anchors and the ESS collapse) — then the named nouns raised as in
     (b), which is what finds a named label that no anchor lists.
 
+**Bounded memory.** Nothing per sample is kept: the weights go into running sums in log space —
+:math:`\sum_s w_s`, :math:`\sum_s w_s^2` and, per (anchor, candidate), :math:`\sum_s w_s [c_{s,a}=l]`
+and :math:`\sum_s w_s^2 [c_{s,a}=l]` — and the :math:`\hat k` fit keeps only the largest
+:math:`\lceil 3\sqrt{S}\rceil + 1` log-weights. Memory is one chunk plus :math:`O(NK + \sqrt S)`,
+whatever :math:`S` (tested equal to the all-samples computation). Requests beyond
+:data:`~.limits.MAX_SAMPLES` are refused before any work; long runs show a progress bar on a
+terminal (:mod:`tqdm`, stderr).
+
+**A stated accuracy** (``target_error``). The Monte Carlo standard error of a self-normalised
+marginal :math:`\hat p_{al} = \sum_s \tilde w_s I_s`, :math:`I_s = [c_{s,a} = l]`, is by the delta
+method
+
+.. math::
+
+    \widehat{\mathrm{se}}(\hat p_{al})^2 = \sum_s \tilde w_s^2 (I_s - \hat p_{al})^2
+        = \frac{(1 - 2\hat p_{al}) \sum_s w_s^2 I_s + \hat p_{al}^2 \sum_s w_s^2}{(\sum_s w_s)^2},
+
+computed from the running sums. With a target :math:`\varepsilon`, samples are drawn in rounds
+(:data:`FIRST_ROUND`, then doubling the total) until :math:`\max_{a,l} \widehat{\mathrm{se}} \le
+\varepsilon` (and ESS ≥ :data:`ESS_WARN`, so the error estimate itself is trusted) or the sample
+budget is spent; the achieved error is reported (``Posterior.extra["mc_error"]``) and a warning set
+when the target was not reached.
+
 Everything is seeded (a ``torch.Generator``); the same seed, sizes and chunk give the same numbers.
 :func:`pyro_importance` computes the same weights through Pyro's
 ``pyro.infer.importance.vectorized_importance_weights`` (with a guide that samples the proposal),
@@ -49,6 +72,7 @@ as a cross-check.
 from __future__ import annotations
 
 import math
+import sys
 from dataclasses import dataclass
 
 import pyro
@@ -61,6 +85,7 @@ from ..anchoring.scene import Scene
 from ..errors import InferenceError
 from ..language.program import Program
 from ..vocabulary import vocabulary
+from .limits import DEFAULT_SAMPLES, MAX_SAMPLES, MAX_SEED, PROPOSALS, TARGET_MAX_SAMPLES, check_int, threads
 from .model import DEFAULT_CHUNK, Candidates, LogLikelihood, chunked, label_model, site_name
 from .posterior import Posterior, ReferentPattern, WeightedSum
 
@@ -78,10 +103,15 @@ __all__ = [
     "PROPOSALS",
     "DEFAULT_SAMPLES",
     "ESS_WARN",
+    "MAX_SAMPLES",
+    "FIRST_ROUND",
+    "marginal_errors",
+    "pareto_k_of_tail",
+    "check_target_error",
 ]
 
-PROPOSALS = ("prior", "instruction", "vocabulary")
-DEFAULT_SAMPLES = 10_000
+FIRST_ROUND = 4096  # a target-accuracy run's first round of samples
+PROGRESS_MIN = 1 << 20  # show a progress bar (on a terminal) from this many samples
 ESS_WARN = 100.0  # below this the marginals' standard error can exceed 0.05
 K_HAT_WARN = 0.7
 
@@ -204,14 +234,28 @@ def pareto_k(log_w: torch.Tensor) -> float | None:
     the same few configurations drawn again, and the fit then returns nonsense (k ≫ 1 at a healthy
     ESS); the ESS is the diagnostic there."""
     s = log_w.numel()
-    m = int(math.ceil(min(0.2 * s, 3.0 * math.sqrt(s))))
+    m = _tail_size(s)
     if m < 10 or s <= m:
         return None
-    lw = torch.sort(log_w - log_w.max()).values
-    cutoff = float(lw[-m - 1])
+    return pareto_k_of_tail(torch.topk(log_w.to(torch.float64), m + 1).values, s)
+
+
+def _tail_size(s: int) -> int:
+    return int(math.ceil(min(0.2 * s, 3.0 * math.sqrt(s))))
+
+
+def pareto_k_of_tail(top: torch.Tensor, s: int) -> float | None:
+    """:func:`pareto_k` from the ``M + 1`` largest of ``s`` log-weights (any order): all the fit
+    needs, so a streaming run keeps only those."""
+    m = _tail_size(s)
+    if m < 10 or s <= m or top.numel() < m + 1:
+        return None
+    top = torch.sort(top.to(torch.float64), descending=True).values[: m + 1]
+    lw = torch.flip(top - top[0], [0])  # ascending, the largest at 0
+    cutoff = float(lw[0])
     if cutoff == -math.inf:
         cutoff = math.log(1e-300)
-    exceed = torch.exp(lw[-m:]) - math.exp(cutoff)
+    exceed = torch.exp(lw[1:]) - math.exp(cutoff)
     if int((exceed > 1e-12).sum()) < 10 or torch.unique(exceed).numel() < 10:
         return None
     # a finite configuration space makes the tail a few repeated values (the same configurations
@@ -226,51 +270,180 @@ def pareto_k(log_w: torch.Tensor) -> float | None:
     return float(k) if math.isfinite(k) else None
 
 
-def importance_posterior(proposal: Proposal, loglik: LogLikelihood, samples: int = DEFAULT_SAMPLES,
-                         seed: int = 0, chunk: int = DEFAULT_CHUNK, nouns: set[str] | None = None) -> Posterior:
+class _Moments:
+    """Running sums of :math:`w`, :math:`w^2` overall and per (anchor, candidate), in log space
+    with a running maximum (the same streaming log-sum-exp as :class:`~.posterior.WeightedSum`),
+    and the largest log-weights for :math:`\\hat k`."""
+
+    def __init__(self, target: Candidates, keep: int) -> None:
+        self.target = target
+        self.shift = -math.inf
+        self.s1 = torch.zeros((), dtype=torch.float64)
+        self.s2 = torch.zeros((), dtype=torch.float64)
+        size = target.n_anchors * target.k_max
+        self.per1 = torch.zeros(size, dtype=torch.float64)
+        self.per2 = torch.zeros(size, dtype=torch.float64)
+        self.keep = keep
+        self.top = torch.empty(0, dtype=torch.float64)
+        self.count = 0
+
+    def add(self, idx: torch.Tensor, log_w: torch.Tensor) -> None:
+        self.count += log_w.numel()
+        both = torch.cat([self.top, log_w])
+        self.top = torch.topk(both, min(self.keep, both.numel())).values if both.numel() > self.keep else both
+        m = float(log_w.max()) if log_w.numel() else -math.inf
+        if m == -math.inf:
+            return
+        new = max(self.shift, m)
+        if self.shift != -math.inf and new > self.shift:
+            a = math.exp(self.shift - new)
+            self.s1 *= a
+            self.per1 *= a
+            self.s2 *= a * a
+            self.per2 *= a * a
+        self.shift = new
+        w = torch.exp(log_w - new)
+        w2 = w * w
+        self.s1 += w.sum()
+        self.s2 += w2.sum()
+        n = self.target.n_anchors
+        if n:
+            flat = self.target.flat(idx).reshape(-1)
+            self.per1.index_add_(0, flat, w.unsqueeze(1).expand(-1, n).reshape(-1))
+            self.per2.index_add_(0, flat, w2.unsqueeze(1).expand(-1, n).reshape(-1))
+
+    def ess(self) -> float:
+        return float(self.s1 * self.s1 / self.s2) if float(self.s2) > 0 else 0.0
+
+    def errors(self) -> torch.Tensor:
+        """``(N, K_max)`` Monte Carlo standard errors of the marginals (module docs)."""
+        return marginal_errors(self.per1, self.per2, self.s1, self.s2).reshape(self.target.n_anchors, self.target.k_max)
+
+
+def marginal_errors(per1: torch.Tensor, per2: torch.Tensor, s1: torch.Tensor, s2: torch.Tensor) -> torch.Tensor:
+    r"""Delta-method standard errors of self-normalised marginals from the four sums (module docs):
+    :math:`\sqrt{((1 - 2\hat p)\sum w^2 I + \hat p^2 \sum w^2)} / \sum w`, :math:`\hat p = \sum w I / \sum w`."""
+    if float(s1) <= 0:
+        return torch.full_like(per1, math.nan)
+    p = per1 / s1
+    var = ((1.0 - 2.0 * p) * per2 + p * p * s2) / (s1 * s1)
+    return var.clamp_min(0.0).sqrt()
+
+
+def _progress(total: int, show: bool | None, unit: str):
+    """A tqdm bar on stderr when ``show`` (default: stderr is a terminal and the work is long)."""
+    if show is None:
+        show = total >= PROGRESS_MIN and bool(getattr(sys.stderr, "isatty", lambda: False)())
+    if not show:
+        return None
+    from tqdm import tqdm
+
+    return tqdm(total=total, unit=unit, unit_scale=True, file=sys.stderr, leave=False, dynamic_ncols=True)
+
+
+def check_target_error(target_error: float | None) -> float | None:
+    if target_error is None:
+        return None
+    if isinstance(target_error, bool) or not isinstance(target_error, (int, float)) \
+            or not math.isfinite(target_error) or not 0.0 < target_error < 0.5:
+        raise InferenceError(f"target error: expected a number in (0, 0.5), got {target_error!r}")
+    return float(target_error)
+
+
+def importance_posterior(proposal: Proposal, loglik: LogLikelihood, samples: int | None = DEFAULT_SAMPLES,
+                         seed: int = 0, chunk: int = DEFAULT_CHUNK, nouns: set[str] | None = None,
+                         target_error: float | None = None, progress: bool | None = None,
+                         n_threads: int | None = None) -> Posterior:
     """Self-normalised importance sampling of the label posterior over ``proposal.target``.
 
-    All ``samples`` configurations go through the batched likelihood, ``chunk`` at a time (the
-    sampled indices of one chunk are all that is held, so 200 anchors × 10⁶ samples is fine)."""
-    if isinstance(samples, bool) or not isinstance(samples, int) or samples < 1:
-        raise InferenceError(f"samples: expected an integer >= 1, got {samples!r}")
-    if chunk < 1:
-        raise InferenceError(f"chunk must be >= 1, got {chunk}")
+    All ``samples`` configurations go through the batched likelihood, ``chunk`` at a time; only
+    running sums are kept (module docs), so memory is bounded whatever ``samples``.
+
+    :param samples: the number of samples (default :data:`~.limits.DEFAULT_SAMPLES`), or with
+        ``target_error`` the most to draw (default :data:`~.limits.TARGET_MAX_SAMPLES`); at most
+        :data:`~.limits.MAX_SAMPLES`.
+    :param seed: any integer in :math:`[0, 2^{64} - 1]`.
+    :param target_error: draw in rounds until the largest marginal's Monte Carlo standard error
+        is at most this (module docs); ``None``: exactly ``samples``.
+    :param progress: a progress bar on stderr (default: on a terminal, for ≥ 2²⁰ samples).
+    :param n_threads: torch threads for the run (default :func:`~.limits.threads`' rule).
+    :raises InferenceError: a size past its limit (before any work), or no sample with weight.
+    """
+    target_error = check_target_error(target_error)
+    if samples is None:
+        samples = TARGET_MAX_SAMPLES if target_error is not None else DEFAULT_SAMPLES
+    samples = check_int("samples", samples, 1, MAX_SAMPLES)
+    seed = check_int("seed", seed, 0, MAX_SEED)
+    if isinstance(chunk, bool) or not isinstance(chunk, int) or chunk < 1:
+        raise InferenceError(f"chunk must be an integer >= 1, got {chunk!r}")
+    with threads(n_threads):
+        return _importance(proposal, loglik, samples, seed, chunk, nouns, target_error, progress)
+
+
+def _importance(proposal, loglik, samples, seed, chunk, nouns, target_error, progress) -> Posterior:
     target = proposal.target
     q = proposal.log_q.exp()
     gen = torch.Generator().manual_seed(int(seed))
     ll = chunked(loglik, chunk)
     acc = WeightedSum(target, ReferentPattern(target, nouns) if nouns else None)
-    log_ws = []
-    for start in range(0, samples, chunk):
-        b = min(chunk, samples - start)
-        if target.n_anchors:
-            idx = torch.multinomial(q, b, replacement=True, generator=gen).T.contiguous()
-        else:
-            idx = torch.zeros(b, 0, dtype=torch.long)
-        log_joint = ll(target.to_nouns(idx)) + target.log_prior_of(idx)
-        log_w = log_joint - proposal.log_q_of(idx)
-        acc.add(idx, log_w, score=log_joint)
-        log_ws.append(log_w)
-    log_w = torch.cat(log_ws)
+    mom = _Moments(target, _tail_size(samples) + 1)
+    if target_error is None:
+        rounds = [samples]
+    else:  # FIRST_ROUND, then double the total, until the budget
+        rounds, total = [], 0
+        while total < samples:
+            r = min(samples - total, max(FIRST_ROUND, total))
+            rounds.append(r)
+            total += r
+    bar = _progress(samples, progress, "samples")
+    drawn = done = 0
+    error = math.nan
+    try:
+        for size in rounds:
+            for start in range(0, size, chunk):
+                b = min(chunk, size - start)
+                if target.n_anchors:
+                    idx = torch.multinomial(q, b, replacement=True, generator=gen).T.contiguous()
+                else:
+                    idx = torch.zeros(b, 0, dtype=torch.long)
+                log_joint = ll(target.to_nouns(idx)) + target.log_prior_of(idx)
+                log_w = log_joint - proposal.log_q_of(idx)
+                acc.add(idx, log_w, score=log_joint)
+                mom.add(idx, log_w)
+                if bar is not None:
+                    bar.update(b)
+            drawn += size
+            done += 1
+            if float(mom.s1) > 0 and target.n_anchors:
+                error = float(torch.nan_to_num(mom.errors(), nan=0.0).max())
+            elif float(mom.s1) > 0:
+                error = 0.0
+            if target_error is not None and error <= target_error and mom.ess() >= ESS_WARN:
+                break
+    finally:
+        if bar is not None:
+            bar.close()
     if acc.log_total == -math.inf:
-        raise InferenceError(f"importance sampling: all {samples} samples have zero weight; "
+        raise InferenceError(f"importance sampling: all {drawn} samples have zero weight; "
                              "the instruction has no support under the proposal")
-    log_z = acc.log_total - math.log(samples)
-    ess = effective_sample_size(log_w)
-    k_hat = pareto_k(log_w)
+    log_z = acc.log_total - math.log(drawn)
+    ess = mom.ess()
+    k_hat = pareto_k_of_tail(mom.top, drawn)
     warnings = []
     if ess < ESS_WARN:
-        warnings.append(f"low effective sample size {ess:.1f} of {samples}")
+        warnings.append(f"low effective sample size {ess:.1f} of {drawn}")
     if k_hat is not None and k_hat > K_HAT_WARN:
         warnings.append(f"Pareto k-hat {k_hat:.2f} > {K_HAT_WARN}: weights heavy-tailed")
+    if target_error is not None and not error <= target_error:
+        warnings.append(f"Monte Carlo error {error:.4f} above the target {target_error} after {drawn:,} samples")
     marginals = acc.marginals()
     map_index, map_score = refine_map(target, ll, acc.best_index, acc.best_score, marginals)
     return Posterior(target, marginals, map_index, map_score, log_z, "importance",
-                     samples=samples, ess=ess, pareto_k=k_hat,
+                     samples=drawn, ess=ess, pareto_k=k_hat,
                      warning="; ".join(warnings) + "; increase --samples" if warnings else None,
                      referent_probability=acc.pattern_probability(map_index),
-                     extra={"proposal": proposal.name})
+                     extra={"proposal": proposal.name, "mc_error": error, "target_error": target_error,
+                            "rounds": done})
 
 
 def refine_map(target, loglik: LogLikelihood, best_index: torch.Tensor, best_score: float,
