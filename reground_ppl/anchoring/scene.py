@@ -6,13 +6,24 @@ on unlisted categories) and optional colour / size / shape attributes, each a vo
 distribution over words. Loading validates everything CONTRACT.md lists and raises
 :class:`~reground_ppl.errors.SceneError` naming the field at fault; aliases ("grey", "spatual")
 are canonicalised, so saving writes canonical words and a canonical scene round-trips exactly.
+
+Robustness (README, "Robustness and cold start"; fuzzed by ``tests/test_fuzz_scene.py``): a file
+that is not UTF-8, larger than :data:`MAX_SCENE_BYTES`, nested deeper than :data:`MAX_DEPTH`, or
+holding an integer too large for a float (or over Python's 4,300-digit conversion limit) is a
+``SceneError`` naming the file and the place; so are ids that would not survive being saved and
+read back or printed — a lone surrogate (JSON would recombine two of them into another
+character), control characters, line separators, bidirectional overrides, unassigned or
+private-use code points — and ids over :data:`MAX_ID_LENGTH` characters. Every other unicode id
+round-trips exactly (tested). Values quoted in messages are shortened (:func:`_show`).
 """
 
 from __future__ import annotations
 
 import json
 import math
+import reprlib
 import sys
+import unicodedata
 from dataclasses import dataclass, field, replace
 from typing import Any, Mapping
 
@@ -21,9 +32,19 @@ from ..files import atomic_write
 from ..frame import DEFAULT_WORKSPACE, Workspace
 from ..vocabulary import Vocabulary, vocabulary
 
-__all__ = ["Anchor", "Scene", "parse_scene", "load_scene", "save_scene", "PROB_TOL"]
+__all__ = ["Anchor", "Scene", "parse_scene", "load_scene", "save_scene", "PROB_TOL", "MAX_SCENE_BYTES",
+           "MAX_DEPTH", "MAX_ID_LENGTH", "MAX_ANCHORS", "check_id"]
 
 PROB_TOL = 1e-6
+MAX_SCENE_BYTES = 64 << 20  # 64 MiB: ~300,000 anchors; the file is read whole, so this bounds memory
+MAX_DEPTH = 32  # a scene document is 5 deep; JSON's parser recurses, so this is checked first
+MAX_ID_LENGTH = 256
+MAX_ANCHORS = 100_000
+MAX_COORD = 1e6  # metres: a workspace bound beyond this is no table (and its grid would overflow)
+# the bidirectional controls: they reorder how an id prints (a "Trojan source" id)
+_BIDI = set("\u061c\u200e\u200f\u202a\u202b\u202c\u202d\u202e\u2066\u2067\u2068\u2069")
+_short = reprlib.Repr()
+_short.maxstring, _short.maxother, _short.maxlevel, _short.maxlist, _short.maxdict = 60, 60, 3, 6, 6
 ATTRIBUTES = {"color": "colour", "size": "size", "shape": "shape"}
 Attribute = str | dict[str, float] | None
 
@@ -131,9 +152,37 @@ class Scene:
 # --- validation ---------------------------------------------------------------------------------
 
 
+def _show(value: Any) -> str:
+    """A short, one-line, printable rendering of any decoded JSON value for a message."""
+    if isinstance(value, int) and not isinstance(value, bool) and value.bit_length() > 64:
+        return f"an integer of {value.bit_length()} bits"
+    try:
+        return _short.repr(value)
+    except (ValueError, RecursionError):  # pragma: no cover - reprlib bounds depth and size
+        return f"a {type(value).__name__}"
+
+
+def check_id(value: Any, where: str) -> str:
+    """An anchor id that survives saving, reading back and printing exactly (module docs)."""
+    if not isinstance(value, str) or not value.strip():
+        raise SceneError(f"{where}: expected a non-empty string, got {_show(value)}")
+    if len(value) > MAX_ID_LENGTH:
+        raise SceneError(f"{where}: {len(value)} characters long; the limit is {MAX_ID_LENGTH}")
+    for i, ch in enumerate(value):
+        cat = unicodedata.category(ch)
+        if cat == "Cs":
+            raise SceneError(f"{where}: U+{ord(ch):04X} at position {i} is a lone surrogate (not text)")
+        if cat in ("Cc", "Cn", "Co", "Zl", "Zp") or ch in _BIDI:
+            raise SceneError(f"{where}: character U+{ord(ch):04X} at position {i} is not allowed in an id "
+                             f"(control, separator, bidirectional, unassigned or private-use)")
+    return value
+
+
 def _number(value: Any, where: str) -> float:
     if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise SceneError(f"{where}: expected a number, got {value!r}")
+        raise SceneError(f"{where}: expected a number, got {_show(value)}")
+    if isinstance(value, int) and value.bit_length() > 1023:  # float() would overflow
+        raise SceneError(f"{where}: {_show(value)} is too large for a number")
     if not math.isfinite(value):
         raise SceneError(f"{where}: must be finite, got {value!r}")
     return float(value)
@@ -141,17 +190,17 @@ def _number(value: Any, where: str) -> float:
 
 def _probabilities(value: Any, where: str, canon, what: str) -> dict[str, float]:
     if not isinstance(value, dict) or not value:
-        raise SceneError(f"{where}: expected a non-empty object of {what} → probability")
+        raise SceneError(f"{where}: expected a non-empty object of {what} → probability, got {_show(value)}")
     out: dict[str, float] = {}
     for word, p in value.items():
         name = canon(word) if isinstance(word, str) else None
         if name is None:
-            raise SceneError(f"{where}: unknown {what} {word!r} (not in the vocabulary)")
+            raise SceneError(f"{where}: unknown {what} {_show(word)} (not in the vocabulary)")
         if name in out:
-            raise SceneError(f"{where}: {what} {word!r} listed twice")
-        q = _number(p, f"{where}.{word}")
+            raise SceneError(f"{where}: {what} {_show(word)} listed twice")
+        q = _number(p, f"{where}.{name}")
         if not 0.0 <= q <= 1.0:
-            raise SceneError(f"{where}.{word}: probability {q} outside [0, 1]")
+            raise SceneError(f"{where}.{name}: probability {q} outside [0, 1]")
         out[name] = q
     total = sum(out.values())
     if total > 1.0 + PROB_TOL:
@@ -171,7 +220,7 @@ def _attribute(value: Any, where: str, kind: str, vocab: Vocabulary) -> Attribut
     if isinstance(value, str):
         name = canon(value)
         if name is None:
-            raise SceneError(f"{where}: unknown {kind} word {value!r}")
+            raise SceneError(f"{where}: unknown {kind} word {_show(value)}")
         return name
     return _probabilities(value, where, canon, f"{kind} word")
 
@@ -184,7 +233,7 @@ def parse_scene(doc: Any, vocab: Vocabulary | None = None) -> Scene:
     # "truth" is what `reground perceive --with-truth` adds for evaluation: read past, not kept
     unknown = set(doc) - {"workspace", "held", "anchors", "truth"}
     if unknown:
-        raise SceneError(f"scene: unknown field {sorted(unknown)[0]!r}")
+        raise SceneError(f"scene: unknown field {_show(sorted(unknown, key=repr)[0])}")
     workspace = DEFAULT_WORKSPACE
     if "workspace" in doc:
         ws = doc["workspace"]
@@ -194,33 +243,36 @@ def parse_scene(doc: Any, vocab: Vocabulary | None = None) -> Scene:
         for axis in "xyz":
             pair = ws[axis]
             if not isinstance(pair, list) or len(pair) != 2:
-                raise SceneError(f"workspace.{axis}: expected [lo, hi]")
+                raise SceneError(f"workspace.{axis}: expected [lo, hi], got {_show(pair)}")
             lo, hi = (_number(v, f"workspace.{axis}") for v in pair)
             if not lo < hi:
                 raise SceneError(f"workspace.{axis}: lo {lo} must be below hi {hi}")
+            if max(abs(lo), abs(hi)) > MAX_COORD or hi - lo < 1e-6:
+                raise SceneError(f"workspace.{axis}: [{lo}, {hi}] must lie within ±{MAX_COORD:g} m and span at least 1 µm")
             bounds[axis] = (lo, hi)
         workspace = Workspace(**bounds)
     if "anchors" not in doc:
         raise SceneError("scene: missing field 'anchors'")
     if not isinstance(doc["anchors"], list):
-        raise SceneError("anchors: expected a list")
+        raise SceneError(f"anchors: expected a list, got {_show(doc['anchors'])}")
+    if len(doc["anchors"]) > MAX_ANCHORS:
+        raise SceneError(f"anchors: {len(doc['anchors']):,} anchors; the limit is {MAX_ANCHORS:,}")
     anchors = []
     for n, a in enumerate(doc["anchors"]):
         where = f"anchors[{n}]"
         if not isinstance(a, dict):
-            raise SceneError(f"{where}: expected an object")
+            raise SceneError(f"{where}: expected an object, got {_show(a)}")
         extra = set(a) - {"id", "position", "labels", *ATTRIBUTES}
         if extra:
-            raise SceneError(f"{where}: unknown field {sorted(extra)[0]!r}")
+            raise SceneError(f"{where}: unknown field {_show(sorted(extra, key=repr)[0])}")
         for key in ("id", "position", "labels"):
             if key not in a:
                 raise SceneError(f"{where}: missing field {key!r}")
-        if not isinstance(a["id"], str) or not a["id"].strip():
-            raise SceneError(f"{where}.id: expected a non-empty string")
+        check_id(a["id"], f"{where}.id")
         where = f"anchor {a['id']!r}"
         pos = a["position"]
         if not isinstance(pos, list) or len(pos) != 3:
-            raise SceneError(f"{where}.position: expected [x, y, z]")
+            raise SceneError(f"{where}.position: expected [x, y, z], got {_show(pos)}")
         position = tuple(_number(v, f"{where}.position") for v in pos)
         if not workspace.contains(position):
             raise SceneError(f"{where}.position: {list(position)} is outside the workspace")
@@ -229,7 +281,7 @@ def parse_scene(doc: Any, vocab: Vocabulary | None = None) -> Scene:
         anchors.append(Anchor(a["id"], position, labels, **attrs))  # type: ignore[arg-type]
     held = doc.get("held")
     if held is not None and not isinstance(held, str):
-        raise SceneError("held: expected an anchor id (a string)")
+        raise SceneError(f"held: expected an anchor id (a string), got {_show(held)}")
     return Scene(tuple(anchors), workspace, held, workspace_given="workspace" in doc)
 
 
@@ -244,24 +296,62 @@ def vocab_category(vocab: Vocabulary):
 
 
 def load_scene(source: str, vocab: Vocabulary | None = None) -> Scene:
-    """Read a scene from a file path, or ``-`` for standard input."""
+    """Read a scene from a file path, or ``-`` for standard input.
+
+    :raises SceneError: naming the file and the fault — unreadable, over :data:`MAX_SCENE_BYTES`,
+        not UTF-8 (with the byte offset), not JSON, nested deeper than :data:`MAX_DEPTH`, a number
+        beyond Python's integer conversion limit, or any fault of :func:`parse_scene`."""
+    shown = "standard input" if source == "-" else f"scene file {source!r}"
     try:
         if source == "-":
-            text = sys.stdin.read()
+            stream = getattr(sys.stdin, "buffer", None)
+            raw = stream.read(MAX_SCENE_BYTES + 1) if stream is not None else sys.stdin.read(MAX_SCENE_BYTES + 1)
         else:
-            with open(source, encoding="utf-8") as f:
-                text = f.read()
+            with open(source, "rb") as f:
+                raw = f.read(MAX_SCENE_BYTES + 1)
     except OSError as exc:
-        raise SceneError(f"scene file {source!r}: {exc.strerror or exc}") from None
+        raise SceneError(f"{shown}: {exc.strerror or exc}") from None
+    except ValueError as exc:  # e.g. a path holding a NUL character
+        raise SceneError(f"{shown}: {exc}") from None
+    if len(raw) > MAX_SCENE_BYTES:
+        raise SceneError(f"{shown}: larger than the limit of {MAX_SCENE_BYTES >> 20} MiB")
+    try:
+        text = raw.decode("utf-8") if isinstance(raw, bytes) else raw
+    except UnicodeDecodeError as exc:
+        raise SceneError(f"{shown} is not UTF-8: byte 0x{raw[exc.start]:02x} at offset {exc.start}") from None
     try:
         doc = json.loads(text, parse_constant=_reject_constant)
     except json.JSONDecodeError as exc:
-        raise SceneError(f"scene file {source!r} is not JSON: {exc.msg} (line {exc.lineno})") from None
-    return parse_scene(doc, vocab)
+        raise SceneError(f"{shown} is not JSON: {exc.msg} (line {exc.lineno}, column {exc.colno})") from None
+    except SceneError as exc:
+        raise SceneError(f"{shown}: {exc}") from None
+    except ValueError as exc:  # an integer over Python's 4,300-digit conversion limit
+        raise SceneError(f"{shown}: a number of over 4,300 digits (too long to read)") from None
+    except RecursionError:  # JSON's decoder recurses per bracket: thousands deep exhaust the stack
+        raise SceneError(f"{shown}: nested too deeply; a scene has at most {MAX_DEPTH} levels") from None
+    if _depth(doc) > MAX_DEPTH:
+        raise SceneError(f"{shown}: nested more than {MAX_DEPTH} levels deep; a scene has at most {MAX_DEPTH}")
+    try:
+        return parse_scene(doc, vocab)
+    except SceneError as exc:
+        raise SceneError(f"{shown}: {exc}") from None
+
+
+def _depth(doc: Any) -> int:
+    """The nesting depth of a decoded JSON value (iterative; stops once past :data:`MAX_DEPTH`)."""
+    deepest, stack = 0, [(doc, 1)]
+    while stack:
+        value, d = stack.pop()
+        if isinstance(value, (dict, list)):
+            deepest = max(deepest, d)
+            if deepest > MAX_DEPTH:
+                return deepest
+            stack.extend((v, d + 1) for v in (value.values() if isinstance(value, dict) else value))
+    return deepest
 
 
 def _reject_constant(name: str):
-    raise SceneError(f"scene: {name} is not a valid number")
+    raise SceneError(f"{name} is not a valid number (JSON has no NaN or Infinity)")
 
 
 def save_scene(scene: Scene, path: str) -> None:
