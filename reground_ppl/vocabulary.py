@@ -179,8 +179,12 @@ def _parse(doc: dict, digest: str) -> Vocabulary:
             for p in doc["prepositions"]
         )
         verbs = tuple((k, tuple(v)) for k, v in doc["verbs"].items())
-    except (KeyError, TypeError, ValueError) as exc:
-        raise VocabularyError(f"vocabulary file is malformed: {exc}") from None
+    except (KeyError, TypeError, ValueError, AttributeError) as exc:
+        raise VocabularyError(f"malformed ({type(exc).__name__}: {str(exc)[:60]})") from None
+    words = [w for e in (*nouns, *adjectives, *prepositions) for w in (e.name, *e.aliases)]
+    words += [k for k, _ in verbs] + [w for _, v in verbs for w in v]
+    if not all(isinstance(w, str) and w.strip() for w in words):
+        raise VocabularyError("every name, alias and verb must be a non-empty string")
     for kind, names in (("noun", [n.name for n in nouns]), ("adjective", [a.name for a in adjectives]),
                         ("preposition", [p.name for p in prepositions])):
         if len(set(names)) != len(names):
@@ -198,16 +202,24 @@ def _parse(doc: dict, digest: str) -> Vocabulary:
 
 def load_vocabulary(path: str | None = None) -> Vocabulary:
     """Load a vocabulary file (default: the packaged ``data/vocabulary.json``)."""
-    if path is None:
-        text = resources.files("reground_ppl").joinpath("data/vocabulary.json").read_text(encoding="utf-8")
-    else:
-        with open(path, encoding="utf-8") as f:
-            text = f.read()
+    shown = "reground_ppl/data/vocabulary.json" if path is None else str(path)
     try:
-        doc = json.loads(text)
-    except json.JSONDecodeError as exc:
-        raise VocabularyError(f"vocabulary file is not JSON: {exc}") from None
-    vocab = _parse(doc, "")
+        if path is None:
+            raw = resources.files("reground_ppl").joinpath("data/vocabulary.json").read_bytes()
+        else:
+            with open(path, "rb") as f:
+                raw = f.read()
+        doc = json.loads(raw.decode("utf-8"))
+    except OSError as exc:
+        raise VocabularyError(f"vocabulary file {shown!r}: {exc.strerror or exc}") from None
+    except UnicodeDecodeError as exc:
+        raise VocabularyError(f"vocabulary file {shown!r} is not UTF-8 (byte offset {exc.start})") from None
+    except (ValueError, RecursionError) as exc:  # JSONDecodeError is a ValueError
+        raise VocabularyError(f"vocabulary file {shown!r} is not JSON: {str(exc)[:80]}") from None
+    try:
+        vocab = _parse(doc, "")
+    except VocabularyError as exc:
+        raise VocabularyError(f"vocabulary file {shown!r}: {exc}") from None
     return replace(vocab, digest=_digest(vocab))
 
 

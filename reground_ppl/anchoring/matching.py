@@ -123,8 +123,10 @@ def load_match_function(path: str | os.PathLike = DEFAULT_MATCHER) -> MatchFunct
     """Load and verify against ``<stem>.sha256``."""
     path = Path(path)
     try:
-        text = path.read_text(encoding="utf-8")
-        expected = path.with_suffix(".sha256").read_text(encoding="utf-8").strip()
+        text = path.read_bytes().decode("utf-8")
+        expected = path.with_suffix(".sha256").read_bytes().decode("utf-8").strip()
+    except UnicodeDecodeError:
+        raise WeightsError(f"match function {str(path)!r} or its .sha256 is not UTF-8 text") from None
     except OSError as exc:
         raise WeightsError(f"match function {str(path)!r}: {exc.strerror or exc} "
                            f"(retrain with `reground train --model matcher --out {path.name}`, or set "
@@ -132,10 +134,20 @@ def load_match_function(path: str | os.PathLike = DEFAULT_MATCHER) -> MatchFunct
     actual = hashlib.sha256(text.encode()).hexdigest()
     if actual != expected:
         raise WeightsError(f"match function {str(path)!r}: sha256 {actual[:12]}… does not match {expected[:12]}…")
-    doc = json.loads(text)
-    if tuple(doc["features"]) != FEATURES:
-        raise WeightsError(f"match function {str(path)!r} was fitted on other features: {doc['features']}")
-    return MatchFunction(tuple(float(w) for w in doc["weights"]), float(doc["bias"]), float(doc["threshold"]))
+    try:
+        doc = json.loads(text)
+        features = tuple(doc["features"])
+        fn = MatchFunction(tuple(float(w) for w in doc["weights"]), float(doc["bias"]), float(doc["threshold"]))
+    except (ValueError, RecursionError) as exc:  # JSONDecodeError is a ValueError
+        raise WeightsError(f"match function {str(path)!r} is not valid: {str(exc)[:80]}") from None
+    except (KeyError, TypeError) as exc:
+        raise WeightsError(f"match function {str(path)!r}: field missing or malformed ({type(exc).__name__}: "
+                           f"{str(exc)[:60]})") from None
+    if features != FEATURES:
+        raise WeightsError(f"match function {str(path)!r} was fitted on other features: {list(features)[:8]}")
+    if len(fn.weights) != len(FEATURES) or not all(map(math.isfinite, (*fn.weights, fn.bias, fn.threshold))):
+        raise WeightsError(f"match function {str(path)!r}: weights not {len(FEATURES)} finite numbers")
+    return fn
 
 
 def fit_match_function(X: np.ndarray, y: np.ndarray, l2: float = 1e-3, iterations: int = 50,

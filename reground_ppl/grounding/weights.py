@@ -15,6 +15,8 @@ import hashlib
 import io
 import json
 import os
+import pickle
+import warnings
 from functools import lru_cache
 from pathlib import Path
 from typing import Any
@@ -67,25 +69,47 @@ def save_grounder(grounder: Grounder, path: str | os.PathLike, constraints: Cons
     return digest
 
 
+_ZIP_MAGIC = b"PK\x03\x04"  # torch.save's archive format; anything else (a bare pickle) is refused unread
+MAX_WEIGHTS_BYTES = 512 << 20  # the shipped file is ~1 MB; this bounds what loading may hold
+# What a malformed file makes torch.load raise: the archive reader (RuntimeError), the restricted
+# unpickler refusing a global (UnpicklingError), a truncated stream (EOFError), bad values. Not
+# MemoryError or anything else: those are faults of the machine or a bug, not of the file.
+_BAD_FILE = (pickle.UnpicklingError, RuntimeError, EOFError, ValueError, UnicodeDecodeError)
+
+
 def _read(path: Path, verify: bool) -> dict[str, Any]:
+    shown = str(path)
     try:
+        size = path.stat().st_size
+        if size > MAX_WEIGHTS_BYTES:
+            raise WeightsError(f"weights file {shown!r}: {size:,} bytes, over the limit of {MAX_WEIGHTS_BYTES >> 20} MiB")
         data = path.read_bytes()
     except OSError as exc:
-        raise WeightsError(f"weights file {str(path)!r}: {exc.strerror or exc}") from None
+        raise WeightsError(f"weights file {shown!r}: {exc.strerror or exc}") from None
     if verify:
         side = checksum_path(path)
         try:
-            expected = side.read_text().split()[0]
-        except (OSError, IndexError):
-            raise WeightsError(f"weights file {str(path)!r}: no checksum file {str(side)!r}") from None
-        if sha256_of(data) != expected:
-            raise WeightsError(f"weights file {str(path)!r}: sha256 does not match {str(side)!r} (corrupt or altered)")
+            words = side.read_bytes().decode("ascii").split()
+        except OSError as exc:
+            raise WeightsError(f"weights file {shown!r}: no checksum file {str(side)!r} ({exc.strerror or exc})") from None
+        except UnicodeDecodeError:
+            raise WeightsError(f"checksum file {str(side)!r}: not a sha256 line (not ASCII text)") from None
+        if not words or len(words[0]) != 64 or any(c not in "0123456789abcdef" for c in words[0].lower()):
+            raise WeightsError(f"checksum file {str(side)!r}: expected '<64 hex digits>  {path.name}'")
+        if sha256_of(data) != words[0].lower():
+            raise WeightsError(f"weights file {shown!r}: sha256 does not match {str(side)!r} (corrupt or altered)")
+    if not data.startswith(_ZIP_MAGIC):
+        raise WeightsError(f"weights file {shown!r}: not a torch weights archive (a bare pickle or another format "
+                           "is refused unread)")
     try:
-        doc = torch.load(io.BytesIO(data), weights_only=True, map_location="cpu")
-    except Exception as exc:  # noqa: BLE001 - any unpickling fault is a bad file
-        raise WeightsError(f"weights file {str(path)!r} cannot be read: {type(exc).__name__}") from None
+        with warnings.catch_warnings():  # one `error:` line, not a torch warning before it
+            warnings.simplefilter("ignore")
+            doc = torch.load(io.BytesIO(data), weights_only=True, map_location="cpu")
+    except _BAD_FILE as exc:
+        first = (str(exc).strip().splitlines() or [type(exc).__name__])[0][:120]
+        raise WeightsError(f"weights file {shown!r} cannot be read ({type(exc).__name__}: {first})") from None
     if not isinstance(doc, dict) or "meta" not in doc:
-        raise WeightsError(f"weights file {str(path)!r}: not a grounder weights file")
+        raise WeightsError(f"weights file {shown!r}: not a grounder weights file")
     return doc
 
 
@@ -111,8 +135,10 @@ def _load(path: str, mtime: int, vocab: Vocabulary, spec: GridSpec, verify: bool
     doc = _read(Path(path), verify)
     try:
         meta = json.loads(doc["meta"])
-    except (TypeError, ValueError):
+    except (TypeError, ValueError, RecursionError):
         raise WeightsError(f"weights file {path!r}: unreadable metadata") from None
+    if not isinstance(meta, dict) or not isinstance(meta.get("grid", {}), dict):
+        raise WeightsError(f"weights file {path!r}: metadata is not an object with a 'grid' object")
     if meta.get("format") != FORMAT:
         raise WeightsError(f"weights file {path!r}: format {meta.get('format')!r}, expected {FORMAT!r}")
     if meta.get("vocabulary") != vocab.digest:
@@ -122,19 +148,31 @@ def _load(path: str, mtime: int, vocab: Vocabulary, spec: GridSpec, verify: bool
     if shape != tuple(spec.shape):
         raise WeightsError(f"weights file {path!r} was trained for a {shape} grid, this build uses {tuple(spec.shape)}")
     ws = meta["grid"].get("workspace", {})
-    g = Grounder(vocab, GridSpec(spec.shape, Workspace(**{k: tuple(v) for k, v in ws.items()}) if ws else spec.workspace))
+    try:
+        workspace = Workspace(**{k: tuple(float(x) for x in v) for k, v in ws.items()}) if ws else spec.workspace
+    except (TypeError, ValueError, AttributeError):
+        raise WeightsError(f"weights file {path!r}: metadata 'grid.workspace' is not three [lo, hi] pairs") from None
+    g = Grounder(vocab, GridSpec(spec.shape, workspace))
     state = g.state_dict()
     for k in _PARAMS:
-        if k not in doc or tuple(doc[k].shape) != tuple(state[k].shape):
-            raise WeightsError(f"weights file {path!r}: tensor {k!r} missing or of the wrong shape")
-        state[k] = doc[k].float()
+        t = doc.get(k)
+        if not isinstance(t, torch.Tensor) or tuple(t.shape) != tuple(state[k].shape) \
+                or not (t.is_floating_point() and bool(torch.isfinite(t).all())):
+            raise WeightsError(f"weights file {path!r}: tensor {k!r} missing, of the wrong shape or not finite")
+        state[k] = t.float()
     g.load_state_dict(state)
     g.eval()
     for p in g.parameters():
         p.requires_grad_(False)
     g.meta = meta  # type: ignore[attr-defined]
     ckeys = [k for k in doc if k.startswith("constraints.")]
-    g.constraints = Constraints.from_tensors(doc, meta["constraints_seed"]) if ckeys else None  # type: ignore[attr-defined]
+    if ckeys:
+        try:
+            g.constraints = Constraints.from_tensors(doc, int(meta.get("constraints_seed")))  # type: ignore[attr-defined]
+        except (KeyError, TypeError, ValueError, AttributeError):
+            raise WeightsError(f"weights file {path!r}: the training constraints are incomplete or malformed") from None
+    else:
+        g.constraints = None  # type: ignore[attr-defined]
     return g
 
 

@@ -387,7 +387,7 @@ def save_classifier(model: PerceptionModel, path: str | os.PathLike, metrics: di
 
 def load_classifier(path: str | os.PathLike = DEFAULT_PATH) -> PerceptionModel:
     """Load and verify (sha256 against ``<stem>.json``, categories against the vocabulary)."""
-    from safetensors import safe_open
+    from safetensors import SafetensorError, safe_open
     from safetensors.torch import load_file
 
     path = Path(path)
@@ -397,30 +397,51 @@ def load_classifier(path: str | os.PathLike = DEFAULT_PATH) -> PerceptionModel:
         raise WeightsError(f"classifier weights: {str(missing)!r} is missing (retrain with `reground train "
                            f"--model classifier --out {path.name}`, or set {MODELS_ENV} to a folder holding "
                            f"{path.name} and {card_path.name})")
-    with open(card_path, encoding="utf-8") as f:
-        expected = json.load(f).get("sha256")
+    try:
+        with open(card_path, "rb") as f:
+            card = json.loads(f.read().decode("utf-8"))
+    except OSError as exc:
+        raise WeightsError(f"classifier card {str(card_path)!r}: {exc.strerror or exc}") from None
+    except (UnicodeDecodeError, ValueError, RecursionError) as exc:  # JSONDecodeError is a ValueError
+        raise WeightsError(f"classifier card {str(card_path)!r} is not valid JSON: {str(exc)[:80]}") from None
+    expected = card.get("sha256") if isinstance(card, dict) else None
+    if not isinstance(expected, str):
+        raise WeightsError(f"classifier card {str(card_path)!r}: no 'sha256' string")
     actual = sha256_file(path)
     if actual != expected:
         raise WeightsError(f"classifier weights {str(path)!r}: sha256 {actual[:12]}… does not match the recorded {str(expected)[:12]}…")
-    with safe_open(str(path), framework="pt") as f:
-        meta = f.metadata()
-    tensors = load_file(str(path))
-    categories = tuple(json.loads(meta["categories"]))
+    try:
+        with safe_open(str(path), framework="pt") as f:
+            meta = f.metadata() or {}
+        tensors = load_file(str(path))
+        categories = tuple(json.loads(meta["categories"]))
+        colour_words = tuple(json.loads(meta["colour_words"]))
+        hist_bins = tuple(json.loads(meta["hist_bins"]))
+        temperature = float(meta["temperature"])
+        crop_px, width = int(meta.get("crop", CROP)), int(meta.get("width", 16))
+        colour = (tensors["colour.weight"].double().numpy(), tensors["colour.bias"].double().numpy(),
+                  tensors["nominal_extent"].double().numpy())
+    except SafetensorError as exc:
+        raise WeightsError(f"classifier weights {str(path)!r} are not a readable safetensors file: {str(exc)[:80]}") from None
+    except (KeyError, TypeError, ValueError, RecursionError) as exc:
+        raise WeightsError(f"classifier weights {str(path)!r}: metadata or tensor missing or malformed "
+                           f"({type(exc).__name__}: {str(exc)[:60]})") from None
+    if not all(isinstance(c, str) for c in categories):
+        raise WeightsError(f"classifier weights {str(path)!r}: categories are not names")
     unknown = [c for c in categories if c not in vocabulary().categories]
     if unknown:
         raise WeightsError(f"classifier weights name category {unknown[0]!r}, not in the vocabulary")
-    if tuple(json.loads(meta["colour_words"])) != COLOUR_WORDS or tuple(json.loads(meta["hist_bins"])) != HIST_BINS:
+    if colour_words != COLOUR_WORDS or hist_bins != HIST_BINS:
         raise WeightsError("classifier weights were trained for other colour words or histogram bins")
-    if int(meta.get("crop", CROP)) != CROP:
-        raise WeightsError(f"classifier weights {str(path)!r} were trained on {meta['crop']}-pixel crops, not {CROP}")
-    net = ClassifierNet(len(categories), width=int(meta.get("width", 16)))
+    if crop_px != CROP:
+        raise WeightsError(f"classifier weights {str(path)!r} were trained on {crop_px}-pixel crops, not {CROP}")
+    net = ClassifierNet(len(categories), width=width)
     try:
         net.load_state_dict({k[4:]: v for k, v in tensors.items() if k.startswith("net.")})
     except RuntimeError as exc:
         raise WeightsError(f"classifier weights {str(path)!r} do not fit the network: {str(exc).splitlines()[0]}") from None
     net.eval()
-    return PerceptionModel(net, categories, float(meta["temperature"]), tensors["colour.weight"].double().numpy(),
-                           tensors["colour.bias"].double().numpy(), tensors["nominal_extent"].double().numpy(), actual)
+    return PerceptionModel(net, categories, temperature, *colour, actual)
 
 
 @lru_cache(maxsize=2)
