@@ -1,0 +1,161 @@
+"""The Panda arm's kinematics with pinocchio: one URDF (``pybullet_data``'s ``franka_panda/panda.urdf``)
+for forward kinematics, frame Jacobians and closed-loop inverse kinematics on SE(3).
+
+**Forward kinematics.** ``oMf(q) = oM_base · baseMf(q)``: pinocchio's frame placements of the URDF
+model (root at the arm's base), composed with the base's placement on the table.
+
+**Inverse kinematics** (the closed-loop IK of pinocchio's documentation, with joint limits). For a
+target ``oM_d`` and the current ``oM_f(q)``, the error is the twist ``e = log_6(oM_f^{-1} · oM_d)``
+in the frame's local coordinates; its Jacobian is ``J_e = J_{log6}(fM_d^{-1}) · J_f(q)`` with
+``J_f`` the local frame Jacobian (arm joints only). Each step is damped least squares
+
+.. math:: \\dot q = J_e^T (J_e J_e^T + λ^2 I)^{-1} e + (I - J_e^+ J_e)\\, k\\,(q_c - q),
+
+the second term a null-space pull to a comfortable posture ``q_c`` (away from the limits); ``q``
+is clamped into the joint limits after every step. A run that stalls restarts from another seed
+(the current posture, the comfortable one, then seeded random postures). Converged is
+``‖e_pos‖ ≤ 1 mm`` and ``‖e_rot‖ ≤ 0.01 rad``; an unreachable target is a result
+(``reachable = False`` with the residual), never an exception.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from dataclasses import dataclass
+
+import numpy as np
+import pinocchio as pin
+import pybullet_data
+
+__all__ = ["PANDA_URDF", "ARM_DOF", "GRASP_FRAME", "IKResult", "ArmKinematics", "top_down", "COMFORT", "base_placement"]
+
+PANDA_URDF = os.path.join(pybullet_data.getDataPath(), "franka_panda", "panda.urdf")
+ARM_DOF = 7
+GRASP_FRAME = "panda_grasptarget"  # between the finger pads
+# a comfortable posture: elbow up, wrist down, every joint well inside its limits
+COMFORT = np.array([0.0, -0.3, 0.0, -2.2, 0.0, 2.0, 0.785])
+POS_TOL = 1e-3
+ROT_TOL = 0.01
+
+
+@dataclass(frozen=True)
+class IKResult:
+    """``q`` the 7 arm joints; ``reachable`` when within 1 mm / 0.01 rad of the target."""
+
+    q: np.ndarray
+    reachable: bool
+    position_error: float
+    rotation_error: float
+    iterations: int
+    restarts: int
+
+    def to_json(self) -> dict:
+        return {"reachable": self.reachable, "position_error": self.position_error,
+                "rotation_error": self.rotation_error, "iterations": self.iterations, "restarts": self.restarts}
+
+
+def top_down(position, yaw: float) -> pin.SE3:
+    """The grasp frame at ``position`` pointing straight down (its z along −z of the table), turned
+    by ``yaw`` about the vertical. The fingers close along the frame's y axis, i.e. along the
+    table direction ``yaw − π/2``."""
+    c, s = math.cos(yaw), math.sin(yaw)
+    Rz = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+    Rx = np.diag([1.0, -1.0, -1.0])  # a half turn about x: z down
+    return pin.SE3(Rz @ Rx, np.asarray(position, dtype=float))
+
+
+def base_placement(position, yaw: float = 0.0, inverted: bool = False) -> pin.SE3:
+    """The arm base's placement in the table frame: turned ``yaw`` about z, upside down if ``inverted``."""
+    c, s = math.cos(yaw), math.sin(yaw)
+    R = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+    if inverted:
+        R = R @ np.diag([1.0, -1.0, -1.0])
+    return pin.SE3(R, np.asarray(position, dtype=float))
+
+
+class ArmKinematics:
+    """Pinocchio model of the Panda with its base at ``base_position`` turned ``base_yaw`` about z
+    (``inverted``: hanging from above, its base's z axis pointing down)."""
+
+    def __init__(self, base_position=(0.0, 0.0, 0.0), base_yaw: float = 0.0, inverted: bool = False,
+                 comfort: np.ndarray | None = None):
+        self.model = pin.buildModelFromUrdf(PANDA_URDF)
+        self.data = self.model.createData()
+        self.base = base_placement(base_position, base_yaw, inverted)
+        self.comfort = COMFORT.copy() if comfort is None else np.asarray(comfort, float)
+        self.grasp_id = self.model.getFrameId(GRASP_FRAME)
+        self.lower = self.model.lowerPositionLimit[:ARM_DOF].copy()
+        self.upper = self.model.upperPositionLimit[:ARM_DOF].copy()
+        self.fingers = np.array([0.04, 0.04])
+
+    # --- forward kinematics ---------------------------------------------------------------------
+    def full_q(self, q: np.ndarray, fingers=None) -> np.ndarray:
+        f = self.fingers if fingers is None else np.asarray(fingers, float)
+        return np.concatenate([np.asarray(q, float)[:ARM_DOF], f])
+
+    def frames(self, q: np.ndarray, fingers=None) -> dict[str, pin.SE3]:
+        """Every link frame of the URDF in the table frame."""
+        qf = self.full_q(q, fingers)
+        pin.framesForwardKinematics(self.model, self.data, qf)
+        return {f.name: self.base * self.data.oMf[k] for k, f in enumerate(self.model.frames)
+                if f.type == pin.FrameType.BODY}
+
+    def fk(self, q: np.ndarray, frame: str = GRASP_FRAME) -> pin.SE3:
+        qf = self.full_q(q)
+        pin.framesForwardKinematics(self.model, self.data, qf)
+        return self.base * self.data.oMf[self.model.getFrameId(frame)]
+
+    # --- inverse kinematics ---------------------------------------------------------------------
+    def _solve(self, target_local: pin.SE3, q: np.ndarray, iterations: int, damping: float, pull: float):
+        model, data, fid = self.model, self.data, self.grasp_id
+        qf = self.full_q(q)
+        err = np.zeros(6)
+        for it in range(1, iterations + 1):
+            pin.forwardKinematics(model, data, qf)
+            pin.updateFramePlacement(model, data, fid)
+            fMd = data.oMf[fid].actInv(target_local)
+            err = pin.log6(fMd).vector
+            if np.linalg.norm(err[:3]) < 1e-5 and np.linalg.norm(err[3:]) < 1e-4:
+                return qf[:ARM_DOF], err, it
+            J = pin.computeFrameJacobian(model, data, qf, fid, pin.ReferenceFrame.LOCAL)[:, :ARM_DOF]
+            Je = pin.Jlog6(fMd.inverse()) @ J
+            JJt = Je @ Je.T + damping**2 * np.eye(6)
+            dq = Je.T @ np.linalg.solve(JJt, err)
+            # null-space pull towards the comfortable posture (does not disturb the task to first order)
+            Jpinv = Je.T @ np.linalg.solve(JJt, np.eye(6))
+            dq += (np.eye(ARM_DOF) - Jpinv @ Je) @ (pull * (self.comfort - qf[:ARM_DOF]))
+            step = np.linalg.norm(dq)
+            if step > 0.5:  # trust region: long steps overshoot on SE(3)
+                dq *= 0.5 / step
+            qf[:ARM_DOF] = np.clip(qf[:ARM_DOF] + dq, self.lower, self.upper)
+        return qf[:ARM_DOF], err, iterations
+
+    def residual(self, q: np.ndarray, target: pin.SE3) -> tuple[float, float]:
+        """Position (m) and rotation (rad) distance of the grasp frame at ``q`` from ``target``."""
+        M = self.fk(q)
+        return (float(np.linalg.norm(M.translation - target.translation)),
+                float(np.linalg.norm(pin.log3(M.rotation.T @ target.rotation))))
+
+    def ik(self, target: pin.SE3, q0: np.ndarray | None = None, restarts: int = 12, seed: int = 0,
+           iterations: int = 200, damping: float = 1e-3, pull: float = 0.05) -> IKResult:
+        """Joints that put the grasp frame at ``target`` (table frame), or the best residual."""
+        target_local = self.base.actInv(target)
+        rng = np.random.default_rng(seed)
+        seeds = [np.asarray(q0, float) if q0 is not None else self.comfort.copy(), self.comfort.copy()]
+        best = None
+        total = 0
+        for r in range(restarts + 1):
+            start = seeds[r] if r < len(seeds) else rng.uniform(self.lower + 0.2, self.upper - 0.2)
+            # the pull helps from the comfortable seed and drags a warm start (a waypoint's neighbour)
+            # onto another branch: only the comfortable seed gets it
+            q, _, it = self._solve(target_local, np.clip(start, self.lower, self.upper), iterations, damping,
+                                   pull if (r == 1 or (r == 0 and q0 is None)) else 0.0)
+            total += it
+            pe, re = self.residual(q, target)
+            if best is None or pe + 0.1 * re < best[1] + 0.1 * best[2]:
+                best = (q, pe, re)
+            if pe <= POS_TOL and re <= ROT_TOL:
+                return IKResult(q, True, pe, re, total, r)
+        q, pe, re = best  # type: ignore[misc]
+        return IKResult(q, False, pe, re, total, restarts)

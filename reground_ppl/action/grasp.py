@@ -1,0 +1,130 @@
+"""Grasps from what perception knows: an object's footprint from the RGB-D image, and a top-down
+grasp across its short side.
+
+**Footprint.** A percept's table-frame points (:func:`reground_ppl.perception.segment.segment`)
+give the minimum-area rectangle of their ``(x, y)`` (centre ``c``, long side ``l``, short side
+``s``, the long side's direction ``θ``) and the top ``h = q_{98%}(z)``. The camera sees an object's
+front and top; the top alone spans the footprint of the objects on this table.
+
+**Grasp.** The fingers close along the short side, so the grasp frame's yaw is ``ψ = θ`` (the frame's
+y axis, the fingers' closing direction, lies along ``θ − π/2 + π/2``… see :func:`~.arm.top_down`:
+closing direction ``ψ − π/2`` equals the short side's direction ``θ + π/2`` up to a half turn).
+Depth from the percept's height: ``z_g = clip(min(h − 3 cm, h / 2), 1.5 cm, ·)`` — the equator of a
+ball, the upper half of a can. An object wider than the opening minus a clearance on each side gets
+a **rim** grasp if it is an open vessel (one finger inside the wall, one outside, at the rim side
+nearest the arm) or a **neck** grasp if it is a bottle; otherwise it is reported ``too wide``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+__all__ = ["Footprint", "Grasp", "footprint_of", "plan_grasp", "is_round", "VESSELS", "NECKED", "ROUND_SHAPES"]
+
+VESSELS = ("pot", "bowl")  # open containers: a rim grasp when the body is too wide
+NECKED = ("bottle",)  # a neck to hold when the body is too wide
+
+
+@dataclass(frozen=True)
+class Footprint:
+    """An object's footprint on the table, from its percept (table frame, metres)."""
+
+    x: float
+    y: float
+    theta: float  # direction of the long side (rad)
+    long: float
+    short: float
+    height: float
+
+    @property
+    def radius(self) -> float:
+        return 0.5 * math.hypot(self.long, self.short)
+
+    def to_json(self) -> dict:
+        return {k: round(float(getattr(self, k)), 4) for k in ("x", "y", "theta", "long", "short", "height")}
+
+
+ROUND_SHAPES = ("cylindrical", "spherical", "round")
+
+
+def footprint_of(points: np.ndarray, round_: bool = False) -> Footprint:
+    """Footprint of a percept's points ``(N, 3)`` (column 2: height above the table).
+
+    The camera sees a round object's front half only, so its rectangle is cut short along the line
+    of sight; a ``round_`` footprint (the anchor's shape word is cylindrical, spherical or round)
+    takes its diameter from the fully visible width across, ``d = max(w_y, l)``, and its centre
+    ``x_c = max(x_rect, lo_x + d/2)`` (as :func:`reground_ppl.perception.attributes.geometry`)."""
+    pts = np.asarray(points, dtype=np.float64)
+    top = float(np.percentile(pts[:, 2], 98))
+    xy = pts[:, :2].astype(np.float32)
+    if len(xy) > 3000:
+        xy = xy[:: len(xy) // 3000]
+    (cx, cy), (a, b), ang = cv2.minAreaRect(np.ascontiguousarray(xy).reshape(-1, 1, 2))
+    theta = math.radians(ang) if a >= b else math.radians(ang) + math.pi / 2
+    long, short = float(max(a, b)), float(min(a, b))
+    if round_:
+        lo = np.percentile(pts[:, :2], 1, axis=0)
+        hi = np.percentile(pts[:, :2], 99, axis=0)
+        d = max(float(hi[1] - lo[1]), long)
+        return Footprint(max(float(cx), float(lo[0]) + 0.5 * d), 0.5 * float(lo[1] + hi[1]), 0.0, d, d,
+                         max(top, 0.005))
+    return Footprint(float(cx), float(cy), float(theta), long, short, max(top, 0.005))
+
+
+def is_round(anchor) -> bool:
+    """Whether an anchor's most likely shape word is a round one."""
+    shape = anchor.attribute("shape") if hasattr(anchor, "attribute") else {}
+    if not shape:
+        return False
+    return max(shape.items(), key=lambda kv: kv[1])[0] in ROUND_SHAPES
+
+
+@dataclass(frozen=True)
+class Grasp:
+    """A top-down grasp: the grasp frame's position and yaw, the width expected between the fingers,
+    how far to open, and the kind (``body``, ``rim``, ``neck``)."""
+
+    position: tuple[float, float, float]
+    yaw: float
+    width: float
+    opening: float
+    kind: str
+
+    def to_json(self) -> dict:
+        return {"position": [round(v, 4) for v in self.position], "yaw": round(self.yaw, 4),
+                "width": round(self.width, 4), "opening": round(self.opening, 4), "kind": self.kind}
+
+
+def _wrap_yaw(yaw: float, prefer: float = 0.0) -> float:
+    """A parallel gripper is symmetric under a half turn: the yaw nearest ``prefer`` mod π."""
+    return float(prefer + (yaw - prefer + math.pi / 2) % math.pi - math.pi / 2)
+
+
+def plan_grasp(fp: Footprint, label: str, opening: float = 0.08, clearance: float = 0.008,
+               towards: tuple[float, float] = (0.0, 0.0), prefer_yaw: float = 0.0) -> Grasp | str:
+    """The grasp for a footprint and the anchor's label, or the reason there is none (``too wide``).
+
+    ``towards`` is the arm's base (a rim grasp takes the rim side nearest it)."""
+    z_body = float(np.clip(min(fp.height - 0.03, 0.5 * fp.height), 0.015, 0.25))
+    # closing direction along the short side: yaw − π/2 = θ + π/2 (mod π) → yaw = θ (mod π)
+    if fp.short + 2 * clearance <= opening:
+        return Grasp((fp.x, fp.y, z_body), _wrap_yaw(fp.theta, prefer_yaw), fp.short,
+                     min(opening, fp.short + 0.03), "body")
+    if label in NECKED:
+        z = max(0.015, 0.86 * fp.height)
+        return Grasp((fp.x, fp.y, z), _wrap_yaw(fp.theta, prefer_yaw), 0.03, 0.05, "neck")
+    if label in VESSELS:
+        # the rim point on the side nearest the arm; the fingers close radially across the wall
+        r = 0.5 * fp.short
+        d = np.array([towards[0] - fp.x, towards[1] - fp.y])
+        d = d / max(np.linalg.norm(d), 1e-9)
+        rim = np.array([fp.x, fp.y]) + (r - 0.004) * d
+        radial = math.atan2(d[1], d[0])
+        z = max(0.015, fp.height - 0.015)
+        return Grasp((float(rim[0]), float(rim[1]), z), _wrap_yaw(radial + math.pi / 2, prefer_yaw), 0.006, 0.035,
+                     "rim")
+    return "too wide"

@@ -1,0 +1,409 @@
+"""The robot: a Panda hanging over the table that picks up anchored objects and puts them down.
+
+One URDF, two models: pybullet simulates the arm (joint position control with the URDF's force
+limits, friction grasps: no constraint ever glues an object to the hand, no object is ever moved
+but by contact), pinocchio plans it (:mod:`.arm`). The base hangs 1.05 m above the table's centre
+line (``x = 0.45``): mounted on the table, the Panda's top-down reach (≈ 0.72 m) leaves at best
+78 % of the 0.8 × 0.8 m workspace reachable (measured for bases behind, beside and in front of the
+workspace); hanging, it reaches nearly all of it (figures in the README).
+
+**A pick** (:meth:`Robot.pick`): look (render the world's camera, segment, take the percept nearest
+the anchor: :mod:`.grasp`), plan a grasp, then pre-grasp 10 cm above → straight descent → close
+(force-limited) → lift to the transfer height. **A place** (:meth:`Robot.place`): the nearest free
+spot that keeps the relation (:mod:`.place`) → transfer at a safe height → descend until the
+object's bottom is 1 cm above its support → open → retreat. Every Cartesian segment is IK at 1 cm
+waypoints and joint interpolation (:mod:`.motion`), checked for collisions before it is executed.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Callable
+
+import numpy as np
+
+from ..anchoring.scene import Anchor
+from ..errors import ActionError
+from ..frame import DEFAULT_WORKSPACE, Workspace
+from ..perception.segment import segment
+from ..perception.sim import Lighting, World, p
+from .arm import ARM_DOF, ArmKinematics, top_down
+from .grasp import Footprint, Grasp, footprint_of, is_round, plan_grasp
+from .motion import Arm, CollisionChecker, Obstacle
+from .place import Disc, free_spot
+
+__all__ = ["ArmConfig", "ActionResult", "Robot", "PARK", "COMFORT_HANGING"]
+
+# folded up behind the hanging base, above the camera's field of view
+PARK = (0.0, 1.3, 0.0, -2.31, 0.0, 1.83, 0.785)
+# the null-space posture of the IK: reaching down in front of the base, gripper vertical
+COMFORT_HANGING = (0.0, -1.4, 0.0, -0.5, 0.0, 2.2, 0.785)
+
+
+@dataclass(frozen=True)
+class ArmConfig:
+    base_position: tuple[float, float, float] = (0.45, 0.0, 1.05)
+    base_yaw: float = 0.0
+    inverted: bool = True
+    park: tuple[float, ...] = PARK
+    comfort: tuple[float, ...] = COMFORT_HANGING
+    opening: float = 0.08  # the Panda hand's largest opening (m)
+    finger_force: float = 20.0  # N per finger
+    pregrasp: float = 0.10  # above the grasp (m)
+    transfer_clearance: float = 0.06  # the held object's bottom above the tallest obstacle (m)
+    release_height: float = 0.01  # the held object's bottom above its support at release (m)
+    speed: float = 0.30  # Cartesian (m/s)
+    joint_speed: float = 1.2  # rad/s at the fastest joint in joint moves
+    look_resolution: tuple[int, int] = (320, 240)
+    workspace: Workspace = field(default_factory=lambda: DEFAULT_WORKSPACE)
+
+
+@dataclass
+class ActionResult:
+    action: str  # "pick" | "place" | "park"
+    executed: bool
+    reason: str | None  # None | "unreachable" | "blocked" | "too wide" | "slipped" | "missed"
+    object_pose: tuple[float, float, float, float] | None  # simulator truth after the action
+    seconds_simulated: float
+    detail: dict = field(default_factory=dict)
+
+    def to_json(self) -> dict:
+        doc = {"action": self.action, "executed": self.executed, "reason": self.reason,
+               "seconds_simulated": round(self.seconds_simulated, 3)}
+        if self.object_pose is not None:
+            doc["object_pose"] = [round(float(v), 4) for v in self.object_pose]
+        doc["detail"] = self.detail
+        return doc
+
+
+def _finite_point(value, what: str, n: int = 3) -> np.ndarray:
+    try:
+        v = np.asarray(value, dtype=float).reshape(-1)
+    except (TypeError, ValueError):
+        raise ActionError(f"{what}: expected {n} numbers, got {value!r}") from None
+    if v.shape[0] != n:
+        raise ActionError(f"{what}: expected {n} numbers, got {len(v)}")
+    if not np.all(np.isfinite(v)):
+        raise ActionError(f"{what}: must be finite, got {v.tolist()}")
+    return v
+
+
+class _Unreachable(Exception):
+    pass
+
+
+class Robot:
+    """The Panda in ``world`` (same pybullet client), planned by pinocchio. See the module's text."""
+
+    def __init__(self, world: World, config: ArmConfig = ArmConfig(), seed: int = 0):
+        self.world = world
+        self.config = config
+        self.seed = int(seed)
+        self._rng = np.random.default_rng(seed)
+        self.kin = ArmKinematics(config.base_position, config.base_yaw, config.inverted, np.array(config.comfort))
+        R = self.kin.base.rotation
+        quat = _quaternion(R)
+        self.arm = Arm(world.client, config.base_position, quat, np.array(config.park))
+        self.checker = CollisionChecker(config.base_position, quat)
+        self.frame_callback: Callable[[], None] | None = None
+        self._grasp: Grasp | None = None
+        self._grasp_offset = 0.0  # grasp height above the held object's bottom
+        self._held_radius = 0.04
+        self._held_id: str | None = None  # the simulated object in the fingers (for reporting only)
+        self._looks = 0
+
+    def close(self) -> None:
+        self.checker.close()
+
+    # --- proprioception ---------------------------------------------------------------------
+    @property
+    def holding(self) -> bool:
+        """Fingers closed on something: commanded shut but held apart by more than 5 mm."""
+        return self.arm.finger_cmd < 0.01 and self.arm.finger_width() > 0.005
+
+    def gripper_position(self) -> np.ndarray:
+        """The held object's estimated centre from forward kinematics (no simulator truth): the
+        grasp point lowered to the middle of the object's height below it."""
+        q = self.arm.joints()
+        g = self.kin.fk(q).translation.copy()
+        if self._grasp is not None:
+            g[2] -= self._grasp_offset - 0.5 * self._held_height
+        return g
+
+    # --- perception for grasping --------------------------------------------------------------
+    def look(self) -> list:
+        """Percepts' points of what the world's camera sees (RGB-D → segmentation)."""
+        cam = self.world.camera.scaled(*self.config.look_resolution)
+        frame = self.world.render(Lighting(), camera=cam, noise=False)
+        depth = frame.depth.astype(np.float64)
+        depth = depth + self._rng.normal(0.0, 1.0, depth.shape) * self.world.depth_noise * depth**2
+        self._looks += 1
+        percepts, _, _ = segment(frame.rgb, depth.astype(np.float32), cam, self.config.workspace, seed=self._looks)
+        return [pc.points for pc in percepts]
+
+    def _match(self, anchors, percepts: list, limit: float = 0.06) -> list[Footprint | None]:
+        """Each anchor's footprint: the percept whose points' centre is nearest its position."""
+        centres = [np.median(P[:, :2], axis=0) for P in percepts]
+        out: list[Footprint | None] = []
+        for a in anchors:
+            d = [math.hypot(c[0] - a.position[0], c[1] - a.position[1]) for c in centres]
+            k = int(np.argmin(d)) if d else -1
+            out.append(footprint_of(percepts[k], is_round(a)) if k >= 0 and d[k] <= limit else None)
+        return out
+
+    # --- planning -----------------------------------------------------------------------------
+    def _ik(self, position, yaw: float, q0: np.ndarray) -> np.ndarray:
+        res = self.kin.ik(top_down(position, yaw), q0=q0, seed=self.seed)
+        if not res.reachable:
+            raise _Unreachable(f"{np.round(position, 3).tolist()}: residual {res.position_error:.4f} m")
+        return res.q
+
+    def _line(self, a, b, yaw: float, q0: np.ndarray, step: float = 0.01) -> list[np.ndarray]:
+        """IK along the straight segment a → b (warm-started waypoint to waypoint)."""
+        a, b = np.asarray(a, float), np.asarray(b, float)
+        n = max(1, int(math.ceil(np.linalg.norm(b - a) / step)))
+        path, q = [], q0
+        for k in range(1, n + 1):
+            q = self._ik(a + (b - a) * k / n, yaw, q)
+            path.append(q)
+        # no jumps between neighbours: a flip of the wrist is not a straight line
+        for q1, q2 in zip([q0] + path[:-1], path):
+            if np.max(np.abs(q2 - q1)) > 0.35:
+                raise _Unreachable("the straight line passes a singularity")
+        return path
+
+    def _duration(self, path, length: float) -> float:
+        q = [self.arm.joints()] + list(path)
+        excursion = max((np.max(np.abs(b - a)) for a, b in zip(q[:-1], q[1:])), default=0.0)
+        joint_total = float(np.max(np.abs(np.asarray(q[-1]) - np.asarray(q[0]))))
+        return max(0.3, length / self.config.speed * 1.6, joint_total / self.config.joint_speed, excursion * 4)
+
+    @staticmethod
+    def _joint_path(a: np.ndarray, b: np.ndarray, n: int = 16) -> list[np.ndarray]:
+        """A straight line in joint space, sampled for the collision check."""
+        return [a + (b - a) * k / n for k in range(1, n + 1)]
+
+    def _go(self, path, length: float) -> None:
+        self.arm.follow(self.world, [self.arm.joints()] + list(path), self._duration(path, length), self.frame_callback)
+
+    def _move_to(self, position, yaw: float) -> None:
+        """A joint move to the pose (used between segments high above the table)."""
+        q = self._ik(position, yaw, self.arm.joints())
+        self._go([q], 0.0)
+
+    def _obstacles(self, others, footprints) -> list[Obstacle]:
+        out = []
+        for a, fp in zip(others, self._match(others, footprints)):
+            if fp is not None:
+                out.append(Obstacle(fp.x, fp.y, 0.5 * fp.short + 0.25 * (fp.long - fp.short) + 0.005, fp.height + 0.005))
+            else:  # an anchor we cannot see: a generous cylinder at its position
+                out.append(Obstacle(float(a.position[0]), float(a.position[1]), 0.06, 2 * float(a.position[2]) + 0.05))
+        return out
+
+    # --- the actions ----------------------------------------------------------------------------
+    def _check_anchor(self, anchor: Anchor, what: str) -> np.ndarray:
+        if not isinstance(anchor, Anchor):
+            raise ActionError(f"{what}: expected an anchor, got {type(anchor).__name__}")
+        pos = _finite_point(anchor.position, f"{what} {anchor.id!r} position")
+        if not self.config.workspace.contains(pos.tolist()):
+            raise ActionError(f"{what} {anchor.id!r}: position {pos.round(4).tolist()} is outside the workspace")
+        return pos
+
+    def pick(self, anchor: Anchor, others: list[Anchor] = (), *, footprint: Footprint | None = None) -> ActionResult:
+        """Pick up the object anchored by ``anchor`` (its position, its percept's footprint); see the module."""
+        self._check_anchor(anchor, "anchor")
+        others = [a for a in others if a.id != anchor.id]
+        for a in others:
+            self._check_anchor(a, "other anchor")
+        if self.holding:
+            raise ActionError(f"pick {anchor.id!r}: the gripper already holds an object")
+        t0 = self.world.time
+        footprints = self.look()
+        if footprint is None:
+            footprint = self._match([anchor], footprints)[0]
+        if footprint is None:
+            return self._result("pick", False, "missed", t0, {"why": "no percept within 6 cm of the anchor"})
+        label = anchor.top_label
+        bx, by = self.config.base_position[:2]
+        grasp = plan_grasp(footprint, label, self.config.opening, towards=(bx, by), prefer_yaw=self.config.park[6] - math.pi / 4)
+        detail = {"footprint": footprint.to_json()}
+        if isinstance(grasp, str):
+            return self._result("pick", False, grasp, t0, detail)
+        detail["grasp"] = grasp.to_json()
+        obstacles = self._obstacles(others, footprints)
+        self.checker.set_obstacles(obstacles)
+        tallest = max([o.height for o in obstacles] + [footprint.height])
+        g = np.array(grasp.position)
+        pre = g + [0, 0, max(self.config.pregrasp, footprint.height - g[2] + 0.03)]
+        lift_z = max(pre[2], tallest + self.config.transfer_clearance + (g[2]))
+        lift = np.array([g[0], g[1], lift_z])
+        try:
+            # solve the top of the vertical line first (the high poses are the constrained ones under
+            # a hanging arm) and descend from it: descent and lift are one line on one IK branch
+            pre = lift
+            q_pre = self._ik(pre, grasp.yaw, np.array(self.config.comfort))
+            down = self._line(pre, g, grasp.yaw, q_pre)
+            up = list(reversed(down[:-1])) + [q_pre]
+        except _Unreachable as exc:
+            return self._result("pick", False, "unreachable", t0, {**detail, "why": str(exc)})
+        if not (self.checker.clear_path(self._joint_path(self.arm.joints(), q_pre)) and
+                self.checker.clear_path(down, fingers_ok=True) and
+                self.checker.clear_path(up[len(up) // 2:], fingers_ok=True)):
+            return self._result("pick", False, "blocked", t0, detail)
+        self.arm.gripper(self.world, grasp.opening, 40.0, 0.0)
+        self._go([q_pre], 0.0)
+        self.arm.gripper(self.world, grasp.opening, 40.0, 0.2, self.frame_callback)
+        self._go(down, float(np.linalg.norm(pre - g)))
+        self.arm.gripper(self.world, 0.0, self.config.finger_force, 0.6, self.frame_callback)
+        self._grasp = grasp
+        self._grasp_offset = float(g[2])  # the object stood on the table: its bottom at z = 0
+        self._held_height = footprint.height
+        self._held_radius = footprint.radius
+        self._go(up, float(np.linalg.norm(lift - g)))
+        detail["finger_width"] = round(self.arm.finger_width(), 4)
+        self._held_id = self._in_fingers()
+        if not self.holding:
+            self._grasp = None
+            return self._result("pick", False, "missed", t0, detail, obj=self._nearest_truth(anchor))
+        return self._result("pick", True, None, t0, detail)
+
+    def place(self, position, others: list[Anchor] = (), *, relation: str | None = None,
+              reference: Anchor | None = None) -> ActionResult:
+        """Put the held object down at (the nearest free spot to) ``position``; release, retreat."""
+        pos = _finite_point(position, "place position")
+        if not self.config.workspace.contains(pos.tolist()):
+            raise ActionError(f"place position {pos.round(4).tolist()} is outside the workspace")
+        for a in others:
+            self._check_anchor(a, "other anchor")
+        if reference is not None:
+            self._check_anchor(reference, "reference")
+        if relation is not None:
+            from ..vocabulary import vocabulary
+
+            if vocabulary().canonical_preposition(relation) is None:
+                raise ActionError(f"relation {relation!r} is not a preposition of the vocabulary")
+            relation = vocabulary().canonical_preposition(relation)
+        if self._grasp is None:
+            raise ActionError("place: the gripper holds nothing (pick first)")
+        t0 = self.world.time
+        if not self.holding:
+            self._grasp = None
+            return self._result("place", False, "slipped", t0, {"finger_width": round(self.arm.finger_width(), 4)})
+        footprints = self.look()
+        others = [a for a in others if self._held_id is None or not _same(a, self.gripper_position())]
+        obstacles = self._obstacles(others, footprints)
+        discs = [Disc(o.x, o.y, o.radius) for o in obstacles]
+        ref = None
+        support_z = 0.0
+        if reference is not None:
+            rfp = self._match([reference], footprints)[0]
+            ref = Disc(rfp.x, rfp.y, rfp.radius) if rfp is not None else \
+                Disc(float(reference.position[0]), float(reference.position[1]), 0.04)
+        kind = None
+        if relation is not None:
+            from ..vocabulary import vocabulary
+
+            kind = vocabulary().preposition(relation).kind
+        onto = kind in ("support", "containment") and ref is not None
+        if onto:
+            support_z = float(pos[2]) if pos[2] > 0 else 0.0
+        spot = free_spot(pos[:2], self._held_radius, discs, self.config.workspace, relation, ref,
+                         support=ref if onto else None)
+        detail: dict = {"commanded": [round(float(v), 4) for v in pos]}
+        if spot is None:
+            return self._result("place", False, "blocked", t0, {**detail, "why": "no free spot within 20 cm"})
+        detail["spot"] = [round(spot[0], 4), round(spot[1], 4)]
+        grasp = self._grasp
+        g_z = support_z + self.config.release_height + self._grasp_offset
+        target = np.array([spot[0], spot[1], g_z])
+        here = self.kin.fk(self.arm.joints()).translation
+        # transfer height: the held object's bottom clears the tallest obstacle on the way
+        tallest = max([o.height for o in obstacles] + [support_z])
+        safe = max(here[2], tallest + self.config.transfer_clearance + self._grasp_offset, g_z + 0.05)
+        yaw = grasp.yaw
+        q = self.arm.joints()
+        try:
+            for extra in (0.0, 0.05, 0.10):
+                z = safe + extra
+                up = self._line(here, [here[0], here[1], z], yaw, q) if z > here[2] + 1e-3 else []
+                start = up[-1] if up else q
+                q_top = self._ik([spot[0], spot[1], z], yaw, np.array(self.config.comfort))
+                across = self._joint_path(start, q_top)
+                if self.checker.clear_path(up + across):
+                    break
+            else:
+                return self._result("place", False, "blocked", t0, detail)
+            down = self._line([spot[0], spot[1], z], target, yaw, q_top)
+            retreat = list(reversed(down[:-1])) + [q_top]
+        except _Unreachable as exc:
+            return self._result("place", False, "unreachable", t0, {**detail, "why": str(exc)})
+        if up:
+            self._go(up, z - here[2])
+        self._go(across, float(np.hypot(spot[0] - here[0], spot[1] - here[1])))
+        if not self.holding:
+            self._grasp = None
+            return self._result("place", False, "slipped", t0, detail, obj=self._held_id)
+        self._go(down, z - g_z)
+        self.arm.gripper(self.world, grasp.opening, 40.0, 0.4, self.frame_callback)
+        held = self._held_id
+        self._grasp = None
+        self._go(retreat, z - g_z)
+        self.world.settle(1.0, callback=self.frame_callback)
+        return self._result("place", True, None, t0, detail, obj=held)
+
+    def park(self) -> ActionResult:
+        """Fold the arm (with whatever it holds) up out of the camera's view."""
+        t0 = self.world.time
+        q = self.arm.joints()
+        here = self.kin.fk(q).translation
+        path: list[np.ndarray] = []
+        if here[2] < 0.3:  # rise first: a joint move from low down may sweep the table
+            try:
+                path = self._line(here, [here[0], here[1], 0.3], _yaw_of(self.kin.fk(q)), q)
+            except _Unreachable:
+                path = []
+        self._go(path + [np.array(self.config.park)], max(0.0, 0.3 - here[2]))
+        return self._result("park", True, None, t0, {}, obj=self._held_id if self.holding else None)
+
+    # --- reporting (simulator truth: for checks and benchmarks, never for planning) ----------
+    def _in_fingers(self) -> str | None:
+        w = self.world
+        touching = []
+        for oid in w.objects:
+            b = w.body(oid)
+            links = {c[3] for c in p.getContactPoints(self.arm.body, b, physicsClientId=w.client)}
+            if 9 in links and 10 in links:
+                touching.append(oid)
+        return touching[0] if touching else None
+
+    def _nearest_truth(self, anchor: Anchor) -> str | None:
+        w = self.world
+        ids = list(w.objects)
+        if not ids:
+            return None
+        return min(ids, key=lambda i: math.hypot(w.pose4(i)[0] - anchor.position[0], w.pose4(i)[1] - anchor.position[1]))
+
+    def _result(self, action: str, ok: bool, reason, t0: float, detail: dict, obj: str | None = None) -> ActionResult:
+        oid = obj if obj is not None else (self._held_id if action == "pick" and ok else None)
+        pose = self.world.pose4(oid) if oid is not None and oid in self.world.objects else None
+        if oid is not None:
+            detail = {**detail, "object": oid}
+        return ActionResult(action, ok, reason, pose, self.world.time - t0, detail)
+
+
+def _same(anchor: Anchor, held_at: np.ndarray) -> bool:
+    """The anchor of the held object (it travels with the hand): within 8 cm of it."""
+    return math.hypot(anchor.position[0] - held_at[0], anchor.position[1] - held_at[1]) < 0.08
+
+
+def _yaw_of(M) -> float:
+    R = M.rotation
+    return float(math.atan2(R[1, 0], R[0, 0]))
+
+
+def _quaternion(R: np.ndarray) -> tuple[float, float, float, float]:
+    import pinocchio as pin
+
+    q = pin.Quaternion(R)
+    return (float(q.x), float(q.y), float(q.z), float(q.w))
