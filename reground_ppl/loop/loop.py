@@ -127,6 +127,7 @@ class ClosedLoop:
         self.last_frame = None  # the last rendered frame, its observations and their anchors (pictures)
         self.last_observations: list = []
         self.last_step: StepResult | None = None
+        self.percepts: dict = {}  # anchor id → its latest Observation (footprint for grasps, pictures)
         self._frame_no = 0
         self._rest_z: dict[str, float] = {}  # a held anchor's centre height when it stood on the table
 
@@ -151,6 +152,8 @@ class ClosedLoop:
             obs = self.perceiver.perceive(frame.rgb, frame.depth, t=self.t, seed=self._frame_no)
             self.last_step = self.anchoring.step(obs, self.t)
             self.last_frame, self.last_observations = frame, obs
+            for o, aid in zip(obs, self.last_step.assignment):
+                self.percepts[aid] = o
             self._frame_no += 1
             self.t += FRAME_DT
         return self.scene()
@@ -161,6 +164,14 @@ class ClosedLoop:
             return
         rec = self.anchoring.anchors[self.held]
         _reset_tracker(rec, self.robot.gripper_position(), self.t)
+
+    def _still(self) -> None:
+        """After the arm acted: what it did not carry has not moved by itself, so the trackers'
+        velocity estimates (noise, over three frames) are not extrapolated over the seconds the
+        action took; positions stay, and the grown covariance widens the gate for re-acquisition."""
+        for aid, rec in self.anchoring.anchors.items():
+            if aid != self.held:
+                rec.tracker.kf.x[[1, 3, 5]] = 0.0
 
     def perceived_scene(self) -> Scene:
         """The anchoring system's world model, with what the robot holds."""
@@ -205,6 +216,7 @@ class ClosedLoop:
             report.answer = _no_referent(grounding)
         else:
             report.actions = self._act(grounding, scene)
+            self._still()
             self.perceive()
         report.held = self.held
         report.anchors = anchor_rows(self.perceived_scene())

@@ -30,7 +30,7 @@ __all__ = ["SHOWCASE_SEED", "SHOWCASE_YAW", "INSTRUCTIONS", "showcase_objects", 
 INSTRUCTIONS = ("pick up the ball in front of the can", "drop it in front of the mug")
 YAWS = tuple(float(v) for v in np.linspace(-math.pi, math.pi, 12, endpoint=False))  # 30° steps
 # found by `python -m reground_ppl.loop.showcase` (search below); re-checked by the tests
-SHOWCASE_SEED = 0
+SHOWCASE_SEED = 1
 SHOWCASE_YAW = YAWS[9]  # π/2: the handle points away from the camera
 MUG_PRIOR = (0.25, 0.45)  # p(mug) of the mug's anchor: ambiguous as in the paper (pot 0.62, mug 0.38)
 OTHERS = ("bowl", "apple", "banana", "book", "bottle", "plate", "lemon", "box")
@@ -46,7 +46,7 @@ def showcase_objects(seed: int = SHOWCASE_SEED, yaw: float = SHOWCASE_YAW) -> li
     rng = np.random.default_rng([int(seed), 11])
     can = make_object("sim-1", "can", rng, color="red")
     can = replace(can, x=0.45 + rng.uniform(-0.05, 0.05), y=-0.15 + rng.uniform(-0.05, 0.05))
-    ball = make_object("sim-2", "ball", rng, color="blue")
+    ball = make_object("sim-2", "ball", rng, color="blue", size="small")  # fits the gripper
     ball = replace(ball, x=can.x - 0.13, y=can.y + rng.uniform(-0.02, 0.02))
     mug = make_object("sim-3", "mug", rng, color="black")
     mug = replace(mug, x=0.52 + rng.uniform(-0.05, 0.05), y=0.15 + rng.uniform(-0.05, 0.05), yaw=float(yaw))
@@ -91,6 +91,7 @@ def perceived_labels(seed: int, yaw: float, perceiver=None, frames: int = 3) -> 
     with World(perceiver.camera, noise_seed=seed) as world:
         for o in showcase_objects(seed, yaw):
             world.add(o)
+        world.settle()  # as the loop's table: objects at rest under physics
         for k in range(frames):
             frame = world.render(Lighting())
             obs = perceiver.perceive(frame.rgb, frame.depth, t=0.2 * k, seed=k)
