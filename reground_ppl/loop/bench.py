@@ -17,6 +17,12 @@ question asked, no referent found, a wrong relabel (an anchor revised to a label
 object's category), a wrong referent (the grounding names another anchor than the one matched to
 the true object), the grasp, the place. The truth is read here only, never by the loop.
 
+A one-instruction task is decided by all four conditions on one perceived table, and each
+distinct decision (the commands it gives the robot) is carried out once: equal commands on the
+same seeded world give the same final state, so conditions that agree share one physics run (a
+condition's row still carries its own reasoning, and the seconds of the run it shares).
+Two-instruction tasks run each condition from scratch.
+
 Rollouts are independent and a pure function of their seed, so :func:`run_bench` maps them
 serially or on Ray (``ray.init()`` locally, ``address`` for a cluster; one CPU per task) and gets
 identical rows either way; the serial path never imports ray.
@@ -78,81 +84,145 @@ def truth_matching(loop) -> dict[str, str]:
     return out
 
 
-def _condition(table_seed: int, objects, task: Task, condition: str, frames: int) -> dict:
+def _build(table_seed: int, objects, frames: int):
+    """A fresh world with the table settled, the robot parked, the loop perceiving it once."""
     from ..action import Robot
     from ..perception.sim import World
     from .loop import ClosedLoop
 
     perceiver, grounder = _resources()
-    truth_cat: dict[str, str] = {}
+    world = World(perceiver.camera, noise_seed=table_seed)
+    for o in objects:
+        world.add(o)
+    world.settle()
+    robot = Robot(world, seed=table_seed)
+    loop = ClosedLoop(world, robot, perceiver, grounder, frames=frames, seed=table_seed)
+    loop.perceive()
+    return loop
 
+
+def _setup(loop, condition: str, truth_cat: dict[str, str]) -> None:
     def oracle(loop, scene):  # the true category as perception, on the anchors matched to objects
         return scene.with_labels({aid: {truth_cat[aid]: 1.0} for aid in scene.ids if aid in truth_cat})
 
-    start = time.perf_counter()
-    with World(perceiver.camera, noise_seed=table_seed) as world:
-        for o in objects:
-            world.add(o)
-        world.settle()
-        robot = Robot(world, seed=table_seed)
-        mode = {"oracle": "full"}.get(condition, condition)
-        loop = ClosedLoop(world, robot, perceiver, grounder, mode=mode, frames=frames, seed=table_seed,
-                          labeller=oracle if condition == "oracle" else None)
-        loop.perceive()
-        match = truth_matching(loop)
-        category = {o.id: o.category for o in objects}
-        truth_cat.update({aid: category[sid] for sid, aid in match.items()})
-        labels0 = {sid: loop.anchoring.anchors[aid].labels() for sid, aid in match.items()}
-        reports, parse_failed = [], False
-        try:
-            for text in task.instructions:
-                reports.append(loop.tell(text))
-        except ParseError:
-            parse_failed = True
-        poses = {i: world.pose4(i) for i in world.objects}
-        success = satisfied(task, poses)
-    seconds = time.perf_counter() - start
-    named = task.named
-    top = {sid: list(labels0.get(sid, {})) for sid in named}
-    row = {
+    loop.configure({"oracle": "full"}.get(condition, condition), oracle if condition == "oracle" else None)
+
+
+def _decision_key(report) -> str:
+    """What a decision makes the robot do: equal keys, equal physics (the world is deterministic)."""
+    if report.answer is not None:
+        return "answer"
+    steps = [{k: v for k, v in s.items() if k in ("action", "target", "object", "reference", "relation", "position")}
+             for s in report.grounding["steps"]]
+    return json.dumps(steps, sort_keys=True)
+
+
+def _table_rows(table_seed: int, objects, task: Task, conditions: tuple[str, ...], frames: int) -> list[dict]:
+    """Every condition on one table. A one-instruction task is decided by every condition on one
+    perceived table; each distinct decision is then carried out once (on a fresh, identical world
+    after the first), since equal commands on the same seeded world give the same final state.
+    Two-instruction tasks run each condition's loop from scratch."""
+    t0 = time.perf_counter()
+    base = _build(table_seed, objects, frames)
+    build_seconds = time.perf_counter() - t0
+    match = truth_matching(base)
+    category = {o.id: o.category for o in objects}
+    truth_cat = {aid: category[sid] for sid, aid in match.items()}
+    labels0 = {sid: base.anchoring.anchors[aid].labels() for sid, aid in match.items()}
+    rows = []
+    try:
+        if len(task.instructions) == 1:
+            decisions, parse_failed = {}, False
+            for c in conditions:
+                _setup(base, c, truth_cat)
+                try:
+                    decisions[c] = base.decide(task.instructions[0])
+                except ParseError:
+                    parse_failed = True
+            decide_seconds = {c: r.wall_seconds for c, r in decisions.items()}
+            outcomes: dict[str, tuple] = {}
+            for c in conditions:
+                if parse_failed:
+                    rows.append(_row(table_seed, c, objects, task, [], match, truth_cat, labels0, True, False,
+                                     build_seconds))
+                    continue
+                report = decisions[c]
+                key = _decision_key(report)
+                if key not in outcomes:
+                    t1 = time.perf_counter()
+                    loop = base if not outcomes else _build(table_seed, objects, frames)
+                    _setup(loop, c, truth_cat)
+                    loop.execute(report)
+                    poses = {i: loop.world.pose4(i) for i in loop.world.objects}
+                    outcomes[key] = (report.actions, poses, time.perf_counter() - t1)
+                    if loop is not base:
+                        loop.close()
+                actions, poses, seconds = outcomes[key]
+                report.actions = actions
+                rows.append(_row(table_seed, c, objects, task, [report], match, truth_cat, labels0, False,
+                                 satisfied(task, poses), build_seconds + decide_seconds[c] + seconds))
+            return rows
+        for k, c in enumerate(conditions):
+            t1 = time.perf_counter()
+            loop = base if k == 0 else _build(table_seed, objects, frames)
+            _setup(loop, c, truth_cat)
+            reports, parse_failed = [], False
+            try:
+                for text in task.instructions:
+                    reports.append(loop.tell(text))
+            except ParseError:
+                parse_failed = True
+            poses = {i: loop.world.pose4(i) for i in loop.world.objects}
+            if loop is not base:
+                loop.close()
+            rows.append(_row(table_seed, c, objects, task, reports, match, truth_cat, labels0, parse_failed,
+                             satisfied(task, poses), time.perf_counter() - t1 + (build_seconds if k == 0 else 0.0)))
+        return rows
+    finally:
+        base.close()
+
+
+def _row(table_seed, condition, objects, task, reports, match, truth_cat, labels0, parse_failed, success,
+         seconds) -> dict:
+    category = {o.id: o.category for o in objects}
+    top = {sid: list(labels0.get(sid, {})) for sid in task.named}
+    return {
         "table_seed": table_seed, "condition": condition, "kind": task.kind, "objects": len(objects),
         "instructions": " | ".join(task.instructions), "success": bool(success),
         "stage": None if success else _stage(task, reports, match, truth_cat, parse_failed),
         "clarifications": sum(r.clarification is not None for r in reports),
         "seconds": round(seconds, 3),
-        "top2": all(category[s] in top[s][:2] for s in named),
-        "top1_wrong": any(not top[s] or top[s][0] != category[s] for s in named),
+        "top2": all(category[s] in top[s][:2] for s in task.named),
+        "top1_wrong": any(not top[s] or top[s][0] != category[s] for s in task.named),
         "relabelled": ";".join(f"{a}:{v['before']}->{v['after']}" for r in reports for a, v in r.revised.items()
                                if v["before"] != v["after"]),
     }
-    return row
 
 
 def _stage(task: Task, reports, match: dict[str, str], truth_cat: dict[str, str], parse_failed: bool) -> str:
+    """The first stage that went wrong, instruction by instruction (see the module docstring)."""
     if parse_failed:
         return "parse"
     if any(s not in match for s in task.named):
         return "perception_missed"
-    if any(r.clarification is not None for r in reports):
-        return "clarification"
-    if any(r.answer is not None for r in reports):
-        return "no_referent"
+    want_target, want_ref = match.get(task.target), match.get(task.reference) if task.reference else None
     for r in reports:
+        if r.clarification is not None:
+            return "clarification"
+        if r.answer is not None:
+            return "no_referent"
         for aid, v in r.revised.items():
             if v["before"] != v["after"] and truth_cat.get(aid) not in (None, v["after"]):
                 return "wrong_relabel"
-    want_target, want_ref = match.get(task.target), match.get(task.reference) if task.reference else None
-    for r in reports:
         for step in (r.grounding or {}).get("steps", []):
             if step["action"] == "pick" and step.get("target") != want_target:
                 return "wrong_referent"
             if step["action"] == "place" and (step.get("object") != want_target or step.get("reference") != want_ref):
                 return "wrong_referent"
-    actions = [a for r in reports for a in r.actions]
-    if any(a["action"] == "pick" and not a["executed"] for a in actions) or not any(
-            a["action"] == "pick" and a["executed"] for a in actions):
-        return "grasp_failed"
-    return "place_failed"
+        for a in r.actions:
+            if not a["executed"]:
+                return "grasp_failed" if a["action"] == "pick" else "place_failed"
+    return "place_failed" if task.reference is not None else "grasp_failed"
 
 
 def rollout(table_seed: int, conditions: Iterable[str] = CONDITIONS, frames: int = 3) -> list[dict]:
@@ -161,7 +231,7 @@ def rollout(table_seed: int, conditions: Iterable[str] = CONDITIONS, frames: int
     task = make_task(table_seed, objects)
     if task is None:
         return []
-    return [_condition(table_seed, objects, task, c, frames) for c in conditions]
+    return _table_rows(table_seed, objects, task, tuple(conditions), frames)
 
 
 def _ray_rollout(table_seed: int, conditions: tuple[str, ...], frames: int) -> list[dict]:

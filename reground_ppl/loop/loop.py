@@ -117,7 +117,7 @@ class ClosedLoop:
             grounder = load_grounder()
         self.grounder = grounder
         self.mode = mode
-        self.method = method or ("paper" if mode == "paper_eq13" else "auto")
+        self.method = method or ("paper" if mode == "paper_eq13" else "auto")  # the reasoning's inference
         self.frames = int(frames)
         self.seed = int(seed)
         self.labeller = labeller
@@ -185,8 +185,14 @@ class ClosedLoop:
 
     # --- one instruction -------------------------------------------------------------------------
     def tell(self, instruction: str) -> StepReport:
-        """Parse, reason, act, perceive again (see the module docstring). Parse faults raise
-        :class:`~reground_ppl.errors.ParseError`; everything else is an answer in the report."""
+        """Parse, reason, act, perceive again (see the module docstring): :meth:`execute` of
+        :meth:`decide`. Parse faults raise :class:`~reground_ppl.errors.ParseError`; everything else
+        is an answer in the report."""
+        return self.execute(self.decide(instruction))
+
+    def decide(self, instruction: str) -> StepReport:
+        """Parse and reason on the current scene; nothing changes yet (the report says what
+        :meth:`execute` will revise and act on)."""
         import time
 
         from ..language import parse_instruction
@@ -208,24 +214,43 @@ class ClosedLoop:
             grounding = result.grounding
             report.clarification = result.clarification
             if result.clarification is None and grounding is not None and grounding.get("grounded"):
-                report.revised = self._revise(result)
+                report.revised = self._revisions(result)
         report.grounding = grounding
         if report.clarification is not None:
             report.answer = report.clarification
         elif grounding is None or not grounding.get("grounded"):
             report.answer = _no_referent(grounding)
-        else:
-            report.actions = self._act(grounding, scene)
+        report.wall_seconds = time.perf_counter() - start
+        report._scene = scene  # type: ignore[attr-defined]
+        return report
+
+    def execute(self, report: StepReport) -> StepReport:
+        """Carry out a :meth:`decide` report: revise the anchors, act, perceive again. A question
+        or an answer without referent does nothing."""
+        import time
+
+        start = time.perf_counter()
+        if report.answer is None:
+            for aid, v in report.revised.items():
+                self.anchoring.revise(aid, v["posterior"])
+            report.actions = self._act(report.grounding, getattr(report, "_scene", None) or self.scene())
             self._still()
             self.perceive()
         report.held = self.held
         report.anchors = anchor_rows(self.perceived_scene())
-        report.wall_seconds = time.perf_counter() - start
+        report.wall_seconds += time.perf_counter() - start
         self.history.append(report)
         return report
 
-    def _revise(self, result) -> dict[str, dict]:
-        """Write the posterior into the anchors whose label distribution it moved."""
+    def configure(self, mode: str, labeller: Labeller | None = None) -> None:
+        """Switch the reasoning (a benchmark compares conditions on one perceived table)."""
+        if mode not in MODES:
+            raise SimulationError(f"mode: expected one of {', '.join(MODES)}, got {mode!r}")
+        self.mode, self.labeller = mode, labeller
+        self.method = "paper" if mode == "paper_eq13" else "auto"
+
+    def _revisions(self, result) -> dict[str, dict]:
+        """The anchors whose label distribution the posterior moves, with the posterior to write."""
         known = set(self.anchoring.categories)
         out = {}
         for rev in result.anchors:
@@ -236,9 +261,8 @@ class ClosedLoop:
             moved = max((abs(post.get(c, 0.0) - prior.get(c, 0.0)) for c in set(post) | set(prior)), default=0.0)
             if not post or sum(post.values()) <= 0 or moved < 1e-3:
                 continue
-            self.anchoring.revise(rev.id, post)
             out[rev.id] = {"before": rev.before, "after": rev.after,
-                           "posterior": {c: round(p, 6) for c, p in post.items()}}
+                           "posterior": {c: float(p) for c, p in post.items()}}
         return out
 
     # --- acting -----------------------------------------------------------------------------------
