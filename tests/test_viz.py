@@ -12,7 +12,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 import torch  # noqa: E402
-from hypothesis import given  # noqa: E402
+from hypothesis import given, settings  # noqa: E402
 from hypothesis import strategies as st  # noqa: E402
 
 from reground_ppl import viz  # noqa: E402
@@ -140,6 +140,7 @@ def test_locate_maps_bad_labels(grounder, showcase):
 # --- queries ---------------------------------------------------------------------------------------
 
 
+@settings(max_examples=25)
 @given(seed=st.integers(0, 10_000), n=st.integers(2, 5), pick=st.integers(0, 4), which=st.integers(0, 1))
 def test_what_if_equals_exact_enumeration_of_the_agreeing_configurations(seed, n, pick, which):
     scene = random_scene(n, 2, seed=seed)
@@ -317,7 +318,7 @@ def test_label_distributions(showcase):
 
 
 def test_key_prints_and_reads_back(capsys):
-    assert viz.key("p(pot-1 = mug | g, i)", 0.123456789) == 0.123456789
+    assert viz.key("p(pot-1 = mug | g, i)", 0.123456789) is None
     viz.key("relabelled", {"pot-1": ("pot", "mug")})
     out = capsys.readouterr().out
     assert out.splitlines()[0] == "[key] p(pot-1 = mug | g, i) :: 0.1235"

@@ -14,7 +14,7 @@ axes, and a legend where it shows more than one series.
 
 from .benchmark import plot_benchmark, plot_by_distance, plot_by_kind, summarise
 from .common import key, project_path, read_results, setup
-from .frames import anchor_overlay, plot_label_distributions, segmentation, show_image
+from .frames import anchor_overlay, plot_frame_strip, plot_label_distributions, segmentation, show_image
 from .inference import plot_diagnostics, plot_error_vs_samples, plot_time_vs_anchors, reference_rate
 from .posterior import plot_methods, plot_prior_posterior, plot_prior_sweep, plot_what_if
 from .queries import error_sweep, prior_sweep, what_if, with_prior
@@ -27,5 +27,5 @@ __all__ = [
     "what_if", "with_prior", "prior_sweep", "error_sweep",
     "plot_error_vs_samples", "plot_time_vs_anchors", "plot_diagnostics", "reference_rate",
     "plot_benchmark", "plot_by_kind", "plot_by_distance", "summarise",
-    "show_image", "anchor_overlay", "segmentation", "plot_label_distributions",
+    "show_image", "anchor_overlay", "segmentation", "plot_label_distributions", "plot_frame_strip",
 ]

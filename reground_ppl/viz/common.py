@@ -44,9 +44,10 @@ def setup(dpi: int = DPI, seed: int = 0, threads: int = 1) -> None:
     np.random.seed(seed)
 
 
-def key(name: str, value: Any, digits: int = 4) -> Any:
-    """Print one key figure as ``[key] name :: value`` (floats to ``digits`` significant digits) and
-    return ``value``. Only deterministic figures are keys: never a time."""
+def key(name: str, value: Any, digits: int = 4) -> None:
+    """Print one key figure as ``[key] name :: value`` (floats to ``digits`` significant digits).
+    Only deterministic figures are keys: never a time. (Returns nothing, so that a cell ending in
+    a key shows no ``Out[…]``.)"""
     if not name.strip() or KEY_SEP.strip() in name or "\n" in name:
         raise PlotError(f"key name {name!r}: expected a non-empty name without '::' or a newline")
     if isinstance(value, float):
@@ -54,7 +55,6 @@ def key(name: str, value: Any, digits: int = 4) -> Any:
     else:
         text = str(value)
     print(f"{KEY_PREFIX}{name}{KEY_SEP}{text}")
-    return value
 
 
 def colour_of(word: str | None) -> str:

@@ -14,7 +14,8 @@ from ..errors import PlotError
 from ..perception.draw import overlay, segmentation_image
 from .common import new_axes
 
-__all__ = ["show_image", "anchor_overlay", "segmentation", "plot_label_distributions", "captions_of"]
+__all__ = ["show_image", "anchor_overlay", "segmentation", "plot_label_distributions", "captions_of",
+           "plot_frame_strip"]
 
 
 def show_image(image: np.ndarray, ax=None, *, title: str):
@@ -64,11 +65,13 @@ def plot_label_distributions(scene: Scene, ax=None, *, title: str = "", labels: 
     fig, ax = new_axes(ax, (6.0, 0.45 * len(ids) + 1.0))
     cmap = plt.get_cmap("tab20")
     rank_colour = {0: cmap(0), 1: cmap(2), 2: cmap(4)}
+    shown: set[int] = set()
     for row, i in enumerate(ids):
         left = 0.0
         for rank, (name, p) in enumerate(sorted(dists[i].items(), key=lambda kv: -kv[1])[:k]):
             ax.barh(row, p, left=left, color=rank_colour.get(rank, "0.7"), edgecolor="white",
-                    label=f"label ranked {rank + 1}" if row == 0 else None)
+                    label=f"label ranked {rank + 1}" if rank not in shown else None)
+            shown.add(rank)
             if p >= 0.08:
                 ax.text(left + p / 2, row, f"{name} {p:.2f}", ha="center", va="center", fontsize=6.5)
             left += p
@@ -80,4 +83,27 @@ def plot_label_distributions(scene: Scene, ax=None, *, title: str = "", labels: 
     ax.set_ylabel("anchor")
     ax.legend(fontsize=6.5, loc="lower right", ncol=3)
     ax.set_title(title or "the anchors' label distributions")
+    return fig
+
+
+def plot_frame_strip(frames: Sequence[np.ndarray], *, title: str, n: int = 6, seconds_per_frame: float | None = None):
+    """``n`` frames evenly spaced through ``frames`` (e.g. the arm moving), side by side; each panel
+    titled with its frame number (and time when ``seconds_per_frame`` is given)."""
+    import matplotlib.pyplot as plt
+
+    if not frames:
+        raise PlotError("frame strip: no frames")
+    if n < 1:
+        raise PlotError(f"frame strip: n must be >= 1, got {n}")
+    picks = sorted({round(k * (len(frames) - 1) / max(n - 1, 1)) for k in range(min(n, len(frames)))})
+    fig, axes = plt.subplots(1, len(picks), figsize=(2.4 * len(picks), 2.3), squeeze=False)
+    for ax, k in zip(axes[0], picks):
+        ax.imshow(frames[k])
+        when = f", t = {k * seconds_per_frame:.1f} s" if seconds_per_frame else ""
+        ax.set_title(f"frame {k + 1}/{len(frames)}{when}", fontsize=8)
+        ax.set_xlabel("column (px)", fontsize=7)
+        ax.set_ylabel("row (px)", fontsize=7)
+        ax.tick_params(labelsize=6)
+    fig.suptitle(title, fontsize=10)
+    fig.tight_layout()
     return fig

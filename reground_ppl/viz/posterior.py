@@ -8,6 +8,7 @@ method, normalised per anchor).
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import Any, Mapping, Sequence
 
 import numpy as np
@@ -32,10 +33,24 @@ def _bars(ax, groups: list[str], series: Mapping[str, Sequence[float]], ylabel: 
     ax.legend(fontsize=7, loc="upper center", ncol=ncol)
 
 
+@dataclass(frozen=True)
+class _Revision:
+    id: str
+    prior: dict
+    posterior: dict
+    relabelled: bool
+
+
 def plot_prior_posterior(result, ax=None, *, title: str | None = None, anchors: Sequence[str] | None = None):
     """Grouped bars: for every anchor (or ``anchors``) and candidate label, prior and posterior
-    probability. Relabelled anchors are starred in the tick labels."""
-    revisions = [a for a in result.anchors if anchors is None or a.id in anchors]
+    probability. ``result``: a :class:`~reground_ppl.reasoning.relabel.RelabelResult` or its JSON. Relabelled anchors are starred in the tick labels."""
+    if isinstance(result, dict):  # a relabel --json document (CONTRACT.md), e.g. a loop step's "relabel"
+        revisions = [_Revision(a["id"], a["prior"], a["posterior"], bool(a["relabelled"])) for a in result["anchors"]
+                     if anchors is None or a["id"] in anchors]
+        instruction, method = result.get("instruction", ""), result.get("method", "")
+    else:
+        revisions = [a for a in result.anchors if anchors is None or a.id in anchors]
+        instruction, method = result.instruction, result.method
     if not revisions:
         raise PlotError("prior/posterior bars: no anchors to draw")
     groups, prior, post = [], [], []
@@ -47,7 +62,7 @@ def plot_prior_posterior(result, ax=None, *, title: str | None = None, anchors: 
     fig, ax = new_axes(ax, (max(5.0, 0.55 * len(groups)), 3.2))
     _bars(ax, groups, {"prior p(l)": prior, "posterior p(l | g, i)": post}, "probability")
     ax.set_xlabel("anchor and candidate label (* relabelled)")
-    ax.set_title(title or f"prior vs posterior: “{result.instruction}” ({result.method})")
+    ax.set_title(title or f"prior vs posterior: “{instruction}” ({method})")
     return fig
 
 
