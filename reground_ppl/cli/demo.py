@@ -1,123 +1,78 @@
-"""``reground demo``: the paper's showcase, end to end, on the shipped example and weights."""
+"""``reground demo``: the paper's showcase (Fig. 4) in simulation, end to end, checked by physics.
+
+The seeded showcase table (:mod:`reground_ppl.loop.showcase`) is rendered, perceived and anchored;
+"pick up the ball in front of the can" and "drop it in front of the mug" go through the closed
+loop (relabel the pot-looking mug, pick, place, re-perceive); the simulator's final state decides
+the check. Exit 0 only when it holds (1 when it does not: the system failed, not the input).
+"""
 
 from __future__ import annotations
 
 import argparse
-import importlib.util
-import json
 import os
-from pathlib import Path
+import time
 
-from ..resources import showcase_example
-
-HELP = "run the paper's showcase on examples/showcase.json (parse, ground, relabel)"
-
-SHOWCASE_STEPS = ("pick up the ball in front of the can", "drop it in front of the mug")
-# the grounder alone cannot ground the third (no anchor's top label is "mug"); relabelling can
-MORE = (
-    "could you please grab the red can?",
-    "pick up the apple to the right of the black mug",
-    "put the yellow ball on the big white bowl",
-    "take the ball that is behind the bowl and put it next to the can",
-)
-
-
-def _showcase() -> Path:
-    return showcase_example()
+HELP = "the paper's showcase in simulation: perceive, 'pick up the ball in front of the can', 'drop it in front of the mug', check"
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--scene", default=str(_showcase()), help="scene file (default: examples/showcase.json)")
-    p.add_argument("--out", default=None, help="directory to write the demo's JSON results into")
+    p.add_argument("--out", default=None,
+                   help="directory for demo.json, PNG frames and the arm's GIF (default: a fresh reground-demo-… folder)")
+    p.add_argument("--json", action="store_true", help="print the run document plus the check as one JSON document")
+
+
+def _fresh(base: str = "reground-demo") -> str:
+    stamp = time.strftime("%Y%m%d-%H%M%S", time.gmtime())
+    name, k = f"{base}-{stamp}", 1
+    while os.path.exists(name):
+        k += 1
+        name = f"{base}-{stamp}-{k}"
+    return name
 
 
 def run(args: argparse.Namespace) -> int:
-    from ..anchoring.scene import load_scene
-    from ..errors import SimulationError
-    from ..grounding.grid import encode_scene
-    from ..language.parse import parse_instruction
+    from ..files import check_writable
+    from ..loop.showcase import INSTRUCTIONS, SHOWCASE_SEED, SHOWCASE_YAW, check, showcase_objects
+    from ..loop.session import build_loop, run_session
+    from . import print_json
+    from .run import print_session, write_outputs
 
-    if args.out is not None and os.path.exists(args.out) and not os.path.isdir(args.out):
-        raise SimulationError(f"--out {args.out!r} exists and is not a directory")
-    scene = load_scene(args.scene)
-    enc = encode_scene(scene)
-    print(f"scene {args.scene}: {len(scene)} anchors, grid {enc.spec.shape}, {len(enc.collisions)} shared cells")
-    for a in scene.anchors:
-        labels = ", ".join(f"{k} {v:.2f}" for k, v in a.top_labels())
-        print(f"  {a.id:8s} at {tuple(round(v, 3) for v in a.position)}  labels: {labels}")
-    results: dict = {"scene": args.scene, "parses": []}
-    print("\nparse → module programs")
-    for text in SHOWCASE_STEPS + MORE:
-        program = parse_instruction(text)
-        print(f"  {text!r}\n    {program.layout()}")
-        results["parses"].append({"instruction": text, "program": program.layout(), "steps": program.to_json()})
-
-    for stage in _stages():
-        results[stage.__name__] = stage(scene)
-
-    if args.out is not None:
-        os.makedirs(args.out, exist_ok=True)
-        with open(os.path.join(args.out, "demo.json"), "w", encoding="utf-8") as f:
-            json.dump(results, f, indent=2)
-        print(f"\nwrote {os.path.join(args.out, 'demo.json')}")
-    return 0
-
-
-def _stages():
-    """The later stages of the showcase that this build has (grounder, reasoning)."""
-    stages = []
-    if importlib.util.find_spec("reground_ppl.cli.ground") is not None:
-        stages.append(grounding)
-    if importlib.util.find_spec("reground_ppl.reasoning.relabel") is not None:
-        stages.append(relabelling)
-    return stages
+    out = args.out if args.out is not None else _fresh()
+    check_writable(out, kind="dir")
+    start = time.perf_counter()
+    loop = build_loop(showcase_objects(SHOWCASE_SEED, SHOWCASE_YAW), noise_seed=SHOWCASE_SEED, seed=SHOWCASE_SEED)
+    with loop:
+        session = run_session(loop, INSTRUCTIONS, None, with_truth=True, pictures=True,
+                              names=["after-pick", "after-place"])
+        result = check(loop.world.truth())
+        relabel = _relabelled(session.doc)
+        doc = dict(session.doc, showcase={"seed": SHOWCASE_SEED, "mug_yaw": SHOWCASE_YAW},
+                   check={**result.to_json(), "passed": bool(result.passed and relabel["ok"]), "relabel": relabel},
+                   seconds=round(time.perf_counter() - start, 1))
+        write_outputs(out, session, "demo.json", {k: doc[k] for k in ("showcase", "check", "seconds")})
+    passed = doc["check"]["passed"]
+    if args.json:
+        print_json(doc)
+        return 0 if passed else 1
+    print_session(doc, f"the showcase: seed {SHOWCASE_SEED}, the mug turned {SHOWCASE_YAW:.2f} rad")
+    c = doc["check"]
+    print("\ncheck (the simulator's final state):")
+    if c["dx_m"] is not None:
+        print(f"  ball in front of the mug by {100 * c['dx_m']:.1f} cm (3–20), |Δy| {100 * c['dy_m']:.1f} cm (≤ 5), "
+              f"on the table: {c['on_table']}")
+    r = c["relabel"]
+    print(f"  the mug's anchor {r['anchor']}: {r['before']} → {r['after']}, posterior p(mug) = {r['p_mug']} (≥ 0.9)")
+    print(f"  {'PASSED' if passed else 'FAILED'} in {doc['seconds']:.0f} s; wrote {out}/ "
+          "(demo.json, before.png, after-pick.png, after-place.png, motion.gif)")
+    return 0 if passed else 1
 
 
-def grounding(scene) -> list:
-    from ..grounding.ground import ground
-    from ..grounding.weights import load_grounder
-    from ..language.parse import parse_instruction
-
-    grounder = load_grounder()
-    print("\nground (most likely labelling)")
-    out = []
-    for text in SHOWCASE_STEPS[:1] + MORE[:2]:
-        g = ground(grounder, scene, parse_instruction(text))
-        print(f"  {text!r}: " + "; ".join(_step(s) for s in g["steps"]) + ("" if g["grounded"] else "  [not grounded]"))
-        out.append(g)
-    return out
-
-
-def _step(s: dict) -> str:
-    if s["action"] == "pick":
-        if s.get("target") is None:
-            return "pick: no referent under these labels"
-        return f"pick {s['target']} (p={s['probability']:.2f})"
-    pos = s.get("position")
-    where = f" at {[round(v, 3) for v in pos]}" if pos else ""
-    return f"place {s['object']} {s['relation']} {s['reference']}{where} (p={s['probability']:.2f})"
-
-
-def relabelling(scene) -> list:
-    from ..grounding.weights import load_grounder
-    from ..reasoning.relabel import BeliefState
-
-    state = BeliefState(scene, grounder=load_grounder())
-    print("\nrelabel — the paper's showcase, two instructions in sequence (belief revision)")
-    out = []
-    for text in SHOWCASE_STEPS:
-        result = state.tell(text)
-        doc = result.to_json()
-        print(f"  {text!r}: method {doc['method']}, {doc['configurations']} configurations, "
-              f"log p(g|i) = {doc['log_evidence']:.3f}, {1000 * doc['seconds']:.1f} ms")
-        for a in doc["anchors"]:
-            post = ", ".join(f"{k} {v:.3f}" for k, v in a["posterior"].items())
-            mark = "  <- relabelled" if a["relabelled"] else ""
-            print(f"    {a['id']:8s} {a['before']:>6s} -> {a['after']:<6s} posterior: {post}{mark}")
-        g = doc["grounding"] or {}
-        print("    acts: " + "; ".join(_step(s) for s in g.get("steps", [])))
-        if doc["clarification"]:
-            print(f"    asks: {doc['clarification']}")
-        out.append(doc)
-    print(f"  now holding: {state.scene.held}; pot-1 labels: {state.scene.anchor('pot-1').labels}")
-    return out
+def _relabelled(doc: dict) -> dict:
+    """The anchor the place step's reference resolved to, and whether it went pot → mug at ≥ 0.9."""
+    place = doc["steps"][-1]
+    for aid, v in place["revised"].items():
+        if v["after"] == "mug":
+            p = v["posterior"].get("mug", 0.0)
+            return {"anchor": aid, "before": v["before"], "after": v["after"], "p_mug": round(p, 4),
+                    "ok": v["before"] == "pot" and p >= 0.9}
+    return {"anchor": None, "before": None, "after": None, "p_mug": None, "ok": False}
