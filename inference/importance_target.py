@@ -1,0 +1,82 @@
+"""Importance sampling to a stated accuracy: on 20 seeded scenes of 50 anchors × top-5 labels,
+`relabel --method auto`'s sampler (instruction proposal, rounds until the largest marginal's
+Monte Carlo standard error is ≤ 0.01) against a reference of 10^6 samples. Reports, per scene,
+the samples it drew, the error it claimed, the max |marginal error| it made and its time; the
+targets are max error ≤ 0.02 on every scene and ≤ 1 s median. Writes ``importance_target.csv``.
+
+    python inference/importance_target.py --out my-study
+    python inference/importance_target.py --quick
+"""
+
+from __future__ import annotations
+
+import os
+import statistics
+import sys
+import time
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from _common import machine, parser, setup, table  # noqa: E402
+
+import torch  # noqa: E402
+
+from reground_ppl.reasoning.bench import _likelihood, _study_program, random_scene, write_csv  # noqa: E402
+from reground_ppl.reasoning.importance import importance_posterior, make_proposal  # noqa: E402
+from reground_ppl.reasoning.limits import TARGET_ERROR  # noqa: E402
+from reground_ppl.reasoning.model import Candidates  # noqa: E402
+
+MAX_ERROR = 0.02  # the issue's target on every scene
+MAX_MEDIAN_SECONDS = 1.0
+
+
+def study(grounder, scenes: int = 20, n: int = 50, k: int = 5, reference_samples: int = 1_000_000,
+          target_error: float = TARGET_ERROR, seed: int = 0) -> list[dict]:
+    rows = []
+    for s in range(scenes):
+        scene = random_scene(n, k, seed=1000 + s)
+        program = _study_program(scene, seed=2000 + s)
+        lik = _likelihood(grounder, scene, program)
+        cands = Candidates.from_scene(scene, k)
+        q = make_proposal("instruction", scene, program, k, cands)
+        lik.log_prob(cands.to_nouns(cands.decode(torch.arange(1))))  # warm the likelihood's caches
+        ref = importance_posterior(q, lik.log_prob, reference_samples, seed=seed + 12345 + s, chunk=1 << 16)
+        t = time.perf_counter()
+        post = importance_posterior(q, lik.log_prob, None, seed=seed + s, target_error=target_error)
+        dt = time.perf_counter() - t
+        err = (post.marginals - ref.marginals).abs()
+        rows.append({"scene": s, "n": n, "k": k, "samples": post.samples, "rounds": post.extra["rounds"],
+                     "claimed_error": post.extra["mc_error"], "max_abs_error": float(err.max()),
+                     "seconds": dt, "ess": post.ess, "reference_samples": reference_samples,
+                     "reference_mc_error": _reference_error(ref)})
+    return rows
+
+
+def _reference_error(ref) -> float | None:
+    return ref.extra.get("mc_error")
+
+
+def main(argv=None) -> list[dict]:
+    p = parser(__doc__, __file__)
+    p.add_argument("--scenes", type=int, default=20)
+    p.add_argument("--reference-samples", type=int, default=1_000_000)
+    args = p.parse_args(argv)
+    grounder = setup(args)
+    if args.quick:
+        rows = study(grounder, scenes=2, n=20, k=3, reference_samples=100_000)
+    else:
+        rows = study(grounder, scenes=args.scenes, reference_samples=args.reference_samples)
+    name = "importance_target_quick" if args.quick else "importance_target"
+    write_csv(rows, os.path.join(args.out, f"{name}.csv"))
+    print(f"# importance sampling to a target error of {TARGET_ERROR} ({machine()})")
+    table(rows, ["scene", "samples", "rounds", "claimed_error", "max_abs_error", "seconds", "ess"])
+    worst = max(r["max_abs_error"] for r in rows)
+    median = statistics.median(r["seconds"] for r in rows)
+    print(f"max |marginal error| over {len(rows)} scenes: {worst:.4f} (target <= {MAX_ERROR}: "
+          f"{'met' if worst <= MAX_ERROR else 'missed'}); median time {median:.3f} s (target <= "
+          f"{MAX_MEDIAN_SECONDS} s: {'met' if median <= MAX_MEDIAN_SECONDS else 'missed'}); samples "
+          f"{min(r['samples'] for r in rows):,}-{max(r['samples'] for r in rows):,}")
+    return rows
+
+
+if __name__ == "__main__":
+    main()
