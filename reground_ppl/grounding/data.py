@@ -70,20 +70,24 @@ SPREAD = ("direction", "distance")  # relation kinds whose region reaches across
 
 @dataclass
 class Obj:
+    """A world's object; ``colour`` / ``size`` / ``shape`` may be ``None`` (the scene leaves them
+    out: CONTRACT.md makes every attribute optional)."""
+
     category: str
-    colour: str | dict
-    size: str
-    shape: str
+    colour: str | dict | None
+    size: str | None
+    shape: str | None
     cell: tuple[int, int, int]
 
     @property
-    def colour_word(self) -> str:
-        if isinstance(self.colour, str):
+    def colour_word(self) -> str | None:
+        if self.colour is None or isinstance(self.colour, str):
             return self.colour
         return max(self.colour.items(), key=lambda kv: kv[1])[0]
 
     def attributes(self) -> dict[str, str]:
-        return {"colour": self.colour_word, "size": self.size, "shape": self.shape}
+        out = {"colour": self.colour_word, "size": self.size, "shape": self.shape}
+        return {k: v for k, v in out.items() if v is not None}
 
 
 @dataclass
@@ -111,17 +115,19 @@ class World:
             counts[o.category] = counts.get(o.category, 0) + 1
             lo = [self.spec.workspace.lo[a] + o.cell[a] * self.spec.cell_size[a] for a in range(3)]
             pos = tuple(lo[a] + (0.15 + 0.7 * rng.random()) * self.spec.cell_size[a] for a in range(3))
-            colour = o.colour if isinstance(o.colour, str) else dict(o.colour)
+            colour = o.colour if o.colour is None or isinstance(o.colour, str) else dict(o.colour)
             anchors.append(Anchor(f"{o.category}-{counts[o.category]}", pos, {o.category: 1.0}, colour, o.size, o.shape))
         return Scene(tuple(anchors), self.spec.workspace, held)
 
 
 def _object_words(o: Obj, vocab: Vocabulary) -> set[str]:
     """The adjectives true of an object on the grid (a soft colour: its likely word)."""
-    words = set(vocab.group_of(o.size)) | {o.shape}
+    words = set(vocab.group_of(o.size)) if o.size is not None else set()
+    if o.shape is not None:
+        words.add(o.shape)
     if isinstance(o.colour, str):
         words.add(o.colour)
-    else:
+    elif o.colour is not None:
         words |= {w for w, p in o.colour.items() if p >= 0.5}
     return words
 
@@ -648,7 +654,7 @@ def _palette(vocab: Vocabulary, spec: GridSpec, constraints: Constraints | None)
 
 def generate(scenario: int, rng: random.Random, constraints: Constraints | None = None, variant: str = "positive",
              action: str | None = None, spec: GridSpec | None = None, vocab: Vocabulary | None = None,
-             far_rate: float = 0.0) -> Sample:
+             far_rate: float = 0.0, missing_rate: float = 0.0) -> Sample:
     """One sample of ``scenario`` (1–6). ``constraints=None`` is the unconstrained (test) generator.
 
     :param variant: ``"positive"`` (every expression resolves to its one intended object),
@@ -658,6 +664,12 @@ def generate(scenario: int, rng: random.Random, constraints: Constraints | None 
         target–reference distance is drawn uniformly over the distances the table allows (training
         uses it so that every offset of a Shift kernel is seen); ``0`` (the test generator): the
         target is a uniform free column of the relation's region from a uniform reference.
+    :param missing_rate: per object and per attribute kind (colour, size, shape) that the
+        instruction does not mention, the chance that the scene leaves it out — CONTRACT.md makes
+        every attribute optional, and a grounder that has only seen complete objects reads a
+        missing size or shape as evidence against the noun. Leaving out an unmentioned kind
+        cannot change which objects the instruction refers to (the oracle reads only the said
+        words), so the targets stay as they are. ``0`` (the test generator): never.
     """
     if scenario not in SCENARIOS:
         raise SimulationError(f"scenario must be one of 1–6, got {scenario!r}")
@@ -682,8 +694,20 @@ def generate(scenario: int, rng: random.Random, constraints: Constraints | None 
                     continue
         except _Retry:
             continue
+        if missing_rate > 0:
+            _leave_out(world, program, rng, missing_rate, vocab)
         return Sample(scenario, kind, variant, world, program, targets)
     raise SimulationError(f"could not build a scenario-{scenario} world in 200 tries")  # pragma: no cover
+
+
+def _leave_out(world: World, program: Program, rng: random.Random, rate: float, vocab: Vocabulary) -> None:
+    """Drop, with probability ``rate`` each, the attributes of kinds the program does not mention."""
+    said = {vocab.adjective(a).kind for step in program.steps for ref in step.refs() for r in ref.walk()
+            for a in r.adjectives}
+    for o in world.objects:
+        for kind, attr in (("colour", "colour"), ("size", "size"), ("shape", "shape")):
+            if kind not in said and rng.random() < rate:
+                setattr(o, attr, None)
 
 
 def generate_batch(scenario: int, n: int, seed: int, constraints: Constraints | None = None,
@@ -719,9 +743,12 @@ class GridBuilder:
         out = [(self.noun[o.category], 1.0)] + [(c, 1.0) for c in self.obj]
         if isinstance(o.colour, str):
             out.append((self.adj[o.colour], 1.0))
-        else:
+        elif o.colour is not None:
             out += [(self.adj[w], float(p)) for w, p in o.colour.items()]
-        out += [(c, 1.0) for c in self.groups[o.size]] + [(self.adj[o.shape], 1.0)]
+        if o.size is not None:
+            out += [(c, 1.0) for c in self.groups[o.size]]
+        if o.shape is not None:
+            out.append((self.adj[o.shape], 1.0))
         return out
 
     def __call__(self, worlds: list[World]) -> torch.Tensor:

@@ -273,6 +273,36 @@ class GroundingLikelihood:
                 out.append(pis)
         return [torch.cat([chunk[r] for chunk in out]) for r in range(len(out[0]))] if out else []
 
+    def occupied_mass(self, configs: torch.LongTensor) -> torch.Tensor:
+        """``(B, R)``: per expression, the Locate mass on occupied cells — near 1 when some anchor
+        (or several, equally) fits, near 0 when the null class or the empty cells win (no referent)."""
+        configs = self._check(configs)
+        rows = []
+        with torch.no_grad():
+            for s in range(0, configs.shape[0], self.chunk):
+                part = configs[s:s + self.chunk]
+                maps: dict = {}
+                ctx = {"configs": part, "keep": self._keep(part), "B": part.shape[0], "detect": {}, "maps": maps}
+                log_qs: list = []
+                for plan in self._plan:
+                    self._eval_ref(plan, ctx, log_qs)
+                cols = []
+                for m in (maps[k] for k in sorted(maps)):
+                    null = self._null(m).unsqueeze(1)
+                    if isinstance(m, _Dense):
+                        logits = self.scale * m.full
+                        occ = logits[:, self.occupied]
+                        lse_all = torch.logsumexp(torch.cat([logits, null], dim=1), dim=1)
+                    else:
+                        occ = self.scale * m.occ
+                        parts = [occ, null]
+                        if self.n_empty:
+                            parts.append((self.scale * m.bg + math.log(self.n_empty)).unsqueeze(1))
+                        lse_all = torch.logsumexp(torch.cat(parts, dim=1), dim=1)
+                    cols.append(torch.exp(torch.logsumexp(occ, dim=1) - lse_all))
+                rows.append(torch.stack(cols, dim=1))
+        return torch.cat(rows)
+
     def _fast_chunk(self, configs: torch.Tensor) -> torch.Tensor:
         with torch.no_grad():
             return calibrated_log_prob(resolution_feature(self._log_q_chunk(configs)), self.calibration)

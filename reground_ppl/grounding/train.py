@@ -55,6 +55,9 @@ class TrainConfig:
     # share of direction / distance relations drawn with a uniform target–reference distance, so that
     # the far offsets of the Shift kernels are trained as well as the near ones (data.generate)
     far_rate: float = 0.5
+    # share of unmentioned attributes left out of training objects (data.generate): scenes may omit
+    # any attribute, and a grounder trained on complete objects reads a missing one against the noun
+    missing_rate: float = 0.2
     calibration_samples: int = 3000
     threads: int = 1  # 1 beats 2 on shared cores: OpenMP threads spin when the other core is busy
 
@@ -191,11 +194,13 @@ def train(config: TrainConfig, progress: bool = True, log: Callable[[str], None]
         errors: list[float] = []
         ts = time.perf_counter()
         max_steps = config.max_steps.get(scenario, 2000)
+        bar.set_description(f"scenario {scenario}")
         step = 0
         while step < max_steps:
             step += 1
             samples = generate_batch(scenario, config.batch, seeds.getrandbits(62), constraints,
-                                     negative_rate=config.negative_rate, far_rate=config.far_rate)
+                                     negative_rate=config.negative_rate, far_rate=config.far_rate,
+                                     missing_rate=config.missing_rate)
             x, groups = collate(samples, builder)
             loss = batch_loss(grounder, x, groups)
             opt.zero_grad()
@@ -216,7 +221,10 @@ def train(config: TrainConfig, progress: bool = True, log: Callable[[str], None]
                     log(f"scenario {scenario} step {step} loss {lv:.4f} test error {err:.4f} moving {avg:.4f}")
                 if len(errors) >= config.window and avg <= config.threshold and step >= config.min_steps.get(scenario, 0):
                     break
-        bar.update(max_steps - step)
+        # early stopping: drop the steps not run from the total, so the bar counts the steps actually
+        # run and its ETA covers only the scenarios still to come (an upper bound: they may stop early)
+        bar.total -= max_steps - step
+        bar.refresh()
         record["scenarios"][str(scenario)] = {"steps": step, "samples": step * config.batch,
                                               "seconds": round(time.perf_counter() - ts, 1), "curve": curve,
                                               "final_moving_error": sum(errors[-config.window:]) / max(len(errors[-config.window:]), 1)}
@@ -224,7 +232,8 @@ def train(config: TrainConfig, progress: bool = True, log: Callable[[str], None]
     grounder.eval()
     # Platt scaling on fresh constrained worlds: half positive, a quarter absent, a quarter ambiguous
     tc = time.perf_counter()
-    cal = generate_batch(6, config.calibration_samples, seeds.getrandbits(62), constraints, negative_rate=0.5)
+    cal = generate_batch(6, config.calibration_samples, seeds.getrandbits(62), constraints, negative_rate=0.5,
+                         missing_rate=config.missing_rate)
     z, y = calibration_features(grounder, cal, builder)
     a, b = fit_platt(z, y)
     grounder.calibration.copy_(torch.tensor([a, b]))

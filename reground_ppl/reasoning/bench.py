@@ -357,7 +357,7 @@ def relabel_benchmark(grounder, n_scenes: int = 1000, seed: int = 0, samples: in
         nouns = program_nouns(case.program)
         before = [a.top_label for a in case.scene.anchors]
         bayes = exact_posterior(cands, lik.log_prob, nouns=nouns)
-        asked = clarification(case.scene, bayes, case.program) is not None
+        asked = clarification(case.scene, bayes, case.program, likelihood=lik) is not None
         decisions = {
             "bayes (joint MAP)": bayes.map_labels,
             # what BeliefState commits: no revision when it asks the person instead

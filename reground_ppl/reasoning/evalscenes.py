@@ -2,8 +2,9 @@ r"""An independent generator of evaluation scenes for relabelling (issue 8) — 
 
 Written from CONTRACT.md's semantics alone, in metres and in the table frame, and sharing no code
 with the grounder's training worlds (:mod:`reground_ppl.grounding.data`, which places objects on grid
-cells): positions are continuous over the whole workspace, edges and corners included; perception
-priors follow the anchoring system's rule (top-1 label alone above 0.95, top-2 above 0.65, else
+cells): positions are continuous over the whole workspace, edges and corners included; every attribute
+is a word, a perception-like distribution, or — where nothing depends on it — left out (CONTRACT.md
+makes them optional); perception priors follow the anchoring system's rule (top-1 label alone above 0.95, top-2 above 0.65, else
 top-3); categories, colours, sizes and shapes are drawn from the whole vocabulary; a category may
 appear several times with contrasting colours; and *lures* — anchors whose top label is something
 else but which list a named noun second — are everywhere.
@@ -60,6 +61,8 @@ DIAGONALS = {"front left of": (-1.0, 1.0), "front right of": (-1.0, -1.0), "back
 CLOSE = {"next to": (0.06, 0.09), "near": (0.06, 0.14)}
 RELATIONS = tuple(AXES) + tuple(DIAGONALS) + tuple(CLOSE)
 REFERENT_TOP = (0.65, 0.99)  # consistent scenes: the referents' own top-label probability
+MISSING = 0.2  # an attribute nothing depends on is left out this often (CONTRACT: all optional)
+SOFT = 0.3  # an attribute is a distribution, as perception writes it, this often
 MIN_GAP = 0.06  # metres between object centres
 EDGE = 0.01  # how close to the workspace's border a centre may be
 PICK_VERBS = ("pick up", "grab", "fetch", "get", "take", "hand me")
@@ -199,7 +202,6 @@ class _Builder:
         v = vocabulary()
         self.cats = list(v.categories)
         self.colours = list(v.words_of_kind("colour"))
-        self.sizes = ["big", "small", "large", "little"]
         self.shapes = list(v.words_of_kind("shape"))
         self.anchors: list[Anchor] = []
         self.truth: dict[str, str] = {}
@@ -217,15 +219,30 @@ class _Builder:
         pool = [c for c in self.cats if c not in self.reserved and c not in besides]
         return self.rng.choice(pool) if n is None else self.rng.sample(pool, n)
 
+    def attribute(self, words: list[str], word: str | None = None, missing: float = MISSING):
+        """A word, a perception-like distribution ``{word: 0.85–0.98, other: rest}``, or (only when
+        ``word`` is not given: nothing depends on it) left out."""
+        rng = self.rng
+        u = rng.random()
+        if word is None:
+            if u < missing:
+                return None
+            word = rng.choice(words)
+        if rng.random() < SOFT:
+            p = round(rng.uniform(0.85, 0.98), 4)
+            return {word: p, rng.choice([w for w in words if w != word]): round(1.0 - p, 4)}
+        return word
+
     def add(self, truth: str, labels: dict[str, float], pos: tuple[float, float], colour: str | None = None) -> str:
+        """An anchor; ``colour`` when the case depends on it (said, or a contrast), else any or none."""
         rng = self.rng
         name = max(labels, key=labels.get)
         self.counts[name] = self.counts.get(name, 0) + 1
         aid = f"{name}-{self.counts[name]}"
-        colour = colour if colour is not None else rng.choice(self.colours)
         z = round(rng.uniform(0.02, 0.06), 4)
-        self.anchors.append(Anchor(aid, (round(pos[0], 4), round(pos[1], 4), z), labels, colour,
-                                   rng.choice(self.sizes), rng.choice(self.shapes)))
+        self.anchors.append(Anchor(aid, (round(pos[0], 4), round(pos[1], 4), z), labels,
+                                   self.attribute(self.colours, colour), self.attribute(["big", "small"]),
+                                   self.attribute(self.shapes)))
         self.truth[aid] = truth
         return aid
 
@@ -305,10 +322,10 @@ def _build(kind: str, seed: int, n: int) -> EvalCase | None:
         named, w1, w2 = b.fresh(3)
         top, share = rng.uniform(0.45, 0.7), rng.uniform(0.6, 0.95)
         second = round(min((1 - top) * share, top - 0.02), 4)
-        colour, size, shape = rng.choice(colours), rng.choice(b.sizes), rng.choice(b.shapes)
+        colour, size, shape = (b.attribute(colours), b.attribute(["big", "small"]), b.attribute(b.shapes))
         ids = []
-        for w in (w1, w2):
-            aid = b.add(w, {w: round(top, 4), named: second}, b.table.place(), colour)
+        for w in (w1, w2):  # alike: the same attributes (or the same ones missing)
+            aid = b.add(w, {w: round(top, 4), named: second}, b.table.place())
             b.anchors[-1] = Anchor(aid, b.anchors[-1].position, b.anchors[-1].labels, colour, size, shape)
             ids.append(aid)
         # which one is the named object is not knowable: the truth is either; a question is due

@@ -410,8 +410,10 @@ def decide(scene: Scene, program: Program, post: Posterior, likelihood: Any = No
 
     1. **Nothing held** — a step says "it" and the robot holds nothing: nothing is revised.
     2. **No referent** — under the MAP configuration :math:`c^*` the grounding probability
-       :math:`p(g \mid c^*, i)` is below :data:`NO_REFERENT_P`: no labelling grounds the instruction,
-       the posterior only redistributes the floor, and nothing is revised.
+       :math:`p(g \mid c^*, i)` is below :data:`NO_REFERENT_P` and some expression's Locate puts
+       less than half its mass on occupied cells (:meth:`GroundingLikelihood.occupied_mass`; two
+       equally good anchors keep it near 1 — that is ambiguity, step 4): no labelling grounds the
+       instruction, the posterior only redistributes the floor, and nothing is revised.
     3. **The uniqueness of "the"** — the MAP relabels an anchor *away* from a noun the instruction
        names although perception gave that noun at least :data:`KEEP_PRIOR`: that relabel serves
        only to make "the N" unique, so it is withheld and the person is asked which one is meant.
@@ -431,10 +433,10 @@ def decide(scene: Scene, program: Program, post: Posterior, likelihood: Any = No
     map_nouns = cands.to_nouns(post.map_index.unsqueeze(0))
     map_lik = math.exp(float(likelihood.log_prob(map_nouns)[0]))
     ids = [a.id for a in scene.anchors]
-    if map_lik < NO_REFERENT_P:
+    mass = likelihood.occupied_mass(map_nouns)[0] if likelihood.refs else torch.ones(0)
+    if map_lik < NO_REFERENT_P and bool((mass < 0.5).any()):  # low, and not because of two fits
         refs = referent_shares(likelihood, post, program, seed)
-        missing = next((r.noun for r, sh in zip(likelihood.refs, refs) if max(sh.values(), default=0) < 0.5),
-                       likelihood.refs[0].noun if likelihood.refs else None)
+        missing = likelihood.refs[int(torch.argmin(mass))].noun
         what = f"'the {missing.replace('_', ' ')}'" if missing else "the instruction"
         return Decision("no referent", reason=f"no object fits {what} under any labelling (p = {map_lik:.3g})",
                         kept=tuple(ids), referents=refs, map_likelihood=map_lik)
