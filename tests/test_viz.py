@@ -333,3 +333,29 @@ def test_key_prints_and_reads_back(capsys):
     for bad in ("", "a :: b", "two\nlines"):
         with pytest.raises(PlotError):
             viz.key(bad, 1)
+
+
+def test_frame_strip():
+    frames = [np.full((30, 40, 3), k, np.uint8) for k in range(10)]
+    fig = viz.plot_frame_strip(frames, title="arm", n=4, seconds_per_frame=0.5)
+    check_figure(fig)
+    assert [ax.get_title() for ax in fig.axes] == ["frame 1/10, t = 0.0 s", "frame 4/10, t = 1.5 s",
+                                                  "frame 7/10, t = 3.0 s", "frame 10/10, t = 4.5 s"]
+    assert len(viz.plot_frame_strip(frames[:2], title="two", n=6).axes) == 2
+    with pytest.raises(PlotError):
+        viz.plot_frame_strip([], title="none")
+    with pytest.raises(PlotError):
+        viz.plot_frame_strip(frames, title="zero", n=0)
+
+
+def test_prior_posterior_from_relabel_json(grounder, showcase):
+    r = relabel(showcase.with_held("ball-1"), parse_instruction("drop it in front of the mug"), grounder=grounder,
+                method="exact")
+    a, b = viz.plot_prior_posterior(r), viz.plot_prior_posterior(r.to_json())
+    heights = [[p.get_height() for p in f.axes[0].patches] for f in (a, b)]
+    assert heights[0] == pytest.approx(heights[1], abs=1e-6)
+
+
+def test_label_distribution_legend_names_every_rank(showcase):
+    fig = viz.plot_label_distributions(showcase)
+    assert [t.get_text() for t in fig.axes[0].get_legend().get_texts()] == ["label ranked 1", "label ranked 2"]

@@ -62,45 +62,47 @@ def plot_benchmark(summary: list[dict], ax=None, *, title: str = ""):
     return fig
 
 
+def _per_method(rows: list[dict], column: str, methods: Sequence[str] | None, what: str):
+    """``(methods, categories, {method: {category: correct_pct}})`` of rows grouped by ``column``."""
+    require_columns(rows, (column, "method", "correct_pct"), what)
+    methods = list(methods or dict.fromkeys(r["method"] for r in rows))
+    cats = list(dict.fromkeys(r[column] for r in rows))
+    got = {m: {r[column]: r["correct_pct"] for r in rows if r["method"] == m} for m in methods}
+    missing = [m for m in methods if not got[m]]
+    if missing:
+        raise PlotError(f"{what}: no rows for method {missing[0]!r}")
+    return methods, cats, got
+
+
+def _percent_axes(ax, labels: list[str], xlabel: str, title: str) -> None:
+    ax.set_xticks(range(len(labels)))
+    ax.set_xticklabels(labels, fontsize=7)
+    ax.set_ylim(0, 105)
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel("correct (%)")
+    ax.legend(fontsize=6.5, loc="lower left")
+    ax.set_title(title)
+
+
 def plot_by_kind(rows: list[dict], ax=None, *, methods: Sequence[str] | None = None, title: str = ""):
     """Grouped bars: % correct per relation kind (``kind``, ``method``, ``correct_pct``)."""
-    require_columns(rows, ("kind", "method", "correct_pct"), "benchmark by kind")
-    methods = list(methods or dict.fromkeys(r["method"] for r in rows))
-    kinds = list(dict.fromkeys(r["kind"] for r in rows))
+    methods, kinds, got = _per_method(rows, "kind", methods, "benchmark by kind")
     fig, ax = new_axes(ax, (7.0, 3.4))
     x = np.arange(len(kinds))
     w = 0.8 / len(methods)
     for k, m in enumerate(methods):
-        got = {r["kind"]: r["correct_pct"] for r in rows if r["method"] == m}
-        if not got:
-            raise PlotError(f"benchmark by kind: no rows for method {m!r}")
-        ax.bar(x + (k - (len(methods) - 1) / 2) * w, [got.get(c, 0.0) for c in kinds], w, label=m)
-    ax.set_xticks(x)
-    ax.set_xticklabels(kinds, fontsize=7)
-    ax.set_ylim(0, 105)
-    ax.set_xlabel("what the mislabelled anchor is in the instruction")
-    ax.set_ylabel("correct (%)")
-    ax.legend(fontsize=6.5, loc="lower left")
-    ax.set_title(title or "inconsistent scenes: correct by kind")
+        ax.bar(x + (k - (len(methods) - 1) / 2) * w, [got[m].get(c, 0.0) for c in kinds], w, label=m)
+    _percent_axes(ax, kinds, "what the mislabelled anchor is in the instruction",
+                  title or "inconsistent scenes: correct by kind")
     return fig
 
 
 def plot_by_distance(rows: list[dict], ax=None, *, methods: Sequence[str] | None = None, title: str = ""):
     """% correct per target–reference distance bucket (``distance_cells``, ``method``, ``correct_pct``)."""
-    require_columns(rows, ("distance_cells", "method", "correct_pct"), "benchmark by distance")
-    methods = list(methods or dict.fromkeys(r["method"] for r in rows))
-    buckets = list(dict.fromkeys(r["distance_cells"] for r in rows))
+    methods, buckets, got = _per_method(rows, "distance_cells", methods, "benchmark by distance")
     fig, ax = new_axes(ax, (5.0, 3.4))
     for m in methods:
-        got = {r["distance_cells"]: r["correct_pct"] for r in rows if r["method"] == m}
-        if not got:
-            raise PlotError(f"benchmark by distance: no rows for method {m!r}")
-        ax.plot(range(len(buckets)), [got.get(b, np.nan) for b in buckets], marker="o", label=m)
-    ax.set_xticks(range(len(buckets)))
-    ax.set_xticklabels([str(b) for b in buckets])
-    ax.set_ylim(0, 105)
-    ax.set_xlabel("target–reference distance (grid cells of 5 cm, Chebyshev)")
-    ax.set_ylabel("correct (%)")
-    ax.legend(fontsize=6.5, loc="lower left")
-    ax.set_title(title or "relational scenes: correct by distance")
+        ax.plot(range(len(buckets)), [got[m].get(b, np.nan) for b in buckets], marker="o", label=m)
+    _percent_axes(ax, [str(b) for b in buckets], "target–reference distance (grid cells of 5 cm, Chebyshev)",
+                  title or "relational scenes: correct by distance")
     return fig

@@ -95,7 +95,8 @@ def plot_frame_strip(frames: Sequence[np.ndarray], *, title: str, n: int = 6, se
         raise PlotError("frame strip: no frames")
     if n < 1:
         raise PlotError(f"frame strip: n must be >= 1, got {n}")
-    picks = sorted({round(k * (len(frames) - 1) / max(n - 1, 1)) for k in range(min(n, len(frames)))})
+    m = min(n, len(frames))
+    picks = sorted({round(k * (len(frames) - 1) / max(m - 1, 1)) for k in range(m)})
     fig, axes = plt.subplots(1, len(picks), figsize=(2.4 * len(picks), 2.3), squeeze=False)
     for ax, k in zip(axes[0], picks):
         ax.imshow(frames[k])
