@@ -71,8 +71,9 @@ def test_fuzz_instructions_long(capsys):
     assert total >= 10_000
 
 
-def test_fuzz_instructions_through_the_cli(capsys):
+def test_fuzz_instructions_through_the_cli(capsys, monkeypatch, tmp_path):
     """A sample through `reground parse` (argparse, the error line, exit codes) in-process."""
+    monkeypatch.setenv("REGROUND_CACHE_DIR", str(tmp_path))  # the CLI's parse cache, kept out of $HOME
     codes: Counter = Counter()
 
     @settings(max_examples=30, deadline=None, derandomize=True, database=None,

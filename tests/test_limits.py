@@ -4,6 +4,7 @@ per-call thread counts, outputs that appear together or not at all, and the cold
 
 from __future__ import annotations
 
+import json
 import math
 import os
 import signal
@@ -16,7 +17,7 @@ import pytest
 import torch
 
 from reground_ppl.cli import main
-from reground_ppl.errors import InferenceError, OutputError
+from reground_ppl.errors import InferenceError, OutputError, ParseError
 from reground_ppl.files import check_writable, output_dir, output_files
 from reground_ppl.reasoning.exact import exact_posterior
 from reground_ppl.reasoning.factors import TableLikelihood
@@ -290,12 +291,13 @@ def test_relabel_out_is_checked_before_any_work(capsys, tmp_path):
 
 # --- the cold start and the streams ---------------------------------------------------------------
 
-def _modules_after(argv: list[str]) -> set[str]:
+def _modules_after(argv: list[str], **env) -> set[str]:
     script = ("import sys, contextlib, io\nfrom reground_ppl.cli import main\n"
               f"with contextlib.redirect_stdout(io.StringIO()):\n"
               f"    try:\n        main({argv!r})\n    except SystemExit:\n        pass\n"
               "print(' '.join(m for m in ('torch', 'pyro', 'spacy', 'pybullet', 'cv2', 'scipy') if m in sys.modules))")
-    out = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=300, check=True)
+    out = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=300, check=True,
+                         env={**os.environ, **env})
     return set(out.stdout.split())
 
 
@@ -304,8 +306,32 @@ def test_help_imports_nothing_heavy():
     assert _modules_after(["relabel", "--help"]) == set()
 
 
-def test_parse_imports_no_torch():
-    assert _modules_after(["parse", "pick up the red mug"]) == {"spacy"}
+def test_parse_imports_no_torch_and_a_cached_parse_no_spacy(tmp_path):
+    env = {"REGROUND_CACHE_DIR": str(tmp_path)}
+    assert _modules_after(["parse", "pick up the red mug"], **env) == {"spacy"}  # a miss: spaCy, no torch
+    assert _modules_after(["parse", "pick up the red mug"], **env) == set()  # a hit: neither
+
+
+def test_parse_cache_returns_what_the_parser_does(tmp_path, monkeypatch):
+    from reground_ppl.language import cache
+    from reground_ppl.language.parse import parse_instruction
+
+    monkeypatch.setenv("REGROUND_CACHE_DIR", str(tmp_path))
+    texts = ["pick up the apple to the right of the black mug", "drop it in front of the mug",
+             "could you put the red cup that is next to the plate on the box, please"]
+    first = [cache.parse_cached(t) for t in texts]
+    path = cache.cache_path()
+    assert path.exists() and set(json.loads(path.read_text())) == set(texts)
+    assert [cache.parse_cached(t) for t in texts] == first == [parse_instruction(t) for t in texts]
+    doc = json.loads(path.read_text())
+    doc[texts[0]] = [{"action": "pick", "object": {"noun": "no-such-noun"}}]  # an altered entry
+    path.write_text(json.dumps(doc))
+    assert cache.parse_cached(texts[0]) == first[0]
+    with pytest.raises(ParseError):
+        cache.parse_cached("put it")
+    assert "put it" not in json.loads(path.read_text())
+    monkeypatch.setenv("REGROUND_CACHE", "0")
+    assert cache.cache_path() is None and cache.parse_cached(texts[1]) == first[1]
 
 
 def test_stdout_full_is_one_error_line():

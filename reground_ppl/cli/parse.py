@@ -31,9 +31,9 @@ def describe(step) -> str:
 
 
 def run(args: argparse.Namespace) -> int:
-    from ..language.parse import parse_instruction  # spaCy loads only when a command needs it
+    from ..language.cache import parse_cached  # spaCy loads only on a cache miss (language/cache.py)
 
-    program = parse_instruction(args.instruction)
+    program = parse_cached(args.instruction)
     if args.json:
         print_json({"instruction": args.instruction, "steps": program.to_json(), "program": program.layout()})
         return 0

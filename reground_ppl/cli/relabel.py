@@ -94,9 +94,9 @@ def run(args: argparse.Namespace) -> int:
     if args.held is not None:
         scene = scene.with_held(args.held)  # SceneError: held names no anchor
     t = lap("load_scene", t)
-    from ..language import parse_instruction
+    from ..language.cache import parse_cached  # spaCy loads only on a cache miss
 
-    program = parse_instruction(args.instruction)
+    program = parse_cached(args.instruction)
     t = lap("parse", t)
 
     # 3. the model: grounder weights, the likelihood for this scene and program

@@ -1,0 +1,93 @@
+"""A disk cache of parsed instructions, for the command line's cold start.
+
+Loading spaCy costs seconds (importing it and its model: ~3 s of CPU on the shared machine, most
+of ``reground parse``); the parse itself takes ~5 ms. :func:`parse_cached` looks the instruction
+up first, keyed by the exact text and a digest of everything the answer depends on — the
+vocabulary's full file, the parser's source (``parse.py``, ``lexicon.py``, ``program.py``) and the
+spaCy model's version — so a change to any of them misses. A hit is rebuilt with
+:meth:`Program.from_json`, which validates it against the vocabulary like any program. Only
+successful parses are stored (an error is recomputed, so its message is always current).
+
+The file is ``$REGROUND_CACHE_DIR`` or ``$XDG_CACHE_HOME/reground-ppl`` (default
+``~/.cache/reground-ppl``) ``/parse-<digest>.json``, at most :data:`MAX_ENTRIES` entries (the
+oldest dropped), written atomically; ``REGROUND_CACHE=0`` turns it off. A cache that cannot be
+read or written is ignored: it only ever saves time. The library's
+:func:`~.parse.parse_instruction` does not use it; the CLI's ``parse`` and ``relabel`` do.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+from functools import lru_cache
+from importlib import metadata
+from pathlib import Path
+
+from .program import Program
+
+__all__ = ["parse_cached", "cache_path", "MAX_ENTRIES"]
+
+MAX_ENTRIES = 2000
+_SOURCES = ("parse.py", "lexicon.py", "program.py")
+
+
+@lru_cache(maxsize=1)
+def _digest() -> str:
+    h = hashlib.sha256()
+    here = Path(__file__).resolve().parent
+    for name in _SOURCES:
+        h.update((here / name).read_bytes())
+    h.update((here.parent / "data" / "vocabulary.json").read_bytes())
+    from .lexicon import SPACY_MODEL
+
+    try:
+        h.update(metadata.version(SPACY_MODEL.replace("_", "-")).encode())
+        h.update(metadata.version("spacy").encode())
+    except metadata.PackageNotFoundError:  # pragma: no cover - then parsing fails anyway
+        pass
+    return h.hexdigest()[:16]
+
+
+def cache_path() -> Path | None:
+    """Where the cache lives, or ``None`` when it is turned off."""
+    if os.environ.get("REGROUND_CACHE", "1").strip() == "0":
+        return None
+    base = os.environ.get("REGROUND_CACHE_DIR") or os.path.join(
+        os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache"), "reground-ppl")
+    return Path(base) / f"parse-{_digest()}.json"
+
+
+def _read(path: Path) -> dict:
+    try:
+        doc = json.loads(path.read_bytes().decode("utf-8"))
+    except (OSError, ValueError, RecursionError):
+        return {}
+    return doc if isinstance(doc, dict) else {}
+
+
+def parse_cached(text: str) -> Program:
+    """:func:`~.parse.parse_instruction` through the disk cache (module docs)."""
+    path = cache_path() if isinstance(text, str) else None
+    entries = _read(path) if path is not None else {}
+    hit = entries.get(text)
+    if hit is not None:
+        try:
+            return Program.from_json(hit)
+        except (ValueError, TypeError, AttributeError, RecursionError):  # an altered entry: parse again
+            pass
+    from .parse import parse_instruction
+
+    program = parse_instruction(text)
+    if path is not None:
+        entries.pop(text, None)
+        entries[text] = program.to_json()
+        while len(entries) > MAX_ENTRIES:
+            entries.pop(next(iter(entries)))
+        try:
+            from ..files import atomic_write
+
+            atomic_write(path, json.dumps(entries, ensure_ascii=True))
+        except OSError:
+            pass
+    return program
