@@ -1,6 +1,6 @@
 """Importance sampling to a stated accuracy: on 20 seeded scenes of 50 anchors × top-5 labels,
 `relabel --method auto`'s sampler (instruction proposal, rounds until the largest marginal's
-Monte Carlo standard error is ≤ 0.01) against a reference of 10^6 samples. Reports, per scene,
+Monte Carlo standard error is ≤ 0.005, or ``--target-error``) against a reference of 10^6 samples. Reports, per scene,
 the samples it drew, the error it claimed, the max |marginal error| it made and its time; the
 targets are max error ≤ 0.02 on every scene and ≤ 1 s median. Writes ``importance_target.csv``.
 
@@ -44,7 +44,7 @@ def study(grounder, scenes: int = 20, n: int = 50, k: int = 5, reference_samples
         post = importance_posterior(q, lik.log_prob, None, seed=seed + s, target_error=target_error)
         dt = time.perf_counter() - t
         err = (post.marginals - ref.marginals).abs()
-        rows.append({"scene": s, "n": n, "k": k, "samples": post.samples, "rounds": post.extra["rounds"],
+        rows.append({"scene": s, "n": n, "k": k, "target_error": target_error, "samples": post.samples, "rounds": post.extra["rounds"],
                      "claimed_error": post.extra["mc_error"], "max_abs_error": float(err.max()),
                      "seconds": dt, "ess": post.ess, "reference_samples": reference_samples,
                      "reference_mc_error": _reference_error(ref)})
@@ -59,15 +59,18 @@ def main(argv=None) -> list[dict]:
     p = parser(__doc__, __file__)
     p.add_argument("--scenes", type=int, default=20)
     p.add_argument("--reference-samples", type=int, default=1_000_000)
+    p.add_argument("--target-error", type=float, default=TARGET_ERROR,
+                   help=f"the standard error to stop at (default: auto's, {TARGET_ERROR})")
     args = p.parse_args(argv)
     grounder = setup(args)
     if args.quick:
         rows = study(grounder, scenes=2, n=20, k=3, reference_samples=100_000)
     else:
-        rows = study(grounder, scenes=args.scenes, reference_samples=args.reference_samples)
+        rows = study(grounder, scenes=args.scenes, reference_samples=args.reference_samples,
+                     target_error=args.target_error)
     name = "importance_target_quick" if args.quick else "importance_target"
     write_csv(rows, os.path.join(args.out, f"{name}.csv"))
-    print(f"# importance sampling to a target error of {TARGET_ERROR} ({machine()})")
+    print(f"# importance sampling to a target error of {rows[0]['target_error']} ({machine()})")
     table(rows, ["scene", "samples", "rounds", "claimed_error", "max_abs_error", "seconds", "ess"])
     worst = max(r["max_abs_error"] for r in rows)
     median = statistics.median(r["seconds"] for r in rows)

@@ -22,7 +22,7 @@ from reground_ppl.files import check_writable, output_dir, output_files
 from reground_ppl.reasoning.exact import exact_posterior
 from reground_ppl.reasoning.factors import TableLikelihood
 from reground_ppl.reasoning.importance import (effective_sample_size, importance_posterior, pareto_k, prior_proposal)
-from reground_ppl.reasoning.limits import MAX_BUDGET, MAX_SAMPLES, MAX_SEED, threads
+from reground_ppl.reasoning.limits import MAX_BUDGET, MAX_SAMPLES, MAX_SEED, TARGET_ERROR, threads
 from reground_ppl.reasoning.model import Candidates
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -167,8 +167,8 @@ def test_auto_samples_to_the_target_error():
     program = Program((Pick(Ref(scene.anchors[0].top_label)),))
     result = relabel(scene, program, lik, method="auto", budget=1 << 10)
     assert result.method == "importance"
-    assert result.posterior.extra["target_error"] == 0.01
-    assert result.posterior.extra["mc_error"] <= 0.01
+    assert result.posterior.extra["target_error"] == TARGET_ERROR
+    assert result.posterior.extra["mc_error"] <= TARGET_ERROR
 
 
 @pytest.mark.slow

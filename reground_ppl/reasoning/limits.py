@@ -35,7 +35,11 @@ MAX_BUDGET = 1 << 24  # 16,777,216 configurations
 DEFAULT_SAMPLES = 10_000
 MAX_SAMPLES = 10_000_000
 MAX_SEED = (1 << 64) - 1
-TARGET_ERROR = 0.01  # `auto`'s importance sampling: largest marginal's Monte Carlo standard error
+# `auto`'s importance sampling: the largest marginal's Monte Carlo standard error. Not 0.01: with
+# 250 marginals (50 anchors × top-5) the worst error is ~3 standard errors, and a stop at 0.01 gave
+# max errors up to 0.034 on the 20-scene benchmark (inference/results/importance_target_se0.01.csv);
+# 0.005 keeps every scene's max error under 0.02 (README, "Robustness and cold start").
+TARGET_ERROR = 0.005
 TARGET_MAX_SAMPLES = 1_000_000  # the sample budget of a target-accuracy run unless one is given
 THREADS_ENV = "REGROUND_THREADS"
 

@@ -159,7 +159,7 @@ def relabel(scene: Scene, program: Program, likelihood: Any = None, *, grounder:
     :param samples: importance samples (default 10,000), or the most to draw with a target error.
     :param target_error: importance sampling in rounds until the largest marginal's Monte Carlo
         standard error is at most this (:func:`~.importance.importance_posterior`); ``auto``
-        uses :data:`~.limits.TARGET_ERROR` (0.01) when it samples.
+        uses :data:`~.limits.TARGET_ERROR` (0.005) when it samples.
     """
     _validate(method, top_k, samples, seed, budget, proposal)
     if likelihood is None:
