@@ -158,3 +158,30 @@ def test_instructions_parse_back_to_the_program(scenario, seed):
     s = generate(scenario, rng, None, rng.choice(["positive", "absent", "ambiguous"]))
     text = render(s.program, rng)
     assert parse_instruction(text) == s.program, text
+
+
+@settings(max_examples=30, deadline=None)
+@given(st.sampled_from((1, 2, 3, 4, 5, 6)), st.integers(0, 10_000), st.sampled_from(("positive", "absent", "ambiguous")))
+def test_left_out_attributes_keep_the_targets_and_encode_like_a_scene(scenario, seed, variant):
+    from reground_ppl.grounding.data import GridBuilder, _targets
+    from reground_ppl.grounding.grid import encode_scene, grids, label_indices
+
+    v = vocabulary()
+    s = generate(scenario, random.Random(seed), Constraints.draw(0), variant, missing_rate=0.6)
+    assert _targets(s.world, s.program, v) == s.targets  # the oracle reads only the said words
+    said = {v.adjective(a).kind for st_ in s.program.steps for r in st_.refs() for x in r.walk() for a in x.adjectives}
+    for o in s.world.objects:  # a said kind is never left out
+        assert all(getattr(o, k) is not None for k in said)
+    scene = s.world.to_scene(seed)
+    x = grids(encode_scene(scene), label_indices(scene, None, v).unsqueeze(0))[0]
+    assert torch.equal(x, GridBuilder()([s.world])[0])
+
+
+def test_missing_rate_zero_is_the_test_generator_and_training_leaves_some_out():
+    a = generate_batch(4, 40, 11, None)
+    b = generate_batch(4, 40, 11, None, missing_rate=0.0)
+    assert [s.world.objects for s in a] == [s.world.objects for s in b]
+    c = generate_batch(4, 200, 11, Constraints.draw(0), missing_rate=0.2)
+    objs = [o for s in c for o in s.world.objects]
+    share = sum(o.shape is None for o in objs) / len(objs)
+    assert 0.05 < share < 0.25

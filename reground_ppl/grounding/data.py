@@ -50,6 +50,7 @@ from ..errors import SimulationError
 from ..frame import GridSpec
 from ..language.program import IT, Pick, Place, Program, Ref, Relation
 from ..vocabulary import Vocabulary, vocabulary
+from .grid import unknown_attribute
 from .semantics import holds
 
 __all__ = ["Obj", "World", "Sample", "Constraints", "generate", "generate_batch", "resolve", "render",
@@ -738,17 +739,15 @@ class GridBuilder:
         self.noun = {n: v.noun_channel(n) for n in v.noun_names}
         self.adj = {a: v.adjective_channel(a) for a in v.adjective_names}
         self.groups = {a: [self.adj[g] for g in v.group_of(a)] for a in v.adjective_names}
+        self.unknown = {kind: unknown_attribute(kind, v) for kind in ("colour", "size", "shape")}
 
     def vector(self, o: Obj) -> list[tuple[int, float]]:
         out = [(self.noun[o.category], 1.0)] + [(c, 1.0) for c in self.obj]
-        if isinstance(o.colour, str):
-            out.append((self.adj[o.colour], 1.0))
-        elif o.colour is not None:
-            out += [(self.adj[w], float(p)) for w, p in o.colour.items()]
-        if o.size is not None:
-            out += [(c, 1.0) for c in self.groups[o.size]]
-        if o.shape is not None:
-            out.append((self.adj[o.shape], 1.0))
+        # a left-out attribute is unknown: spread over its kind's words, as grid.py reads a scene
+        for value, kind in ((o.colour, "colour"), (o.size, "size"), (o.shape, "shape")):
+            dist = self.unknown[kind] if value is None else {value: 1.0} if isinstance(value, str) else value
+            for w, p in dist.items():
+                out += [(c, float(p)) for c in self.groups[w]]
         return out
 
     def __call__(self, worlds: list[World]) -> torch.Tensor:

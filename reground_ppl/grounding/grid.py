@@ -6,7 +6,11 @@ channels, then 26 adjective channels) placed in the cell its position falls in:
 * its category channel (the label chosen for it — the top label, or the one a label configuration
   assigns) and the generic ``object`` channel, which every anchor has;
 * its colour / size / shape channels: 1 for a word, the probabilities for a distribution
-  (a *soft* multi-hot); a size also sets its near-synonyms (``big`` sets ``large``).
+  (a *soft* multi-hot); a size also sets its near-synonyms (``big`` sets ``large``). An attribute
+  the scene leaves out (CONTRACT.md: all optional) is *unknown*, not absent: it is spread evenly
+  over its kind's words (:func:`unknown_attribute`; sizes: big / small 0.5 each). Zeros would read as
+  "none of these", and the trained Detect modules then score the noun itself low (issue 8: a
+  reference without size and shape lost its relation, p(g) 0.02 → 0.91 with this reading).
 
 **Two anchors in one cell** are not lost: the cell holds the element-wise maximum (the multi-hot
 union) of both vectors, and :attr:`SceneEncoding.collisions` lists such cells so a caller can warn or
@@ -27,7 +31,9 @@ from ..errors import GridError, VocabularyError
 from ..frame import GridSpec
 from ..vocabulary import Vocabulary, vocabulary
 
-__all__ = ["SceneEncoding", "encode_scene", "grids", "grid", "label_indices", "attribute_vector"]
+__all__ = ["SceneEncoding", "encode_scene", "grids", "grid", "label_indices", "attribute_vector", "unknown_attribute"]
+
+ATTRIBUTE_KINDS = {"color": "colour", "size": "size", "shape": "shape"}  # scene key → adjective kind
 
 
 @dataclass(frozen=True)
@@ -48,14 +54,24 @@ class SceneEncoding:
         return len(self.ids)
 
 
+def unknown_attribute(kind: str, vocab: Vocabulary) -> dict[str, float]:
+    """An attribute of ``kind`` that is not given: uniform over the kind's words, one per group of
+    near-synonyms (big and large are one size)."""
+    words: list[str] = []
+    for w in vocab.words_of_kind(kind):
+        if not any(w in vocab.group_of(u) for u in words):
+            words.append(w)
+    return {w: 1.0 / len(words) for w in words}
+
+
 def attribute_vector(anchor, vocab: Vocabulary) -> torch.Tensor:
     """An anchor's channels apart from its category: ``object``, colour, size and shape."""
     v = torch.zeros(vocab.n_channels)
     for n in vocab.nouns:
         if n.generic:
             v[vocab.noun_channel(n.name)] = 1.0
-    for key in ("color", "size", "shape"):
-        for word, p in anchor.attribute(key).items():
+    for key, kind in ATTRIBUTE_KINDS.items():
+        for word, p in (anchor.attribute(key) or unknown_attribute(kind, vocab)).items():
             try:
                 group = vocab.group_of(word)
             except VocabularyError:

@@ -55,9 +55,10 @@ class TrainConfig:
     # share of direction / distance relations drawn with a uniform target–reference distance, so that
     # the far offsets of the Shift kernels are trained as well as the near ones (data.generate)
     far_rate: float = 0.5
-    # share of unmentioned attributes left out of training objects (data.generate): scenes may omit
-    # any attribute, and a grounder trained on complete objects reads a missing one against the noun
-    missing_rate: float = 0.2
+    # share of unmentioned attributes left out of training objects (data.generate). 0 for the shipped
+    # weights: grid.py reads a left-out attribute as uniform over its words, which already keeps the
+    # noun's score (issue 8's front-edge case: p(g) 0.02 → 0.91); > 0 trains on such scenes too
+    missing_rate: float = 0.0
     calibration_samples: int = 3000
     threads: int = 1  # 1 beats 2 on shared cores: OpenMP threads spin when the other core is busy
 
