@@ -24,7 +24,7 @@ def test_every_contract_command_is_offered():
     (["train", "--model", "nope"], "--model"),
     (["train", "--model", "classifier", "--out", "/nonexistent-dir/c.safetensors"], "does not exist"),
     (["relabel", "examples/showcase.json", "drop it in front of the mug", "--method", "magic"], "magic"),
-    (["demo", "--scene", "/nonexistent.json"], "nonexistent.json"),
+    (["demo", "--out", "/etc/hostname/x"], "hostname"),
 ])
 def test_usage_faults_are_one_error_line(argv, needle, capsys):
     with pytest.raises(SystemExit) as exc:
@@ -45,13 +45,19 @@ def test_perceived_scene_with_truth_loads(tmp_path):
 
 
 def test_demo_runs_the_showcase(tmp_path):
-    proc = subprocess.run([sys.executable, "-m", "reground_ppl", "demo", "--out", str(tmp_path)],
+    """`reground demo` (what `make demo` runs): the showcase in simulation, checked by physics."""
+    out = tmp_path / "demo"
+    proc = subprocess.run([sys.executable, "-m", "reground_ppl", "demo", "--json", "--out", str(out)],
                           capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, proc.stderr
-    assert "Position[in front of](it, Locate(Detect[mug]))" in proc.stdout
-    doc = json.loads((tmp_path / "demo.json").read_text())
-    pick, place = doc["relabelling"]
-    assert pick["grounding"]["steps"][0]["target"] == "ball-1"
-    pot = next(a for a in place["anchors"] if a["id"] == "pot-1")
-    assert pot["before"] == "pot" and pot["after"] == "mug" and pot["posterior"]["mug"] >= 0.9
-    assert [a["id"] for a in place["anchors"] if a["relabelled"]] == ["pot-1"]
+    doc = json.loads(proc.stdout)
+    assert doc["check"]["passed"] and doc["check"]["relabel"]["p_mug"] >= 0.9
+    pick, place = doc["steps"]
+    assert "Detect[ball]" in pick["program"] and "Detect[can]" in pick["program"]
+    assert "Position[in front of](it, Locate(Detect[mug]))" == place["program"]
+    assert pick["actions"][0]["executed"] and place["actions"][-1]["executed"]
+    mug = doc["check"]["relabel"]["anchor"]
+    assert place["revised"][mug]["before"] == "pot" and place["revised"][mug]["after"] == "mug"
+    for name in ("demo.json", "before.png", "after-pick.png", "after-place.png", "motion.gif"):
+        assert (out / name).stat().st_size > 0, name
+    assert json.loads((out / "demo.json").read_text())["check"]["passed"]

@@ -1,0 +1,150 @@
+"""The closed loop in simulation: the showcase end to end (physics check), the carried object's
+anchor identity, a revised label surviving later perception, a question stopping the robot,
+"it" with nothing held and an instruction without referent moving nothing, and the benchmark
+giving identical rows serially and on Ray."""
+
+import math
+
+import numpy as np
+import pytest
+
+from reground_ppl.loop.showcase import INSTRUCTIONS, SHOWCASE_SEED, SHOWCASE_YAW, check, showcase_objects
+
+
+@pytest.fixture(scope="module")
+def resources():
+    import torch
+
+    from reground_ppl.grounding.weights import load_grounder
+    from reground_ppl.perception.pipeline import Perceiver
+
+    torch.set_num_threads(1)
+    return Perceiver(), load_grounder()
+
+
+def _loop(objects, seed, resources):
+    from reground_ppl.loop.session import build_loop
+
+    perceiver, grounder = resources
+    return build_loop(objects, noise_seed=seed, seed=seed, perceiver=perceiver, grounder=grounder)
+
+
+def _poses(world):
+    return {i: np.array(world.pose4(i)[:3]) for i in world.objects}
+
+
+@pytest.fixture(scope="module")
+def showcase(resources):
+    loop = _loop(showcase_objects(SHOWCASE_SEED, SHOWCASE_YAW), SHOWCASE_SEED, resources)
+    initial = {a.id: a for a in loop.perceived_scene().anchors}
+    reports = [loop.tell(text) for text in INSTRUCTIONS]
+    yield loop, initial, reports
+    loop.close()
+
+
+def test_showcase_passes_the_physics_check(showcase):
+    loop, initial, (pick, place) = showcase
+    result = check(loop.world.truth())
+    assert result.passed, result
+    assert pick.grounding["steps"][0]["target"] == "ball-1"
+    assert pick.actions[0]["action"] == "pick" and pick.actions[0]["executed"]
+    assert place.revised["pot-1"]["before"] == "pot" and place.revised["pot-1"]["after"] == "mug"
+    assert place.revised["pot-1"]["posterior"]["mug"] >= 0.9
+    assert [a for a, v in place.revised.items() if v["before"] != v["after"]] == ["pot-1"]
+
+
+def test_the_carried_object_keeps_its_anchor(showcase):
+    loop, initial, (pick, place) = showcase
+    assert pick.held == "ball-1" and place.held is None
+    after = {a["id"]: a for a in place.anchors}
+    assert set(after) == set(initial)  # no anchor lost, none acquired
+    spot = place.grounding["steps"][0]["position"]
+    ball = after["ball-1"]["position"]
+    assert math.hypot(ball[0] - spot[0], ball[1] - spot[1]) < 0.05  # re-acquired where it was put
+    assert math.hypot(ball[0] - initial["ball-1"].position[0], ball[1] - initial["ball-1"].position[1]) > 0.1
+
+
+def test_a_revised_label_survives_the_next_perception(showcase):
+    loop = showcase[0]
+    loop.perceive(3)
+    labels = loop.perceived_scene().anchor("pot-1").labels
+    assert max(labels, key=labels.get) == "mug" and labels["mug"] >= 0.9
+
+
+def test_it_with_nothing_held_and_no_referent_move_nothing(resources):
+    from reground_ppl.perception.sim import random_scene
+
+    loop = _loop(random_scene(1, 6), 1, resources)
+    with loop:
+        before = _poses(loop.world)
+        r1 = loop.tell("put it in front of the bowl")
+        r2 = loop.tell("pick up the apple")
+        after = _poses(loop.world)
+    for r in (r1, r2):
+        assert r.actions == [] and r.answer is not None and r.clarification is None and r.revised == {}
+    assert all(np.linalg.norm(after[i] - before[i]) < 2e-3 for i in before)
+    assert loop.held is None
+
+
+def twin_mugs(seed=3):
+    """Two black mugs, both turned handle-away: 'the mug' could be either."""
+    from dataclasses import replace
+
+    from reground_ppl.loop.tasks import scatter
+    from reground_ppl.perception.sim import make_object
+
+    rng = np.random.default_rng([seed, 5])
+    objs = [replace(make_object("sim-1", "mug", rng, color="black"), yaw=math.pi / 2),
+            replace(make_object("sim-2", "mug", rng, color="black"), yaw=math.pi / 2),
+            make_object("sim-3", "bowl", rng), make_object("sim-4", "banana", rng)]
+    return scatter(objs, rng)
+
+
+def test_a_clarification_stops_the_robot(resources):
+    loop = _loop(twin_mugs(), 3, resources)
+    with loop:
+        labels_before = {a.id: a.labels for a in loop.perceived_scene().anchors}
+        before = _poses(loop.world)
+        r = loop.tell("pick up the mug")
+        after = _poses(loop.world)
+        labels_after = {a.id: a.labels for a in loop.perceived_scene().anchors}
+    assert r.clarification is not None and r.clarification.startswith("Do you mean")
+    assert r.actions == [] and r.revised == {} and loop.held is None
+    assert all(np.linalg.norm(after[i] - before[i]) < 2e-3 for i in before)
+    assert labels_after == labels_before
+
+
+def test_benchmark_rows_are_the_same_serially_and_on_ray():
+    """A tiny run (one table, one condition) in the default suite; the 10-table one is slow."""
+    from reground_ppl.loop.bench import run_bench
+
+    serial = run_bench(1, seed=0, workers=1, conditions=("perception_only",))
+    ray_rows = run_bench(1, seed=0, workers=2, conditions=("perception_only",))
+    strip = lambda rows: [{k: v for k, v in r.items() if k != "seconds"} for r in rows]  # noqa: E731
+    assert strip(serial) == strip(ray_rows) and len(serial) == 1
+
+
+@pytest.mark.slow
+def test_ten_table_benchmark_serially_and_on_ray():
+    from reground_ppl.loop.bench import CONDITIONS, run_bench
+
+    serial = run_bench(10, seed=0, workers=1)
+    ray_rows = run_bench(10, seed=0, workers=2)
+    strip = lambda rows: [{k: v for k, v in r.items() if k != "seconds"} for r in rows]  # noqa: E731
+    assert strip(serial) == strip(ray_rows) and len(serial) == 10 * len(CONDITIONS)
+
+
+def test_run_json_follows_the_contract(capsys):
+    import json
+
+    from reground_ppl.cli import main
+
+    assert main(["run", "--scene-seed", "1", "--json", "--with-truth", "pick up the apple"]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    assert doc["scene_seed"] == 1 and doc["held"] is None
+    (step,) = doc["steps"]
+    assert step["instruction"] == "pick up the apple" and step["actions"] == [] and step["answer"]
+    assert step["relabel"]["grounding"]["grounded"] is False and step["clarification"] is None
+    assert {"id", "labels", "position"} <= set(step["anchors"][0])
+    assert len(doc["truth"]) == 6 and not any(t["held"] for t in doc["truth"])
+    assert {t["anchor"] for t in doc["truth"]} == {a["id"] for a in step["anchors"]}
