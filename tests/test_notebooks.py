@@ -44,3 +44,13 @@ def test_notebook_runs_and_is_not_stale(path, tmp_path):
     stale = {k: (then[k], now[k]) for k in now if not _same(now[k], then[k])}
     assert not stale, f"stale outputs (committed, now): {stale}; rerun notebooks/execute.py"
     assert not list(tmp_path.iterdir()), "a notebook wrote into its working directory"
+
+
+@pytest.mark.parametrize("path", NOTEBOOKS, ids=lambda p: p.name)
+def test_notebook_finds_files_through_the_package(path):
+    """No paths relative to the notebook's folder: they break when it runs from elsewhere."""
+    nb = nbformat.read(str(path), as_version=4)
+    code = "\n".join(c.source for c in nb.cells if c.cell_type == "code")
+    for bad in ("../", "examples/", "inference/results/", "models/", "os.chdir", "__file__"):
+        assert bad not in code, f"{path.name} uses {bad!r}: find files through reground_ppl.resources / viz"
+    assert "viz.setup(seed=" in code, f"{path.name} is not seeded through viz.setup"
