@@ -4,7 +4,7 @@ VENV    := .venv
 BIN     := $(VENV)/bin
 STAMP   := $(VENV)/.installed
 
-.PHONY: test demo install clean slow
+.PHONY: test demo install clean slow notebooks
 
 $(STAMP): pyproject.toml requirements-lock.txt
 	test -x $(BIN)/python || $(PY) -m venv $(VENV)
@@ -22,6 +22,10 @@ test: $(STAMP)
 
 slow: $(STAMP)
 	$(BIN)/python -m pytest -q -p no:cacheprovider -m slow
+
+# re-execute the notebooks and write them back with their outputs (after new weights or recorded studies)
+notebooks: $(STAMP)
+	$(BIN)/python notebooks/execute.py
 
 demo: $(STAMP)
 	$(BIN)/reground demo
