@@ -21,7 +21,7 @@ from reground_ppl.reasoning.bench import relabel_benchmark, write_csv  # noqa: E
 
 
 def main(argv=None):
-    p = parser(__doc__.split("\n")[0])
+    p = parser(__doc__, __file__)
     p.add_argument("--scenes", type=int, default=1000, help="scenes per set")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--symbolic", action="store_true",

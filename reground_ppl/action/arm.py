@@ -74,6 +74,30 @@ def base_placement(position, yaw: float = 0.0, inverted: bool = False) -> pin.SE
     return pin.SE3(R, np.asarray(position, dtype=float))
 
 
+_LIBRARIES: dict[tuple, list] = {}
+
+
+def _seed_library(kin: "ArmKinematics") -> list:
+    """IK solutions on a 6 × 6 grid over the workspace at 10 cm height, two yaws each, solved with
+    many restarts; cached per base placement."""
+    key = tuple(np.round(kin.base.homogeneous.reshape(-1), 9)) + tuple(np.round(kin.comfort, 9))
+    if key not in _LIBRARIES:
+        lib = []
+        kin._library = []  # no library while building it
+        for x in np.linspace(0.05, 0.75, 6):
+            for y in np.linspace(-0.35, 0.35, 6):
+                for yaw in (0.0, math.pi / 2):
+                    res = kin.ik(top_down((x, y, 0.10), yaw), restarts=12, seed=7)
+                    if res.reachable:
+                        lib.append((np.array([x, y, 0.10]), yaw, res.q))
+        _LIBRARIES[key] = lib
+    return _LIBRARIES[key]
+
+
+def _wrap(a: float) -> float:
+    return float((a + math.pi) % (2 * math.pi) - math.pi)
+
+
 class ArmKinematics:
     """Pinocchio model of the Panda with its base at ``base_position`` turned ``base_yaw`` about z
     (``inverted``: hanging from above, its base's z axis pointing down)."""
@@ -111,25 +135,78 @@ class ArmKinematics:
         model, data, fid = self.model, self.data, self.grasp_id
         qf = self.full_q(q)
         err = np.zeros(6)
+        best, since = np.inf, 0
         for it in range(1, iterations + 1):
             pin.forwardKinematics(model, data, qf)
             pin.updateFramePlacement(model, data, fid)
             fMd = data.oMf[fid].actInv(target_local)
             err = pin.log6(fMd).vector
-            if np.linalg.norm(err[:3]) < 1e-5 and np.linalg.norm(err[3:]) < 1e-4:
+            e = float(np.linalg.norm(err[:3]) + 0.1 * np.linalg.norm(err[3:]))
+            if np.linalg.norm(err[:3]) < 1e-4 and np.linalg.norm(err[3:]) < 1e-3:
                 return qf[:ARM_DOF], err, it
+            # a run that stops improving is stuck at a limit or a local minimum: restart instead
+            if e < 0.9 * best:
+                best, since = e, 0
+            else:
+                since += 1
+                if since >= 12:
+                    return qf[:ARM_DOF], err, it
             J = pin.computeFrameJacobian(model, data, qf, fid, pin.ReferenceFrame.LOCAL)[:, :ARM_DOF]
             Je = pin.Jlog6(fMd.inverse()) @ J
-            JJt = Je @ Je.T + damping**2 * np.eye(6)
-            dq = Je.T @ np.linalg.solve(JJt, err)
-            # null-space pull towards the comfortable posture (does not disturb the task to first order)
-            Jpinv = Je.T @ np.linalg.solve(JJt, np.eye(6))
-            dq += (np.eye(ARM_DOF) - Jpinv @ Je) @ (pull * (self.comfort - qf[:ARM_DOF]))
+            q = qf[:ARM_DOF]
+            free = np.ones(ARM_DOF, dtype=bool)
+            for _ in range(2):  # active set: a joint at its limit that the step pushes outwards is frozen
+                Jf = Je * free
+                JJt = Jf @ Jf.T + damping**2 * np.eye(6)
+                dq = Jf.T @ np.linalg.solve(JJt, err)
+                if pull:  # null-space pull towards the comfortable posture
+                    Jpinv = Jf.T @ np.linalg.solve(JJt, np.eye(6))
+                    dq += ((np.eye(ARM_DOF) - Jpinv @ Jf) @ (pull * (self.comfort - q))) * free
+                stuck = ((q <= self.lower + 1e-9) & (dq < 0)) | ((q >= self.upper - 1e-9) & (dq > 0))
+                if not (stuck & free).any():
+                    break
+                free &= ~stuck
             step = np.linalg.norm(dq)
             if step > 0.5:  # trust region: long steps overshoot on SE(3)
                 dq *= 0.5 / step
             qf[:ARM_DOF] = np.clip(qf[:ARM_DOF] + dq, self.lower, self.upper)
         return qf[:ARM_DOF], err, iterations
+
+    def _library_seeds(self, target: pin.SE3, k: int = 2) -> list[np.ndarray]:
+        """Solutions of the nearest targets of a coarse library (solved once per base placement)."""
+        if not hasattr(self, "_library"):
+            self._library = _seed_library(self)
+        if not self._library:
+            return []
+        t = target.translation
+        yaw = math.atan2(target.rotation[1, 0], target.rotation[0, 0])
+        def cost(e):
+            dy = abs(_wrap(yaw - e[1]))
+            return float(np.linalg.norm(e[0][:2] - t[:2])) + 0.05 * dy
+        return [e[2].copy() for e in sorted(self._library, key=cost)[:k]]
+
+    def _aimed_seeds(self, target: pin.SE3) -> list[np.ndarray]:
+        """The comfortable posture turned about joint 1 to face the target, its last joint turned to
+        the target's yaw: a seed on the branch that reaches out towards the target."""
+        out = []
+        c0 = self.fk(self.comfort).translation
+        base = self.base.translation
+        want = math.atan2(target.translation[1] - base[1], target.translation[0] - base[0])
+        have = math.atan2(c0[1] - base[1], c0[0] - base[0])
+        for sign in (1.0, -1.0):  # joint 1 turns the reach one way or the other in the table frame
+            q = self.comfort.copy()
+            q[0] = float(np.clip(_wrap(q[0] + sign * (want - have)), self.lower[0], self.upper[0]))
+            if abs(math.atan2(*(self.fk(q).translation[[1, 0]] - base[[1, 0]])) - want) % (2 * math.pi) > 0.3 and \
+                    abs(abs(math.atan2(*(self.fk(q).translation[[1, 0]] - base[[1, 0]])) - want) - 2 * math.pi) > 0.3:
+                continue
+            for s7 in (1.0, -1.0):
+                R = self.fk(q).rotation
+                dyaw = _wrap(math.atan2(target.rotation[1, 0], target.rotation[0, 0]) - math.atan2(R[1, 0], R[0, 0]))
+                q7 = q.copy()
+                q7[6] = float(np.clip(_wrap(q[6] + s7 * dyaw), self.lower[6], self.upper[6]))
+                out.append(q7)
+            break
+        return out
 
     def residual(self, q: np.ndarray, target: pin.SE3) -> tuple[float, float]:
         """Position (m) and rotation (rad) distance of the grasp frame at ``q`` from ``target``."""
@@ -142,15 +219,23 @@ class ArmKinematics:
         """Joints that put the grasp frame at ``target`` (table frame), or the best residual."""
         target_local = self.base.actInv(target)
         rng = np.random.default_rng(seed)
-        seeds = [np.asarray(q0, float) if q0 is not None else self.comfort.copy(), self.comfort.copy()]
+        def seeds():
+            # lazily: the warm start, the library's nearest solutions, the comfortable posture (with
+            # the null-space pull), the aimed postures, then seeded random postures
+            if q0 is not None:
+                yield np.asarray(q0, float), 0.0
+            for q in self._library_seeds(target):
+                yield q, 0.0
+            yield self.comfort.copy(), pull
+            for q in self._aimed_seeds(target):
+                yield q, 0.0
+            while True:
+                yield rng.uniform(self.lower + 0.2, self.upper - 0.2), 0.0
+
         best = None
         total = 0
-        for r in range(restarts + 1):
-            start = seeds[r] if r < len(seeds) else rng.uniform(self.lower + 0.2, self.upper - 0.2)
-            # the pull helps from the comfortable seed and drags a warm start (a waypoint's neighbour)
-            # onto another branch: only the comfortable seed gets it
-            q, _, it = self._solve(target_local, np.clip(start, self.lower, self.upper), iterations, damping,
-                                   pull if (r == 1 or (r == 0 and q0 is None)) else 0.0)
+        for r, (start, k_pull) in zip(range(restarts + 1), seeds()):
+            q, _, it = self._solve(target_local, np.clip(start, self.lower, self.upper), iterations, damping, k_pull)
             total += it
             pe, re = self.residual(q, target)
             if best is None or pe + 0.1 * re < best[1] + 0.1 * best[2]:

@@ -25,7 +25,7 @@ import numpy as np
 
 __all__ = ["Footprint", "Grasp", "footprint_of", "plan_grasp", "is_round", "VESSELS", "NECKED", "ROUND_SHAPES"]
 
-VESSELS = ("pot", "bowl")  # open containers: a rim grasp when the body is too wide
+VESSELS = ("pot", "bowl", "mug")  # open containers: a rim grasp when the body is too wide
 NECKED = ("bottle",)  # a neck to hold when the body is too wide
 
 
@@ -39,13 +39,17 @@ class Footprint:
     long: float
     short: float
     height: float
+    front: float | None = None  # x of the surface nearest the camera on the centre line (a vessel's wall)
+    front_width: float = 0.0  # how wide (y) the object is just behind that front: narrow → a handle
+    side: tuple[float, float] | None = None  # (x, y) of the object's right-most (lowest y) wall
 
     @property
     def radius(self) -> float:
         return 0.5 * math.hypot(self.long, self.short)
 
     def to_json(self) -> dict:
-        return {k: round(float(getattr(self, k)), 4) for k in ("x", "y", "theta", "long", "short", "height")}
+        return {k: round(float(getattr(self, k)), 4) for k in ("x", "y", "theta", "long", "short", "height", "front",
+                                                                "front_width") if getattr(self, k) is not None}
 
 
 ROUND_SHAPES = ("cylindrical", "spherical", "round")
@@ -66,13 +70,22 @@ def footprint_of(points: np.ndarray, round_: bool = False) -> Footprint:
     (cx, cy), (a, b), ang = cv2.minAreaRect(np.ascontiguousarray(xy).reshape(-1, 1, 2))
     theta = math.radians(ang) if a >= b else math.radians(ang) + math.pi / 2
     long, short = float(max(a, b)), float(min(a, b))
+    lo = np.percentile(pts[:, :2], 1, axis=0)
+    hi = np.percentile(pts[:, :2], 99, axis=0)
+    ym = 0.5 * float(lo[1] + hi[1])
+    line = pts[np.abs(pts[:, 1] - ym) < 0.006]
+    front = float(np.percentile(line[:, 0], 2)) if len(line) >= 5 else None
+    fw = 0.0
+    if front is not None:
+        near = pts[pts[:, 0] < front + 0.012]
+        fw = float(np.percentile(near[:, 1], 98) - np.percentile(near[:, 1], 2)) if len(near) >= 5 else 0.0
+    edge = pts[pts[:, 1] < lo[1] + 0.004]
+    side = (float(np.median(edge[:, 0])), float(lo[1])) if len(edge) >= 5 else None
+    extra = dict(front=front, front_width=fw, side=side)
     if round_:
-        lo = np.percentile(pts[:, :2], 1, axis=0)
-        hi = np.percentile(pts[:, :2], 99, axis=0)
         d = max(float(hi[1] - lo[1]), long)
-        return Footprint(max(float(cx), float(lo[0]) + 0.5 * d), 0.5 * float(lo[1] + hi[1]), 0.0, d, d,
-                         max(top, 0.005))
-    return Footprint(float(cx), float(cy), float(theta), long, short, max(top, 0.005))
+        return Footprint(max(float(cx), float(lo[0]) + 0.5 * d), ym, 0.0, d, d, max(top, 0.005), **extra)
+    return Footprint(float(cx), float(cy), float(theta), long, short, max(top, 0.005), **extra)
 
 
 def is_round(anchor) -> bool:
@@ -117,14 +130,14 @@ def plan_grasp(fp: Footprint, label: str, opening: float = 0.08, clearance: floa
     if label in NECKED:
         z = max(0.015, 0.86 * fp.height)
         return Grasp((fp.x, fp.y, z), _wrap_yaw(fp.theta, prefer_yaw), 0.03, 0.05, "neck")
-    if label in VESSELS:
-        # the rim point on the side nearest the arm; the fingers close radially across the wall
-        r = 0.5 * fp.short
-        d = np.array([towards[0] - fp.x, towards[1] - fp.y])
-        d = d / max(np.linalg.norm(d), 1e-9)
-        rim = np.array([fp.x, fp.y]) + (r - 0.004) * d
-        radial = math.atan2(d[1], d[0])
+    if label in VESSELS and fp.front is not None:
         z = max(0.015, fp.height - 0.015)
-        return Grasp((float(rim[0]), float(rim[1]), z), _wrap_yaw(radial + math.pi / 2, prefer_yaw), 0.006, 0.035,
-                     "rim")
+        if fp.front_width >= 0.5 * fp.short or fp.side is None:
+            # the rim where the camera sees the wall best: its front, on the centre line; the
+            # fingers close along x, across the wall (closing direction yaw − π/2 = 0)
+            return Grasp((fp.front + 0.0025, fp.y, z), _wrap_yaw(math.pi / 2, prefer_yaw), 0.006, 0.035, "rim")
+        # a narrow front is a mug's handle turned to the camera: take the rim at the right side,
+        # the fingers closing along y
+        sx, sy = fp.side
+        return Grasp((sx, sy + 0.0025, z), _wrap_yaw(0.0, prefer_yaw), 0.006, 0.035, "rim")
     return "too wide"

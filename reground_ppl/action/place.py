@@ -20,7 +20,7 @@ import numpy as np
 from ..frame import DEFAULT_WORKSPACE, Workspace
 from ..vocabulary import vocabulary
 
-__all__ = ["Disc", "free_spot", "satisfies"]
+__all__ = ["Disc", "free_spot", "free_spots", "satisfies"]
 
 
 @dataclass(frozen=True)
@@ -55,6 +55,14 @@ def free_spot(position, radius: float, others: list[Disc], workspace: Workspace 
     """The nearest free spot to ``position`` (x, y) within ``max_shift``, or ``None``.
 
     ``support`` (the reference of "on"/"in") is not an obstacle: the object goes onto it."""
+    return next(free_spots(position, radius, others, workspace, relation, reference, gap, max_shift, step, margin,
+                           support), None)
+
+
+def free_spots(position, radius: float, others: list[Disc], workspace: Workspace = DEFAULT_WORKSPACE,
+               relation: str | None = None, reference: Disc | None = None, gap: float = 0.01,
+               max_shift: float = 0.20, step: float = 0.01, margin: float = 0.02, support: Disc | None = None):
+    """Every free spot within ``max_shift`` of ``position``, nearest first (see :func:`free_spot`)."""
     px, py = float(position[0]), float(position[1])
     lo_x, hi_x = workspace.x[0] + radius + margin, workspace.x[1] - radius - margin
     lo_y, hi_y = workspace.y[0] + radius + margin, workspace.y[1] - radius - margin
@@ -71,5 +79,4 @@ def free_spot(position, radius: float, others: list[Disc], workspace: Workspace 
                 continue
             if not satisfies((x, y), relation, reference, (px, py)):
                 continue
-            return (x, y)
-    return None
+            yield (x, y)

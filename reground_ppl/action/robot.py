@@ -31,7 +31,7 @@ from ..perception.sim import Lighting, World, p
 from .arm import ARM_DOF, ArmKinematics, top_down
 from .grasp import Footprint, Grasp, footprint_of, is_round, plan_grasp
 from .motion import Arm, CollisionChecker, Obstacle
-from .place import Disc, free_spot
+from .place import Disc, free_spots
 
 __all__ = ["ArmConfig", "ActionResult", "Robot", "PARK", "COMFORT_HANGING"]
 
@@ -54,7 +54,7 @@ class ArmConfig:
     transfer_clearance: float = 0.06  # the held object's bottom above the tallest obstacle (m)
     release_height: float = 0.01  # the held object's bottom above its support at release (m)
     speed: float = 0.30  # Cartesian (m/s)
-    joint_speed: float = 1.2  # rad/s at the fastest joint in joint moves
+    joint_speed: float = 1.5  # rad/s at the fastest joint in joint moves
     look_resolution: tuple[int, int] = (320, 240)
     workspace: Workspace = field(default_factory=lambda: DEFAULT_WORKSPACE)
 
@@ -109,6 +109,8 @@ class Robot:
         self.frame_callback: Callable[[], None] | None = None
         self._grasp: Grasp | None = None
         self._grasp_offset = 0.0  # grasp height above the held object's bottom
+        self._grasp_xy_offset = (0.0, 0.0)  # the held object's centre from the grasp point
+        self._held_height = 0.0
         self._held_radius = 0.04
         self._held_id: str | None = None  # the simulated object in the fingers (for reporting only)
         self._looks = 0
@@ -177,7 +179,8 @@ class Robot:
         q = [self.arm.joints()] + list(path)
         excursion = max((np.max(np.abs(b - a)) for a, b in zip(q[:-1], q[1:])), default=0.0)
         joint_total = float(np.max(np.abs(np.asarray(q[-1]) - np.asarray(q[0]))))
-        return max(0.3, length / self.config.speed * 1.6, joint_total / self.config.joint_speed, excursion * 4)
+        return max(0.3, length / self.config.speed * 1.6, joint_total / self.config.joint_speed,
+                   excursion / self.config.joint_speed * (len(q) - 1))
 
     @staticmethod
     def _joint_path(a: np.ndarray, b: np.ndarray, n: int = 16) -> list[np.ndarray]:
@@ -258,6 +261,7 @@ class Robot:
         self.arm.gripper(self.world, 0.0, self.config.finger_force, 0.6, self.frame_callback)
         self._grasp = grasp
         self._grasp_offset = float(g[2])  # the object stood on the table: its bottom at z = 0
+        self._grasp_xy_offset = (footprint.x - float(g[0]), footprint.y - float(g[1]))
         self._held_height = footprint.height
         self._held_radius = footprint.radius
         self._go(up, float(np.linalg.norm(lift - g)))
@@ -294,7 +298,7 @@ class Robot:
         others = [a for a in others if self._held_id is None or not _same(a, self.gripper_position())]
         obstacles = self._obstacles(others, footprints)
         discs = [Disc(o.x, o.y, o.radius) for o in obstacles]
-        ref = None
+        ref = rfp = None
         support_z = 0.0
         if reference is not None:
             rfp = self._match([reference], footprints)[0]
@@ -306,41 +310,55 @@ class Robot:
 
             kind = vocabulary().preposition(relation).kind
         onto = kind in ("support", "containment") and ref is not None
-        if onto:
-            support_z = float(pos[2]) if pos[2] > 0 else 0.0
-        spot = free_spot(pos[:2], self._held_radius, discs, self.config.workspace, relation, ref,
-                         support=ref if onto else None)
+        if onto and kind == "support":  # onto the reference's top, as perception measures it
+            support_z = rfp.height if rfp is not None else max(float(pos[2]), 0.0)
+        elif onto:  # into it: onto its floor
+            support_z = 0.01
         detail: dict = {"commanded": [round(float(v), 4) for v in pos]}
-        if spot is None:
-            return self._result("place", False, "blocked", t0, {**detail, "why": "no free spot within 20 cm"})
-        detail["spot"] = [round(spot[0], 4), round(spot[1], 4)]
         grasp = self._grasp
-        g_z = support_z + self.config.release_height + self._grasp_offset
-        target = np.array([spot[0], spot[1], g_z])
-        here = self.kin.fk(self.arm.joints()).translation
-        # transfer height: the held object's bottom clears the tallest obstacle on the way
-        tallest = max([o.height for o in obstacles] + [support_z])
-        safe = max(here[2], tallest + self.config.transfer_clearance + self._grasp_offset, g_z + 0.05)
         yaw = grasp.yaw
+        here = self.kin.fk(self.arm.joints()).translation
         q = self.arm.joints()
-        try:
-            for extra in (0.0, 0.05, 0.10):
-                z = safe + extra
-                up = self._line(here, [here[0], here[1], z], yaw, q) if z > here[2] + 1e-3 else []
-                start = up[-1] if up else q
-                q_top = self._ik([spot[0], spot[1], z], yaw, np.array(self.config.comfort))
-                across = self._joint_path(start, q_top)
-                if self.checker.clear_path(up + across):
-                    break
-            else:
-                return self._result("place", False, "blocked", t0, detail)
-            down = self._line([spot[0], spot[1], z], target, yaw, q_top)
-            retreat = list(reversed(down[:-1])) + [q_top]
-        except _Unreachable as exc:
-            return self._result("place", False, "unreachable", t0, {**detail, "why": str(exc)})
+        tallest = max([o.height for o in obstacles] + [support_z])
+        # transfer height: the held object's bottom clears the tallest obstacle on the way
+        g_z = support_z + self.config.release_height + self._grasp_offset
+        safe = max(here[2], tallest + self.config.transfer_clearance + self._grasp_offset, g_z + 0.05)
+        plan = None
+        why = "no free spot within 20 cm"
+        # the nearest free spot that keeps the relation and that the arm reaches without collision
+        for n_spot, spot in enumerate(free_spots(pos[:2], self._held_radius, discs, self.config.workspace, relation,
+                                                 ref, support=ref if onto else None)):
+            if n_spot >= 12:
+                break
+            # the grasp point sits ``offset`` from the object's centre (a rim grasp: at its wall)
+            gx, gy = spot[0] - self._grasp_xy_offset[0], spot[1] - self._grasp_xy_offset[1]
+            target = np.array([gx, gy, g_z])
+            try:
+                for extra in (0.0, 0.05, 0.10):
+                    z = safe + extra
+                    up = self._line(here, [here[0], here[1], z], yaw, q) if z > here[2] + 1e-3 else []
+                    start = up[-1] if up else q
+                    q_top = self._ik([gx, gy, z], yaw, np.array(self.config.comfort))
+                    across = self._joint_path(start, q_top)
+                    if self.checker.clear_path(up + across):
+                        break
+                else:
+                    why = "every transfer height is blocked"
+                    continue
+                down = self._line([gx, gy, z], target, yaw, q_top)
+            except _Unreachable as exc:
+                why = f"unreachable: {exc}"
+                continue
+            plan = (spot, target, z, up, across, down, list(reversed(down[:-1])) + [q_top])
+            break
+        if plan is None:
+            reason = "unreachable" if why.startswith("unreachable") else "blocked"
+            return self._result("place", False, reason, t0, {**detail, "why": why})
+        spot, target, z, up, across, down, retreat = plan
+        detail["spot"] = [round(spot[0], 4), round(spot[1], 4)]
         if up:
             self._go(up, z - here[2])
-        self._go(across, float(np.hypot(spot[0] - here[0], spot[1] - here[1])))
+        self._go(across, float(np.hypot(target[0] - here[0], target[1] - here[1])))
         if not self.holding:
             self._grasp = None
             return self._result("place", False, "slipped", t0, detail, obj=self._held_id)

@@ -120,13 +120,17 @@ class Geometry:
     # collision shape is a hollow shell (floor + wall slabs) instead of the mesh's convex hull
     shell: tuple[tuple[float, float], ...] | None = None
     wall: float | None = None
+    shell_centre: tuple[float, float] = (0.0, 0.0)  # the vessel's axis in the object frame
+    handle: tuple[tuple[float, float, float], tuple[float, float, float]] | None = None  # box: centre, half sizes
 
     def scaled(self, s: float) -> "Geometry":
         if self.kind == "mesh":
             V, T, N = self.mesh  # type: ignore[misc]
             shell = None if self.shell is None else tuple((r * s, z * s) for r, z in self.shell)
             wall = None if self.wall is None else self.wall * s
-            return replace(self, mesh=(V * s, T, N), shell=shell, wall=wall)
+            handle = None if self.handle is None else tuple(tuple(v * s for v in part) for part in self.handle)
+            return replace(self, mesh=(V * s, T, N), shell=shell, wall=wall, handle=handle,  # type: ignore[arg-type]
+                           shell_centre=(self.shell_centre[0] * s, self.shell_centre[1] * s))
         if self.kind == "box":
             return replace(self, half_extents=tuple(h * s for h in self.half_extents))  # type: ignore[union-attr]
         return replace(self, radius=self.radius * s)  # type: ignore[operator]
@@ -187,6 +191,20 @@ def _obj(path: str, scale: float, R: np.ndarray | None = None):
     return build
 
 
+def _mug(rng: np.random.Generator) -> Geometry:
+    """pybullet_data's mug: rendered from its mesh; its collision shape is the pot's hollow shell
+    about the body's axis (its body is the pot's profile) plus a box for the handle."""
+    g = _obj(_MUG, 1.0)(rng)
+    V = g.mesh[0]  # type: ignore[index]
+    r = _POT_OUTER[0][0]
+    body_y = float(V[:, 1].min()) + r  # the handle sticks out along +y
+    top = float(V[:, 2].max())
+    handle = V[V[:, 1] > body_y + r - 0.002]
+    lo, hi = handle.min(0), handle.max(0)
+    box = (tuple(float(v) for v in 0.5 * (lo + hi)), tuple(float(v) for v in 0.5 * (hi - lo)))
+    return replace(g, shell=((r, 0.0), (r, top)), wall=_WALL, shell_centre=(0.0, body_y), handle=box)
+
+
 def _banana(rng: np.random.Generator) -> Geometry:
     bend = rng.uniform(0.9, 1.3)  # radians of arc
     R = 0.095
@@ -230,7 +248,7 @@ _ARTEFACT = ALL_COLOURS
 CATALOGUE: dict[str, CategoryModel] = {
     m.name: m
     for m in [
-        CategoryModel("mug", "cylindrical", _ARTEFACT, _obj(_MUG, 1.0)),
+        CategoryModel("mug", "cylindrical", _ARTEFACT, _mug),
         CategoryModel("pot", "cylindrical", _ARTEFACT, _vessel(_POT_OUTER, _WALL)),
         CategoryModel("cup", "cylindrical", _ARTEFACT, _lathe(_CUP)),
         CategoryModel("can", "cylindrical", _ARTEFACT, _lathe(_CAN)),
@@ -566,15 +584,19 @@ MASS: dict[str, float] = {
 FRICTION = 0.9  # objects (rubber-on-wood-like); the table's top below
 TABLE_FRICTION = 0.7
 ROLLING_FRICTION = 0.0005  # a ball comes to rest instead of rolling off
-SHELL_SLABS = 20  # wall slabs around a vessel's axis
+SHELL_SLABS = 12  # wall slabs around a vessel's axis
+MAX_COMPOUND = 16  # pybullet builds at most this many children of one compound shape (silently)
 
 
 def _shell_shapes(g: Geometry) -> tuple[list, list, list, list]:
     """A vessel's hollow collision shape: a floor disc (a short cylinder) and, for every segment of
     its outer profile, ``SHELL_SLABS`` slabs of the wall's thickness tilted along the segment."""
     outer, t = g.shell, g.wall
+    # one conical wall from the foot to the rim: pybullet's 16-children limit allows one ring of slabs
+    outer = (outer[0], outer[-1])
+    cx, cy = g.shell_centre
     types, halves, positions, orientations = [p.GEOM_CYLINDER], [[outer[0][0], outer[0][0], t / 2]], \
-        [[0.0, 0.0, t / 2]], [[0.0, 0.0, 0.0, 1.0]]
+        [[cx, cy, t / 2]], [[0.0, 0.0, 0.0, 1.0]]
     for (r0, z0), (r1, z1) in zip(outer[:-1], outer[1:]):
         dr, dz = r1 - r0, z1 - z0
         length = math.hypot(dr, dz)
@@ -587,8 +609,14 @@ def _shell_shapes(g: Geometry) -> tuple[list, list, list, list]:
             th = 2 * math.pi * k / SHELL_SLABS
             types.append(p.GEOM_BOX)
             halves.append([t / 2, half_w, length / 2])
-            positions.append([rc * math.cos(th), rc * math.sin(th), zc])
+            positions.append([cx + rc * math.cos(th), cy + rc * math.sin(th), zc])
             orientations.append(list(p.getQuaternionFromEuler([0.0, phi, th])))
+    if g.handle is not None:
+        (hx, hy, hz), half = g.handle
+        types.append(p.GEOM_BOX)
+        halves.append(list(half))
+        positions.append([hx, hy, hz])
+        orientations.append([0.0, 0.0, 0.0, 1.0])
     return types, halves, positions, orientations
 
 
@@ -603,6 +631,8 @@ def _collision_shape(g: Geometry, client: int) -> int:
                                       physicsClientId=client)
     if g.shell is not None:
         types, halves, positions, orientations = _shell_shapes(g)
+        if len(types) > MAX_COMPOUND:
+            raise SimulationError(f"collision shape of {len(types)} parts: pybullet keeps only {MAX_COMPOUND}")
         radii = [h[0] for h in halves]
         lengths = [2 * h[2] for h in halves]
         return p.createCollisionShapeArray(shapeTypes=types, halfExtents=halves, radii=radii, lengths=lengths,
