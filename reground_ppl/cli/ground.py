@@ -11,7 +11,7 @@ from . import print_json
 
 HELP = "ground an instruction in a scene under its most likely labelling"
 
-__all__ = ["HELP", "add_arguments", "run"]
+__all__ = ["HELP", "add_arguments", "run", "robot_would"]
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -50,3 +50,31 @@ def run(args: argparse.Namespace) -> int:
                   f"{s['reference'] or '(no referent)'} at {pos}  p={s['probability']:.3f}")
     print(f"grounded: {str(doc['grounded']).lower()}")
     return 0
+
+
+def robot_would(grounding: dict | None, clarification: str | None = None) -> str:
+    """One line saying what the robot would do with a grounding (``ground --json``'s document):
+    the picks and placements in order, or why it moves nothing (a question, no referent)."""
+    if clarification:
+        return "the robot would ask first and move nothing"
+    if not grounding or not grounding.get("steps"):
+        return "the robot would do nothing (no steps)"
+    if not grounding.get("grounded"):
+        missing = []
+        for s in grounding["steps"]:
+            if s["action"] == "pick" and s.get("target") is None:
+                missing.append("the object to pick")
+            elif s["action"] == "place" and s.get("object") is None:
+                missing.append("the object to place (nothing is held)")
+            elif s["action"] == "place" and s.get("reference") is None:
+                missing.append(f"the reference of '{s['relation']}'")
+        return "the robot would do nothing: no referent for " + (", ".join(missing) or "an expression")
+    acts = []
+    for s in grounding["steps"]:
+        if s["action"] == "pick":
+            acts.append(f"pick up {s['target']} (p={s['probability']:.2f})")
+        else:
+            pos = s.get("position")
+            where = "" if pos is None else " at (" + ", ".join(f"{v:.3f}" for v in pos) + ")"
+            acts.append(f"place {s['object']} {s['relation']} {s['reference']}{where} (p={s['probability']:.2f})")
+    return "the robot would " + ", then ".join(acts)
