@@ -10,16 +10,37 @@ import sys
 import torch
 
 
-def parser(description: str) -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(description=description)
+class _StudyParser(argparse.ArgumentParser):
+    """Resolves the default ``--out`` after parsing: a fresh folder ``<study>-N`` in the working
+    directory, so that a rerun never overwrites the recorded ``inference/results/`` silently."""
+
+    stem = "study"
+
+    def parse_args(self, args=None, namespace=None):  # type: ignore[override]
+        ns = super().parse_args(args, namespace)
+        if getattr(ns, "out", None) is None:
+            from reground_ppl.resources import fresh_dir
+
+            ns.out = str(fresh_dir(self.stem))
+        return ns
+
+
+def parser(doc: str, script: str | None = None) -> argparse.ArgumentParser:
+    """The study's options; ``--help`` shows the docstring's whole first paragraph and its examples."""
+    head, _, rest = doc.strip().partition("\n\n")
+    p = _StudyParser(description=head, epilog=("examples:\n" + rest) if rest.strip() else None,
+                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.stem = os.path.splitext(os.path.basename(script))[0] if script else "study"
     p.add_argument("--quick", action="store_true", help="small sizes, for the tests (seconds)")
-    p.add_argument("--out", default=os.path.join(os.path.dirname(os.path.abspath(__file__)), "results"))
-    p.add_argument("--weights", default=None, help="grounder weights (default: the shipped models/grounder)")
+    p.add_argument("--out", default=None, metavar="DIR",
+                   help=f"folder for the CSV and PNG files (default: a fresh folder {p.stem}-N; the "
+                        "recorded results are inference/results/)")
+    p.add_argument("--weights", default=None, help="grounder weights (default: the shipped models/grounder.pt)")
     p.add_argument("--untrained", action="store_true",
                    help="time with an untrained grounder (same arithmetic, meaningless posteriors)")
     p.add_argument("--threads", type=int, default=1,
                    help="torch threads (default 1: the machine is shared, and oversubscribed threads spin)")
-    p.add_argument("--no-progress", action="store_true")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
     return p
 
 

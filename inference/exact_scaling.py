@@ -18,7 +18,7 @@ from reground_ppl.reasoning.bench import exact_scaling, write_csv  # noqa: E402
 
 
 def main(argv=None) -> list[dict]:
-    p = parser(__doc__.split("\n")[0])
+    p = parser(__doc__, __file__)
     p.add_argument("--max-n", type=int, default=24)
     p.add_argument("--pyro-max", type=int, default=22)
     p.add_argument("--loop-max", type=int, default=10)

@@ -2,8 +2,9 @@
 against exact inference where feasible, else a 10^6-sample reference. Also the target point
 N = 50, K = 5. Writes ``importance_study.csv`` and ``importance_study.png``.
 
-    python inference/importance_study.py
+    python inference/importance_study.py --out my-study
     python inference/importance_study.py --quick
+    python inference/importance_study.py --plot-csv inference/results/importance_study.csv --out DIR
 """
 
 from __future__ import annotations
@@ -18,9 +19,18 @@ from reground_ppl.reasoning.bench import importance_study, write_csv  # noqa: E4
 
 
 def main(argv=None) -> list[dict]:
-    p = parser(__doc__.split("\n")[0])
-    p.add_argument("--reference-samples", type=int, default=1_000_000)
+    p = parser(__doc__, __file__)
+    p.add_argument("--reference-samples", type=int, default=1_000_000,
+                   help="samples of the reference where exact inference is out of reach (default 10^6)")
+    p.add_argument("--plot-csv", default=None, metavar="CSV",
+                   help="only redraw the figure from a recorded CSV (no sampling), into --out")
     args = p.parse_args(argv)
+    if args.plot_csv:
+        rows = read_csv(args.plot_csv)
+        os.makedirs(args.out, exist_ok=True)
+        stem = os.path.splitext(os.path.basename(args.plot_csv))[0]
+        plot(rows, os.path.join(args.out, f"{stem}.png"))
+        return rows
     grounder = setup(args)
     if args.quick:
         rows = importance_study(grounder, samples=(100, 1000, 10_000), ns=(6, 10), ks=(2, 3), base_n=8,
@@ -35,6 +45,27 @@ def main(argv=None) -> list[dict]:
     table(rows, ["sweep", "proposal", "n", "k", "samples", "max_abs_error", "log_evidence_error", "seconds", "ess",
                  "pareto_k", "reference"])
     return rows
+
+
+def read_csv(path: str) -> list[dict]:
+    """A CSV written by ``write_csv`` back to rows: integers, floats, text; empty cells → None."""
+    import csv
+
+    def value(text: str):
+        if text == "":
+            return None
+        for kind in (int, float):
+            try:
+                return kind(text)
+            except ValueError:
+                pass
+        return text
+
+    with open(path, newline="", encoding="utf-8") as f:
+        return [{k: value(v) for k, v in row.items()} for row in csv.DictReader(f)]
+
+
+TARGET_ERROR = 0.02  # the issue's target: max |marginal error| ≤ 0.02 at N = 50, K = 5
 
 
 def plot(rows, path):
@@ -56,7 +87,7 @@ def plot(rows, path):
             xs = sorted({r[x_key] for r in rows if r["sweep"] == sweep})
             ax.set_xticks(xs, [f"{x:.0e}".replace("e+0", "e") for x in xs])
         ax.set_yscale("log")
-        ax.axhline(0.02, color="gray", ls=":", lw=1)
+        ax.axhline(TARGET_ERROR, color="gray", ls=":", lw=1, label=f"target {TARGET_ERROR}")
         first = next(r for r in rows if r["sweep"] == sweep)
         title = {"samples": f"N={first['n']}, K={first['k']}", "n": f"K={first['k']}, S={first['samples']}",
                  "k": f"N={first['n']}, S={first['samples']}", "target": f"N={first['n']}, K={first['k']}"}[sweep]

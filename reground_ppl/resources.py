@@ -11,6 +11,10 @@ The lookup, first match wins:
 3. ``models`` / ``examples`` beside the package (a source checkout or an editable install).
 
 Each function only names a path; the loaders report a missing or bad file as ``error: …`` naming it.
+
+Reproduction commands (``reground train``, the benchmarks, the studies in ``inference/``) write by
+default into a *fresh* folder (:func:`fresh_dir`: ``train-grounder-1``, ``train-grounder-2``, …),
+never onto the shipped files or the recorded results; ``--out`` names any other place.
 """
 
 from __future__ import annotations
@@ -28,6 +32,7 @@ __all__ = [
     "matcher_weights",
     "showcase_example",
     "lookup_note",
+    "fresh_dir",
 ]
 
 MODELS_ENV = "REGROUND_MODELS"
@@ -78,3 +83,14 @@ def showcase_example() -> Path:
 def lookup_note() -> str:
     """One clause for error messages: where the weights were looked for and how to point elsewhere."""
     return f"looked in {str(models_dir())!r}; set {MODELS_ENV} to a folder holding the weights"
+
+
+def fresh_dir(stem: str, parent: str | os.PathLike = ".") -> Path:
+    """The first of ``parent/stem-1``, ``parent/stem-2``, … that does not exist (not created here:
+    the command creates it when it writes, so a failed run leaves nothing behind)."""
+    n = 1
+    while True:
+        candidate = Path(parent) / f"{stem}-{n}"
+        if not candidate.exists() and not candidate.is_symlink():
+            return candidate
+        n += 1
