@@ -179,8 +179,7 @@ def test_installed_package_override_pointing_nowhere_is_one_error_line(installed
     assert proc.stderr.startswith("error:") and "nowhere" in proc.stderr and proc.stderr.count("\n") == 1
 
 
-@pytest.mark.slow
-def test_installed_package_runs_every_command_from_a_temp_folder(installed, tmp_path):
+def test_installed_package_parses_grounds_and_perceives_from_a_temp_folder(installed, tmp_path):
     scene = tmp_path / "scene.json"
     scene.write_bytes((ROOT / "examples" / "showcase.json").read_bytes())
     proc = _run(installed, tmp_path, "parse", "pick up the apple to the right of the black mug", "--json")
@@ -191,8 +190,13 @@ def test_installed_package_runs_every_command_from_a_temp_folder(installed, tmp_
     assert json.loads(proc.stdout)["steps"][0]["target"] == "ball-1"
     proc = _run(installed, tmp_path, "perceive", "--scene-seed", "1", "--json")
     assert proc.returncode == 0, proc.stderr
-    assert len(json.loads(proc.stdout)["anchors"]) >= 1
+    assert len(json.loads(proc.stdout)["anchors"]) >= 1  # the classifier and the matcher were found
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["scene.json"]  # nothing written here
+
+
+@pytest.mark.slow
+def test_installed_package_runs_the_demo_from_a_temp_folder(installed, tmp_path):
     proc = _run(installed, tmp_path, "demo", "--out", str(tmp_path / "demo"))
     assert proc.returncode == 0, proc.stderr
     assert (tmp_path / "demo" / "demo.json").is_file()
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["demo", "scene.json"]  # nothing else written here
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["demo"]  # nothing else written here

@@ -16,8 +16,10 @@ already has a live one, or for no object), misses, false positives, ``MOTA = 1 �
 IDSW) / GT``, identity kept across the carry and across the occlusion, and frames per second of
 perception + anchoring.
 
-``python -m reground_ppl.anchoring.bench [--sequences 50] [--frames 24] [--quick]``
-writes ``results/perception/anchoring.csv``, ``summary.json`` and ``anchoring.png``.
+``python -m reground_ppl.anchoring.bench [--sequences 50] [--frames 24] [--quick] [--out DIR]``
+prints the summary as one JSON document on stdout (progress goes to stderr) and writes
+``anchoring.csv``, ``summary.json`` and ``anchoring.png`` into ``DIR`` (default: a fresh folder
+``anchoring-bench-N``; the recorded figures are ``results/perception/``).
 """
 
 from __future__ import annotations
@@ -33,15 +35,15 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import SimulationError
+from ..errors import RegroundError, SimulationError
+from ..resources import fresh_dir
 from ..perception.pipeline import Perceiver, perceive_sequence, truth_of
 from ..perception.sim import random_sequence
 from .system import AnchoringSystem, StepResult
 
 __all__ = ["NearestAnchoring", "run_benchmark", "Tally"]
 
-REPO = Path(__file__).resolve().parents[2]
-OUT = REPO / "results" / "perception"
+OUT = None  # the default of run_benchmark: write nothing; main() picks a fresh folder
 MIN_VISIBLE = 150
 CONFUSABLE = ("mug", "pot", "cup", "can", "ball", "orange")
 
@@ -177,8 +179,14 @@ def _evaluate_frame(track: _Track, result: StepResult, tids: list, visible: set,
 
 def _sequence_seeds(seed_base: int, n: int, n_frames: int):
     """The first ``n`` seeds from ``seed_base`` on whose scene has somewhere to carry an object."""
+    if not 8 <= n_frames <= 1000:  # checked here: the loop below skips scenes it cannot use
+        raise SimulationError(f"frames: {n_frames} is outside 8..1000 (a carry and a 4-7 frame occlusion must fit)")
+    if n < 1:
+        raise SimulationError(f"sequences: {n}; at least 1")
     out, seed = [], seed_base
     while len(out) < n:
+        if seed - seed_base > 100 * n:  # a scene without a clear carry path is rare; never loop forever
+            raise SimulationError(f"sequences: found only {len(out)} usable scenes in {seed - seed_base} seeds")
         rng = np.random.default_rng([seed, 3])
         try:
             out.append((seed, random_sequence(seed, int(rng.integers(5, 10)), n_frames)))
@@ -188,8 +196,13 @@ def _sequence_seeds(seed_base: int, n: int, n_frames: int):
     return out
 
 
+def _to_stderr(message: str) -> None:
+    """Progress lines: stderr, so that stdout holds only the JSON summary."""
+    print(message, file=sys.stderr, flush=True)
+
+
 def run_benchmark(n_sequences: int = 50, n_frames: int = 24, seed_base: int = 0, out_dir: str | os.PathLike | None = OUT,
-                  perceiver: Perceiver | None = None, log=print, systems: dict | None = None) -> dict:
+                  perceiver: Perceiver | None = None, log=_to_stderr, systems: dict | None = None) -> dict:
     """Run the benchmark; write CSV / JSON / PNG under ``out_dir`` (``None``: write nothing).
 
     ``systems`` maps a name to a factory ``categories → system`` (default: the anchoring system
@@ -303,9 +316,21 @@ def run_benchmark(n_sequences: int = 50, n_frames: int = 24, seed_base: int = 0,
         summary["systems"][name] = s
     a_ms = summary["systems"][next(iter(systems))]["anchoring_ms_per_frame"]
     summary["fps_perception_plus_anchoring"] = 1000.0 / (summary["perception_ms_per_frame"] + a_ms)
+    summary = _rounded(summary)
     if out_dir is not None:
         _write(Path(out_dir), rows, summary, example)
     return summary
+
+
+def _rounded(value, digits: int = 6):
+    """Floats to ``digits`` significant digits, recursively (figures, not 16-digit noise)."""
+    if isinstance(value, float):
+        return float(f"{value:.{digits}g}")
+    if isinstance(value, dict):
+        return {k: _rounded(v, digits) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_rounded(v, digits) for v in value]
+    return value
 
 
 def _write(out: Path, rows: list[dict], summary: dict, example) -> None:
@@ -348,19 +373,34 @@ def _write(out: Path, rows: list[dict], summary: dict, example) -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m reground_ppl.anchoring.bench")
-    ap.add_argument("--sequences", type=int, default=50)
-    ap.add_argument("--frames", type=int, default=24)
-    ap.add_argument("--seed", type=int, default=0, help="first sequence seed")
-    ap.add_argument("--out", default=str(OUT))
+    ap = argparse.ArgumentParser(prog="python -m reground_ppl.anchoring.bench",
+                                 description="The perception and anchoring benchmark: the anchoring system and a "
+                                             "nearest-neighbour baseline on the same rendered sequences. Prints "
+                                             "one JSON summary on stdout; progress goes to stderr.")
+    ap.add_argument("--sequences", type=int, default=50, help="seeded sequences (default 50)")
+    ap.add_argument("--frames", type=int, default=24, help="frames per sequence, at 5 Hz (default 24)")
+    ap.add_argument("--seed", type=int, default=0, help="first sequence seed (default 0)")
+    ap.add_argument("--out", default=None, metavar="DIR",
+                    help="folder for anchoring.csv, summary.json, anchoring.png (default: a fresh folder "
+                         "anchoring-bench-N; never the recorded results/perception/)")
     ap.add_argument("--quick", action="store_true", help="3 sequences × 12 frames (a smoke run)")
     args = ap.parse_args(argv)
+    if args.out is None:
+        args.out = str(fresh_dir("anchoring-bench"))
+    elif os.path.exists(args.out) and not os.path.isdir(args.out):
+        print(f"error: --out {args.out!r} exists and is not a directory", file=sys.stderr)
+        return 2
     import torch
 
     torch.set_num_threads(1)
     n, f = (3, 12) if args.quick else (args.sequences, args.frames)
-    summary = run_benchmark(n, f, args.seed, args.out)
+    try:
+        summary = run_benchmark(n, f, args.seed, args.out)
+    except RegroundError as exc:  # bad sizes: one line, exit 2 (as the CLI does)
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
     print(json.dumps(summary, indent=1))
+    _to_stderr(f"wrote {args.out}/anchoring.csv, summary.json, anchoring.png")
     return 0
 
 

@@ -355,5 +355,22 @@ def _reject_constant(name: str):
 
 
 def save_scene(scene: Scene, path: str) -> None:
-    """Write a scene atomically (a temporary file renamed into place: nothing half-written)."""
-    atomic_write(path, json.dumps(scene.to_json(), indent=2) + "\n")
+    """Write a scene atomically (a temporary file renamed into place: nothing half-written).
+
+    Positions are written to the micrometre and probabilities to 6 decimals (a file says 0.81, not
+    0.8100000094759902); a distribution is never rounded past a sum of 1."""
+    doc = scene.to_json()
+    for a in doc["anchors"]:
+        a["position"] = [round(float(v), 6) for v in a["position"]]
+        for key in ("labels", *ATTRIBUTES):
+            if isinstance(a.get(key), dict):
+                a[key] = _rounded_distribution(a[key])
+    atomic_write(path, json.dumps(doc, indent=2) + "\n")
+
+
+def _rounded_distribution(dist: dict[str, float], places: int = 6) -> dict[str, float]:
+    out = {k: round(float(v), places) for k, v in dist.items()}
+    if sum(out.values()) > max(1.0, sum(dist.values())):  # rounding up must not push it over 1: round down
+        scale = 10 ** places
+        out = {k: math.floor(float(v) * scale + 1e-9) / scale for k, v in dist.items()}
+    return out

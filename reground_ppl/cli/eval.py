@@ -4,6 +4,7 @@ on fresh unconstrained worlds, per scenario, with ground-truth programs and thro
 from __future__ import annotations
 
 import argparse
+import sys
 
 from . import print_json
 from .train import _positive, scenario_range
@@ -25,14 +26,30 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--json", action="store_true", help="print one JSON document")
 
 
+def _progress_bar(total: int, samples: int):
+    """A bar on stderr counting scenarios (each ``samples`` worlds), shown only on a terminal:
+    ``eval --samples 2000`` takes minutes, and a pipe or a log file gets no bar characters."""
+    from tqdm import tqdm
+
+    return tqdm(total=total, unit="scenario", desc=f"eval ({samples:,} worlds each)", file=sys.stderr,
+                disable=not sys.stderr.isatty(), dynamic_ncols=True)
+
+
 def run(args: argparse.Namespace) -> int:
     from ..grounding.evaluate import calibration_report, evaluate
     from ..grounding.weights import load_grounder
 
     grounder = load_grounder(args.weights)
-    doc = evaluate(grounder, args.scenarios, args.samples, args.seed, parser=not args.no_parser)
-    if args.calibration:
-        doc["calibration"] = calibration_report(grounder, samples=2 * args.samples, seed=args.seed + 1)
+    bar = _progress_bar(len(args.scenarios) + bool(args.calibration), args.samples)
+    try:
+        doc = evaluate(grounder, args.scenarios, args.samples, args.seed, parser=not args.no_parser,
+                       progress=lambda done, total: bar.update(1))
+        if args.calibration:
+            bar.set_description("calibration")
+            doc["calibration"] = calibration_report(grounder, samples=2 * args.samples, seed=args.seed + 1)
+            bar.update(1)
+    finally:
+        bar.close()
     if args.json:
         print_json(doc)
         return 0

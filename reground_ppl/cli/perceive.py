@@ -18,7 +18,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--frames", type=int, default=3,
                    help=f"frames perceived and fused by the anchoring system (1 … {MAX_FRAMES})")
     p.add_argument("--out", default=None, help="directory for PNGs: rgb, segmentation, anchors overlaid")
-    p.add_argument("--json", action="store_true", help="print the scene as JSON (CONTRACT.md)")
+    p.add_argument("--json", action="store_true", help="print the scene as one JSON document (docs/scene-format.md)")
     p.add_argument("--with-truth", action="store_true", help="add the simulated ground truth and the matching")
 
 

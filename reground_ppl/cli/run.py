@@ -16,7 +16,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--scene-seed", type=int, default=0, help="seed of the simulated table (as `perceive`)")
     p.add_argument("--objects", type=int, default=6, help="number of objects on the table (1 … 12)")
     p.add_argument("--out", default=None, help="directory for run.json, PNG frames and the arm's GIF")
-    p.add_argument("--json", action="store_true", help="print the run as one JSON document (CONTRACT.md)")
+    p.add_argument("--json", action="store_true", help="print the run as one JSON document (docs/commands.md)")
     p.add_argument("--with-truth", action="store_true", help="add the simulator's final state (for checking)")
 
 

@@ -11,13 +11,14 @@ import time
 from pathlib import Path
 
 from ..errors import WeightsError
+from ..resources import fresh_dir
 
 HELP = "train the module grounder on the synthetic curriculum (scenarios 1-6), or the perception's classifier / matcher"
 
-MODELS = {  # --model → default --out
-    "grounder": "models/grounder.pt",
-    "classifier": "models/classifier.safetensors",
-    "matcher": "models/matcher.json",
+MODELS = {  # --model → its file name; by default written into a fresh folder train-<model>-N/
+    "grounder": "grounder.pt",
+    "classifier": "classifier.safetensors",
+    "matcher": "matcher.json",
 }
 
 __all__ = ["HELP", "add_arguments", "run", "scenario_range"]
@@ -61,14 +62,17 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--scenarios", type=scenario_range, default=(1, 2, 3, 4, 5, 6), metavar="RANGE",
                    help="curriculum scenarios, in order (default 1-6)")
     p.add_argument("--out", default=None, metavar="PATH",
-                   help="weights file (default models/grounder.pt, models/classifier.safetensors or "
-                        "models/matcher.json; the checksum goes beside it)")
+                   help="weights file; the checksum goes beside it (default: a fresh folder "
+                        "train-<model>-N/ holding grounder.pt, classifier.safetensors or matcher.json — "
+                        "never the shipped models/; use the new weights with REGROUND_MODELS=DIR)")
     p.add_argument("--seed", type=int, default=0, metavar="N", help="seed of weights, constraints and data (default 0)")
     p.add_argument("--max-steps", type=_positive, default=None, metavar="N",
                    help="cap every scenario at N steps (smoke runs; default: the curriculum's caps)")
     p.add_argument("--results", default=None, metavar="DIR",
                    help="where the learning curve PNG and the training record go (default: beside --out)")
-    p.add_argument("--quiet", action="store_true", help="no progress bar (one log line per evaluation on stderr)")
+    p.add_argument("--quiet", action="store_true",
+                   help="no progress bar: one log line per evaluation on stderr (also the default when stderr "
+                        "is not a terminal)")
 
 
 def _check_writable(path: Path) -> None:
@@ -82,8 +86,9 @@ def _check_writable(path: Path) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    out = Path(args.out or MODELS[args.model])
-    _check_writable(out)  # fail before half an hour of training, not after
+    out = Path(args.out) if args.out else fresh_dir(f"train-{args.model}") / MODELS[args.model]
+    # fail before half an hour of training, not after (a fresh folder is created when written)
+    _check_writable(out if args.out else out.parent)
     if args.model != "grounder":
         return _train_perception(args, out)
     results = Path(args.results) if args.results else out.parent
@@ -99,8 +104,8 @@ def run(args: argparse.Namespace) -> int:
         config.min_steps = {s: min(v, args.max_steps) for s, v in config.min_steps.items()}
         config.calibration_samples = min(config.calibration_samples, 50 * args.max_steps)
     t0 = time.perf_counter()
-    grounder, record = train(config, progress=not args.quiet,
-                             log=None if not args.quiet else (lambda m: print(m, file=sys.stderr)))
+    bar = not args.quiet and sys.stderr.isatty()  # a pipe or a log file gets log lines, not bar frames
+    grounder, record = train(config, progress=bar, log=None if bar else (lambda m: print(m, file=sys.stderr)))
     command = "reground train " + " ".join(sys.argv[2:]) if sys.argv[1:2] == ["train"] else "reground train"
     meta = {"seed": args.seed, "scenarios": list(args.scenarios), "command": command,
             "train_seconds": round(time.perf_counter() - t0, 1),
