@@ -170,6 +170,8 @@ def test_installed_package_relabels_from_any_folder(installed, tmp_path):
     assert [a["id"] for a in doc["anchors"] if a["relabelled"]] == ["pot-1"]
 
 
+# the rest start the installed commands again (each pays torch's and spaCy's import): -m slow
+@pytest.mark.slow
 def test_installed_package_override_pointing_nowhere_is_one_error_line(installed, tmp_path):
     scene = tmp_path / "scene.json"
     scene.write_bytes((ROOT / "examples" / "showcase.json").read_bytes())
@@ -179,6 +181,7 @@ def test_installed_package_override_pointing_nowhere_is_one_error_line(installed
     assert proc.stderr.startswith("error:") and "nowhere" in proc.stderr and proc.stderr.count("\n") == 1
 
 
+@pytest.mark.slow
 def test_installed_package_parses_grounds_and_perceives_from_a_temp_folder(installed, tmp_path):
     scene = tmp_path / "scene.json"
     scene.write_bytes((ROOT / "examples" / "showcase.json").read_bytes())
