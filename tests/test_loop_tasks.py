@@ -88,7 +88,7 @@ def test_showcase_constants_still_hold_on_the_rendered_image():
 
     labels = perceived_labels(SHOWCASE_SEED, SHOWCASE_YAW)
     assert perception_fits(labels), labels
-    assert math.isclose(SHOWCASE_YAW, math.pi / 2)
+    assert math.isclose(SHOWCASE_YAW, math.pi / 3)
 
 
 @pytest.mark.parametrize("argv,needle", [

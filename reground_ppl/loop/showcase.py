@@ -30,8 +30,8 @@ __all__ = ["SHOWCASE_SEED", "SHOWCASE_YAW", "INSTRUCTIONS", "showcase_objects", 
 INSTRUCTIONS = ("pick up the ball in front of the can", "drop it in front of the mug")
 YAWS = tuple(float(v) for v in np.linspace(-math.pi, math.pi, 12, endpoint=False))  # 30° steps
 # found by `python -m reground_ppl.loop.showcase` (search below); re-checked by the tests
-SHOWCASE_SEED = 1
-SHOWCASE_YAW = YAWS[9]  # π/2: the handle points away from the camera
+SHOWCASE_SEED = 4
+SHOWCASE_YAW = YAWS[8]  # π/3: the handle turned away from the camera
 MUG_PRIOR = (0.25, 0.45)  # p(mug) of the mug's anchor: ambiguous as in the paper (pot 0.62, mug 0.38)
 OTHERS = ("bowl", "apple", "banana", "book", "bottle", "plate", "lemon", "box")
 DROP_OFFSET = 0.11  # the spot in front of the mug kept free (metres, −x)
