@@ -11,7 +11,8 @@ gives the fewest identity switches + false acquisitions when the anchoring syste
 the same training sequences (the pairs' F1 optimum is recorded too; it accepts too little: the
 assignment already settles competition, and a carried object in the air changes its looks).
 
-``python -m reground_ppl.anchoring.learn [--sequences 30] [--seed 0] [--out models/matcher.json]``
+``python -m reground_ppl.anchoring.learn [--sequences 30] [--seed 0] [--out DIR/matcher.json]`` (default: a fresh
+folder ``train-matcher-N/``)
 """
 
 from __future__ import annotations
@@ -25,6 +26,7 @@ from dataclasses import replace
 import numpy as np
 
 from ..errors import SimulationError
+from ..resources import fresh_dir
 from ..perception.pipeline import Perceiver, perceive_sequence, truth_of
 from ..perception.sim import random_sequence
 from .matching import DEFAULT_MATCHER, FEATURES, MatchFunction, fit_match_function, time_balanced_weights
@@ -192,10 +194,13 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m reground_ppl.anchoring.learn")
     ap.add_argument("--sequences", type=int, default=30)
     ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--out", default=str(DEFAULT_MATCHER))
+    ap.add_argument("--out", default=None,
+                    help="where to write the matcher (default: a fresh folder train-matcher-N/matcher.json, "
+                         "never the shipped one)")
     ap.add_argument("--pairs", default=None, help="also save the collected pairs (.npz)")
     args = ap.parse_args(argv)
-    train_matcher(args.out, args.seed, args.sequences, pairs=args.pairs)
+    out = args.out or str(fresh_dir("train-matcher") / DEFAULT_MATCHER.name)
+    train_matcher(out, args.seed, args.sequences, pairs=args.pairs)
     return 0
 
 

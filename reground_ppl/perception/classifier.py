@@ -16,7 +16,8 @@ viewpoints, segmented by the same perception that runs at test time; each percep
 category of the simulated object covering most of its pixels (the simulator's mask is used here, to
 label training data, and nowhere at test time). Reproducible from ``seed``.
 
-``python -m reground_ppl.perception.classifier --train [--out models/classifier.safetensors]``
+``python -m reground_ppl.perception.classifier --train [--out DIR/classifier.safetensors]`` (default: a
+fresh folder ``train-classifier-N/``)
 """
 
 from __future__ import annotations
@@ -37,7 +38,7 @@ from torch import nn
 
 from ..errors import WeightsError
 from ..files import atomic_path, sha256_file
-from ..resources import MODELS_ENV, classifier_weights
+from ..resources import MODELS_ENV, classifier_weights, fresh_dir
 from ..vocabulary import vocabulary
 from .attributes import COLOUR_WORDS, HIST_BINS, colour_features, geometry, hsv_histogram
 from .camera import DEFAULT_CAMERA
@@ -452,13 +453,17 @@ def default_model(path: str = str(DEFAULT_PATH)) -> PerceptionModel:
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m reground_ppl.perception.classifier")
     ap.add_argument("--train", action="store_true", help="render data and train")
-    ap.add_argument("--out", default=str(DEFAULT_PATH))
+    ap.add_argument("--out", default=None,
+                    help="weights to write (--train; default: a fresh folder train-classifier-N/, never the "
+                         "shipped file) or to check (default: the shipped ones)")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--train-scenes", type=int, default=1200)
     ap.add_argument("--epochs", type=int, default=12)
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--cache", default=None, help="prefix for cached rendered data (npz)")
     args = ap.parse_args(argv)
+    if args.out is None:
+        args.out = str(fresh_dir("train-classifier") / DEFAULT_PATH.name if args.train else DEFAULT_PATH)
     if not args.train:
         m = load_classifier(args.out)
         print(f"{args.out}: {len(m.categories)} categories, sha256 {m.sha256}")

@@ -1,7 +1,8 @@
 r"""The inference study (issue 4, item 7): generated scenes, timings, errors, the relabelling benchmark.
 
 The functions here return rows (dicts); the scripts in ``inference/`` run them with the full
-settings and write CSV + PNG to ``inference/results/``; the tests run quick variants.
+settings and write CSV + PNG into ``--out`` (default: a fresh folder; the recorded ones are
+``inference/results/``); the tests run quick variants.
 ``python -m reground_ppl.reasoning.bench {scaling,importance,relabel,all} [--quick]`` does the same.
 
 * :func:`exact_scaling` — time of exact inference against the number of anchors :math:`N`
@@ -497,7 +498,9 @@ def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="python -m reground_ppl.reasoning.bench", description=__doc__.split("\n")[0])
     p.add_argument("study", choices=("scaling", "importance", "relabel", "all"))
     p.add_argument("--quick", action="store_true", help="small sizes (seconds)")
-    p.add_argument("--out", default="inference/results")
+    p.add_argument("--out", default=None, metavar="DIR",
+                   help="folder for the CSV and PNG files (default: a fresh folder per study, <study>-N; "
+                        "the recorded results are inference/results/)")
     p.add_argument("--weights", default=None)
     p.add_argument("--threads", type=int, default=1)
     p.add_argument("--untrained", action="store_true", help="time with an untrained grounder")
@@ -514,7 +517,8 @@ def main(argv: list[str] | None = None) -> int:
             return 2
         mod = importlib.util.module_from_spec(spec)
         spec.loader.exec_module(mod)
-        mod.main(["--out", args.out, "--threads", str(args.threads)] + (["--quick"] if args.quick else [])
+        mod.main((["--out", args.out] if args.out else []) + ["--threads", str(args.threads)]
+                 + (["--quick"] if args.quick else [])
                  + (["--weights", args.weights] if args.weights else [])
                  + (["--untrained"] if args.untrained and study != "relabel" else []))
     return 0

@@ -14,6 +14,7 @@ from pathlib import Path
 from typing import Any, Iterable, Mapping
 
 from ..errors import PlotError
+from ..resources import examples_dir
 
 __all__ = ["setup", "key", "KEY_PREFIX", "KEY_SEP", "colour_of", "new_axes", "project_path", "read_results",
            "require_columns", "anchor_colour", "DPI"]
@@ -85,7 +86,9 @@ def project_path(relative: str) -> Path:
     if not relative or os.path.isabs(relative) or ".." in Path(relative).parts:
         raise PlotError(f"project path {relative!r}: expected a relative path inside the project")
     root = Path(__file__).resolve().parents[2]
-    path = root / relative
+    parts = Path(relative).parts
+    # examples ship inside the installed package too (reground_ppl.resources)
+    path = examples_dir().joinpath(*parts[1:]) if parts[0] == "examples" else root / relative
     if not path.exists():
         raise PlotError(f"project file {relative!r} not found under {str(root)!r} (run from a source checkout)")
     return path
