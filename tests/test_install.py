@@ -95,10 +95,11 @@ def test_wheel_carries_every_shipped_file_byte_for_byte(wheel):
         assert "reground_ppl/resources.py" in names
         # no top-level 'models' / 'examples' packages polluting site-packages
         assert not any(n.split("/")[0] in ("models", "examples", "tests", "inference") for n in names)
-        # every subpackage of the checkout is in the wheel (setup.py discovers them)
-        for init in (ROOT / "reground_ppl").rglob("__init__.py"):
-            rel = init.relative_to(ROOT).as_posix()
-            assert rel in names, f"{rel} missing from the wheel"
+        # every module of the checkout is in the wheel (setup.py discovers the subpackages; one
+        # without an __init__.py would be left out, and the installed package would lack it)
+        for rel in _tracked("reground_ppl"):
+            if rel.endswith((".py", ".json")):
+                assert rel in names, f"{rel} missing from the wheel (a subpackage without __init__.py?)"
         ep = next(n for n in names if n.endswith("entry_points.txt"))
         assert "reground = reground_ppl.cli:main" in z.read(ep).decode()
 
