@@ -191,6 +191,17 @@ def test_memory_is_bounded_whatever_the_sample_count(tmp_path):
     assert big - small < 150_000 and big < 1_000_000, (small, big)  # kilobytes
 
 
+def test_progress_bar_only_when_asked_or_on_a_terminal(capsys):
+    q, lik = prior_proposal(cands(3)), TableLikelihood(3, seed=1)
+    importance_posterior(q, lik, 5000, progress=True)
+    assert "samples" in capsys.readouterr().err
+    importance_posterior(q, lik, 5000)  # stderr is not a terminal here: nothing
+    exact_posterior(cands(3), lik)
+    assert capsys.readouterr().err == ""
+    exact_posterior(cands(3), lik, progress=True)
+    assert "configurations" in capsys.readouterr().err
+
+
 # --- threads ------------------------------------------------------------------------------------
 
 def test_thread_count_is_set_for_the_call_and_restored(monkeypatch):

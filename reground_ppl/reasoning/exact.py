@@ -30,7 +30,6 @@ from __future__ import annotations
 
 import hashlib
 import math
-import sys
 import warnings
 
 import pyro
@@ -38,13 +37,12 @@ import torch
 from pyro.infer import TraceEnum_ELBO, infer_discrete
 
 from ..errors import InferenceError
-from .limits import DEFAULT_BUDGET, MAX_BUDGET, check_int, threads
+from .limits import DEFAULT_BUDGET, MAX_BUDGET, check_int, progress_bar, threads
 from .model import DEFAULT_CHUNK, Candidates, LogLikelihood, chunked, label_model, site_name
 from .posterior import Posterior, ReferentPattern, WeightedSum
 
 __all__ = ["exact_posterior", "pyro_posterior", "DEFAULT_BUDGET", "MAX_BUDGET", "PYRO_MAX_SITES", "check_budget"]
 
-PROGRESS_MIN = 1 << 20  # configurations from which a progress bar is shown (on a terminal)
 PYRO_MAX_SITES = 26  # Pyro's einsum backend fails on more enumerated dimensions
 
 
@@ -79,7 +77,7 @@ def exact_posterior(cands: Candidates, loglik: LogLikelihood, budget: int = DEFA
         raise InferenceError(f"chunk must be an integer >= 1, got {chunk!r}")
     ll = chunked(loglik, chunk)
     acc = WeightedSum(cands, ReferentPattern(cands, nouns) if nouns else None)
-    bar = _progress(total, progress)
+    bar = progress_bar(total, progress, "configurations")
     try:
         with threads(n_threads):
             for start in range(0, total, chunk):
@@ -96,17 +94,6 @@ def exact_posterior(cands: Candidates, loglik: LogLikelihood, budget: int = DEFA
         raise InferenceError("the instruction has zero likelihood under every label configuration")
     return Posterior(cands, acc.marginals(), acc.best_index, acc.best_score, log_z, "exact", configurations=total,
                      referent_probability=acc.pattern_probability(acc.best_index))
-
-
-def _progress(total: int, show: bool | None):
-    """A tqdm bar on stderr when ``show`` (default: stderr is a terminal and the work is long)."""
-    if show is None:
-        show = total >= PROGRESS_MIN and bool(getattr(sys.stderr, "isatty", lambda: False)())
-    if not show:
-        return None
-    from tqdm import tqdm
-
-    return tqdm(total=total, unit="configurations", unit_scale=True, file=sys.stderr, leave=False, dynamic_ncols=True)
 
 
 class _Memo:

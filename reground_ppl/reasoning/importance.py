@@ -72,7 +72,6 @@ as a cross-check.
 from __future__ import annotations
 
 import math
-import sys
 from dataclasses import dataclass
 
 import pyro
@@ -85,7 +84,8 @@ from ..anchoring.scene import Scene
 from ..errors import InferenceError
 from ..language.program import Program
 from ..vocabulary import vocabulary
-from .limits import DEFAULT_SAMPLES, MAX_SAMPLES, MAX_SEED, PROPOSALS, TARGET_MAX_SAMPLES, check_int, threads
+from .limits import (DEFAULT_SAMPLES, MAX_SAMPLES, MAX_SEED, PROPOSALS, TARGET_MAX_SAMPLES, check_int,
+                     progress_bar, threads)
 from .model import DEFAULT_CHUNK, Candidates, LogLikelihood, chunked, label_model, site_name
 from .posterior import Posterior, ReferentPattern, WeightedSum
 
@@ -111,7 +111,6 @@ __all__ = [
 ]
 
 FIRST_ROUND = 4096  # a target-accuracy run's first round of samples
-PROGRESS_MIN = 1 << 20  # show a progress bar (on a terminal) from this many samples
 ESS_WARN = 100.0  # below this the marginals' standard error can exceed 0.05
 K_HAT_WARN = 0.7
 
@@ -330,17 +329,6 @@ def marginal_errors(per1: torch.Tensor, per2: torch.Tensor, s1: torch.Tensor, s2
     return var.clamp_min(0.0).sqrt()
 
 
-def _progress(total: int, show: bool | None, unit: str):
-    """A tqdm bar on stderr when ``show`` (default: stderr is a terminal and the work is long)."""
-    if show is None:
-        show = total >= PROGRESS_MIN and bool(getattr(sys.stderr, "isatty", lambda: False)())
-    if not show:
-        return None
-    from tqdm import tqdm
-
-    return tqdm(total=total, unit=unit, unit_scale=True, file=sys.stderr, leave=False, dynamic_ncols=True)
-
-
 def check_target_error(target_error: float | None) -> float | None:
     if target_error is None:
         return None
@@ -395,7 +383,7 @@ def _importance(proposal, loglik, samples, seed, chunk, nouns, target_error, pro
             r = min(samples - total, max(FIRST_ROUND, total))
             rounds.append(r)
             total += r
-    bar = _progress(samples, progress, "samples")
+    bar = progress_bar(samples, progress, "samples")
     drawn = done = 0
     error = math.nan
     try:

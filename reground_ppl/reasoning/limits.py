@@ -20,13 +20,14 @@ limit, before any work starts (README, "Robustness and cold start"):
 from __future__ import annotations
 
 import os
+import sys
 from contextlib import contextmanager
 from typing import Iterator
 
 from ..errors import InferenceError
 
 __all__ = ["METHODS", "PROPOSALS", "DEFAULT_BUDGET", "MAX_BUDGET", "DEFAULT_SAMPLES", "MAX_SAMPLES",
-           "MAX_SEED", "TARGET_ERROR", "TARGET_MAX_SAMPLES", "THREADS_ENV", "check_int", "threads"]
+           "MAX_SEED", "TARGET_ERROR", "TARGET_MAX_SAMPLES", "THREADS_ENV", "PROGRESS_MIN", "check_int", "threads", "progress_bar"]
 
 METHODS = ("auto", "exact", "importance", "paper", "pyro")
 PROPOSALS = ("prior", "instruction", "vocabulary")
@@ -42,6 +43,7 @@ MAX_SEED = (1 << 64) - 1
 TARGET_ERROR = 0.005
 TARGET_MAX_SAMPLES = 1_000_000  # the sample budget of a target-accuracy run unless one is given
 THREADS_ENV = "REGROUND_THREADS"
+PROGRESS_MIN = 1 << 20  # configurations or samples from which a progress bar is shown (on a terminal)
 
 
 def check_int(name: str, value: object, low: int, high: int) -> int:
@@ -78,3 +80,15 @@ def threads(n: int | None = None) -> Iterator[int]:
         yield n
     finally:
         torch.set_num_threads(before)
+
+
+def progress_bar(total: int, show: bool | None, unit: str):
+    """A tqdm bar on stderr, or ``None``. ``show=None``: only when stderr is a terminal and the
+    work is long (``total`` ≥ :data:`PROGRESS_MIN`), so pipes and logs stay clean."""
+    if show is None:
+        show = total >= PROGRESS_MIN and bool(getattr(sys.stderr, "isatty", lambda: False)())
+    if not show:
+        return None
+    from tqdm import tqdm
+
+    return tqdm(total=total, unit=unit, unit_scale=True, file=sys.stderr, leave=False, dynamic_ncols=True)
