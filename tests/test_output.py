@@ -331,3 +331,23 @@ def test_many_labels_never_overlap(n):
     for i, a in enumerate(boxes):
         for b in boxes[i + 1:]:
             assert not (a[0] < b[2] and b[0] < a[2] and a[1] < b[3] and b[1] < a[3]), (a, b)
+
+
+def test_grounding_bench_text_is_figures_not_raw_dicts():
+    from reground_ppl.grounding.bench import _figure, _text
+
+    doc = json.loads((ROOT / "results" / "grounder" / "bench.json").read_text())
+    lines = list(_text(doc))
+    assert not any("{" in line or '"' in line for line in lines)
+    assert "  shape: 16 × 16 × 4" in lines and "    configurations: 1,048,576" in lines
+    assert _figure(4.291534423828125e-06) == "4.292e-06" and _figure(0.92) == "0.92"
+    assert _figure(1139154.0) == "1,139,154" and _figure(True) == "true"
+
+
+@given(st.floats(allow_nan=False, allow_infinity=False))
+def test_figures_are_short(v):
+    from reground_ppl.grounding.bench import _figure
+
+    text = _figure(v)
+    digits = sum(c.isdigit() for c in text.split("e")[0])
+    assert digits <= 4 or abs(v) >= 1e4  # large magnitudes are whole numbers with separators

@@ -151,12 +151,13 @@ def bench_likelihood(grounder, plain_configs: int = 256) -> dict:
 
 
 def main(argv=None) -> int:
-    p = argparse.ArgumentParser(prog="python -m reground_ppl.grounding.bench", description=__doc__.split("\n")[0])
-    p.add_argument("--shift", action="store_true")
-    p.add_argument("--likelihood", action="store_true")
-    p.add_argument("--weights", default=None)
-    p.add_argument("--threads", type=int, default=1)
-    p.add_argument("--json", action="store_true")
+    p = argparse.ArgumentParser(prog="python -m reground_ppl.grounding.bench",
+                                description=__doc__.split("\n\n")[0].replace("\n", " "))
+    p.add_argument("--shift", action="store_true", help="only the Shift module: conv3d vs FFT vs sparse")
+    p.add_argument("--likelihood", action="store_true", help="only the likelihood: fast path vs one grid pass per configuration")
+    p.add_argument("--weights", default=None, help="grounder weights (default: the shipped ones)")
+    p.add_argument("--threads", type=int, default=1, help="torch threads (default 1)")
+    p.add_argument("--json", action="store_true", help="print one JSON document")
     args = p.parse_args(argv)
     torch.set_num_threads(args.threads)
     both = not (args.shift or args.likelihood)
@@ -170,9 +171,32 @@ def main(argv=None) -> int:
     if args.json:
         sys.stdout.write(json.dumps(doc, indent=2) + "\n")
     else:
-        for k, v in doc.items():
-            print(k, json.dumps(v, indent=1))
+        print("\n".join(_text(doc)))
     return 0
+
+
+def _figure(v) -> str:
+    """A number as a person reads it: ``1,048,576``, ``0.92``, ``3.8e-06`` (not 16 digits)."""
+    if isinstance(v, bool) or v is None:
+        return str(v).lower()
+    if isinstance(v, int):
+        return f"{v:,}"
+    if isinstance(v, float):
+        return f"{v:,.0f}" if abs(v) >= 1e4 else f"{v:.4g}"
+    if isinstance(v, (list, tuple)):
+        return " × ".join(_figure(x) for x in v)
+    return str(v)
+
+
+def _text(doc: dict, depth: int = 0):
+    """The benchmark document as indented ``name: figure`` lines."""
+    for k, v in doc.items():
+        name = "  " * depth + str(k).replace("_", " ")
+        if isinstance(v, dict):
+            yield f"{name}:"
+            yield from _text(v, depth + 1)
+        else:
+            yield f"{name}: {_figure(v)}"
 
 
 if __name__ == "__main__":
