@@ -56,6 +56,9 @@ def test_showcase_passes_the_physics_check(showcase):
 def test_the_carried_object_keeps_its_anchor(showcase):
     loop, initial, (pick, place) = showcase
     assert pick.held == "ball-1" and place.held is None
+    # held out of view for longer than the anchoring timeout (3 s): it follows the gripper instead
+    assert sum(a["seconds_simulated"] for a in pick.actions) > loop.anchoring.timeout
+    assert "ball-1" in {a["id"] for a in pick.anchors}
     after = {a["id"]: a for a in place.anchors}
     assert set(after) == set(initial)  # no anchor lost, none acquired
     spot = place.grounding["steps"][0]["position"]
@@ -69,6 +72,18 @@ def test_a_revised_label_survives_the_next_perception(showcase):
     loop.perceive(3)
     labels = loop.perceived_scene().anchor("pot-1").labels
     assert max(labels, key=labels.get) == "mug" and labels["mug"] >= 0.9
+
+
+def test_the_parked_arm_is_outside_what_perception_sees(showcase, resources):
+    """Parked (holding the ball, after the pick) the gripper is beyond the workspace's far edge."""
+    from reground_ppl.loop.loop import PARK_POSITION, arm_config
+
+    loop, initial, (pick, place) = showcase
+    assert PARK_POSITION[0] > loop.anchoring.scene().workspace.hi[0]
+    kin_q = np.array(arm_config().park)
+    assert kin_q.shape == (7,)
+    # after the pick the table was perceived with the arm parked: the same anchors, none acquired
+    assert {a["id"] for a in pick.anchors} == set(initial)
 
 
 def test_it_with_nothing_held_and_no_referent_move_nothing(resources):

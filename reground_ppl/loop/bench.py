@@ -88,14 +88,14 @@ def _build(table_seed: int, objects, frames: int):
     """A fresh world with the table settled, the robot parked, the loop perceiving it once."""
     from ..action import Robot
     from ..perception.sim import World
-    from .loop import ClosedLoop
+    from .loop import ClosedLoop, arm_config
 
     perceiver, grounder = _resources()
     world = World(perceiver.camera, noise_seed=table_seed)
     for o in objects:
         world.add(o)
     world.settle()
-    robot = Robot(world, seed=table_seed)
+    robot = Robot(world, arm_config(), seed=table_seed)
     loop = ClosedLoop(world, robot, perceiver, grounder, frames=frames, seed=table_seed)
     loop.perceive()
     return loop

@@ -30,7 +30,8 @@ from.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
+from functools import lru_cache
 from typing import Any, Callable
 
 import numpy as np
@@ -39,11 +40,31 @@ from ..anchoring.scene import Anchor, Scene
 from ..anchoring.system import AnchoringSystem, StepResult
 from ..errors import SimulationError
 
-__all__ = ["ClosedLoop", "StepReport", "MODES", "FRAME_DT", "anchor_rows"]
+__all__ = ["ClosedLoop", "StepReport", "MODES", "FRAME_DT", "anchor_rows", "PARK_POSITION", "arm_config"]
 
 MODES = ("full", "perception_only", "paper_eq13")
 FRAME_DT = 0.2  # seconds between perceived frames (5 Hz, as the anchoring benchmark)
 Labeller = Callable[["ClosedLoop", Scene], Scene]
+# Where the loop parks the gripper between actions: beyond the workspace's far edge (x > 0.8 m),
+# low enough (z = 0.3 m) that the next place's transfer from there is reachable. Perception segments
+# only the workspace box, so neither the arm nor what it holds becomes a percept there (tested).
+# (The arm's own folded posture, 1.13 m up under the hanging base, leaves the place's transfer
+# height out of reach.)
+PARK_POSITION = (0.90, 0.0, 0.30)
+
+
+@lru_cache(maxsize=1)
+def arm_config():
+    """The arm's configuration for the loop: its own, parked at :data:`PARK_POSITION` (top-down
+    grasp frame, solved once by the arm's inverse kinematics)."""
+    from ..action import ArmConfig, ArmKinematics, top_down
+
+    base = ArmConfig()
+    kin = ArmKinematics(base.base_position, base.base_yaw, base.inverted, np.array(base.comfort))
+    res = kin.ik(top_down(PARK_POSITION, 0.0))
+    if not res.reachable:
+        raise SimulationError(f"park: {PARK_POSITION} is out of the arm's reach ({res.position_error:.4f} m)")
+    return replace(base, park=tuple(float(v) for v in res.q))
 
 
 @dataclass
@@ -109,7 +130,7 @@ class ClosedLoop:
         if robot is None:
             from ..action import Robot
 
-            robot = Robot(world, seed=seed)
+            robot = Robot(world, arm_config(), seed=seed)
         self.robot = robot
         if grounder is None:
             from ..grounding.weights import load_grounder

@@ -13,7 +13,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .loop import ClosedLoop, StepReport, anchor_rows
+from .loop import ClosedLoop, StepReport, anchor_rows, arm_config
 from .record import Recorder, anchors_picture, truth_rows
 
 __all__ = ["build_loop", "run_session", "Session"]
@@ -32,7 +32,7 @@ def build_loop(objects, noise_seed: int, seed: int = 0, frames: int = 3, perceiv
         for o in objects:
             world.add(o)
         world.settle()
-        robot = Robot(world, seed=seed)
+        robot = Robot(world, arm_config(), seed=seed)
         loop = ClosedLoop(world, robot, perceiver, grounder, mode=mode, frames=frames, seed=seed)
     except BaseException:
         world.close()
