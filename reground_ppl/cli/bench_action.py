@@ -25,9 +25,9 @@ def run(args: argparse.Namespace) -> int:
     from ..action.bench import action_bench
     from . import print_json
 
-    def progress(k, cat, reason):
-        if not args.json:
-            sys.stderr.write(f"trial {k + 1}/{args.trials} {cat}: {reason or 'ok'}\n")
+    def progress(k, cat, reason):  # on stderr: stdout keeps the one JSON document
+        sys.stderr.write(f"trial {k + 1}/{args.trials} {cat}: {reason or 'ok'}\n")
+        sys.stderr.flush()
 
     out = action_bench(args.trials, args.seed, args.reach, progress)
     if args.json:

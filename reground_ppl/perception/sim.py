@@ -775,16 +775,14 @@ class World:
 
     def settle(self, max_seconds: float = 3.0, speed: float = 2e-3, spin: float = 2e-2,
                callback: Callable[[], None] | None = None) -> float:
-        """Step until every object is at rest (linear speed < ``speed`` m/s and angular < ``spin``
-        rad/s for 0.1 s) or ``max_seconds`` passed; returns the simulated seconds it took."""
-        t, calm = 0.0, 0
+        """Step in 0.1 s chunks until every object is at rest (linear speed < ``speed`` m/s and
+        angular < ``spin`` rad/s) or ``max_seconds`` passed; returns the simulated seconds it took."""
+        t = 0.0
         while t < max_seconds:
-            self.step(0.05, callback)
-            t += 0.05
+            self.step(0.1, callback)  # 0.1 s chunks: the callback's period
+            t += 0.1
             v = [p.getBaseVelocity(b, physicsClientId=self.client) for b in self._bodies.values()]
-            moving = any(np.linalg.norm(lin) > speed or np.linalg.norm(ang) > spin for lin, ang in v)
-            calm = 0 if moving else calm + 1
-            if calm >= 2:
+            if not any(np.linalg.norm(lin) > speed or np.linalg.norm(ang) > spin for lin, ang in v):
                 break
         return t
 
