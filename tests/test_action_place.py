@@ -1,0 +1,66 @@
+"""Free spots and relations for placing (property tests) and a short seeded bench run (slow)."""
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from reground_ppl.action.grasp import Footprint, plan_grasp
+from reground_ppl.action.place import Disc, free_spot, satisfies
+
+coord_x = st.floats(0.1, 0.7)
+coord_y = st.floats(-0.3, 0.3)
+disc = st.builds(Disc, coord_x, coord_y, st.floats(0.02, 0.06))
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.tuples(coord_x, coord_y), st.floats(0.02, 0.05), st.lists(disc, max_size=6))
+def test_free_spot_is_free_inside_and_nearest(position, radius, others):
+    spot = free_spot(position, radius, others)
+    if spot is None:
+        return
+    assert all(math.hypot(spot[0] - o.x, spot[1] - o.y) >= radius + o.r + 0.01 - 1e-9 for o in others)
+    assert 0.0 + radius <= spot[0] <= 0.8 - radius and -0.4 + radius <= spot[1] <= 0.4 - radius
+    # nothing free lies on a ring nearer than the spot's (up to the ring step)
+    d = math.hypot(spot[0] - position[0], spot[1] - position[1])
+    if d > 0.011:
+        inner = free_spot(position, radius, others, max_shift=d - 0.011)
+        assert inner is None
+
+
+@settings(max_examples=200, deadline=None)
+@given(disc, st.sampled_from(["in front of", "behind", "left of", "right of"]), st.floats(0.08, 0.2),
+       st.lists(disc, max_size=5))
+def test_shifted_spot_keeps_the_relation(ref, relation, dist, others):
+    u = {"in front of": (-1, 0), "behind": (1, 0), "left of": (0, 1), "right of": (0, -1)}[relation]
+    commanded = (ref.x + dist * u[0], ref.y + dist * u[1])
+    spot = free_spot(commanded, 0.03, [o for o in others] + [ref], relation=relation, reference=ref)
+    if spot is None:
+        return
+    d = np.array([spot[0] - ref.x, spot[1] - ref.y])
+    along = float(d @ np.array(u, float))
+    assert along > 0 and abs(float(d[0] * u[1] - d[1] * u[0])) <= along + 1e-9
+    assert satisfies(spot, relation, ref, commanded)
+
+
+def test_grasp_choice_by_width_and_label():
+    narrow = Footprint(0.3, 0.1, 0.4, 0.09, 0.05, 0.06, front=0.28, front_width=0.05)
+    wide = Footprint(0.3, 0.1, 0.4, 0.16, 0.12, 0.05, front=0.24, front_width=0.1, side=(0.3, 0.04))
+    g = plan_grasp(narrow, "box")
+    assert g.kind == "body" and g.width == pytest.approx(0.05)
+    # fingers close across the short side: closing direction yaw − π/2 ⟂ the long side θ
+    assert abs(math.cos(g.yaw - math.pi / 2 - 0.4)) < 1e-9
+    assert plan_grasp(wide, "book") == "too wide"
+    assert plan_grasp(wide, "bowl").kind == "rim"
+    assert plan_grasp(wide, "bottle").kind == "neck"
+
+
+@pytest.mark.slow
+def test_bench_18_trials_grasp_and_place():
+    from reground_ppl.action.bench import run_trials
+
+    out = run_trials(18, seed=5)
+    assert out["grasp_success"] >= 0.75 and out["held_after_transfer"] >= 0.9
+    assert out["place_error_median_m"] <= 0.02
