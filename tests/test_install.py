@@ -62,9 +62,10 @@ def installed(wheel, tmp_path_factory) -> Path:
     subprocess.run([sys.executable, "-m", "venv", "--without-pip", str(venv)], check=True, timeout=120)
     site = Path(subprocess.run([str(venv / "bin" / "python"), "-c", "import sysconfig; print(sysconfig.get_paths()['purelib'])"],
                                capture_output=True, text=True, check=True).stdout.strip())
-    # the dependencies (torch, pyro, spacy, …) come from .venv; the project itself does not:
-    # a plain path line does not run .venv's editable-install hook
-    (site / "_reground_deps.pth").write_text(sysconfig.get_paths()["purelib"] + "\n")
+    # the dependencies (torch, pyro, spacy, pinocchio's cmeel prefix, …) come from .venv's paths;
+    # the project itself does not: plain path lines do not run .venv's editable-install hook
+    deps = [p for p in sys.path if p.startswith(sysconfig.get_paths()["purelib"]) and os.path.isdir(p)]
+    (site / "_reground_deps.pth").write_text("\n".join(deps) + "\n")
     proc = subprocess.run([sys.executable, "-m", "pip", "--python", str(venv / "bin" / "python"), "install", "-q",
                            "--no-deps", "--no-index", str(wheel)], capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, proc.stderr[-3000:]
