@@ -18,7 +18,7 @@ waypoints and joint interpolation (:mod:`.motion`), checked for collisions befor
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Callable
 
 import numpy as np
@@ -241,19 +241,36 @@ class Robot:
         pre = g + [0, 0, max(self.config.pregrasp, footprint.height - g[2] + 0.03)]
         lift_z = max(pre[2], tallest + self.config.transfer_clearance + (g[2]))
         lift = np.array([g[0], g[1], lift_z])
-        try:
-            # solve the top of the vertical line first (the high poses are the constrained ones under
-            # a hanging arm) and descend from it: descent and lift are one line on one IK branch
-            pre = lift
-            q_pre = self._ik(pre, grasp.yaw, np.array(self.config.comfort))
-            down = self._line(pre, g, grasp.yaw, q_pre)
+        # a parallel gripper grasps the same at yaw and yaw + π, and a round body at any yaw: try
+        # the alternatives in turn until one is reachable and clear
+        yaws = [grasp.yaw, grasp.yaw + math.pi]
+        if grasp.kind == "body" and footprint.long == footprint.short:
+            yaws += [grasp.yaw + a for a in (math.pi / 4, math.pi / 2, -math.pi / 4, 3 * math.pi / 4)]
+        plan, reason, why = None, "unreachable", ""
+        pre = lift  # the top of the vertical line: the constrained end under a hanging arm
+        for yaw in yaws:
+            yaw = float((yaw + math.pi) % (2 * math.pi) - math.pi)
+            try:
+                # solve the top first and descend from it: descent and lift are one line, one branch
+                q_pre = self._ik(pre, yaw, np.array(self.config.comfort))
+                down = self._line(pre, g, yaw, q_pre)
+            except _Unreachable as exc:
+                why = str(exc)
+                continue
             up = list(reversed(down[:-1])) + [q_pre]
-        except _Unreachable as exc:
-            return self._result("pick", False, "unreachable", t0, {**detail, "why": str(exc)})
-        if not (self.checker.clear_path(self._joint_path(self.arm.joints(), q_pre)) and
-                self.checker.clear_path(down, fingers_ok=True) and
-                self.checker.clear_path(up[len(up) // 2:], fingers_ok=True)):
-            return self._result("pick", False, "blocked", t0, detail)
+            if not (self.checker.clear_path(self._joint_path(self.arm.joints(), q_pre)) and
+                    self.checker.clear_path(down, fingers_ok=True) and
+                    self.checker.clear_path(up[len(up) // 2:], fingers_ok=True)):
+                reason, why = "blocked", "the approach collides"
+                continue
+            plan = (yaw, q_pre, down, up)
+            break
+        if plan is None:
+            return self._result("pick", False, reason, t0, {**detail, "why": why})
+        yaw, q_pre, down, up = plan
+        if yaw != grasp.yaw:
+            grasp = replace(grasp, yaw=yaw)
+            detail["grasp"] = grasp.to_json()
         self.arm.gripper(self.world, grasp.opening, 40.0, 0.0)
         self._go([q_pre], 0.0)
         self.arm.gripper(self.world, grasp.opening, 40.0, 0.2, self.frame_callback)
@@ -330,24 +347,31 @@ class Robot:
                                                  ref, support=ref if onto else None)):
             if n_spot >= 12:
                 break
-            # the grasp point sits ``offset`` from the object's centre (a rim grasp: at its wall)
-            gx, gy = spot[0] - self._grasp_xy_offset[0], spot[1] - self._grasp_xy_offset[1]
-            target = np.array([gx, gy, g_z])
-            try:
-                for extra in (0.0, 0.05, 0.10):
-                    z = safe + extra
-                    up = self._line(here, [here[0], here[1], z], yaw, q) if z > here[2] + 1e-3 else []
-                    start = up[-1] if up else q
-                    q_top = self._ik([gx, gy, z], yaw, np.array(self.config.comfort))
-                    across = self._joint_path(start, q_top)
-                    if self.checker.clear_path(up + across):
-                        break
-                else:
-                    why = "every transfer height is blocked"
+            for turn in (0.0, math.pi):  # the hand may turn a half turn: the object turns with it
+                y_t = float((yaw + turn + math.pi) % (2 * math.pi) - math.pi)
+                sign = 1.0 if turn == 0.0 else -1.0
+                # the grasp point sits ``offset`` from the object's centre (a rim grasp: at its wall)
+                gx = spot[0] - sign * self._grasp_xy_offset[0]
+                gy = spot[1] - sign * self._grasp_xy_offset[1]
+                target = np.array([gx, gy, g_z])
+                try:
+                    for extra in (0.0, 0.05, 0.10):
+                        z = safe + extra
+                        up = self._line(here, [here[0], here[1], z], yaw, q) if z > here[2] + 1e-3 else []
+                        start = up[-1] if up else q
+                        q_top = self._ik([gx, gy, z], y_t, np.array(self.config.comfort))
+                        across = self._joint_path(start, q_top)
+                        if self.checker.clear_path(up + across):
+                            break
+                    else:
+                        why = "every transfer height is blocked"
+                        continue
+                    down = self._line([gx, gy, z], target, y_t, q_top)
+                except _Unreachable as exc:
+                    why = f"unreachable: {exc}"
                     continue
-                down = self._line([gx, gy, z], target, yaw, q_top)
-            except _Unreachable as exc:
-                why = f"unreachable: {exc}"
+                break
+            else:
                 continue
             plan = (spot, target, z, up, across, down, list(reversed(down[:-1])) + [q_top])
             break
