@@ -8,9 +8,11 @@ torch, Pyro and spaCy are imported only after that, in :func:`run`.
 
 Times in ``--json``: ``seconds`` is the inference alone (enumeration or sampling and the MAP
 refinement, as before); ``seconds_total`` is the whole request inside the command — reading the
-scene, parsing, loading the grounder, setting the likelihood up (which grows ~N² with the anchors),
-inference, grounding under the MAP — and ``timings`` splits it. Interpreter start-up and imports
-come before and are in neither (README, "Robustness and cold start").
+scene, parsing (with spaCy's import and load on a parse-cache miss), importing torch and Pyro,
+loading the grounder, setting the likelihood up (which grows ~N² with the anchors), inference,
+grounding under the MAP — and ``timings`` splits it (``load_scene``, ``parse``, ``imports``,
+``load_grounder``, ``likelihood_setup``, ``relabel`` ⊇ ``inference``, ``write``). Only the
+interpreter's start-up and the CLI's own import come before it (README, "Robustness and cold start").
 """
 
 from __future__ import annotations
@@ -104,6 +106,7 @@ def run(args: argparse.Namespace) -> int:
     from ..grounding.weights import load_grounder
     from ..reasoning.relabel import relabel, revise
 
+    t = lap("imports", t)  # torch and Pyro, on first use
     grounder = load_grounder(args.weights)
     t = lap("load_grounder", t)
     likelihood = GroundingLikelihood(grounder, scene, program, held=scene.held)
