@@ -82,7 +82,7 @@ def test_parked_arm_is_out_of_the_camera_image():
     assert np.array_equal(a.rgb, b.rgb) and np.array_equal(a.depth, b.depth)
 
 
-def _pick_and_place(category, start, goal, seed):
+def _pick_and_place(category, start, goal, seed, park=False):
     rng = np.random.default_rng(seed)
     obj = replace(make_object("sim-1", category, rng, size="small"), x=start[0], y=start[1])
     other = replace(make_object("sim-2", "can", rng, size="small"), x=0.55, y=-0.25)
@@ -94,6 +94,9 @@ def _pick_and_place(category, start, goal, seed):
         picked = robot.pick(_anchor(obj), [_anchor(other)])
         assert picked.executed, picked.to_json()
         assert robot.holding and picked.object_pose[2] > 0.05  # lifted off the table
+        if park:  # out of the camera's view with the object in hand, then down from there
+            parked = robot.park()
+            assert parked.executed and robot.holding and parked.seconds_simulated < 10
         placed = robot.place((goal[0], goal[1], 0.0), [_anchor(other)])
         assert placed.executed, placed.to_json()
         x, y, z, _ = w.pose4("sim-1")
@@ -109,7 +112,7 @@ def _pick_and_place(category, start, goal, seed):
 
 
 def test_pick_and_place_a_ball():
-    _pick_and_place("ball", (0.25, 0.2), (0.3, -0.2), seed=0)
+    _pick_and_place("ball", (0.25, 0.2), (0.3, -0.2), seed=0, park=True)
 
 
 def test_pick_and_place_a_mug():

@@ -37,6 +37,8 @@ __all__ = ["ArmConfig", "ActionResult", "Robot", "PARK", "COMFORT_HANGING"]
 
 # folded up behind the hanging base, above the camera's field of view
 PARK = (0.0, 1.3, 0.0, -2.31, 0.0, 1.83, 0.785)
+# the highest transfer: above it the poses near the hanging base run out of reach
+MAX_TRANSFER = 0.45
 # the null-space posture of the IK: reaching down in front of the base, gripper vertical
 COMFORT_HANGING = (0.0, -1.4, 0.0, -0.5, 0.0, 2.2, 0.785)
 
@@ -339,7 +341,8 @@ class Robot:
         tallest = max([o.height for o in obstacles] + [support_z])
         # transfer height: the held object's bottom clears the tallest obstacle on the way
         g_z = support_z + self.config.release_height + self._grasp_offset
-        safe = max(here[2], tallest + self.config.transfer_clearance + self._grasp_offset, g_z + 0.05)
+        # (from high up — parked — the hand comes down to the transfer height in the joint move)
+        safe = max(min(here[2], MAX_TRANSFER), tallest + self.config.transfer_clearance + self._grasp_offset, g_z + 0.05)
         plan = None
         why = "no free spot within 20 cm"
         # the nearest free spot that keeps the relation and that the arm reaches without collision
@@ -405,7 +408,12 @@ class Robot:
                 path = self._line(here, [here[0], here[1], 0.3], _yaw_of(self.kin.fk(q)), q)
             except _Unreachable:
                 path = []
-        self._go(path + [np.array(self.config.park)], max(0.0, 0.3 - here[2]))
+        # the rise at Cartesian speed, then one joint move at joint speed
+        rise = max(0.0, 0.3 - here[2]) / self.config.speed * 1.6
+        last = path[-1] if path else q
+        fold = float(np.max(np.abs(np.array(self.config.park) - last))) / self.config.joint_speed
+        self.arm.follow(self.world, [q] + path + [np.array(self.config.park)], max(0.3, rise + fold),
+                        self.frame_callback)
         return self._result("park", True, None, t0, {}, obj=self._held_id if self.holding else None)
 
     # --- reporting (simulator truth: for checks and benchmarks, never for planning) ----------
