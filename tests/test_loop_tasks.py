@@ -105,3 +105,14 @@ def test_bad_input_is_one_error_line(argv, needle, capsys):
     assert code == 2
     out, err = capsys.readouterr()
     assert out == "" and err.startswith("error:") and needle in err and err.count("\n") == 1
+
+
+def test_the_serial_path_does_not_import_ray():
+    import subprocess
+    import sys
+
+    code = ("import sys; import reground_ppl.loop.bench, reground_ppl.loop.session, reground_ppl.cli.bench_loop; "
+            "from reground_ppl.cli import main; main(['bench', 'loop', '--tables', '0']); "
+            "assert 'ray' not in sys.modules")
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr
