@@ -240,8 +240,10 @@ def _ray_rollout(table_seed: int, conditions: tuple[str, ...], frames: int) -> l
 
 def run_bench(tables: int = 300, seed: int = 0, workers: int = 1, address: str | None = None,
               conditions: tuple[str, ...] = CONDITIONS, frames: int = 3,
-              progress: Callable[[int, int], None] | None = None) -> list[dict]:
-    """All rows of a run, in table order. ``workers > 1`` or an ``address`` runs on Ray."""
+              progress: Callable[[int, int], None] | None = None,
+              on_rows: Callable[[int, list[dict]], None] | None = None) -> list[dict]:
+    """All rows of a run, in table order. ``workers > 1`` or an ``address`` runs on Ray.
+    ``on_rows(k, rows)`` is called as each table's rows arrive (to keep partial results)."""
     if not 1 <= int(tables) <= MAX_TABLES:
         raise SimulationError(f"tables: {tables} is outside 1..{MAX_TABLES}")
     if not 1 <= int(workers) <= 256:
@@ -256,6 +258,8 @@ def run_bench(tables: int = 300, seed: int = 0, workers: int = 1, address: str |
     if workers == 1 and address is None:
         for k, s in enumerate(seeds):
             rows.extend(rollout(s, conditions, frames))
+            if on_rows:
+                on_rows(k, rows[-len(conditions):])
             if progress:
                 progress(k + 1, len(seeds))
         return rows
@@ -275,7 +279,10 @@ def run_bench(tables: int = 300, seed: int = 0, workers: int = 1, address: str |
         while pending:
             done, _ = ray.wait(list(pending), num_returns=1)
             for ref in done:
-                results[pending.pop(ref)] = ray.get(ref)
+                k = pending.pop(ref)
+                results[k] = ray.get(ref)
+                if on_rows:
+                    on_rows(k, results[k])
             if progress:
                 progress(len(results), len(seeds))
         for k in range(len(seeds)):
