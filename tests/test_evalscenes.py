@@ -106,3 +106,22 @@ def test_inside_and_outside_exclude_each_other(rel, dx, dy):
 def test_unknown_kind_is_refused():
     with pytest.raises(ValueError, match="kind"):
         eval_case("nonsense", 0)
+
+
+def test_the_benchmark_runs_the_relabel_path_and_scores_it():
+    import torch
+
+    from reground_ppl.grounding.weights import load_grounder
+    from reground_ppl.reasoning.bench import independent_benchmark
+
+    torch.set_num_threads(1)
+    rows, summary = independent_benchmark(load_grounder(), 3, seed=5, kinds=BASE_KINDS, progress=False)
+    assert len(rows) == 15 and {r["kind"] for r in rows} == set(BASE_KINDS)
+    assert all(r["parsed_as_meant"] for r in rows)
+    assert all(r["asked"] for r in rows if r["kind"] == "tie")
+    assert sum(r["correct"] for r in rows) >= 14  # the recorded run: 99.8 % of 5,000
+    total = next(s for s in summary if s["kind"] == "all")
+    assert total["scenes"] == 15 and total["correct_pct"] == 100.0 * sum(r["correct"] for r in rows) / 15
+    again, _ = independent_benchmark(load_grounder(), 1, seed=5, kinds=("consistent",), progress=False)
+    same = next(r for r in rows if r["kind"] == "consistent" and r["seed"] == 5)
+    assert {k: v for k, v in again[0].items() if k != "seconds"} == {k: v for k, v in same.items() if k != "seconds"}

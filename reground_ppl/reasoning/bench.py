@@ -393,18 +393,28 @@ def relabel_benchmark(grounder, n_scenes: int = 1000, seed: int = 0, samples: in
 # --- the independent suite (issue 8): the relabel() path on scenes of evalscenes.py ------------------
 
 
-def independent_case(grounder, case, method: str = "auto", seed: int = 0) -> dict:
+def independent_case(grounder, case, method: str = "auto", seed: int = 0, rule: str = "referent") -> dict:
     """One :class:`~.evalscenes.EvalCase` through what ``reground relabel --method auto --json`` runs
     (the spaCy parse of the instruction, then :func:`~.relabel.relabel`), scored against the case.
 
     ``correct``: for a tie, a question is asked; else no question, every anchor's MAP label is its
-    true category and the step acts on the expected anchor. ``outcome`` names the first failure."""
+    true category and the step acts on the expected anchor. ``outcome`` names the first failure.
+    ``rule="pattern"`` measures the answer rule before issue 8 (no referent posterior, no
+    no-referent or uniqueness outcome; a question when the MAP's label pattern has < 0.75)."""
     from ..language import parse_instruction
     from .relabel import relabel
 
     program = parse_instruction(case.instruction)
     start = time.perf_counter()
-    result = relabel(case.scene, program, grounder=grounder, method=method, seed=seed, instruction=case.instruction)
+    if rule == "pattern":  # a plain callable exposes no referents: relabel() falls back to the label pattern
+        from ..grounding.likelihood import GroundingLikelihood
+
+        lik = GroundingLikelihood(grounder, case.scene, program, held=case.scene.held)
+        result = relabel(case.scene, program, lambda c: lik.log_prob(c), grounder=grounder, method=method, seed=seed,
+                         instruction=case.instruction, clarify_threshold=0.75)
+    else:
+        result = relabel(case.scene, program, grounder=grounder, method=method, seed=seed,
+                         instruction=case.instruction)
     seconds = time.perf_counter() - start
     asked = result.clarification is not None
     truth = case.truth
@@ -437,7 +447,7 @@ def independent_case(grounder, case, method: str = "auto", seed: int = 0) -> dic
 
 
 def independent_benchmark(grounder, n_per_kind: int = 1000, seed: int = 0, kinds: Iterable[str] | None = None,
-                          progress: bool = True) -> tuple[list[dict], list[dict]]:
+                          progress: bool = True, rule: str = "referent") -> tuple[list[dict], list[dict]]:
     """Per-case rows (:func:`independent_case`) and a summary per kind: % correct, wrong flips,
     % asked (needless on consistent scenes, due on ties), seconds per scene."""
     from tqdm import tqdm
@@ -446,7 +456,7 @@ def independent_benchmark(grounder, n_per_kind: int = 1000, seed: int = 0, kinds
 
     kinds = tuple(kinds) if kinds is not None else KINDS
     jobs = [(k, seed + i) for k in kinds for i in range(n_per_kind)]
-    rows = [independent_case(grounder, eval_case(k, s)) for k, s in tqdm(jobs, desc="independent suite",
+    rows = [independent_case(grounder, eval_case(k, s), rule=rule) for k, s in tqdm(jobs, desc="independent suite",
                                                                       disable=not progress)]
     return rows, independent_summary(rows)
 
