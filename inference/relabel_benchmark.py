@@ -37,6 +37,8 @@ def main(argv=None):
                    help="the independent evaluation suite (reasoning/evalscenes.py), --scenes per kind")
     p.add_argument("--kinds", default=None, metavar="K1,K2",
                    help="with --independent: only these kinds (default all); runs can be split and merged")
+    p.add_argument("--rule", choices=("referent", "pattern"), default="referent",
+                   help="with --independent: the answer rule (pattern: the one before issue 8, for comparison)")
     p.add_argument("--from-cases", nargs="+", default=None, metavar="CASES.csv",
                    help="with --independent: summarise and plot these per-case files (split runs) instead of running")
     args = p.parse_args(argv)
@@ -109,8 +111,10 @@ def independent(args, n):
     else:
         kinds = args.kinds.split(",") if args.kinds else None
         cases, summary = independent_benchmark(setup(args), n, seed=args.seed, kinds=kinds,
-                                               progress=not args.no_progress)
+                                               progress=not args.no_progress, rule=args.rule)
     name = "relabel_benchmark_independent" + ("_quick" if args.quick else "")
+    if args.rule != "referent":
+        name += f"_{args.rule}_rule"
     if args.kinds and not args.from_cases:
         name += "_" + args.kinds.replace(",", "_") + f"_seed{args.seed}"
     write_csv(summary, os.path.join(args.out, f"{name}.csv"))

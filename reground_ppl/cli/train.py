@@ -106,10 +106,13 @@ def run(args: argparse.Namespace) -> int:
     t0 = time.perf_counter()
     bar = not args.quiet and sys.stderr.isatty()  # a pipe or a log file gets log lines, not bar frames
     grounder, record = train(config, progress=bar, log=None if bar else (lambda m: print(m, file=sys.stderr)))
-    command = "reground train " + " ".join(sys.argv[2:]) if sys.argv[1:2] == ["train"] else "reground train"
-    meta = {"seed": args.seed, "scenarios": list(args.scenarios), "command": command,
-            "train_seconds": round(time.perf_counter() - t0, 1),
+    # the weights hold only what decides them (same command → same bytes, wherever --out points);
+    # wall time and the exact invocation go to the training record
+    meta = {"seed": args.seed, "scenarios": list(args.scenarios), "command": _canonical_command(args),
             "steps": {k: v["steps"] for k, v in record["scenarios"].items()}}
+    train_seconds = round(time.perf_counter() - t0, 1)
+    record["train_seconds"] = train_seconds
+    record["invocation"] = "reground " + " ".join(sys.argv[1:]) if sys.argv[1:2] == ["train"] else "reground train"
     digest = save_grounder(grounder, out, grounder.constraints, meta)
     results.mkdir(parents=True, exist_ok=True)
     stem = out.stem
@@ -117,9 +120,19 @@ def run(args: argparse.Namespace) -> int:
     tmp = results / f".{stem}-record.json.tmp"
     tmp.write_text(json.dumps(record, indent=1) + "\n")
     os.replace(tmp, results / f"{stem}-record.json")
-    print(f"wrote {out} (sha256 {digest[:16]}…) in {meta['train_seconds']} s; "
+    print(f"wrote {out} (sha256 {digest[:16]}…) in {train_seconds} s; "
           f"learning curve {results / f'{stem}-learning-curve.png'}")
     return 0
+
+
+def _canonical_command(args: argparse.Namespace) -> str:
+    """The command that reproduces these weights, without where they were written."""
+    parts = ["reground train", f"--seed {args.seed}"]
+    if tuple(args.scenarios) != (1, 2, 3, 4, 5, 6):
+        parts.append("--scenarios " + ",".join(str(s) for s in args.scenarios))
+    if args.max_steps is not None:
+        parts.append(f"--max-steps {args.max_steps}")
+    return " ".join(parts)
 
 
 def _train_perception(args: argparse.Namespace, out: Path) -> int:
