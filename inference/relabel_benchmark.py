@@ -157,13 +157,13 @@ def plot_independent(summary, path, n):
     vals = [r["correct_pct"] for r in rows]
     ax.barh(kinds, vals, color="tab:blue")
     for y, (v, r) in enumerate(zip(vals, rows)):
-        ax.text(v, y, f" {v:.1f} %  (asked {r['asked_pct']:.1f} %)", va="center", fontsize=8)
+        ax.text(v, y, f" {v:.1f} % of {r['scenes']:,}  (asked {r['asked_pct']:.1f} %)", va="center", fontsize=8)
     ax.axvline(98, color="tab:red", linestyle="--", label="target 98 %")
-    ax.set_xlim(0, 125)
+    ax.set_xlim(0, 150)
     ax.set_xlabel("scenes answered correctly (%)")
     ax.set_ylabel("kind of scene")
-    ax.set_title(f"Independent evaluation scenes ({n} per kind), relabel --method auto")
-    ax.legend(loc="lower right", fontsize=8)
+    ax.set_title("Independent evaluation scenes (evalscenes.py), relabel --method auto")
+    ax.legend(loc="upper right", fontsize=8)
     ax.invert_yaxis()
     fig.tight_layout()
     fig.savefig(path, dpi=120)
