@@ -162,7 +162,7 @@ def plot_independent(summary, path, n):
     ax.set_xlim(0, 150)
     ax.set_xlabel("scenes answered correctly (%)")
     ax.set_ylabel("kind of scene")
-    ax.set_title("Independent evaluation scenes (evalscenes.py), relabel --method auto")
+    ax.set_title("Independent evaluation scenes (evalscenes.py), relabel --method auto", fontsize=10)
     ax.legend(loc="upper right", fontsize=8)
     ax.invert_yaxis()
     fig.tight_layout()
