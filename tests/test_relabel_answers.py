@@ -5,6 +5,7 @@ apart and are material; nothing held is said; the referent posterior agrees with
 
 from __future__ import annotations
 
+import importlib
 import json
 import math
 import os
@@ -18,9 +19,10 @@ from reground_ppl.anchoring.scene import load_scene, parse_scene
 from reground_ppl.grounding.likelihood import GroundingLikelihood
 from reground_ppl.grounding.weights import load_grounder
 from reground_ppl.language import parse_instruction
-from reground_ppl.reasoning import relabel as relabel_mod
 from reground_ppl.reasoning.model import Candidates
 from reground_ppl.reasoning.relabel import describe, referent_shares, relabel, revise
+
+relabel_mod = importlib.import_module("reground_ppl.reasoning.relabel")  # the module, not the function
 
 DATA = os.path.join(os.path.dirname(__file__), "data")
 

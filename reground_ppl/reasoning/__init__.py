@@ -18,6 +18,9 @@ __all__ = [
     "relabel", "revise", "clarification", "BeliefState", "RelabelResult", "METHODS",
 ]
 
+import sys
+import types
+
 # Loaded on first use (PEP 562): importing the package for its torch-free ``limits`` (the CLI's
 # --help and argument checks) must not import torch and Pyro.
 _LAZY = {"DEFAULT_BUDGET": ".limits", "PROPOSALS": ".limits", "METHODS": ".limits",
@@ -28,6 +31,20 @@ _LAZY = {"DEFAULT_BUDGET": ".limits", "PROPOSALS": ".limits", "METHODS": ".limit
          "Candidates": ".model", "label_model": ".model", "eq13": ".paper", "Posterior": ".posterior",
          "relabel": ".relabel", "revise": ".relabel", "clarification": ".relabel",
          "BeliefState": ".relabel", "RelabelResult": ".relabel"}
+
+
+class _Package(types.ModuleType):
+    """The package object. The import system binds each imported submodule as an attribute of its
+    package; for ``relabel`` the public name is the function (as it was before the lazy imports),
+    so importing :mod:`.relabel` must not rebind it to the module."""
+
+    def __setattr__(self, name: str, value) -> None:
+        if name == "relabel" and isinstance(value, types.ModuleType):
+            value = value.relabel
+        super().__setattr__(name, value)
+
+
+sys.modules[__name__].__class__ = _Package
 
 
 def __getattr__(name: str):
