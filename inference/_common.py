@@ -60,8 +60,10 @@ def machine() -> str:
     return f"{platform.processor() or platform.machine()}, {torch.get_num_threads()} torch threads, torch {torch.__version__}"
 
 
-def table(rows: list[dict], cols: list[str], file=sys.stdout) -> None:
-    """A Markdown table of ``rows`` (floats to 4 significant digits)."""
+def table(rows: list[dict], cols: list[str], file=None) -> None:
+    """A Markdown table of ``rows`` (floats to 4 significant digits) on ``file`` (default: the
+    current ``sys.stdout``, looked up at call time, not at import)."""
+    file = sys.stdout if file is None else file
     def fmt(v):
         if isinstance(v, float):
             return f"{v:.4g}"
