@@ -200,6 +200,12 @@ def test_relabel_text_says_what_the_robot_would_do(capsys):
     assert "the robot would pick up ball-1" in out
     out = _relabel(capsys, "pick up the spoon")
     assert "the robot would do nothing: no referent for the object to pick" in out
+    assert "answer: no object fits 'the spoon' under any labelling" in out
+
+
+def test_relabel_text_says_nothing_is_held(capsys):
+    out = _relabel(capsys, "drop it on the plate")
+    assert "answer: nothing is held" in out
 
 
 def test_counts_are_singular_or_plural(capsys):

@@ -144,6 +144,8 @@ def run(args: argparse.Namespace) -> int:
     g = doc["grounding"]
     if g is not None:
         print(f"grounded: {str(g.get('grounded')).lower()}")
+    if doc.get("reason"):  # why nothing is revised or moved (nothing held, no referent, …)
+        print(f"answer: {doc['reason']}")
     if doc["warning"]:
         print(f"warning: {doc['warning']}")
     if doc["clarification"]:
