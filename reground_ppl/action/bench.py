@@ -55,11 +55,16 @@ def _perceived_anchors(world: World, seed: int) -> list[tuple[Anchor, str]]:
     return out
 
 
-def run_trials(n: int, seed: int = 0, progress=None) -> dict:
+def run_trials(n: int, seed: int = 0, progress=None, only=None) -> dict:
+    """``n`` trials from ``seed`` (or, with ``only``, just the trials ``k`` in it: a subset to rerun
+    by index). ``records`` holds each trial's index, category, failure reason and grasp kind."""
     grasped = held = 0
+    records = []
     errors, walls, cpus, sims, failures, per_cat = [], [], [], [], {}, {}
     attempts = 0
     for k in range(n):
+        if only is not None and k not in only:
+            continue
         cat = CATEGORIES[k % len(CATEGORIES)]
         rng = np.random.default_rng([seed, k, 9])
         target = make_object("sim-1", cat, rng)
@@ -81,11 +86,13 @@ def run_trials(n: int, seed: int = 0, progress=None) -> dict:
             others = [a for a, tid in anchors if tid != "sim-1"]
             robot = Robot(world, ArmConfig(), seed=seed + k)
             reason = None
+            kind = None
             t0, c0 = time.perf_counter(), time.process_time()
             if not mine:
                 reason = "missed"
             else:
                 res = robot.pick(mine[0], others)
+                kind = res.detail.get("grasp", {}).get("kind")
                 attempts += 1
                 if res.executed and res.detail.get("object") == "sim-1":
                     grasped += 1
@@ -117,10 +124,12 @@ def run_trials(n: int, seed: int = 0, progress=None) -> dict:
         if reason is not None:
             failures[reason] = failures.get(reason, 0) + 1
             rec["failures"][reason] = rec["failures"].get(reason, 0) + 1
+        records.append({"trial": k, "category": cat, "reason": reason, "grasp": kind})
         if progress:
             progress(k, cat, reason)
     graspable = sum(1 for c in per_cat.values() for _ in range(c["trials"])) - failures.get("too wide", 0)
     err = np.asarray(errors) if errors else np.array([float("nan")])
+    n = len(records)
     return {
         "trials": n,
         "graspable_trials": graspable,
@@ -133,6 +142,7 @@ def run_trials(n: int, seed: int = 0, progress=None) -> dict:
         "pick_and_place_simulated_s_median": float(np.median(sims)) if sims else None,
         "failures": failures,
         "per_category": per_cat,
+        "records": records,
     }
 
 

@@ -42,6 +42,7 @@ class Footprint:
     front: float | None = None  # x of the surface nearest the camera on the centre line (a vessel's wall)
     front_width: float = 0.0  # how wide (y) the object is just behind that front: narrow → a handle
     side: tuple[float, float] | None = None  # (x, y) of the object's right-most (lowest y) wall
+    across: float = 0.0  # a round footprint's fully visible width across the line of sight (y)
 
     @property
     def radius(self) -> float:
@@ -49,7 +50,7 @@ class Footprint:
 
     def to_json(self) -> dict:
         return {k: round(float(getattr(self, k)), 4) for k in ("x", "y", "theta", "long", "short", "height", "front",
-                                                                "front_width") if getattr(self, k) is not None}
+                                                                "front_width", "across") if getattr(self, k) is not None}
 
 
 ROUND_SHAPES = ("cylindrical", "spherical", "round")
@@ -61,7 +62,9 @@ def footprint_of(points: np.ndarray, round_: bool = False) -> Footprint:
     The camera sees a round object's front half only, so its rectangle is cut short along the line
     of sight; a ``round_`` footprint (the anchor's shape word is cylindrical, spherical or round)
     takes its diameter from the fully visible width across, ``d = max(w_y, l)``, and its centre
-    ``x_c = max(x_rect, lo_x + d/2)`` (as :func:`reground_ppl.perception.attributes.geometry`)."""
+    ``x_c = max(x_rect, lo_x + d/2)`` (as :func:`reground_ppl.perception.attributes.geometry`).
+    It also keeps ``w_y`` as ``across``: for an elongated round object (a lying egg) ``d`` is its
+    long axis, while ``w_y`` — seen whole — bounds the width the fingers meet closing along y."""
     pts = np.asarray(points, dtype=np.float64)
     top = float(np.percentile(pts[:, 2], 98))
     xy = pts[:, :2].astype(np.float32)
@@ -84,7 +87,8 @@ def footprint_of(points: np.ndarray, round_: bool = False) -> Footprint:
     extra = dict(front=front, front_width=fw, side=side)
     if round_:
         d = max(float(hi[1] - lo[1]), long)
-        return Footprint(max(float(cx), float(lo[0]) + 0.5 * d), ym, 0.0, d, d, max(top, 0.005), **extra)
+        return Footprint(max(float(cx), float(lo[0]) + 0.5 * d), ym, 0.0, d, d, max(top, 0.005), **extra,
+                         across=float(hi[1] - lo[1]))
     return Footprint(float(cx), float(cy), float(theta), long, short, max(top, 0.005), **extra)
 
 
@@ -99,7 +103,7 @@ def is_round(anchor) -> bool:
 @dataclass(frozen=True)
 class Grasp:
     """A top-down grasp: the grasp frame's position and yaw, the width expected between the fingers,
-    how far to open, and the kind (``body``, ``rim``, ``neck``)."""
+    how far to open, and the kind (``body``, ``across``, ``rim``, ``neck``)."""
 
     position: tuple[float, float, float]
     yaw: float
@@ -140,4 +144,9 @@ def plan_grasp(fp: Footprint, label: str, opening: float = 0.08, clearance: floa
         # the fingers closing along y
         sx, sy = fp.side
         return Grasp((sx, sy + 0.0025, z), _wrap_yaw(0.0, prefer_yaw), 0.006, 0.035, "rim")
+    if label not in VESSELS + NECKED and 0.0 < fp.across and fp.across + 2 * clearance <= opening:
+        # a round footprint too wide in diameter (its long axis) but narrow across the line of
+        # sight, which the camera sees whole: close along y (closing direction yaw − π/2 = −π/2)
+        return Grasp((fp.x, fp.y, z_body), _wrap_yaw(0.0, prefer_yaw), fp.across,
+                     min(opening, fp.across + 0.03), "across")
     return "too wide"
