@@ -7,7 +7,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from reground_ppl.action.grasp import Footprint, plan_grasp
+from reground_ppl.action.grasp import Footprint, footprint_of, plan_grasp
 from reground_ppl.action.place import Disc, free_spot, satisfies
 
 coord_x = st.floats(0.1, 0.7)
@@ -55,6 +55,40 @@ def test_grasp_choice_by_width_and_label():
     assert plan_grasp(wide, "book") == "too wide"
     assert plan_grasp(wide, "bowl").kind == "rim"
     assert plan_grasp(wide, "bottle").kind == "neck"
+
+
+def _lying_ellipse(a: float, b: float, phi: float, n: int = 4000, seed: int = 0) -> np.ndarray:
+    """Points of a lying ellipsoid's footprint (semi-axes a ≥ b, long axis at ``phi`` from x)."""
+    rng = np.random.default_rng(seed)
+    r, t = np.sqrt(rng.uniform(0, 1, n)), rng.uniform(0, 2 * math.pi, n)
+    u, v = a * r * np.cos(t), b * r * np.sin(t)
+    x = 0.4 + u * math.cos(phi) - v * math.sin(phi)
+    y = 0.1 + u * math.sin(phi) + v * math.cos(phi)
+    return np.stack([x, y, b * np.sqrt(np.clip(1 - r**2, 0, 1)) + b], axis=1)
+
+
+def test_elongated_round_object_is_grasped_across_the_line_of_sight():
+    # a big lying egg, its long axis near the line of sight: the diameter (7.2 cm) leaves no
+    # clearance in the 8 cm opening, its width along y (≈ 5.7 cm) does
+    fp = footprint_of(_lying_ellipse(0.036, 0.028, 0.26), round_=True)
+    assert fp.long > 0.065 and fp.across < 0.06
+    g = plan_grasp(fp, "egg")
+    assert g.kind == "across" and g.width == pytest.approx(fp.across)
+    assert abs(math.sin(g.yaw)) < 1e-9  # closing direction yaw − π/2 lies along y
+    # the same egg broadside to the camera: nothing fits
+    assert plan_grasp(footprint_of(_lying_ellipse(0.036, 0.028, 1.4), round_=True), "egg") == "too wide"
+    # vessels and bottles keep their rim and neck grasps
+    assert plan_grasp(fp, "bowl").kind == "rim"
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.floats(0.025, 0.05), st.floats(0.5, 1.0), st.floats(-math.pi, math.pi))
+def test_an_across_grasp_opens_wider_than_the_object_along_y(a, ratio, phi):
+    b = a * ratio
+    g = plan_grasp(footprint_of(_lying_ellipse(a, b, phi, n=1500), round_=True), "egg")
+    true_y = 2 * math.sqrt((a * math.sin(phi)) ** 2 + (b * math.cos(phi)) ** 2)
+    if not isinstance(g, str) and g.kind == "across":
+        assert g.opening >= true_y + 0.01 and g.width + 0.016 <= 0.08 + 1e-9
 
 
 @pytest.mark.slow
