@@ -125,6 +125,22 @@ class GroundingLikelihood:
         self._compile()
 
     @property
+    def expressions(self) -> list:
+        """Every referring expression, nested ones included, in walk order (outermost first, step
+        by step): the order of the columns of :meth:`occupied_mass` and of the list
+        :meth:`referent_probabilities` returns."""
+        return [e for r in self.refs for e in r.walk()]
+
+    @property
+    def top_slots(self) -> list[int]:
+        """The walk-order position of each top-level expression of :attr:`refs`."""
+        slots, at = [], 0
+        for r in self.refs:
+            slots.append(at)
+            at += sum(1 for _ in r.walk())
+        return slots
+
+    @property
     def n_anchors(self) -> int:
         return self.enc.n_anchors
 

@@ -336,7 +336,7 @@ def _named_noun_index(likelihood, noun: str) -> int:
 
 def referent_shares(likelihood, post: Posterior, program: Program, seed: int = 0,
                     fixed: dict[int, int] | None = None) -> list[dict[str, float]]:
-    r"""Per expression ``r`` of the program (walk order), :math:`P(\text{ref}_r = a \mid g, i)`.
+    r"""Per top-level expression ``r`` of the program (step by step), :math:`P(\text{ref}_r = a \mid g, i)`.
 
     .. math:: P(\text{ref}_r = a \mid g, i) = \sum_c p(c \mid g, i)\, \pi_{r,c}(a)
 
@@ -378,7 +378,8 @@ def referent_shares(likelihood, post: Posterior, program: Program, seed: int = 0
     ids = [a.id for a in likelihood.scene.anchors]
     cell = likelihood.cell_of_anchor
     out = []
-    for ref, pi in zip(likelihood.refs, pis):
+    # one answer per top-level expression: the list holds nested expressions too (walk order)
+    for ref, pi in zip(likelihood.refs, (pis[k] for k in likelihood.top_slots)):
         carries = (configs == _named_noun_index(likelihood, ref.noun)).double()  # (B, N)
         per_cell = torch.zeros(pi.shape, dtype=torch.float64).index_add_(1, cell, carries)
         in_cell = torch.zeros(pi.shape[1], dtype=torch.float64).index_add_(0, cell, torch.ones(len(ids), dtype=torch.float64))
@@ -436,7 +437,9 @@ def decide(scene: Scene, program: Program, post: Posterior, likelihood: Any = No
     mass = likelihood.occupied_mass(map_nouns)[0] if likelihood.refs else torch.ones(0)
     if map_lik < NO_REFERENT_P and bool((mass < 0.5).any()):  # low, and not because of two fits
         refs = referent_shares(likelihood, post, program, seed)
-        missing = likelihood.refs[int(torch.argmin(mass))].noun
+        # mass columns are in walk order (nested after their parent): name the innermost failure,
+        # the cause ("the ball in front of the spoon" fails because there is no spoon)
+        missing = likelihood.expressions[int(torch.nonzero(mass < 0.5).max())].noun
         what = f"'the {missing.replace('_', ' ')}'" if missing else "the instruction"
         return Decision("no referent", reason=f"no object fits {what} under any labelling (p = {map_lik:.3g})",
                         kept=tuple(ids), referents=refs, map_likelihood=map_lik)
