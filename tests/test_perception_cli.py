@@ -98,3 +98,23 @@ def test_bad_input_through_the_console_script_is_one_error_line():
     assert proc.returncode == 2
     assert proc.stdout == ""
     assert proc.stderr.splitlines() == ["error: objects: 0 is outside 1..12"]
+
+
+def test_perceive_out_appears_whole_or_not_at_all(tmp_path, monkeypatch):
+    """A failure while the pictures are written (here: the third one) leaves no partial set."""
+    from reground_ppl.cli import main
+    from reground_ppl.perception import draw
+
+    real, calls = draw.write_png, []
+
+    def failing(path, img):
+        calls.append(path)
+        if len(calls) == 3:
+            raise KeyboardInterrupt  # as Ctrl-C / SIGTERM mid-write
+        real(path, img)
+
+    monkeypatch.setattr(draw, "write_png", failing)
+    out = tmp_path / "pics"
+    code = main(["perceive", "--scene-seed", "3", "--objects", "4", "--out", str(out), "--json"])
+    assert code == 130  # "error: interrupted"
+    assert len(calls) == 3 and not out.exists() and list(tmp_path.iterdir()) == []

@@ -34,6 +34,9 @@ def _validate(args: argparse.Namespace) -> None:
         parent = os.path.dirname(os.path.abspath(args.out))
         if not os.path.isdir(parent):
             raise SimulationError(f"out: the parent directory of {args.out!r} does not exist")
+        from ..files import check_writable
+
+        check_writable(args.out, kind="dir")  # before any work: a probe file, not os.access
 
 
 def perceive_scene(seed: int, n_objects: int, frames: int = 3):
@@ -105,6 +108,8 @@ def _write_pngs(out: str, frame, obs, result, system) -> None:
         captions.append(aid + "\n" + " ".join(f"{c} {p:.2f}" for c, p in list(labels.items())[:2]))
     images = {"rgb.png": frame.rgb, "segmentation.png": segmentation_image(frame.rgb.shape[:2], masks),
               "anchors.png": overlay(frame.rgb, masks, captions)}
-    os.makedirs(out, exist_ok=True)
-    for name, img in images.items():
-        write_png(os.path.join(out, name), img)
+    from ..files import output_dir
+
+    with output_dir(out) as tmp:  # the three pictures appear together or not at all
+        for name, img in images.items():
+            write_png(os.path.join(tmp, name), img)
