@@ -272,51 +272,45 @@ class GroundingLikelihood:
         under each configuration — its Locate softmax restricted to the occupied cells,
         :math:`\pi_m = e^{\alpha A_m} / \sum_{m'} e^{\alpha A_{m'}}` (two equally good cells get
         one half each). Columns follow :attr:`occupied`; :attr:`cell_of_anchor` maps anchors to them."""
+        out: list[list[torch.Tensor]] = []
+        for maps in self._maps_by_chunk(configs):
+            out.append([torch.softmax(self.scale * (m.occ if isinstance(m, _Sparse) else m.full[:, self.occupied])
+                                      .to(torch.float64), dim=1) for m in maps])
+        return [torch.cat([chunk[r] for chunk in out]) for r in range(len(out[0]))] if out else []
+
+    def _maps_by_chunk(self, configs: torch.LongTensor):
+        """Yield, chunk by chunk of ``configs``, every expression's Locate map in walk order."""
         configs = self._check(configs)
-        out: list[torch.Tensor] = []
-        with torch.no_grad():
-            for s in range(0, configs.shape[0], self.chunk):
-                part = configs[s:s + self.chunk]
-                maps: dict = {}
+        for s in range(0, configs.shape[0], self.chunk):
+            part = configs[s:s + self.chunk]
+            maps: dict = {}
+            with torch.no_grad():  # maps without a graph: the consumers only read them
                 ctx = {"configs": part, "keep": self._keep(part), "B": part.shape[0], "detect": {}, "maps": maps}
                 log_qs: list = []
                 for plan in self._plan:
                     self._eval_ref(plan, ctx, log_qs)
-                pis = []
-                for m in (maps[k] for k in sorted(maps)):
-                    occ = m.occ if isinstance(m, _Sparse) else m.full[:, self.occupied]
-                    pis.append(torch.softmax(self.scale * occ.to(torch.float64), dim=1))
-                out.append(pis)
-        return [torch.cat([chunk[r] for chunk in out]) for r in range(len(out[0]))] if out else []
+            yield [maps[k] for k in sorted(maps)]
 
     def occupied_mass(self, configs: torch.LongTensor) -> torch.Tensor:
         """``(B, R)``: per expression, the Locate mass on occupied cells — near 1 when some anchor
         (or several, equally) fits, near 0 when the null class or the empty cells win (no referent)."""
-        configs = self._check(configs)
         rows = []
-        with torch.no_grad():
-            for s in range(0, configs.shape[0], self.chunk):
-                part = configs[s:s + self.chunk]
-                maps: dict = {}
-                ctx = {"configs": part, "keep": self._keep(part), "B": part.shape[0], "detect": {}, "maps": maps}
-                log_qs: list = []
-                for plan in self._plan:
-                    self._eval_ref(plan, ctx, log_qs)
-                cols = []
-                for m in (maps[k] for k in sorted(maps)):
-                    null = self._null(m).unsqueeze(1)
-                    if isinstance(m, _Dense):
-                        logits = self.scale * m.full
-                        occ = logits[:, self.occupied]
-                        lse_all = torch.logsumexp(torch.cat([logits, null], dim=1), dim=1)
-                    else:
-                        occ = self.scale * m.occ
-                        parts = [occ, null]
-                        if self.n_empty:
-                            parts.append((self.scale * m.bg + math.log(self.n_empty)).unsqueeze(1))
-                        lse_all = torch.logsumexp(torch.cat(parts, dim=1), dim=1)
-                    cols.append(torch.exp(torch.logsumexp(occ, dim=1) - lse_all))
-                rows.append(torch.stack(cols, dim=1))
+        for maps in self._maps_by_chunk(configs):
+            cols = []
+            for m in maps:
+                null = self._null(m).unsqueeze(1)
+                if isinstance(m, _Dense):
+                    logits = self.scale * m.full
+                    occ = logits[:, self.occupied]
+                    lse_all = torch.logsumexp(torch.cat([logits, null], dim=1), dim=1)
+                else:
+                    occ = self.scale * m.occ
+                    parts = [occ, null]
+                    if self.n_empty:
+                        parts.append((self.scale * m.bg + math.log(self.n_empty)).unsqueeze(1))
+                    lse_all = torch.logsumexp(torch.cat(parts, dim=1), dim=1)
+                cols.append(torch.exp(torch.logsumexp(occ, dim=1) - lse_all))
+            rows.append(torch.stack(cols, dim=1))
         return torch.cat(rows)
 
     def _fast_chunk(self, configs: torch.Tensor) -> torch.Tensor:
