@@ -61,3 +61,28 @@ def test_demo_runs_the_showcase(tmp_path):
     for name in ("demo.json", "before.png", "after-pick.png", "after-place.png", "motion.gif"):
         assert (out / name).stat().st_size > 0, name
     assert json.loads((out / "demo.json").read_text())["check"]["passed"]
+
+
+def test_demo_default_out_is_the_next_fresh_folder(tmp_path, monkeypatch):
+    """Without --out the demo names a fresh reground-demo-N/ (the same rule as train and the
+    benches); checked before any work, so nothing is simulated here."""
+    import argparse
+
+    from reground_ppl import files
+    from reground_ppl.cli import demo
+
+    class Stop(Exception):
+        pass
+
+    seen = []
+
+    def check(path, kind="file", option="--out"):
+        seen.append((str(path), kind))
+        raise Stop
+
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "reground-demo-1").mkdir()
+    monkeypatch.setattr(files, "check_writable", check)
+    with pytest.raises(Stop):
+        demo.run(argparse.Namespace(out=None, json=False))
+    assert seen == [("reground-demo-2", "dir")]

@@ -9,8 +9,9 @@ the check. Exit 0 only when it holds (1 when it does not: the system failed, not
 from __future__ import annotations
 
 import argparse
-import os
 import time
+
+from ..resources import fresh_dir
 
 HELP = "the paper's showcase in simulation: perceive, 'pick up the ball in front of the can', 'drop it in front of the mug', check"
 
@@ -21,15 +22,6 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--json", action="store_true", help="print the run document plus the check as one JSON document")
 
 
-def _fresh(base: str = "reground-demo") -> str:
-    stamp = time.strftime("%Y%m%d-%H%M%S", time.gmtime())
-    name, k = f"{base}-{stamp}", 1
-    while os.path.exists(name):
-        k += 1
-        name = f"{base}-{stamp}-{k}"
-    return name
-
-
 def run(args: argparse.Namespace) -> int:
     from ..files import check_writable
     from ..loop.showcase import INSTRUCTIONS, SHOWCASE_SEED, SHOWCASE_YAW, check, showcase_objects
@@ -37,7 +29,7 @@ def run(args: argparse.Namespace) -> int:
     from . import print_json
     from .run import print_session, write_outputs
 
-    out = args.out if args.out is not None else _fresh()
+    out = args.out if args.out is not None else str(fresh_dir("reground-demo"))
     check_writable(out, kind="dir")
     start = time.perf_counter()
     loop = build_loop(showcase_objects(SHOWCASE_SEED, SHOWCASE_YAW), noise_seed=SHOWCASE_SEED, seed=SHOWCASE_SEED)
