@@ -31,7 +31,7 @@ from torch import nn
 
 from ..errors import ProgramError
 from ..frame import GridSpec
-from ..language.program import Program, Ref
+from ..language.program import Program, Ref, program_refs
 from ..vocabulary import Vocabulary, vocabulary
 from .modules import Detect, Locate, Shift
 
@@ -132,14 +132,6 @@ def _indices(vocab: Vocabulary) -> tuple[dict[str, int], dict[str, int]]:
         _INDEX_CACHE[vocab.digest] = ({n: i for i, n in enumerate(vocab.noun_names)},
                                       {a: i for i, a in enumerate(vocab.adjective_names)})
     return _INDEX_CACHE[vocab.digest]
-
-
-def program_refs(program: Program) -> list[Ref]:
-    """The top-level referring expressions of a program, step by step ("it" is none)."""
-    out: list[Ref] = []
-    for step in program.steps:
-        out.extend(step.refs())
-    return out
 
 
 class Grounder(nn.Module):

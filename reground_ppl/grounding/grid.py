@@ -27,13 +27,12 @@ from typing import Sequence
 import torch
 
 from ..anchoring.scene import Scene
-from ..errors import GridError, VocabularyError
+from ..errors import GridError
 from ..frame import GridSpec
 from ..vocabulary import Vocabulary, vocabulary
+from .encoding import ATTRIBUTE_KINDS, anchor_cells, attribute_values, unknown_attribute  # noqa: F401 (re-exported)
 
 __all__ = ["SceneEncoding", "encode_scene", "grids", "grid", "label_indices", "attribute_vector", "unknown_attribute"]
-
-ATTRIBUTE_KINDS = {"color": "colour", "size": "size", "shape": "shape"}  # scene key → adjective kind
 
 
 @dataclass(frozen=True)
@@ -54,32 +53,10 @@ class SceneEncoding:
         return len(self.ids)
 
 
-def unknown_attribute(kind: str, vocab: Vocabulary) -> dict[str, float]:
-    """An attribute of ``kind`` that is not given: uniform over the kind's words, one per group of
-    near-synonyms (big and large are one size)."""
-    words: list[str] = []
-    for w in vocab.words_of_kind(kind):
-        if not any(w in vocab.group_of(u) for u in words):
-            words.append(w)
-    return {w: 1.0 / len(words) for w in words}
-
-
 def attribute_vector(anchor, vocab: Vocabulary) -> torch.Tensor:
-    """An anchor's channels apart from its category: ``object``, colour, size and shape."""
-    v = torch.zeros(vocab.n_channels)
-    for n in vocab.nouns:
-        if n.generic:
-            v[vocab.noun_channel(n.name)] = 1.0
-    for key, kind in ATTRIBUTE_KINDS.items():
-        for word, p in (anchor.attribute(key) or unknown_attribute(kind, vocab)).items():
-            try:
-                group = vocab.group_of(word)
-            except VocabularyError:
-                raise GridError(f"anchor {anchor.id!r}: attribute {word!r} has no grid channel") from None
-            for w in group:
-                c = vocab.adjective_channel(w)
-                v[c] = max(float(v[c]), float(p))
-    return v
+    """An anchor's channels apart from its category: ``object``, colour, size and shape
+    (:func:`.encoding.attribute_values`)."""
+    return torch.tensor(attribute_values(anchor, vocab), dtype=torch.float32)
 
 
 def encode_scene(scene: Scene, spec: GridSpec | None = None, vocab: Vocabulary | None = None) -> SceneEncoding:
@@ -87,15 +64,8 @@ def encode_scene(scene: Scene, spec: GridSpec | None = None, vocab: Vocabulary |
     vocab = vocab or vocabulary()
     shape = spec.shape if spec is not None else GridSpec().shape
     spec = GridSpec(shape, scene.workspace)
-    cells, attrs, by_cell = [], [], {}
-    for a in scene.anchors:
-        if not scene.workspace.contains(a.position):
-            raise GridError(f"anchor {a.id!r}: position {list(a.position)} is outside the grid")
-        c = spec.flat_index(spec.cell_of(a.position))
-        cells.append(c)
-        attrs.append(attribute_vector(a, vocab))
-        by_cell.setdefault(c, []).append(a.id)
-    collisions = tuple((c, tuple(ids)) for c, ids in sorted(by_cell.items()) if len(ids) > 1)
+    cells, collisions = anchor_cells(scene, spec)
+    attrs = [attribute_vector(a, vocab) for a in scene.anchors]
     attributes = torch.stack(attrs) if attrs else torch.zeros(0, vocab.n_channels)
     return SceneEncoding(spec, scene.ids, torch.tensor(cells, dtype=torch.long), attributes, collisions)
 

@@ -22,11 +22,11 @@ import torch
 
 from ..anchoring.scene import Scene
 from ..errors import GridError
-from ..language.program import IT, Pick, Program, Ref
+from ..language.program import Program, Ref
 from .executor import Grounder
 from .grid import attribute_vector, encode_scene, grids, label_indices
 from .likelihood import calibrated_log_prob, log_q_dense, resolution_feature
-from .position import place_position
+from .steps import assemble
 
 __all__ = ["ground"]
 
@@ -56,62 +56,20 @@ def ground(grounder: Grounder, scene: Scene, program: Program, labels: Sequence[
     with torch.no_grad():
         x = grids(enc, cfg.unsqueeze(0))
         trees = grounder.execute(program, x)
-    spec = enc.spec
     cells = [int(c) for c in enc.cells]
-
-    def anchor_at(cell: int, ref: Ref) -> str | None:
-        ids = [a.id for a, c in zip(scene.anchors, cells) if c == cell]
-        if len(ids) <= 1:
-            return ids[0] if ids else None
-        return max(ids, key=lambda i: _own_score(grounder, scene.anchor(i), label_of[i], ref))
-
-    results = []  # per top-level expression: (anchor id or None, probability, all resolved)
-    all_log_q = []
-    for tree, ref in zip(trees, [r for s in program.steps for r in s.refs()]):
-        prob, resolved, target = 1.0, True, None
-        nodes = list(ref.walk())
-        for k, (lg, node) in enumerate(zip(tree, nodes)):
+    answers, all_log_q = [], []
+    for tree in trees:
+        nodes = []
+        for lg in tree:
             p = torch.softmax(lg[0], dim=0)
             best = int(p[:-1].argmax())
-            prob *= float(p[best])
-            has = bool(p[best] > p[-1])
-            resolved = resolved and has
-            if k == 0:
-                target = anchor_at(best, node) if has else None
+            nodes.append((best, float(p[best]), float(p[-1])))
+        answers.append(nodes)
         all_log_q.extend(float(log_q_dense(lg)[0]) for lg in tree)
-        results.append((target, prob, resolved))
-
-    steps, grounded = [], True
-    it = held if held is not None else scene.held
-    r = iter(results)
-    for step in program.steps:
-        if isinstance(step, Pick):
-            target, prob, ok = next(r)
-            steps.append({"action": "pick", "target": target, "probability": round(prob, 6)})
-            grounded &= ok and target is not None
-            if target is not None:
-                it = target
-            continue
-        if step.object == IT:
-            obj, prob, ok_obj = it, 1.0, it is not None
-        else:
-            obj, prob, ok_obj = next(r)
-        ref_id, rprob, ok_ref = next(r)
-        doc = {"action": "place", "object": obj, "reference": ref_id, "relation": step.relation,
-               "position": None, "probability": round(prob * rprob, 6)}
-        if ref_id is not None:
-            placement = place_position(scene, obj, step.relation, ref_id, spec, vocab)
-            doc["position"] = list(placement.position)
-            doc["fits"] = placement.fits
-        grounded &= ok_obj and ok_ref and obj is not None and ref_id is not None
-        steps.append(doc)
-        it = obj
     log_q = torch.tensor([all_log_q], dtype=torch.float32)
-    out = {"instruction": instruction if instruction is not None else program.layout(), "steps": steps,
-           "grounded": bool(grounded),
-           "log_likelihood": round(float(calibrated_log_prob(resolution_feature(log_q), grounder.calibration)[0]), 6),
-           "labels": label_of}
-    return out
+    log_lik = float(calibrated_log_prob(resolution_feature(log_q), grounder.calibration)[0])
+    return assemble(scene, program, answers, cells, lambda i, ref: _own_score(grounder, scene.anchor(i), label_of[i], ref),
+                    log_lik, label_of, held, enc.spec, vocab, instruction)
 
 
 def _own_score(grounder: Grounder, anchor, label: str, ref: Ref) -> float:

@@ -27,10 +27,12 @@ kernel ``(2W+1, 2H+1, 2L+1)`` (offset ``d`` at index ``d + (W, H, L)``).
 from __future__ import annotations
 
 from functools import lru_cache
-
-import torch
+from typing import TYPE_CHECKING
 
 from ..vocabulary import Preposition, Vocabulary, vocabulary
+
+if TYPE_CHECKING:
+    import torch
 
 __all__ = ["holds", "region", "ADJACENT", "NEAR", "FAR"]
 
@@ -68,7 +70,9 @@ def holds(prep: Preposition, d: tuple[int, int, int]) -> bool:
     raise ValueError(f"unknown preposition kind {kind!r}")
 
 
-def _offsets_map(prep, shape: tuple[int, int, int]) -> torch.Tensor:
+def _offsets_map(prep, shape: tuple[int, int, int]) -> "torch.Tensor":
+    import torch  # here, not at the top: Position (holds) runs on the torch-free relabel path
+
     W, H, L = shape
     out = torch.zeros(2 * W + 1, 2 * H + 1, 2 * L + 1, dtype=torch.bool)
     for i in range(2 * W + 1):

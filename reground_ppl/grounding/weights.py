@@ -6,7 +6,9 @@ its SHA-256: a file whose checksum does not match is refused. The file records t
 digest and the grid shape it was trained for; either differing from this build's →
 :class:`~reground_ppl.errors.WeightsError` naming what differs. It also holds the constrained
 generator's masks (:class:`~reground_ppl.grounding.data.Constraints`), the calibration, the seed,
-the command and the training record.
+the command and the training record. Beside it, the same tensors in a torch-free safetensors file
+(:mod:`.arrays`, ``grounder.arrays.safetensors`` + ``grounder.arrays.sha256``), written by the same
+:func:`save_grounder`.
 """
 
 from __future__ import annotations
@@ -24,6 +26,7 @@ from typing import Any
 import torch
 
 from ..files import atomic_write
+from .arrays import PARAMS, save_arrays
 from ..errors import WeightsError
 from ..frame import GridSpec, Workspace
 from ..resources import grounder_weights
@@ -31,12 +34,11 @@ from ..vocabulary import Vocabulary, vocabulary
 from .data import Constraints
 from .executor import Grounder
 
-__all__ = ["FORMAT", "DEFAULT_WEIGHTS", "save_grounder", "load_grounder", "checksum_path", "sha256_of"]
+__all__ = ["FORMAT", "DEFAULT_WEIGHTS", "save_grounder", "export_arrays", "load_grounder", "checksum_path", "sha256_of"]
 
 FORMAT = "reground-grounder/1"
 DEFAULT_WEIGHTS = grounder_weights()  # the shipped file; lookup and override: reground_ppl/resources.py
-_PARAMS = ("nouns.weight", "nouns.bias", "adjectives.weight", "adjectives.bias", "shifts.kernel",
-           "locate.log_scale", "locate.null_logit", "calibration")
+_PARAMS = PARAMS  # arrays.py names them (one list for both files)
 
 
 def checksum_path(path: str | os.PathLike) -> Path:
@@ -65,8 +67,20 @@ def save_grounder(grounder: Grounder, path: str | os.PathLike, constraints: Cons
     path = Path(path)
     atomic_write(path, data)
     atomic_write(checksum_path(path), f"{digest}  {path.name}\n".encode())
+    # the same tensors for the torch-free relabel path (arrays.py), tied to this file's sha256
+    save_arrays({k: doc[k].numpy() for k in _PARAMS}, info, digest, path)
     load_grounder.cache_clear()
     return digest
+
+
+def export_arrays(path: str | os.PathLike | None = None) -> Path:
+    """Write the arrays file (:mod:`.arrays`) of an existing weights file (default: the shipped one)
+    — what :func:`save_grounder` does for every new one. Returns the arrays file's path."""
+    path = Path(path) if path is not None else DEFAULT_WEIGHTS
+    g = load_grounder(path)
+    state = g.state_dict()
+    digest = sha256_of(path.read_bytes())
+    return save_arrays({k: state[k].detach().contiguous().numpy() for k in _PARAMS}, g.meta, digest, path)
 
 
 _ZIP_MAGIC = b"PK\x03\x04"  # torch.save's archive format; anything else (a bare pickle) is refused unread

@@ -21,7 +21,7 @@ from typing import Any, Iterator, Union
 from ..errors import ProgramError
 from ..vocabulary import Vocabulary, vocabulary
 
-__all__ = ["IT", "Ref", "Relation", "Pick", "Place", "Step", "Program"]
+__all__ = ["IT", "Ref", "Relation", "Pick", "Place", "Step", "Program", "program_refs"]
 
 IT = "it"  # the held / last picked object
 
@@ -176,3 +176,11 @@ class Program:
                     raise ProgramError(f"{where}: a place step needs a 'relation'")
                 out.append(Place(obj, s["relation"], ref(s.get("reference"), f"{where}.reference")))
         return cls(tuple(out)).validate(vocab)
+
+
+def program_refs(program: Program) -> list[Ref]:
+    """The top-level referring expressions of a program, step by step ("it" is none)."""
+    out: list[Ref] = []
+    for step in program.steps:
+        out.extend(step.refs())
+    return out

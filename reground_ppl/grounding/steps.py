@@ -1,0 +1,76 @@
+"""From each expression's Locate answer to the ``ground --json`` document — the part of
+:func:`~.ground.ground` shared by the torch executor and the torch-free likelihood
+(:mod:`.array_ground`), so that both tell the same story from the same numbers.
+
+Per top-level expression (program order) the caller gives, for every node of its tree in walk
+order, ``(best cell, p(best cell), p(null))`` from the Locate softmax. A node *has a referent*
+when ``p(best) > p(null)``; the expression's anchor is the one in its best cell (where two share
+it, the one ``own_score`` rates highest); a step's probability is the product of ``p(best)`` over
+its expressions' nodes. Picks hold their target; a place moves the object ("it": the last picked,
+else the held anchor) to :func:`~.position.place_position`.
+"""
+
+from __future__ import annotations
+
+from typing import Callable, Sequence
+
+from ..anchoring.scene import Scene
+from ..frame import GridSpec
+from ..language.program import IT, Pick, Program, Ref, program_refs
+from ..vocabulary import Vocabulary
+from .position import place_position
+
+__all__ = ["NodeAnswer", "assemble"]
+
+NodeAnswer = tuple[int, float, float]  # (best cell, its probability, the null class's)
+
+
+def assemble(scene: Scene, program: Program, trees: Sequence[Sequence[NodeAnswer]], cells: Sequence[int],
+             own_score: Callable[[str, Ref], float], log_likelihood: float, labels: dict[str, str],
+             held: str | None, spec: GridSpec, vocab: Vocabulary, instruction: str | None = None) -> dict:
+    """The ``ground --json`` document (CONTRACT.md) from per-node Locate answers (module docs)."""
+
+    def anchor_at(cell: int, ref: Ref) -> str | None:
+        ids = [a.id for a, c in zip(scene.anchors, cells) if c == cell]
+        if len(ids) <= 1:
+            return ids[0] if ids else None
+        return max(ids, key=lambda i: own_score(i, ref))
+
+    results = []  # per top-level expression: (anchor id or None, probability, all resolved)
+    for tree, ref in zip(trees, program_refs(program)):
+        prob, resolved, target = 1.0, True, None
+        for k, ((best, p_best, p_null), node) in enumerate(zip(tree, ref.walk())):
+            prob *= p_best
+            has = p_best > p_null
+            resolved = resolved and has
+            if k == 0:
+                target = anchor_at(best, node) if has else None
+        results.append((target, prob, resolved))
+
+    steps, grounded = [], True
+    it = held if held is not None else scene.held
+    r = iter(results)
+    for step in program.steps:
+        if isinstance(step, Pick):
+            target, prob, ok = next(r)
+            steps.append({"action": "pick", "target": target, "probability": round(prob, 6)})
+            grounded &= ok and target is not None
+            if target is not None:
+                it = target
+            continue
+        if step.object == IT:
+            obj, prob, ok_obj = it, 1.0, it is not None
+        else:
+            obj, prob, ok_obj = next(r)
+        ref_id, rprob, ok_ref = next(r)
+        doc = {"action": "place", "object": obj, "reference": ref_id, "relation": step.relation,
+               "position": None, "probability": round(prob * rprob, 6)}
+        if ref_id is not None:
+            placement = place_position(scene, obj, step.relation, ref_id, spec, vocab)
+            doc["position"] = list(placement.position)
+            doc["fits"] = placement.fits
+        grounded &= ok_obj and ok_ref and obj is not None and ref_id is not None
+        steps.append(doc)
+        it = obj
+    return {"instruction": instruction if instruction is not None else program.layout(), "steps": steps,
+            "grounded": bool(grounded), "log_likelihood": round(float(log_likelihood), 6), "labels": labels}
