@@ -105,7 +105,8 @@ def _pick_and_place(category, start, goal, seed, park=False):
         lower, upper = robot.arm.lower, robot.arm.upper
         robot.close()
     assert math.hypot(x - goal[0], y - goal[1]) <= 0.03
-    assert abs(z) <= 0.005 and tilt <= 0.1
+    # upright (a sphere has no up: it may roll a little when the fingers open)
+    assert abs(z) <= 0.005 and (tilt <= 0.1 or CATALOGUE[category].shape == "spherical")
     # joint limits never exceeded along the executed trajectories
     assert np.all(log >= lower - 1e-3) and np.all(log <= upper + 1e-3)
     return picked, placed

@@ -9,8 +9,9 @@ front and top; the top alone spans the footprint of the objects on this table.
 **Grasp.** The fingers close along the short side, so the grasp frame's yaw is ``ψ = θ`` (the frame's
 y axis, the fingers' closing direction, lies along ``θ − π/2 + π/2``… see :func:`~.arm.top_down`:
 closing direction ``ψ − π/2`` equals the short side's direction ``θ + π/2`` up to a half turn).
-Depth from the percept's height: ``z_g = clip(min(h − 3 cm, h / 2), 1.5 cm, ·)`` — the equator of a
-ball, the upper half of a can. An object wider than the opening minus a clearance on each side gets
+Depth from the percept's height: ``z_g = clip(max(min(h − 3 cm, h / 2), h − 3.5 cm), 1.5 cm, ·)`` —
+the equator of a ball, the upper half of a can, never so deep that the palm (4.7 cm above the
+grasp frame) meets the top. An object wider than the opening minus a clearance on each side gets
 a **rim** grasp if it is an open vessel (one finger inside the wall, one outside, at the rim side
 nearest the arm) or a **neck** grasp if it is a bottle; otherwise it is reported ``too wide``.
 """
@@ -27,6 +28,7 @@ __all__ = ["Footprint", "Grasp", "footprint_of", "plan_grasp", "is_round", "VESS
 
 VESSELS = ("pot", "bowl", "mug")  # open containers: a rim grasp when the body is too wide
 NECKED = ("bottle",)  # a neck to hold when the body is too wide
+PALM_DEPTH = 0.035  # the deepest grasp below an object's top (m): the palm 4.7 cm above the grasp frame
 
 
 @dataclass(frozen=True)
@@ -44,9 +46,13 @@ class Footprint:
     side: tuple[float, float] | None = None  # (x, y) of the object's right-most (lowest y) wall
     across: float = 0.0  # a round footprint's fully visible width across the line of sight (y)
 
+    round_: bool = False  # from a round shape word: ``long`` is the diameter
+
     @property
     def radius(self) -> float:
-        return 0.5 * math.hypot(self.long, self.short)
+        """The footprint's circumscribed radius: half the diameter of a round one, half the
+        rectangle's diagonal else."""
+        return 0.5 * self.long if self.round_ else 0.5 * math.hypot(self.long, self.short)
 
     def to_json(self) -> dict:
         return {k: round(float(getattr(self, k)), 4) for k in ("x", "y", "theta", "long", "short", "height", "front",
@@ -88,7 +94,7 @@ def footprint_of(points: np.ndarray, round_: bool = False) -> Footprint:
     if round_:
         d = max(float(hi[1] - lo[1]), long)
         return Footprint(max(float(cx), float(lo[0]) + 0.5 * d), ym, 0.0, d, d, max(top, 0.005), **extra,
-                         across=float(hi[1] - lo[1]))
+                         across=float(hi[1] - lo[1]), round_=True)
     return Footprint(float(cx), float(cy), float(theta), long, short, max(top, 0.005), **extra)
 
 
@@ -126,7 +132,9 @@ def plan_grasp(fp: Footprint, label: str, opening: float = 0.08, clearance: floa
     """The grasp for a footprint and the anchor's label, or the reason there is none (``too wide``).
 
     ``towards`` is the arm's base (a rim grasp takes the rim side nearest it)."""
-    z_body = float(np.clip(min(fp.height - 0.03, 0.5 * fp.height), 0.015, 0.25))
+    # the palm (the fingers' root) sits 4.7 cm above the grasp point: deeper than 3.5 cm below the
+    # top it would land on a tall object's top (a bottle's cap) and knock it over
+    z_body = float(np.clip(max(min(fp.height - 0.03, 0.5 * fp.height), fp.height - PALM_DEPTH), 0.015, 0.25))
     # closing direction along the short side: yaw − π/2 = θ + π/2 (mod π) → yaw = θ (mod π)
     if fp.short + 2 * clearance <= opening:
         return Grasp((fp.x, fp.y, z_body), _wrap_yaw(fp.theta, prefer_yaw), fp.short,

@@ -41,6 +41,11 @@ PARK = (0.0, 1.3, 0.0, -2.31, 0.0, 1.83, 0.785)
 MAX_TRANSFER = 0.45
 # the null-space posture of the IK: reaching down in front of the base, gripper vertical
 COMFORT_HANGING = (0.0, -1.4, 0.0, -0.5, 0.0, 2.2, 0.785)
+# the hand's lean about its closing direction (rad), tried in turn: straight down first; under the
+# hanging base straight down runs out of reach (a ~6 cm disc at table height), 0.1 rad covers it
+TILTS = (0.0, 0.1, -0.1, 0.2, -0.2)
+# obstacles this near (m, between footprints) the grasped object set the height it is lifted to
+NEAR = 0.10
 
 
 @dataclass(frozen=True)
@@ -116,6 +121,7 @@ class Robot:
         self._held_radius = 0.04
         self._held_id: str | None = None  # the simulated object in the fingers (for reporting only)
         self._looks = 0
+        self._tilt = 0.0  # the hand's lean at the grasp, kept until the release
 
     def close(self) -> None:
         self.checker.close()
@@ -136,9 +142,11 @@ class Robot:
         return g
 
     # --- perception for grasping --------------------------------------------------------------
-    def look(self) -> list:
-        """Percepts' points of what the world's camera sees (RGB-D → segmentation)."""
-        cam = self.world.camera.scaled(*self.config.look_resolution)
+    def look(self, full: bool = False) -> list:
+        """Percepts' points of what the world's camera sees (RGB-D → segmentation); at the look
+        resolution, or ``full``: the camera's own (a mostly hidden object is a fragment at the
+        coarser one)."""
+        cam = self.world.camera if full else self.world.camera.scaled(*self.config.look_resolution)
         frame = self.world.render(Lighting(), camera=cam, noise=False)
         depth = frame.depth.astype(np.float64)
         depth = depth + self._rng.normal(0.0, 1.0, depth.shape) * self.world.depth_noise * depth**2
@@ -157,19 +165,19 @@ class Robot:
         return out
 
     # --- planning -----------------------------------------------------------------------------
-    def _ik(self, position, yaw: float, q0: np.ndarray) -> np.ndarray:
-        res = self.kin.ik(top_down(position, yaw), q0=q0, seed=self.seed)
+    def _ik(self, position, yaw: float, q0: np.ndarray, tilt: float = 0.0) -> np.ndarray:
+        res = self.kin.ik(top_down(position, yaw, tilt), q0=q0, seed=self.seed)
         if not res.reachable:
             raise _Unreachable(f"{np.round(position, 3).tolist()}: residual {res.position_error:.4f} m")
         return res.q
 
-    def _line(self, a, b, yaw: float, q0: np.ndarray, step: float = 0.01) -> list[np.ndarray]:
+    def _line(self, a, b, yaw: float, q0: np.ndarray, step: float = 0.01, tilt: float = 0.0) -> list[np.ndarray]:
         """IK along the straight segment a → b (warm-started waypoint to waypoint)."""
         a, b = np.asarray(a, float), np.asarray(b, float)
         n = max(1, int(math.ceil(np.linalg.norm(b - a) / step)))
         path, q = [], q0
         for k in range(1, n + 1):
-            q = self._ik(a + (b - a) * k / n, yaw, q)
+            q = self._ik(a + (b - a) * k / n, yaw, q, tilt)
             path.append(q)
         # no jumps between neighbours: a flip of the wrist is not a straight line
         for q1, q2 in zip([q0] + path[:-1], path):
@@ -196,6 +204,28 @@ class Robot:
         """A joint move to the pose (used between segments high above the table)."""
         q = self._ik(position, yaw, self.arm.joints())
         self._go([q], 0.0)
+
+    def _carried_clear(self, path, obstacles: list[Obstacle], margin: float = 0.01) -> bool:
+        """Whether the held object (an upright cylinder of its footprint's radius and height, hanging
+        from the grasp point by forward kinematics) keeps ``margin`` from the obstacles and stays
+        above the table along ``path``."""
+        if self._grasp is None:
+            return True
+        ox, oy = self._grasp_xy_offset
+        r = self._held_radius
+        for q in path:
+            M = self.kin.fk(q)
+            t = M.translation
+            turn = _yaw_of(M) - self._grasp.yaw  # the offset turns with the hand
+            c, s = math.cos(turn), math.sin(turn)
+            cx, cy = t[0] + c * ox - s * oy, t[1] + s * ox + c * oy
+            bottom = t[2] - self._grasp_offset
+            if bottom < 0.0:
+                return False
+            for o in obstacles:
+                if bottom < o.height + margin and math.hypot(cx - o.x, cy - o.y) < o.radius + r + margin:
+                    return False
+        return True
 
     def _obstacles(self, others, footprints) -> list[Obstacle]:
         out = []
@@ -227,6 +257,9 @@ class Robot:
         footprints = self.look()
         if footprint is None:
             footprint = self._match([anchor], footprints)[0]
+        if footprint is None:  # hidden behind another object: look closer
+            footprints = self.look(full=True)
+            footprint = self._match([anchor], footprints)[0]
         if footprint is None:
             return self._result("pick", False, "missed", t0, {"why": "no percept within 6 cm of the anchor"})
         label = anchor.top_label
@@ -238,38 +271,49 @@ class Robot:
         detail["grasp"] = grasp.to_json()
         obstacles = self._obstacles(others, footprints)
         self.checker.set_obstacles(obstacles)
-        tallest = max([o.height for o in obstacles] + [footprint.height])
         g = np.array(grasp.position)
-        pre = g + [0, 0, max(self.config.pregrasp, footprint.height - g[2] + 0.03)]
-        lift_z = max(pre[2], tallest + self.config.transfer_clearance + (g[2]))
-        lift = np.array([g[0], g[1], lift_z])
+        # lifted until the object's bottom clears its neighbours' tops (the transfer to the place
+        # spot rises further where it must): a low lift stays in reach under the hanging base
+        near = [o.height for o in obstacles
+                if math.hypot(o.x - footprint.x, o.y - footprint.y) < o.radius + footprint.radius + NEAR]
+        low_z = float(g[2] + max(self.config.pregrasp, footprint.height - g[2] + 0.03))
+        lift_z = max(low_z, float(g[2] + max(near, default=0.0) + self.config.transfer_clearance))
         # a parallel gripper grasps the same at yaw and yaw + π, and a round body at any yaw: try
-        # the alternatives in turn until one is reachable and clear
+        # the alternatives in turn until one is reachable and clear; leaning only where straight
+        # down is out of reach
         yaws = [grasp.yaw, grasp.yaw + math.pi]
         if grasp.kind == "body" and footprint.long == footprint.short:
             yaws += [grasp.yaw + a for a in (math.pi / 4, math.pi / 2, -math.pi / 4, 3 * math.pi / 4)]
         plan, reason, why = None, "unreachable", ""
-        pre = lift  # the top of the vertical line: the constrained end under a hanging arm
-        for yaw in yaws:
-            yaw = float((yaw + math.pi) % (2 * math.pi) - math.pi)
-            try:
-                # solve the top first and descend from it: descent and lift are one line, one branch
-                q_pre = self._ik(pre, yaw, np.array(self.config.comfort))
-                down = self._line(pre, g, yaw, q_pre)
-            except _Unreachable as exc:
-                why = str(exc)
-                continue
-            up = list(reversed(down[:-1])) + [q_pre]
-            if not (self.checker.clear_path(self._joint_path(self.arm.joints(), q_pre)) and
-                    self.checker.clear_path(down, fingers_ok=True) and
-                    self.checker.clear_path(up[len(up) // 2:], fingers_ok=True)):
-                reason, why = "blocked", "the approach collides"
-                continue
-            plan = (yaw, q_pre, down, up)
-            break
+        # the top of the vertical line (the constrained end under a hanging arm): high enough to
+        # clear the neighbours, else just above the object (the transfer then rises clear)
+        for tilt, pre_z in [(t, z) for z in sorted({lift_z, low_z}, reverse=True) for t in TILTS]:
+            pre = np.array([g[0], g[1], pre_z])
+            for yaw in yaws:
+                yaw = float((yaw + math.pi) % (2 * math.pi) - math.pi)
+                try:
+                    # solve the top first and descend from it: descent and lift are one line, one branch
+                    q_pre = self._ik(pre, yaw, np.array(self.config.comfort), tilt)
+                    down = self._line(pre, g, yaw, q_pre, tilt=tilt)
+                except _Unreachable as exc:
+                    why = str(exc)
+                    continue
+                up = list(reversed(down[:-1])) + [q_pre]
+                if not (self.checker.clear_path(self._joint_path(self.arm.joints(), q_pre)) and
+                        self.checker.clear_path(down, fingers_ok=True) and
+                        self.checker.clear_path(up[len(up) // 2:], fingers_ok=True)):
+                    reason, why = "blocked", "the approach collides"
+                    continue
+                plan = (yaw, tilt, q_pre, down, up, pre)
+                break
+            if plan is not None:
+                break
         if plan is None:
             return self._result("pick", False, reason, t0, {**detail, "why": why})
-        yaw, q_pre, down, up = plan
+        yaw, tilt, q_pre, down, up, pre = plan
+        lift = pre
+        self._tilt = tilt
+        detail["tilt"] = tilt
         if yaw != grasp.yaw:
             grasp = replace(grasp, yaw=yaw)
             detail["grasp"] = grasp.to_json()
@@ -343,6 +387,9 @@ class Robot:
         g_z = support_z + self.config.release_height + self._grasp_offset
         # (from high up — parked — the hand comes down to the transfer height in the joint move)
         safe = max(min(here[2], MAX_TRANSFER), tallest + self.config.transfer_clearance + self._grasp_offset, g_z + 0.05)
+        # the lean the object was grasped with keeps it upright; another only where that one is out
+        # of reach, and at most 0.1 rad off (it then tips back upright from 1 cm at the release)
+        tilts = [self._tilt] + [t for t in TILTS if t != self._tilt and abs(t - self._tilt) <= 0.1 + 1e-9]
         plan = None
         why = "no free spot within 20 cm"
         # the nearest free spot that keeps the relation and that the arm reaches without collision
@@ -350,7 +397,13 @@ class Robot:
                                                  ref, support=ref if onto else None)):
             if n_spot >= 12:
                 break
-            for turn in (0.0, math.pi):  # the hand may turn a half turn: the object turns with it
+            near = [o.height for o in obstacles
+                    if math.hypot(o.x - spot[0], o.y - spot[1]) < o.radius + self._held_radius + NEAR]
+            z_near = max(g_z + 0.05, max(near + [support_z], default=0.0) + self.config.transfer_clearance +
+                         self._grasp_offset)
+            tilt = self._tilt
+            for turn, tilt in [(t, a) for a in tilts for t in (0.0, math.pi)]:
+                # the hand may turn a half turn: the object turns with it
                 y_t = float((yaw + turn + math.pi) % (2 * math.pi) - math.pi)
                 sign = 1.0 if turn == 0.0 else -1.0
                 # the grasp point sits ``offset`` from the object's centre (a rim grasp: at its wall)
@@ -358,30 +411,46 @@ class Robot:
                 gy = spot[1] - sign * self._grasp_xy_offset[1]
                 target = np.array([gx, gy, g_z])
                 try:
-                    for extra in (0.0, 0.05, 0.10):
-                        z = safe + extra
-                        up = self._line(here, [here[0], here[1], z], yaw, q) if z > here[2] + 1e-3 else []
-                        start = up[-1] if up else q
-                        q_top = self._ik([gx, gy, z], y_t, np.array(self.config.comfort))
-                        across = self._joint_path(start, q_top)
-                        if self.checker.clear_path(up + across):
+                    # straight across in one joint move to the top of the descent where nothing
+                    # (arm or carried object) meets an obstacle on the way — higher tops first
+                    # lift the dip of a joint move —, else rise first, then across
+                    found = False
+                    for z in sorted({z_near, z_near + 0.05, z_near + 0.10, max(safe, z_near)}):
+                        up = []
+                        try:
+                            q_top = self._ik([gx, gy, z], y_t, np.array(self.config.comfort), tilt)
+                        except _Unreachable:
+                            continue
+                        across = self._joint_path(q, q_top)
+                        if self.checker.clear_path(across) and self._carried_clear(across, obstacles):
+                            found = True
                             break
-                    else:
+                    for extra in ((0.0, 0.05, 0.10) if not found else ()):
+                        z = max(safe, z_near) + extra
+                        up = self._line(here, [here[0], here[1], z], yaw, q, tilt=self._tilt) \
+                            if z > here[2] + 1e-3 else []
+                        start = up[-1] if up else q
+                        q_top = self._ik([gx, gy, z], y_t, np.array(self.config.comfort), tilt)
+                        across = self._joint_path(start, q_top)
+                        if self.checker.clear_path(up + across) and self._carried_clear(across, obstacles):
+                            found = True
+                            break
+                    if not found:
                         why = "every transfer height is blocked"
                         continue
-                    down = self._line([gx, gy, z], target, y_t, q_top)
+                    down = self._line([gx, gy, z], target, y_t, q_top, tilt=tilt)
                 except _Unreachable as exc:
                     why = f"unreachable: {exc}"
                     continue
                 break
             else:
                 continue
-            plan = (spot, target, z, up, across, down, list(reversed(down[:-1])) + [q_top])
+            plan = (spot, target, z, up, across, down, list(reversed(down[:-1])) + [q_top], tilt)
             break
         if plan is None:
             reason = "unreachable" if why.startswith("unreachable") else "blocked"
             return self._result("place", False, reason, t0, {**detail, "why": why})
-        spot, target, z, up, across, down, retreat = plan
+        spot, target, z, up, across, down, retreat, self._tilt = plan
         detail["spot"] = [round(spot[0], 4), round(spot[1], 4)]
         if up:
             self._go(up, z - here[2])
@@ -390,7 +459,9 @@ class Robot:
             self._grasp = None
             return self._result("place", False, "slipped", t0, detail, obj=self._held_id)
         self._go(down, z - g_z)
-        self.arm.gripper(self.world, grasp.opening, 40.0, 0.4, self.frame_callback)
+        # open past the width the fingers hold (a percept seen in part plans too narrow an opening)
+        release = min(self.config.opening, max(grasp.opening, self.arm.finger_width() + 0.02))
+        self.arm.gripper(self.world, release, 40.0, 0.4, self.frame_callback)
         held = self._held_id
         self._grasp = None
         self._go(retreat, z - g_z)
@@ -405,7 +476,7 @@ class Robot:
         path: list[np.ndarray] = []
         if here[2] < 0.3:  # rise first: a joint move from low down may sweep the table
             try:
-                path = self._line(here, [here[0], here[1], 0.3], _yaw_of(self.kin.fk(q)), q)
+                path = self._line(here, [here[0], here[1], 0.3], _yaw_of(self.kin.fk(q)), q, tilt=self._tilt)
             except _Unreachable:
                 path = []
         # the rise at Cartesian speed, then one joint move at joint speed
