@@ -51,12 +51,12 @@ def _nearest_existing(path: Path) -> Path:
     return p
 
 
-def _probe(directory: Path, shown: str) -> None:
+def _probe(directory: Path, shown: str, option: str = "--out") -> None:
     """Create and remove a file in ``directory``: the only reliable test of writability."""
     try:
         fd, tmp = tempfile.mkstemp(dir=directory, prefix=".reground-probe-")
     except OSError as exc:
-        raise OutputError(f"--out {shown!r}: cannot write in {str(directory)!r}: {exc.strerror or exc}") from None
+        raise OutputError(f"{option} {shown!r}: cannot write in {str(directory)!r}: {exc.strerror or exc}") from None
     os.close(fd)
     os.unlink(tmp)
 
@@ -91,7 +91,7 @@ def check_writable(path: str | os.PathLike, kind: str = "file", option: str = "-
                 raise OutputError(f"{option} {shown!r}: is a directory (a file name is expected)")
             if kind == "dir" and not target.is_dir():
                 raise OutputError(f"{option} {shown!r}: exists and is not a directory")
-            _probe(target if kind == "dir" else target.parent, shown)
+            _probe(target if kind == "dir" else target.parent, shown, option)
             if kind == "file":
                 try:  # opening for append changes nothing but proves the file itself is writable
                     with open(target, "ab"):
@@ -102,7 +102,7 @@ def check_writable(path: str | os.PathLike, kind: str = "file", option: str = "-
         base = _nearest_existing(target.parent if target.parent != target else target)
         if not base.is_dir():
             raise OutputError(f"{option} {shown!r}: {str(base)!r} is not a directory")
-        _probe(base, shown)
+        _probe(base, shown, option)
     except OSError as exc:  # e.g. a path component too long, a loop of links
         raise OutputError(f"{option} {shown!r}: {exc.strerror or exc}") from None
     return target

@@ -171,6 +171,21 @@ def test_row_out_unwritable_before_any_work(out, capsys, tmp_path):
     one_error(*run(["relabel", str(tmp_path / "absent.json"), "pick up the mug", "--out", path], capsys), "--out")
 
 
+@pytest.mark.parametrize("argv,needle", [
+    (["--out", "/proc/g.pt"], "cannot write in '/proc'"),  # os.access says yes here, as root
+    (["--out", "{file}/g.pt"], "is not a directory"),
+    (["--out", "{dir}"], "is a directory"),
+    (["--out", "{dir}/absent/g.pt"], "does not exist"),
+    (["--out", "{dir}/g.pt", "--results", "/proc/r"], "--results"),
+    (["--model", "classifier", "--out", "/proc/c.safetensors"], "cannot write"),
+])
+def test_row_train_out_unwritable_before_any_work(argv, needle, capsys, tmp_path):
+    (tmp_path / "f").write_text("")
+    argv = [a.format(file=tmp_path / "f", dir=tmp_path) for a in argv]
+    one_error(*run(["train", *argv], capsys), needle)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["f"]  # nothing written, no training started
+
+
 def test_row_pickle_payload_with_a_matching_checksum_is_one_line(tmp_path):
     class Payload:
         def __reduce__(self):

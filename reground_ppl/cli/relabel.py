@@ -13,6 +13,13 @@ loading the grounder, setting the likelihood up (which grows ~N² with the ancho
 grounding under the MAP — and ``timings`` splits it (``load_scene``, ``parse``, ``imports``,
 ``load_grounder``, ``likelihood_setup``, ``relabel`` ⊇ ``inference``, ``write``). Only the
 interpreter's start-up and the CLI's own import come before it (README, "Robustness and cold start").
+
+**Backends.** Under ``--method auto`` a scene of at most 1,024 configurations (within
+``--budget``) is answered in numpy (:mod:`reground_ppl.reasoning.fast`: exact enumeration with the
+grounder's own tensors from ``grounder.arrays.safetensors``, the same decision code) — torch and
+Pyro are then never imported; ``"backend": "numpy"`` in ``--json`` says so (``"torch"`` otherwise;
+``--method exact`` always takes torch). Without an arrays file belonging to ``--weights`` the torch
+path runs, as before.
 """
 
 from __future__ import annotations
@@ -101,22 +108,43 @@ def run(args: argparse.Namespace) -> int:
     program = parse_cached(args.instruction)
     t = lap("parse", t)
 
-    # 3. the model: grounder weights, the likelihood for this scene and program
-    from ..grounding.likelihood import GroundingLikelihood
-    from ..grounding.weights import load_grounder
-    from ..reasoning.relabel import relabel, revise
+    # 3. the model and 4. inference (its own `seconds`), the grounding under the MAP, the question:
+    # a small scene under `auto` in numpy (reasoning/fast.py: the same weights, posterior and
+    # answer, without torch's seconds of import), else through torch and Pyro
+    from ..reasoning.answer import revise
+    from ..reasoning.fast import fast_applicable
 
-    t = lap("imports", t)  # torch and Pyro, on first use
-    grounder = load_grounder(args.weights)
-    t = lap("load_grounder", t)
-    likelihood = GroundingLikelihood(grounder, scene, program, held=scene.held)
-    t = lap("likelihood_setup", t)
+    result, backend = None, "torch"
+    if fast_applicable(scene, args.top_k, args.budget, args.method):
+        from ..grounding.array_likelihood import ArrayLikelihood
+        from ..grounding.arrays import load_arrays
+        from ..reasoning.fast import relabel_fast
+        from ..resources import grounder_weights
 
-    # 4. inference (its own `seconds`), the grounding under the MAP, the clarification
-    result = relabel(scene, program, likelihood, grounder=grounder, method=args.method, top_k=args.top_k,
-                     samples=args.samples, seed=args.seed, budget=args.budget, proposal=args.proposal,
-                     instruction=args.instruction, target_error=args.target_error)
-    t = lap("relabel", t)
+        t = lap("imports", t)  # numpy's modules only
+        arrays = load_arrays(args.weights or grounder_weights())  # None: no arrays for these weights
+        t = lap("load_grounder", t)
+        if arrays is not None:
+            likelihood = ArrayLikelihood(arrays, scene, program, held=scene.held)
+            t = lap("likelihood_setup", t)
+            result = relabel_fast(scene, program, arrays, top_k=args.top_k, budget=args.budget, seed=args.seed,
+                                  instruction=args.instruction, likelihood=likelihood)
+            t = lap("relabel", t)
+            backend = "numpy"
+    if result is None:
+        from ..grounding.likelihood import GroundingLikelihood
+        from ..grounding.weights import load_grounder
+        from ..reasoning.relabel import relabel
+
+        t = lap("imports", t)  # torch and Pyro, on first use
+        grounder = load_grounder(args.weights)
+        t = lap("load_grounder", t)
+        likelihood = GroundingLikelihood(grounder, scene, program, held=scene.held)
+        t = lap("likelihood_setup", t)
+        result = relabel(scene, program, likelihood, grounder=grounder, method=args.method, top_k=args.top_k,
+                         samples=args.samples, seed=args.seed, budget=args.budget, proposal=args.proposal,
+                         instruction=args.instruction, target_error=args.target_error)
+        t = lap("relabel", t)
     timings["inference"] = round(result.seconds, 6)
     if args.out:
         save_scene(revise(scene, result), args.out)
@@ -126,6 +154,7 @@ def run(args: argparse.Namespace) -> int:
     if post.extra.get("mc_error") is not None:
         doc["mc_error"] = post.extra["mc_error"]
         doc["target_error"] = post.extra.get("target_error")
+    doc["backend"] = backend  # numpy (the small-scene path) or torch
     doc["seconds_total"] = round(time.perf_counter() - t0, 6)
     doc["timings"] = timings
     if args.json:

@@ -11,6 +11,7 @@ import time
 from pathlib import Path
 
 from ..errors import WeightsError
+from ..files import check_writable
 from ..resources import fresh_dir
 
 HELP = "train the module grounder on the synthetic curriculum (scenarios 1-6), or the perception's classifier / matcher"
@@ -76,19 +77,23 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def _check_writable(path: Path) -> None:
+    """``--out``'s folder must exist already; then a probe file proves it writable
+    (:func:`~reground_ppl.files.check_writable` — ``os.access`` says yes to root on ``/proc``)."""
     parent = path.parent if str(path.parent) else Path(".")
-    if path.exists() and path.is_dir():
-        raise WeightsError(f"--out {str(path)!r} is a directory")
-    if not parent.is_dir():
+    if not parent.exists():
         raise WeightsError(f"--out {str(path)!r}: directory {str(parent)!r} does not exist")
-    if not os.access(parent, os.W_OK):
-        raise WeightsError(f"--out {str(path)!r}: directory {str(parent)!r} is not writable")
+    check_writable(path, kind="file")
 
 
 def run(args: argparse.Namespace) -> int:
     out = Path(args.out) if args.out else fresh_dir(f"train-{args.model}") / MODELS[args.model]
     # fail before half an hour of training, not after (a fresh folder is created when written)
-    _check_writable(out if args.out else out.parent)
+    if args.out:
+        _check_writable(out)
+    else:
+        check_writable(out.parent, kind="dir")
+    if args.results:
+        check_writable(args.results, kind="dir", option="--results")
     if args.model != "grounder":
         return _train_perception(args, out)
     results = Path(args.results) if args.results else out.parent

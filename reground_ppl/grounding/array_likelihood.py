@@ -101,6 +101,8 @@ class ArrayLikelihood:
 
     :param dtype: ``np.float32`` (the torch class's default precision) or ``np.float64``."""
 
+    backend = "numpy"  # which referent-shares implementation reads it (reasoning/answer.py)
+
     def __init__(self, arrays: GrounderArrays, scene: Scene, program: Program, held: str | None = None,
                  dtype=np.float32, chunk: int = 65536):
         self.vocab = arrays.vocab

@@ -107,7 +107,8 @@ def _sha_line(path: Path) -> str | None:
 def load_arrays(weights: str | os.PathLike, vocab: Vocabulary | None = None, shape: tuple[int, int, int] = (16, 16, 4),
                 strict: bool = False) -> GrounderArrays | None:
     """The arrays exported beside ``weights`` (a ``.pt``), checked, or ``None`` when there are none
-    or they do not belong to it (its sidecar's sha256 differs from the one they were exported from).
+    or they do not belong to it: the ``.pt``'s sha256 (of its bytes, and in its sidecar) differs
+    from the one they were exported from.
 
     :param strict: raise :class:`~reground_ppl.errors.WeightsError` instead of returning ``None``.
     :raises WeightsError: an arrays file that is there, belongs to ``weights`` and is damaged
@@ -121,9 +122,16 @@ def load_arrays(weights: str | os.PathLike, vocab: Vocabulary | None = None, sha
             raise WeightsError(f"weights arrays {shown!r}: {why}")
         return None
 
-    pt_sha = _sha_line(weights.with_suffix(".sha256"))
-    if pt_sha is None:
-        return missing(f"no readable checksum of {str(weights)!r}")
+    # the arrays stand for the weights file only while it is the very file they were exported from,
+    # and only while it checks against its own sidecar (else the torch loader says what is wrong)
+    try:
+        if weights.stat().st_size > MAX_ARRAYS_BYTES:
+            return missing(f"{str(weights)!r} is over the size limit")
+        pt_sha = hashlib.sha256(weights.read_bytes()).hexdigest()
+    except OSError as exc:
+        return missing(f"{str(weights)!r}: {exc.strerror or exc}")
+    if _sha_line(weights.with_suffix(".sha256")) != pt_sha:
+        return missing(f"{str(weights)!r} does not match its checksum file")
     try:
         size = path.stat().st_size
         if size > MAX_ARRAYS_BYTES:

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import importlib.abc
 import sys
+import types
 from dataclasses import dataclass
 from functools import lru_cache
 
@@ -69,6 +70,13 @@ class _NoTorch(importlib.abc.MetaPathFinder):
         return None
 
 
+def _lazy_info(*args, **kwargs):
+    """``spacy.info`` — the command-line package imported when it is first called."""
+    from spacy.cli.info import info
+
+    return info(*args, **kwargs)
+
+
 def _import_spacy():
     if "spacy" in sys.modules or "torch" in sys.modules:  # already paid for
         import spacy
@@ -76,10 +84,24 @@ def _import_spacy():
         return spacy
     block = _NoTorch()
     sys.meta_path.insert(0, block)
+    # spaCy's __init__ imports its command-line package (typer, weasel, httpx, ssl: ~0.3 s and
+    # 290 modules) only for ``spacy.info``. Stand-ins serve that import; they are removed right
+    # after, so ``spacy.info`` and any later ``import spacy.cli`` get the real package.
+    stand_in = {name: types.ModuleType(name) for name in ("spacy.cli", "spacy.cli.info")}
+    stand_in["spacy.cli"].__path__ = []
+    stand_in["spacy.cli.info"].info = _lazy_info
+    stand_in["spacy.cli"].info = stand_in["spacy.cli.info"]
+    real = {name: sys.modules.get(name) for name in stand_in}
+    sys.modules.update(stand_in)
     try:
         import spacy
     finally:
         sys.meta_path.remove(block)
+        for name in real:
+            if sys.modules.get(name) is stand_in[name]:
+                del sys.modules[name]
+        if "spacy" in sys.modules and getattr(sys.modules["spacy"], "cli", None) is stand_in["spacy.cli"]:
+            delattr(sys.modules["spacy"], "cli")
     return spacy
 
 

@@ -86,6 +86,7 @@ from ..language.program import Program
 from ..vocabulary import vocabulary
 from .limits import (DEFAULT_SAMPLES, MAX_SAMPLES, MAX_SEED, PROPOSALS, TARGET_MAX_SAMPLES, check_int,
                      progress_bar, threads)
+from .answer import program_nouns  # noqa: F401 (re-exported; torch-free)
 from .model import DEFAULT_CHUNK, Candidates, LogLikelihood, chunked, label_model, site_name
 from .posterior import Posterior, ReferentPattern, WeightedSum
 
@@ -125,12 +126,6 @@ class Proposal:
 
     def log_q_of(self, idx: torch.Tensor) -> torch.Tensor:
         return self.log_q.reshape(-1)[self.target.flat(idx)].sum(1)
-
-
-def program_nouns(program: Program) -> set[str]:
-    """The category nouns a program names (every referring expression, nested ones too)."""
-    generic = {n.name for n in vocabulary().nouns if n.generic}
-    return {r.noun for step in program.steps for ref in step.refs() for r in ref.walk()} - generic
 
 
 def prior_proposal(target: Candidates) -> Proposal:

@@ -12,11 +12,11 @@ candidate) pair — so memory is ``O(N · K)`` whatever the number of configurat
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
 
 import torch
 
 from .model import Candidates
+from .result import Posterior  # noqa: F401 (the result type lives in the torch-free result.py)
 
 __all__ = ["Posterior", "WeightedSum", "ReferentPattern"]
 
@@ -52,38 +52,6 @@ class ReferentPattern:
             weights = torch.ones(chunk.shape[1], dtype=torch.long) << torch.arange(chunk.shape[1])
             words.append((chunk * weights).sum(1))
         return torch.stack(words, 1)
-
-
-@dataclass
-class Posterior:
-    candidates: Candidates
-    marginals: torch.Tensor  # (N, K_max) float64, 0 at the padding
-    map_index: torch.Tensor  # (N,) long: candidate positions of the joint MAP
-    map_log_joint: float  # log p(g | c*, i) + log p(c*)
-    log_evidence: float  # log p(g | i)
-    method: str
-    configurations: int | None = None  # enumerated (exact)
-    samples: int | None = None  # drawn (importance)
-    ess: float | None = None
-    pareto_k: float | None = None
-    warning: str | None = None
-    referent_probability: float | None = None  # mass of the MAP's referent pattern
-    extra: dict = field(default_factory=dict)
-
-    @property
-    def map_labels(self) -> tuple[str, ...]:
-        return self.candidates.labels_of(self.map_index)
-
-    @property
-    def map_probability(self) -> float:
-        """:math:`p(c^* \\mid g, i)` (an estimate under importance sampling)."""
-        return math.exp(min(0.0, self.map_log_joint - self.log_evidence))
-
-    def marginal(self, j: int) -> dict[str, float]:
-        return {name: float(self.marginals[j, k]) for k, name in enumerate(self.candidates.labels[j])}
-
-    def label_probability(self, j: int, label: str) -> float:
-        return self.marginal(j).get(label, 0.0)
 
 
 class WeightedSum:

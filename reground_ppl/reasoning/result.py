@@ -1,0 +1,48 @@
+r"""What every inference method returns — torch-free, so that the numpy backend
+(:mod:`.fast`) and the torch/Pyro ones (:mod:`.exact`, :mod:`.importance`, :mod:`.paper`) share it.
+
+A :class:`Posterior` holds per-anchor marginals :math:`p(l_a \mid g, i)`, the joint MAP
+configuration :math:`c^* = \arg\max_c p(g \mid c, i)\,p(c)`, its log joint, and the log evidence
+:math:`\log p(g \mid i)` (exact, or the importance estimate). Its arrays are torch tensors or numpy
+arrays, as the backend made them; everything read off it here is plain Python numbers.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+__all__ = ["Posterior"]
+
+
+@dataclass
+class Posterior:
+    candidates: Any  # model.Candidates or fast.ArrayCandidates
+    marginals: Any  # (N, K_max) float64, 0 at the padding
+    map_index: Any  # (N,) long: candidate positions of the joint MAP
+    map_log_joint: float  # log p(g | c*, i) + log p(c*)
+    log_evidence: float  # log p(g | i)
+    method: str
+    configurations: int | None = None  # enumerated (exact)
+    samples: int | None = None  # drawn (importance)
+    ess: float | None = None
+    pareto_k: float | None = None
+    warning: str | None = None
+    referent_probability: float | None = None  # mass of the MAP's referent pattern
+    extra: dict = field(default_factory=dict)
+
+    @property
+    def map_labels(self) -> tuple[str, ...]:
+        return self.candidates.labels_of(self.map_index)
+
+    @property
+    def map_probability(self) -> float:
+        """:math:`p(c^* \\mid g, i)` (an estimate under importance sampling)."""
+        return math.exp(min(0.0, self.map_log_joint - self.log_evidence))
+
+    def marginal(self, j: int) -> dict[str, float]:
+        return {name: float(self.marginals[j, k]) for k, name in enumerate(self.candidates.labels[j])}
+
+    def label_probability(self, j: int, label: str) -> float:
+        return self.marginal(j).get(label, 0.0)

@@ -1,0 +1,123 @@
+"""Measure the command line's cold start: each command N times in fresh processes, wall clock.
+
+    .venv/bin/python scripts/cold_start.py [--runs 5] [--json] [--only parse,relabel]
+
+Prints min / median wall seconds (and the median CPU seconds of the child) per command, then the
+breakdown: the phases of a first parse (interpreter + CLI, ``import spacy``, ``spacy.load``, the
+lexicon, the parse itself) and the ``timings`` that ``relabel --json`` reports for both backends.
+The parse cache lives in a temporary folder (``REGROUND_CACHE_DIR``): "cold" runs set
+``REGROUND_CACHE=0`` (spaCy is imported and loaded every time), "cached" runs find the sentence.
+Not part of the test suite (no timed tests); README "Robustness and cold start" records its output.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import resource
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+PY = sys.executable
+SHOWCASE = str(ROOT / "examples" / "showcase.json")
+SENTENCE = "pick up the apple to the right of the black mug"
+RELABEL = ["relabel", SHOWCASE, "drop it in front of the mug", "--held", "ball-1"]
+
+PHASES = r"""
+import json, time
+t = [time.perf_counter()]
+out = {}
+def lap(name):
+    now = time.perf_counter(); out[name] = round(now - t[0], 4); t[0] = now
+import reground_ppl.cli; lap("cli import")
+from reground_ppl.language import lexicon as L; lap("language modules")
+L._import_spacy(); lap("import spacy")
+L.nlp(); lap("spacy.load")
+from reground_ppl.vocabulary import vocabulary
+L.lexicon(vocabulary()); lap("lexicon")
+from reground_ppl.language.parse import parse_instruction
+parse_instruction(%r); lap("parse")
+print(json.dumps(out))
+"""
+
+
+def commands() -> dict[str, tuple[list[str], dict[str, str]]]:
+    cli = [PY, "-m", "reground_ppl"]
+    cold = {"REGROUND_CACHE": "0"}
+    return {
+        "reground --help": (cli + ["--help"], {}),
+        "parse (first: no cache)": (cli + ["parse", SENTENCE], cold),
+        "parse (cached)": (cli + ["parse", SENTENCE], {}),
+        "relabel auto (cached parse)": (cli + RELABEL, {}),
+        "relabel auto (no cache)": (cli + RELABEL, cold),
+        "relabel --method exact (torch)": (cli + RELABEL + ["--method", "exact"], {}),
+        "python -c 'import numpy'": ([PY, "-c", "import numpy"], {}),
+        "python -c 'import torch'": ([PY, "-c", "import torch"], {}),
+        "python -c 'import pyro'": ([PY, "-c", "import pyro"], {}),
+    }
+
+
+def timed(argv: list[str], env: dict[str, str]) -> tuple[float, float, str]:
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
+    t = time.perf_counter()
+    out = subprocess.run(argv, capture_output=True, text=True, cwd=ROOT, env=env)
+    wall = time.perf_counter() - t
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    if out.returncode != 0:
+        raise SystemExit(f"error: {' '.join(argv)} exited {out.returncode}: {out.stderr.strip()[-300:]}")
+    cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
+    return wall, cpu, out.stdout
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--runs", type=int, default=5)
+    ap.add_argument("--only", default="", help="comma-separated substrings of the command names to run")
+    ap.add_argument("--json", action="store_true")
+    args = ap.parse_args()
+    cache = tempfile.mkdtemp(prefix="reground-cold-")
+    base = {**os.environ, "REGROUND_CACHE_DIR": cache}
+    # warm the parse cache (and the OS file cache) once
+    subprocess.run([PY, "-m", "reground_ppl", "parse", SENTENCE], cwd=ROOT, env=base, capture_output=True, check=True)
+    subprocess.run([PY, "-m", "reground_ppl", *RELABEL], cwd=ROOT, env=base, capture_output=True, check=True)
+    rows = {}
+    wanted = [w for w in args.only.split(",") if w]
+    for name, (argv, extra) in commands().items():
+        if wanted and not any(w in name for w in wanted):
+            continue
+        walls, cpus = [], []
+        for _ in range(args.runs):
+            wall, cpu, _ = timed(argv, {**base, **extra})
+            walls.append(wall)
+            cpus.append(cpu)
+        rows[name] = {"min": round(min(walls), 3), "median": round(statistics.median(walls), 3),
+                      "cpu_median": round(statistics.median(cpus), 3)}
+    phases = [json.loads(timed([PY, "-c", PHASES % SENTENCE], base)[1]) for _ in range(args.runs)]
+    breakdown = {"first parse": {k: round(statistics.median(p[k] for p in phases), 3) for k in phases[0]}}
+    for label, extra in (("relabel auto (numpy)", []), ("relabel --method exact (torch)", ["--method", "exact"])):
+        docs = [json.loads(timed([PY, "-m", "reground_ppl", *RELABEL, *extra, "--json"], base)[1]) for _ in range(args.runs)]
+        keys = list(docs[0]["timings"])
+        breakdown[label] = {k: round(statistics.median(d["timings"].get(k, 0.0) for d in docs), 4) for k in keys}
+        breakdown[label]["seconds_total"] = round(statistics.median(d["seconds_total"] for d in docs), 4)
+        breakdown[label]["backend"] = docs[0].get("backend")
+    load = os.getloadavg()[0]
+    if args.json:
+        print(json.dumps({"runs": args.runs, "load": load, "commands": rows, "breakdown": breakdown}, indent=2))
+        return 0
+    print(f"{args.runs} fresh processes each, 1-minute load average {load:.2f} at the end ({os.cpu_count()} CPUs)")
+    print(f"{'command':<34} {'min s':>7} {'median s':>9} {'cpu s':>7}")
+    for name, r in rows.items():
+        print(f"{name:<34} {r['min']:>7.3f} {r['median']:>9.3f} {r['cpu_median']:>7.3f}")
+    for label, parts in breakdown.items():
+        print(f"\n{label} (median seconds): " + ", ".join(f"{k} {v}" for k, v in parts.items()))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
