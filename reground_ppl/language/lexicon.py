@@ -106,18 +106,76 @@ def _import_spacy():
 
 
 # The model's tokenizer is built twice by ``spacy.load``: once from the language defaults (its
-# 2,694 special cases — "don't", "e.g.", emoticons — validated and added one by one) and then
-# again from the model's own ``tokenizer`` file, which replaces every rule, pattern and special
-# case. Starting from a bare tokenizer skips the first build (0.3–0.7 s of the load) and ends in
-# the same tokenizer: tests/test_cold_start.py compares tokens, tags and lemmas with the default load.
+# special cases — "don't", "e.g.", emoticons — validated and added one by one) and then again from
+# the model's own ``tokenizer`` file, which replaces every rule, pattern and special case. So the
+# pipeline starts from a bare tokenizer (the first build skipped), and the file's 1,347 special
+# cases are added when a text first contains them: a special case applies only where its string
+# occurs in the text, so every text is tokenized as with all of them (``add_special_case`` flushes
+# the tokenizer's cache). 0.3–0.7 s of the load, of ~1.7 s under load; tests/test_cold_start.py
+# compares tokens, tags and lemmas with spaCy's own load.
 BARE_TOKENIZER = "reground.bare_tokenizer.v1"
 
 
-def _bare_tokenizer():
+def _lazy_tokenizer_class():
     from spacy.tokenizer import Tokenizer
 
+    class LazyRulesTokenizer(Tokenizer):
+        """spaCy's tokenizer whose special cases are added on first need (see above)."""
+
+        _pending: dict | None = None
+
+        def _need(self, text: str) -> None:
+            pending = self._pending
+            if pending:
+                for key in sorted(k for k in pending if k in text):
+                    self.add_special_case(key, pending.pop(key))
+
+        def _need_all(self) -> None:
+            if self._pending:
+                pending, self._pending = self._pending, None
+                for key in sorted(pending):
+                    self.add_special_case(key, pending[key])
+
+        def __call__(self, text):
+            if isinstance(text, str):
+                self._need(text)
+            return super().__call__(text)
+
+        def explain(self, text):
+            self._need(text)
+            return super().explain(text)
+
+        @property
+        def rules(self):
+            self._need_all()
+            return Tokenizer.rules.__get__(self)
+
+        @rules.setter
+        def rules(self, value):
+            self._pending = None
+            Tokenizer.rules.__set__(self, value)
+
+        def to_bytes(self, *, exclude=tuple()):
+            self._need_all()
+            return super().to_bytes(exclude=exclude)
+
+        def from_bytes(self, bytes_data, *, exclude=tuple()):
+            import srsly
+
+            super().from_bytes(bytes_data, exclude=[*exclude, "exceptions"])
+            if "exceptions" not in exclude:
+                rules = srsly.msgpack_loads(bytes_data).get("exceptions")
+                self._pending = dict(rules) if isinstance(rules, dict) else None
+            return self
+
+    return LazyRulesTokenizer
+
+
+def _bare_tokenizer():
+    cls = _lazy_tokenizer_class()
+
     def make(nlp):
-        return Tokenizer(nlp.vocab)  # every rule comes from the model's tokenizer file (from_disk)
+        return cls(nlp.vocab)  # every rule comes from the model's tokenizer file (from_disk)
 
     return make
 

@@ -30,8 +30,6 @@ import math
 import sys
 import time
 from dataclasses import dataclass
-from typing import Sequence
-
 import numpy as np
 
 from ..anchoring.scene import Scene
@@ -40,7 +38,7 @@ from ..language.program import Program
 from ..vocabulary import Vocabulary, vocabulary
 from .answer import CLARIFY_THRESHOLD, MATERIAL, REFERENT_ENUM, RelabelResult, finish, program_nouns
 from .limits import DEFAULT_BUDGET, MAX_BUDGET, MAX_SEED, check_int
-from .result import Posterior
+from .result import CandidateShape, Posterior
 
 __all__ = ["FAST_MAX", "ArrayCandidates", "exact_posterior_arrays", "referent_shares", "fast_applicable",
            "relabel_fast"]
@@ -49,7 +47,7 @@ FAST_MAX = 1 << 10  # configurations: the numpy enumeration's whole batch (~ms);
 
 
 @dataclass(frozen=True)
-class ArrayCandidates:
+class ArrayCandidates(CandidateShape):
     """Each anchor's top-``k`` labels and renormalised prior (:meth:`Anchor.prior`), as numpy
     arrays padded to ``K_max`` (padding: ``-inf`` prior) — :class:`~.model.Candidates`' layout."""
 
@@ -78,22 +76,6 @@ class ArrayCandidates:
         return cls(scene.ids, labels, nouns, log_prior)
 
     @property
-    def n_anchors(self) -> int:
-        return len(self.ids)
-
-    @property
-    def sizes(self) -> tuple[int, ...]:
-        return tuple(len(r) for r in self.labels)
-
-    @property
-    def k_max(self) -> int:
-        return self.nouns.shape[1]
-
-    @property
-    def n_configurations(self) -> int:
-        return math.prod(self.sizes)
-
-    @property
     def prior(self) -> np.ndarray:
         return np.exp(self.log_prior)
 
@@ -113,8 +95,6 @@ class ArrayCandidates:
             return np.zeros(idx.shape[0])
         return np.take_along_axis(self.log_prior, idx.T, axis=1).sum(axis=0)
 
-    def labels_of(self, idx: Sequence[int]) -> tuple[str, ...]:
-        return tuple(self.labels[j][int(k)] for j, k in enumerate(idx))
 
 
 def exact_posterior_arrays(cands: ArrayCandidates, likelihood, budget: int = DEFAULT_BUDGET,

@@ -63,6 +63,7 @@ import torch
 from ..anchoring.scene import Scene
 from ..errors import InferenceError
 from ..vocabulary import Vocabulary, vocabulary
+from .result import CandidateShape
 
 __all__ = [
     "LogLikelihood",
@@ -80,7 +81,7 @@ DEFAULT_CHUNK = 1 << 15  # configurations per likelihood call: bounds memory, am
 
 
 @dataclass(frozen=True)
-class Candidates:
+class Candidates(CandidateShape):
     r"""Each anchor's candidate labels and their prior — the support of the label model.
 
     ``nouns[j, k]`` is the noun index of anchor ``j``'s ``k``-th candidate and ``log_prior[j, k]``
@@ -159,25 +160,7 @@ class Candidates:
             log_listed[j, : len(q)] = torch.tensor(q, dtype=torch.float64).log()
         return cls(tuple(ids), tuple(tuple(r) for r in labels), nouns, log_prior, log_listed)
 
-    # --- shape --------------------------------------------------------------------------------
-    @property
-    def n_anchors(self) -> int:
-        return len(self.ids)
-
-    @property
-    def sizes(self) -> tuple[int, ...]:
-        """:math:`K_j`, the number of candidates of each anchor."""
-        return tuple(len(r) for r in self.labels)
-
-    @property
-    def k_max(self) -> int:
-        return self.nouns.shape[1]
-
-    @property
-    def n_configurations(self) -> int:
-        """:math:`N_c = \\prod_j K_j` (a Python int: exact however large)."""
-        return math.prod(self.sizes)
-
+    # --- shape: n_anchors, sizes, k_max, n_configurations, labels_of (result.CandidateShape) ------
     @property
     def prior(self) -> torch.Tensor:
         """``(N, K_max)`` prior probabilities (0 at the padding)."""
@@ -209,10 +192,6 @@ class Candidates:
         for j in range(self.n_anchors - 2, -1, -1):
             strides[j] = strides[j + 1] * sizes[j + 1]
         return (linear.unsqueeze(1) // strides) % sizes
-
-    def labels_of(self, idx: Sequence[int] | torch.Tensor) -> tuple[str, ...]:
-        """One configuration's candidate positions → its labels (one per anchor)."""
-        return tuple(self.labels[j][int(k)] for j, k in enumerate(idx))
 
     def named_mask(self, nouns: set[str]) -> torch.Tensor:
         """``(N, K_max)`` bool: candidates whose label is one of ``nouns`` (never the padding)."""

@@ -13,7 +13,39 @@ import math
 from dataclasses import dataclass, field
 from typing import Any
 
-__all__ = ["Posterior"]
+__all__ = ["Posterior", "CandidateShape"]
+
+
+class CandidateShape:
+    """The shape of a candidate table (``ids``, ``labels``, ``nouns`` ``(N, K_max)``), whatever
+    array library holds it: :class:`~.model.Candidates` (torch) and :class:`~.fast.ArrayCandidates`
+    (numpy) share these."""
+
+    ids: tuple[str, ...]
+    labels: tuple[tuple[str, ...], ...]
+    nouns: Any
+
+    @property
+    def n_anchors(self) -> int:
+        return len(self.ids)
+
+    @property
+    def sizes(self) -> tuple[int, ...]:
+        """:math:`K_j`, the number of candidates of each anchor."""
+        return tuple(len(r) for r in self.labels)
+
+    @property
+    def k_max(self) -> int:
+        return self.nouns.shape[1]
+
+    @property
+    def n_configurations(self) -> int:
+        """:math:`N_c = \\prod_j K_j` (a Python int: exact however large)."""
+        return math.prod(self.sizes)
+
+    def labels_of(self, idx) -> tuple[str, ...]:
+        """One configuration's candidate positions → its labels (one per anchor)."""
+        return tuple(self.labels[j][int(k)] for j, k in enumerate(idx))
 
 
 @dataclass
