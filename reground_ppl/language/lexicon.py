@@ -123,11 +123,16 @@ def _lazy_tokenizer_class():
         """spaCy's tokenizer whose special cases are added on first need (see above)."""
 
         _pending: dict | None = None
+        _longest = 0
 
         def _need(self, text: str) -> None:
             pending = self._pending
             if pending:
-                for key in sorted(k for k in pending if k in text):
+                # the text's substrings of a key's length, looked up (keys are 1–12 characters)
+                longest = self._longest
+                found = {text[i:j] for i in range(len(text)) for j in range(i + 1, min(len(text), i + longest) + 1)
+                         if text[i:j] in pending}
+                for key in sorted(found):
                     self.add_special_case(key, pending.pop(key))
 
         def _need_all(self) -> None:
@@ -166,6 +171,7 @@ def _lazy_tokenizer_class():
             if "exceptions" not in exclude:
                 rules = srsly.msgpack_loads(bytes_data).get("exceptions")
                 self._pending = dict(rules) if isinstance(rules, dict) else None
+                self._longest = max(map(len, self._pending), default=0) if self._pending else 0
             return self
 
     return LazyRulesTokenizer
