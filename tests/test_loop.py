@@ -139,6 +139,83 @@ def test_benchmark_rows_are_the_same_serially_and_on_ray():
     assert strip(serial) == strip(ray_rows) and len(serial) == 1
 
 
+def test_a_still_world_is_rendered_once_and_the_same():
+    """The loop perceives several frames of a still table: pybullet's image is reused, identical to
+    a fresh render; once something moved it is rendered anew. The sensor noise is still per frame."""
+    from reground_ppl.perception.sim import Lighting, World, random_scene
+
+    with World(noise_seed=0) as world:
+        objects = random_scene(2, 5)
+        for o in objects:
+            world.add(o)
+        a = world.render(Lighting(), noise=False)
+        b = world.render(Lighting(), noise=False)
+        world._image_cache = None
+        c = world.render(Lighting(), noise=False)
+        for f in (b, c):
+            assert np.array_equal(a.rgb, f.rgb) and np.array_equal(a.depth, f.depth) and np.array_equal(a.truth, f.truth)
+        n1, n2 = world.render(Lighting()), world.render(Lighting())
+        assert np.array_equal(n1.rgb, n2.rgb) and not np.array_equal(n1.depth, n2.depth)
+        o = objects[0]
+        world.set_pose(o.id, (o.x + 0.03, o.y, 0.0, o.yaw))
+        moved = world.render(Lighting(), noise=False)
+        assert not np.array_equal(a.rgb, moved.rgb)
+
+
+def _one_pick_seed():
+    from reground_ppl.loop.tasks import bench_table, make_task
+
+    return next(s for s in range(40) if (t := make_task(s, bench_table(s))) is not None and t.kind == "pick"
+                and len(bench_table(s)) <= 5)
+
+
+def test_the_same_commands_on_the_same_table_give_the_same_final_state():
+    """Why conditions that decide alike may share one physics run: two builds of a table, the same
+    instruction decided and executed on each, end in bit-identical simulator poses."""
+    from reground_ppl.loop.bench import _build, _decision_key
+    from reground_ppl.loop.tasks import bench_table, make_task
+
+    seed = _one_pick_seed()
+    objects, finals, keys = bench_table(seed), [], []
+    task = make_task(seed, objects)
+    for _ in range(2):
+        loop = _build(seed, objects, 3)
+        with loop:
+            report = loop.decide(task.instructions[0])
+            keys.append(_decision_key(report))
+            loop.execute(report, perceive=False)
+            finals.append({i: loop.world.pose4(i) for i in loop.world.objects})
+    assert keys[0] == keys[1] and keys[0] != "answer"
+    assert finals[0] == finals[1]
+
+
+def _strip(rows):
+    return [{k: v for k, v in r.items() if k != "seconds"} for r in rows]
+
+
+def test_shared_rollout_rows_equal_each_condition_alone():
+    """The conditions share the table's build and the physics of equal decisions; each row equals
+    the row of that condition rolled out alone (one table in the default suite; more under slow)."""
+    from reground_ppl.loop.bench import rollout
+
+    seed = _one_pick_seed()
+    shared = rollout(seed, ("full", "perception_only"))
+    alone = [rollout(seed, (c,))[0] for c in ("full", "perception_only")]
+    assert _strip(shared) == _strip(alone) and len(shared) == 2
+
+
+@pytest.mark.slow
+def test_shared_rollout_rows_equal_each_condition_alone_on_a_sample():
+    """Tables whose conditions disagree (perception's top-1 wrong: a relabel, no referent) and
+    two-instruction tasks, where a disagreement continues on a replayed loop."""
+    from reground_ppl.loop.bench import CONDITIONS, rollout
+
+    for seed in (12, 14, 7, 11):
+        shared = rollout(seed)
+        alone = [row for c in CONDITIONS for row in rollout(seed, (c,))]
+        assert _strip(shared) == _strip(alone), seed
+
+
 @pytest.mark.slow
 def test_ten_table_benchmark_serially_and_on_ray():
     from reground_ppl.loop.bench import CONDITIONS, run_bench
@@ -163,3 +240,14 @@ def test_run_json_follows_the_contract(capsys):
     assert {"id", "labels", "position"} <= set(step["anchors"][0])
     assert len(doc["truth"]) == 6 and not any(t["held"] for t in doc["truth"])
     assert {t["anchor"] for t in doc["truth"]} == {a["id"] for a in step["anchors"]}
+
+
+def test_local_ray_workers_are_not_reniced(monkeypatch):
+    """A local run's rollouts keep the driver's priority (Ray's default renices workers to 15, and
+    on a loaded machine they starved)."""
+    import os
+
+    from reground_ppl.loop import bench
+
+    monkeypatch.setattr(bench, "_ray_rollout", lambda *args: [{"nice": os.nice(0)}])
+    assert bench.run_bench(1, workers=2) == [{"nice": os.nice(0)}]

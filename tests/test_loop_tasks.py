@@ -10,7 +10,8 @@ from hypothesis import strategies as st
 from reground_ppl.cli import main
 from reground_ppl.language import parse_instruction
 from reground_ppl.loop.bench import CONDITIONS, STAGES, summarise, table_seeds
-from reground_ppl.loop.tasks import CONFUSABLE, PLACE_RELATIONS, bench_table, make_task, relation_holds_m, satisfied
+from reground_ppl.loop.tasks import (CONFUSABLE, PLACE_RELATIONS, bench_table, graspable, make_task, relation_holds_m,
+                                     satisfied)
 
 
 def test_tables_are_seeded_and_hold_a_confusable_category():
@@ -27,7 +28,10 @@ def test_tasks_parse_and_name_true_objects():
     for seed in range(60):
         objects = bench_table(seed)
         task = make_task(seed, objects)
-        assert task is not None and task == make_task(seed, objects)
+        assert task == make_task(seed, objects)
+        if task is None:  # no graspable object can be named uniquely (a few tables in a hundred)
+            assert not any(graspable(o) and sum(x.category == o.category for x in objects) == 1 for o in objects)
+            continue
         kinds.add(task.kind)
         ids = {o.id for o in objects}
         assert set(task.named) <= ids
@@ -38,22 +42,73 @@ def test_tasks_parse_and_name_true_objects():
     assert kinds == {"pick", "relational_pick", "pick_place", "put"}
 
 
+@pytest.mark.parametrize("category,expect", [("mug", True), ("pot", True), ("bowl", True), ("bottle", True),
+                                             ("plate", False), ("book", False), ("box", False), ("banana", True)])
+def test_graspable_from_truth(category, expect):
+    """Vessels have a rim, the bottle a neck; otherwise the narrowest true width must fit the open
+    hand with the planner's clearance (a box is 9–11 cm across its short side; a banana 3.8 cm)."""
+    import numpy as np
+
+    from reground_ppl.perception.sim import make_object
+
+    assert all(graspable(make_object("sim-1", category, np.random.default_rng(k))) == expect for k in range(8))
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.sampled_from(["ball", "can", "cup", "block", "egg", "lemon", "orange", "jar"]), st.integers(0, 10_000),
+       st.floats(-3.2, 3.2))
+def test_graspable_is_the_width_rule_at_any_yaw(category, seed, yaw):
+    """Rotating the object does not change its narrowest width; the rule is width + 2·clearance ≤ opening."""
+    from dataclasses import replace
+
+    import numpy as np
+
+    from reground_ppl.action import ArmConfig
+    from reground_ppl.loop.tasks import GRASP_CLEARANCE, min_width
+    from reground_ppl.perception.sim import make_object
+
+    o = make_object("sim-1", category, np.random.default_rng(seed))
+    V = np.asarray(o.geometry.corners())[:, :2]
+    c, s = math.cos(yaw), math.sin(yaw)
+    W = V @ np.array([[c, s], [-s, c]])
+    naive = min(float(np.ptp(W @ np.array([math.cos(a), math.sin(a)]))) for a in np.radians(np.arange(0, 180, 0.25)))
+    assert abs(min_width(o) - naive) < 2e-3 * max(naive, 0.01) + 1e-4
+    assert graspable(replace(o, yaw=yaw)) == (min_width(o) + 2 * GRASP_CLEARANCE <= ArmConfig().opening)
+
+
+def test_tasks_name_only_visible_objects_and_never_ask_what_already_holds():
+    for seed in range(80):
+        objects = bench_table(seed)
+        visible = {o.id for o in objects[1:]}  # pretend the first is hidden
+        task = make_task(seed, objects, visible)
+        if task is None:
+            continue
+        assert set(task.named) <= visible
+        assert all(graspable(o) for o in objects if o.id == task.target)
+        if task.reference is not None:
+            t = next(o for o in objects if o.id == task.target)
+            r = next(o for o in objects if o.id == task.reference)
+            assert not relation_holds_m(task.relation, (t.x, t.y), (r.x, r.y))
+
+
 def _poses(objects, **moved):
     return {o.id: moved.get(o.id.replace("-", "_"), (o.x, o.y, 0.0, o.yaw)) for o in objects}
 
 
 def test_success_rule_on_truth():
-    objects = bench_table(1)
-    task = make_task(1, objects)
-    assert task.kind == "pick_place" and task.relation == "right of"
+    seed = next(s for s in range(50) if make_task(s, bench_table(s)).kind in ("pick_place", "put"))
+    objects = bench_table(seed)
+    task = make_task(seed, objects)
+    assert task.relation in PLACE_RELATIONS
     tgt = next(o for o in objects if o.id == task.target)
     ref = next(o for o in objects if o.id == task.reference)
     assert not satisfied(task, _poses(objects))  # nothing moved
-    good = {task.target.replace("-", "_"): (ref.x, ref.y - 0.10, 0.0, 0.0)}
+    ux, uy = PLACE_RELATIONS[task.relation]
+    good = {task.target.replace("-", "_"): (ref.x + 0.10 * ux, ref.y + 0.10 * uy, 0.0, 0.0)}
     assert satisfied(task, _poses(objects, **good))
-    wrong_side = {task.target.replace("-", "_"): (ref.x, ref.y + 0.10, 0.0, 0.0)}
+    wrong_side = {task.target.replace("-", "_"): (ref.x - 0.10 * ux, ref.y - 0.10 * uy, 0.0, 0.0)}
     assert not satisfied(task, _poses(objects, **wrong_side))
-    still_held = {task.target.replace("-", "_"): (ref.x, ref.y - 0.10, 0.3, 0.0)}
+    still_held = {task.target.replace("-", "_"): (ref.x + 0.10 * ux, ref.y + 0.10 * uy, 0.3, 0.0)}
     assert not satisfied(task, _poses(objects, **still_held))
     assert tgt.id != ref.id
 

@@ -15,13 +15,15 @@ Success is :func:`~.tasks.satisfied` on the simulator's final poses. A failure i
 first stage that went wrong (:data:`STAGES`): the parse, perception missing a named object, a
 question asked, no referent found, a wrong relabel (an anchor revised to a label that is not its
 object's category), a wrong referent (the grounding names another anchor than the one matched to
-the true object), the grasp, the place. The truth is read here only, never by the loop.
+the true object), the grasp, the place, another object disturbed (knocked over or off the
+table while the commands were carried out). The truth is read here only, never by the loop.
 
-A one-instruction task is decided by all four conditions on one perceived table, and each
-distinct decision (the commands it gives the robot) is carried out once: equal commands on the
-same seeded world give the same final state, so conditions that agree share one physics run (a
-condition's row still carries its own reasoning, and the seconds of the run it shares).
-Two-instruction tasks run each condition from scratch.
+The conditions share what is equal (:func:`_table_rows`): all decide on one built and perceived
+table, and each distinct decision (the commands it gives the robot, and before a later instruction
+the revisions it writes) is carried out once — equal commands on the same seeded world give the
+same final state — so conditions that agree share one physics run (a condition's row still carries
+its own reasoning, and the seconds of the run it shares); a disagreement continues on a fresh loop
+replayed to the shared state. A row equals the row of that condition rolled out alone (tested).
 
 Rollouts are independent and a pure function of their seed, so :func:`run_bench` maps them
 serially or on Ray (``ray.init()`` locally, ``address`` for a cluster; one CPU per task) and gets
@@ -40,14 +42,14 @@ from typing import Callable, Iterable
 import numpy as np
 
 from ..errors import ParseError, SimulationError
-from .tasks import Task, bench_table, make_task, satisfied
+from .tasks import LIFTED, Task, bench_table, make_task, satisfied, visible_ids
 
 __all__ = ["CONDITIONS", "STAGES", "rollout", "run_bench", "summarise", "write_results", "table_seeds",
            "truth_matching"]
 
 CONDITIONS = ("full", "perception_only", "paper_eq13", "oracle")
 STAGES = ("parse", "perception_missed", "clarification", "no_referent", "wrong_relabel", "wrong_referent",
-          "grasp_failed", "place_failed")
+          "grasp_failed", "place_failed", "disturbed")
 MAX_TABLES = 10_000
 _CACHE: dict[str, object] = {}
 
@@ -108,88 +110,114 @@ def _setup(loop, condition: str, truth_cat: dict[str, str]) -> None:
     loop.configure({"oracle": "full"}.get(condition, condition), oracle if condition == "oracle" else None)
 
 
-def _decision_key(report) -> str:
-    """What a decision makes the robot do: equal keys, equal physics (the world is deterministic)."""
+def _decision_key(report, revisions: bool = False) -> str:
+    """What a decision makes the robot do (and, with ``revisions``, what it writes into the anchors):
+    equal keys on equal states give equal states after (the world and the loop are deterministic)."""
     if report.answer is not None:
         return "answer"
     steps = [{k: v for k, v in s.items() if k in ("action", "target", "object", "reference", "relation", "position")}
              for s in report.grounding["steps"]]
-    return json.dumps(steps, sort_keys=True)
+    doc: dict = {"steps": steps}
+    if revisions:
+        doc["revised"] = {a: v["posterior"] for a, v in report.revised.items()}
+    return json.dumps(doc, sort_keys=True)
 
 
-def _table_rows(table_seed: int, objects, task: Task, conditions: tuple[str, ...], frames: int) -> list[dict]:
-    """Every condition on one table. A one-instruction task is decided by every condition on one
-    perceived table; each distinct decision is then carried out once (on a fresh, identical world
-    after the first), since equal commands on the same seeded world give the same final state.
-    Two-instruction tasks run each condition's loop from scratch."""
-    t0 = time.perf_counter()
-    base = _build(table_seed, objects, frames)
-    build_seconds = time.perf_counter() - t0
+def _poses(loop) -> dict:
+    return {i: loop.world.pose4(i) for i in loop.world.objects}
+
+
+def _replay(table_seed: int, objects, frames: int, history: list[str], condition: str, truth_cat: dict):
+    """A fresh loop brought to the state a branch shares: the table built again and the earlier
+    instructions decided and carried out again under one of the branch's conditions."""
+    loop = _build(table_seed, objects, frames)
+    _setup(loop, condition, truth_cat)
+    for text in history:
+        loop.execute(loop.decide(text))
+    return loop
+
+
+def _table_rows(table_seed: int, objects, task: Task, conditions: tuple[str, ...], frames: int, base,
+                build_seconds: float) -> list[dict]:
+    """Every condition on one table, sharing what is equal.
+
+    The conditions start on one built and perceived table. At each instruction every condition of a
+    branch (conditions whose histories are equal) decides on the branch's loop; the conditions
+    whose decisions agree — the same commands to the robot and, before a later instruction, the
+    same revisions — stay one branch and their decision is carried out once; a disagreement splits
+    the branch, and each new branch continues on a fresh loop replayed to the shared state (:func:`_replay`;
+    its decision is checked to be the one taken on the original). Equal commands on equal
+    deterministic states give equal final states, so each condition's row is the one a rollout of it
+    alone gives (``tests/test_loop.py`` compares both). The table is perceived again only before a
+    later instruction; success is judged on the simulator's state. ``base`` is the built table
+    (closed here)."""
     match = truth_matching(base)
     category = {o.id: o.category for o in objects}
     truth_cat = {aid: category[sid] for sid, aid in match.items()}
     labels0 = {sid: base.anchoring.anchors[aid].labels() for sid, aid in match.items()}
-    rows = []
+    reports: dict[str, list] = {c: [] for c in conditions}
+    seconds = {c: build_seconds for c in conditions}
+    final: dict[str, dict] = {}
+    parse_failed: set[str] = set()
+    opened = [base]
     try:
-        if len(task.instructions) == 1:
-            decisions, parse_failed = {}, False
-            for c in conditions:
-                _setup(base, c, truth_cat)
+        branches = [(base, list(conditions))]
+        for k, text in enumerate(task.instructions):
+            last = k == len(task.instructions) - 1
+            following = []
+            for loop, conds in branches:
+                decided = {}
                 try:
-                    decisions[c] = base.decide(task.instructions[0])
-                except ParseError:
-                    parse_failed = True
-            decide_seconds = {c: r.wall_seconds for c, r in decisions.items()}
-            outcomes: dict[str, tuple] = {}
-            for c in conditions:
-                if parse_failed:
-                    rows.append(_row(table_seed, c, objects, task, [], match, truth_cat, labels0, True, False,
-                                     build_seconds))
+                    for c in conds:
+                        _setup(loop, c, truth_cat)
+                        decided[c] = loop.decide(text)
+                except ParseError:  # the parse does not depend on the condition
+                    parse_failed.update(conds)
+                    final.update({c: _poses(loop) for c in conds})
                     continue
-                report = decisions[c]
-                key = _decision_key(report)
-                if key not in outcomes:
+                split: dict[str, list[str]] = {}
+                for c in conds:
+                    split.setdefault(_decision_key(decided[c], revisions=not last), []).append(c)
+                # the other branches' loops are replayed before this one acts
+                targets = [(loop, decided[split_conds[0]]) for split_conds in list(split.values())[:1]]
+                for key, split_conds in list(split.items())[1:]:
+                    fresh = _replay(table_seed, objects, frames, list(task.instructions[:k]), split_conds[0], truth_cat)
+                    opened.append(fresh)
+                    _setup(fresh, split_conds[0], truth_cat)
+                    again = fresh.decide(text)
+                    if _decision_key(again, revisions=not last) != key:
+                        raise SimulationError(f"table {table_seed}: a replayed loop decided otherwise ({text!r})")
+                    targets.append((fresh, again))
+                for (target, report), split_conds in zip(targets, split.values()):
                     t1 = time.perf_counter()
-                    loop = base if not outcomes else _build(table_seed, objects, frames)
-                    _setup(loop, c, truth_cat)
-                    loop.execute(report)
-                    poses = {i: loop.world.pose4(i) for i in loop.world.objects}
-                    outcomes[key] = (report.actions, poses, time.perf_counter() - t1)
-                    if loop is not base:
-                        loop.close()
-                actions, poses, seconds = outcomes[key]
-                report.actions = actions
-                rows.append(_row(table_seed, c, objects, task, [report], match, truth_cat, labels0, False,
-                                 satisfied(task, poses), build_seconds + decide_seconds[c] + seconds))
-            return rows
-        for k, c in enumerate(conditions):
-            t1 = time.perf_counter()
-            loop = base if k == 0 else _build(table_seed, objects, frames)
-            _setup(loop, c, truth_cat)
-            reports, parse_failed = [], False
-            try:
-                for text in task.instructions:
-                    reports.append(loop.tell(text))
-            except ParseError:
-                parse_failed = True
-            poses = {i: loop.world.pose4(i) for i in loop.world.objects}
-            if loop is not base:
-                loop.close()
-            rows.append(_row(table_seed, c, objects, task, reports, match, truth_cat, labels0, parse_failed,
-                             satisfied(task, poses), time.perf_counter() - t1 + (build_seconds if k == 0 else 0.0)))
-        return rows
+                    _setup(target, split_conds[0], truth_cat)
+                    target.execute(report, perceive=not last)
+                    acted = time.perf_counter() - t1
+                    for c in split_conds:
+                        mine = decided[c]
+                        mine.actions, mine.held, mine.anchors = report.actions, report.held, report.anchors
+                        reports[c].append(mine)
+                        seconds[c] += mine.wall_seconds - (acted if mine is report else 0.0) + acted
+                        if last:
+                            final[c] = _poses(target)
+                    if not last:
+                        following.append((target, split_conds))
+            branches = following
+        return [_row(table_seed, c, objects, task, reports[c], match, truth_cat, labels0, c in parse_failed,
+                     c not in parse_failed and satisfied(task, final[c]), seconds[c], final[c]) for c in conditions]
     finally:
-        base.close()
+        for loop in opened:
+            loop.close()
 
 
 def _row(table_seed, condition, objects, task, reports, match, truth_cat, labels0, parse_failed, success,
-         seconds) -> dict:
+         seconds, poses) -> dict:
     category = {o.id: o.category for o in objects}
     top = {sid: list(labels0.get(sid, {})) for sid in task.named}
     return {
         "table_seed": table_seed, "condition": condition, "kind": task.kind, "objects": len(objects),
         "instructions": " | ".join(task.instructions), "success": bool(success),
-        "stage": None if success else _stage(task, reports, match, truth_cat, parse_failed),
+        "stage": None if success else _stage(task, reports, match, truth_cat, parse_failed, poses),
         "clarifications": sum(r.clarification is not None for r in reports),
         "seconds": round(seconds, 3),
         "top2": all(category[s] in top[s][:2] for s in task.named),
@@ -199,8 +227,11 @@ def _row(table_seed, condition, objects, task, reports, match, truth_cat, labels
     }
 
 
-def _stage(task: Task, reports, match: dict[str, str], truth_cat: dict[str, str], parse_failed: bool) -> str:
-    """The first stage that went wrong, instruction by instruction (see the module docstring)."""
+def _stage(task: Task, reports, match: dict[str, str], truth_cat: dict[str, str], parse_failed: bool,
+           poses: dict) -> str:
+    """The first stage that went wrong, instruction by instruction (see the module docstring);
+    when every command was carried out, ``disturbed`` if another object ended off the table top
+    (knocked over, onto another, off the table), else the grasp or the place missed."""
     if parse_failed:
         return "parse"
     if any(s not in match for s in task.named):
@@ -222,16 +253,23 @@ def _stage(task: Task, reports, match: dict[str, str], truth_cat: dict[str, str]
         for a in r.actions:
             if not a["executed"]:
                 return "grasp_failed" if a["action"] == "pick" else "place_failed"
+    if any(p[2] > LIFTED for i, p in poses.items() if i != task.target):
+        return "disturbed"
     return "place_failed" if task.reference is not None else "grasp_failed"
 
 
 def rollout(table_seed: int, conditions: Iterable[str] = CONDITIONS, frames: int = 3) -> list[dict]:
-    """Every condition on one table: one row each (a pure function of ``table_seed``)."""
+    """Every condition on one table: one row each (a pure function of ``table_seed``). The task
+    names only objects in the camera's view of the built table (:func:`~.tasks.visible_ids`)."""
     objects = bench_table(table_seed)
-    task = make_task(table_seed, objects)
+    t0 = time.perf_counter()
+    base = _build(table_seed, objects, frames)
+    build_seconds = time.perf_counter() - t0
+    task = make_task(table_seed, objects, visible_ids(base.last_frame))
     if task is None:
+        base.close()
         return []
-    return _table_rows(table_seed, objects, task, tuple(conditions), frames)
+    return _table_rows(table_seed, objects, task, tuple(conditions), frames, base, build_seconds)
 
 
 def _ray_rollout(table_seed: int, conditions: tuple[str, ...], frames: int) -> list[dict]:
@@ -270,6 +308,9 @@ def run_bench(tables: int = 300, seed: int = 0, workers: int = 1, address: str |
         kwargs = dict(include_dashboard=False, log_to_driver=False, logging_level="ERROR")
         if address is None:
             kwargs["num_cpus"] = int(workers)
+            # Ray starts its workers at niceness 15: on a shared machine they then starve behind
+            # every other process; a local run's rollouts run at the driver's own priority
+            kwargs["_system_config"] = {"worker_niceness": 0}
         ray.init(address=address, **kwargs)
         started = True
     try:

@@ -151,6 +151,7 @@ class ClosedLoop:
         self.percepts: dict = {}  # anchor id → its latest Observation (footprint for grasps, pictures)
         self._frame_no = 0
         self._rest_z: dict[str, float] = {}  # a held anchor's centre height when it stood on the table
+        self._unparked = False  # the arm acted since it last parked
 
     # --- life cycle -------------------------------------------------------------------------------
     def __enter__(self) -> "ClosedLoop":
@@ -245,18 +246,21 @@ class ClosedLoop:
         report._scene = scene  # type: ignore[attr-defined]
         return report
 
-    def execute(self, report: StepReport) -> StepReport:
-        """Carry out a :meth:`decide` report: revise the anchors, act, perceive again. A question
-        or an answer without referent does nothing."""
+    def execute(self, report: StepReport, perceive: bool = True) -> StepReport:
+        """Carry out a :meth:`decide` report: revise the anchors, act, perceive again (unless
+        ``perceive`` is false: a benchmark's last instruction, judged on the simulator's state). A
+        question or an answer without referent does nothing."""
         import time
 
         start = time.perf_counter()
         if report.answer is None:
             for aid, v in report.revised.items():
                 self.anchoring.revise(aid, v["posterior"])
-            report.actions = self._act(report.grounding, getattr(report, "_scene", None) or self.scene())
+            report.actions = self._act(report.grounding, getattr(report, "_scene", None) or self.scene(),
+                                       park=perceive)
             self._still()
-            self.perceive()
+            if perceive:
+                self.perceive()
         report.held = self.held
         report.anchors = anchor_rows(self.perceived_scene())
         report.wall_seconds += time.perf_counter() - start
@@ -287,9 +291,29 @@ class ClosedLoop:
         return out
 
     # --- acting -----------------------------------------------------------------------------------
-    def _act(self, grounding: dict, scene: Scene) -> list[dict]:
+    def _act(self, grounding: dict, scene: Scene, park: bool = True) -> list[dict]:
+        """The grounding's steps in order. The arm parks out of the camera's view between actions
+        and, with ``park``, after the last one (before the next perception); without it the world
+        is only let come to rest (a benchmark's last instruction, judged on the simulator's state)."""
         anchors = {a.id: a for a in scene.anchors}
         records: list[dict] = []
+        self._unparked = False
+        try:
+            self._steps(grounding, anchors, records)
+        finally:
+            if self._unparked:
+                if park:
+                    self._park()
+                else:
+                    self.t += float(self.world.settle(max_seconds=1.0))
+        return records
+
+    def _park(self) -> None:
+        res = self.robot.park()
+        self.t += float(res.seconds_simulated)
+        self._unparked = False
+
+    def _steps(self, grounding: dict, anchors: dict[str, Anchor], records: list[dict]) -> None:
         for step in grounding["steps"]:
             if step["action"] == "pick":
                 records.append(self._pick(step["target"], anchors))
@@ -303,7 +327,6 @@ class ClosedLoop:
                 if self.held != obj:
                     break
             records.append(self._place(obj, step, anchors))
-        return records
 
     def _others(self, anchors: dict[str, Anchor], *exclude: str) -> list[Anchor]:
         return [a for i, a in anchors.items() if i not in exclude and i != self.held]
@@ -314,19 +337,22 @@ class ClosedLoop:
         if self.held is not None:
             return _refused("pick", aid, "holding another object")
         anchor = anchors[aid]
+        if self._unparked:
+            self._park()
         res = self.robot.pick(anchor, self._others(anchors, aid))
         self.t += float(res.seconds_simulated)
         if self.robot.holding:
             self.held = aid
             self._rest_z[aid] = float(anchor.position[2])
-        park = self.robot.park()
-        self.t += float(park.seconds_simulated)
+        self._unparked = True
         return _record(res, aid)
 
     def _place(self, aid: str, step: dict, anchors: dict[str, Anchor]) -> dict:
         if step.get("position") is None:
             return _refused("place", aid, "no place position")
         ref = anchors.get(step.get("reference"))
+        if self._unparked:
+            self._park()
         res = self.robot.place(tuple(float(v) for v in step["position"]), self._others(anchors, aid),
                                relation=step.get("relation"), reference=ref)
         self.t += float(res.seconds_simulated)
@@ -336,8 +362,7 @@ class ClosedLoop:
                 z = self._rest_z.get(aid, float(anchors[aid].position[2]))
                 _reset_tracker(self.anchoring.anchors[aid], (float(spot[0]), float(spot[1]), z), self.t)
             self.held = None
-        park = self.robot.park()
-        self.t += float(park.seconds_simulated)
+        self._unparked = True
         return _record(res, aid)
 
 

@@ -31,7 +31,7 @@ from ..frame import DEFAULT_GRID
 from ..perception.sim import CATEGORIES, GAP, PLACEMENT_X, PLACEMENT_Y, SimObject, make_object
 
 __all__ = ["Task", "CONFUSABLE", "PLACE_RELATIONS", "bench_table", "make_task", "satisfied", "scatter",
-           "relation_holds_m", "LIFTED"]
+           "relation_holds_m", "LIFTED", "graspable", "min_width", "GRASP_CLEARANCE", "visible_ids"]
 
 CONFUSABLE = (("mug", "pot"), ("ball", "orange"), ("cup", "can"))
 PLACE_RELATIONS = {"in front of": (-1.0, 0.0), "behind": (1.0, 0.0), "left of": (0.0, 1.0), "right of": (0.0, -1.0)}
@@ -40,6 +40,7 @@ KINDS = ("pick", "relational_pick", "pick_place", "put")
 KIND_P = (0.3, 0.2, 0.3, 0.2)
 LIFTED = 0.02  # an object frame this far above the table is off it (held)
 PLACE_DISTANCE = 0.10
+GRASP_CLEARANCE = 0.008  # per finger, as the arm's grasp planner (reground_ppl.action.grasp.plan_grasp)
 
 
 @dataclass(frozen=True)
@@ -134,12 +135,49 @@ def _place_spot(rel: str, target: SimObject, reference: SimObject, objects: list
     return _free(x, y, target.radius, others, gap=0.01)
 
 
-def make_task(seed: int, objects: list[SimObject]) -> Task | None:
-    """One seeded task for the table (``None`` when no object can be named uniquely)."""
+def min_width(obj: SimObject) -> float:
+    r"""The object's true narrowest horizontal width: :math:`\min_\phi (\max_i - \min_i)\, v_i \cdot
+    (\cos\phi, \sin\phi)` over its geometry's points, φ on a 1° grid (yaw does not change it)."""
+    V = np.asarray(obj.geometry.corners(), dtype=float)[:, :2]
+    phi = np.radians(np.arange(180.0))
+    proj = V @ np.stack([np.cos(phi), np.sin(phi)])
+    return float(np.min(proj.max(axis=0) - proj.min(axis=0)))
+
+
+def graspable(obj: SimObject) -> bool:
+    """Whether the arm can grasp the object top-down, judged on **truth**: its narrowest width fits
+    the open hand with the grasp planner's clearance on each side, or it has a rim (an open vessel)
+    or a neck (a bottle) to hold. Flat objects (plate, book) never are. A task asks the robot to
+    pick only what this admits, so a refused grasp is the loop's failure, not the task's."""
+    from ..action import ArmConfig
+    from ..action.grasp import NECKED, VESSELS
+
+    if obj.category in ("plate", "book"):
+        return False
+    if obj.category in VESSELS + NECKED:
+        return True
+    return min_width(obj) + 2 * GRASP_CLEARANCE <= ArmConfig().opening
+
+
+def visible_ids(frame, share: float = 2.0) -> set[str]:
+    """The objects the camera sees (evaluation: the rendered frame's truth mask): at least ``share``
+    times perception's smallest segment (150 pixels at 640 × 480) are in view. A task names only
+    these — an object hidden behind another is not there for any camera."""
+    h, w = frame.truth.shape
+    least = share * max(12, int(150 * (h * w) / (640 * 480)))
+    counts = np.bincount(frame.truth[frame.truth >= 0].ravel(), minlength=len(frame.objects))
+    return {t.id for t, n in zip(frame.objects, counts) if n >= least}
+
+
+def make_task(seed: int, objects: list[SimObject], visible: set[str] | None = None) -> Task | None:
+    """One seeded task for the table (``None`` when no object can be named uniquely or grasped).
+    With ``visible`` (:func:`visible_ids`) only objects in view are named; a place is never asked
+    where its relation already holds."""
     rng = np.random.default_rng([int(seed), 29])
     confusable = {c for pair in CONFUSABLE for c in pair}
-    graspable = [o for o in objects if o.category not in ("plate", "book")]  # flat: not top-down graspable
-    order = sorted(graspable, key=lambda o: (o.category not in confusable, rng.random()))
+    seen = (lambda o: True) if visible is None else (lambda o: o.id in visible)
+    objects_seen = [o for o in objects if seen(o)]
+    order = sorted([o for o in objects_seen if graspable(o)], key=lambda o: (o.category not in confusable, rng.random()))
     kinds = [str(k) for k in rng.choice(KINDS, size=len(KINDS), replace=False, p=KIND_P)]
     for kind in kinds:
         for target in order:
@@ -148,7 +186,7 @@ def make_task(seed: int, objects: list[SimObject]) -> Task | None:
                 return Task(seed, kind, (f"pick up {desc}",), target.id)
             if kind == "relational_pick":
                 for rel in map(str, rng.permutation(PICK_RELATIONS)):
-                    for ref in rng.permutation(np.array(objects, dtype=object)):
+                    for ref in rng.permutation(np.array(objects_seen, dtype=object)):
                         rdesc = _describe(ref, objects)
                         if ref.id == target.id or rdesc is None or not _holds_grid(str(rel), target, ref):
                             continue
@@ -160,10 +198,12 @@ def make_task(seed: int, objects: list[SimObject]) -> Task | None:
                                         pick_reference=ref.id)
             if kind in ("pick_place", "put") and desc:
                 for rel in map(str, rng.permutation(list(PLACE_RELATIONS))):
-                    for ref in rng.permutation(np.array(objects, dtype=object)):
+                    for ref in rng.permutation(np.array(objects_seen, dtype=object)):
                         rdesc = _describe(ref, objects)
                         if ref.id == target.id or rdesc is None or not _place_spot(str(rel), target, ref, objects):
                             continue
+                        if relation_holds_m(str(rel), (target.x, target.y), (ref.x, ref.y)):
+                            continue  # already so: nothing to do, nothing to judge
                         if kind == "put":
                             text = (f"put {desc} {rel} {rdesc}",)
                         else:

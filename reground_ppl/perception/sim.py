@@ -829,14 +829,36 @@ class World:
         return tuple(out)
 
     # rendering
-    def render(self, lighting: Lighting = Lighting(), camera: Camera | None = None, noise: bool = True) -> Frame:
-        cam = camera or self.camera
-        _, _, rgba, depth_buf, seg = p.getCameraImage(
+    def _state_key(self) -> tuple:
+        """Every body's base pose and joint positions: equal keys, equal rendered images."""
+        c, key = self.client, []
+        for k in range(p.getNumBodies(physicsClientId=c)):
+            b = p.getBodyUniqueId(k, physicsClientId=c)
+            pos, orn = p.getBasePositionAndOrientation(b, physicsClientId=c)
+            n = p.getNumJoints(b, physicsClientId=c)
+            joints = tuple(s[0] for s in p.getJointStates(b, range(n), physicsClientId=c)) if n else ()
+            key.append((b, pos, orn, joints))
+        return tuple(key)
+
+    def _camera_image(self, cam: Camera, lighting: Lighting):
+        """pybullet's image, reused while nothing in the world moved: a loop perceiving several
+        frames of a still table renders it once (the sensor noise is still drawn per frame)."""
+        key = (cam, lighting, self._state_key())
+        cached = getattr(self, "_image_cache", None)
+        if cached is not None and cached[0] == key:
+            return cached[1]
+        image = p.getCameraImage(
             cam.width, cam.height, cam.view_matrix(), cam.projection_matrix(),
             renderer=p.ER_TINY_RENDERER, shadow=int(lighting.shadow), lightDirection=list(lighting.direction),
             lightAmbientCoeff=lighting.ambient, lightDiffuseCoeff=lighting.diffuse,
             lightSpecularCoeff=lighting.specular, physicsClientId=self.client,
-        )
+        )[2:]
+        self._image_cache = (key, image)
+        return image
+
+    def render(self, lighting: Lighting = Lighting(), camera: Camera | None = None, noise: bool = True) -> Frame:
+        cam = camera or self.camera
+        rgba, depth_buf, seg = self._camera_image(cam, lighting)
         rgb = np.asarray(rgba, dtype=np.uint8).reshape(cam.height, cam.width, 4)[:, :, :3].copy()
         depth = cam.metric_depth(np.asarray(depth_buf, dtype=np.float64).reshape(cam.height, cam.width))
         if noise and self.depth_noise > 0:
