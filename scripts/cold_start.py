@@ -1,6 +1,10 @@
 """Measure the command line's cold start: each command N times in fresh processes, wall clock.
 
-    .venv/bin/python scripts/cold_start.py [--runs 5] [--json] [--only parse,relabel]
+    .venv/bin/python scripts/cold_start.py [--runs 5] [--json] [--only parse,relabel] [--tree DIR]
+
+``--tree DIR`` runs another checkout of the package with the same interpreter (``PYTHONPATH=DIR``,
+the editable install's finder comes after it), e.g. the state before the cold-start work:
+``mkdir /tmp/before && git archive 4f4ad85 | tar -x -C /tmp/before`` then ``--tree /tmp/before``.
 
 Prints min / median wall seconds (and the median CPU seconds of the child) per command, then the
 breakdown: the phases of a first parse (interpreter + CLI, ``import spacy``, ``spacy.load``, the
@@ -25,9 +29,8 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 PY = sys.executable
-SHOWCASE = str(ROOT / "examples" / "showcase.json")
 SENTENCE = "pick up the apple to the right of the black mug"
-RELABEL = ["relabel", SHOWCASE, "drop it in front of the mug", "--held", "ball-1"]
+RELABEL = ["relabel", "examples/showcase.json", "drop it in front of the mug", "--held", "ball-1"]
 
 PHASES = r"""
 import json, time
@@ -66,7 +69,7 @@ def commands() -> dict[str, tuple[list[str], dict[str, str]]]:
 def timed(argv: list[str], env: dict[str, str]) -> tuple[float, float, str]:
     before = resource.getrusage(resource.RUSAGE_CHILDREN)
     t = time.perf_counter()
-    out = subprocess.run(argv, capture_output=True, text=True, cwd=ROOT, env=env)
+    out = subprocess.run(argv, capture_output=True, text=True, cwd=env.get("PYTHONPATH", ROOT), env=env)
     wall = time.perf_counter() - t
     after = resource.getrusage(resource.RUSAGE_CHILDREN)
     if out.returncode != 0:
@@ -80,12 +83,14 @@ def main() -> int:
     ap.add_argument("--runs", type=int, default=5)
     ap.add_argument("--only", default="", help="comma-separated substrings of the command names to run")
     ap.add_argument("--json", action="store_true")
+    ap.add_argument("--tree", default=None, help="another checkout to measure (PYTHONPATH=TREE, run in TREE)")
     args = ap.parse_args()
     cache = tempfile.mkdtemp(prefix="reground-cold-")
-    base = {**os.environ, "REGROUND_CACHE_DIR": cache}
+    tree = str(Path(args.tree).resolve()) if args.tree else str(ROOT)
+    base = {**os.environ, "REGROUND_CACHE_DIR": cache, "PYTHONPATH": tree}
     # warm the parse cache (and the OS file cache) once
-    subprocess.run([PY, "-m", "reground_ppl", "parse", SENTENCE], cwd=ROOT, env=base, capture_output=True, check=True)
-    subprocess.run([PY, "-m", "reground_ppl", *RELABEL], cwd=ROOT, env=base, capture_output=True, check=True)
+    for argv in (["parse", SENTENCE], RELABEL):
+        timed([PY, "-m", "reground_ppl", *argv], base)
     rows = {}
     wanted = [w for w in args.only.split(",") if w]
     for name, (argv, extra) in commands().items():
@@ -98,19 +103,22 @@ def main() -> int:
             cpus.append(cpu)
         rows[name] = {"min": round(min(walls), 3), "median": round(statistics.median(walls), 3),
                       "cpu_median": round(statistics.median(cpus), 3)}
-    phases = [json.loads(timed([PY, "-c", PHASES % SENTENCE], base)[1]) for _ in range(args.runs)]
-    breakdown = {"first parse": {k: round(statistics.median(p[k] for p in phases), 3) for k in phases[0]}}
-    for label, extra in (("relabel auto (numpy)", []), ("relabel --method exact (torch)", ["--method", "exact"])):
-        docs = [json.loads(timed([PY, "-m", "reground_ppl", *RELABEL, *extra, "--json"], base)[1]) for _ in range(args.runs)]
+    breakdown = {}
+    if not args.tree:  # the phases name this tree's functions
+        phases = [json.loads(timed([PY, "-c", PHASES % SENTENCE], base)[2]) for _ in range(args.runs)]
+        breakdown["first parse"] = {k: round(statistics.median(p[k] for p in phases), 3) for k in phases[0]}
+    for label, extra in (("relabel auto", []), ("relabel --method exact (torch)", ["--method", "exact"])):
+        docs = [json.loads(timed([PY, "-m", "reground_ppl", *RELABEL, *extra, "--json"], base)[2]) for _ in range(args.runs)]
         keys = list(docs[0]["timings"])
         breakdown[label] = {k: round(statistics.median(d["timings"].get(k, 0.0) for d in docs), 4) for k in keys}
         breakdown[label]["seconds_total"] = round(statistics.median(d["seconds_total"] for d in docs), 4)
-        breakdown[label]["backend"] = docs[0].get("backend")
+        breakdown[label]["backend"] = docs[0].get("backend", "torch")
     load = os.getloadavg()[0]
     if args.json:
         print(json.dumps({"runs": args.runs, "load": load, "commands": rows, "breakdown": breakdown}, indent=2))
         return 0
-    print(f"{args.runs} fresh processes each, 1-minute load average {load:.2f} at the end ({os.cpu_count()} CPUs)")
+    print(f"{tree}: {args.runs} fresh processes each, 1-minute load average {load:.2f} at the end "
+          f"({os.cpu_count()} CPUs)")
     print(f"{'command':<34} {'min s':>7} {'median s':>9} {'cpu s':>7}")
     for name, r in rows.items():
         print(f"{name:<34} {r['min']:>7.3f} {r['median']:>9.3f} {r['cpu_median']:>7.3f}")
