@@ -55,14 +55,16 @@ class IKResult:
                 "rotation_error": self.rotation_error, "iterations": self.iterations, "restarts": self.restarts}
 
 
-def top_down(position, yaw: float, tilt: float = 0.0) -> pin.SE3:
+def top_down(position, yaw: float, tilt: float = 0.0, roll: float = 0.0) -> pin.SE3:
     """The grasp frame at ``position`` pointing straight down (its z along −z of the table), turned
     by ``yaw`` about the vertical. The fingers close along the frame's y axis, i.e. along the
     table direction ``yaw − π/2``.
 
     ``tilt`` turns the frame about its own y axis (the closing direction) by that angle: the
     fingers lean in the plane across the closing direction, both fingertips at the same height —
-    under the hanging base, where straight down runs out of reach (README, "Acting: the arm")."""
+    under the hanging base, where straight down runs out of reach (README, "Acting: the arm").
+    ``roll`` then turns it about its x axis: the closing direction rises on one side, so the pads
+    lie along a sloping wall (a bowl's rim grasp)."""
     c, s = math.cos(yaw), math.sin(yaw)
     Rz = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
     Rx = np.diag([1.0, -1.0, -1.0])  # a half turn about x: z down
@@ -70,6 +72,9 @@ def top_down(position, yaw: float, tilt: float = 0.0) -> pin.SE3:
     if tilt:
         ct, st = math.cos(tilt), math.sin(tilt)
         R = R @ np.array([[ct, 0.0, st], [0.0, 1.0, 0.0], [-st, 0.0, ct]])
+    if roll:
+        cr, sr = math.cos(roll), math.sin(roll)
+        R = R @ np.array([[1.0, 0.0, 0.0], [0.0, cr, -sr], [0.0, sr, cr]])
     return pin.SE3(R, np.asarray(position, dtype=float))
 
 

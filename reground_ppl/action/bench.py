@@ -87,6 +87,7 @@ def run_trials(n: int, seed: int = 0, progress=None, only=None) -> dict:
             robot = Robot(world, ArmConfig(), seed=seed + k)
             reason = None
             kind = None
+            place: dict = {}
             t0, c0 = time.perf_counter(), time.process_time()
             if not mine:
                 reason = "missed"
@@ -113,6 +114,7 @@ def run_trials(n: int, seed: int = 0, progress=None, only=None) -> dict:
                         if res2.executed:
                             x, y, _, _ = world.pose4("sim-1")
                             errors.append(math.hypot(x - spot[0], y - spot[1]))
+                            place = {"error_m": round(errors[-1], 4), "tilt": round(world.tilt("sim-1"), 3)}
                             walls.append(time.perf_counter() - t0)
                             cpus.append(time.process_time() - c0)
                             sims.append(res.seconds_simulated + res2.seconds_simulated)
@@ -124,7 +126,7 @@ def run_trials(n: int, seed: int = 0, progress=None, only=None) -> dict:
         if reason is not None:
             failures[reason] = failures.get(reason, 0) + 1
             rec["failures"][reason] = rec["failures"].get(reason, 0) + 1
-        records.append({"trial": k, "category": cat, "reason": reason, "grasp": kind})
+        records.append({"trial": k, "category": cat, "reason": reason, "grasp": kind, **place})
         if progress:
             progress(k, cat, reason)
     graspable = sum(1 for c in per_cat.values() for _ in range(c["trials"])) - failures.get("too wide", 0)

@@ -28,6 +28,12 @@ __all__ = ["Footprint", "Grasp", "footprint_of", "plan_grasp", "is_round", "VESS
 
 VESSELS = ("pot", "bowl", "mug")  # open containers: a rim grasp when the body is too wide
 NECKED = ("bottle",)  # a neck to hold when the body is too wide
+MIN_LEAN = 0.15  # a wall leaning less than this (rad) is held as a vertical one
+# the share of a sloping wall's lean the fingers take: measured on the 8 bowls of trials 4 + 18k
+# (``reground bench action``): at 0 the bowl hangs tilted by its slope (0.64–0.79 rad, placed
+# 1.8–4.9 cm off, 1 slipped), at 1 three of 8 rims are missed, at 0.5 two (retried at 0) and the
+# rest placed 1.2–2.7 cm off: upright fingers miss no rim, so they are the default
+LEAN_SHARE = 0.0
 PALM_DEPTH = 0.035  # the deepest grasp below an object's top (m): the palm 4.7 cm above the grasp frame
 
 
@@ -47,6 +53,7 @@ class Footprint:
     across: float = 0.0  # a round footprint's fully visible width across the line of sight (y)
 
     round_: bool = False  # from a round shape word: ``long`` is the diameter
+    wall_lean: float = 0.0  # how far a vessel's wall leans out from the vertical (rad): a bowl's
 
     @property
     def radius(self) -> float:
@@ -56,7 +63,7 @@ class Footprint:
 
     def to_json(self) -> dict:
         return {k: round(float(getattr(self, k)), 4) for k in ("x", "y", "theta", "long", "short", "height", "front",
-                                                                "front_width", "across") if getattr(self, k) is not None}
+                                                                "front_width", "across", "wall_lean") if getattr(self, k) is not None}
 
 
 ROUND_SHAPES = ("cylindrical", "spherical", "round")
@@ -88,9 +95,22 @@ def footprint_of(points: np.ndarray, round_: bool = False) -> Footprint:
     if front is not None:
         near = pts[pts[:, 0] < front + 0.012]
         fw = float(np.percentile(near[:, 1], 98) - np.percentile(near[:, 1], 2)) if len(near) >= 5 else 0.0
+    lean = 0.0
+    if front is not None and len(line) >= 20:
+        # how far a vessel's wall leans out: the camera sees no outer wall that leans away from
+        # it, but the inner face of the far wall — the farthest point of each 5 mm slice of the
+        # centre line, from 15 % to 90 % of the height (a bowl's leans out, a pot's stands)
+        prof = []
+        for z in np.arange(0.15 * top, 0.9 * top, 0.005):
+            sl = line[(line[:, 2] >= z) & (line[:, 2] < z + 0.005), 0]
+            if len(sl):
+                prof.append((z, float(sl.max())))
+        if len(prof) >= 4:
+            zz, xx = np.array(prof).T
+            lean = float(math.atan(max(0.0, np.polyfit(zz, xx, 1)[0])))
     edge = pts[pts[:, 1] < lo[1] + 0.004]
     side = (float(np.median(edge[:, 0])), float(lo[1])) if len(edge) >= 5 else None
-    extra = dict(front=front, front_width=fw, side=side)
+    extra = dict(front=front, front_width=fw, side=side, wall_lean=lean)
     if round_:
         d = max(float(hi[1] - lo[1]), long)
         return Footprint(max(float(cx), float(lo[0]) + 0.5 * d), ym, 0.0, d, d, max(top, 0.005), **extra,
@@ -116,10 +136,24 @@ class Grasp:
     width: float
     opening: float
     kind: str
+    lean: float = 0.0  # a rim grasp on a sloping wall: the fingers lean this far (rad) …
+    inward: tuple[float, float] = (1.0, 0.0)  # … towards the vessel's axis, this way on the table
+
+    def roll(self, yaw: float | None = None) -> float:
+        """The hand's roll (:func:`~.arm.top_down`) that leans the fingers ``lean`` towards
+        ``inward`` at ``yaw``: the closing direction ``c = yaw − π/2`` rises on the inner side."""
+        if not self.lean:
+            return 0.0
+        c = (self.yaw if yaw is None else yaw) - math.pi / 2
+        side = math.cos(c) * self.inward[0] + math.sin(c) * self.inward[1]
+        return -self.lean if side >= 0 else self.lean
 
     def to_json(self) -> dict:
-        return {"position": [round(v, 4) for v in self.position], "yaw": round(self.yaw, 4),
-                "width": round(self.width, 4), "opening": round(self.opening, 4), "kind": self.kind}
+        doc = {"position": [round(v, 4) for v in self.position], "yaw": round(self.yaw, 4),
+               "width": round(self.width, 4), "opening": round(self.opening, 4), "kind": self.kind}
+        if self.lean:
+            doc["lean"] = round(self.lean, 4)
+        return doc
 
 
 def _wrap_yaw(yaw: float, prefer: float = 0.0) -> float:
@@ -128,7 +162,8 @@ def _wrap_yaw(yaw: float, prefer: float = 0.0) -> float:
 
 
 def plan_grasp(fp: Footprint, label: str, opening: float = 0.08, clearance: float = 0.008,
-               towards: tuple[float, float] = (0.0, 0.0), prefer_yaw: float = 0.0) -> Grasp | str:
+               towards: tuple[float, float] = (0.0, 0.0), prefer_yaw: float = 0.0,
+               lean_share: float = LEAN_SHARE) -> Grasp | str:
     """The grasp for a footprint and the anchor's label, or the reason there is none (``too wide``).
 
     ``towards`` is the arm's base (a rim grasp takes the rim side nearest it)."""
@@ -144,11 +179,15 @@ def plan_grasp(fp: Footprint, label: str, opening: float = 0.08, clearance: floa
         return Grasp((fp.x, fp.y, z), _wrap_yaw(fp.theta, prefer_yaw), 0.03, 0.05, "neck")
     if label in VESSELS and fp.front is not None:
         z = max(0.015, fp.height - 0.015)
-        if fp.front_width >= 0.5 * fp.short or fp.side is None:
+        if label != "mug" or fp.front_width >= 0.5 * fp.short or fp.side is None:
             # the rim where the camera sees the wall best: its front, on the centre line; the
             # fingers close along x, across the wall (closing direction yaw − π/2 = 0)
-            return Grasp((fp.front + 0.0025, fp.y, z), _wrap_yaw(math.pi / 2, prefer_yaw), 0.006, 0.035, "rim")
-        # a narrow front is a mug's handle turned to the camera: take the rim at the right side,
+            # on a sloping wall (a bowl's) the pads lie along it — else the vessel swings in the
+            # fingers until they do and hangs tilted by the slope — and grip it deeper inside
+            lean = lean_share * fp.wall_lean if fp.wall_lean >= MIN_LEAN else 0.0
+            x = fp.front + 0.0025 + (fp.height - z) * math.tan(lean)
+            return Grasp((x, fp.y, z), _wrap_yaw(math.pi / 2, prefer_yaw), 0.006, 0.035, "rim", lean, (1.0, 0.0))
+        # a mug's narrow front is its handle turned to the camera: take the rim at the right side,
         # the fingers closing along y
         sx, sy = fp.side
         return Grasp((sx, sy + 0.0025, z), _wrap_yaw(0.0, prefer_yaw), 0.006, 0.035, "rim")

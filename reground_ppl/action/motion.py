@@ -29,6 +29,9 @@ __all__ = ["Arm", "CollisionChecker", "Obstacle", "min_jerk", "FINGER_JOINTS"]
 FINGER_JOINTS = (9, 10)
 HAND_LINKS = (8, 9, 10, 11)  # hand, fingers, grasp target
 CONTROL_EVERY = 4  # physics steps per set-point (60 Hz)
+SETTLED_RAD = 2e-3  # a joint within this of its set-point …
+SETTLED_RAD_S = 0.02  # … and slower than this has arrived
+SETTLED_FINGER_M_S = 2e-3  # fingers slower than this stand still
 
 
 def min_jerk(tau: np.ndarray) -> np.ndarray:
@@ -110,15 +113,31 @@ class Arm:
             self._command()
             self._run(world, CONTROL_EVERY, callback)
             self.joint_log.append(self.joints())
-        self._run(world, int(settle * PHYSICS_HZ), callback)
+        # up to ``settle`` s for the joints to catch up with the last set-point: no longer than
+        # they need (every simulated step is the benchmarks' and the loop's time)
+        for _ in range(int(settle * PHYSICS_HZ) // CONTROL_EVERY):
+            s = p.getJointStates(self.body, list(range(ARM_DOF)), physicsClientId=self.client)
+            lag = max(abs(v[0] - c) for v, c in zip(s, self.q_cmd))
+            if lag < SETTLED_RAD and max(abs(v[1]) for v in s) < SETTLED_RAD_S:
+                break
+            self._run(world, CONTROL_EVERY, callback)
         self.joint_log.append(self.joints())
 
-    def gripper(self, world, width: float, force: float, seconds: float, callback=None) -> None:
-        """Drive both fingers to ``width`` in total, each pushing at most ``force`` newtons."""
+    def gripper(self, world, width: float, force: float, seconds: float, callback=None,
+                least: float = 0.1) -> None:
+        """Drive both fingers to ``width`` in total, each pushing at most ``force`` newtons, for up
+        to ``seconds``: after ``least`` seconds it stops waiting once the fingers stand still (at
+        the width, or closed on an object; the command stays on and keeps the force)."""
         self.finger_cmd = float(np.clip(width / 2, 0.0, 0.04))
         self.finger_force = float(force)
         self._command()
-        self._run(world, int(seconds * PHYSICS_HZ), callback)
+        n, first = int(seconds * PHYSICS_HZ), min(int(least * PHYSICS_HZ), int(seconds * PHYSICS_HZ))
+        self._run(world, first, callback)
+        for _ in range((n - first) // CONTROL_EVERY):
+            s = p.getJointStates(self.body, list(FINGER_JOINTS), physicsClientId=self.client)
+            if max(abs(v[1]) for v in s) < SETTLED_FINGER_M_S:
+                break
+            self._run(world, CONTROL_EVERY, callback)
 
     def set_posture(self, q: np.ndarray) -> None:
         """Start-up only (before any task): put the arm in a posture without moving through space."""

@@ -29,7 +29,7 @@ from ..frame import DEFAULT_WORKSPACE, Workspace
 from ..perception.segment import segment
 from ..perception.sim import Lighting, World, p
 from .arm import ARM_DOF, ArmKinematics, top_down
-from .grasp import Footprint, Grasp, footprint_of, is_round, plan_grasp
+from .grasp import LEAN_SHARE, Footprint, Grasp, footprint_of, is_round, plan_grasp
 from .motion import Arm, CollisionChecker, Obstacle
 from .place import Disc, free_spots
 
@@ -122,6 +122,7 @@ class Robot:
         self._held_id: str | None = None  # the simulated object in the fingers (for reporting only)
         self._looks = 0
         self._tilt = 0.0  # the hand's lean at the grasp, kept until the release
+        self._roll = 0.0  # and its roll (a rim grasp on a sloping wall)
 
     def close(self) -> None:
         self.checker.close()
@@ -165,19 +166,20 @@ class Robot:
         return out
 
     # --- planning -----------------------------------------------------------------------------
-    def _ik(self, position, yaw: float, q0: np.ndarray, tilt: float = 0.0) -> np.ndarray:
-        res = self.kin.ik(top_down(position, yaw, tilt), q0=q0, seed=self.seed)
+    def _ik(self, position, yaw: float, q0: np.ndarray, tilt: float = 0.0, roll: float = 0.0) -> np.ndarray:
+        res = self.kin.ik(top_down(position, yaw, tilt, roll), q0=q0, seed=self.seed)
         if not res.reachable:
             raise _Unreachable(f"{np.round(position, 3).tolist()}: residual {res.position_error:.4f} m")
         return res.q
 
-    def _line(self, a, b, yaw: float, q0: np.ndarray, step: float = 0.01, tilt: float = 0.0) -> list[np.ndarray]:
+    def _line(self, a, b, yaw: float, q0: np.ndarray, step: float = 0.01, tilt: float = 0.0,
+              roll: float = 0.0) -> list[np.ndarray]:
         """IK along the straight segment a → b (warm-started waypoint to waypoint)."""
         a, b = np.asarray(a, float), np.asarray(b, float)
         n = max(1, int(math.ceil(np.linalg.norm(b - a) / step)))
         path, q = [], q0
         for k in range(1, n + 1):
-            q = self._ik(a + (b - a) * k / n, yaw, q, tilt)
+            q = self._ik(a + (b - a) * k / n, yaw, q, tilt, roll)
             path.append(q)
         # no jumps between neighbours: a flip of the wrist is not a straight line
         for q1, q2 in zip([q0] + path[:-1], path):
@@ -245,8 +247,12 @@ class Robot:
             raise ActionError(f"{what} {anchor.id!r}: position {pos.round(4).tolist()} is outside the workspace")
         return pos
 
-    def pick(self, anchor: Anchor, others: list[Anchor] = (), *, footprint: Footprint | None = None) -> ActionResult:
-        """Pick up the object anchored by ``anchor`` (its position, its percept's footprint); see the module."""
+    def pick(self, anchor: Anchor, others: list[Anchor] = (), *, footprint: Footprint | None = None,
+             lean_share: float = LEAN_SHARE) -> ActionResult:
+        """Pick up the object anchored by ``anchor`` (its position, its percept's footprint); see the module.
+
+        A rim grasp on a sloping wall that closes on nothing is tried once more with the fingers
+        upright (``lean_share = 0``), from a fresh look."""
         self._check_anchor(anchor, "anchor")
         others = [a for a in others if a.id != anchor.id]
         for a in others:
@@ -264,7 +270,8 @@ class Robot:
             return self._result("pick", False, "missed", t0, {"why": "no percept within 6 cm of the anchor"})
         label = anchor.top_label
         bx, by = self.config.base_position[:2]
-        grasp = plan_grasp(footprint, label, self.config.opening, towards=(bx, by), prefer_yaw=self.config.park[6] - math.pi / 4)
+        grasp = plan_grasp(footprint, label, self.config.opening, towards=(bx, by),
+                           prefer_yaw=self.config.park[6] - math.pi / 4, lean_share=lean_share)
         detail = {"footprint": footprint.to_json()}
         if isinstance(grasp, str):
             return self._result("pick", False, grasp, t0, detail)
@@ -288,13 +295,13 @@ class Robot:
         # the top of the vertical line (the constrained end under a hanging arm): high enough to
         # clear the neighbours, else just above the object (the transfer then rises clear)
         for tilt, pre_z in [(t, z) for z in sorted({lift_z, low_z}, reverse=True) for t in TILTS]:
-            pre = np.array([g[0], g[1], pre_z])
             for yaw in yaws:
                 yaw = float((yaw + math.pi) % (2 * math.pi) - math.pi)
+                pre = np.array([g[0], g[1], pre_z])
                 try:
                     # solve the top first and descend from it: descent and lift are one line, one branch
-                    q_pre = self._ik(pre, yaw, np.array(self.config.comfort), tilt)
-                    down = self._line(pre, g, yaw, q_pre, tilt=tilt)
+                    q_pre = self._ik(pre, yaw, np.array(self.config.comfort), tilt, grasp.roll(yaw))
+                    down = self._line(pre, g, yaw, q_pre, tilt=tilt, roll=grasp.roll(yaw))
                 except _Unreachable as exc:
                     why = str(exc)
                     continue
@@ -313,15 +320,16 @@ class Robot:
         yaw, tilt, q_pre, down, up, pre = plan
         lift = pre
         self._tilt = tilt
+        self._roll = grasp.roll(yaw)
         detail["tilt"] = tilt
         if yaw != grasp.yaw:
             grasp = replace(grasp, yaw=yaw)
             detail["grasp"] = grasp.to_json()
         self.arm.gripper(self.world, grasp.opening, 40.0, 0.0)
         self._go([q_pre], 0.0)
-        self.arm.gripper(self.world, grasp.opening, 40.0, 0.2, self.frame_callback)
+        self.arm.gripper(self.world, grasp.opening, 40.0, 0.2, self.frame_callback, least=0.0)
         self._go(down, float(np.linalg.norm(pre - g)))
-        self.arm.gripper(self.world, 0.0, self.config.finger_force, 0.6, self.frame_callback)
+        self.arm.gripper(self.world, 0.0, self.config.finger_force, 0.6, self.frame_callback, least=0.15)
         self._grasp = grasp
         self._grasp_offset = float(g[2])  # the object stood on the table: its bottom at z = 0
         self._grasp_xy_offset = (footprint.x - float(g[0]), footprint.y - float(g[1]))
@@ -332,6 +340,19 @@ class Robot:
         self._held_id = self._in_fingers()
         if not self.holding:
             self._grasp = None
+            if grasp.lean:
+                self.arm.gripper(self.world, self.config.opening, 40.0, 0.3, self.frame_callback)
+                # the closing fingers may have pushed it: out of the camera's way, then the percept
+                # nearest where it stood
+                self.park()
+                seen = self.look()
+                fps = self._match([replace(anchor, position=(footprint.x, footprint.y, anchor.position[2]))], seen,
+                                  limit=0.12)
+                again = self.pick(anchor, others, footprint=fps[0], lean_share=0.0) if fps[0] is not None else \
+                    self._result("pick", False, "missed", t0, {"why": "lost sight of it after a missed rim grasp"})
+                again.detail["first"] = {**detail, "reason": "missed"}
+                again.seconds_simulated = self.world.time - t0
+                return again
             return self._result("pick", False, "missed", t0, detail, obj=self._nearest_truth(anchor))
         return self._result("pick", True, None, t0, detail)
 
@@ -418,7 +439,7 @@ class Robot:
                     for z in sorted({z_near, z_near + 0.05, z_near + 0.10, max(safe, z_near)}):
                         up = []
                         try:
-                            q_top = self._ik([gx, gy, z], y_t, np.array(self.config.comfort), tilt)
+                            q_top = self._ik([gx, gy, z], y_t, np.array(self.config.comfort), tilt, self._roll)
                         except _Unreachable:
                             continue
                         across = self._joint_path(q, q_top)
@@ -427,10 +448,10 @@ class Robot:
                             break
                     for extra in ((0.0, 0.05, 0.10) if not found else ()):
                         z = max(safe, z_near) + extra
-                        up = self._line(here, [here[0], here[1], z], yaw, q, tilt=self._tilt) \
+                        up = self._line(here, [here[0], here[1], z], yaw, q, tilt=self._tilt, roll=self._roll) \
                             if z > here[2] + 1e-3 else []
                         start = up[-1] if up else q
-                        q_top = self._ik([gx, gy, z], y_t, np.array(self.config.comfort), tilt)
+                        q_top = self._ik([gx, gy, z], y_t, np.array(self.config.comfort), tilt, self._roll)
                         across = self._joint_path(start, q_top)
                         if self.checker.clear_path(up + across) and self._carried_clear(across, obstacles):
                             found = True
@@ -438,7 +459,7 @@ class Robot:
                     if not found:
                         why = "every transfer height is blocked"
                         continue
-                    down = self._line([gx, gy, z], target, y_t, q_top, tilt=tilt)
+                    down = self._line([gx, gy, z], target, y_t, q_top, tilt=tilt, roll=self._roll)
                 except _Unreachable as exc:
                     why = f"unreachable: {exc}"
                     continue
@@ -476,7 +497,7 @@ class Robot:
         path: list[np.ndarray] = []
         if here[2] < 0.3:  # rise first: a joint move from low down may sweep the table
             try:
-                path = self._line(here, [here[0], here[1], 0.3], _yaw_of(self.kin.fk(q)), q, tilt=self._tilt)
+                path = self._line(here, [here[0], here[1], 0.3], _yaw_of(self.kin.fk(q)), q, tilt=self._tilt, roll=self._roll)
             except _Unreachable:
                 path = []
         # the rise at Cartesian speed, then one joint move at joint speed
