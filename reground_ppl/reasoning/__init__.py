@@ -7,6 +7,10 @@
 * :mod:`.brute` — the naive per-configuration reference.
 * :mod:`.factors` — hand-written likelihoods (a seeded random table, a rule-based grounder).
 * :mod:`.relabel` — scene + instruction → relabelled anchors, belief revision, clarification.
+* :mod:`.answer` — what follows inference, shared by both backends (torch-free): the decision, the
+  question, revision, the result types; :mod:`.result` — the posterior type.
+* :mod:`.fast` — exact relabelling of small scenes in numpy, without torch or Pyro (the CLI's cold
+  start): :func:`relabel_fast`.
 """
 
 __all__ = [
@@ -16,6 +20,7 @@ __all__ = [
     "program_nouns", "PROPOSALS",
     "eq13",
     "relabel", "revise", "clarification", "BeliefState", "RelabelResult", "METHODS",
+    "relabel_fast", "fast_applicable",
 ]
 
 import sys
@@ -30,7 +35,8 @@ _LAZY = {"DEFAULT_BUDGET": ".limits", "PROPOSALS": ".limits", "METHODS": ".limit
          "make_proposal": ".importance", "program_nouns": ".importance",
          "Candidates": ".model", "label_model": ".model", "eq13": ".paper", "Posterior": ".posterior",
          "relabel": ".relabel", "revise": ".relabel", "clarification": ".relabel",
-         "BeliefState": ".relabel", "RelabelResult": ".relabel"}
+         "BeliefState": ".relabel", "RelabelResult": ".relabel",
+         "relabel_fast": ".fast", "fast_applicable": ".fast"}
 
 
 class _Package(types.ModuleType):
