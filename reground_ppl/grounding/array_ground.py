@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..anchoring.scene import Scene
-from ..language.program import Program, Ref
+from ..language.program import Ref
 from .array_likelihood import ArrayLikelihood, _Sparse, calibrated_log_prob, resolution_feature
 from .encoding import attribute_values
 from .steps import assemble

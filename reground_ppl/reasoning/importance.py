@@ -83,7 +83,6 @@ from pyro.ops.stats import fit_generalized_pareto
 from ..anchoring.scene import Scene
 from ..errors import InferenceError
 from ..language.program import Program
-from ..vocabulary import vocabulary
 from .limits import (DEFAULT_SAMPLES, MAX_SAMPLES, MAX_SEED, PROPOSALS, TARGET_MAX_SAMPLES, check_int,
                      progress_bar, threads)
 from .answer import program_nouns  # noqa: F401 (re-exported; torch-free)
