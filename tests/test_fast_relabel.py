@@ -327,6 +327,7 @@ def test_cli_fast_path_never_imports_torch(tmp_path):
     assert out.stdout.split()[-2:] == ["NOTORCH", "NOPYRO"], out.stdout
 
 
+@pytest.mark.slow  # a torch start-up (~10 s loaded); the branch is one `if`, the torch path is run above
 def test_cli_without_arrays_takes_the_torch_path(tmp_path):
     pt = _copy_models(tmp_path)
     arrays_path(pt).unlink()
