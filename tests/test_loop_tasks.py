@@ -171,3 +171,45 @@ def test_the_serial_path_does_not_import_ray():
             "assert 'ray' not in sys.modules")
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert proc.returncode == 0, proc.stderr
+
+
+def _fake_rows(seeds):
+    return [{"table_seed": s, "condition": c, "kind": "pick", "objects": 5, "instructions": "pick up the ball",
+             "success": (s + k) % 3 != 0, "stage": None if (s + k) % 3 != 0 else "grasp_failed", "clarifications": 0,
+             "seconds": 1.5, "top2": True, "top1_wrong": k == 1, "relabelled": ""}
+            for s in seeds for k, c in enumerate(CONDITIONS)]
+
+
+def test_chunks_merge_into_the_summary_of_the_whole(tmp_path, capsys):
+    """A run in chunks (--first) merged with --merge: the same rows and summary as in one piece."""
+    import json
+
+    from reground_ppl.loop.bench import write_results
+
+    whole = _fake_rows(range(6))
+    for name, seeds in (("b", range(3, 6)), ("a", range(0, 3))):
+        part = _fake_rows(seeds)
+        write_results(str(tmp_path / name), part, {**summarise(part, 10.0), "seed": 0, "first": seeds[0]})
+    out = tmp_path / "merged"
+    assert main(["bench", "loop", "--merge", str(tmp_path / "b"), str(tmp_path / "a"), "--out", str(out), "--json"]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    assert json.loads((out / "rows.json").read_text()) == whole
+    expect = summarise(whole, 20.0)
+    assert {k: doc[k] for k in expect} == expect and len(doc["chunks"]) == 2
+    assert (out / "rows.csv").read_text().count("\n") == len(whole) + 1 and (out / "success.png").stat().st_size > 0
+    # the same chunk twice: overlapping tables
+    code = main(["bench", "loop", "--merge", str(tmp_path / "a"), str(tmp_path / "a"), "--out", str(tmp_path / "m2")])
+    err = capsys.readouterr().err
+    assert code == 2 and err.startswith("error:") and "two chunks" in err and not (tmp_path / "m2").exists()
+
+
+@pytest.mark.parametrize("argv,needle", [
+    (["bench", "loop", "--merge", "/nonexistent/chunk", "--out", "/tmp/x"], "/nonexistent/chunk"),
+    (["bench", "loop", "--merge", "/tmp"], "--out"),
+    (["bench", "loop", "--tables", "10", "--first", "99995"], "first"),
+    (["bench", "loop", "--first", "-1"], "first"),
+])
+def test_bad_chunk_input_is_one_error_line(argv, needle, capsys):
+    assert main(argv) == 2
+    out, err = capsys.readouterr()
+    assert out == "" and err.startswith("error:") and needle in err and err.count("\n") == 1

@@ -14,17 +14,29 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--seed", type=int, default=0, help="run seed: tables seed·100000 + k")
     p.add_argument("--workers", type=int, default=1, help="rollouts in parallel on Ray (1: serial, no Ray)")
     p.add_argument("--address", default=None, help="a Ray cluster's address (default: start Ray locally)")
-    p.add_argument("--out", default=None, help="directory for rows.csv, summary.json and success.png")
+    p.add_argument("--first", type=int, default=0,
+                   help="index of the first table (a chunk of a run: --first 0, 50, 100, … with --tables 50)")
+    p.add_argument("--out", default=None, help="directory for rows.csv, rows.json, summary.json and success.png")
+    p.add_argument("--merge", nargs="+", metavar="DIR", default=None,
+                   help="run nothing: merge the result folders of a run's chunks into --out (summary recomputed)")
     p.add_argument("--json", action="store_true", help="print the summary as one JSON document")
 
 
 def run(args: argparse.Namespace) -> int:
     from ..files import check_writable
-    from ..loop.bench import CONDITIONS, run_bench, summarise, write_results
-    from . import print_json
+    from ..loop.bench import run_bench, summarise, write_results
 
     if args.out is not None:
         check_writable(args.out, kind="dir")
+    if args.merge is not None:
+        from ..errors import SimulationError
+        from ..loop.bench import merge_results
+
+        if args.out is None:
+            raise SimulationError("merge: --out is required (where the merged results go)")
+        rows, summary = merge_results(args.merge)
+        write_results(args.out, rows, summary)
+        return _report(args, summary)
     start = time.perf_counter()
 
     def progress(done: int, total: int) -> None:
@@ -32,17 +44,26 @@ def run(args: argparse.Namespace) -> int:
             sys.stderr.write(f"\r{done}/{total} tables")
             sys.stderr.flush()
 
-    rows = run_bench(args.tables, args.seed, args.workers, args.address, progress=progress)
+    rows = run_bench(args.tables, args.seed, args.workers, args.address, progress=progress, first=args.first)
     if sys.stderr.isatty():
         sys.stderr.write("\n")
     summary = summarise(rows, time.perf_counter() - start)
-    summary.update({"seed": args.seed, "workers": args.workers})
+    summary.update({"seed": args.seed, "first": args.first, "workers": args.workers})
     if args.out is not None:
         write_results(args.out, rows, summary)
+    return _report(args, summary)
+
+
+def _report(args: argparse.Namespace, summary: dict) -> int:
+    from ..loop.bench import CONDITIONS
+    from . import print_json
+
     if args.json:
         print_json(summary)
         return 0
-    print(f"closed loop: {summary['tables']} tables, {summary['wall_seconds']:.0f} s with {args.workers} worker(s)")
+    workers = summary.get("workers", args.workers)
+    print(f"closed loop: {summary['tables']} tables, {summary['wall_seconds']:.0f} s with {workers} worker(s)"
+          + (f" ({len(summary['chunks'])} chunks merged)" if "chunks" in summary else ""))
     print(f"{'condition':<16}{'success':>9}{'top-2':>9}{'top-1 wrong':>13}{'asked':>7}{'s/task':>8}  failures")
     for c in CONDITIONS:
         s = summary[c]
@@ -51,5 +72,5 @@ def run(args: argparse.Namespace) -> int:
         print(f"{c:<16}{pct(s['success']):>9}{pct(s['success_top2']):>9}{pct(s['success_top1_wrong']):>13}"
               f"{s['clarifications']:>7}{s['seconds_per_task'] or 0.0:>8.2f}  {fails or '-'}")
     if args.out is not None:
-        print(f"wrote {args.out}/ (rows.csv, summary.json, success.png)")
+        print(f"wrote {args.out}/ (rows.csv, rows.json, summary.json, success.png)")
     return 0

@@ -45,7 +45,7 @@ from ..errors import ParseError, SimulationError
 from .tasks import LIFTED, Task, bench_table, make_task, satisfied, visible_ids
 
 __all__ = ["CONDITIONS", "STAGES", "rollout", "run_bench", "summarise", "write_results", "table_seeds",
-           "truth_matching"]
+           "truth_matching", "merge_results"]
 
 CONDITIONS = ("full", "perception_only", "paper_eq13", "oracle")
 STAGES = ("parse", "perception_missed", "clarification", "no_referent", "wrong_relabel", "wrong_referent",
@@ -54,9 +54,10 @@ MAX_TABLES = 10_000
 _CACHE: dict[str, object] = {}
 
 
-def table_seeds(tables: int, seed: int) -> list[int]:
-    """The tables of a run: ``seed·100000 + k`` for ``k < tables`` (disjoint runs for seeds)."""
-    return [int(seed) * 100_000 + k for k in range(int(tables))]
+def table_seeds(tables: int, seed: int, first: int = 0) -> list[int]:
+    """The tables of a run: ``seed·100000 + first + k`` for ``k < tables`` (disjoint runs for
+    seeds; consecutive chunks of one run for ``first`` = 0, N, 2N, …)."""
+    return [int(seed) * 100_000 + int(first) + k for k in range(int(tables))]
 
 
 def _resources():
@@ -279,7 +280,7 @@ def _ray_rollout(table_seed: int, conditions: tuple[str, ...], frames: int) -> l
 def run_bench(tables: int = 300, seed: int = 0, workers: int = 1, address: str | None = None,
               conditions: tuple[str, ...] = CONDITIONS, frames: int = 3,
               progress: Callable[[int, int], None] | None = None,
-              on_rows: Callable[[int, list[dict]], None] | None = None) -> list[dict]:
+              on_rows: Callable[[int, list[dict]], None] | None = None, first: int = 0) -> list[dict]:
     """All rows of a run, in table order. ``workers > 1`` or an ``address`` runs on Ray.
     ``on_rows(k, rows)`` is called as each table's rows arrive (to keep partial results)."""
     if not 1 <= int(tables) <= MAX_TABLES:
@@ -288,16 +289,19 @@ def run_bench(tables: int = 300, seed: int = 0, workers: int = 1, address: str |
         raise SimulationError(f"workers: {workers} is outside 1..256")
     if not 0 <= int(seed) <= 40_000:
         raise SimulationError(f"seed: {seed} is outside 0..40000")
+    if not 0 <= int(first) <= 100_000 - int(tables):
+        raise SimulationError(f"first: {first} is outside 0..{100_000 - int(tables)} (tables of a seed: 100000)")
     unknown = [c for c in conditions if c not in CONDITIONS]
     if unknown:
         raise SimulationError(f"condition: {unknown[0]!r} is not one of {', '.join(CONDITIONS)}")
-    seeds = table_seeds(tables, seed)
+    seeds = table_seeds(tables, seed, first)
     rows: list[dict] = []
     if workers == 1 and address is None:
         for k, s in enumerate(seeds):
-            rows.extend(rollout(s, conditions, frames))
+            table = rollout(s, conditions, frames)
+            rows.extend(table)
             if on_rows:
-                on_rows(k, rows[-len(conditions):])
+                on_rows(k, table)
             if progress:
                 progress(k + 1, len(seeds))
         return rows
@@ -356,6 +360,7 @@ def summarise(rows: list[dict], wall_seconds: float | None = None) -> dict:
         }
     if wall_seconds is not None:
         out["wall_seconds"] = round(wall_seconds, 1)
+        out["wall_seconds_per_table"] = round(wall_seconds / out["tables"], 2) if out["tables"] else None
     return out
 
 
@@ -409,12 +414,49 @@ def bar_chart(summary: dict, path: str) -> None:
 
 
 def write_results(out: str, rows: list[dict], summary: dict) -> list[str]:
-    """``rows.csv``, ``summary.json`` and ``success.png`` into ``out``, all together or none."""
+    """``rows.csv`` (and ``rows.json``, the same rows for :func:`merge_results`), ``summary.json``
+    and ``success.png`` into ``out``, all together or none."""
     from ..files import output_dir
 
     with output_dir(out) as tmp:
         (tmp / "rows.csv").write_text(rows_csv(rows), encoding="utf-8")
+        (tmp / "rows.json").write_text(json.dumps(rows, allow_nan=False) + "\n", encoding="utf-8")
         (tmp / "summary.json").write_text(json.dumps(summary, indent=2, allow_nan=False) + "\n", encoding="utf-8")
         bar_chart(summary, str(tmp / "success.png"))
-    return [os.path.join(out, n) for n in ("rows.csv", "summary.json", "success.png")]
+    return [os.path.join(out, n) for n in ("rows.csv", "rows.json", "summary.json", "success.png")]
+
+
+def merge_results(dirs: list[str]) -> tuple[list[dict], dict]:
+    """The rows and summary of one run from the result folders of its chunks (``--first``): rows
+    in table order, the wall seconds summed, each chunk's tables and seconds listed. Chunks must
+    be of one run seed and must not overlap."""
+    rows: list[dict] = []
+    chunks = []
+    for d in dirs:
+        try:
+            with open(os.path.join(d, "rows.json"), encoding="utf-8") as f:
+                part = json.load(f)
+            with open(os.path.join(d, "summary.json"), encoding="utf-8") as f:
+                info = json.load(f)
+        except (OSError, ValueError) as exc:
+            raise SimulationError(f"merge: {d}: not a bench loop result folder ({exc.__class__.__name__})") from None
+        if not isinstance(part, list) or any(not isinstance(r, dict) or set(COLUMNS) - set(r) for r in part):
+            raise SimulationError(f"merge: {d}/rows.json: not a list of benchmark rows")
+        chunks.append({"dir": d, "seed": info.get("seed"), "first": info.get("first", 0), "tables": info.get("tables"),
+                       "wall_seconds": info.get("wall_seconds")})
+        rows.extend(part)
+    if len({c["seed"] for c in chunks}) > 1:
+        raise SimulationError(f"merge: the chunks come from different run seeds {sorted({str(c['seed']) for c in chunks})}")
+    seen: dict[tuple, str] = {}
+    for r in rows:
+        key = (r["table_seed"], r["condition"])
+        if key in seen:
+            raise SimulationError(f"merge: table {r['table_seed']} ({r['condition']}) is in two chunks")
+        seen[key] = r["condition"]
+    order = {c: k for k, c in enumerate(CONDITIONS)}
+    rows.sort(key=lambda r: (r["table_seed"], order.get(r["condition"], len(order))))
+    wall = sum(float(c["wall_seconds"] or 0.0) for c in chunks)
+    summary = summarise(rows, wall)
+    summary.update({"seed": chunks[0]["seed"] if chunks else None, "chunks": chunks})
+    return rows, summary
 
