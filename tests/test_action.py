@@ -101,12 +101,17 @@ def _pick_and_place(category, start, goal, seed, park=False):
         assert placed.executed, placed.to_json()
         x, y, z, _ = w.pose4("sim-1")
         tilt = w.tilt("sim-1")
+        centre_z = w.truth()[0].position[2]  # the bounding box's centre: half the height when resting
         log = np.array(robot.arm.joint_log)
         lower, upper = robot.arm.lower, robot.arm.upper
         robot.close()
     assert math.hypot(x - goal[0], y - goal[1]) <= 0.03
-    # upright (a sphere has no up: it may roll a little when the fingers open)
-    assert abs(z) <= 0.005 and (tilt <= 0.1 or CATALOGUE[category].shape == "spherical")
+    # on the table and upright (a sphere has no up: it may roll when the fingers open, and its
+    # frame's origin, its lowest point when upright, rolls with it)
+    if CATALOGUE[category].shape == "spherical":
+        assert abs(centre_z - 0.5 * obj.height) <= 0.005
+    else:
+        assert abs(z) <= 0.005 and tilt <= 0.1
     # joint limits never exceeded along the executed trajectories
     assert np.all(log >= lower - 1e-3) and np.all(log <= upper + 1e-3)
     return picked, placed

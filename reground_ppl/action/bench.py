@@ -16,7 +16,8 @@ is *reachable* when the default solver or an exhaustive one (40 restarts × 400 
 it; IK success is the default solver's share of the reachable ones. **FK.** 200 random joint
 configurations (fingers included): the largest distance between pinocchio's and pybullet's link
 frames. **Reach.** The share of a 2 cm grid over the workspace at table height (grasp frame 1.5 cm
-above the table) that a top-down grasp reaches at some yaw.
+above the table) that a top-down grasp reaches at some yaw, straight down
+(``reach_fraction_vertical``) and leaning at most 0.1 rad (``reach_fraction``: the robot's grasps).
 """
 
 from __future__ import annotations
@@ -201,17 +202,24 @@ def fk_error(n: int = 200, seed: int = 0, config: ArmConfig = ArmConfig()) -> di
 
 
 def reach_fraction(step: float = 0.02, z: float = 0.015, config: ArmConfig = ArmConfig()) -> dict:
+    """The share of the grid a straight-down grasp reaches at yaw 0 or π/2, and the share it
+    reaches when the hand may lean up to 0.1 rad about its closing direction (as
+    :meth:`~.robot.Robot.pick` does where straight down is out of reach), at yaws 0, π/4, π/2, 3π/4."""
     k = ArmKinematics(config.base_position, config.base_yaw, config.inverted, np.array(config.comfort))
     ws = DEFAULT_WORKSPACE
     xs = np.arange(ws.x[0], ws.x[1] + 1e-9, step)
     ys = np.arange(ws.y[0], ws.y[1] + 1e-9, step)
-    missed = []
+    missed, leaning = [], []
     for x in xs:
         for y in ys:
             if not any(k.ik(top_down((x, y, z), a), restarts=6).reachable for a in (0.0, math.pi / 2)):
                 missed.append([round(float(x), 3), round(float(y), 3)])
+                if not any(k.ik(top_down((x, y, z), a, t), restarts=6).reachable
+                           for t in (0.1, -0.1) for a in np.arange(4) * math.pi / 4):
+                    leaning.append(missed[-1])
     n = len(xs) * len(ys)
-    return {"reach_points": n, "reach_fraction": 1 - len(missed) / n, "unreachable_points": missed}
+    return {"reach_points": n, "reach_fraction": 1 - len(leaning) / n, "reach_fraction_vertical": 1 - len(missed) / n,
+            "reach_lean_rad": 0.1, "unreachable_points": leaning, "unreachable_points_vertical": missed}
 
 
 def action_bench(trials: int = 300, seed: int = 0, reach: bool = False, progress=None) -> dict:

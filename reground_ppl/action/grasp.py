@@ -57,9 +57,9 @@ class Footprint:
 
     @property
     def radius(self) -> float:
-        """The footprint's circumscribed radius: half the diameter of a round one, half the
-        rectangle's diagonal else."""
-        return 0.5 * self.long if self.round_ else 0.5 * math.hypot(self.long, self.short)
+        """Half the rectangle's diagonal: generous for a round footprint (by √2), which covers what
+        the camera may not see of it (a mug's handle behind it) and the percept's centre error."""
+        return 0.5 * math.hypot(self.long, self.short)
 
     def to_json(self) -> dict:
         return {k: round(float(getattr(self, k)), 4) for k in ("x", "y", "theta", "long", "short", "height", "front",

@@ -44,6 +44,7 @@ COMFORT_HANGING = (0.0, -1.4, 0.0, -0.5, 0.0, 2.2, 0.785)
 # the hand's lean about its closing direction (rad), tried in turn: straight down first; under the
 # hanging base straight down runs out of reach (a ~6 cm disc at table height), 0.1 rad covers it
 TILTS = (0.0, 0.1, -0.1, 0.2, -0.2)
+PLACE_GAP = 0.02  # between the placed object's footprint and the others' (m)
 # obstacles this near (m, between footprints) the grasped object set the height it is lifted to
 NEAR = 0.10
 
@@ -123,6 +124,7 @@ class Robot:
         self._looks = 0
         self._tilt = 0.0  # the hand's lean at the grasp, kept until the release
         self._roll = 0.0  # and its roll (a rim grasp on a sloping wall)
+        self._seen: list[Obstacle] = []  # the obstacles of the last look (for the fold to the park)
 
     def close(self) -> None:
         self.checker.close()
@@ -193,6 +195,16 @@ class Robot:
         joint_total = float(np.max(np.abs(np.asarray(q[-1]) - np.asarray(q[0]))))
         return max(0.3, length / self.config.speed * 1.6, joint_total / self.config.joint_speed,
                    excursion / self.config.joint_speed * (len(q) - 1))
+
+    def _folds(self, a: np.ndarray, b: np.ndarray) -> list[list[np.ndarray]]:
+        """Joint paths from ``a`` to ``b`` to check in turn: straight, or with the elbow folded
+        while the shoulder swings (from the park behind the hanging base to the front, joint 2
+        passes straight down: stretched, the arm sweeps the table under the base)."""
+        tuck = self.arm.lower[3] + 0.05
+        ta, tb = a.copy(), b.copy()
+        ta[3] = tb[3] = tuck
+        return [self._joint_path(a, b, 24),
+                self._joint_path(a, ta, 8) + self._joint_path(ta, tb, 16) + self._joint_path(tb, b, 8)]
 
     @staticmethod
     def _joint_path(a: np.ndarray, b: np.ndarray, n: int = 16) -> list[np.ndarray]:
@@ -278,6 +290,7 @@ class Robot:
         detail["grasp"] = grasp.to_json()
         obstacles = self._obstacles(others, footprints)
         self.checker.set_obstacles(obstacles)
+        self._seen = obstacles
         g = np.array(grasp.position)
         # lifted until the object's bottom clears its neighbours' tops (the transfer to the place
         # spot rises further where it must): a low lift stays in reach under the hanging base
@@ -381,6 +394,8 @@ class Robot:
         footprints = self.look()
         others = [a for a in others if self._held_id is None or not _same(a, self.gripper_position())]
         obstacles = self._obstacles(others, footprints)
+        self.checker.set_obstacles(obstacles)
+        self._seen = obstacles
         discs = [Disc(o.x, o.y, o.radius) for o in obstacles]
         ref = rfp = None
         support_z = 0.0
@@ -414,8 +429,9 @@ class Robot:
         plan = None
         why = "no free spot within 20 cm"
         # the nearest free spot that keeps the relation and that the arm reaches without collision
+        # a 2 cm gap between footprints: anchors' positions are ~1.5 cm off the truth at worst
         for n_spot, spot in enumerate(free_spots(pos[:2], self._held_radius, discs, self.config.workspace, relation,
-                                                 ref, support=ref if onto else None)):
+                                                 ref, gap=PLACE_GAP, support=ref if onto else None)):
             if n_spot >= 12:
                 break
             near = [o.height for o in obstacles
@@ -442,9 +458,11 @@ class Robot:
                             q_top = self._ik([gx, gy, z], y_t, np.array(self.config.comfort), tilt, self._roll)
                         except _Unreachable:
                             continue
-                        across = self._joint_path(q, q_top)
-                        if self.checker.clear_path(across) and self._carried_clear(across, obstacles):
-                            found = True
+                        for across in self._folds(q, q_top):
+                            if self.checker.clear_path(across) and self._carried_clear(across, obstacles):
+                                found = True
+                                break
+                        if found:
                             break
                     for extra in ((0.0, 0.05, 0.10) if not found else ()):
                         z = max(safe, z_near) + extra
@@ -482,31 +500,66 @@ class Robot:
         self._go(down, z - g_z)
         # open past the width the fingers hold (a percept seen in part plans too narrow an opening)
         release = min(self.config.opening, max(grasp.opening, self.arm.finger_width() + 0.02))
-        self.arm.gripper(self.world, release, 40.0, 0.4, self.frame_callback)
+        self.arm.gripper(self.world, release, 40.0, 0.4, self.frame_callback, least=0.25)
         held = self._held_id
         self._grasp = None
+        # it stands there now: an obstacle for the way back up and the fold
+        self._seen = obstacles + [Obstacle(float(spot[0]), float(spot[1]), self._held_radius,
+                                           support_z + self._held_height + 0.005)]
+        self.checker.set_obstacles(self._seen)
         self._go(retreat, z - g_z)
         self.world.settle(1.0, callback=self.frame_callback)
         return self._result("place", True, None, t0, detail, obj=held)
 
     def park(self) -> ActionResult:
-        """Fold the arm (with whatever it holds) up out of the camera's view."""
+        """Fold the arm (with whatever it holds) up out of the camera's view: rise, then joint
+        moves — straight to the park posture, or through a point high up between the hand and
+        the base (a fold from low down sweeps the table behind the base) —, the first of them
+        that keeps the arm and the held object clear of the obstacles last seen."""
         t0 = self.world.time
         q = self.arm.joints()
-        here = self.kin.fk(q).translation
-        path: list[np.ndarray] = []
-        if here[2] < 0.3:  # rise first: a joint move from low down may sweep the table
+        M = self.kin.fk(q)
+        here = M.translation
+        yaw = _yaw_of(M)
+        park = np.array(self.config.park)
+        bx, by = self.config.base_position[:2]
+        choice = None
+        for z in sorted({max(float(here[2]), 0.3), 0.38}):
             try:
-                path = self._line(here, [here[0], here[1], 0.3], _yaw_of(self.kin.fk(q)), q, tilt=self._tilt, roll=self._roll)
+                rise = self._line(here, [here[0], here[1], z], yaw, q, tilt=self._tilt, roll=self._roll) \
+                    if z > here[2] + 1e-3 else []
             except _Unreachable:
-                path = []
-        # the rise at Cartesian speed, then one joint move at joint speed
-        rise = max(0.0, 0.3 - here[2]) / self.config.speed * 1.6
-        last = path[-1] if path else q
-        fold = float(np.max(np.abs(np.array(self.config.park) - last))) / self.config.joint_speed
-        self.arm.follow(self.world, [q] + path + [np.array(self.config.park)], max(0.3, rise + fold),
-                        self.frame_callback)
-        return self._result("park", True, None, t0, {}, obj=self._held_id if self.holding else None)
+                continue
+            top = rise[-1] if rise else q
+            # straight to the park posture, or with the elbow folded first: the park lies behind the
+            # hanging base, and the shoulder swinging the stretched arm back sweeps the table
+            # under the base (joint 2 passes straight down)
+            tucked = np.array([top[0], top[1], top[2], self.arm.lower[3] + 0.05, top[4], top[5], top[6]])
+            tucked_park = park.copy()
+            tucked_park[3] = tucked[3]
+            for via in ([], [tucked, tucked_park]):
+                legs = [top] + via + [park]
+                fold = [x for a, b_ in zip(legs[:-1], legs[1:]) for x in self._joint_path(a, b_, 16)]
+                clear = self.checker.clear_path(fold) and self._carried_clear(fold, self._seen)
+                if choice is None or clear:
+                    choice = (z, rise, via, clear)
+                if clear:
+                    break
+            if choice is not None and choice[3]:
+                break
+        z, rise, via, clear = choice if choice is not None else (float(here[2]), [], [], False)
+        # the rise at Cartesian speed, then the joint moves at joint speed
+        if rise:
+            self.arm.follow(self.world, [q] + rise, max(0.3, (z - here[2]) / self.config.speed * 1.6),
+                            self.frame_callback, settle=0.0)
+        speed = self.config.joint_speed * (0.5 if self.holding else 1.0)  # a held object swings
+        for target in via + [park]:
+            last = self.arm.joints()
+            self.arm.follow(self.world, [last, target], max(0.3, float(np.max(np.abs(target - last))) / speed),
+                            self.frame_callback, settle=0.15 if target is park else 0.0)
+        return self._result("park", True, None, t0, {"rise_to": round(z, 3), "via": bool(via),
+                                                     "checked_clear": bool(clear)},
+                            obj=self._held_id if self.holding else None)
 
     # --- reporting (simulator truth: for checks and benchmarks, never for planning) ----------
     def _in_fingers(self) -> str | None:

@@ -35,7 +35,7 @@ def run(args: argparse.Namespace) -> int:
         return 0
     for key in ("trials", "graspable_trials", "grasp_success", "held_after_transfer", "place_error_median_m",
                 "place_error_p95_m", "pick_and_place_wall_s_median", "pick_and_place_cpu_s_median", "ik_success", "ik_median_ms", "fk_max_error",
-                "reach_fraction"):
+                "reach_fraction", "reach_fraction_vertical"):
         if key in out:
             print(f"{key}: {out[key]}")
     print(f"failures: {out['failures']}")
