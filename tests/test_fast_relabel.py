@@ -187,8 +187,10 @@ def _close(a, b, path="") -> list[str]:
     return [] if a == b else [f"{path}: {a!r} != {b!r}"]
 
 
-def test_likelihood_equals_the_torch_likelihood_on_random_scenes(grounder, arrays):
-    dense = 0
+def test_numpy_path_equals_the_torch_path_on_random_scenes(grounder, arrays):
+    """Per case: the likelihoods (every configuration), then the whole relabel result."""
+    dense, compared = 0, 0
+    outcomes: dict[str, int] = {}
     for seed in range(N_CASES):
         scene, program = _case(seed)
         cands = Candidates.from_scene(scene, 2)
@@ -197,48 +199,36 @@ def test_likelihood_equals_the_torch_likelihood_on_random_scenes(grounder, array
         a = ArrayLikelihood(arrays, scene, program, held=scene.held)
         dense += sum(not p["sparse"] for p in a._plan)
         c = configs.numpy()
-        assert np.allclose(a.log_prob(c), t.log_prob(configs).numpy(), atol=1e-5), seed
+        lt, la = t.log_prob(configs).numpy(), a.log_prob(c)
+        assert np.allclose(la, lt, atol=1e-5), seed
         assert np.allclose(a.log_q(c), t.log_q(configs).numpy(), atol=1e-5), seed
         assert np.allclose(a.occupied_mass(c), t.occupied_mass(configs).numpy(), atol=1e-5), seed
         for x, y in zip(a.referent_probabilities(c), t.referent_probabilities(configs)):
             assert np.allclose(x, y.numpy(), atol=1e-5), seed
-        if seed % 4:
-            continue
-        # the float64 twins agree far closer
-        t64 = GroundingLikelihood(grounder, scene, program, held=scene.held, dtype=torch.float64)
-        a64 = ArrayLikelihood(arrays, scene, program, held=scene.held, dtype=np.float64)
-        assert np.allclose(a64.log_prob(c), t64.log_prob(configs).numpy(), atol=1e-9), seed
-    assert dense > 0  # expressions off the sparse form (a generic "object" with a relation) were met
+        if seed % 4 == 0:  # the float64 twins agree far closer
+            t64 = GroundingLikelihood(grounder, scene, program, held=scene.held, dtype=torch.float64)
+            a64 = ArrayLikelihood(arrays, scene, program, held=scene.held, dtype=np.float64)
+            assert np.allclose(a64.log_prob(c), t64.log_prob(configs).numpy(), atol=1e-9), seed
 
-
-def _best_gap(post, cands, loglik) -> float:
-    """The log-joint gap between the MAP and the runner-up (ties: any of them is a MAP)."""
-    idx = cands.decode(torch.arange(cands.n_configurations))
-    lj = (loglik(cands.to_nouns(idx)).double() + cands.log_prior_of(idx)).sort(descending=True).values
-    return float(lj[0] - lj[1]) if len(lj) > 1 else math.inf
-
-
-def test_relabel_equals_the_torch_exact_path_on_random_scenes(grounder, arrays):
-    outcomes: dict[str, int] = {}
-    compared = 0
-    for seed in range(N_CASES):
-        scene, program = _case(seed)
-        lt = GroundingLikelihood(grounder, scene, program, held=scene.held)
-        want = relabel(scene, program, lt, grounder=grounder, method="exact", seed=seed)
-        got = relabel_fast(scene, program, arrays, seed=seed)
+        want = relabel(scene, program, t, grounder=grounder, method="exact", seed=seed)
+        got = relabel_fast(scene, program, arrays, seed=seed, likelihood=a)
         assert isinstance(got.posterior.marginals, np.ndarray)
         assert np.allclose(got.posterior.marginals, want.posterior.marginals.numpy(), atol=1e-5), seed
         assert got.posterior.log_evidence == pytest.approx(want.posterior.log_evidence, abs=1e-5)
-        if _best_gap(want.posterior, want.posterior.candidates, lt.log_prob) < 1e-4:
+        joint = np.sort(lt.astype(np.float64) + cands.log_prior_of(cands.decode(torch.arange(len(lt)))).numpy())[::-1]
+        if len(joint) > 1 and joint[0] - joint[1] < 1e-4:
             continue  # a tie in float32: either configuration is a MAP (counted below)
         compared += 1
         assert list(got.posterior.map_index) == want.posterior.map_index.tolist(), seed
-        a, b = got.to_json(), want.to_json()
-        a.pop("seconds"), b.pop("seconds")
-        assert not _close(a, b), (seed, _close(a, b))
-        outcomes[b["outcome"]] = outcomes.get(b["outcome"], 0) + 1
+        da, db = got.to_json(), want.to_json()
+        da.pop("seconds"), db.pop("seconds")
+        assert not _close(da, db), (seed, _close(da, db))
+        outcomes[db["outcome"]] = outcomes.get(db["outcome"], 0) + 1
         outcomes["relabelled"] = outcomes.get("relabelled", 0) + bool(want.relabelled)
         outcomes["question"] = outcomes.get("question", 0) + bool(want.clarification)
+    print(f"\n{N_CASES} cases: {compared} compared in full (the rest float32 ties of the MAP), "
+          f"{dense} dense expressions, outcomes {outcomes}")  # shown with -s
+    assert dense > 0  # expressions off the sparse form (a generic "object" with a relation) were met
     assert compared >= 0.9 * N_CASES
     # the set covers every kind of answer
     assert outcomes.get("grounded", 0) and outcomes.get("no referent", 0) and outcomes.get("nothing held", 0)
