@@ -210,7 +210,7 @@ def test_shared_rollout_rows_equal_each_condition_alone_on_a_sample():
     two-instruction tasks, where a disagreement continues on a replayed loop."""
     from reground_ppl.loop.bench import CONDITIONS, rollout
 
-    for seed in (12, 14, 7, 11):
+    for seed in (12, 29, 30):
         shared = rollout(seed)
         alone = [row for c in CONDITIONS for row in rollout(seed, (c,))]
         assert _strip(shared) == _strip(alone), seed

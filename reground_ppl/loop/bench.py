@@ -118,6 +118,14 @@ def _decision_key(report, revisions: bool = False) -> str:
         return "answer"
     steps = [{k: v for k, v in s.items() if k in ("action", "target", "object", "reference", "relation", "position")}
              for s in report.grounding["steps"]]
+    # the arm plans a grasp from the held anchor's label too (a rim for a vessel, a neck for a bottle)
+    scene = {a.id: a for a in getattr(report, "_scene").anchors}
+    for st in steps:
+        aid = st.get("target") or st.get("object")
+        if aid in report.revised:
+            st["label"] = report.revised[aid]["after"]
+        elif aid in scene:
+            st["label"] = scene[aid].top_label
     doc: dict = {"steps": steps}
     if revisions:
         doc["revised"] = {a: v["posterior"] for a, v in report.revised.items()}

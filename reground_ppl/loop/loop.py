@@ -256,8 +256,9 @@ class ClosedLoop:
         if report.answer is None:
             for aid, v in report.revised.items():
                 self.anchoring.revise(aid, v["posterior"])
-            report.actions = self._act(report.grounding, getattr(report, "_scene", None) or self.scene(),
-                                       park=perceive)
+            # the arm acts on the revised beliefs (a grasp is planned from the anchor's label too)
+            scene = self.scene() if report.revised or getattr(report, "_scene", None) is None else report._scene
+            report.actions = self._act(report.grounding, scene, park=perceive)
             self._still()
             if perceive:
                 self.perceive()
