@@ -58,6 +58,9 @@ class ArmConfig:
     comfort: tuple[float, ...] = COMFORT_HANGING
     opening: float = 0.08  # the Panda hand's largest opening (m)
     finger_force: float = 20.0  # N per finger
+    # N per finger for a rim or neck grasp (the object hangs off a small contact and swings): 70 N
+    # in all, the Panda hand's continuous force; a bottle's neck grasp tilts half as much as at 20 N
+    hanging_force: float = 35.0
     pregrasp: float = 0.10  # above the grasp (m)
     transfer_clearance: float = 0.06  # the held object's bottom above the tallest obstacle (m)
     release_height: float = 0.01  # the held object's bottom above its support at release (m)
@@ -125,6 +128,7 @@ class Robot:
         self._tilt = 0.0  # the hand's lean at the grasp, kept until the release
         self._roll = 0.0  # and its roll (a rim grasp on a sloping wall)
         self._seen: list[Obstacle] = []  # the obstacles of the last look (for the fold to the park)
+        self._last_look: list | None = None  # the percepts of the last pick's look
 
     def close(self) -> None:
         self.checker.close()
@@ -132,8 +136,9 @@ class Robot:
     # --- proprioception ---------------------------------------------------------------------
     @property
     def holding(self) -> bool:
-        """Fingers closed on something: commanded shut but held apart by more than 5 mm."""
-        return self.arm.finger_cmd < 0.01 and self.arm.finger_width() > 0.005
+        """Fingers closed on something: commanded shut but held apart by more than 2 mm (a small
+        bowl's wall is 3.2 mm thick; shut on nothing they read 0)."""
+        return self.arm.finger_cmd < 0.01 and self.arm.finger_width() > 0.002
 
     def gripper_position(self) -> np.ndarray:
         """The held object's estimated centre from forward kinematics (no simulator truth): the
@@ -273,6 +278,7 @@ class Robot:
             raise ActionError(f"pick {anchor.id!r}: the gripper already holds an object")
         t0 = self.world.time
         footprints = self.look()
+        self._last_look = footprints
         if footprint is None:
             footprint = self._match([anchor], footprints)[0]
         if footprint is None:  # hidden behind another object: look closer
@@ -342,7 +348,8 @@ class Robot:
         self._go([q_pre], 0.0)
         self.arm.gripper(self.world, grasp.opening, 40.0, 0.2, self.frame_callback, least=0.0)
         self._go(down, float(np.linalg.norm(pre - g)))
-        self.arm.gripper(self.world, 0.0, self.config.finger_force, 0.6, self.frame_callback, least=0.15)
+        force = self.config.hanging_force if grasp.kind in ("rim", "neck") else self.config.finger_force
+        self.arm.gripper(self.world, 0.0, force, 0.6, self.frame_callback, least=0.15)
         self._grasp = grasp
         self._grasp_offset = float(g[2])  # the object stood on the table: its bottom at z = 0
         self._grasp_xy_offset = (footprint.x - float(g[0]), footprint.y - float(g[1]))
@@ -391,7 +398,11 @@ class Robot:
         if not self.holding:
             self._grasp = None
             return self._result("place", False, "slipped", t0, {"finger_width": round(self.arm.finger_width(), 4)})
-        footprints = self.look()
+        # a fresh look with the arm parked out of view; else the arm (and what it holds) would be
+        # percepts among the others: the look of the pick then, when it was parked (the robot has
+        # moved nothing else since)
+        parked = float(np.max(np.abs(self.arm.joints() - np.array(self.config.park)))) < 0.05
+        footprints = self.look() if parked or self._last_look is None else self._last_look
         others = [a for a in others if self._held_id is None or not _same(a, self.gripper_position())]
         obstacles = self._obstacles(others, footprints)
         self.checker.set_obstacles(obstacles)
