@@ -45,6 +45,9 @@ COMFORT_HANGING = (0.0, -1.4, 0.0, -0.5, 0.0, 2.2, 0.785)
 # hanging base straight down runs out of reach (a ~6 cm disc at table height), 0.1 rad covers it
 TILTS = (0.0, 0.1, -0.1, 0.2, -0.2)
 PLACE_GAP = 0.02  # between the placed object's footprint and the others' (m)
+# where the hand, pointing down, waits with an object out of the camera's view (the view's top
+# edge passes 0.33 m above the table's far side, x = 0.75)
+CARRY = np.array([0.75, 0.0, 0.58])
 # obstacles this near (m, between footprints) the grasped object set the height it is lifted to
 NEAR = 0.10
 
@@ -205,11 +208,24 @@ class Robot:
         """Joint paths from ``a`` to ``b`` to check in turn: straight, or with the elbow folded
         while the shoulder swings (from the park behind the hanging base to the front, joint 2
         passes straight down: stretched, the arm sweeps the table under the base)."""
-        tuck = self.arm.lower[3] + 0.05
         ta, tb = a.copy(), b.copy()
-        ta[3] = tb[3] = tuck
+        ta[3] = tb[3] = self.arm.lower[3] + 0.05
         return [self._joint_path(a, b, 24),
                 self._joint_path(a, ta, 8) + self._joint_path(ta, tb, 16) + self._joint_path(tb, b, 8)]
+
+    def _tucked(self, q: np.ndarray) -> np.ndarray:
+        """``q`` with the elbow folded to its limit, the wrist (joint 6) turned to keep the hand's
+        pointing as it was: a held object is not swung about (chosen by forward kinematics)."""
+        z0 = self.kin.fk(q).rotation[:, 2]
+        best, out = -2.0, q
+        for k6 in np.linspace(-2.5, 2.5, 51):
+            t = q.copy()
+            t[3] = self.arm.lower[3] + 0.05
+            t[5] = float(np.clip(q[5] + k6 * (t[3] - q[3]) if t[3] != q[3] else q[5], self.arm.lower[5], self.arm.upper[5]))
+            c = float(self.kin.fk(t).rotation[:, 2] @ z0)
+            if c > best:
+                best, out = c, t
+        return out
 
     @staticmethod
     def _joint_path(a: np.ndarray, b: np.ndarray, n: int = 16) -> list[np.ndarray]:
@@ -401,7 +417,8 @@ class Robot:
         # a fresh look with the arm parked out of view; else the arm (and what it holds) would be
         # percepts among the others: the look of the pick then, when it was parked (the robot has
         # moved nothing else since)
-        parked = float(np.max(np.abs(self.arm.joints() - np.array(self.config.park)))) < 0.05
+        parked = float(np.max(np.abs(self.arm.joints() - np.array(self.config.park)))) < 0.05 or \
+            float(np.linalg.norm(self.kin.fk(self.arm.joints()).translation - CARRY)) < 0.02
         footprints = self.look() if parked or self._last_look is None else self._last_look
         others = [a for a in others if self._held_id is None or not _same(a, self.gripper_position())]
         obstacles = self._obstacles(others, footprints)
@@ -533,6 +550,23 @@ class Robot:
         here = M.translation
         yaw = _yaw_of(M)
         park = np.array(self.config.park)
+        if self.holding:
+            # holding, the hand stays pointing down (the object hangs as it was grasped; folded up
+            # behind the base it would turn over and fall out): high over the table's far side,
+            # above the camera's view
+            # (yaw or a half turn, the object turns with the hand: the posture whose elbow stays
+            # highest, which keeps the arm above the view's top edge)
+            best = None
+            for y in (yaw, yaw + math.pi):
+                try:
+                    c = self._ik(CARRY, y, np.array(self.config.comfort), self._tilt, self._roll)
+                except _Unreachable:
+                    continue
+                low = min(self.kin.frames(c)[n].translation[2] for n in ("panda_link3", "panda_link4", "panda_link5"))
+                if best is None or low > best[0]:
+                    best = (low, c)
+            if best is not None:
+                park = best[1]
         bx, by = self.config.base_position[:2]
         choice = None
         for z in sorted({max(float(here[2]), 0.3), 0.38}):
@@ -545,10 +579,7 @@ class Robot:
             # straight to the park posture, or with the elbow folded first: the park lies behind the
             # hanging base, and the shoulder swinging the stretched arm back sweeps the table
             # under the base (joint 2 passes straight down)
-            tucked = np.array([top[0], top[1], top[2], self.arm.lower[3] + 0.05, top[4], top[5], top[6]])
-            tucked_park = park.copy()
-            tucked_park[3] = tucked[3]
-            for via in ([], [tucked, tucked_park]):
+            for via in ([], [self._tucked(top), self._tucked(park)]):
                 legs = [top] + via + [park]
                 fold = [x for a, b_ in zip(legs[:-1], legs[1:]) for x in self._joint_path(a, b_, 16)]
                 clear = self.checker.clear_path(fold) and self._carried_clear(fold, self._seen)
