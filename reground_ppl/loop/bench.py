@@ -19,11 +19,12 @@ the true object), the grasp, the place, another object disturbed (knocked over o
 table while the commands were carried out). The truth is read here only, never by the loop.
 
 The conditions share what is equal (:func:`_table_rows`): all decide on one built and perceived
-table, and each distinct decision (the commands it gives the robot, and before a later instruction
-the revisions it writes) is carried out once — equal commands on the same seeded world give the
+table, each with its own beliefs, and each distinct decision (the commands it gives the robot on
+the scene the arm reads) is carried out once — equal commands on the same seeded world give the
 same final state — so conditions that agree share one physics run (a condition's row still carries
-its own reasoning, and the seconds of the run it shares); a disagreement continues on a fresh loop
-replayed to the shared state. A row equals the row of that condition rolled out alone (tested).
+its own reasoning and revisions, and the seconds of the run it shares); a disagreement continues on
+a fresh loop replayed to the shared state. A row equals the row of that condition rolled out alone
+(tested).
 
 Rollouts are independent and a pure function of their seed, so :func:`run_bench` maps them
 serially or on Ray (``ray.init()`` locally, ``address`` for a cluster; one CPU per task) and gets
@@ -42,6 +43,7 @@ from typing import Callable, Iterable
 import numpy as np
 
 from ..errors import ParseError, SimulationError
+from .loop import replay_beliefs
 from .tasks import LIFTED, Task, bench_table, make_task, satisfied, visible_ids
 
 __all__ = ["CONDITIONS", "STAGES", "rollout", "run_bench", "summarise", "write_results", "table_seeds",
@@ -111,9 +113,10 @@ def _setup(loop, condition: str, truth_cat: dict[str, str]) -> None:
     loop.configure({"oracle": "full"}.get(condition, condition), oracle if condition == "oracle" else None)
 
 
-def _decision_key(report, revisions: bool = False) -> str:
-    """What a decision makes the robot do (and, with ``revisions``, what it writes into the anchors):
-    equal keys on equal states give equal states after (the world and the loop are deterministic)."""
+def _decision_key(report) -> str:
+    """What a decision makes the robot do, and everything of the scene the arm reads (the anchors'
+    ids, positions and shape words; the acted-on anchor's label): equal keys on equal worlds give
+    equal worlds after (the world and the arm are deterministic)."""
     if report.answer is not None:
         return "answer"
     steps = [{k: v for k, v in s.items() if k in ("action", "target", "object", "reference", "relation", "position")}
@@ -126,10 +129,17 @@ def _decision_key(report, revisions: bool = False) -> str:
             st["label"] = report.revised[aid]["after"]
         elif aid in scene:
             st["label"] = scene[aid].top_label
-    doc: dict = {"steps": steps}
-    if revisions:
-        doc["revised"] = {a: v["posterior"] for a, v in report.revised.items()}
+    shapes = {a.id: max(a.attribute("shape").items(), key=lambda kv: kv[1])[0] if a.attribute("shape") else None
+              for a in scene.values()}
+    doc: dict = {"steps": steps, "anchors": [[i, list(a.position), shapes[i]] for i, a in sorted(scene.items())]}
     return json.dumps(doc, sort_keys=True)
+
+
+def _copy_beliefs(anchoring):
+    """An independent copy of an anchoring system's state (its learned matcher shared, not copied)."""
+    import copy
+
+    return copy.deepcopy(anchoring, {id(anchoring.match): anchoring.match})
 
 
 def _poses(loop) -> dict:
@@ -150,14 +160,17 @@ def _table_rows(table_seed: int, objects, task: Task, conditions: tuple[str, ...
                 build_seconds: float) -> list[dict]:
     """Every condition on one table, sharing what is equal.
 
-    The conditions start on one built and perceived table. At each instruction every condition of a
-    branch (conditions whose histories are equal) decides on the branch's loop; the conditions
-    whose decisions agree — the same commands to the robot and, before a later instruction, the
-    same revisions — stay one branch and their decision is carried out once; a disagreement splits
-    the branch, and each new branch continues on a fresh loop replayed to the shared state (:func:`_replay`;
-    its decision is checked to be the one taken on the original). Equal commands on equal
-    deterministic states give equal final states, so each condition's row is the one a rollout of it
-    alone gives (``tests/test_loop.py`` compares both). The table is perceived again only before a
+    The conditions start on one built and perceived table. Each condition keeps its own beliefs
+    (a copy of the anchoring system: revisions differ between conditions), the world is shared. At
+    each instruction every condition of a branch (conditions whose physical histories are equal)
+    decides on the branch's world with its own beliefs; the conditions whose decisions agree — the
+    same commands to the robot, the same scene as the arm reads it (:func:`_decision_key`) — stay
+    one branch and their decision is carried out once, the others' beliefs brought through the same
+    execution (:func:`~.loop.replay_beliefs`: their own revisions, the same frames); a disagreement
+    splits the branch, and each new branch continues on a fresh loop replayed to the shared state
+    (:func:`_replay`; its decision is checked to be the one taken on the original). Equal commands on
+    equal deterministic worlds give equal final worlds, so each condition's row is the one a rollout
+    of it alone gives (``tests/test_loop.py`` compares both). The table is perceived again only before a
     later instruction; success is judged on the simulator's state. ``base`` is the built table
     (closed here)."""
     match = truth_matching(base)
@@ -169,6 +182,9 @@ def _table_rows(table_seed: int, objects, task: Task, conditions: tuple[str, ...
     final: dict[str, dict] = {}
     parse_failed: set[str] = set()
     opened = [base]
+    beliefs = {c: base.anchoring for c in conditions}
+    if len(task.instructions) > 1:  # later instructions read the beliefs the earlier ones revised
+        beliefs.update({c: _copy_beliefs(base.anchoring) for c in conditions[1:]})
     try:
         branches = [(base, list(conditions))]
         for k, text in enumerate(task.instructions):
@@ -178,6 +194,7 @@ def _table_rows(table_seed: int, objects, task: Task, conditions: tuple[str, ...
                 decided = {}
                 try:
                     for c in conds:
+                        loop.anchoring = beliefs[c]
                         _setup(loop, c, truth_cat)
                         decided[c] = loop.decide(text)
                 except ParseError:  # the parse does not depend on the condition
@@ -186,21 +203,28 @@ def _table_rows(table_seed: int, objects, task: Task, conditions: tuple[str, ...
                     continue
                 split: dict[str, list[str]] = {}
                 for c in conds:
-                    split.setdefault(_decision_key(decided[c], revisions=not last), []).append(c)
+                    split.setdefault(_decision_key(decided[c]), []).append(c)
                 # the other branches' loops are replayed before this one acts
                 targets = [(loop, decided[split_conds[0]]) for split_conds in list(split.values())[:1]]
                 for key, split_conds in list(split.items())[1:]:
                     fresh = _replay(table_seed, objects, frames, list(task.instructions[:k]), split_conds[0], truth_cat)
                     opened.append(fresh)
+                    beliefs[split_conds[0]] = fresh.anchoring
                     _setup(fresh, split_conds[0], truth_cat)
                     again = fresh.decide(text)
-                    if _decision_key(again, revisions=not last) != key:
+                    if _decision_key(again) != key:
                         raise SimulationError(f"table {table_seed}: a replayed loop decided otherwise ({text!r})")
                     targets.append((fresh, again))
                 for (target, report), split_conds in zip(targets, split.values()):
                     t1 = time.perf_counter()
+                    target.anchoring = beliefs[split_conds[0]]
                     _setup(target, split_conds[0], truth_cat)
+                    target.belief_log = [] if not last else None
                     target.execute(report, perceive=not last)
+                    for c in split_conds[1:]:
+                        if not last:
+                            replay_beliefs(beliefs[c], decided[c].revised, target.belief_log)
+                    target.belief_log = None
                     acted = time.perf_counter() - t1
                     for c in split_conds:
                         mine = decided[c]
@@ -451,7 +475,7 @@ def merge_results(dirs: list[str]) -> tuple[list[dict], dict]:
         if not isinstance(part, list) or any(not isinstance(r, dict) or set(COLUMNS) - set(r) for r in part):
             raise SimulationError(f"merge: {d}/rows.json: not a list of benchmark rows")
         chunks.append({"dir": d, "seed": info.get("seed"), "first": info.get("first", 0), "tables": info.get("tables"),
-                       "wall_seconds": info.get("wall_seconds")})
+                       "wall_seconds": info.get("wall_seconds"), "code": info.get("code")})
         rows.extend(part)
     if len({c["seed"] for c in chunks}) > 1:
         raise SimulationError(f"merge: the chunks come from different run seeds {sorted({str(c['seed']) for c in chunks})}")

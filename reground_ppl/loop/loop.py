@@ -40,7 +40,7 @@ from ..anchoring.scene import Anchor, Scene
 from ..anchoring.system import AnchoringSystem, StepResult
 from ..errors import SimulationError
 
-__all__ = ["ClosedLoop", "StepReport", "MODES", "FRAME_DT", "anchor_rows", "PARK_POSITION", "arm_config"]
+__all__ = ["ClosedLoop", "StepReport", "MODES", "FRAME_DT", "anchor_rows", "PARK_POSITION", "arm_config", "replay_beliefs"]
 
 MODES = ("full", "perception_only", "paper_eq13")
 FRAME_DT = 0.2  # seconds between perceived frames (5 Hz, as the anchoring benchmark)
@@ -152,6 +152,7 @@ class ClosedLoop:
         self._frame_no = 0
         self._rest_z: dict[str, float] = {}  # a held anchor's centre height when it stood on the table
         self._unparked = False  # the arm acted since it last parked
+        self.belief_log: list[tuple] | None = None  # when a list: what execute did to the anchoring system
 
     # --- life cycle -------------------------------------------------------------------------------
     def __enter__(self) -> "ClosedLoop":
@@ -172,6 +173,7 @@ class ClosedLoop:
             self._follow_held()
             frame = self.world.render(Lighting())
             obs = self.perceiver.perceive(frame.rgb, frame.depth, t=self.t, seed=self._frame_no)
+            self._note("step", obs, self.t)
             self.last_step = self.anchoring.step(obs, self.t)
             self.last_frame, self.last_observations = frame, obs
             for o, aid in zip(obs, self.last_step.assignment):
@@ -182,18 +184,23 @@ class ClosedLoop:
 
     def _follow_held(self) -> None:
         """Proprioception: the held anchor is where forward kinematics says the gripper holds it."""
-        if self.held is None or self.held not in self.anchoring.anchors:
+        if self.held is None:
             return
-        rec = self.anchoring.anchors[self.held]
-        _reset_tracker(rec, self.robot.gripper_position(), self.t)
+        position = self.robot.gripper_position()
+        self._note("reset", self.held, tuple(float(v) for v in position), self.t)
+        if self.held in self.anchoring.anchors:
+            _reset_tracker(self.anchoring.anchors[self.held], position, self.t)
 
     def _still(self) -> None:
         """After the arm acted: what it did not carry has not moved by itself, so the trackers'
         velocity estimates (noise, over three frames) are not extrapolated over the seconds the
         action took; positions stay, and the grown covariance widens the gate for re-acquisition."""
-        for aid, rec in self.anchoring.anchors.items():
-            if aid != self.held:
-                rec.tracker.kf.x[[1, 3, 5]] = 0.0
+        self._note("still", self.held)
+        _hold_still(self.anchoring, self.held)
+
+    def _note(self, *op) -> None:
+        if self.belief_log is not None:
+            self.belief_log.append(op)
 
     def perceived_scene(self) -> Scene:
         """The anchoring system's world model, with what the robot holds."""
@@ -359,12 +366,37 @@ class ClosedLoop:
         self.t += float(res.seconds_simulated)
         if not self.robot.holding:
             spot = res.detail.get("place_position") or res.detail.get("spot") or step["position"]
+            z = self._rest_z.get(aid, float(anchors[aid].position[2]))
+            self._note("reset", aid, (float(spot[0]), float(spot[1]), z), self.t)
             if aid in self.anchoring.anchors:
-                z = self._rest_z.get(aid, float(anchors[aid].position[2]))
                 _reset_tracker(self.anchoring.anchors[aid], (float(spot[0]), float(spot[1]), z), self.t)
             self.held = None
         self._unparked = True
         return _record(res, aid)
+
+
+def _hold_still(anchoring: AnchoringSystem, held: str | None) -> None:
+    for aid, rec in anchoring.anchors.items():
+        if aid != held:
+            rec.tracker.kf.x[[1, 3, 5]] = 0.0
+
+
+def replay_beliefs(anchoring: AnchoringSystem, revised: dict[str, dict], log: list[tuple]) -> None:
+    """Bring another copy of the anchoring system through an :meth:`ClosedLoop.execute` recorded
+    in ``log`` (``belief_log``): its own revisions first, then the same tracker resets, holds and
+    perceived frames. The world's part of the execution (the arm, the physics, the rendered frames)
+    is the same for every copy; so a copy ends as the loop's own would have, had it executed the
+    same commands with these revisions (a benchmark's conditions share one physics run)."""
+    for aid, v in revised.items():
+        anchoring.revise(aid, v["posterior"])
+    for op in log:
+        if op[0] == "step":
+            anchoring.step(op[1], op[2])
+        elif op[0] == "reset":
+            if op[1] in anchoring.anchors:
+                _reset_tracker(anchoring.anchors[op[1]], op[2], op[3])
+        else:
+            _hold_still(anchoring, op[1])
 
 
 def _reset_tracker(rec, position, t: float) -> None:
