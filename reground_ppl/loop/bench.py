@@ -474,8 +474,9 @@ def merge_results(dirs: list[str]) -> tuple[list[dict], dict]:
             raise SimulationError(f"merge: {d}: not a bench loop result folder ({exc.__class__.__name__})") from None
         if not isinstance(part, list) or any(not isinstance(r, dict) or set(COLUMNS) - set(r) for r in part):
             raise SimulationError(f"merge: {d}/rows.json: not a list of benchmark rows")
-        chunks.append({"dir": d, "seed": info.get("seed"), "first": info.get("first", 0), "tables": info.get("tables"),
-                       "wall_seconds": info.get("wall_seconds"), "code": info.get("code")})
+        chunks.append({"dir": os.path.basename(os.path.normpath(d)), "seed": info.get("seed"),
+                       "first": info.get("first", 0), "tables": info.get("tables"),
+                       "wall_seconds": info.get("wall_seconds"), "workers": info.get("workers"), "code": info.get("code")})
         rows.extend(part)
     if len({c["seed"] for c in chunks}) > 1:
         raise SimulationError(f"merge: the chunks come from different run seeds {sorted({str(c['seed']) for c in chunks})}")
@@ -490,5 +491,7 @@ def merge_results(dirs: list[str]) -> tuple[list[dict], dict]:
     wall = sum(float(c["wall_seconds"] or 0.0) for c in chunks)
     summary = summarise(rows, wall)
     summary.update({"seed": chunks[0]["seed"] if chunks else None, "chunks": chunks})
+    if len({c["workers"] for c in chunks}) == 1 and chunks[0]["workers"] is not None:
+        summary["workers"] = chunks[0]["workers"]
     return rows, summary
 
