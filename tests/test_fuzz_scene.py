@@ -14,8 +14,9 @@ from collections import Counter
 
 import pytest
 from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 
-from _fuzz import CORPUS, dumps, scene_doc, scene_text
+from _fuzz import CATEGORIES, CORPUS, dumps, scene_doc, scene_text, valid_position
 from reground_ppl.anchoring.scene import Scene, load_scene, parse_scene, save_scene
 from reground_ppl.cli import main
 from reground_ppl.errors import SceneError
@@ -70,11 +71,25 @@ def text_outcome(content, path, tmp) -> str:
     return "scene"
 
 
+@st.composite
+def valid_doc(draw) -> dict:
+    """A document the reader must accept: mixed into the draws so that every run, whatever
+    Hypothesis's generation does under load, also exercises the accepting path (save, read back)."""
+    n = draw(st.integers(1, 5))
+    anchors = []
+    for i in range(n):
+        cats = draw(st.lists(st.sampled_from(CATEGORIES), min_size=1, max_size=3, unique=True))
+        ws = [draw(st.floats(0.01, 1.0)) for _ in cats]
+        anchors.append({"id": f"o{i}", "position": draw(valid_position),
+                        "labels": {c: w / sum(ws) for c, w in zip(cats, ws)}})
+    return {"anchors": anchors}
+
+
 def _run_docs(n: int, tmp_path) -> Counter:
     counts: Counter = Counter()
 
     @settings(max_examples=n, **SETTINGS)
-    @given(scene_doc())
+    @given(st.one_of(scene_doc(), scene_doc(), scene_doc(), valid_doc()))
     def check(doc):
         counts[doc_outcome(doc, tmp_path / "saved.json")] += 1
 
