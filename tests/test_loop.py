@@ -251,3 +251,17 @@ def test_local_ray_workers_are_not_reniced(monkeypatch):
 
     monkeypatch.setattr(bench, "_ray_rollout", lambda *args: [{"nice": os.nice(0)}])
     assert bench.run_bench(1, workers=2) == [{"nice": os.nice(0)}]
+
+
+def test_closing_the_loop_disconnects_every_physics_client(resources):
+    """The world's client and the robot's collision checker's are both gone after close (a
+    benchmark worker builds hundreds of tables; an open checker held ~0.1 GB each)."""
+    import pybullet as p
+
+    from reground_ppl.perception.sim import random_scene
+
+    loop = _loop(random_scene(5, 4), 5, resources)
+    clients = [loop.world.client, loop.robot.checker.client]
+    assert all(p.isConnected(physicsClientId=c) for c in clients)
+    loop.close()
+    assert not any(p.isConnected(physicsClientId=c) for c in clients)

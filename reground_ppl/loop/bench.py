@@ -350,7 +350,9 @@ def run_bench(tables: int = 300, seed: int = 0, workers: int = 1, address: str |
         ray.init(address=address, **kwargs)
         started = True
     try:
-        remote = ray.remote(num_cpus=1)(_ray_rollout)
+        # a worker process is replaced after 50 tables: its memory stays bounded whatever a
+        # library keeps per table (the loop closes every physics client it opens)
+        remote = ray.remote(num_cpus=1, max_calls=50)(_ray_rollout)
         pending = {remote.remote(s, tuple(conditions), frames): k for k, s in enumerate(seeds)}
         results: dict[int, list[dict]] = {}
         while pending:

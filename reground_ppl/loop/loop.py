@@ -162,6 +162,11 @@ class ClosedLoop:
         self.close()
 
     def close(self) -> None:
+        """Disconnect the world's physics client and the robot's own (its collision checker's
+        kinematic copy): a benchmark worker builds hundreds of tables, each left open held ~0.1 GB."""
+        close_robot = getattr(self.robot, "close", None)
+        if close_robot is not None:
+            close_robot()
         self.world.close()
 
     # --- perception -------------------------------------------------------------------------------
