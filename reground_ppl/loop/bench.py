@@ -230,7 +230,8 @@ def _table_rows(table_seed: int, objects, task: Task, conditions: tuple[str, ...
                         mine = decided[c]
                         mine.actions, mine.held, mine.anchors = report.actions, report.held, report.anchors
                         reports[c].append(mine)
-                        seconds[c] += mine.wall_seconds - (acted if mine is report else 0.0) + acted
+                        # the acting condition's report timed the execution; the others add it
+                        seconds[c] += mine.wall_seconds + (0.0 if mine is report else acted)
                         if last:
                             final[c] = _poses(target)
                     if not last:

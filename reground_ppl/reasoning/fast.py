@@ -179,7 +179,7 @@ def fast_applicable(scene: Scene, top_k: int, budget: int = DEFAULT_BUDGET, meth
         return False
     n = 1
     for a in scene.anchors:
-        n *= min(top_k, len(a.prior(top_k)))
+        n *= len(a.prior(top_k))  # at most top_k labels
         if n > FAST_MAX:
             return False
     return n <= budget
