@@ -56,3 +56,106 @@ def test_trimmed_spacy_start_reads_the_same_tokens_tags_and_lemmas():
     assert out.returncode == 0, out.stderr
     doc = json.loads(out.stdout.strip().splitlines()[-1])
     assert doc == {"same": True, "pipes": True, "torch": False, "stand_in_left": False, "real_cli": True}, doc
+
+
+# --- the start-up cache of compiled regular expressions (language/regex_cache.py) ---------------
+
+import os  # noqa: E402
+import re  # noqa: E402
+
+from hypothesis import given  # noqa: E402
+from hypothesis import strategies as st  # noqa: E402
+
+from reground_ppl.language import regex_cache  # noqa: E402
+
+_ATOMS = st.sampled_from(["a", "b", r"\d", r"\w", r"\s", ".", "[a-c]", "[^x-z]", r"\.", "é", "[\u00a6\u00a9-\u00b0]",
+                          r"\p", "(?:ab|c)", "(x)", "(?P<n>y)", "^", "$", r"\b", "(?!q)", "(?<=a)"])
+_QUANT = st.sampled_from(["", "*", "+", "?", "{2}", "{1,3}", "*?", "+?"])
+_PATTERNS = st.lists(st.tuples(_ATOMS, _QUANT), min_size=1, max_size=6).map(lambda parts: "".join(a + q for a, q in parts))
+_FLAGS = st.sampled_from([0, re.IGNORECASE, re.MULTILINE | re.DOTALL, re.ASCII, re.VERBOSE])
+
+
+def _compiles(text: str, flags: int) -> bool:
+    try:
+        re.compile(text, flags)
+    except (re.error, OverflowError, RecursionError):
+        return False
+    return True
+
+
+@given(st.lists(st.tuples(_PATTERNS, _FLAGS), min_size=1, max_size=8), st.text(max_size=12))
+def test_regex_cache_rebuilds_exactly_what_re_compiles(patterns, text):
+    import tempfile
+    from pathlib import Path
+
+    patterns = [(p, f) for p, f in patterns if _compiles(p, f)]
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / "regex.json"
+        re.purge()
+        before = regex_cache.seed(None)  # nothing stored: the keys present now
+        originals = {(p, f): re.compile(p, f) for p, f in patterns}
+        assert regex_cache.record(path, before) == len(originals)
+        re.purge()
+        seeded = regex_cache.seed(path)
+        for (p, f), original in originals.items():
+            again = re.compile(p, f)  # served from re's cache, i.e. the rebuilt object
+            assert (str, p, f) in seeded and again is not original
+            assert again == original  # same text, flags and engine code
+            assert again.groupindex == original.groupindex and again.groups == original.groups
+            assert [m.span() for m in again.finditer(text)] == [m.span() for m in original.finditer(text)]
+        re.purge()
+
+
+def test_regex_cache_faults_mean_not_cached(tmp_path):
+    path = tmp_path / "regex.json"
+    re.purge()
+    base = regex_cache.seed(None)
+    re.compile("abc+d")
+    assert regex_cache.record(path, base) == 1
+    good = path.read_text()
+    doc = __import__("json").loads(good)
+    broken_code = {**doc, "patterns": [[*doc["patterns"][0][:3], [99999, 1, 2], *doc["patterns"][0][4:]]]}
+    for text in ("", "{", "\xff", "[]", '{"build": "other", "patterns": []}', '{"build": 1}', "[" * 100000,
+                 __import__("json").dumps(broken_code), __import__("json").dumps({**doc, "patterns": [["abc+d", 0]]})):
+        path.write_text(text)
+        re.purge()
+        assert regex_cache.seed(path) == regex_cache.seed(None)  # nothing seeded, no exception
+        assert (str, "abc+d", 0) not in re._cache
+    path.write_text(good)
+    re.purge()
+    assert (str, "abc+d", 0) in regex_cache.seed(path)
+    re.purge()
+    assert regex_cache.seed(tmp_path / "missing.json") == set(re._cache)
+    (tmp_path / "file").write_text("")  # a folder that is a file: not written, no exception
+    re.compile("zz+")
+    assert regex_cache.record(tmp_path / "file" / "under.json", set()) == 0
+
+
+CLI_SCRIPT = r"""
+import json, re
+from reground_ppl.cli import main
+from reground_ppl.language import regex_cache
+from reground_ppl.language.lexicon import nlp
+code = main(["parse", "put it on the plate to the left of the mug"])
+tok = nlp().tokenizer
+rules = [f.__self__ for f in (tok.prefix_search, tok.suffix_search, tok.infix_finditer)]
+print(json.dumps({"code": code, "seeded": [(str, r.pattern, 0) in regex_cache.LAST_SEEDED and re._cache.get((str, r.pattern, 0)) is r
+                                           for r in rules]}))
+"""
+
+
+def _cli(tmp_path, **env) -> dict:
+    run_env = {**os.environ, "REGROUND_CACHE": "0", "REGROUND_CACHE_DIR": str(tmp_path), **env}
+    out = subprocess.run([sys.executable, "-c", CLI_SCRIPT], capture_output=True, text=True, cwd=ROOT, env=run_env)
+    assert out.returncode == 0, out.stderr
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+def test_cli_parse_records_then_uses_the_compiled_tokenizer_rules(tmp_path):
+    assert _cli(tmp_path) == {"code": 0, "seeded": [False] * 3}  # the first start compiles and records
+    files = list(tmp_path.glob("regex-*.json"))
+    assert len(files) == 1 and not list(tmp_path.glob("parse-*.json"))  # REGROUND_CACHE=0: no answers kept
+    assert _cli(tmp_path) == {"code": 0, "seeded": [True] * 3}  # the next one is served the stored code
+    off = tmp_path / "off"
+    assert _cli(off, REGROUND_START_CACHE="0") == {"code": 0, "seeded": [False] * 3}
+    assert not off.exists()

@@ -26,7 +26,7 @@ from pathlib import Path
 
 from .program import Program
 
-__all__ = ["parse_cached", "cache_path", "MAX_ENTRIES"]
+__all__ = ["parse_cached", "cache_path", "cache_dir", "MAX_ENTRIES"]
 
 MAX_ENTRIES = 2000
 _SOURCES = ("parse.py", "lexicon.py", "program.py")
@@ -49,13 +49,19 @@ def _digest() -> str:
     return h.hexdigest()[:16]
 
 
+def cache_dir() -> Path:
+    """The folder of the project's caches (``$REGROUND_CACHE_DIR``, else ``$XDG_CACHE_HOME`` or
+    ``~/.cache``, then ``reground-ppl``)."""
+    base = os.environ.get("REGROUND_CACHE_DIR") or os.path.join(
+        os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache"), "reground-ppl")
+    return Path(base)
+
+
 def cache_path() -> Path | None:
     """Where the cache lives, or ``None`` when it is turned off."""
     if os.environ.get("REGROUND_CACHE", "1").strip() == "0":
         return None
-    base = os.environ.get("REGROUND_CACHE_DIR") or os.path.join(
-        os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache"), "reground-ppl")
-    return Path(base) / f"parse-{_digest()}.json"
+    return cache_dir() / f"parse-{_digest()}.json"
 
 
 def _read(path: Path) -> dict:
@@ -64,6 +70,29 @@ def _read(path: Path) -> dict:
     except (OSError, ValueError, RecursionError):
         return {}
     return doc if isinstance(doc, dict) else {}
+
+
+def _parse_starting_spacy(text) -> Program:
+    """:func:`~.parse.parse_instruction`; when spaCy is not yet started, its start-up runs with
+    the compiled-pattern cache (:mod:`.regex_cache`), recorded afterwards if it missed any."""
+    import sys
+
+    from .parse import parse_instruction
+
+    if "spacy" in sys.modules:
+        return parse_instruction(text)
+    from ..errors import RegroundError
+    from . import regex_cache
+
+    path = regex_cache.regex_cache_path()
+    seeded = regex_cache.seed(path)
+    try:
+        program = parse_instruction(text)
+    except RegroundError:  # spaCy has started all the same
+        regex_cache.record(path, seeded)
+        raise
+    regex_cache.record(path, seeded)
+    return program
 
 
 def parse_cached(text: str) -> Program:
@@ -76,9 +105,7 @@ def parse_cached(text: str) -> Program:
             return Program.from_json(hit)
         except (ValueError, TypeError, AttributeError, RecursionError):  # an altered entry: parse again
             pass
-    from .parse import parse_instruction
-
-    program = parse_instruction(text)
+    program = _parse_starting_spacy(text)
     if path is not None:
         entries.pop(text, None)
         entries[text] = program.to_json()

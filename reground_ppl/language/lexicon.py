@@ -191,6 +191,14 @@ def _register_bare_tokenizer(spacy) -> None:
         spacy.registry.tokenizers.register(BARE_TOKENIZER, func=_bare_tokenizer)
 
 
+# Serialization fields of the model left on disk. "strings" is the vocabulary's string table
+# (84,780 strings, 1.1 MB of JSON: 0.15 s of the load): it maps hashes back to text for strings the
+# pipeline has not made itself, and the parser reads only what the pipeline makes — a token's text,
+# tag, POS and lemma are added to the table as they are set — so the table starts empty (~460
+# strings: labels, rules). tests/test_cold_start.py compares every field read with spaCy's own load.
+_UNREAD = ("strings",)
+
+
 @lru_cache(maxsize=2)
 def nlp(parser: bool = False):
     """The spaCy pipeline, loaded once: only :data:`PIPES` (``parser=True`` adds the dependency
@@ -201,7 +209,7 @@ def nlp(parser: bool = False):
     spacy = _import_spacy()
     _register_bare_tokenizer(spacy)
     try:
-        model = spacy.load(SPACY_MODEL, exclude=["ner"] if parser else ["ner", "parser", "senter"],
+        model = spacy.load(SPACY_MODEL, exclude=["ner", *_UNREAD] if parser else ["ner", "parser", "senter", *_UNREAD],
                            config={"nlp": {"tokenizer": {"@tokenizers": BARE_TOKENIZER}}})
     except OSError as exc:  # pragma: no cover - installation fault
         raise ParseError(f"spaCy model {SPACY_MODEL!r} is not installed (pip install -r requirements-lock.txt): {exc}") from None
