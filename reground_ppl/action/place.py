@@ -1,13 +1,35 @@
-"""Where to put the held object down: the nearest free spot to the commanded position that still
-satisfies the instruction's relation.
+r"""Where to put the held object down: the nearest free spot to the commanded position that still
+satisfies the instruction's relation, with room for the hand that sets it down.
 
 Candidates lie on rings of 1 cm steps around the commanded point ``p`` (nearest first). A spot
 ``s`` is **free** when the held object's footprint disc (radius ``r``) keeps a gap ``g`` from every
-other anchor's disc, ``‖s − o_j‖ ≥ r + r_j + g``, and stays inside the placement area. With a
-directional relation (unit direction ``u`` of the vocabulary) to a reference at ``o_ref``, the spot
-must stay on the relation's side and within its 45° cone: ``(s − o_ref)·u > 0`` and
-``|(s − o_ref) × u| ≤ (s − o_ref)·u``; with a proximity relation ("next to", "near") within
-``max(1.5 ‖p − o_ref‖, r + r_ref + 10 cm)`` of the reference.
+other anchor's disc, ``‖s − o_j‖ ≥ r + r_j + g``, and stays inside the placement area.
+
+**Relations, in metres.** A directional relation (unit direction ``u`` of the vocabulary) to a
+reference at ``o_ref`` holds for a point at offset ``d = s − o_ref`` when it lies in the relation's
+90° wedge and band (:func:`in_direction`):
+
+.. math:: a = d \cdot u,\qquad c = |d \times u|,\qquad
+          A_0 \le a \le A_1,\qquad c \le a
+
+with :data:`DIRECTION_BAND` ``(A_0, A_1) = (3, 25)`` cm — the grid semantics' "direction" kind
+(:func:`reground_ppl.grounding.semantics.holds`: at least one 5 cm cell along ``u``, the
+perpendicular offset no larger than the one along it) in metres, and the rule the closed-loop
+benchmark judges a place by (:func:`reground_ppl.loop.tasks.relation_holds_m` calls it, so the
+planner and the judge share one definition). A spot is chosen only where the relation holds with
+:data:`RELATION_MARGIN` to spare, ``A_0 + m ≤ a ≤ A_1 − m`` and ``(a − c)/√2 ≥ m`` (every point
+within ``m`` of the spot is inside the wedge): the reference is perceived ~1.5 cm off the truth at
+worst and the object may roll a little after its release. A proximity relation ("next to",
+"near") holds within ``max(1.5 ‖p − o_ref‖, r_ref + 10 cm)`` of the reference.
+
+**The hand.** Setting the object down brings the Panda hand to the table around the grasp point
+(TCP): its body spans ``±`` :data:`HAND_HALF_LONG` along the fingers' opening axis and
+``±`` :data:`HAND_HALF_WIDE` across it, its underside :data:`HAND_BELOW` above the TCP; the open
+fingers reach ``opening/2 +`` :data:`FINGER_BEYOND` along the axis, :data:`FINGER_BELOW` under the
+TCP (measured on the URDF's collision shapes). A neighbour whose top rises above a part's underside
+must keep ``gap`` from that part's rectangle (:func:`hand_clear`): a tall object 7–11 cm from the
+spot along the opening axis is otherwise knocked over by the descending hand (the benchmark's
+``disturbed`` failures). With a :class:`Hand`, :func:`free_spots` yields only spots that clear it.
 """
 
 from __future__ import annotations
@@ -20,49 +42,110 @@ import numpy as np
 from ..frame import DEFAULT_WORKSPACE, Workspace
 from ..vocabulary import vocabulary
 
-__all__ = ["Disc", "free_spot", "free_spots", "satisfies"]
+__all__ = ["Disc", "Hand", "free_spot", "free_spots", "satisfies", "in_direction", "hand_clear",
+           "DIRECTION_BAND", "RELATION_MARGIN", "HAND_HALF_LONG", "HAND_HALF_WIDE", "HAND_BELOW",
+           "FINGER_BEYOND", "FINGER_HALF_WIDE", "FINGER_BELOW"]
+
+DIRECTION_BAND = (0.03, 0.25)  # m along a direction relation's axis (the grid's ≥ 1 cell, in metres)
+RELATION_MARGIN = 0.015  # m a chosen spot keeps inside the relation's region
+# the Panda hand in its grasp frame (AABBs of pybullet's panda.urdf collision shapes, top-down):
+HAND_HALF_LONG = 0.108  # hand body, along the fingers' opening axis (measured −0.104 … +0.108)
+HAND_HALF_WIDE = 0.037  # … across it (±0.036)
+HAND_BELOW = 0.035  # its underside above the TCP
+FINGER_BEYOND = 0.031  # a finger's outer face beyond half the opening (0.070 at a 0.08 m opening)
+FINGER_HALF_WIDE = 0.015
+FINGER_BELOW = 0.012  # the finger tips under the TCP
 
 
 @dataclass(frozen=True)
 class Disc:
+    """A footprint: centre, radius and (for the hand's clearance) height; unknown height = tall."""
     x: float
     y: float
     r: float
+    h: float = math.inf
 
 
-def satisfies(spot, relation: str | None, reference: Disc | None, commanded) -> bool:
-    """Whether ``spot`` still stands in ``relation`` to ``reference`` (see the module's rule)."""
+@dataclass(frozen=True)
+class Hand:
+    """The hand as it sets the object down: its yaw (the fingers open along ``(−sin ψ, cos ψ)``),
+    the TCP's height at the release, the fingers' opening then, and the TCP's offset from the
+    object's centre (a rim grasp holds a vessel at its wall). The hand may also turn a half turn
+    (the object turns with it, the offset flips): a spot clears the hand when either way does."""
+    yaw: float
+    tcp_z: float
+    opening: float = 0.08
+    offset: tuple[float, float] = (0.0, 0.0)
+
+
+def in_direction(u, offset, margin: float = 0.0, band: tuple[float, float] = DIRECTION_BAND) -> bool:
+    """Whether ``offset`` (target − reference, metres, xy) lies in the wedge and band of the unit
+    direction ``u`` with ``margin`` to spare (see the module docstring)."""
+    ux, uy = float(u[0]), float(u[1])
+    n = math.hypot(ux, uy)
+    ux, uy = ux / n, uy / n
+    a = offset[0] * ux + offset[1] * uy
+    c = abs(offset[0] * uy - offset[1] * ux)
+    return band[0] + margin <= a <= band[1] - margin and (a - c) / math.sqrt(2.0) >= margin
+
+
+def satisfies(spot, relation: str | None, reference: Disc | None, commanded,
+              margin: float = RELATION_MARGIN) -> bool:
+    """Whether ``spot`` stands in ``relation`` to ``reference`` (see the module's rule)."""
     if relation is None or reference is None:
         return True
     prep = vocabulary().preposition(relation)
-    d = np.array([spot[0] - reference.x, spot[1] - reference.y])
+    d = (spot[0] - reference.x, spot[1] - reference.y)
     if prep.kind == "direction" and any(prep.direction[:2]):
-        u = np.array(prep.direction[:2], dtype=float)
-        u /= np.linalg.norm(u)
-        along = float(d @ u)
-        across = abs(float(d[0] * u[1] - d[1] * u[0]))
-        return along > 0 and across <= along
+        return in_direction(prep.direction[:2], d, margin)
     if prep.kind in ("proximity", "adjacent"):
         c = np.array([commanded[0] - reference.x, commanded[1] - reference.y])
-        return float(np.linalg.norm(d)) <= max(1.5 * float(np.linalg.norm(c)), reference.r + 0.10)
+        return math.hypot(*d) <= max(1.5 * float(np.linalg.norm(c)), reference.r + 0.10)
     return True  # support / containment: the commanded point is on or in the reference itself
+
+
+def _box_distance(dx: float, dy: float, yaw: float, half_long: float, half_wide: float) -> float:
+    """Distance from a point at (dx, dy) from the TCP to the rectangle ±half_long along the opening
+    axis (−sin ψ, cos ψ), ±half_wide across it (cos ψ, sin ψ)."""
+    along = -dx * math.sin(yaw) + dy * math.cos(yaw)
+    across = dx * math.cos(yaw) + dy * math.sin(yaw)
+    return math.hypot(max(abs(along) - half_long, 0.0), max(abs(across) - half_wide, 0.0))
+
+
+def hand_clear(tcp_xy, yaw: float, tcp_z: float, opening: float, obstacles, gap: float = 0.01) -> bool:
+    """Whether the hand at the release (TCP at ``tcp_xy``, height ``tcp_z``, fingers ``opening``
+    apart, yaw ``yaw``) keeps ``gap`` from every obstacle (anything with ``x, y`` and a radius
+    ``r`` or ``radius``; a height ``h`` or ``height``, unknown = tall) that rises above the part's
+    underside: the hand's body and the open fingers (see the module docstring)."""
+    parts = ((HAND_HALF_LONG, HAND_HALF_WIDE, tcp_z + HAND_BELOW),
+             (opening / 2 + FINGER_BEYOND, FINGER_HALF_WIDE, tcp_z - FINGER_BELOW))
+    for o in obstacles:
+        r = float(o.r if hasattr(o, "r") else o.radius)
+        h = float(o.h if hasattr(o, "h") else getattr(o, "height", math.inf))
+        dx, dy = float(o.x) - float(tcp_xy[0]), float(o.y) - float(tcp_xy[1])
+        for half_long, half_wide, underside in parts:
+            if h > underside and _box_distance(dx, dy, yaw, half_long, half_wide) < r + gap:
+                return False
+    return True
 
 
 def free_spot(position, radius: float, others: list[Disc], workspace: Workspace = DEFAULT_WORKSPACE,
               relation: str | None = None, reference: Disc | None = None, gap: float = 0.01,
               max_shift: float = 0.20, step: float = 0.01, margin: float = 0.02,
-              support: Disc | None = None) -> tuple[float, float] | None:
+              support: Disc | None = None, hand: Hand | None = None) -> tuple[float, float] | None:
     """The nearest free spot to ``position`` (x, y) within ``max_shift``, or ``None``.
 
     ``support`` (the reference of "on"/"in") is not an obstacle: the object goes onto it."""
     return next(free_spots(position, radius, others, workspace, relation, reference, gap, max_shift, step, margin,
-                           support), None)
+                           support, hand), None)
 
 
 def free_spots(position, radius: float, others: list[Disc], workspace: Workspace = DEFAULT_WORKSPACE,
                relation: str | None = None, reference: Disc | None = None, gap: float = 0.01,
-               max_shift: float = 0.20, step: float = 0.01, margin: float = 0.02, support: Disc | None = None):
-    """Every free spot within ``max_shift`` of ``position``, nearest first (see :func:`free_spot`)."""
+               max_shift: float = 0.20, step: float = 0.01, margin: float = 0.02, support: Disc | None = None,
+               hand: Hand | None = None):
+    """Every free spot within ``max_shift`` of ``position``, nearest first (see :func:`free_spot`);
+    with ``hand``, only those where the hand clears the others too (:func:`hand_clear`)."""
     px, py = float(position[0]), float(position[1])
     lo_x, hi_x = workspace.x[0] + radius + margin, workspace.x[1] - radius - margin
     lo_y, hi_y = workspace.y[0] + radius + margin, workspace.y[1] - radius - margin
@@ -78,5 +161,9 @@ def free_spots(position, radius: float, others: list[Disc], workspace: Workspace
             if any(math.hypot(x - o.x, y - o.y) < radius + o.r + gap for o in obstacles):
                 continue
             if not satisfies((x, y), relation, reference, (px, py)):
+                continue
+            if hand is not None and not any(
+                    hand_clear((x - s * hand.offset[0], y - s * hand.offset[1]), hand.yaw + (0.0 if s > 0 else math.pi),
+                               hand.tcp_z, hand.opening, obstacles, gap=0.01) for s in (1.0, -1.0)):
                 continue
             yield (x, y)

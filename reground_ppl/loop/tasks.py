@@ -7,7 +7,13 @@ r"""Benchmark tables and instructions generated from the simulator's **truth** (
 * ``pick`` — "pick up the (colour) X", X told apart by its category, else by colour;
 * ``relational_pick`` — "pick up the X REL the Y": the relation holds for the target and for no
   other object of its category, by the grid semantics the grounder was trained on
-  (:func:`reground_ppl.grounding.semantics.holds` on cell offsets);
+  (:func:`reground_ppl.grounding.semantics.holds` on cell offsets), **with a margin**
+  (:func:`_robustly`): it holds (for a rival: fails) for every shift of the two objects' centres by
+  up to :data:`REFERENCE_MARGIN` = 2 cm along x and y (perception places an anchor ~1.5 cm off the
+  truth), so no task rests on a cell boundary; a direction also holds in metres, the object's
+  offset inside the relation's 90° wedge by that margin (:func:`reground_ppl.action.place.in_direction`,
+  no upper distance for a pick) — "the ball in front of the cup" is never an object further to
+  the cup's right than in front of it;
 * ``pick_place`` — "pick up the X", then "put it REL the Y" (``it`` = the held object);
 * ``put`` — "put the X REL the Y" in one instruction.
 
@@ -17,7 +23,9 @@ member of the pair). A place's relation is one of the four directions, chosen so
 
 :func:`satisfied` judges a task on the simulator's final state: a pick holds the target (lifted
 off the table) and nothing else; a place leaves the target resting on the table in the relation's
-90° wedge of the reference, 3–25 cm from it (the grid semantics' "direction" kind in metres).
+90° wedge of the reference, 3–25 cm from it (the grid semantics' "direction" kind in metres:
+:func:`reground_ppl.action.place.in_direction`, the rule the place planner chooses its spot by,
+with a margin there).
 """
 
 from __future__ import annotations
@@ -31,7 +39,8 @@ from ..frame import DEFAULT_GRID
 from ..perception.sim import CATEGORIES, GAP, PLACEMENT_X, PLACEMENT_Y, SimObject, make_object
 
 __all__ = ["Task", "CONFUSABLE", "PLACE_RELATIONS", "bench_table", "make_task", "satisfied", "scatter",
-           "relation_holds_m", "LIFTED", "graspable", "min_width", "GRASP_CLEARANCE", "visible_ids"]
+           "relation_holds_m", "LIFTED", "graspable", "min_width", "GRASP_CLEARANCE", "visible_ids",
+           "REFERENCE_MARGIN", "relation_robust"]
 
 CONFUSABLE = (("mug", "pot"), ("ball", "orange"), ("cup", "can"))
 PLACE_RELATIONS = {"in front of": (-1.0, 0.0), "behind": (1.0, 0.0), "left of": (0.0, 1.0), "right of": (0.0, -1.0)}
@@ -41,6 +50,7 @@ KIND_P = (0.3, 0.2, 0.3, 0.2)
 LIFTED = 0.02  # an object frame this far above the table is off it (held)
 PLACE_DISTANCE = 0.10
 GRASP_CLEARANCE = 0.008  # per finger, as the arm's grasp planner (reground_ppl.action.grasp.plan_grasp)
+REFERENCE_MARGIN = 0.02  # m: a relational pick's relation holds (a rival's fails) under shifts this large
 
 
 @dataclass(frozen=True)
@@ -125,6 +135,37 @@ def _holds_grid(rel: str, target: SimObject, reference: SimObject) -> bool:
     return holds(vocabulary().preposition(rel), tuple(a - b for a, b in zip(t, r)))
 
 
+def relation_robust(rel: str, target: SimObject, reference: SimObject, margin: float = REFERENCE_MARGIN) -> bool | None:
+    """``True`` when ``rel`` holds for ``target`` and ``reference`` by the grid semantics for every
+    shift of either centre by ``0, ±margin`` along x and y (and, for a direction, in metres inside
+    its wedge by ``margin``); ``False`` when it fails for every such shift; ``None`` in between (a
+    borderline pair: no task is made of it)."""
+    from ..action.place import in_direction
+    from ..grounding.semantics import holds
+    from ..vocabulary import vocabulary
+
+    prep = vocabulary().preposition(rel)
+    shifts = [(a, b) for a in (-margin, 0.0, margin) for b in (-margin, 0.0, margin)]
+    tc, rc = _centre(target), _centre(reference)
+    seen = set()
+    for sx, sy in shifts:
+        t = DEFAULT_GRID.cell_of((tc[0] + sx, tc[1] + sy, tc[2]))
+        for qx, qy in shifts:
+            r = DEFAULT_GRID.cell_of((rc[0] + qx, rc[1] + qy, rc[2]))
+            seen.add(holds(prep, tuple(a - b for a, b in zip(t, r))))
+        if len(seen) > 1:
+            return None
+    value = seen.pop()
+    if prep.kind == "direction" and any(prep.direction[:2]):
+        d = (target.x - reference.x, target.y - reference.y)
+        metric = in_direction(prep.direction[:2], d, margin, band=(0.03, math.inf))
+        if metric != in_direction(prep.direction[:2], d, -margin, band=(0.03, math.inf)):
+            return None  # within the margin of the wedge's edge in metres
+        if metric != value:
+            return None  # the grid and the metric wedge disagree: not a clear case either way
+    return value
+
+
 def _place_spot(rel: str, target: SimObject, reference: SimObject, objects: list[SimObject]) -> bool:
     ux, uy = PLACE_RELATIONS[rel]
     d = PLACE_DISTANCE + reference.radius * 0.5
@@ -188,10 +229,12 @@ def make_task(seed: int, objects: list[SimObject], visible: set[str] | None = No
                 for rel in map(str, rng.permutation(PICK_RELATIONS)):
                     for ref in rng.permutation(np.array(objects_seen, dtype=object)):
                         rdesc = _describe(ref, objects)
-                        if ref.id == target.id or rdesc is None or not _holds_grid(str(rel), target, ref):
+                        if ref.id == target.id or rdesc is None or not _holds_grid(str(rel), target, ref) \
+                                or relation_robust(str(rel), target, ref) is not True:
                             continue
+                        # every other object of the category clearly fails the relation
                         rivals = [o for o in objects if o.category == target.category and o.id != target.id
-                                  and _holds_grid(str(rel), o, ref)]
+                                  and relation_robust(str(rel), o, ref) is not False]
                         if not rivals:
                             name = target.category.replace("_", " ")
                             return Task(seed, kind, (f"pick up the {name} {rel} {rdesc}",), target.id,
@@ -213,12 +256,12 @@ def make_task(seed: int, objects: list[SimObject], visible: set[str] | None = No
 
 
 def relation_holds_m(rel: str, target_xy, reference_xy) -> bool:
-    """A direction relation in metres: 3–25 cm along its axis, within its 90° wedge."""
-    ux, uy = PLACE_RELATIONS[rel]
-    ox, oy = target_xy[0] - reference_xy[0], target_xy[1] - reference_xy[1]
-    along = ox * ux + oy * uy
-    across = abs(-ox * uy + oy * ux)
-    return 0.03 <= along <= 0.25 and across <= along
+    """A direction relation in metres: 3–25 cm along its axis, within its 90° wedge — the place
+    planner's rule without its margin (:func:`reground_ppl.action.place.in_direction`)."""
+    from ..action.place import in_direction
+
+    offset = (target_xy[0] - reference_xy[0], target_xy[1] - reference_xy[1])
+    return in_direction(PLACE_RELATIONS[rel], offset, 0.0)
 
 
 def satisfied(task: Task, poses: dict[str, tuple[float, float, float, float]]) -> bool:
