@@ -111,6 +111,16 @@ def test_success_rule_on_truth():
     still_held = {task.target.replace("-", "_"): (ref.x + 0.10 * ux, ref.y + 0.10 * uy, 0.3, 0.0)}
     assert not satisfied(task, _poses(objects, **still_held))
     assert tgt.id != ref.id
+    # a neighbour knocked off the table (or over: its base frame lifted) fails the task; one pushed
+    # a few centimetres along the table, still standing, does not
+    other = next(o for o in objects if o.id not in (task.target, task.reference))
+    key = other.id.replace("-", "_")
+    assert not satisfied(task, _poses(objects, **good, **{key: (other.x, -0.6, -0.62, 0.0)}))
+    assert not satisfied(task, _poses(objects, **good, **{key: (other.x, other.y, 0.03, 0.0)}))
+    assert satisfied(task, _poses(objects, **good, **{key: (other.x + 0.03, other.y, 0.0, 0.5)}))
+    from reground_ppl.loop.tasks import knocked
+
+    assert knocked(task, _poses(objects, **good, **{key: (other.x, -0.6, -0.62, 0.0)})) == {other.id}
 
 
 @settings(max_examples=200, deadline=None)

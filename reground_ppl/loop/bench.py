@@ -44,7 +44,7 @@ import numpy as np
 
 from ..errors import ParseError, SimulationError
 from .loop import replay_beliefs
-from .tasks import LIFTED, Task, bench_table, make_task, satisfied, visible_ids
+from .tasks import Task, bench_table, knocked, make_task, satisfied, visible_ids
 
 __all__ = ["CONDITIONS", "STAGES", "rollout", "run_bench", "summarise", "write_results", "table_seeds",
            "truth_matching", "merge_results"]
@@ -265,7 +265,8 @@ def _stage(task: Task, reports, match: dict[str, str], truth_cat: dict[str, str]
            poses: dict) -> str:
     """The first stage that went wrong, instruction by instruction (see the module docstring);
     when every command was carried out, ``disturbed`` if another object ended off the table top
-    (knocked over, onto another, off the table), else the grasp or the place missed."""
+    (knocked over, onto another, off the table: :func:`~.tasks.knocked`), else the grasp or the
+    place missed."""
     if parse_failed:
         return "parse"
     if any(s not in match for s in task.named):
@@ -287,7 +288,7 @@ def _stage(task: Task, reports, match: dict[str, str], truth_cat: dict[str, str]
         for a in r.actions:
             if not a["executed"]:
                 return "grasp_failed" if a["action"] == "pick" else "place_failed"
-    if any(p[2] > LIFTED for i, p in poses.items() if i != task.target):
+    if knocked(task, poses):
         return "disturbed"
     return "place_failed" if task.reference is not None else "grasp_failed"
 

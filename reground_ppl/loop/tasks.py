@@ -40,14 +40,15 @@ from ..perception.sim import CATEGORIES, GAP, PLACEMENT_X, PLACEMENT_Y, SimObjec
 
 __all__ = ["Task", "CONFUSABLE", "PLACE_RELATIONS", "bench_table", "make_task", "satisfied", "scatter",
            "relation_holds_m", "LIFTED", "graspable", "min_width", "GRASP_CLEARANCE", "visible_ids",
-           "REFERENCE_MARGIN", "relation_robust"]
+           "REFERENCE_MARGIN", "relation_robust", "OFF_TABLE", "knocked"]
 
 CONFUSABLE = (("mug", "pot"), ("ball", "orange"), ("cup", "can"))
 PLACE_RELATIONS = {"in front of": (-1.0, 0.0), "behind": (1.0, 0.0), "left of": (0.0, 1.0), "right of": (0.0, -1.0)}
 PICK_RELATIONS = ("in front of", "behind", "left of", "right of", "next to")
 KINDS = ("pick", "relational_pick", "pick_place", "put")
 KIND_P = (0.3, 0.2, 0.3, 0.2)
-LIFTED = 0.02  # an object frame this far above the table is off it (held)
+LIFTED = 0.02  # an object frame this far above the table is off it (held, knocked over, on another)
+OFF_TABLE = -0.02  # … this far below the table top, it fell off the table
 PLACE_DISTANCE = 0.10
 GRASP_CLEARANCE = 0.008  # per finger, as the arm's grasp planner (reground_ppl.action.grasp.plan_grasp)
 REFERENCE_MARGIN = 0.02  # m: a relational pick's relation holds (a rival's fails) under shifts this large
@@ -264,9 +265,21 @@ def relation_holds_m(rel: str, target_xy, reference_xy) -> bool:
     return in_direction(PLACE_RELATIONS[rel], offset, 0.0)
 
 
+def knocked(task: Task, poses: dict[str, tuple[float, float, float, float]]) -> set[str]:
+    """The objects other than the target that no longer stand on the table top: their frame lifted
+    (knocked over — an object's frame is at its base —, or onto another) or below the top (off the
+    table). A neighbour pushed along the table, still standing, is not counted: only the target's
+    pose is judged for that."""
+    return {i for i, p in poses.items() if i != task.target and (p[2] > LIFTED or p[2] < OFF_TABLE)}
+
+
 def satisfied(task: Task, poses: dict[str, tuple[float, float, float, float]]) -> bool:
-    """Whether the final simulator poses (id → object frame ``(x, y, z, yaw)``) satisfy the task."""
+    """Whether the final simulator poses (id → object frame ``(x, y, z, yaw)``) satisfy the task:
+    the right object moved (and nothing else was knocked over or off the table, :func:`knocked`);
+    for a place, it rests on the table in the named relation to the right reference."""
     lifted = {i for i, p in poses.items() if p[2] > LIFTED}
+    if knocked(task, poses):
+        return False
     if task.kind in ("pick", "relational_pick"):
         return lifted == {task.target}
     if lifted or task.reference is None:
