@@ -149,9 +149,7 @@ def test_hand_model_contains_the_urdf_hand(checker_arm):
 
 def test_relational_picks_are_unambiguous_by_the_margin():
     """Every generated relational pick: its relation holds for the target under any shift of the
-    two centres by ±2 cm, and clearly fails for every other object of the target's category."""
-    from reground_ppl.loop.tasks import _describe  # noqa: F401  (the task's wording rule)
-
+    two centres by ±1.5 cm, and clearly fails for every other object of the target's category."""
     found = 0
     for seed in range(400):
         objects = bench_table(seed)
@@ -160,7 +158,6 @@ def test_relational_picks_are_unambiguous_by_the_margin():
             continue
         found += 1
         by_id = {o.id: o for o in objects}
-        rel = task.instructions[0].split(" ", 3)[3]
         target, ref = by_id[task.target], by_id[task.pick_reference]
         rel = next(r for r in ("in front of", "behind", "left of", "right of", "next to") if f" {r} " in task.instructions[0])
         assert relation_robust(rel, target, ref, REFERENCE_MARGIN) is True
@@ -174,8 +171,6 @@ def test_the_borderline_tasks_of_the_last_run_are_no_longer_made():
     """Tables 225 ("the ball in front of the cup": the ball 11 cm in front of and 17 cm to the right
     of the cup) and 255 ("the mug next to the cup": 12.8 cm apart on the 10 cm "next to" edge) were
     relational picks on cell boundaries; the margin rejects both pairs."""
-    from reground_ppl.loop.tasks import _centre  # noqa: F401
-
     objects = {o.id: o for o in bench_table(225)}
     assert relation_robust("in front of", objects["sim-4"], objects["sim-1"]) is not True
     objects = {o.id: o for o in bench_table(255)}

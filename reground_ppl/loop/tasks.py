@@ -9,8 +9,8 @@ r"""Benchmark tables and instructions generated from the simulator's **truth** (
   other object of its category, by the grid semantics the grounder was trained on
   (:func:`reground_ppl.grounding.semantics.holds` on cell offsets), **with a margin**
   (:func:`_robustly`): it holds (for a rival: fails) for every shift of the two objects' centres by
-  up to :data:`REFERENCE_MARGIN` = 2 cm along x and y (perception places an anchor ~1.5 cm off the
-  truth), so no task rests on a cell boundary; a direction also holds in metres, the object's
+  up to :data:`REFERENCE_MARGIN` = 1.5 cm along x and y (perception places an anchor up to ~1.5 cm
+  off the truth), so no task rests on a cell boundary; a direction also holds in metres, the object's
   offset inside the relation's 90° wedge by that margin (:func:`reground_ppl.action.place.in_direction`,
   no upper distance for a pick) — "the ball in front of the cup" is never an object further to
   the cup's right than in front of it;
@@ -51,7 +51,8 @@ LIFTED = 0.02  # an object frame this far above the table is off it (held, knock
 OFF_TABLE = -0.02  # … this far below the table top, it fell off the table
 PLACE_DISTANCE = 0.10
 GRASP_CLEARANCE = 0.008  # per finger, as the arm's grasp planner (reground_ppl.action.grasp.plan_grasp)
-REFERENCE_MARGIN = 0.02  # m: a relational pick's relation holds (a rival's fails) under shifts this large
+REFERENCE_MARGIN = 0.015  # m: a relational pick's relation holds (a rival's fails) under shifts this large
+# (with 5 cm cells "next to" — 1–2 cells apart — rarely survives it: 1 of 64 relational picks on tables 0–299)
 
 
 @dataclass(frozen=True)
