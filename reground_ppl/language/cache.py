@@ -26,7 +26,7 @@ from pathlib import Path
 
 from .program import Program
 
-__all__ = ["parse_cached", "cache_path", "cache_dir", "MAX_ENTRIES"]
+__all__ = ["parse_cached", "cache_path", "cache_dir", "tokens_path", "MAX_ENTRIES"]
 
 MAX_ENTRIES = 2000
 _SOURCES = ("parse.py", "lexicon.py", "program.py")
@@ -86,13 +86,47 @@ def _parse_starting_spacy(text) -> Program:
 
     path = regex_cache.regex_cache_path()
     seeded = regex_cache.seed(path)
+    tokens = tokens_path()
+    _read_tokens(tokens)
     try:
         program = parse_instruction(text)
     except RegroundError:  # spaCy has started all the same
-        regex_cache.record(path, seeded)
+        _after_start(path, seeded, tokens)
         raise
-    regex_cache.record(path, seeded)
+    _after_start(path, seeded, tokens)
     return program
+
+
+def tokens_path() -> Path | None:
+    """The start-up cache of the vocabulary's tokenizations (:data:`.lexicon.KNOWN_TOKENS`), or
+    ``None`` when start-up caches are off (``REGROUND_START_CACHE=0``)."""
+    if os.environ.get("REGROUND_START_CACHE", "1").strip() == "0":
+        return None
+    return cache_dir() / f"tokens-{_digest()}.json"
+
+
+def _read_tokens(path: Path | None) -> None:
+    from . import lexicon
+
+    doc = _read(path) if path is not None else {}
+    known = {k: tuple(v) for k, v in doc.items()
+             if isinstance(k, str) and isinstance(v, list) and v and all(isinstance(t, str) and t for t in v)}
+    if len(known) == len(doc):  # an altered file is not used at all
+        lexicon.KNOWN_TOKENS.update(known)
+
+
+def _after_start(path: Path | None, seeded: set, tokens: Path | None) -> None:
+    from . import lexicon, regex_cache
+
+    regex_cache.record(path, seeded)
+    if tokens is not None and lexicon.MADE_TOKENS:
+        try:
+            from ..files import atomic_write
+
+            tokens.parent.mkdir(parents=True, exist_ok=True)
+            atomic_write(tokens, json.dumps({**lexicon.KNOWN_TOKENS, **lexicon.MADE_TOKENS}, ensure_ascii=True))
+        except OSError:
+            pass
 
 
 def parse_cached(text: str) -> Program:
