@@ -116,6 +116,11 @@ def run_trials(n: int, seed: int = 0, progress=None, only=None) -> dict:
                             x, y, _, _ = world.pose4("sim-1")
                             errors.append(math.hypot(x - spot[0], y - spot[1]))
                             place = {"error_m": round(errors[-1], 4), "tilt": round(world.tilt("sim-1"), 3)}
+                            # the free spot the robot chose (its footprint spaced from the others')
+                            s = res2.detail.get("spot")
+                            if s is not None:
+                                place["spot_moved_m"] = round(math.hypot(s[0] - spot[0], s[1] - spot[1]), 4)
+                                place["spot_error_m"] = round(math.hypot(x - s[0], y - s[1]), 4)
                             walls.append(time.perf_counter() - t0)
                             cpus.append(time.process_time() - c0)
                             sims.append(res.seconds_simulated + res2.seconds_simulated)

@@ -29,11 +29,12 @@ __all__ = ["Footprint", "Grasp", "footprint_of", "plan_grasp", "is_round", "VESS
 VESSELS = ("pot", "bowl", "mug")  # open containers: a rim grasp when the body is too wide
 NECKED = ("bottle",)  # a neck to hold when the body is too wide
 MIN_LEAN = 0.15  # a wall leaning less than this (rad) is held as a vertical one
-# the share of a sloping wall's lean the fingers take: measured on the 8 bowls of trials 4 + 18k
-# (``reground bench action``): at 0 the bowl hangs tilted by its slope (0.64–0.79 rad, placed
-# 1.8–4.9 cm off, 1 slipped), at 1 three of 8 rims are missed, at 0.5 two (retried at 0) and the
-# rest placed 1.2–2.7 cm off: upright fingers miss no rim, so they are the default
-LEAN_SHARE = 0.0
+# the share of a sloping wall's lean the fingers take, measured on the 17 bowls of trials 4 + 18k
+# (``reground bench action``, bowls put down on their bottom, see ``ArmConfig.hanging_release_height``):
+# at 0 the bowl hangs tilted by its slope (0.45–0.79 rad) and swings, 7/17 placed > 3 cm off (two
+# on their side); at 0.5 two of 17 rims are missed (the leaning finger shoves the bowl 6–10 cm);
+# at 0.3 all 17 grasped, 15 placed ≤ 2.5 cm off, two 6–7 cm
+LEAN_SHARE = 0.3
 PALM_DEPTH = 0.035  # the deepest grasp below an object's top (m): the palm 4.7 cm above the grasp frame
 
 
@@ -60,6 +61,15 @@ class Footprint:
         """Half the rectangle's diagonal: generous for a round footprint (by √2), which covers what
         the camera may not see of it (a mug's handle behind it) and the percept's centre error."""
         return 0.5 * math.hypot(self.long, self.short)
+
+    @property
+    def extent(self) -> float:
+        """The disc the object takes on the table when things are set down beside it: half the
+        short side and a quarter of the difference to the long one (between the inscribed and the
+        circumscribed circle of an elongated footprint), + 5 mm; a round one's radius + 5 mm. The
+        generous :attr:`radius` moved a wide bowl's spot ~4 cm off the commanded one (its √2 is
+        for collision checks, where a miss knocks a neighbour over)."""
+        return 0.5 * self.short + 0.25 * (self.long - self.short) + 0.005
 
     def to_json(self) -> dict:
         return {k: round(float(getattr(self, k)), 4) for k in ("x", "y", "theta", "long", "short", "height", "front",

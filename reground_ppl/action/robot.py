@@ -10,8 +10,10 @@ workspace); hanging, it reaches nearly all of it (figures in the README).
 **A pick** (:meth:`Robot.pick`): look (render the world's camera, segment, take the percept nearest
 the anchor: :mod:`.grasp`), plan a grasp, then pre-grasp 10 cm above → straight descent → close
 (force-limited) → lift to the transfer height. **A place** (:meth:`Robot.place`): the nearest free
-spot that keeps the relation (:mod:`.place`) → transfer at a safe height → descend until the
-object's bottom is 1 cm above its support → open → retreat. Every Cartesian segment is IK at 1 cm
+spot that keeps the relation and has room for the hand (:mod:`.place`) → transfer at a safe height
+→ descend until the object's bottom is 1 cm above its support (a rim- or neck-held one, hanging
+tilted, onto it: it turns back level about the fingers) → open (wider while a finger still touches
+it) → retreat. Every Cartesian segment is IK at 1 cm
 waypoints and joint interpolation (:mod:`.motion`), checked for collisions before it is executed.
 """
 
@@ -31,7 +33,7 @@ from ..perception.sim import Lighting, World, p
 from .arm import ARM_DOF, ArmKinematics, top_down
 from .grasp import LEAN_SHARE, Footprint, Grasp, footprint_of, is_round, plan_grasp
 from .motion import Arm, CollisionChecker, Obstacle
-from .place import Disc, free_spots
+from .place import Disc, Hand, free_spots, hand_clear
 
 __all__ = ["ArmConfig", "ActionResult", "Robot", "PARK", "COMFORT_HANGING"]
 
@@ -67,6 +69,11 @@ class ArmConfig:
     pregrasp: float = 0.10  # above the grasp (m)
     transfer_clearance: float = 0.06  # the held object's bottom above the tallest obstacle (m)
     release_height: float = 0.01  # the held object's bottom above its support at release (m)
+    # a rim- or neck-held object hangs tilted about the fingers (a bowl by its wall's slope): its
+    # bottom is put down onto the support — the low side touches first and the object turns back
+    # level about the fingers as the hand comes down — its bottom this far (m) above the support
+    # at the release (dropped from 1 cm, a tilted bowl lands on its low side and slides)
+    hanging_release_height: float = 0.0
     speed: float = 0.30  # Cartesian (m/s)
     joint_speed: float = 1.5  # rad/s at the fastest joint in joint moves
     look_resolution: tuple[int, int] = (320, 240)
@@ -125,7 +132,8 @@ class Robot:
         self._grasp_offset = 0.0  # grasp height above the held object's bottom
         self._grasp_xy_offset = (0.0, 0.0)  # the held object's centre from the grasp point
         self._held_height = 0.0
-        self._held_radius = 0.04
+        self._held_radius = 0.04  # generous (the collision checks of the carried object) …
+        self._held_extent = 0.04  # … and as the free-spot search spaces it from the others
         self._held_id: str | None = None  # the simulated object in the fingers (for reporting only)
         self._looks = 0
         self._tilt = 0.0  # the hand's lean at the grasp, kept until the release
@@ -266,7 +274,7 @@ class Robot:
         out = []
         for a, fp in zip(others, self._match(others, footprints)):
             if fp is not None:
-                out.append(Obstacle(fp.x, fp.y, 0.5 * fp.short + 0.25 * (fp.long - fp.short) + 0.005, fp.height + 0.005))
+                out.append(Obstacle(fp.x, fp.y, fp.extent, fp.height + 0.005))
             else:  # an anchor we cannot see: a generous cylinder at its position
                 out.append(Obstacle(float(a.position[0]), float(a.position[1]), 0.06, 2 * float(a.position[2]) + 0.05))
         return out
@@ -326,6 +334,9 @@ class Robot:
         yaws = [grasp.yaw, grasp.yaw + math.pi]
         if grasp.kind == "body" and footprint.long == footprint.short:
             yaws += [grasp.yaw + a for a in (math.pi / 4, math.pi / 2, -math.pi / 4, 3 * math.pi / 4)]
+        # yaws where the hand and the open fingers clear the neighbours first (at a tall one's
+        # side the descending hand knocks it over), the others after: a grasp is not given up for it
+        yaws.sort(key=lambda a: not hand_clear(g[:2], a, float(g[2]), grasp.opening, obstacles))
         plan, reason, why = None, "unreachable", ""
         # the top of the vertical line (the constrained end under a hanging arm): high enough to
         # clear the neighbours, else just above the object (the transfer then rises clear)
@@ -371,6 +382,7 @@ class Robot:
         self._grasp_xy_offset = (footprint.x - float(g[0]), footprint.y - float(g[1]))
         self._held_height = footprint.height
         self._held_radius = footprint.radius
+        self._held_extent = footprint.extent
         self._go(up, float(np.linalg.norm(lift - g)))
         detail["finger_width"] = round(self.arm.finger_width(), 4)
         self._held_id = self._in_fingers()
@@ -424,7 +436,8 @@ class Robot:
         obstacles = self._obstacles(others, footprints)
         self.checker.set_obstacles(obstacles)
         self._seen = obstacles
-        discs = [Disc(o.x, o.y, o.radius) for o in obstacles]
+        # heights too: the hand meets only the neighbours taller than its underside
+        discs = [Disc(o.x, o.y, o.radius, o.height) for o in obstacles]
         ref = rfp = None
         support_z = 0.0
         if reference is not None:
@@ -448,18 +461,26 @@ class Robot:
         q = self.arm.joints()
         tallest = max([o.height for o in obstacles] + [support_z])
         # transfer height: the held object's bottom clears the tallest obstacle on the way
-        g_z = support_z + self.config.release_height + self._grasp_offset
+        hanging = grasp.kind in ("rim", "neck")
+        g_z = support_z + (self.config.hanging_release_height if hanging else self.config.release_height) + \
+            self._grasp_offset
         # (from high up — parked — the hand comes down to the transfer height in the joint move)
         safe = max(min(here[2], MAX_TRANSFER), tallest + self.config.transfer_clearance + self._grasp_offset, g_z + 0.05)
         # the lean the object was grasped with keeps it upright; another only where that one is out
         # of reach, and at most 0.1 rad off (it then tips back upright from 1 cm at the release)
         tilts = [self._tilt] + [t for t in TILTS if t != self._tilt and abs(t - self._tilt) <= 0.1 + 1e-9]
+        # open past the width the fingers hold (a percept seen in part plans too narrow an opening)
+        release = min(self.config.opening, max(grasp.opening, self.arm.finger_width() + 0.02))
+        # room for the hand and the open fingers beside the spot (a tall neighbour 7–13 cm off along
+        # the opening axis was knocked over by the descending hand); onto/into a reference it is
+        # the support
+        hand = None if onto else Hand(yaw, g_z, release, tuple(self._grasp_xy_offset))
         plan = None
         why = "no free spot within 20 cm"
         # the nearest free spot that keeps the relation and that the arm reaches without collision
         # a 2 cm gap between footprints: anchors' positions are ~1.5 cm off the truth at worst
-        for n_spot, spot in enumerate(free_spots(pos[:2], self._held_radius, discs, self.config.workspace, relation,
-                                                 ref, gap=PLACE_GAP, support=ref if onto else None)):
+        for n_spot, spot in enumerate(free_spots(pos[:2], self._held_extent, discs, self.config.workspace, relation,
+                                                 ref, gap=PLACE_GAP, support=ref if onto else None, hand=hand)):
             if n_spot >= 12:
                 break
             near = [o.height for o in obstacles
@@ -474,6 +495,9 @@ class Robot:
                 # the grasp point sits ``offset`` from the object's centre (a rim grasp: at its wall)
                 gx = spot[0] - sign * self._grasp_xy_offset[0]
                 gy = spot[1] - sign * self._grasp_xy_offset[1]
+                if not onto and not hand_clear((gx, gy), y_t, g_z, release, obstacles):
+                    why = "the hand would meet a neighbour"
+                    continue
                 target = np.array([gx, gy, g_z])
                 try:
                     # straight across in one joint move to the top of the descent where nothing
@@ -526,9 +550,12 @@ class Robot:
             self._grasp = None
             return self._result("place", False, "slipped", t0, detail, obj=self._held_id)
         self._go(down, z - g_z)
-        # open past the width the fingers hold (a percept seen in part plans too narrow an opening)
-        release = min(self.config.opening, max(grasp.opening, self.arm.finger_width() + 0.02))
         self.arm.gripper(self.world, release, 40.0, 0.4, self.frame_callback, least=0.25)
+        if self._touching():
+            # a finger still feels it (a vessel's wall leaning on the inner finger): lifted now,
+            # the hand would carry it off or tip it over — open fully first
+            self.arm.gripper(self.world, self.config.opening, 40.0, 0.4, self.frame_callback, least=0.1)
+            detail["opened_fully"] = True
         held = self._held_id
         self._grasp = None
         # it stands there now: an obstacle for the way back up and the fold
@@ -613,6 +640,17 @@ class Robot:
             if 9 in links and 10 in links:
                 touching.append(oid)
         return touching[0] if touching else None
+
+    def _touching(self) -> bool:
+        """Touch: whether a finger (links 9, 10) is in contact with an object (the gripper's own
+        sense; which object it is is not read)."""
+        w = self.world
+        bodies = {w.body(oid) for oid in w.objects}
+        for link in (9, 10):
+            for c in p.getContactPoints(bodyA=self.arm.body, linkIndexA=link, physicsClientId=w.client):
+                if c[2] in bodies:
+                    return True
+        return False
 
     def _nearest_truth(self, anchor: Anchor) -> str | None:
         w = self.world
