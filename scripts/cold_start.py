@@ -11,6 +11,13 @@ breakdown: the phases of a first parse (interpreter + CLI, ``import spacy``, ``s
 lexicon, the parse itself) and the ``timings`` that ``relabel --json`` reports for both backends.
 The parse cache lives in a temporary folder (``REGROUND_CACHE_DIR``): "cold" runs set
 ``REGROUND_CACHE=0`` (spaCy is imported and loaded every time), "cached" runs find the sentence.
+A first parse still finds the start-up caches (compiled regular expressions, the vocabulary's
+tokens: language/cache.py ``start_up``; nothing about the sentence), written by the warm-up run;
+"no start-up cache either" adds ``REGROUND_START_CACHE=0`` (a first command after installing).
+The header says whether the tree's modules have bytecode: with ``PYTHONDONTWRITEBYTECODE=1`` and no
+``__pycache__`` they are compiled from source in every process (≈ 0.1 s of a first parse here);
+``python -m compileall -q --invalidation-mode checked-hash reground_ppl`` writes it once (a
+checked-hash ``.pyc`` is used only while its source's hash matches).
 Not part of the test suite (no timed tests); README "Robustness and cold start" records its output.
 """
 
@@ -39,13 +46,16 @@ out = {}
 def lap(name):
     now = time.perf_counter(); out[name] = round(now - t[0], 4); t[0] = now
 import reground_ppl.cli; lap("cli import")
-from reground_ppl.language import lexicon as L; lap("language modules")
-L._import_spacy(); lap("import spacy")
-L.nlp(); lap("spacy.load")
-from reground_ppl.vocabulary import vocabulary
-L.lexicon(vocabulary()); lap("lexicon")
+from reground_ppl.language import lexicon as L
+from reground_ppl.language.cache import start_up
 from reground_ppl.language.parse import parse_instruction
-parse_instruction(%r); lap("parse")
+from reground_ppl.vocabulary import vocabulary
+lap("language modules")
+with start_up():  # as the CLI's parse on a cache miss
+    L._import_spacy(); lap("import spacy")
+    L.nlp(); lap("spacy.load")
+    L.lexicon(vocabulary()); lap("lexicon")
+    parse_instruction(%r); lap("parse")
 print(json.dumps(out))
 """
 
@@ -56,6 +66,7 @@ def commands() -> dict[str, tuple[list[str], dict[str, str]]]:
     return {
         "reground --help": (cli + ["--help"], {}),
         "parse (first: no cache)": (cli + ["parse", SENTENCE], cold),
+        "parse (no start-up cache either)": (cli + ["parse", SENTENCE], {**cold, "REGROUND_START_CACHE": "0"}),
         "parse (cached)": (cli + ["parse", SENTENCE], {}),
         "relabel auto (cached parse)": (cli + RELABEL, {}),
         "relabel auto (no cache)": (cli + RELABEL, cold),
@@ -76,6 +87,12 @@ def timed(argv: list[str], env: dict[str, str]) -> tuple[float, float, str]:
         raise SystemExit(f"error: {' '.join(argv)} exited {out.returncode}: {out.stderr.strip()[-300:]}")
     cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
     return wall, cpu, out.stdout
+
+
+def _bytecode(tree: Path) -> str:
+    sources = list((tree / "reground_ppl").rglob("*.py"))
+    cached = [f for f in sources if (f.parent / "__pycache__" / f"{f.stem}.{sys.implementation.cache_tag}.pyc").exists()]
+    return f"{len(cached)}/{len(sources)} modules with bytecode, PYTHONDONTWRITEBYTECODE={os.environ.get('PYTHONDONTWRITEBYTECODE', '')!r}"
 
 
 def main() -> int:
@@ -115,10 +132,11 @@ def main() -> int:
         breakdown[label]["backend"] = docs[0].get("backend", "torch")
     load = os.getloadavg()[0]
     if args.json:
-        print(json.dumps({"runs": args.runs, "load": load, "commands": rows, "breakdown": breakdown}, indent=2))
+        print(json.dumps({"runs": args.runs, "load": load, "bytecode": _bytecode(Path(tree)), "commands": rows,
+                          "breakdown": breakdown}, indent=2))
         return 0
     print(f"{tree}: {args.runs} fresh processes each, 1-minute load average {load:.2f} at the end "
-          f"({os.cpu_count()} CPUs)")
+          f"({os.cpu_count()} CPUs); {_bytecode(Path(tree))}")
     print(f"{'command':<34} {'min s':>7} {'median s':>9} {'cpu s':>7}")
     for name, r in rows.items():
         print(f"{name:<34} {r['min']:>7.3f} {r['median']:>9.3f} {r['cpu_median']:>7.3f}")

@@ -8,6 +8,12 @@ spaCy model's version — so a change to any of them misses. A hit is rebuilt wi
 :meth:`Program.from_json`, which validates it against the vocabulary like any program. Only
 successful parses are stored (an error is recomputed, so its message is always current).
 
+On a miss spaCy starts inside :func:`start_up`, with two *start-up* caches beside this one that
+hold nothing about any instruction: the compiled regular expressions (:mod:`.regex_cache`) and the
+vocabulary's phrases as tokens (``tokens-<digest>.json``, the digest above; a file with any entry
+that is not a list of strings is not used). ``REGROUND_CACHE=0`` turns off the cache of answers
+only (every instruction is parsed, as a first parse); ``REGROUND_START_CACHE=0`` the start-up ones.
+
 The file is ``$REGROUND_CACHE_DIR`` or ``$XDG_CACHE_HOME/reground-ppl`` (default
 ``~/.cache/reground-ppl``) ``/parse-<digest>.json``, at most :data:`MAX_ENTRIES` entries (the
 oldest dropped), written atomically; ``REGROUND_CACHE=0`` turns it off. A cache that cannot be
@@ -20,13 +26,15 @@ from __future__ import annotations
 import hashlib
 import json
 import os
+import sys
+from contextlib import contextmanager
 from functools import lru_cache
 from importlib import metadata
 from pathlib import Path
 
 from .program import Program
 
-__all__ = ["parse_cached", "cache_path", "cache_dir", "tokens_path", "MAX_ENTRIES"]
+__all__ = ["parse_cached", "start_up", "cache_path", "cache_dir", "tokens_path", "MAX_ENTRIES"]
 
 MAX_ENTRIES = 2000
 _SOURCES = ("parse.py", "lexicon.py", "program.py")
@@ -72,29 +80,30 @@ def _read(path: Path) -> dict:
     return doc if isinstance(doc, dict) else {}
 
 
-def _parse_starting_spacy(text) -> Program:
-    """:func:`~.parse.parse_instruction`; when spaCy is not yet started, its start-up runs with
-    the compiled-pattern cache (:mod:`.regex_cache`), recorded afterwards if it missed any."""
-    import sys
-
-    from .parse import parse_instruction
-
+@contextmanager
+def start_up():
+    """spaCy's start-up with the start-up caches: before it, the stored engine code of the
+    regular expressions (:mod:`.regex_cache`) and the vocabulary's tokenizations
+    (:data:`.lexicon.KNOWN_TOKENS`) are given; after it — also when the body raised the
+    project's error, spaCy having started all the same — what was missing is stored. Neither
+    depends on an instruction; ``REGROUND_START_CACHE=0`` turns both off. Does nothing when spaCy
+    is already imported."""
     if "spacy" in sys.modules:
-        return parse_instruction(text)
+        yield
+        return
     from ..errors import RegroundError
     from . import regex_cache
 
-    path = regex_cache.regex_cache_path()
-    seeded = regex_cache.seed(path)
+    patterns = regex_cache.regex_cache_path()
+    seeded = regex_cache.seed(patterns)
     tokens = tokens_path()
     _read_tokens(tokens)
     try:
-        program = parse_instruction(text)
-    except RegroundError:  # spaCy has started all the same
-        _after_start(path, seeded, tokens)
+        yield
+    except RegroundError:
+        _after_start(patterns, seeded, tokens)
         raise
-    _after_start(path, seeded, tokens)
-    return program
+    _after_start(patterns, seeded, tokens)
 
 
 def tokens_path() -> Path | None:
@@ -139,7 +148,10 @@ def parse_cached(text: str) -> Program:
             return Program.from_json(hit)
         except (ValueError, TypeError, AttributeError, RecursionError):  # an altered entry: parse again
             pass
-    program = _parse_starting_spacy(text)
+    from .parse import parse_instruction
+
+    with start_up():
+        program = parse_instruction(text)
     if path is not None:
         entries.pop(text, None)
         entries[text] = program.to_json()
