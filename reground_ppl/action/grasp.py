@@ -194,7 +194,9 @@ def plan_grasp(fp: Footprint, label: str, opening: float = 0.08, clearance: floa
             # fingers close along x, across the wall (closing direction yaw − π/2 = 0)
             # on a sloping wall (a bowl's) the pads lie along it — else the vessel swings in the
             # fingers until they do and hangs tilted by the slope — and grip it deeper inside
-            lean = lean_share * fp.wall_lean if fp.wall_lean >= MIN_LEAN else 0.0
+            # (a bowl's only: a mug's or pot's wall stands; their measured "lean" — 0.6–0.9 rad on
+            # tall mugs — is the far wall's profile seen past the rim, not a slope)
+            lean = lean_share * fp.wall_lean if fp.wall_lean >= MIN_LEAN and label == "bowl" else 0.0
             x = fp.front + 0.0025 + (fp.height - z) * math.tan(lean)
             return Grasp((x, fp.y, z), _wrap_yaw(math.pi / 2, prefer_yaw), 0.006, 0.035, "rim", lean, (1.0, 0.0))
         # a mug's narrow front is its handle turned to the camera: take the rim at the right side,

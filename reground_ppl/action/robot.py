@@ -74,6 +74,10 @@ class ArmConfig:
     # level about the fingers as the hand comes down — its bottom this far (m) above the support
     # at the release (dropped from 1 cm, a tilted bowl lands on its low side and slides)
     hanging_release_height: float = 0.0
+    # a neck-held bottle's transfer takes this many times as long: swung fast, a 25 cm bottle turned
+    # in the fingers (1.2 rad, staying at 0.64) and toppled when put down (measured on the bottles of
+    # trials 9 + 18k: at 2, 225 upright 2.7 cm off instead of toppled; 207 topples either way)
+    neck_slowdown: float = 2.0
     speed: float = 0.30  # Cartesian (m/s)
     joint_speed: float = 1.5  # rad/s at the fastest joint in joint moves
     look_resolution: tuple[int, int] = (320, 240)
@@ -240,13 +244,40 @@ class Robot:
         """A straight line in joint space, sampled for the collision check."""
         return [a + (b - a) * k / n for k in range(1, n + 1)]
 
-    def _go(self, path, length: float) -> None:
-        self.arm.follow(self.world, [self.arm.joints()] + list(path), self._duration(path, length), self.frame_callback)
+    def _go(self, path, length: float, slow: float = 1.0) -> None:
+        self.arm.follow(self.world, [self.arm.joints()] + list(path), slow * self._duration(path, length),
+                        self.frame_callback)
 
     def _move_to(self, position, yaw: float) -> None:
         """A joint move to the pose (used between segments high above the table)."""
         q = self._ik(position, yaw, self.arm.joints())
         self._go([q], 0.0)
+
+    def _approach(self, pre, yaw: float, q_pre: np.ndarray, tilt: float, roll: float, obstacles: list[Obstacle]):
+        """The way to the pre-grasp ``pre``: a joint move (straight, or with the elbow folded) that
+        keeps clear, else a joint move to high above it and a straight line down (from the park a
+        joint move to a low pre-grasp swept the hand through 12 cm tall neighbours). Returns
+        ``(joint path, line, q at the pre-grasp)`` or ``None``."""
+        q = self.arm.joints()
+        for path in self._folds(q, q_pre):
+            if self.checker.clear_path(path):
+                return path, [], q_pre
+        tallest = max([o.height for o in obstacles], default=0.0)
+        for z in sorted({min(MAX_TRANSFER, max(float(pre[2]) + 0.10, tallest + 0.15)), MAX_TRANSFER}):
+            if z <= float(pre[2]) + 1e-3:
+                continue
+            top = np.array([pre[0], pre[1], z])
+            try:
+                q_top = self._ik(top, yaw, np.array(self.config.comfort), tilt, roll)
+                line = self._line(top, pre, yaw, q_top, tilt=tilt, roll=roll)
+            except _Unreachable:
+                continue
+            if not self.checker.clear_path(line):
+                continue
+            for path in self._folds(q, q_top):
+                if self.checker.clear_path(path):
+                    return path, line, line[-1]
+        return None
 
     def _carried_clear(self, path, obstacles: list[Obstacle], margin: float = 0.01) -> bool:
         """Whether the held object (an upright cylinder of its footprint's radius and height, hanging
@@ -351,19 +382,29 @@ class Robot:
                 except _Unreachable as exc:
                     why = str(exc)
                     continue
-                up = list(reversed(down[:-1])) + [q_pre]
-                if not (self.checker.clear_path(self._joint_path(self.arm.joints(), q_pre)) and
-                        self.checker.clear_path(down, fingers_ok=True) and
-                        self.checker.clear_path(up[len(up) // 2:], fingers_ok=True)):
+                if not (self.checker.clear_path(down, fingers_ok=True) and
+                        self.checker.clear_path(list(reversed(down[:-1]))[len(down) // 2:] + [q_pre], fingers_ok=True)):
                     reason, why = "blocked", "the approach collides"
                     continue
-                plan = (yaw, tilt, q_pre, down, up, pre)
+                approach = self._approach(pre, yaw, q_pre, tilt, grasp.roll(yaw), obstacles)
+                if approach is None:
+                    reason, why = "blocked", "the approach collides"
+                    continue
+                across, line, q_pre = approach
+                if line:  # the descent starts where the line from above ended
+                    try:
+                        down = self._line(pre, g, yaw, q_pre, tilt=tilt, roll=grasp.roll(yaw))
+                    except _Unreachable as exc:
+                        why = str(exc)
+                        continue
+                up = list(reversed(down[:-1])) + [q_pre]
+                plan = (yaw, tilt, q_pre, down, up, pre, across, line)
                 break
             if plan is not None:
                 break
         if plan is None:
             return self._result("pick", False, reason, t0, {**detail, "why": why})
-        yaw, tilt, q_pre, down, up, pre = plan
+        yaw, tilt, q_pre, down, up, pre, across, line = plan
         lift = pre
         self._tilt = tilt
         self._roll = grasp.roll(yaw)
@@ -372,7 +413,9 @@ class Robot:
             grasp = replace(grasp, yaw=yaw)
             detail["grasp"] = grasp.to_json()
         self.arm.gripper(self.world, grasp.opening, 40.0, 0.0)
-        self._go([q_pre], 0.0)
+        self._go(across, 0.0)
+        if line:  # down from high above to the pre-grasp
+            self._go(line, float(np.linalg.norm(self.kin.fk(across[-1]).translation - pre)))
         self.arm.gripper(self.world, grasp.opening, 40.0, 0.2, self.frame_callback, least=0.0)
         self._go(down, float(np.linalg.norm(pre - g)))
         force = self.config.hanging_force if grasp.kind in ("rim", "neck") else self.config.finger_force
@@ -545,7 +588,8 @@ class Robot:
         detail["spot"] = [round(spot[0], 4), round(spot[1], 4)]
         if up:
             self._go(up, z - here[2])
-        self._go(across, float(np.hypot(target[0] - here[0], target[1] - here[1])))
+        self._go(across, float(np.hypot(target[0] - here[0], target[1] - here[1])),
+                 self.config.neck_slowdown if grasp.kind == "neck" else 1.0)
         if not self.holding:
             self._grasp = None
             return self._result("place", False, "slipped", t0, detail, obj=self._held_id)
