@@ -3,12 +3,18 @@ the free-spot search spaces the held object by the disc it takes (not its genero
 Real physics (the benchmark's own seeded trials), no mocks."""
 
 import math
+from dataclasses import replace
 
+import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from reground_ppl.action import ArmConfig, Robot
 from reground_ppl.action.bench import run_trials
 from reground_ppl.action.grasp import Footprint
+from reground_ppl.anchoring.scene import Anchor
+from reground_ppl.loop.loop import arm_config
+from reground_ppl.perception.sim import CATALOGUE, World, make_object
 
 
 @given(st.floats(0.01, 0.3), st.floats(0.0, 1.0), st.booleans())
@@ -29,3 +35,46 @@ def test_rim_held_bowl_is_put_down_level_where_commanded():
     assert rec["reason"] is None and rec["grasp"] == "rim", rec
     assert rec["tilt"] <= 0.1, rec  # upright, not on its side or upside down
     assert rec["error_m"] <= 0.03 and rec["spot_error_m"] <= 0.025, rec
+
+
+def _anchor(obj):
+    return Anchor(f"{obj.category}-{obj.id}", (obj.x, obj.y, 0.5 * obj.height), {obj.category: 1.0},
+                  shape=CATALOGUE[obj.category].shape)
+
+
+def test_a_pick_whose_joint_move_would_sweep_tall_neighbours_comes_from_above():
+    # loop table 293: from the loop's park a joint move to the ball's pre-grasp passed the hand
+    # through two tall neighbours, and the pick was given up as "blocked"
+    rng = np.random.default_rng(0)
+    ball = replace(make_object("sim-1", "ball", rng, size="small"), x=0.10, y=0.012)
+    tall = [replace(make_object("sim-2", "bottle", rng), x=0.338, y=-0.069),
+            replace(make_object("sim-3", "bottle", rng), x=0.154, y=-0.179)]
+    with World() as w:
+        for o in [ball] + tall:
+            w.add(o)
+        w.settle()
+        before = {o.id: np.array(w.pose4(o.id)[:3]) for o in tall}
+        robot = Robot(w, replace(ArmConfig(), park=arm_config().park))
+        res = robot.pick(_anchor(ball), [_anchor(o) for o in tall])
+        moved = [float(np.linalg.norm(np.array(w.pose4(o.id)[:3]) - before[o.id])) for o in tall]
+        holding = robot.holding
+        robot.close()
+    assert res.executed and holding and res.detail["approach"] == "from above", res.to_json()
+    assert max(moved) <= 0.005
+
+
+def test_released_mug_is_not_touched_by_a_finger():
+    rng = np.random.default_rng(2)
+    mug = replace(make_object("sim-1", "mug", rng), x=0.25, y=0.15)
+    with World() as w:
+        w.add(mug)
+        w.settle()
+        robot = Robot(w, seed=2)
+        assert robot.pick(_anchor(mug)).executed
+        placed = robot.place((0.5, -0.15, 0.0))
+        touching = robot._touching()
+        x, y, z, _ = w.pose4("sim-1")
+        tilt = w.tilt("sim-1")
+        robot.close()
+    assert placed.executed and not touching
+    assert abs(z) <= 0.005 and tilt <= 0.1 and math.hypot(x - 0.5, y + 0.15) <= 0.03

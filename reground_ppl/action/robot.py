@@ -414,6 +414,7 @@ class Robot:
             detail["grasp"] = grasp.to_json()
         self.arm.gripper(self.world, grasp.opening, 40.0, 0.0)
         self._go(across, 0.0)
+        detail["approach"] = "from above" if line else "joint move"
         if line:  # down from high above to the pre-grasp
             self._go(line, float(np.linalg.norm(self.kin.fk(across[-1]).translation - pre)))
         self.arm.gripper(self.world, grasp.opening, 40.0, 0.2, self.frame_callback, least=0.0)
