@@ -426,7 +426,8 @@ class Robot:
         self._grasp_xy_offset = (footprint.x - float(g[0]), footprint.y - float(g[1]))
         self._held_height = footprint.height
         self._held_radius = footprint.radius
-        self._held_extent = footprint.extent
+        # round: its disc; elongated: the bounding disc (the extent falls short of its ends)
+        self._held_extent = footprint.extent if footprint.round_ else footprint.radius
         self._go(up, float(np.linalg.norm(lift - g)))
         detail["finger_width"] = round(self.arm.finger_width(), 4)
         self._held_id = self._in_fingers()
