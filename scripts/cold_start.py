@@ -55,7 +55,8 @@ with start_up():  # as the CLI's parse on a cache miss
     L._import_spacy(); lap("import spacy")
     L.nlp(); lap("spacy.load")
     L.lexicon(vocabulary()); lap("lexicon")
-    parse_instruction(%r); lap("parse")
+lap("start-up caches recorded")
+parse_instruction(%r); lap("parse")
 print(json.dumps(out))
 """
 

@@ -106,7 +106,7 @@ def test_regex_cache_rebuilds_exactly_what_re_compiles(patterns, text):
         re.purge()
 
 
-def test_regex_cache_faults_mean_not_cached(tmp_path):
+def test_regex_cache_faults_mean_not_cached(tmp_path, monkeypatch):
     path = tmp_path / "regex.json"
     re.purge()
     base = regex_cache.seed(None)
@@ -124,6 +124,10 @@ def test_regex_cache_faults_mean_not_cached(tmp_path):
     path.write_text(good)
     re.purge()
     assert (str, "abc+d", 0) in regex_cache.seed(path)
+    monkeypatch.setattr(regex_cache, "MAX_BYTES", len(good) - 1)  # too large: not read
+    re.purge()
+    assert (str, "abc+d", 0) not in regex_cache.seed(path)
+    monkeypatch.undo()
     re.purge()
     assert regex_cache.seed(tmp_path / "missing.json") == set(re._cache)
     (tmp_path / "file").write_text("")  # a folder that is a file: not written, no exception

@@ -82,12 +82,12 @@ def _read(path: Path) -> dict:
 
 @contextmanager
 def start_up():
-    """spaCy's start-up with the start-up caches: before it, the stored engine code of the
-    regular expressions (:mod:`.regex_cache`) and the vocabulary's tokenizations
-    (:data:`.lexicon.KNOWN_TOKENS`) are given; after it — also when the body raised the
-    project's error, spaCy having started all the same — what was missing is stored. Neither
-    depends on an instruction; ``REGROUND_START_CACHE=0`` turns both off. Does nothing when spaCy
-    is already imported."""
+    """spaCy's start-up with the start-up caches: before the body (importing and loading spaCy,
+    building the lexicon — never parsing an instruction, so that nothing of one is stored), the
+    stored engine code of the regular expressions (:mod:`.regex_cache`) and the vocabulary's
+    tokenizations (:data:`.lexicon.KNOWN_TOKENS`) are given; after it — also when the body raised
+    the project's error — what was missing is stored. ``REGROUND_START_CACHE=0`` turns both off.
+    Does nothing when spaCy is already imported."""
     if "spacy" in sys.modules:
         yield
         return
@@ -150,8 +150,14 @@ def parse_cached(text: str) -> Program:
             pass
     from .parse import parse_instruction
 
-    with start_up():
-        program = parse_instruction(text)
+    if "spacy" not in sys.modules:
+        from ..vocabulary import vocabulary
+        from .lexicon import lexicon, nlp
+
+        with start_up():  # spaCy and the lexicon only: nothing of the instruction reaches these caches
+            nlp()
+            lexicon(vocabulary())
+    program = parse_instruction(text)
     if path is not None:
         entries.pop(text, None)
         entries[text] = program.to_json()

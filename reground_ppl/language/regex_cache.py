@@ -21,7 +21,9 @@ build never reads it. Any fault — missing, unreadable, another layout, code th
 refuses, an ``re`` module without these internals — means "not cached": the pattern is compiled as
 usual (the cache can only save time, never change a match). It lives beside the parse cache
 (:mod:`.cache`: ``$REGROUND_CACHE_DIR``, default ``~/.cache/reground-ppl``) as
-``regex-<interpreter digest>.json``, at most :data:`MAX_PATTERNS` patterns, written atomically;
+``regex-<interpreter digest>.json``, at most :data:`MAX_PATTERNS` patterns (a file over
+:data:`MAX_BYTES` is not read), written atomically; it is trusted as the interpreter trusts its
+``.pyc`` files in the same kind of user-owned place;
 ``REGROUND_START_CACHE=0`` turns it off (``REGROUND_CACHE=0`` turns off the cache of *answers*,
 :mod:`.cache`; this one holds no answers).
 """
@@ -35,9 +37,10 @@ import re
 import sys
 from pathlib import Path
 
-__all__ = ["MAX_PATTERNS", "LAST_SEEDED", "regex_cache_path", "seed", "record"]
+__all__ = ["MAX_PATTERNS", "MAX_BYTES", "LAST_SEEDED", "regex_cache_path", "seed", "record"]
 
 MAX_PATTERNS = 400
+MAX_BYTES = 8 << 20  # a file larger than this is not read (this one is ≈ 140 kB)
 _LAYOUT = 1
 LAST_SEEDED: frozenset = frozenset()  # the keys the last :func:`seed` put into ``re``'s cache
 
@@ -78,6 +81,8 @@ def seed(path: Path | None) -> set:
     if path is None:
         return before
     try:
+        if path.stat().st_size > MAX_BYTES:
+            return before
         doc = json.loads(path.read_bytes())
         if not (isinstance(doc, dict) and doc.get("build") == _build() and isinstance(doc.get("patterns"), list)):
             return before
