@@ -8,8 +8,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from reground_ppl.action.place import (DIRECTION_BAND, HAND_BELOW, RELATION_MARGIN, Disc, Hand, free_spot,
-                                       free_spots, hand_clear, in_direction, satisfies)
+from reground_ppl.action.place import (DIRECTION_BAND, FINGER_PREFERENCE, HAND_BELOW, RELATION_MARGIN, Disc, Hand,
+                                       free_spot, free_spots, hand_clear, satisfies)
 from reground_ppl.loop.tasks import (PLACE_RELATIONS, REFERENCE_MARGIN, bench_table, make_task, relation_holds_m,
                                      relation_robust)
 
@@ -70,13 +70,25 @@ def test_the_judge_and_the_planner_agree_with_the_grid_semantics_away_from_cell_
 @given(st.tuples(coord_x, coord_y), st.floats(0.02, 0.05), st.lists(disc, max_size=6), st.floats(-math.pi, math.pi),
        st.floats(0.01, 0.06), st.tuples(st.floats(-0.04, 0.04), st.floats(-0.04, 0.04)))
 def test_free_spots_with_a_hand_leave_room_for_it(position, radius, others, yaw, tcp_z, offset):
+    """Every spot clears the hand's body (at its yaw or a half turn); the spots within
+    FINGER_PREFERENCE that clear the open fingers too come first, nearest first; then the others,
+    nearest first; each once, and all of them free spots without the hand."""
     hand = Hand(yaw, tcp_z, 0.08, offset)
-    spots = list(free_spots(position, radius, others, hand=hand, max_shift=0.06))
-    plain = list(free_spots(position, radius, others, max_shift=0.06))
-    assert set(spots) <= set(plain)
-    for x, y in spots:
-        assert any(hand_clear((x - s * offset[0], y - s * offset[1]), yaw + (0 if s > 0 else math.pi), tcp_z, 0.08,
-                              others) for s in (1, -1))
+    spots = list(free_spots(position, radius, others, hand=hand, max_shift=0.08))
+    plain = list(free_spots(position, radius, others, max_shift=0.08))
+    assert set(spots) <= set(plain) and len(set(spots)) == len(spots)
+
+    def clears(x, y, fingers):
+        return any(hand_clear((x - s * offset[0], y - s * offset[1]), yaw + (0 if s > 0 else math.pi), tcp_z, 0.08,
+                              others, fingers=fingers) for s in (1, -1))
+
+    assert [s for s in plain if clears(*s, False)] == sorted(spots, key=plain.index)
+    dist = [math.hypot(x - position[0], y - position[1]) for x, y in spots]
+    preferred = [clears(x, y, True) and d <= FINGER_PREFERENCE + 1e-9 for (x, y), d in zip(spots, dist)]
+    k = sum(preferred)
+    assert all(preferred[:k]) and not any(preferred[k:])
+    for part in (dist[:k], dist[k:]):  # nearest first (up to rounding within a ring)
+        assert all(b >= a - 1e-9 for a, b in zip(part, part[1:]))
 
 
 def test_hand_clear_sees_the_neighbour_along_the_fingers_axis_only_when_it_is_tall():
@@ -89,7 +101,8 @@ def test_hand_clear_sees_the_neighbour_along_the_fingers_axis_only_when_it_is_ta
     assert not hand_clear(tcp, 0.0, 0.04, 0.08, [cup])
     assert hand_clear(tcp, math.pi / 2, 0.04, 0.08, [cup])
     low = Disc(cup.x, cup.y, cup.r, 0.04 + HAND_BELOW - 0.005)
-    assert hand_clear(tcp, 0.0, 0.04, 0.06, [low]) and not hand_clear(tcp, 0.0, 0.04, 0.08, [low])
+    assert hand_clear(tcp, 0.0, 0.04, 0.08, [low])
+    assert hand_clear(tcp, 0.0, 0.04, 0.06, [low], fingers=True) and not hand_clear(tcp, 0.0, 0.04, 0.08, [low], fingers=True)
     # the planner moves the spot until the hand clears the cup and the relation still holds
     spot = free_spot(tcp, 0.032, [cup], relation="right of", reference=cup, gap=0.02, hand=Hand(0.0, 0.04))
     assert spot is not None and hand_clear(spot, 0.0, 0.04, 0.08, [cup])
@@ -108,6 +121,26 @@ def checker_arm():
     yield robot
     robot.close()
     world.close()
+
+
+def test_the_fingers_are_a_preference_the_body_a_constraint():
+    """Table 12 of seed 0: the mug sent 9.9 cm behind the orange (fingers opening along x, toward
+    it) with a 15 cm box 19 cm on along the same axis. The nearest spot that also clears the
+    fingers lies within FINGER_PREFERENCE; without one there the commanded spot (the body clear)
+    is taken, not a spot far away."""
+    orange = Disc(0.209, -0.131, 0.035, 0.068)
+    box = Disc(0.493, -0.168, 0.06, 0.153)
+    hand = Hand(math.pi / 2, 0.053)
+    sent = (0.308, -0.13)
+    assert hand_clear(sent, hand.yaw, hand.tcp_z, 0.08, [orange, box])
+    assert not hand_clear(sent, hand.yaw, hand.tcp_z, 0.08, [orange, box], fingers=True)
+    spot = free_spot(sent, 0.036, [orange, box], relation="behind", reference=orange, gap=0.02, hand=hand)
+    assert math.hypot(spot[0] - sent[0], spot[1] - sent[1]) <= FINGER_PREFERENCE + 1e-9
+    assert hand_clear(spot, hand.yaw, hand.tcp_z, 0.08, [orange, box], fingers=True)
+    wall = [orange, box] + [Disc(0.308 + dx, -0.13 + dy, 0.01, 0.2) for dx, dy in
+                            ((0.0, 0.075), (0.0, -0.075), (0.075, 0.0), (0.055, 0.055), (0.055, -0.055))]
+    pinned = free_spot(sent, 0.036, wall, relation="behind", reference=orange, gap=0.02, hand=hand)
+    assert pinned is not None and hand_clear(pinned, hand.yaw, hand.tcp_z, 0.08, wall)
 
 
 def test_hand_model_contains_the_urdf_hand(checker_arm):
@@ -137,7 +170,7 @@ def test_hand_model_contains_the_urdf_hand(checker_arm):
             pts = [pt for pt in p.getClosestPoints(arm, robot.checker.obstacles[0], 0.2, physicsClientId=c)
                    if pt[3] in (8, 9, 10)]
             dist = min((pt[8] for pt in pts), default=0.2)
-            clear = hand_clear(tcp_real[:2], yaw, float(tcp_real[2]), 0.08, [Disc(x, y, r, h)], gap=0.0)
+            clear = hand_clear(tcp_real[:2], yaw, float(tcp_real[2]), 0.08, [Disc(x, y, r, h)], gap=0.0, fingers=True)
             if clear:
                 assert dist >= -0.001, (yaw, x, y, r, h, dist)
             if dist > 0.03:

@@ -27,9 +27,15 @@ worst and the object may roll a little after its release. A proximity relation (
 ``±`` :data:`HAND_HALF_WIDE` across it, its underside :data:`HAND_BELOW` above the TCP; the open
 fingers reach ``opening/2 +`` :data:`FINGER_BEYOND` along the axis, :data:`FINGER_BELOW` under the
 TCP (measured on the URDF's collision shapes). A neighbour whose top rises above a part's underside
-must keep ``gap`` from that part's rectangle (:func:`hand_clear`): a tall object 7–11 cm from the
-spot along the opening axis is otherwise knocked over by the descending hand (the benchmark's
-``disturbed`` failures). With a :class:`Hand`, :func:`free_spots` yields only spots that clear it.
+must keep ``gap`` from that part's rectangle (:func:`hand_clear`). The hand's **body** is a hard
+constraint: a tall object 7–11 cm from the spot along the opening axis is otherwise knocked over
+by the descending hand (the benchmark's ``disturbed`` failures, tables 27, 124, 135, 138, 215, 233,
+252 of seed 0). The open **fingers** only push what they meet a few millimetres (measured: a book
+shoved 3 cm, a can nudged 7 mm, nothing knocked over), so they are a preference: with a
+:class:`Hand`, :func:`free_spots` yields first the spots within :data:`FINGER_PREFERENCE` of the
+commanded point that clear the body and the fingers, then every spot that clears the body, nearest
+first (table 12: squeezed between a box the body would meet 13 cm on and the reference its fingers
+would brush, the spot stays where it was sent instead of moving 19 cm onto the box's corner).
 """
 
 from __future__ import annotations
@@ -44,7 +50,7 @@ from ..vocabulary import vocabulary
 
 __all__ = ["Disc", "Hand", "free_spot", "free_spots", "satisfies", "in_direction", "hand_clear",
            "DIRECTION_BAND", "RELATION_MARGIN", "HAND_HALF_LONG", "HAND_HALF_WIDE", "HAND_BELOW",
-           "FINGER_BEYOND", "FINGER_HALF_WIDE", "FINGER_BELOW"]
+           "FINGER_BEYOND", "FINGER_HALF_WIDE", "FINGER_BELOW", "FINGER_PREFERENCE"]
 
 DIRECTION_BAND = (0.03, 0.25)  # m along a direction relation's axis (the grid's ≥ 1 cell, in metres)
 RELATION_MARGIN = 0.015  # m a chosen spot keeps inside the relation's region
@@ -55,6 +61,7 @@ HAND_BELOW = 0.035  # its underside above the TCP
 FINGER_BEYOND = 0.031  # a finger's outer face beyond half the opening (0.070 at a 0.08 m opening)
 FINGER_HALF_WIDE = 0.015
 FINGER_BELOW = 0.012  # the finger tips under the TCP
+FINGER_PREFERENCE = 0.05  # m from the commanded point within which clear fingers are preferred
 
 
 @dataclass(frozen=True)
@@ -112,13 +119,15 @@ def _box_distance(dx: float, dy: float, yaw: float, half_long: float, half_wide:
     return math.hypot(max(abs(along) - half_long, 0.0), max(abs(across) - half_wide, 0.0))
 
 
-def hand_clear(tcp_xy, yaw: float, tcp_z: float, opening: float, obstacles, gap: float = 0.01) -> bool:
+def hand_clear(tcp_xy, yaw: float, tcp_z: float, opening: float, obstacles, gap: float = 0.01,
+               fingers: bool = False) -> bool:
     """Whether the hand at the release (TCP at ``tcp_xy``, height ``tcp_z``, fingers ``opening``
     apart, yaw ``yaw``) keeps ``gap`` from every obstacle (anything with ``x, y`` and a radius
     ``r`` or ``radius``; a height ``h`` or ``height``, unknown = tall) that rises above the part's
-    underside: the hand's body and the open fingers (see the module docstring)."""
+    underside: the hand's body, and with ``fingers`` the open fingers too (see the module
+    docstring)."""
     parts = ((HAND_HALF_LONG, HAND_HALF_WIDE, tcp_z + HAND_BELOW),
-             (opening / 2 + FINGER_BEYOND, FINGER_HALF_WIDE, tcp_z - FINGER_BELOW))
+             (opening / 2 + FINGER_BEYOND, FINGER_HALF_WIDE, tcp_z - FINGER_BELOW))[:2 if fingers else 1]
     for o in obstacles:
         r = float(o.r if hasattr(o, "r") else o.radius)
         h = float(o.h if hasattr(o, "h") else getattr(o, "height", math.inf))
@@ -145,7 +154,29 @@ def free_spots(position, radius: float, others: list[Disc], workspace: Workspace
                max_shift: float = 0.20, step: float = 0.01, margin: float = 0.02, support: Disc | None = None,
                hand: Hand | None = None):
     """Every free spot within ``max_shift`` of ``position``, nearest first (see :func:`free_spot`);
-    with ``hand``, only those where the hand clears the others too (:func:`hand_clear`)."""
+    with ``hand``, only those where the hand's body clears the others too (:func:`hand_clear`),
+    the ones within :data:`FINGER_PREFERENCE` where the open fingers clear them as well first."""
+    if hand is None:
+        yield from _spots(position, radius, others, workspace, relation, reference, gap, max_shift, step, margin,
+                          support)
+        return
+    obstacles = [o for o in others if support is None or (o.x, o.y) != (support.x, support.y)]
+
+    def clears(spot, fingers: bool) -> bool:  # at the hand's yaw or a half turn (the offset flips)
+        return any(hand_clear((spot[0] - s * hand.offset[0], spot[1] - s * hand.offset[1]),
+                              hand.yaw + (0.0 if s > 0 else math.pi), hand.tcp_z, hand.opening, obstacles,
+                              fingers=fingers) for s in (1.0, -1.0))
+
+    near = min(max_shift, FINGER_PREFERENCE)
+    first = [s for s in _spots(position, radius, others, workspace, relation, reference, gap, near, step, margin,
+                               support) if clears(s, False) and clears(s, True)]
+    yield from first
+    taken = set(first)
+    yield from (s for s in _spots(position, radius, others, workspace, relation, reference, gap, max_shift, step,
+                                  margin, support) if s not in taken and clears(s, False))
+
+
+def _spots(position, radius, others, workspace, relation, reference, gap, max_shift, step, margin, support):
     px, py = float(position[0]), float(position[1])
     lo_x, hi_x = workspace.x[0] + radius + margin, workspace.x[1] - radius - margin
     lo_y, hi_y = workspace.y[0] + radius + margin, workspace.y[1] - radius - margin
@@ -161,9 +192,5 @@ def free_spots(position, radius: float, others: list[Disc], workspace: Workspace
             if any(math.hypot(x - o.x, y - o.y) < radius + o.r + gap for o in obstacles):
                 continue
             if not satisfies((x, y), relation, reference, (px, py)):
-                continue
-            if hand is not None and not any(
-                    hand_clear((x - s * hand.offset[0], y - s * hand.offset[1]), hand.yaw + (0.0 if s > 0 else math.pi),
-                               hand.tcp_z, hand.opening, obstacles, gap=0.01) for s in (1.0, -1.0)):
                 continue
             yield (x, y)
