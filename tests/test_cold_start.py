@@ -165,8 +165,10 @@ def test_cli_parse_records_then_uses_the_start_up_caches(tmp_path):
     assert _cli(tmp_path) == first  # the first start compiles, tokenizes and records
     assert len(list(tmp_path.glob("regex-*.json"))) == 1 and len(list(tmp_path.glob("tokens-*.json"))) == 1
     assert not list(tmp_path.glob("parse-*.json"))  # REGROUND_CACHE=0: no answers kept
+    stamps = {f.name: f.stat().st_mtime_ns for f in tmp_path.iterdir()}
     # the next start is served the stored engine code and tokenizations, and reads the same lexicon
     assert _cli(tmp_path) == {"code": 0, "seeded": [True] * 3, "tokens": [True, True], "same_lexicon": True}
+    assert {f.name: f.stat().st_mtime_ns for f in tmp_path.iterdir()} == stamps  # nothing new: nothing written
     tokens = next(tmp_path.glob("tokens-*.json"))
     doc = json.loads(tokens.read_text())
     doc["mug"] = "not a token list"

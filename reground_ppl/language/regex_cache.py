@@ -123,7 +123,8 @@ def record(path: Path | None, seeded: set) -> int:
     cache = getattr(re, "_cache", None)
     if path is None or not isinstance(cache, dict):
         return 0
-    fresh = [(k, v) for k, v in list(cache.items()) if k not in seeded and isinstance(k, tuple) and len(k) == 3]
+    fresh = [(k, v) for k, v in list(cache.items())
+             if k not in seeded and isinstance(k, tuple) and len(k) == 3 and k[0] is str]  # text patterns only
     if not fresh:
         return 0
     try:
