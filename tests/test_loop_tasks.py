@@ -223,3 +223,25 @@ def test_bad_chunk_input_is_one_error_line(argv, needle, capsys):
     assert main(argv) == 2
     out, err = capsys.readouterr()
     assert out == "" and err.startswith("error:") and needle in err and err.count("\n") == 1
+
+
+def test_a_knock_during_an_earlier_instruction_is_the_failing_stage():
+    """Loop table 293 (seed 0): the pick knocked a pot over, the next instruction's question was
+    about the fallen 'box' — the first thing that went wrong is the knock."""
+    from types import SimpleNamespace
+
+    from reground_ppl.loop.bench import _stage
+    from reground_ppl.loop.tasks import Task
+
+    task = Task(293, "pick_place", ("pick up the ball", "put it left of the box"), "sim-1", "sim-3", "left of")
+    match = {"sim-1": "ball-1", "sim-3": "box-1"}
+    pick = SimpleNamespace(clarification=None, answer=None, revised={},
+                           grounding={"steps": [{"action": "pick", "target": "ball-1"}]},
+                           actions=[{"action": "pick", "executed": True}])
+    ask = SimpleNamespace(clarification="Do you mean the purple box or the pink box?",
+                          answer="Do you mean the purple box or the pink box?", revised={}, grounding=None, actions=[])
+    poses = {"sim-1": (0.75, 0.0, 0.55, 0.0), "sim-3": (0.34, -0.06, 0.0, 0.0), "sim-6": (0.2, -0.32, 0.049, 0.0)}
+    args = (task, [pick, ask], match, {"ball-1": "ball", "box-1": "box"}, False, poses)
+    assert _stage(*args, [True]) == "disturbed"
+    assert _stage(*args, [False]) == "clarification"
+    assert _stage(*args) == "clarification"

@@ -179,6 +179,7 @@ def _table_rows(table_seed: int, objects, task: Task, conditions: tuple[str, ...
     labels0 = {sid: base.anchoring.anchors[aid].labels() for sid, aid in match.items()}
     reports: dict[str, list] = {c: [] for c in conditions}
     seconds = {c: build_seconds for c in conditions}
+    knocks: dict[str, list[bool]] = {c: [] for c in conditions}  # another object knocked, per instruction
     final: dict[str, dict] = {}
     parse_failed: set[str] = set()
     opened = [base]
@@ -234,24 +235,27 @@ def _table_rows(table_seed: int, objects, task: Task, conditions: tuple[str, ...
                         seconds[c] += mine.wall_seconds + (0.0 if mine is report else acted)
                         if last:
                             final[c] = _poses(target)
+                        else:
+                            knocks[c].append(bool(knocked(task, _poses(target))))
                     if not last:
                         following.append((target, split_conds))
             branches = following
         return [_row(table_seed, c, objects, task, reports[c], match, truth_cat, labels0, c in parse_failed,
-                     c not in parse_failed and satisfied(task, final[c]), seconds[c], final[c]) for c in conditions]
+                     c not in parse_failed and satisfied(task, final[c]), seconds[c], final[c], knocks[c])
+                for c in conditions]
     finally:
         for loop in opened:
             loop.close()
 
 
 def _row(table_seed, condition, objects, task, reports, match, truth_cat, labels0, parse_failed, success,
-         seconds, poses) -> dict:
+         seconds, poses, knocks=()) -> dict:
     category = {o.id: o.category for o in objects}
     top = {sid: list(labels0.get(sid, {})) for sid in task.named}
     return {
         "table_seed": table_seed, "condition": condition, "kind": task.kind, "objects": len(objects),
         "instructions": " | ".join(task.instructions), "success": bool(success),
-        "stage": None if success else _stage(task, reports, match, truth_cat, parse_failed, poses),
+        "stage": None if success else _stage(task, reports, match, truth_cat, parse_failed, poses, knocks),
         "clarifications": sum(r.clarification is not None for r in reports),
         "seconds": round(seconds, 3),
         "top2": all(category[s] in top[s][:2] for s in task.named),
@@ -262,17 +266,19 @@ def _row(table_seed, condition, objects, task, reports, match, truth_cat, labels
 
 
 def _stage(task: Task, reports, match: dict[str, str], truth_cat: dict[str, str], parse_failed: bool,
-           poses: dict) -> str:
-    """The first stage that went wrong, instruction by instruction (see the module docstring);
-    when every command was carried out, ``disturbed`` if another object ended off the table top
-    (knocked over, onto another, off the table: :func:`~.tasks.knocked`), else the grasp or the
-    place missed."""
+           poses: dict, knocks=()) -> str:
+    """The first stage that went wrong, instruction by instruction (see the module docstring):
+    ``disturbed`` as soon as an instruction's execution left another object off the table top
+    (``knocks[k]``, :func:`~.tasks.knocked` after instruction ``k`` — a pick that knocks a pot over
+    is that, not the question the next instruction then raises about the fallen "box"); when every
+    command was carried out, ``disturbed`` if another object ended so, else the grasp or the place
+    missed."""
     if parse_failed:
         return "parse"
     if any(s not in match for s in task.named):
         return "perception_missed"
     want_target, want_ref = match.get(task.target), match.get(task.reference) if task.reference else None
-    for r in reports:
+    for k, r in enumerate(reports):
         if r.clarification is not None:
             return "clarification"
         if r.answer is not None:
@@ -288,6 +294,8 @@ def _stage(task: Task, reports, match: dict[str, str], truth_cat: dict[str, str]
         for a in r.actions:
             if not a["executed"]:
                 return "grasp_failed" if a["action"] == "pick" else "place_failed"
+        if k < len(knocks) and knocks[k]:
+            return "disturbed"
     if knocked(task, poses):
         return "disturbed"
     return "place_failed" if task.reference is not None else "grasp_failed"
