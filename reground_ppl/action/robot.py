@@ -138,6 +138,7 @@ class Robot:
         self._held_height = 0.0
         self._held_radius = 0.04  # generous (the collision checks of the carried object) …
         self._held_extent = 0.04  # … and as the free-spot search spaces it from the others
+        self._held_round = False  # a round footprint (it may be set down at any yaw)
         self._held_id: str | None = None  # the simulated object in the fingers (for reporting only)
         self._looks = 0
         self._tilt = 0.0  # the hand's lean at the grasp, kept until the release
@@ -428,6 +429,7 @@ class Robot:
         self._held_radius = footprint.radius
         # round: its disc; elongated: the bounding disc (the extent falls short of its ends)
         self._held_extent = footprint.extent if footprint.round_ else footprint.radius
+        self._held_round = footprint.round_
         self._go(up, float(np.linalg.norm(lift - g)))
         detail["finger_width"] = round(self.arm.finger_width(), 4)
         self._held_id = self._in_fingers()
@@ -519,27 +521,40 @@ class Robot:
         # room for the hand and the open fingers beside the spot (a tall neighbour 7–13 cm off along
         # the opening axis was knocked over by the descending hand); onto/into a reference it is
         # the support
-        hand = None if onto else Hand(yaw, g_z, release, tuple(self._grasp_xy_offset))
+        # a round body looks the same turned about its axis: the hand may set it down at any of four
+        # yaws (the spot is then checked for the hand at each below), else at yaw or a half turn
+        spin = grasp.kind == "body" and self._held_round
+        turns = (0.0, math.pi, math.pi / 2, -math.pi / 2) if spin else (0.0, math.pi)
+        hand = None if onto or spin else Hand(yaw, g_z, release, tuple(self._grasp_xy_offset))
+
+        def grasp_point(spot, turn: float) -> tuple[float, float, float]:
+            # the grasp point sits ``offset`` from the object's centre (a rim grasp: at its wall),
+            # turned with the hand
+            c, s_ = math.cos(turn), math.sin(turn)
+            ox, oy = self._grasp_xy_offset
+            y_t = float((yaw + turn + math.pi) % (2 * math.pi) - math.pi)
+            return spot[0] - (c * ox - s_ * oy), spot[1] - (s_ * ox + c * oy), y_t
         plan = None
         why = "no free spot within 20 cm"
         # the nearest free spot that keeps the relation and that the arm reaches without collision
         # a 2 cm gap between footprints: anchors' positions are ~1.5 cm off the truth at worst
-        for n_spot, spot in enumerate(free_spots(pos[:2], self._held_extent, discs, self.config.workspace, relation,
-                                                 ref, gap=PLACE_GAP, support=ref if onto else None, hand=hand)):
-            if n_spot >= 12:
+        n_spot = 0
+        for spot in free_spots(pos[:2], self._held_extent, discs, self.config.workspace, relation,
+                               ref, gap=PLACE_GAP, support=ref if onto else None, hand=hand):
+            if spin and not onto and not any(hand_clear(grasp_point(spot, t)[:2], grasp_point(spot, t)[2], g_z,
+                                                        release, obstacles) for t in turns):
+                continue
+            n_spot += 1
+            if n_spot > 12:
                 break
             near = [o.height for o in obstacles
                     if math.hypot(o.x - spot[0], o.y - spot[1]) < o.radius + self._held_radius + NEAR]
             z_near = max(g_z + 0.05, max(near + [support_z], default=0.0) + self.config.transfer_clearance +
                          self._grasp_offset)
             tilt = self._tilt
-            for turn, tilt in [(t, a) for a in tilts for t in (0.0, math.pi)]:
-                # the hand may turn a half turn: the object turns with it
-                y_t = float((yaw + turn + math.pi) % (2 * math.pi) - math.pi)
-                sign = 1.0 if turn == 0.0 else -1.0
-                # the grasp point sits ``offset`` from the object's centre (a rim grasp: at its wall)
-                gx = spot[0] - sign * self._grasp_xy_offset[0]
-                gy = spot[1] - sign * self._grasp_xy_offset[1]
+            for turn, tilt in [(t, a) for a in tilts for t in turns]:
+                # the hand may turn: the object turns with it
+                gx, gy, y_t = grasp_point(spot, turn)
                 if not onto and not hand_clear((gx, gy), y_t, g_z, release, obstacles):
                     why = "the hand would meet a neighbour"
                     continue
