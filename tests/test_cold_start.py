@@ -197,3 +197,22 @@ def test_grouped_entry_points_answer_as_the_snapshot():
     assert len(grouped) == len(snapshot)
     _group_entry_points()  # idempotent
     assert catalogue.AVAILABLE_ENTRY_POINTS is grouped
+
+
+FREEZE_SCRIPT = r"""
+import atexit, gc, sys
+from reground_ppl.cli import main
+assert main(["parse", "pick up the mug"]) == 0 and gc.get_freeze_count() == 0  # called with argv: left alone
+atexit.register(lambda: print("frozen at exit", gc.get_freeze_count() > 1000))
+sys.argv = ["reground", "parse", "pick up the red mug"]
+code = main()  # as the console script calls it
+sys.exit(code)
+"""
+
+
+def test_main_as_the_program_freezes_the_collector_for_the_exit(tmp_path):
+    env = {**os.environ, "REGROUND_CACHE_DIR": str(tmp_path)}
+    out = subprocess.run([sys.executable, "-c", FREEZE_SCRIPT], capture_output=True, text=True, cwd=ROOT, env=env)
+    assert out.returncode == 0, out.stderr
+    lines = out.stdout.strip().splitlines()
+    assert lines[-1] == "frozen at exit True" and any(line.startswith("program: ") for line in lines), out.stdout

@@ -18,6 +18,10 @@ batched calls here are small, and on 2 shared cores a second thread made them 10
 output is left half-written (:mod:`reground_ppl.files`); Ctrl-C prints ``error: interrupted`` and
 exits 130. Standard output that cannot be written (``> /dev/full``) is ``error: standard output: …``
 exit 2; a closed pipe (``| head``) ends quietly with 0.
+
+**Exit.** Run as the program (no ``argv`` given), ``main`` freezes the garbage collector's objects
+when the command is done, so that the interpreter's exit does not traverse them
+(:func:`_freeze_for_exit`).
 """
 
 from __future__ import annotations
@@ -163,6 +167,7 @@ def _on_sigterm(signum, frame) -> None:  # noqa: ARG001
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    argv_is_the_process = argv is None
     argv = list(sys.argv[1:] if argv is None else argv)
     previous = None
     try:
@@ -194,6 +199,21 @@ def main(argv: Sequence[str] | None = None) -> int:
         sys.stdout = real_stdout
         if previous is not None:
             signal.signal(signal.SIGTERM, previous)
+        if argv_is_the_process:
+            _freeze_for_exit()
+
+
+def _freeze_for_exit() -> None:
+    """The process ends right after the command (the console script, ``python -m reground_ppl``):
+    the interpreter's exit then runs full garbage collections over every object the command made —
+    spaCy's model and tables, torch's modules: ~70,000 objects, 0.15 s of a 1.2–1.6 s first
+    ``parse`` — only to free memory the operating system takes back anyway. ``gc.freeze`` moves
+    them out of those collections; objects are still freed by reference count, ``atexit`` and
+    ``weakref.finalize`` handlers still run, and every file a command writes is closed before it
+    returns (reground_ppl.files). Not done when ``main`` is called with ``argv`` (tests, scripts)."""
+    import gc
+
+    gc.freeze()
 
 
 def _one_line(text: str) -> str:
