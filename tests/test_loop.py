@@ -265,3 +265,15 @@ def test_closing_the_loop_disconnects_every_physics_client(resources):
     assert all(p.isConnected(physicsClientId=c) for c in clients)
     loop.close()
     assert not any(p.isConnected(physicsClientId=c) for c in clients)
+
+
+def test_a_place_beside_a_tall_reference_leaves_it_standing():
+    """Loop table 27 (seed 0), "put the orange right of the cup": the spot 10.4 cm right of a 9 cm
+    cup put the hand's body (±10.8 cm along the fingers' axis) onto the cup and knocked it over
+    (``disturbed``). With the hand's clearance in the free-spot search the orange ends in the
+    relation and no other object is knocked over or off the table (physics, oracle labels)."""
+    from reground_ppl.loop.bench import rollout
+
+    (row,) = rollout(27, ("oracle",))
+    assert row["instructions"] == "put the orange right of the cup"
+    assert row["success"] and row["stage"] is None, row
