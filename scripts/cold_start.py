@@ -1,10 +1,16 @@
 """Measure the command line's cold start: each command N times in fresh processes, wall clock.
 
-    .venv/bin/python scripts/cold_start.py [--runs 5] [--json] [--only parse,relabel] [--tree DIR]
+    .venv/bin/python scripts/cold_start.py [--runs 5] [--json] [--only parse,relabel] [--tree DIR] [--against DIR]
 
 ``--tree DIR`` runs another checkout of the package with the same interpreter (``PYTHONPATH=DIR``,
 the editable install's finder comes after it), e.g. the state before the cold-start work:
 ``mkdir /tmp/before && git archive 4f4ad85 | tar -x -C /tmp/before`` then ``--tree /tmp/before``.
+
+``--against DIR`` compares: every command alternately in this tree (or ``--tree``) and ``DIR``, the
+order flipped each run, then each tree's own phases (where its copy of this script has them) —
+before and after on the same machine minute, which on this VM matters more than anything else
+(e.g. ``git worktree add /tmp/base cac5705`` then ``--against /tmp/base --only help,parse,relabel
+--runs 7``).
 
 Prints min / median wall seconds (and the median CPU seconds of the child) per command, then the
 breakdown: the phases of a first parse (interpreter + CLI, ``import spacy``, ``spacy.load``, the
@@ -96,13 +102,77 @@ def _bytecode(tree: Path) -> str:
     return f"{len(cached)}/{len(sources)} modules with bytecode, PYTHONDONTWRITEBYTECODE={os.environ.get('PYTHONDONTWRITEBYTECODE', '')!r}"
 
 
+def _phases_code(tree: Path) -> str | None:
+    """The PHASES program of ``tree``'s own copy of this script (its functions), if it has one."""
+    import importlib.util
+
+    script = tree / "scripts" / "cold_start.py"
+    if not script.exists():
+        return None
+    spec = importlib.util.spec_from_file_location(f"cold_start_{abs(hash(str(tree)))}", script)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module.PHASES % module.SENTENCE
+
+
+def compare(args) -> int:
+    """``--against DIR``: each command alternately in the two checkouts (the order flipped every
+    run), so that both see the same machine; then each tree's own phases, interleaved too."""
+    trees = {"after": Path(args.tree).resolve() if args.tree else ROOT, "before": Path(args.against).resolve()}
+    envs = {k: {**os.environ, "REGROUND_CACHE_DIR": tempfile.mkdtemp(prefix=f"reground-cold-{k}-"), "PYTHONPATH": str(t)}
+            for k, t in trees.items()}
+    wanted = [w for w in args.only.split(",") if w]
+    rows = {n: c for n, c in commands().items() if not wanted or any(w in n for w in wanted)}
+    phases = {k: _phases_code(t) for k, t in trees.items()}
+    for k in trees:  # warm the caches (and the OS file cache) once
+        for argv, _ in rows.values():
+            timed(argv, envs[k])
+        if phases[k]:
+            timed([PY, "-c", phases[k]], envs[k])
+    got = {(n, k): ([], []) for n in rows for k in trees}
+    steps = {k: [] for k in trees}
+    for i in range(args.runs):
+        order = list(trees) if i % 2 == 0 else list(trees)[::-1]
+        for name, (argv, extra) in rows.items():
+            for k in order:
+                wall, cpu, _ = timed(argv, {**envs[k], **extra})
+                got[(name, k)][0].append(wall)
+                got[(name, k)][1].append(cpu)
+        for k in order:
+            if phases[k]:
+                steps[k].append(json.loads(timed([PY, "-c", phases[k]], envs[k])[2]))
+    load = os.getloadavg()[0]
+    table = {name: {k: {"min": round(min(got[(name, k)][0]), 3), "median": round(statistics.median(got[(name, k)][0]), 3),
+                        "cpu_median": round(statistics.median(got[(name, k)][1]), 3)} for k in trees} for name in rows}
+    breakdown = {k: {p: round(statistics.median(r[p] for r in runs), 3) for p in runs[0]} for k, runs in steps.items() if runs}
+    if args.json:
+        print(json.dumps({"runs": args.runs, "load": load, "trees": {k: str(t) for k, t in trees.items()},
+                          "bytecode": {k: _bytecode(t) for k, t in trees.items()}, "commands": table,
+                          "first parse": breakdown}, indent=2))
+        return 0
+    print(f"{args.runs} fresh processes each, interleaved; 1-minute load average {load:.2f} at the end ({os.cpu_count()} CPUs)")
+    for k, t in trees.items():
+        print(f"  {k}: {t} ({_bytecode(t)})")
+    print(f"{'command':<34} {'before: min / median wall, cpu':>32} {'after: min / median wall, cpu':>32}")
+    for name, cells in table.items():
+        b, a = cells["before"], cells["after"]
+        print(f"{name:<34} {b['min']:>10.3f} / {b['median']:.3f}, {b['cpu_median']:.3f} {a['min']:>14.3f} / {a['median']:.3f}, {a['cpu_median']:.3f}")
+    for k, parts in breakdown.items():
+        print(f"\nfirst parse, {k} (median seconds): " + ", ".join(f"{p} {v}" for p, v in parts.items()))
+    return 0
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--runs", type=int, default=5)
     ap.add_argument("--only", default="", help="comma-separated substrings of the command names to run")
     ap.add_argument("--json", action="store_true")
     ap.add_argument("--tree", default=None, help="another checkout to measure (PYTHONPATH=TREE, run in TREE)")
+    ap.add_argument("--against", default=None, metavar="DIR",
+                    help="interleave every command with the same in checkout DIR (before/after in one run)")
     args = ap.parse_args()
+    if args.against:
+        return compare(args)
     cache = tempfile.mkdtemp(prefix="reground-cold-")
     tree = str(Path(args.tree).resolve()) if args.tree else str(ROOT)
     base = {**os.environ, "REGROUND_CACHE_DIR": cache, "PYTHONPATH": tree}
