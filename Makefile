@@ -13,6 +13,8 @@ $(STAMP): pyproject.toml requirements-lock.txt
 	$(BIN)/python -m pip install -q torch==2.13.0
 	$(BIN)/python -m pip install -q -r requirements-lock.txt
 	$(BIN)/python -m pip install -q --no-deps -e .
+	# bytecode now: where PYTHONDONTWRITEBYTECODE is set every command would recompile the package (0.1-0.2 s of a cold start)
+	$(BIN)/python -m compileall -q reground_ppl
 	touch $(STAMP)
 
 install: $(STAMP)
