@@ -99,6 +99,9 @@ def _pick_and_place(category, start, goal, seed, park=False):
             assert parked.executed and robot.holding and parked.seconds_simulated < 10
         placed = robot.place((goal[0], goal[1], 0.0), [_anchor(other)])
         assert placed.executed, placed.to_json()
+        # released and retreated, no finger touches it (a vessel's wall left leaning on the inner
+        # finger was carried off by the retreat)
+        assert not robot._touching()
         x, y, z, _ = w.pose4("sim-1")
         tilt = w.tilt("sim-1")
         centre_z = w.truth()[0].position[2]  # the bounding box's centre: half the height when resting

@@ -1,6 +1,7 @@
-"""Putting things down: a rim-held bowl arrives level where it was sent, nothing stays on a finger,
-the free-spot search spaces the held object by the disc it takes (not its generous bounding disc).
-Real physics (the benchmark's own seeded trials), no mocks."""
+"""Putting things down and picking up past neighbours: a rim-held bowl arrives level where it was
+sent, the free-spot search spaces the held object by the disc it takes (not its generous bounding
+disc), a pick whose joint move would sweep tall neighbours comes from above (no finger touching a
+released object: ``tests/test_action.py``'s pick-and-places). Real physics, no mocks."""
 
 import math
 from dataclasses import replace
@@ -62,19 +63,3 @@ def test_a_pick_whose_joint_move_would_sweep_tall_neighbours_comes_from_above():
     assert res.executed and holding and res.detail["approach"] == "from above", res.to_json()
     assert max(moved) <= 0.005
 
-
-def test_released_mug_is_not_touched_by_a_finger():
-    rng = np.random.default_rng(2)
-    mug = replace(make_object("sim-1", "mug", rng), x=0.25, y=0.15)
-    with World() as w:
-        w.add(mug)
-        w.settle()
-        robot = Robot(w, seed=2)
-        assert robot.pick(_anchor(mug)).executed
-        placed = robot.place((0.5, -0.15, 0.0))
-        touching = robot._touching()
-        x, y, z, _ = w.pose4("sim-1")
-        tilt = w.tilt("sim-1")
-        robot.close()
-    assert placed.executed and not touching
-    assert abs(z) <= 0.005 and tilt <= 0.1 and math.hypot(x - 0.5, y + 0.15) <= 0.03
