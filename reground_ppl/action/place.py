@@ -169,7 +169,7 @@ def free_spots(position, radius: float, others: list[Disc], workspace: Workspace
 
     near = min(max_shift, FINGER_PREFERENCE)
     first = [s for s in _spots(position, radius, others, workspace, relation, reference, gap, near, step, margin,
-                               support) if clears(s, False) and clears(s, True)]
+                               support) if clears(s, True)]  # the fingers' check includes the body's
     yield from first
     taken = set(first)
     yield from (s for s in _spots(position, radius, others, workspace, relation, reference, gap, max_shift, step,

@@ -541,8 +541,8 @@ class Robot:
         n_spot = 0
         for spot in free_spots(pos[:2], self._held_extent, discs, self.config.workspace, relation,
                                ref, gap=PLACE_GAP, support=ref if onto else None, hand=hand):
-            if spin and not onto and not any(hand_clear(grasp_point(spot, t)[:2], grasp_point(spot, t)[2], g_z,
-                                                        release, obstacles) for t in turns):
+            if spin and not onto and not any(hand_clear(gp[:2], gp[2], g_z, release, obstacles)
+                                             for gp in (grasp_point(spot, t) for t in turns)):
                 continue
             n_spot += 1
             if n_spot > 12:

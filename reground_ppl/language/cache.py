@@ -34,7 +34,7 @@ from pathlib import Path
 
 from .program import Program
 
-__all__ = ["parse_cached", "start_up", "cache_path", "cache_dir", "tokens_path", "MAX_ENTRIES"]
+__all__ = ["parse_cached", "start_up", "start_caches_on", "cache_path", "cache_dir", "tokens_path", "MAX_ENTRIES"]
 
 MAX_ENTRIES = 2000
 _SOURCES = ("parse.py", "lexicon.py", "program.py")
@@ -106,10 +106,15 @@ def start_up():
     _after_start(patterns, seeded, tokens)
 
 
+def start_caches_on() -> bool:
+    """Whether the start-up caches are in use (``REGROUND_START_CACHE=0`` turns them off)."""
+    return os.environ.get("REGROUND_START_CACHE", "1").strip() != "0"
+
+
 def tokens_path() -> Path | None:
     """The start-up cache of the vocabulary's tokenizations (:data:`.lexicon.KNOWN_TOKENS`), or
     ``None`` when start-up caches are off (``REGROUND_START_CACHE=0``)."""
-    if os.environ.get("REGROUND_START_CACHE", "1").strip() == "0":
+    if not start_caches_on():
         return None
     return cache_dir() / f"tokens-{_digest()}.json"
 

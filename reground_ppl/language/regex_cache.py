@@ -32,7 +32,6 @@ from __future__ import annotations
 
 import hashlib
 import json
-import os
 import re
 import sys
 from pathlib import Path
@@ -53,9 +52,10 @@ def _build() -> str:
 
 def regex_cache_path() -> Path | None:
     """Where the cache lives, or ``None`` when it is turned off."""
-    if os.environ.get("REGROUND_START_CACHE", "1").strip() == "0":
+    from .cache import cache_dir, start_caches_on
+
+    if not start_caches_on():
         return None
-    from .cache import cache_dir
 
     digest = hashlib.sha256(_build().encode()).hexdigest()[:16]
     return cache_dir() / f"regex-{digest}.json"

@@ -227,6 +227,7 @@ def _table_rows(table_seed: int, objects, task: Task, conditions: tuple[str, ...
                             replay_beliefs(beliefs[c], decided[c].revised, target.belief_log)
                     target.belief_log = None
                     acted = time.perf_counter() - t1
+                    poses = _poses(target)  # one world for the branch's conditions
                     for c in split_conds:
                         mine = decided[c]
                         mine.actions, mine.held, mine.anchors = report.actions, report.held, report.anchors
@@ -234,9 +235,9 @@ def _table_rows(table_seed: int, objects, task: Task, conditions: tuple[str, ...
                         # the acting condition's report timed the execution; the others add it
                         seconds[c] += mine.wall_seconds + (0.0 if mine is report else acted)
                         if last:
-                            final[c] = _poses(target)
+                            final[c] = dict(poses)
                         else:
-                            knocks[c].append(bool(knocked(task, _poses(target))))
+                            knocks[c].append(bool(knocked(task, poses)))
                     if not last:
                         following.append((target, split_conds))
             branches = following
@@ -488,7 +489,7 @@ def merge_results(dirs: list[str]) -> tuple[list[dict], dict]:
             raise SimulationError(f"merge: {d}/rows.json: not a list of benchmark rows")
         chunks.append({"dir": os.path.basename(os.path.normpath(d)), "seed": info.get("seed"),
                        "first": info.get("first", 0), "tables": info.get("tables"),
-                       "wall_seconds": info.get("wall_seconds"), "workers": info.get("workers"), "code": info.get("code")})
+                       "wall_seconds": info.get("wall_seconds"), "workers": info.get("workers")})
         rows.extend(part)
     if len({c["seed"] for c in chunks}) > 1:
         raise SimulationError(f"merge: the chunks come from different run seeds {sorted({str(c['seed']) for c in chunks})}")
