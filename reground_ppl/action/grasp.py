@@ -24,7 +24,8 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-__all__ = ["Footprint", "Grasp", "footprint_of", "plan_grasp", "is_round", "VESSELS", "NECKED", "ROUND_SHAPES"]
+__all__ = ["Footprint", "Grasp", "footprint_of", "plan_grasp", "is_round", "is_lying", "VESSELS", "NECKED", "ROUND_SHAPES",
+           "LYING_SHAPES"]
 
 VESSELS = ("pot", "bowl", "mug")  # open containers: a rim grasp when the body is too wide
 NECKED = ("bottle",)  # a neck to hold when the body is too wide
@@ -77,9 +78,11 @@ class Footprint:
 
 
 ROUND_SHAPES = ("cylindrical", "spherical", "round")
+LYING_SHAPES = ("long",)  # a long body lies on its side: a tube or a body of revolution (lemon, banana)
 
 
-def footprint_of(points: np.ndarray, round_: bool = False) -> Footprint:
+def footprint_of(points: np.ndarray, round_: bool = False, lying: bool = False,
+                 eye: tuple[float, float] = (-0.30, 0.0)) -> Footprint:
     """Footprint of a percept's points ``(N, 3)`` (column 2: height above the table).
 
     The camera sees a round object's front half only, so its rectangle is cut short along the line
@@ -87,7 +90,13 @@ def footprint_of(points: np.ndarray, round_: bool = False) -> Footprint:
     takes its diameter from the fully visible width across, ``d = max(w_y, l)``, and its centre
     ``x_c = max(x_rect, lo_x + d/2)`` (as :func:`reground_ppl.perception.attributes.geometry`).
     It also keeps ``w_y`` as ``across``: for an elongated round object (a lying egg) ``d`` is its
-    long axis, while ``w_y`` — seen whole — bounds the width the fingers meet closing along y."""
+    long axis, while ``w_y`` — seen whole — bounds the width the fingers meet closing along y.
+
+    A ``lying`` body (shape word long: a tube on its side) is about as wide as it is high; where
+    its short side is seen shorter than its height ``h``, the far part of it is hidden from the
+    camera (at ``eye``, table frame): its centre moves ``(h − s)/2`` along the short side, away
+    from the camera (a lemon's percept centre was 1.3–1.9 cm short, and the far finger of a grasp
+    across it landed on it, rolled it off centre, and it was set down 3–5 cm off)."""
     pts = np.asarray(points, dtype=np.float64)
     top = float(np.percentile(pts[:, 2], 98))
     xy = pts[:, :2].astype(np.float32)
@@ -125,15 +134,27 @@ def footprint_of(points: np.ndarray, round_: bool = False) -> Footprint:
         d = max(float(hi[1] - lo[1]), long)
         return Footprint(max(float(cx), float(lo[0]) + 0.5 * d), ym, 0.0, d, d, max(top, 0.005), **extra,
                          across=float(hi[1] - lo[1]), round_=True)
+    if lying and top > short:
+        ux, uy = -math.sin(theta), math.cos(theta)  # the short side's direction
+        if ux * (cx - eye[0]) + uy * (cy - eye[1]) < 0:
+            ux, uy = -ux, -uy
+        cx, cy = cx + 0.5 * (top - short) * ux, cy + 0.5 * (top - short) * uy
     return Footprint(float(cx), float(cy), float(theta), long, short, max(top, 0.005), **extra)
+
+
+def _shape_word(anchor) -> str | None:
+    shape = anchor.attribute("shape") if hasattr(anchor, "attribute") else {}
+    return max(shape.items(), key=lambda kv: kv[1])[0] if shape else None
 
 
 def is_round(anchor) -> bool:
     """Whether an anchor's most likely shape word is a round one."""
-    shape = anchor.attribute("shape") if hasattr(anchor, "attribute") else {}
-    if not shape:
-        return False
-    return max(shape.items(), key=lambda kv: kv[1])[0] in ROUND_SHAPES
+    return _shape_word(anchor) in ROUND_SHAPES
+
+
+def is_lying(anchor) -> bool:
+    """Whether an anchor's most likely shape word is that of a body lying on its side (long)."""
+    return _shape_word(anchor) in LYING_SHAPES
 
 
 @dataclass(frozen=True)

@@ -31,7 +31,7 @@ from ..frame import DEFAULT_WORKSPACE, Workspace
 from ..perception.segment import segment
 from ..perception.sim import Lighting, World, p
 from .arm import ARM_DOF, ArmKinematics, top_down
-from .grasp import LEAN_SHARE, Footprint, Grasp, footprint_of, is_round, plan_grasp
+from .grasp import LEAN_SHARE, Footprint, Grasp, footprint_of, is_lying, is_round, plan_grasp
 from .motion import Arm, CollisionChecker, Obstacle
 from .place import Disc, Hand, free_spots, hand_clear
 
@@ -185,7 +185,8 @@ class Robot:
         for a in anchors:
             d = [math.hypot(c[0] - a.position[0], c[1] - a.position[1]) for c in centres]
             k = int(np.argmin(d)) if d else -1
-            out.append(footprint_of(percepts[k], is_round(a)) if k >= 0 and d[k] <= limit else None)
+            out.append(footprint_of(percepts[k], is_round(a), is_lying(a), tuple(self.world.camera.eye[:2]))
+                       if k >= 0 and d[k] <= limit else None)
         return out
 
     # --- planning -----------------------------------------------------------------------------
