@@ -24,8 +24,8 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-__all__ = ["Footprint", "Grasp", "footprint_of", "plan_grasp", "is_round", "is_lying", "VESSELS", "NECKED", "ROUND_SHAPES",
-           "LYING_SHAPES"]
+__all__ = ["Footprint", "Grasp", "footprint_of", "plan_grasp", "mug_rim_grasps", "rim_circle", "is_round", "is_lying",
+           "VESSELS", "NECKED", "ROUND_SHAPES", "LYING_SHAPES"]
 
 VESSELS = ("pot", "bowl", "mug")  # open containers: a rim grasp when the body is too wide
 NECKED = ("bottle",)  # a neck to hold when the body is too wide
@@ -56,6 +56,10 @@ class Footprint:
 
     round_: bool = False  # from a round shape word: ``long`` is the diameter
     wall_lean: float = 0.0  # how far a vessel's wall leans out from the vertical (rad): a bowl's
+    # a round footprint's rim circle (:func:`rim_circle`): centre and outer radius (m), and the
+    # direction (rad) from that centre of what sticks out of it (a mug's handle), None if nothing
+    rim: tuple[float, float, float] | None = None
+    handle: float | None = None
 
     @property
     def radius(self) -> float:
@@ -73,12 +77,72 @@ class Footprint:
         return 0.5 * self.short + 0.25 * (self.long - self.short) + 0.005
 
     def to_json(self) -> dict:
-        return {k: round(float(getattr(self, k)), 4) for k in ("x", "y", "theta", "long", "short", "height", "front",
-                                                                "front_width", "across", "wall_lean") if getattr(self, k) is not None}
+        doc = {k: round(float(getattr(self, k)), 4) for k in ("x", "y", "theta", "long", "short", "height", "front",
+                                                               "front_width", "across", "wall_lean", "handle")
+               if getattr(self, k) is not None}
+        if self.rim is not None:
+            doc["rim"] = [round(float(v), 4) for v in self.rim]
+        return doc
 
 
 ROUND_SHAPES = ("cylindrical", "spherical", "round")
 LYING_SHAPES = ("long",)  # a long body lies on its side: a tube or a body of revolution (lemon, banana)
+RIM_BAND = 0.008  # the rim's points: this far (m) below the top
+RIM_TOL = 0.003  # a point within this (m) of a candidate circle supports it
+HANDLE_GAP = 0.010  # a point this far (m) outside the rim circle sticks out of the body (a handle)
+
+
+def _circles(xy: np.ndarray, tri: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The circles through the point triples ``xy[tri]`` (centres x, y and radii; inf if collinear)."""
+    a, b, c = xy[tri[:, 0]], xy[tri[:, 1]], xy[tri[:, 2]]
+    d = 2 * (a[:, 0] * (b[:, 1] - c[:, 1]) + b[:, 0] * (c[:, 1] - a[:, 1]) + c[:, 0] * (a[:, 1] - b[:, 1]))
+    ok = np.abs(d) > 1e-12
+    d = np.where(ok, d, 1.0)
+    sa, sb, sc = (a**2).sum(1), (b**2).sum(1), (c**2).sum(1)
+    ux = (sa * (b[:, 1] - c[:, 1]) + sb * (c[:, 1] - a[:, 1]) + sc * (a[:, 1] - b[:, 1])) / d
+    uy = (sa * (c[:, 0] - b[:, 0]) + sb * (a[:, 0] - c[:, 0]) + sc * (b[:, 0] - a[:, 0])) / d
+    return ux, uy, np.where(ok, np.hypot(a[:, 0] - ux, a[:, 1] - uy), np.inf)
+
+
+def rim_circle(points: np.ndarray, trials: int = 256) -> tuple[tuple[float, float, float], float | None] | None:
+    """The rim circle of an upright round body's percept ``(N, 3)`` and the direction of what sticks
+    out of it, or None.
+
+    The camera, looking down at ~45°, sees a vessel's rim ring nearly whole, where its near wall is
+    hidden below an obstacle's top (table 118's mug behind a bottle) or its handle widens the
+    rectangle (tables 172, 246, 251, 269: the handle shifted the footprint's centre 2 cm and was
+    taken for the right-most wall). The rim's points (the top ``RIM_BAND``) are fitted by a seeded
+    RANSAC circle (the handle's top, as high, is an outlier) refined by least squares. The fit runs
+    through the rim's top and the inner face seen past it: its radius + 4 mm is the outer wall's
+    (measured 3–6 mm inside on the 6 mugs and pots of the failing tables; centre within 5 mm). The
+    handle: the mean direction of the points more than ``HANDLE_GAP`` outside the circle (≥ 5).
+    Returns ``((cx, cy, outer radius), handle direction or None)``."""
+    pts = np.asarray(points, dtype=np.float64)
+    top = float(np.percentile(pts[:, 2], 98))
+    ring = pts[pts[:, 2] > top - RIM_BAND][:, :2]
+    if len(ring) < 12:
+        return None
+    if len(ring) > 600:
+        ring = ring[:: len(ring) // 600 + 1]
+    rng = np.random.default_rng(0)
+    tri = np.array([rng.choice(len(ring), 3, replace=False) for _ in range(trials)])
+    ux, uy, r = _circles(ring, tri)
+    near = np.abs(np.hypot(ring[None, :, 0] - ux[:, None], ring[None, :, 1] - uy[:, None]) - r[:, None]) < RIM_TOL
+    score = np.where((r > 0.015) & (r < 0.1), near.sum(1), -1)
+    k = int(np.argmax(score))
+    if score[k] < 12:
+        return None
+    inl = ring[near[k]]
+    A = np.c_[2 * inl, np.ones(len(inl))]
+    sol = np.linalg.lstsq(A, (inl**2).sum(1), rcond=None)[0]
+    cx, cy = float(sol[0]), float(sol[1])
+    rr = math.sqrt(max(float(sol[2]) + cx * cx + cy * cy, 0.0))
+    if not 0.015 < rr < 0.1:
+        return None
+    rel = pts[:, :2] - (cx, cy)
+    out = rel[(np.hypot(rel[:, 0], rel[:, 1]) > rr + HANDLE_GAP) & (pts[:, 2] > 0.2 * top)]
+    handle = float(math.atan2(out[:, 1].mean(), out[:, 0].mean())) if len(out) >= 5 else None
+    return (cx, cy, rr + 0.004), handle
 
 
 def footprint_of(points: np.ndarray, round_: bool = False, lying: bool = False,
@@ -131,6 +195,9 @@ def footprint_of(points: np.ndarray, round_: bool = False, lying: bool = False,
     side = (float(np.median(edge[:, 0])), float(lo[1])) if len(edge) >= 5 else None
     extra = dict(front=front, front_width=fw, side=side, wall_lean=lean)
     if round_:
+        rim = rim_circle(pts)
+        if rim is not None:
+            extra.update(rim=rim[0], handle=rim[1])
         d = max(float(hi[1] - lo[1]), long)
         return Footprint(max(float(cx), float(lo[0]) + 0.5 * d), ym, 0.0, d, d, max(top, 0.005), **extra,
                          across=float(hi[1] - lo[1]), round_=True)
@@ -187,6 +254,43 @@ class Grasp:
         return doc
 
 
+HANDLE_CLEAR = math.radians(80)  # a mug's rim grasp this far round the rim from its handle
+
+
+def mug_rim_grasps(fp: Footprint, prefer_yaw: float = 0.0) -> list[Grasp]:
+    """A mug's rim grasps on its rim circle, best first: at the rim side facing the camera (−x,
+    whose outer wall it sees), then round the rim either way in 30° steps, none within
+    ``HANDLE_CLEAR`` of the handle. The fingers close radially across the wall, one inside, one
+    outside, 2.5 mm inside the outer wall (mid-wall) and 1.5 cm below the top. (The grasp from the
+    rectangle — its front on the centre line, its right-most point — put a finger on the handle
+    or the wall's top on tables 172, 246, 251 and 269.) The robot takes the first whose hand
+    clears the neighbours (on table 172 the hand, 20 cm long across the wall, met a can 9 cm
+    in front of the mug)."""
+    cx, cy, r = fp.rim  # type: ignore[misc]
+    z = max(0.015, fp.height - 0.015)
+    turns = sorted({math.pi + math.radians(a) for a in range(-180, 181, 30)} |
+                   ({fp.handle + HANDLE_CLEAR, fp.handle - HANDLE_CLEAR} if fp.handle is not None else set()),
+                   key=lambda a: (abs(_wrap_angle(a - math.pi)), a))
+    out = []
+    for phi in turns:
+        if fp.handle is not None and abs(_wrap_angle(phi - fp.handle)) < HANDLE_CLEAR - 1e-6:
+            continue
+        if any(abs(_wrap_angle(phi - g)) < 1e-6 for g in out):
+            continue
+        out.append(phi)
+    grasps = []
+    for phi in out:
+        u = (math.cos(phi), math.sin(phi))
+        pos = (cx + (r - 0.0025) * u[0], cy + (r - 0.0025) * u[1], z)
+        # closing direction yaw − π/2 along u
+        grasps.append(Grasp(pos, _wrap_yaw(phi + math.pi / 2, prefer_yaw), 0.006, 0.035, "rim", 0.0, (-u[0], -u[1])))
+    return grasps
+
+
+def _wrap_angle(a: float) -> float:
+    return float((a + math.pi) % (2 * math.pi) - math.pi)
+
+
 def _wrap_yaw(yaw: float, prefer: float = 0.0) -> float:
     """A parallel gripper is symmetric under a half turn: the yaw nearest ``prefer`` mod π."""
     return float(prefer + (yaw - prefer + math.pi / 2) % math.pi - math.pi / 2)
@@ -202,12 +306,17 @@ def plan_grasp(fp: Footprint, label: str, opening: float = 0.08, clearance: floa
     # top it would land on a tall object's top (a bottle's cap) and knock it over
     z_body = float(np.clip(max(min(fp.height - 0.03, 0.5 * fp.height), fp.height - PALM_DEPTH), 0.015, 0.25))
     # closing direction along the short side: yaw − π/2 = θ + π/2 (mod π) → yaw = θ (mod π)
-    if fp.short + 2 * clearance <= opening:
+    # a mug's rectangle spans its handle, or falls short where its near wall is hidden: its body
+    # is the rim circle's (too wide if either is)
+    body_width = max(fp.short, 2 * fp.rim[2]) if label == "mug" and fp.rim is not None else fp.short
+    if body_width + 2 * clearance <= opening:
         return Grasp((fp.x, fp.y, z_body), _wrap_yaw(fp.theta, prefer_yaw), fp.short,
                      min(opening, fp.short + 0.03), "body")
     if label in NECKED:
         z = max(0.015, 0.86 * fp.height)
         return Grasp((fp.x, fp.y, z), _wrap_yaw(fp.theta, prefer_yaw), 0.03, 0.05, "neck")
+    if label == "mug" and fp.rim is not None:
+        return mug_rim_grasps(fp, prefer_yaw)[0]
     if label in VESSELS and fp.front is not None:
         z = max(0.015, fp.height - 0.015)
         if label != "mug" or fp.front_width >= 0.5 * fp.short or fp.side is None:

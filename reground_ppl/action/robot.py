@@ -31,7 +31,7 @@ from ..frame import DEFAULT_WORKSPACE, Workspace
 from ..perception.segment import segment
 from ..perception.sim import Lighting, World, p
 from .arm import ARM_DOF, ArmKinematics, top_down
-from .grasp import LEAN_SHARE, Footprint, Grasp, footprint_of, is_lying, is_round, plan_grasp
+from .grasp import LEAN_SHARE, Footprint, Grasp, footprint_of, is_lying, is_round, mug_rim_grasps, plan_grasp
 from .motion import Arm, CollisionChecker, Obstacle
 from .place import Disc, Hand, free_spots, hand_clear
 
@@ -350,8 +350,14 @@ class Robot:
         detail = {"footprint": footprint.to_json()}
         if isinstance(grasp, str):
             return self._result("pick", False, grasp, t0, detail)
-        detail["grasp"] = grasp.to_json()
         obstacles = self._obstacles(others, footprints)
+        if grasp.kind == "rim" and label == "mug" and footprint.rim is not None:
+            # round the rim to where the hand (and the open fingers) clear the neighbours
+            rims = mug_rim_grasps(footprint, self.config.park[6] - math.pi / 4)
+            grasp = next((r for fingers in (True, False) for r in rims
+                          if hand_clear(r.position[:2], r.yaw, r.position[2], r.opening, obstacles, fingers=fingers)),
+                         grasp)
+        detail["grasp"] = grasp.to_json()
         self.checker.set_obstacles(obstacles)
         self._seen = obstacles
         g = np.array(grasp.position)
