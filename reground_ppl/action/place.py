@@ -3,7 +3,9 @@ satisfies the instruction's relation, with room for the hand that sets it down.
 
 Candidates lie on rings of 1 cm steps around the commanded point ``p`` (nearest first). A spot
 ``s`` is **free** when the held object's footprint disc (radius ``r``) keeps a gap ``g`` from every
-other anchor's disc, ``‖s − o_j‖ ≥ r + r_j + g``, and stays inside the placement area.
+other anchor's footprint — a disc, ``‖s − o_j‖ ≥ r + r_j + g``, or an elongated object's oriented
+rectangle (its percept's minimum-area rectangle), ``dist(s, R_j) ≥ r + g`` (:func:`distance_to`) —
+and stays inside the placement area.
 
 **Relations, in metres.** A directional relation (unit direction ``u`` of the vocabulary) to a
 reference at ``o_ref`` holds for a point at offset ``d = s − o_ref`` when it lies in the relation's
@@ -48,7 +50,7 @@ import numpy as np
 from ..frame import DEFAULT_WORKSPACE, Workspace
 from ..vocabulary import vocabulary
 
-__all__ = ["Disc", "Hand", "free_spot", "free_spots", "satisfies", "in_direction", "hand_clear",
+__all__ = ["Disc", "rect_of", "distance_to", "rect_distance", "Hand", "free_spot", "free_spots", "satisfies", "in_direction", "hand_clear",
            "DIRECTION_BAND", "RELATION_MARGIN", "HAND_HALF_LONG", "HAND_HALF_WIDE", "HAND_BELOW",
            "FINGER_BEYOND", "FINGER_HALF_WIDE", "FINGER_BELOW", "FINGER_PREFERENCE"]
 
@@ -66,11 +68,65 @@ FINGER_PREFERENCE = 0.05  # m from the commanded point within which clear finger
 
 @dataclass(frozen=True)
 class Disc:
-    """A footprint: centre, radius and (for the hand's clearance) height; unknown height = tall."""
+    """A footprint: centre, radius and (for the hand's clearance) height; unknown height = tall.
+
+    With ``half_long > 0`` it is an **oriented rectangle** instead (the percept's minimum-area
+    rectangle: ``±half_long`` along ``θ``, ``±half_short`` across it) and ``r`` only bounds it: a
+    disc of an elongated footprint leaves its ends out (table 19: a ball set down on a book's
+    corner 4 cm outside its disc rolled off the relation's wedge)."""
     x: float
     y: float
     r: float
     h: float = math.inf
+    theta: float = 0.0
+    half_long: float = 0.0
+    half_short: float = 0.0
+
+    @property
+    def is_rect(self) -> bool:
+        return self.half_long > 0.0
+
+
+def rect_of(x: float, y: float, theta: float, long: float, short: float, h: float = math.inf,
+            pad: float = 0.005) -> Disc:
+    """The footprint ``long × short`` at ``θ`` around ``(x, y)``, each side ``pad`` wider (as the
+    disc's extent, for the percept's edge points); ``r`` its half diagonal."""
+    hl, hs = 0.5 * long + pad, 0.5 * short + pad
+    return Disc(x, y, math.hypot(hl, hs), h, theta, hl, hs)
+
+
+def distance_to(o, x: float, y: float) -> float:
+    """Distance from the point ``(x, y)`` to footprint ``o``'s boundary (0 inside a rectangle, negative
+    inside a disc): a disc ``r`` less than the distance to its centre."""
+    if getattr(o, "half_long", 0.0) > 0.0:
+        dx, dy = x - o.x, y - o.y
+        c, s = math.cos(o.theta), math.sin(o.theta)
+        along, across = dx * c + dy * s, -dx * s + dy * c
+        return math.hypot(max(abs(along) - o.half_long, 0.0), max(abs(across) - o.half_short, 0.0))
+    r = float(o.r if hasattr(o, "r") else o.radius)
+    return math.hypot(x - o.x, y - o.y) - r
+
+
+def _corners(cx: float, cy: float, theta: float, hl: float, hs: float) -> list[tuple[float, float]]:
+    c, s = math.cos(theta), math.sin(theta)
+    return [(cx + a * hl * c - b * hs * s, cy + a * hl * s + b * hs * c) for a in (-1, 1) for b in (-1, 1)]
+
+
+def rect_distance(a: tuple[float, float, float, float, float], b: tuple[float, float, float, float, float]) -> float:
+    """Distance between two oriented rectangles ``(cx, cy, θ, half_long, half_short)``, 0 where they
+    overlap: convex, so apart they are nearest at a corner of one (separating axes: the four
+    sides' normals)."""
+    ca, cb = _corners(*a), _corners(*b)
+    for theta in (a[2], a[2] + math.pi / 2, b[2], b[2] + math.pi / 2):
+        ux, uy = math.cos(theta), math.sin(theta)
+        pa = [x * ux + y * uy for x, y in ca]
+        pb = [x * ux + y * uy for x, y in cb]
+        if max(pa) < min(pb) or max(pb) < min(pa):
+            break
+    else:
+        return 0.0
+    ra, rb = Disc(a[0], a[1], 0.0, math.inf, a[2], a[3], a[4]), Disc(b[0], b[1], 0.0, math.inf, b[2], b[3], b[4])
+    return min(min(distance_to(rb, x, y) for x, y in ca), min(distance_to(ra, x, y) for x, y in cb))
 
 
 @dataclass(frozen=True)
@@ -132,8 +188,16 @@ def hand_clear(tcp_xy, yaw: float, tcp_z: float, opening: float, obstacles, gap:
         r = float(o.r if hasattr(o, "r") else o.radius)
         h = float(o.h if hasattr(o, "h") else getattr(o, "height", math.inf))
         dx, dy = float(o.x) - float(tcp_xy[0]), float(o.y) - float(tcp_xy[1])
+        rect = getattr(o, "half_long", 0.0) > 0.0
         for half_long, half_wide, underside in parts:
-            if h > underside and _box_distance(dx, dy, yaw, half_long, half_wide) < r + gap:
+            if h <= underside:
+                continue
+            if rect:  # the part's rectangle (long along the opening axis, at ψ + π/2) to the footprint's
+                d = rect_distance((float(tcp_xy[0]), float(tcp_xy[1]), yaw + math.pi / 2, half_long, half_wide),
+                                  (o.x, o.y, o.theta, o.half_long, o.half_short))
+                if d < gap:
+                    return False
+            elif _box_distance(dx, dy, yaw, half_long, half_wide) < r + gap:
                 return False
     return True
 
@@ -189,7 +253,7 @@ def _spots(position, radius, others, workspace, relation, reference, gap, max_sh
             x, y = px + rad * math.cos(a), py + rad * math.sin(a)
             if not (lo_x <= x <= hi_x and lo_y <= y <= hi_y):
                 continue
-            if any(math.hypot(x - o.x, y - o.y) < radius + o.r + gap for o in obstacles):
+            if any(distance_to(o, x, y) < radius + gap for o in obstacles):
                 continue
             if not satisfies((x, y), relation, reference, (px, py)):
                 continue

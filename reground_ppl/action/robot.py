@@ -33,7 +33,7 @@ from ..perception.sim import Lighting, World, p
 from .arm import ARM_DOF, ArmKinematics, top_down
 from .grasp import LEAN_SHARE, Footprint, Grasp, footprint_of, is_lying, is_round, mug_rim_grasps, plan_grasp
 from .motion import Arm, CollisionChecker, Obstacle
-from .place import Disc, Hand, free_spots, hand_clear
+from .place import Disc, Hand, distance_to, free_spots, hand_clear, rect_of
 
 __all__ = ["ArmConfig", "ActionResult", "Robot", "PARK", "COMFORT_HANGING"]
 
@@ -52,6 +52,9 @@ PLACE_GAP = 0.02  # between the placed object's footprint and the others' (m)
 CARRY = np.array([0.75, 0.0, 0.58])
 # obstacles this near (m, between footprints) the grasped object set the height it is lifted to
 NEAR = 0.10
+# how far (m) the open hand steps back along the closing axis from a placed object one finger still
+# touches, before it rises (:meth:`Robot._step_off`)
+STEP_OFF = 0.012
 
 
 @dataclass(frozen=True)
@@ -299,7 +302,8 @@ class Robot:
             if bottom < 0.0:
                 return False
             for o in obstacles:
-                if bottom < o.height + margin and math.hypot(cx - o.x, cy - o.y) < o.radius + r + margin:
+                height = float(o.h if hasattr(o, "h") else o.height)
+                if bottom < height + margin and distance_to(o, cx, cy) < r + margin:
                     return False
         return True
 
@@ -310,6 +314,19 @@ class Robot:
                 out.append(Obstacle(fp.x, fp.y, fp.extent, fp.height + 0.005))
             else:  # an anchor we cannot see: a generous cylinder at its position
                 out.append(Obstacle(float(a.position[0]), float(a.position[1]), 0.06, 2 * float(a.position[2]) + 0.05))
+        return out
+
+    def _place_footprints(self, others, footprints, obstacles: list[Obstacle]) -> list[Disc]:
+        """The others' footprints as the place plans around them (the free spot, the hand's room,
+        the carried object's way): an elongated or boxy percept's oriented rectangle (its ends lie
+        outside :attr:`~.grasp.Footprint.extent`'s disc: table 19's ball, set down on a book's
+        corner, rolled), a round one's disc; ``obstacles`` (:meth:`_obstacles`) for the rest."""
+        out = []
+        for o, fp in zip(obstacles, self._match(others, footprints)):
+            if fp is not None and not fp.round_:
+                out.append(rect_of(fp.x, fp.y, fp.theta, fp.long, fp.short, o.height))
+            else:
+                out.append(Disc(o.x, o.y, o.radius, o.height))
         return out
 
     # --- the actions ----------------------------------------------------------------------------
@@ -491,7 +508,7 @@ class Robot:
         self.checker.set_obstacles(obstacles)
         self._seen = obstacles
         # heights too: the hand meets only the neighbours taller than its underside
-        discs = [Disc(o.x, o.y, o.radius, o.height) for o in obstacles]
+        discs = self._place_footprints(others, footprints, obstacles)
         ref = rfp = None
         support_z = 0.0
         if reference is not None:
@@ -548,7 +565,7 @@ class Robot:
         n_spot = 0
         for spot in free_spots(pos[:2], self._held_extent, discs, self.config.workspace, relation,
                                ref, gap=PLACE_GAP, support=ref if onto else None, hand=hand):
-            if spin and not onto and not any(hand_clear(gp[:2], gp[2], g_z, release, obstacles)
+            if spin and not onto and not any(hand_clear(gp[:2], gp[2], g_z, release, discs)
                                              for gp in (grasp_point(spot, t) for t in turns)):
                 continue
             n_spot += 1
@@ -559,10 +576,15 @@ class Robot:
             z_near = max(g_z + 0.05, max(near + [support_z], default=0.0) + self.config.transfer_clearance +
                          self._grasp_offset)
             tilt = self._tilt
-            for turn, tilt in [(t, a) for a in tilts for t in turns]:
+            # the turns whose open fingers clear the neighbours first (table 280: a can's spot between
+            # two tall jars, set down with the fingers opening towards one; the finger stuck on the
+            # jar, still touching the can, and tipped it over as the hand rose)
+            order = sorted(turns, key=lambda t: onto or not hand_clear(grasp_point(spot, t)[:2], grasp_point(spot, t)[2],
+                                                                       g_z, release, discs, fingers=True))
+            for turn, tilt in [(t, a) for a in tilts for t in order]:
                 # the hand may turn: the object turns with it
                 gx, gy, y_t = grasp_point(spot, turn)
-                if not onto and not hand_clear((gx, gy), y_t, g_z, release, obstacles):
+                if not onto and not hand_clear((gx, gy), y_t, g_z, release, discs):
                     why = "the hand would meet a neighbour"
                     continue
                 target = np.array([gx, gy, g_z])
@@ -578,7 +600,7 @@ class Robot:
                         except _Unreachable:
                             continue
                         for across in self._folds(q, q_top):
-                            if self.checker.clear_path(across) and self._carried_clear(across, obstacles):
+                            if self.checker.clear_path(across) and self._carried_clear(across, discs):
                                 found = True
                                 break
                         if found:
@@ -590,7 +612,7 @@ class Robot:
                         start = up[-1] if up else q
                         q_top = self._ik([gx, gy, z], y_t, np.array(self.config.comfort), tilt, self._roll)
                         across = self._joint_path(start, q_top)
-                        if self.checker.clear_path(up + across) and self._carried_clear(across, obstacles):
+                        if self.checker.clear_path(up + across) and self._carried_clear(across, discs):
                             found = True
                             break
                     if not found:
@@ -624,6 +646,17 @@ class Robot:
             # the hand would carry it off or tip it over — open fully first
             self.arm.gripper(self.world, self.config.opening, 40.0, 0.4, self.frame_callback, least=0.1)
             detail["opened_fully"] = True
+        touched = self._touching_fingers()
+        if len(touched) == 1:
+            # one finger still on it at the fingers' widest: the fingers, both pushing their force,
+            # slid together along the closing axis with the object in the transfer until one met its
+            # joint limit (table 280: a can 1.1 cm off the hand's centre); lifted so, that finger
+            # drags the object's side up and tips it over — the hand first steps back from it
+            off = self._step_off(touched.pop(), z, discs)
+            if off is not None:
+                self._go(off[0], STEP_OFF)
+                retreat = off[1]
+            detail["stepped_off"] = off is not None
         held = self._held_id
         self._grasp = None
         # it stands there now: an obstacle for the way back up and the fold
@@ -708,6 +741,39 @@ class Robot:
             if 9 in links and 10 in links:
                 touching.append(oid)
         return touching[0] if touching else None
+
+    def _step_off(self, link: int, z: float, discs: list[Disc]):
+        """The hand's step of :data:`STEP_OFF` along the closing axis away from the object that finger
+        ``link`` still touches (the left finger, link 9, sits on the grasp frame's −y side), and the
+        straight line up to height ``z`` from there: ``(step, retreat)``, or ``None`` where either
+        is out of reach or the hand's body would come near a neighbour."""
+        q = self.arm.joints()
+        M = self.kin.fk(q)
+        yaw = _yaw_of(M)
+        t = M.translation
+        side = M.rotation[:, 1].copy()
+        side[2] = 0.0
+        side *= (-1.0 if link == 9 else 1.0) / max(float(np.linalg.norm(side)), 1e-9)
+        # and down by the release height: the finger holds it up where it was let go (table 280's
+        # can hung 1 cm above the table from the one finger); set down, the table takes it
+        moved = t + STEP_OFF * side - np.array([0.0, 0.0, self.config.release_height])
+        if not hand_clear(moved[:2], yaw, float(t[2]), self.config.opening, discs):
+            return None
+        try:
+            step = self._line(t, moved, yaw, q, step=0.005, tilt=self._tilt, roll=self._roll)
+            up = self._line(moved, [moved[0], moved[1], max(z, float(moved[2]))], yaw, step[-1], tilt=self._tilt,
+                            roll=self._roll)
+        except _Unreachable:
+            return None
+        return step, up
+
+    def _touching_fingers(self) -> set[int]:
+        """The fingers (links 9, 10) in contact with an object (touch, as :meth:`_touching`)."""
+        w = self.world
+        bodies = {w.body(oid) for oid in w.objects}
+        return {link for link in (9, 10)
+                if any(c[2] in bodies for c in p.getContactPoints(bodyA=self.arm.body, linkIndexA=link,
+                                                                   physicsClientId=w.client))}
 
     def _touching(self) -> bool:
         """Touch: whether a finger (links 9, 10) is in contact with an object (the gripper's own
