@@ -422,6 +422,11 @@ class Robot:
                     except _Unreachable as exc:
                         why = str(exc)
                         continue
+                    # another branch than the one checked above: checked again (table 117: its elbow,
+                    # lower, met a 25 cm bottle's top 14 cm off and knocked it over)
+                    if not self.checker.clear_path(down, fingers_ok=True):
+                        reason, why = "blocked", "the approach collides"
+                        continue
                 up = list(reversed(down[:-1])) + [q_pre]
                 plan = (yaw, tilt, q_pre, down, up, pre, across, line)
                 break
