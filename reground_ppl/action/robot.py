@@ -702,12 +702,23 @@ class Robot:
                 park = best[1]
         bx, by = self.config.base_position[:2]
         choice = None
-        for z in sorted({max(float(here[2]), 0.3), 0.38}):
+        # rising to 0.3 m, or 0.38, first; where neither is in reach (far from the hanging base: table
+        # 293, the hand 35 cm before it at 0.13 m), the highest lower rise that is, rather than a
+        # fold from down there unchecked (it swept a finger through a pot 19 cm off)
+        lower = [float(here[2]) + d for d in (0.15, 0.10, 0.05) if float(here[2]) + d < 0.3]
+        for z in sorted({max(float(here[2]), 0.3), 0.38}) + lower:
             try:
                 rise = self._line(here, [here[0], here[1], z], yaw, q, tilt=self._tilt, roll=self._roll) \
                     if z > here[2] + 1e-3 else []
             except _Unreachable:
-                continue
+                # near full stretch (table 293: the hand 35 cm before the hanging base, 13 cm up) the
+                # vertical line's IK jumps between branches: a joint move up there instead, if clear
+                try:
+                    rise = self._joint_path(q, self._ik([here[0], here[1], z], yaw, q, self._tilt, self._roll))
+                except _Unreachable:
+                    continue
+                if not (self.checker.clear_path(rise) and self._carried_clear(rise, self._seen)):
+                    continue
             top = rise[-1] if rise else q
             # straight to the park posture, or with the elbow folded first: the park lies behind the
             # hanging base, and the shoulder swinging the stretched arm back sweeps the table
