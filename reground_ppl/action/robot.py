@@ -52,6 +52,8 @@ PLACE_GAP = 0.02  # between the placed object's footprint and the others' (m)
 CARRY = np.array([0.75, 0.0, 0.58])
 # obstacles this near (m, between footprints) the grasped object set the height it is lifted to
 NEAR = 0.10
+# a footprint this many times as long as wide is planned around as its rectangle, else as a disc
+ELONGATED = 1.15
 # how far (m) the open hand steps back along the closing axis from a placed object one finger still
 # touches, before it rises (:meth:`Robot._step_off`)
 STEP_OFF = 0.012
@@ -320,10 +322,12 @@ class Robot:
         """The others' footprints as the place plans around them (the free spot, the hand's room,
         the carried object's way): an elongated or boxy percept's oriented rectangle (its ends lie
         outside :attr:`~.grasp.Footprint.extent`'s disc: table 19's ball, set down on a book's
-        corner, rolled), a round one's disc; ``obstacles`` (:meth:`_obstacles`) for the rest."""
+        corner, rolled), a round or nearly square one's disc (a plate's percept is a square at any
+        angle: its corners, where the plate is not, moved table 299's ball against the real rim);
+        ``obstacles`` (:meth:`_obstacles`) for the rest."""
         out = []
         for o, fp in zip(obstacles, self._match(others, footprints)):
-            if fp is not None and not fp.round_:
+            if fp is not None and not fp.round_ and fp.long >= ELONGATED * fp.short:
                 out.append(rect_of(fp.x, fp.y, fp.theta, fp.long, fp.short, o.height))
             else:
                 out.append(Disc(o.x, o.y, o.radius, o.height))
