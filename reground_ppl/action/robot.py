@@ -52,6 +52,8 @@ PLACE_GAP = 0.02  # between the placed object's footprint and the others' (m)
 CARRY = np.array([0.75, 0.0, 0.58])
 # obstacles this near (m, between footprints) the grasped object set the height it is lifted to
 NEAR = 0.10
+# the largest joint change (rad) of a joint move up at the start of a park (a vertical line's stand-in)
+MAX_JOINT_RISE = 2.0
 # a footprint this many times as long as wide is planned around as its rectangle, else as a disc
 ELONGATED = 1.15
 # how far (m) the open hand steps back along the closing axis from a placed object one finger still
@@ -706,23 +708,29 @@ class Robot:
                 park = best[1]
         bx, by = self.config.base_position[:2]
         choice = None
-        # rising to 0.3 m, or 0.38, first; where neither is in reach (far from the hanging base: table
-        # 293, the hand 35 cm before it at 0.13 m), the highest lower rise that is, rather than a
-        # fold from down there unchecked (it swept a finger through a pot 19 cm off)
+        # rising straight up to 0.3 m, or 0.38; only where neither vertical line is in reach (its IK
+        # jumps between branches — table 293, the hand 35 cm before the hanging base at 0.13 m: the
+        # fold from down there, unchecked, swept a finger through a pot), a joint move up to those
+        # or lower heights that keeps clear, slowly (a held object swings)
         lower = [float(here[2]) + d for d in (0.15, 0.10, 0.05) if float(here[2]) + d < 0.3]
-        for z in sorted({max(float(here[2]), 0.3), 0.38}) + lower:
+        heights = sorted({max(float(here[2]), 0.3), 0.38})
+        jointed = False
+        for z, joint_rise in [(h, False) for h in heights] + [(h, True) for h in heights + lower]:
+            if joint_rise and choice is not None:  # a straight rise was in reach: as before
+                break
             try:
-                rise = self._line(here, [here[0], here[1], z], yaw, q, tilt=self._tilt, roll=self._roll) \
-                    if z > here[2] + 1e-3 else []
+                if not joint_rise:
+                    rise = self._line(here, [here[0], here[1], z], yaw, q, tilt=self._tilt, roll=self._roll) \
+                        if z > here[2] + 1e-3 else []
+                else:
+                    q_up = self._ik([here[0], here[1], z], yaw, q, self._tilt, self._roll)
+                    if float(np.max(np.abs(q_up - q))) > MAX_JOINT_RISE:
+                        continue
+                    rise = self._joint_path(q, q_up)
+                    if not (self.checker.clear_path(rise) and self._carried_clear(rise, self._seen)):
+                        continue
             except _Unreachable:
-                # near full stretch (table 293: the hand 35 cm before the hanging base, 13 cm up) the
-                # vertical line's IK jumps between branches: a joint move up there instead, if clear
-                try:
-                    rise = self._joint_path(q, self._ik([here[0], here[1], z], yaw, q, self._tilt, self._roll))
-                except _Unreachable:
-                    continue
-                if not (self.checker.clear_path(rise) and self._carried_clear(rise, self._seen)):
-                    continue
+                continue
             top = rise[-1] if rise else q
             # straight to the park posture, or with the elbow folded first: the park lies behind the
             # hanging base, and the shoulder swinging the stretched arm back sweeps the table
@@ -733,6 +741,7 @@ class Robot:
                 clear = self.checker.clear_path(fold) and self._carried_clear(fold, self._seen)
                 if choice is None or clear:
                     choice = (z, rise, via, clear)
+                    jointed = joint_rise
                 if clear:
                     break
             if choice is not None and choice[3]:
@@ -740,7 +749,8 @@ class Robot:
         z, rise, via, clear = choice if choice is not None else (float(here[2]), [], [], False)
         # the rise at Cartesian speed, then the joint moves at joint speed
         if rise:
-            self.arm.follow(self.world, [q] + rise, max(0.3, (z - here[2]) / self.config.speed * 1.6),
+            joints = float(np.max(np.abs(rise[-1] - q))) / (0.5 * self.config.joint_speed) if jointed else 0.0
+            self.arm.follow(self.world, [q] + rise, max(0.3, (z - here[2]) / self.config.speed * 1.6, joints),
                             self.frame_callback, settle=0.0)
         speed = self.config.joint_speed * (0.5 if self.holding else 1.0)  # a held object swings
         for target in via + [park]:
