@@ -520,6 +520,7 @@ class Robot:
         self._seen = obstacles
         # heights too: the hand meets only the neighbours taller than its underside
         discs = self._place_footprints(others, footprints, obstacles)
+        plain = [Disc(o.x, o.y, o.radius, o.height) for o in obstacles]
         ref = rfp = None
         support_z = 0.0
         if reference is not None:
@@ -573,71 +574,77 @@ class Robot:
         why = "no free spot within 20 cm"
         # the nearest free spot that keeps the relation and that the arm reaches without collision
         # a 2 cm gap between footprints: anchors' positions are ~1.5 cm off the truth at worst
-        n_spot = 0
-        for spot in free_spots(pos[:2], self._held_extent, discs, self.config.workspace, relation,
-                               ref, gap=PLACE_GAP, support=ref if onto else None, hand=hand):
-            if spin and not onto and not any(hand_clear(gp[:2], gp[2], g_z, release, discs)
-                                             for gp in (grasp_point(spot, t) for t in turns)):
-                continue
-            n_spot += 1
-            if n_spot > 12:
-                break
-            near = [o.height for o in obstacles
-                    if math.hypot(o.x - spot[0], o.y - spot[1]) < o.radius + self._held_radius + NEAR]
-            z_near = max(g_z + 0.05, max(near + [support_z], default=0.0) + self.config.transfer_clearance +
-                         self._grasp_offset)
-            tilt = self._tilt
-            # the turns whose open fingers clear the neighbours first (table 280: a can's spot between
-            # two tall jars, set down with the fingers opening towards one; the finger stuck on the
-            # jar, still touching the can, and tipped it over as the hand rose)
-            order = sorted(turns, key=lambda t: onto or not hand_clear(grasp_point(spot, t)[:2], grasp_point(spot, t)[2],
-                                                                       g_z, release, discs, fingers=True))
-            for turn, tilt in [(t, a) for a in tilts for t in order]:
-                # the hand may turn: the object turns with it
-                gx, gy, y_t = grasp_point(spot, turn)
-                if not onto and not hand_clear((gx, gy), y_t, g_z, release, discs):
-                    why = "the hand would meet a neighbour"
+        # the rectangles first; where they leave no spot that works, the discs of the extents (the
+        # model before them: table 90's can between a box's corner and two plates found no spot)
+        models = [discs] + ([plain] if plain != discs else [])
+        for discs in models:
+            n_spot = 0
+            for spot in free_spots(pos[:2], self._held_extent, discs, self.config.workspace, relation,
+                                   ref, gap=PLACE_GAP, support=ref if onto else None, hand=hand):
+                if spin and not onto and not any(hand_clear(gp[:2], gp[2], g_z, release, discs)
+                                                 for gp in (grasp_point(spot, t) for t in turns)):
                     continue
-                target = np.array([gx, gy, g_z])
-                try:
-                    # straight across in one joint move to the top of the descent where nothing
-                    # (arm or carried object) meets an obstacle on the way — higher tops first
-                    # lift the dip of a joint move —, else rise first, then across
-                    found = False
-                    for z in sorted({z_near, z_near + 0.05, z_near + 0.10, max(safe, z_near)}):
-                        up = []
-                        try:
+                n_spot += 1
+                if n_spot > 12:
+                    break
+                near = [o.height for o in obstacles
+                        if math.hypot(o.x - spot[0], o.y - spot[1]) < o.radius + self._held_radius + NEAR]
+                z_near = max(g_z + 0.05, max(near + [support_z], default=0.0) + self.config.transfer_clearance +
+                             self._grasp_offset)
+                tilt = self._tilt
+                # the turns whose open fingers clear the neighbours first (table 280: a can's spot between
+                # two tall jars, set down with the fingers opening towards one; the finger stuck on the
+                # jar, still touching the can, and tipped it over as the hand rose)
+                order = sorted(turns, key=lambda t: onto or not hand_clear(grasp_point(spot, t)[:2], grasp_point(spot, t)[2],
+                                                                           g_z, release, discs, fingers=True))
+                for turn, tilt in [(t, a) for a in tilts for t in order]:
+                    # the hand may turn: the object turns with it
+                    gx, gy, y_t = grasp_point(spot, turn)
+                    if not onto and not hand_clear((gx, gy), y_t, g_z, release, discs):
+                        why = "the hand would meet a neighbour"
+                        continue
+                    target = np.array([gx, gy, g_z])
+                    try:
+                        # straight across in one joint move to the top of the descent where nothing
+                        # (arm or carried object) meets an obstacle on the way — higher tops first
+                        # lift the dip of a joint move —, else rise first, then across
+                        found = False
+                        for z in sorted({z_near, z_near + 0.05, z_near + 0.10, max(safe, z_near)}):
+                            up = []
+                            try:
+                                q_top = self._ik([gx, gy, z], y_t, np.array(self.config.comfort), tilt, self._roll)
+                            except _Unreachable:
+                                continue
+                            for across in self._folds(q, q_top):
+                                if self.checker.clear_path(across) and self._carried_clear(across, discs):
+                                    found = True
+                                    break
+                            if found:
+                                break
+                        for extra in ((0.0, 0.05, 0.10) if not found else ()):
+                            z = max(safe, z_near) + extra
+                            up = self._line(here, [here[0], here[1], z], yaw, q, tilt=self._tilt, roll=self._roll) \
+                                if z > here[2] + 1e-3 else []
+                            start = up[-1] if up else q
                             q_top = self._ik([gx, gy, z], y_t, np.array(self.config.comfort), tilt, self._roll)
-                        except _Unreachable:
-                            continue
-                        for across in self._folds(q, q_top):
-                            if self.checker.clear_path(across) and self._carried_clear(across, discs):
+                            across = self._joint_path(start, q_top)
+                            if self.checker.clear_path(up + across) and self._carried_clear(across, discs):
                                 found = True
                                 break
-                        if found:
-                            break
-                    for extra in ((0.0, 0.05, 0.10) if not found else ()):
-                        z = max(safe, z_near) + extra
-                        up = self._line(here, [here[0], here[1], z], yaw, q, tilt=self._tilt, roll=self._roll) \
-                            if z > here[2] + 1e-3 else []
-                        start = up[-1] if up else q
-                        q_top = self._ik([gx, gy, z], y_t, np.array(self.config.comfort), tilt, self._roll)
-                        across = self._joint_path(start, q_top)
-                        if self.checker.clear_path(up + across) and self._carried_clear(across, discs):
-                            found = True
-                            break
-                    if not found:
-                        why = "every transfer height is blocked"
+                        if not found:
+                            why = "every transfer height is blocked"
+                            continue
+                        down = self._line([gx, gy, z], target, y_t, q_top, tilt=tilt, roll=self._roll)
+                    except _Unreachable as exc:
+                        why = f"unreachable: {exc}"
                         continue
-                    down = self._line([gx, gy, z], target, y_t, q_top, tilt=tilt, roll=self._roll)
-                except _Unreachable as exc:
-                    why = f"unreachable: {exc}"
+                    break
+                else:
                     continue
+                plan = (spot, target, z, up, across, down, list(reversed(down[:-1])) + [q_top], tilt)
                 break
-            else:
-                continue
-            plan = (spot, target, z, up, across, down, list(reversed(down[:-1])) + [q_top], tilt)
-            break
+            if plan is not None:
+                break
         if plan is None:
             reason = "unreachable" if why.startswith("unreachable") else "blocked"
             return self._result("place", False, reason, t0, {**detail, "why": why})
