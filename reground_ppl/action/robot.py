@@ -592,12 +592,7 @@ class Robot:
                 z_near = max(g_z + 0.05, max(near + [support_z], default=0.0) + self.config.transfer_clearance +
                              self._grasp_offset)
                 tilt = self._tilt
-                # the turns whose open fingers clear the neighbours first (table 280: a can's spot between
-                # two tall jars, set down with the fingers opening towards one; the finger stuck on the
-                # jar, still touching the can, and tipped it over as the hand rose)
-                order = sorted(turns, key=lambda t: onto or not hand_clear(grasp_point(spot, t)[:2], grasp_point(spot, t)[2],
-                                                                           g_z, release, discs, fingers=True))
-                for turn, tilt in [(t, a) for a in tilts for t in order]:
+                for turn, tilt in [(t, a) for a in tilts for t in turns]:
                     # the hand may turn: the object turns with it
                     gx, gy, y_t = grasp_point(spot, turn)
                     if not onto and not hand_clear((gx, gy), y_t, g_z, release, discs):
