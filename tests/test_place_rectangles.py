@@ -80,15 +80,15 @@ def _spot(book):
 
 
 def test_table_19_ball_is_put_down_clear_of_the_book_corner():
-    """With the book as its rectangle the spot keeps the ball off the true book; as the disc of its
-    extent (the model before) the spot put the ball onto the book's corner (it rolled off the
-    relation's wedge: place_failed)."""
+    """With the book as its rectangle the spot keeps the ball 3 cm off the true book; with the disc of
+    its extent (the model before) the nearest spot left 3 mm (the robot, going on to the next spots
+    for its hand, set the ball onto the book's corner: it rolled off the relation's wedge)."""
     x, y, th, lng, sh, h = BOOK
     book = Disc(x, y, 0.5 * sh + 0.25 * (lng - sh) + 0.005, h + 0.005)  # the old disc
     old = _spot(book)
-    assert old is not None and rect_distance((*old, 0.0, 0.0, 0.0), TRUE_BOOK) < BALL_R
+    assert old is not None and rect_distance((*old, 0.0, 0.0, 0.0), TRUE_BOOK) < BALL_R + 0.01
     new = _spot(rect_of(x, y, th, lng, sh, h + 0.005))
-    assert new is not None and rect_distance((*new, 0.0, 0.0, 0.0), TRUE_BOOK) >= BALL_R + 0.01
+    assert new is not None and rect_distance((*new, 0.0, 0.0, 0.0), TRUE_BOOK) >= BALL_R + 0.025
 
 
 @pytest.mark.slow
