@@ -50,7 +50,8 @@ import numpy as np
 from ..frame import DEFAULT_WORKSPACE, Workspace
 from ..vocabulary import vocabulary
 
-__all__ = ["Disc", "rect_of", "distance_to", "rect_distance", "Hand", "free_spot", "free_spots", "satisfies", "in_direction", "hand_clear",
+__all__ = ["Disc", "rect_of", "distance_to", "rect_distance", "Hand", "free_spot", "free_spots", "satisfies",
+           "in_direction", "hand_clear",
            "DIRECTION_BAND", "RELATION_MARGIN", "HAND_HALF_LONG", "HAND_HALF_WIDE", "HAND_BELOW",
            "FINGER_BEYOND", "FINGER_HALF_WIDE", "FINGER_BELOW", "FINGER_PREFERENCE"]
 
