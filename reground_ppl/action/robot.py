@@ -381,7 +381,11 @@ class Robot:
                           if hand_clear(r.position[:2], r.yaw, r.position[2], r.opening, obstacles, fingers=fingers)),
                          grasp)
         detail["grasp"] = grasp.to_json()
-        self.checker.set_obstacles(obstacles)
+        # the object itself is in the way to the pre-grasp (a joint move from the park swept the
+        # hand through table 199's pot, 13 cm tall, below its top); only the descent, checked with
+        # the hand and fingers left out, reaches it
+        self.checker.set_obstacles(obstacles + [Obstacle(footprint.x, footprint.y, footprint.extent,
+                                                         footprint.height + 0.005)])
         self._seen = obstacles
         g = np.array(grasp.position)
         # lifted until the object's bottom clears its neighbours' tops (the transfer to the place
@@ -438,6 +442,7 @@ class Robot:
                 break
             if plan is not None:
                 break
+        self.checker.set_obstacles(obstacles)
         if plan is None:
             return self._result("pick", False, reason, t0, {**detail, "why": why})
         yaw, tilt, q_pre, down, up, pre, across, line = plan
