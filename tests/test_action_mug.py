@@ -1,7 +1,9 @@
-"""A mug's rim grasp from its rim circle: the circle fitted to the rim's points finds the body's
-centre and the handle's direction past the handle's points (a geometric property), and on loop
-tables whose mugs the rectangle's grasp missed (a finger on the handle, the hand on a neighbour)
-the rim grasp holds the mug and leaves the neighbour standing. Real physics, no mocks."""
+"""A mug's rim grasp from its rim circle, and a pick whose way to the pre-grasp keeps clear of the
+object itself: the circle fitted to the rim's points finds the body's centre and the handle's
+direction past the handle's points (a geometric property); on loop tables whose mugs the
+rectangle's grasp missed (a finger on the handle, the hand on a neighbour) the rim grasp holds the
+mug and leaves the neighbour standing; table 199's pot is no longer swept by the hand on the way
+to its pre-grasp. Real physics, no mocks."""
 
 import math
 from dataclasses import replace
@@ -91,3 +93,12 @@ def test_plan_grasp_keeps_a_mug_without_a_rim_circle_on_the_rectangle():
     fp = Footprint(0.3, 0.0, 0.0, 0.09, 0.09, 0.08, front=0.26, front_width=0.08, round_=True)
     g = plan_grasp(fp, "mug")
     assert g.kind == "rim" and math.isclose(g.position[0], 0.2625)
+
+
+def test_the_way_to_the_pre_grasp_keeps_clear_of_the_object_itself():
+    # loop table 199: from the park, the joint move to a big pot's pre-grasp (10 cm above its rim
+    # grasp) swept the hand through the pot, 13 cm tall, below its top: it tipped, the fingers
+    # closed on nothing (the pot was no obstacle of the collision check, only its neighbours)
+    res, holding, lifted, _ = _pick(199, "sim-4", ())
+    assert res.executed and holding and res.detail["grasp"]["kind"] == "rim", res.to_json()
+    assert lifted > 0.05
