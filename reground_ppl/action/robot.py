@@ -311,6 +311,40 @@ class Robot:
                     return False
         return True
 
+    def _level_line(self, q0: np.ndarray, a, b, y0: float, y1: float, tilt: float,
+                    obstacles: list[Obstacle]) -> tuple[list[np.ndarray], float] | None:
+        """A path (and its length) from ``q0`` (the hand at ``a``, yaw ``y0``) to ``b`` at yaw ``y1`` that keeps the
+        hand's lean (``tilt``, roll) as it is, turning only about the vertical: the straight line,
+        else round the hanging base (radius and angle about its axis interpolated: a line passing
+        under it meets a singularity), the yaw turning evenly either way — the first that is clear
+        (arm and carried object); else ``None``."""
+        a, b = np.asarray(a, float), np.asarray(b, float)
+        dy = (y1 - y0 + math.pi) % (2 * math.pi) - math.pi
+        c = np.asarray(self.config.base_position[:2], float)
+        ra, rb = float(np.linalg.norm(a[:2] - c)), float(np.linalg.norm(b[:2] - c))
+        ta, tb = math.atan2(a[1] - c[1], a[0] - c[0]), math.atan2(b[1] - c[1], b[0] - c[0])
+        dt = (tb - ta + math.pi) % (2 * math.pi) - math.pi
+        n = max(1, int(math.ceil(max(float(np.linalg.norm(b - a)), abs(dt) * max(ra, rb)) / 0.01)))
+        u = np.arange(1, n + 1)[:, None] / n
+        straight = a + (b - a) * u
+        r, t = ra + (rb - ra) * u[:, 0], ta + dt * u[:, 0]
+        around = np.column_stack([c[0] + r * np.cos(t), c[1] + r * np.sin(t), a[2] + (b[2] - a[2]) * u[:, 0]])
+        for points in (straight, around):
+            for turn in sorted({dy, dy + 2 * math.pi, dy - 2 * math.pi}, key=abs)[:2]:
+                path, q = [], q0
+                try:
+                    for k, x in enumerate(points):
+                        q_next = self._ik(x, y0 + turn * float(u[k, 0]), q, tilt, self._roll)
+                        if np.max(np.abs(q_next - q)) > 0.35:
+                            raise _Unreachable("the path passes a singularity")
+                        path.append(q_next)
+                        q = q_next
+                except _Unreachable:
+                    continue
+                if self.checker.clear_path(path) and self._carried_clear(path, obstacles):
+                    return path, float(np.sum(np.linalg.norm(np.diff(np.vstack([a, points]), axis=0), axis=1)))
+        return None
+
     def _obstacles(self, others, footprints) -> list[Obstacle]:
         out = []
         for a, fp in zip(others, self._match(others, footprints)):
@@ -641,18 +675,35 @@ class Robot:
                     break
                 else:
                     continue
-                plan = (spot, target, z, up, across, down, list(reversed(down[:-1])) + [q_top], tilt)
+                plan = (spot, target, z, up, across, down, list(reversed(down[:-1])) + [q_top], tilt, turn)
                 break
             if plan is not None:
                 break
         if plan is None:
             reason = "unreachable" if why.startswith("unreachable") else "blocked"
             return self._result("place", False, reason, t0, {**detail, "why": why})
-        spot, target, z, up, across, down, retreat, self._tilt = plan
+        tilt0 = self._tilt
+        spot, target, z, up, across, down, retreat, self._tilt, turn = plan
         detail["spot"] = [round(spot[0], 4), round(spot[1], 4)]
+        length = float(np.hypot(target[0] - here[0], target[1] - here[1]))
+        if hanging and abs(self._tilt - tilt0) < 1e-9:
+            # a rim- or neck-held object pivots about the finger pads: a joint move leaned the hand
+            # 0.7–2 rad off its pointing on the way, a bowl swung 6 cm round in the fingers and
+            # stayed so (held by the pads' friction) — across at the hand's lean where a path keeps
+            # it and is clear (at the plan's turn: the other one, tried too, put 2 of 3 down worse)
+            start = up[-1] if up else q
+            gx, gy, y_t = grasp_point(spot, turn)
+            level = self._level_line(start, self.kin.fk(start).translation, (gx, gy, z), yaw, y_t, tilt0, discs)
+            if level is not None:
+                try:  # the descent from where the path ends (its last pose is solved afresh)
+                    d = self._line([gx, gy, z], target, y_t, level[0][-1], tilt=self._tilt, roll=self._roll)
+                    (across, length), down, retreat = level, d, list(reversed(d[:-1])) + [level[0][-1]]
+                    detail["level_transfer"] = round(length, 3)
+                except _Unreachable:
+                    pass
         if up:
             self._go(up, z - here[2])
-        self._go(across, float(np.hypot(target[0] - here[0], target[1] - here[1])),
+        self._go(across, length,
                  self.config.neck_slowdown if grasp.kind == "neck" else 1.0)
         if not self.holding:
             self._grasp = None
