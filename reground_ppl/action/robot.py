@@ -54,6 +54,8 @@ CARRY = np.array([0.75, 0.0, 0.58])
 NEAR = 0.10
 # the largest joint change (rad) of a joint move up at the start of a park (a vertical line's stand-in)
 MAX_JOINT_RISE = 2.0
+# how far (rad) a rim- or neck-held object may hang tilted, for the carried object's collision check
+HANG_TILT = 0.6
 # a footprint this many times as long as wide is planned around as its rectangle, else as a disc
 ELONGATED = 1.15
 # how far (m) the open hand steps back along the closing axis from a placed object one finger still
@@ -296,6 +298,12 @@ class Robot:
             return True
         ox, oy = self._grasp_xy_offset
         r = self._held_radius
+        drop = 0.0
+        if self._grasp.kind in ("rim", "neck"):
+            # held at its rim or neck it hangs tilted about the fingers (a mug ~35°, table 92: carried
+            # as an upright cylinder its low side swept a pot over): the cylinder tilted by
+            # HANG_TILT reaches this much lower and wider
+            drop, r = r * math.sin(HANG_TILT), r + self._held_height * math.sin(HANG_TILT)
         for q in path:
             M = self.kin.fk(q)
             t = M.translation
@@ -305,6 +313,7 @@ class Robot:
             bottom = t[2] - self._grasp_offset
             if bottom < 0.0:
                 return False
+            bottom -= drop
             for o in obstacles:
                 height = float(o.h if hasattr(o, "h") else o.height)
                 if bottom < height + margin and distance_to(o, cx, cy) < r + margin:
