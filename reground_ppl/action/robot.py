@@ -54,8 +54,10 @@ CARRY = np.array([0.75, 0.0, 0.58])
 NEAR = 0.10
 # the largest joint change (rad) of a joint move up at the start of a park (a vertical line's stand-in)
 MAX_JOINT_RISE = 2.0
-# how far (rad) a rim- or neck-held object may hang tilted, for the carried object's collision check
-HANG_TILT = 0.6
+# how far (rad) a rim- or neck-held object is taken to hang tilted in the carried object's collision
+# check: at 0.35 table 92's mug (hanging ~35°) no longer sweeps the pot, the arm bench's rim/neck
+# placements stay as they were (at 0.6 trial 220's bowl, carried higher, swung and landed 4.5 cm off)
+HANG_TILT = 0.35
 # a footprint this many times as long as wide is planned around as its rectangle, else as a disc
 ELONGATED = 1.15
 # how far (m) the open hand steps back along the closing axis from a placed object one finger still
