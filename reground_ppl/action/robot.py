@@ -697,11 +697,13 @@ class Robot:
         spot, target, z, up, across, down, retreat, self._tilt, turn = plan
         detail["spot"] = [round(spot[0], 4), round(spot[1], 4)]
         length = float(np.hypot(target[0] - here[0], target[1] - here[1]))
-        if hanging and abs(self._tilt - tilt0) < 1e-9:
+        if hanging and not parked and abs(self._tilt - tilt0) < 1e-9:
             # a rim- or neck-held object pivots about the finger pads: a joint move leaned the hand
             # 0.7–2 rad off its pointing on the way, a bowl swung 6 cm round in the fingers and
             # stayed so (held by the pads' friction) — across at the hand's lean where a path keeps
-            # it and is clear (at the plan's turn: the other one, tried too, put 2 of 3 down worse)
+            # it and is clear (at the plan's turn: the other one, tried too, put 2 of 3 down worse);
+            # straight from the pick's lift only: from the carry pose (the closed loop's) 5 of 45
+            # loop tables' vessels were then not put down (a mug lifted off again on the retreat)
             start = up[-1] if up else q
             gx, gy, y_t = grasp_point(spot, turn)
             level = self._level_line(start, self.kin.fk(start).translation, (gx, gy, z), yaw, y_t, tilt0, discs)
