@@ -45,6 +45,9 @@ class Obstacle:
     y: float
     radius: float
     height: float
+    # a bottle's neck: ``(z, r)`` — above ``z`` the collision checker's cylinder narrows to radius
+    # ``r`` (the rest of the planner keeps the whole cylinder)
+    neck: tuple[float, float] | None = None
 
 
 class Arm:
@@ -173,9 +176,14 @@ class CollisionChecker:
             p.removeBody(b, physicsClientId=c)
         self.obstacles = []
         for o in obstacles:
-            shape = p.createCollisionShape(p.GEOM_CYLINDER, radius=o.radius, height=o.height, physicsClientId=c)
-            self.obstacles.append(p.createMultiBody(0, shape, basePosition=[o.x, o.y, o.height / 2],
-                                                    physicsClientId=c))
+            self.obstacles.append(self._cylinder(o.x, o.y, o.radius, 0.0, o.neck[0] if o.neck else o.height))
+            if o.neck is not None:  # the neck: a second, narrow cylinder on top
+                self.obstacles.append(self._cylinder(o.x, o.y, o.neck[1], o.neck[0], o.height))
+
+    def _cylinder(self, x: float, y: float, r: float, z0: float, z1: float) -> int:
+        c = self.client
+        shape = p.createCollisionShape(p.GEOM_CYLINDER, radius=r, height=z1 - z0, physicsClientId=c)
+        return p.createMultiBody(0, shape, basePosition=[x, y, 0.5 * (z0 + z1)], physicsClientId=c)
 
     def clear(self, q: np.ndarray, margin: float = 0.01, table: bool = True, fingers_ok: bool = False) -> bool:
         """Whether configuration ``q`` keeps every link ``margin`` from the obstacles (and the table).

@@ -31,7 +31,8 @@ from ..frame import DEFAULT_WORKSPACE, Workspace
 from ..perception.segment import segment
 from ..perception.sim import Lighting, World, p
 from .arm import ARM_DOF, ArmKinematics, top_down
-from .grasp import LEAN_SHARE, Footprint, Grasp, footprint_of, is_lying, is_round, mug_rim_grasps, plan_grasp
+from .grasp import LEAN_SHARE, NECKED, Footprint, Grasp, footprint_of, is_lying, is_round, mug_rim_grasps, \
+    plan_grasp
 from .motion import Arm, CollisionChecker, Obstacle
 from .place import Disc, Hand, distance_to, free_spots, hand_clear, rect_of
 
@@ -63,6 +64,8 @@ ELONGATED = 1.15
 # how far (m) the open hand steps back along the closing axis from a placed object one finger still
 # touches, before it rises (:meth:`Robot._step_off`)
 STEP_OFF = 0.012
+NECK_START = 0.72  # a bottle's collision cylinder narrows above this share of its height …
+NECK_SHARE = 0.5  # … to this share of its body's radius
 
 
 @dataclass(frozen=True)
@@ -360,7 +363,13 @@ class Robot:
         out = []
         for a, fp in zip(others, self._match(others, footprints)):
             if fp is not None:
-                out.append(Obstacle(fp.x, fp.y, fp.extent, fp.height + 0.005))
+                # a bottle narrows to its neck above ~60 % of its height (the simulator's lathe: body
+                # radius 3.4 cm to 61 %, shoulder to 79 %, neck 1.3–1.5 cm): the checker's cylinder
+                # narrows there to half the body's (table 106: the elbow passing 4.7 cm from a 26 cm
+                # bottle's axis at its top "met" the full cylinder, and the only descent to a ball
+                # beside it was refused)
+                neck = (NECK_START * fp.height, NECK_SHARE * fp.extent) if a.top_label in NECKED else None
+                out.append(Obstacle(fp.x, fp.y, fp.extent, fp.height + 0.005, neck))
             else:  # an anchor we cannot see: a generous cylinder at its position
                 out.append(Obstacle(float(a.position[0]), float(a.position[1]), 0.06, 2 * float(a.position[2]) + 0.05))
         return out
@@ -478,8 +487,9 @@ class Robot:
                         why = str(exc)
                         continue
                     # another branch than the one checked above: checked again (table 117: its elbow,
-                    # lower, met a 25 cm bottle's top 14 cm off and knocked it over)
-                    if not self.checker.clear_path(down, fingers_ok=True):
+                    # lower, met a 25 cm bottle's top 14 cm off and knocked it over) — for contact
+                    # (table 106: the only descent to a ball passes 1–9 mm from a bottle's neck)
+                    if not self.checker.clear_path(down, fingers_ok=True, margin=0.0):
                         reason, why = "blocked", "the approach collides"
                         continue
                 up = list(reversed(down[:-1])) + [q_pre]
