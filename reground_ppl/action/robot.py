@@ -359,9 +359,10 @@ class Robot:
                     return path, float(np.sum(np.linalg.norm(np.diff(np.vstack([a, points]), axis=0), axis=1)))
         return None
 
-    def _obstacles(self, others, footprints) -> list[Obstacle]:
+    def _obstacles(self, others, matched: list[Footprint | None]) -> list[Obstacle]:
+        """The others' collision cylinders from their matched footprints (:meth:`_match`)."""
         out = []
-        for a, fp in zip(others, self._match(others, footprints)):
+        for a, fp in zip(others, matched):
             if fp is not None:
                 # a bottle narrows to its neck above ~60 % of its height (the simulator's lathe: body
                 # radius 3.4 cm to 61 %, shoulder to 79 %, neck 1.3–1.5 cm): the checker's cylinder
@@ -374,7 +375,7 @@ class Robot:
                 out.append(Obstacle(float(a.position[0]), float(a.position[1]), 0.06, 2 * float(a.position[2]) + 0.05))
         return out
 
-    def _place_footprints(self, others, footprints, obstacles: list[Obstacle]) -> list[Disc]:
+    def _place_footprints(self, matched: list[Footprint | None], obstacles: list[Obstacle]) -> list[Disc]:
         """The others' footprints as the place plans around them (the free spot, the hand's room,
         the carried object's way): an elongated or boxy percept's oriented rectangle (its ends lie
         outside :attr:`~.grasp.Footprint.extent`'s disc: table 19's ball, set down on a book's
@@ -382,7 +383,7 @@ class Robot:
         angle: its corners, where the plate is not, moved table 299's ball against the real rim);
         ``obstacles`` (:meth:`_obstacles`) for the rest."""
         out = []
-        for o, fp in zip(obstacles, self._match(others, footprints)):
+        for o, fp in zip(obstacles, matched):
             if fp is not None and not fp.round_ and fp.long >= ELONGATED * fp.short:
                 out.append(rect_of(fp.x, fp.y, fp.theta, fp.long, fp.short, o.height))
             else:
@@ -427,7 +428,7 @@ class Robot:
         detail = {"footprint": footprint.to_json()}
         if isinstance(grasp, str):
             return self._result("pick", False, grasp, t0, detail)
-        obstacles = self._obstacles(others, footprints)
+        obstacles = self._obstacles(others, self._match(others, footprints))
         if grasp.kind == "rim" and label == "mug" and footprint.rim is not None:
             # round the rim to where the hand (and the open fingers) clear the neighbours
             rims = mug_rim_grasps(footprint, self.config.park[6] - math.pi / 4)
@@ -575,11 +576,12 @@ class Robot:
             float(np.linalg.norm(self.kin.fk(self.arm.joints()).translation - CARRY)) < 0.02
         footprints = self.look() if parked or self._last_look is None else self._last_look
         others = [a for a in others if self._held_id is None or not _same(a, self.gripper_position())]
-        obstacles = self._obstacles(others, footprints)
+        matched = self._match(others, footprints)  # once: the cylinders and the place's footprints
+        obstacles = self._obstacles(others, matched)
         self.checker.set_obstacles(obstacles)
         self._seen = obstacles
         # heights too: the hand meets only the neighbours taller than its underside
-        discs = self._place_footprints(others, footprints, obstacles)
+        discs = self._place_footprints(matched, obstacles)
         plain = [Disc(o.x, o.y, o.radius, o.height) for o in obstacles]
         ref = rfp = None
         support_z = 0.0
@@ -879,7 +881,7 @@ class Robot:
         return step, up
 
     def _touching_fingers(self) -> set[int]:
-        """The fingers (links 9, 10) in contact with an object (touch, as :meth:`_touching`)."""
+        """The fingers (links 9, 10) in contact with an object (the gripper's touch)."""
         w = self.world
         bodies = {w.body(oid) for oid in w.objects}
         return {link for link in (9, 10)
@@ -889,13 +891,7 @@ class Robot:
     def _touching(self) -> bool:
         """Touch: whether a finger (links 9, 10) is in contact with an object (the gripper's own
         sense; which object it is is not read)."""
-        w = self.world
-        bodies = {w.body(oid) for oid in w.objects}
-        for link in (9, 10):
-            for c in p.getContactPoints(bodyA=self.arm.body, linkIndexA=link, physicsClientId=w.client):
-                if c[2] in bodies:
-                    return True
-        return False
+        return bool(self._touching_fingers())
 
     def _nearest_truth(self, anchor: Anchor) -> str | None:
         w = self.world
