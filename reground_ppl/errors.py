@@ -19,6 +19,7 @@ __all__ = [
     "ActionError",
     "PlotError",
     "OutputError",
+    "ReplyError",
 ]
 
 
@@ -70,3 +71,8 @@ class OutputError(RegroundError):
 class ActionError(RegroundError):
     """A robot request that cannot be meant: NaN or out-of-workspace positions, an unknown anchor,
     placing with an empty gripper, picking with a full one."""
+
+
+class ReplyError(RegroundError):
+    """A reply to a clarifying question that is no reply: empty, over-long, not text, or given
+    when no question is pending."""

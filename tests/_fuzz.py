@@ -185,3 +185,16 @@ def finite_json(doc) -> bool:
     if isinstance(doc, list):
         return all(finite_json(v) for v in doc)
     return True
+
+# --- replies to a clarifying question -------------------------------------------------------------
+
+REPLY_WORDS = ["yes", "no", "neither", "none", "of", "them", "the", "one", "first", "second", "third", "last",
+               "left", "right", "front", "back", "middle", "not", "that", "i", "mean", "leftmost", "latter"]
+reply_word = st.one_of(st.sampled_from(REPLY_WORDS), st.sampled_from(sorted(V.words_of_kind("colour"))),
+                       st.sampled_from(NOUNS), st.sampled_from(PREPOSITIONS), st.sampled_from(JUNK),
+                       st.text(any_char, max_size=6))
+replies = st.one_of(
+    st.text(any_char, max_size=40),
+    st.lists(reply_word, max_size=8).map(" ".join),
+    st.text(any_char, min_size=195, max_size=205),  # around the length limit
+)

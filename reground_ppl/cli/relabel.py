@@ -61,6 +61,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--weights", metavar="PATH", default=None, help="grounder weights (default: the shipped ones)")
     p.add_argument("--out", metavar="SCENE.json", default=None,
                    help="also write the revised scene (posterior written back) there")
+    p.add_argument("--answer", action="append", default=[], metavar="TEXT",
+                   help="the person's reply to the question the instruction raises (repeatable: the first "
+                        "reply to the first question, and so on), e.g. 'the blue one', 'the second', 'neither'")
     p.add_argument("--json", action="store_true",
                    help="print one JSON document (seconds: inference only; seconds_total: the whole request)")
 
@@ -86,6 +89,14 @@ def run(args: argparse.Namespace) -> int:
         raise InferenceError(f"--target-error applies to importance sampling, not --method {args.method}")
     if not args.instruction.strip():
         raise InferenceError("instruction: empty")
+    from ..errors import ReplyError
+    from ..language.reply import check_reply
+
+    for n, text in enumerate(args.answer, 1):
+        try:
+            check_reply(text)
+        except ReplyError as exc:
+            raise ReplyError(f"--answer {n}: {exc}") from None
     if args.out:
         check_writable(args.out, kind="file")
     timings: dict[str, float] = {}
@@ -127,8 +138,11 @@ def run(args: argparse.Namespace) -> int:
         if arrays is not None:
             likelihood = ArrayLikelihood(arrays, scene, program, held=scene.held)
             t = lap("likelihood_setup", t)
-            result = relabel_fast(scene, program, arrays, top_k=args.top_k, budget=args.budget, seed=args.seed,
-                                  instruction=args.instruction, likelihood=likelihood)
+            def rerun(lik):
+                return relabel_fast(scene, program, arrays, top_k=args.top_k, budget=args.budget, seed=args.seed,
+                                    instruction=args.instruction, likelihood=lik)
+
+            result = rerun(likelihood)
             t = lap("relabel", t)
             backend = "numpy"
     if result is None:
@@ -141,10 +155,22 @@ def run(args: argparse.Namespace) -> int:
         t = lap("load_grounder", t)
         likelihood = GroundingLikelihood(grounder, scene, program, held=scene.held)
         t = lap("likelihood_setup", t)
-        result = relabel(scene, program, likelihood, grounder=grounder, method=args.method, top_k=args.top_k,
-                         samples=args.samples, seed=args.seed, budget=args.budget, proposal=args.proposal,
-                         instruction=args.instruction, target_error=args.target_error)
+        def rerun(lik):
+            return relabel(scene, program, lik, grounder=grounder, method=args.method, top_k=args.top_k,
+                           samples=args.samples, seed=args.seed, budget=args.budget, proposal=args.proposal,
+                           instruction=args.instruction, target_error=args.target_error)
+
+        result = rerun(likelihood)
         t = lap("relabel", t)
+    # 5. the person's replies to the questions, in order (reasoning/dialogue.py)
+    from ..reasoning.dialogue import Dialogue
+
+    dialogue = Dialogue(result, likelihood, rerun)
+    answers = list(args.answer)
+    while answers and dialogue.pending is not None:
+        result = dialogue.reply(answers.pop(0))
+    if args.answer:
+        t = lap("dialogue", t)
     timings["inference"] = round(result.seconds, 6)
     if args.out:
         save_scene(revise(scene, result), args.out)
@@ -154,6 +180,8 @@ def run(args: argparse.Namespace) -> int:
     if post.extra.get("mc_error") is not None:
         doc["mc_error"] = post.extra["mc_error"]
         doc["target_error"] = post.extra.get("target_error")
+    doc["dialogue"] = dialogue.to_json()
+    doc["unused_answers"] = answers  # replies given with no question pending (CONTRACT: not an error)
     doc["backend"] = backend  # numpy (the small-scene path) or torch
     doc["seconds_total"] = round(time.perf_counter() - t0, 6)
     doc["timings"] = timings
@@ -170,6 +198,11 @@ def run(args: argparse.Namespace) -> int:
         post_s = ", ".join(f"{k} {v:.3f}" for k, v in a["posterior"].items())
         mark = f"  RELABELLED {a['before']} -> {a['after']}" if a["relabelled"] else ""
         print(f"  {a['id']:<12} {a['after']:<14} [{post_s}]{mark}")
+    for e in doc["dialogue"]:
+        print(f"asked: {e['question']}\nreply: {e['answer']!r} ({'understood' if e['understood'] else 'not understood'}"
+              f"; referent {_shares(e['posterior_before'])} -> {_shares(e['posterior_after'])})")
+    for text in answers:
+        print(f"unused answer (no question pending): {text!r}")
     g = doc["grounding"]
     if g is not None:
         print(f"grounded: {str(g.get('grounded')).lower()}")
@@ -183,6 +216,10 @@ def run(args: argparse.Namespace) -> int:
 
     print(robot_would(g, doc["clarification"]))
     return 0
+
+
+def _shares(d: dict) -> str:
+    return ", ".join(f"{k} {v:.3f}" for k, v in d.items())
 
 
 def _count(n: int, noun: str) -> str:

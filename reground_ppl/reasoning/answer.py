@@ -164,6 +164,8 @@ class Decision:
     kept: tuple[str, ...] = ()
     referents: list[dict[str, float]] = field(default_factory=list)
     map_likelihood: float | None = None
+    options: tuple[str, ...] = ()  # what the question offers, in the order it names them
+    expression: int | None = None  # the expression asked about (index into the likelihood's refs)
 
     @property
     def referent_probability(self) -> float | None:
@@ -178,7 +180,8 @@ class Decision:
         return {"outcome": self.outcome, "reason": self.reason,
                 "referent_probability": _finite(self.referent_probability),
                 "referents": [_rounded(r) for r in self.referents], "withheld": list(self.kept),
-                "map_likelihood": _finite(self.map_likelihood)}
+                "map_likelihood": _finite(self.map_likelihood), "options": list(self.options),
+                "expression": self.expression}
 
 
 NO_REFERENT_P = 0.1  # p(g | c*, i) below this: the instruction fits no labelling
@@ -271,19 +274,25 @@ def decide(scene: Scene, program: Program, post: Posterior, likelihood: Any = No
             fixed[j] = cands.labels[j].index(before)
     refs = referent_shares(likelihood, post, program, seed, fixed)
     kept = tuple(ids[j] for j in fixed)
-    for ref, shares in zip(likelihood.refs, refs):
+    # expressions a reply spoke about (reasoning/dialogue.py): the person said which one is meant,
+    # so "the N" need not be made unique, and one option left is asked as a yes/no question
+    answered = getattr(likelihood, "answered", frozenset())
+    for k, (ref, shares) in enumerate(zip(likelihood.refs, refs)):
         top = max(shares.values(), default=0.0)
-        if top >= threshold and not (fixed and ref.noun in {scene.anchors[j].top_label for j in fixed}):
+        unique = k not in answered and fixed and ref.noun in {scene.anchors[j].top_label for j in fixed}
+        if top >= threshold and not unique:
             continue
         options = [i for i, p in shares.items() if p >= min_share and not _contradicts(scene.anchor(i), ref)][:3]
-        if len(options) >= 2:
+        if len(options) >= 2 or (options and k in answered):
             return Decision("ambiguous", _question(scene, options, ref), f"'the {ref.noun}' could be any of "
-                            f"{', '.join(options)}", kept, refs, map_lik)
+                            f"{', '.join(options)}", kept, refs, map_lik, tuple(options), k)
     return Decision("grounded", None, None, kept, refs, map_lik)
 
 
 def _question(scene: Scene, options: list[str], ref) -> str:
     names = describe(scene, options)
+    if len(names) == 1:
+        return f"Do you mean {names[0]}?"
     body = names[0] + " or " + names[1] if len(names) == 2 else ", ".join(names[:-1]) + " or " + names[-1]
     return f"Do you mean {body}?"
 
@@ -384,7 +393,7 @@ def revise(scene: Scene, result: RelabelResult) -> Scene:
     target = post.candidates
     new: dict[str, dict[str, float]] = {}
     full = post.extra.get("proposal") == "vocabulary"
-    if result.extra.get("outcome") in ("no referent", "nothing held"):
+    if result.extra.get("outcome") in ("no referent", "nothing held", "cannot tell"):
         return scene  # the evidence supports no labelling: nothing to revise
     withheld = set(result.extra.get("withheld", ()))
     for j, a in enumerate(scene.anchors):
@@ -439,6 +448,9 @@ def finish(scene: Scene, program: Program, cands: Any, post: Posterior, likeliho
         anchors = [replace(a, after=a.before) if a.id in kept else a for a in anchors]
     seconds = time.perf_counter() - start
     labels = [a.after for a in anchors]
+    answered_labels = getattr(likelihood, "grounding_labels", None)  # a reply named the referent
+    if answered_labels is not None and decision is not None and decision.outcome == "grounded":
+        labels = answered_labels(labels, decision.referents, cands)
     grounding = ground_fn(labels) if ground_fn is not None else None
     if grounding is not None and instruction is not None:
         grounding = {**grounding, "instruction": instruction}

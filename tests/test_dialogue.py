@@ -1,0 +1,176 @@
+"""Hearing the answer (issue 22): replies parsed as evidence about the offered options, the update
+against a brute-force Bayes over labellings and referents, the step after the reply, bad replies."""
+
+from __future__ import annotations
+
+import itertools
+import json
+import math
+import os
+import subprocess
+import sys
+
+import pytest
+import torch
+
+from reground_ppl.anchoring.scene import load_scene, parse_scene
+from reground_ppl.errors import ReplyError
+from reground_ppl.grounding.likelihood import GroundingLikelihood
+from reground_ppl.grounding.weights import load_grounder
+from reground_ppl.language import parse_instruction
+from reground_ppl.language.reply import parse_reply
+from reground_ppl.reasoning.dialogue import (NONE, AnsweredLikelihood, AnswerEvidence, Dialogue, compatibility,
+                                             referent_matrix, reply_likelihood)
+from reground_ppl.reasoning.model import Candidates
+from reground_ppl.reasoning.relabel import relabel, revise
+
+DATA = os.path.join(os.path.dirname(__file__), "data")
+LEMONS = "pick up the yellow lemon to the left of the apple"  # seed 5: two yellow lemons left of the apple
+
+
+@pytest.fixture(scope="module")
+def grounder():
+    torch.set_num_threads(1)
+    return load_grounder()
+
+
+def _dialogue(grounder, scene, text):
+    program = parse_instruction(text)
+    lik = GroundingLikelihood(grounder, scene, program, held=scene.held)
+    run = lambda l: relabel(scene, program, l, grounder=grounder, instruction=text)  # noqa: E731
+    return Dialogue(run(lik), lik, run), lik
+
+
+@pytest.mark.parametrize("text, kind, field, value", [
+    ("the blue one", "select", "adjectives", ("blue",)),
+    ("I meant the small green one", "select", "adjectives", ("small", "green")),
+    ("The second.", "select", "ordinal", 2),
+    ("the last one", "select", "ordinal", -1),
+    ("the one left of the bowl", "select", "relation", ("left of", "bowl", ())),
+    ("the one to the left of the red cup", "select", "relation", ("left of", "cup", ("red",))),
+    ("the one on the right", "select", "side", "right"),
+    ("the leftmost", "select", "side", "left"),
+    ("the black mug", "select", "noun", "mug"),
+    ("not the red one", "select", "negated", True),
+    ("yeah, that one", "yes", "kind", "yes"),
+    ("nope", "no", "kind", "no"),
+    ("neither of them", "none", "kind", "none"),
+    ("none", "none", "kind", "none"),
+    ("hmm xyz", "unknown", "unknown_words", ("xyz",)),
+])
+def test_reply_parse(text, kind, field, value):
+    r = parse_reply(text)
+    assert r.kind == kind and getattr(r, field) == value
+
+
+@pytest.mark.parametrize("text", ["", "   ", "?!", "a" * 201, "the \x00 one", "\ud83d"])
+def test_bad_reply_is_a_reply_error(text):
+    with pytest.raises(ReplyError):
+        parse_reply(text)
+
+
+def test_single_configuration_update_is_bayes_over_the_options(grounder):
+    scene = load_scene(os.path.join(DATA, "perceived_seed5.json"))
+    d, _ = _dialogue(grounder, scene, LEMONS)
+    assert d.pending and d.result.extra["options"] == ["lemon-2", "lemon-1"]
+    d.reply("the second one")
+    e = d.exchanges[0]
+    before, lik = e.posterior_before, e.likelihood
+    assert lik["lemon-1"] == pytest.approx(1.0) and lik["lemon-2"] == pytest.approx(0.05)
+    z = sum(before[h] * lik[h] for h in before if h in lik)
+    assert e.posterior_after["lemon-1"] == pytest.approx(before["lemon-1"] * lik["lemon-1"] / z, abs=1e-6)
+    assert d.pending is None and d.result.grounding["steps"][0]["target"] == "lemon-1"
+
+
+def _brute(lik, cands, expression, L):
+    """P(ref = a | g, y) by enumerating labellings c and referents a: p(c) p(g|c) π_c(a) p(y|a)."""
+    ids = [a.id for a in lik.scene.anchors]
+    num = {i: 0.0 for i in ids}
+    for idx in itertools.product(*[range(s) for s in cands.sizes]):
+        idx_t = torch.tensor([idx])
+        configs = cands.to_nouns(idx_t)
+        w = math.exp(float(lik.log_prob(configs)[0]) + float(cands.log_prior_of(idx_t)[0]))
+        pi = referent_matrix(lik, configs, expression)[0]
+        for j, i in enumerate(ids):
+            num[i] += w * pi[j] * L.get(i, L[NONE])
+    z = sum(num.values())
+    return {i: v / z for i, v in num.items()}
+
+
+def test_update_with_uncertain_labels_matches_brute_force(grounder):
+    def a(aid, pos, labels, colour):
+        return {"id": aid, "position": list(pos), "labels": labels, "color": colour}
+    scene = parse_scene({"anchors": [
+        a("pot-1", (0.35, 0.15, 0.05), {"pot": 0.55, "mug": 0.45}, "black"),
+        a("pot-2", (0.45, -0.15, 0.05), {"pot": 0.5, "mug": 0.5}, "blue"),
+        a("bowl-1", (0.6, 0.0, 0.03), {"bowl": 0.7, "plate": 0.3}, "white"),
+        a("book-1", (0.2, -0.3, 0.02), {"book": 0.9}, "red")]})
+    text = "pick up the mug"
+    program = parse_instruction(text)
+    base = GroundingLikelihood(grounder, scene, program, held=None)
+    reply = parse_reply("the blue one")
+    c = compatibility(scene, reply, ["pot-1", "pot-2"], "mug")
+    assert c["pot-2"] > 0.9 > 0.1 > c["pot-1"]
+    L = reply_likelihood(c)
+    wrapped = AnsweredLikelihood(base, [AnswerEvidence(0, "mug", L)])
+    result = relabel(scene, program, wrapped, grounder=grounder, method="exact", instruction=text)
+    brute = _brute(base, Candidates.from_scene(scene, 2), 0, L)
+    for i, p in result.extra["referents"][0].items():
+        assert p == pytest.approx(brute[i], abs=1e-4)
+    assert result.clarification is None and result.grounding["steps"][0]["target"] == "pot-2"
+    assert result.map_configuration["pot-2"] == "mug"  # the answer relabels
+    assert revise(scene, result).anchor("pot-2").labels["mug"] > 0.5
+
+
+def test_ordinal_side_and_unknown_replies(grounder):
+    scene = load_scene(os.path.join(DATA, "perceived_seed5.json"))
+    left = max(("lemon-1", "lemon-2"), key=lambda i: scene.anchor(i).position[1])
+    d, _ = _dialogue(grounder, scene, LEMONS)
+    r = d.reply("hmm xyz")
+    assert r.clarification.startswith("I did not understand 'hmm xyz'.") and not d.exchanges[0].understood
+    r = d.reply("the left one")
+    assert r.clarification is None and r.grounding["steps"][0]["target"] == left
+    with pytest.raises(ReplyError, match="no question is pending"):
+        d.reply("the first")
+
+
+def test_neither_with_nothing_else_cannot_tell(grounder):
+    scene = load_scene(os.path.join(DATA, "perceived_seed5.json"))
+    d, _ = _dialogue(grounder, scene, LEMONS)
+    r = d.reply("neither")
+    assert r.extra["outcome"] == "cannot tell" and r.grounding is None and r.clarification is None
+    assert revise(scene, r) == scene
+
+
+def test_questions_end_after_three(grounder):
+    scene = load_scene(os.path.join(DATA, "perceived_seed5.json"))
+    d, _ = _dialogue(grounder, scene, LEMONS)
+    for text in ("xyz", "yes", "blah"):
+        r = d.reply(text)
+    assert r.extra["outcome"] == "cannot tell" and "after 3 questions" in r.extra["reason"]
+
+
+def _cli(*args):
+    return subprocess.run([sys.executable, "-m", "reground_ppl", "relabel", *args], capture_output=True, text=True,
+                          timeout=300)
+
+
+def test_cli_answer_settles_the_referent():
+    proc = _cli(os.path.join(DATA, "perceived_seed5.json"), LEMONS, "--answer", "the second one", "--answer", "extra",
+                "--json")
+    assert proc.returncode == 0, proc.stderr
+    doc = json.loads(proc.stdout)
+    assert doc["clarification"] is None and doc["grounding"]["steps"][0]["target"] == "lemon-1"
+    (e,) = doc["dialogue"]
+    assert e["question"].startswith("Do you mean") and e["answer"] == "the second one"
+    assert e["posterior_after"]["lemon-1"] > 0.9 > e["posterior_before"]["lemon-1"]
+    assert doc["unused_answers"] == ["extra"]
+
+
+def test_cli_answer_without_question_is_unused_and_empty_is_an_error(tmp_path):
+    proc = _cli(os.path.join(DATA, "perceived_seed5.json"), "pick up the apple", "--answer", "the blue one", "--json")
+    assert proc.returncode == 0, proc.stderr
+    doc = json.loads(proc.stdout)
+    assert doc["dialogue"] == [] and doc["unused_answers"] == ["the blue one"]
+    proc = _cli(os.path.join(DATA, "perceived_seed5.json"), LEMONS, "--answer", " ")
+    assert proc.returncode == 2 and proc.stderr.startswith("error: --answer 1: empty reply") and not proc.stdout

@@ -1,0 +1,82 @@
+"""Fuzzing replies: every reply text is a parsed :class:`Reply` or a ReplyError, and a dialogue
+answers every reply (a repeated question, a settled referent or "cannot tell"), never a traceback."""
+
+from __future__ import annotations
+
+import json
+import os
+from collections import Counter
+
+import pytest
+from hypothesis import HealthCheck, given, settings
+
+from _fuzz import replies
+from reground_ppl.errors import ReplyError
+from reground_ppl.language.reply import KINDS, parse_reply
+
+DATA = os.path.join(os.path.dirname(__file__), "data")
+SETTINGS = dict(deadline=None, derandomize=True, database=None,
+                suppress_health_check=[HealthCheck.too_slow, HealthCheck.filter_too_much, HealthCheck.data_too_large])
+
+
+def test_fuzz_replies_parse():
+    counts: Counter = Counter()
+
+    @settings(max_examples=300, **SETTINGS)
+    @given(replies)
+    def check(text):
+        try:
+            r = parse_reply(text)
+        except ReplyError as exc:
+            assert str(exc) and "\n" not in str(exc)
+            counts["error"] += 1
+            return
+        assert r.kind in KINDS
+        json.dumps(r.to_json())
+        counts[r.kind] += 1
+
+    check()
+    assert counts["error"] > 0 and counts["unknown"] > 0 and sum(counts.values()) == 300
+
+
+@pytest.fixture(scope="module")
+def dialogue_factory():
+    import torch
+
+    torch.set_num_threads(1)
+    from reground_ppl.anchoring.scene import load_scene
+    from reground_ppl.grounding.likelihood import GroundingLikelihood
+    from reground_ppl.grounding.weights import load_grounder
+    from reground_ppl.language import parse_instruction
+    from reground_ppl.reasoning.dialogue import Dialogue
+    from reground_ppl.reasoning.relabel import relabel
+
+    g = load_grounder()
+    scene = load_scene(os.path.join(DATA, "perceived_seed5.json"))
+    text = "pick up the yellow lemon to the left of the apple"
+    program = parse_instruction(text)
+    lik = GroundingLikelihood(g, scene, program, held=scene.held)
+    run = lambda l: relabel(scene, program, l, grounder=g, instruction=text)  # noqa: E731
+    first = run(lik)
+    assert first.clarification is not None
+    return lambda: Dialogue(first, lik, run)
+
+
+def test_fuzz_replies_through_a_dialogue(dialogue_factory):
+    outcomes: Counter = Counter()
+
+    @settings(max_examples=40, **SETTINGS)
+    @given(replies)
+    def check(text):
+        d = dialogue_factory()
+        try:
+            r = d.reply(text)
+        except ReplyError:
+            outcomes["error"] += 1
+            return
+        assert r.clarification is not None or r.extra["outcome"] in ("grounded", "cannot tell", "no referent")
+        json.dumps(d.to_json(), allow_nan=False)
+        outcomes["asked again" if r.clarification else r.extra["outcome"]] += 1
+
+    check()
+    assert outcomes["asked again"] > 0
