@@ -5,7 +5,7 @@ BIN     := $(VENV)/bin
 STAMP   := $(VENV)/.installed
 LIBERO  := $(VENV)/.libero-installed
 
-.PHONY: test demo install clean slow notebooks
+.PHONY: test demo install clean slow notebooks docs
 
 $(STAMP): pyproject.toml requirements-lock.txt
 	test -x $(BIN)/python || $(PY) -m venv $(VENV)
@@ -41,5 +41,10 @@ notebooks: $(STAMP) $(LIBERO)
 demo: $(STAMP) $(LIBERO)
 	$(BIN)/reground demo
 
+# the documentation site (user guide, benchmarks, notebooks, API reference) into docs/_build/html;
+# any warning fails the build
+docs: $(STAMP)
+	$(BIN)/python -m sphinx -W --keep-going -q -b html docs docs/_build/html
+
 clean:
-	rm -rf $(VENV) build *.egg-info
+	rm -rf $(VENV) build *.egg-info docs/_build docs/api docs/notebooks

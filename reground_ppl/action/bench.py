@@ -155,6 +155,8 @@ def run_trials(n: int, seed: int = 0, progress=None, only=None) -> dict:
 
 
 def ik_figures(n: int = 1000, seed: int = 0, config: ArmConfig = ArmConfig()) -> dict:
+    """IK on ``n`` random top-down targets in the workspace: the share solved among the reachable ones, and
+    the CPU time per solve (median, p95)."""
     k = ArmKinematics(config.base_position, config.base_yaw, config.inverted, np.array(config.comfort))
     rng = np.random.default_rng(seed)
     ws = DEFAULT_WORKSPACE
@@ -176,6 +178,8 @@ def ik_figures(n: int = 1000, seed: int = 0, config: ArmConfig = ArmConfig()) ->
 
 
 def fk_error(n: int = 200, seed: int = 0, config: ArmConfig = ArmConfig()) -> dict:
+    """The largest difference between pinocchio's forward kinematics and pybullet's link frames over ``n``
+    random configurations (metres and radians)."""
     import pinocchio as pin
 
     k = ArmKinematics(config.base_position, config.base_yaw, config.inverted)
@@ -228,6 +232,8 @@ def reach_fraction(step: float = 0.02, z: float = 0.015, config: ArmConfig = Arm
 
 
 def action_bench(trials: int = 300, seed: int = 0, reach: bool = False, progress=None) -> dict:
+    """The arm's benchmark (``reground bench action``): ``trials`` seeded pick-and-place trials, the IK and FK
+    figures and, with ``reach``, the reachable share of the workspace."""
     out = run_trials(trials, seed, progress)
     out.update(ik_figures(1000, seed))
     out.update(fk_error(200, seed))

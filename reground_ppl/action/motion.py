@@ -35,6 +35,8 @@ SETTLED_FINGER_M_S = 2e-3  # fingers slower than this stand still
 
 
 def min_jerk(tau: np.ndarray) -> np.ndarray:
+    """The minimum-jerk time scaling ``10 t^3 - 15 t^4 + 6 t^5`` of ``tau`` clipped to [0, 1]: 0 at the start,
+    1 at the end, zero velocity and acceleration at both."""
     t = np.clip(tau, 0.0, 1.0)
     return t**3 * (10 - 15 * t + 6 * t**2)
 

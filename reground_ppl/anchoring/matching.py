@@ -73,10 +73,12 @@ def colour_similarity(h1: np.ndarray, h2: np.ndarray) -> float:
 
 
 def size_similarity(m1: float, m2: float, scale: float = 0.15) -> float:
+    """Similarity of two sizes ``m1``, ``m2``: ``exp(-|log(m1 / m2)| / scale)``, 1 for equal sizes."""
     return float(math.exp(-abs(math.log(max(m1, 1e-4) / max(m2, 1e-4))) / scale))
 
 
 def time_similarity(dt: float) -> float:
+    """Similarity of a time gap ``dt`` (seconds): ``2 / (1 + e^|dt|)``, 1 at no gap, falling towards 0."""
     return float(2.0 / (1.0 + math.exp(min(abs(dt), 50.0))))
 
 

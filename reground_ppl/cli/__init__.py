@@ -167,6 +167,8 @@ def _on_sigterm(signum, frame) -> None:  # noqa: ARG001
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    """The ``reground`` console script: parse ``argv`` (default: the process's arguments), run the command,
+    return its exit code (0 done, 2 bad input, 1 a bug)."""
     argv_is_the_process = argv is None
     argv = list(sys.argv[1:] if argv is None else argv)
     previous = None

@@ -12,6 +12,8 @@ import argparse
 import importlib
 import importlib.util
 
+__all__ = ["HELP", "BENCHMARKS", "add_arguments", "run"]
+
 HELP = "benchmarks of the acting system: 'bench action' (the arm) and 'bench loop' (the closed loop)"
 
 BENCHMARKS = ("action", "loop")
@@ -22,6 +24,7 @@ def _available() -> list[str]:
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
+    """Add the command's options to the sub-command parser ``p``."""
     sub = p.add_subparsers(dest="benchmark", metavar="BENCHMARK", parser_class=type(p))
     sub.required = True
     for name in _available():
@@ -32,4 +35,5 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    """Run the command on the parsed ``args``; returns the exit code."""
     return int(args._bench_run(args) or 0)

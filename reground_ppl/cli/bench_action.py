@@ -7,10 +7,13 @@ import sys
 
 from ..errors import ActionError
 
+__all__ = ["HELP", "add_arguments", "run"]
+
 HELP = "the arm's figures: grasp success, transfers, placement error, IK, FK (simulated Panda)"
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
+    """Add the command's options to the sub-command parser ``p``."""
     p.add_argument("--trials", type=int, default=300, help="pick-and-place trials (default 300)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--json", action="store_true", help="print one JSON document")
@@ -18,6 +21,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    """Run the command on the parsed ``args``; returns the exit code."""
     if not 1 <= args.trials <= 100000:
         raise ActionError(f"trials: {args.trials} is outside 1..100000")
     if args.seed < 0:

@@ -6,10 +6,13 @@ import argparse
 import sys
 import time
 
+__all__ = ["HELP", "add_arguments", "run"]
+
 HELP = "closed-loop benchmark: seeded tables, instructions from truth, full / perception_only / paper_eq13 / oracle"
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
+    """Add the command's options to the sub-command parser ``p``."""
     p.add_argument("--tables", type=int, default=300, help="number of seeded tables (default 300)")
     p.add_argument("--seed", type=int, default=0, help="run seed: tables seed·100000 + k")
     p.add_argument("--workers", type=int, default=1, help="rollouts in parallel on Ray (1: serial, no Ray)")
@@ -23,6 +26,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    """Run the command on the parsed ``args``; returns the exit code."""
     from ..files import check_writable
     from ..loop.bench import run_bench, summarise, write_results
 

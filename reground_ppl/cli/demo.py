@@ -13,16 +13,20 @@ import time
 
 from ..resources import fresh_dir
 
+__all__ = ["HELP", "add_arguments", "run"]
+
 HELP = "the paper's showcase in simulation: perceive, 'pick up the ball in front of the can', 'drop it in front of the mug', check"
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
+    """Add the command's options to the sub-command parser ``p``."""
     p.add_argument("--out", default=None,
                    help="directory for demo.json, PNG frames and the arm's GIF (default: a fresh reground-demo-… folder)")
     p.add_argument("--json", action="store_true", help="print the run document plus the check as one JSON document")
 
 
 def run(args: argparse.Namespace) -> int:
+    """Run the command on the parsed ``args``; returns the exit code."""
     from ..files import check_writable
     from ..loop.showcase import INSTRUCTIONS, SHOWCASE_SEED, SHOWCASE_YAW, check, showcase_objects
     from ..loop.session import build_loop, run_session

@@ -15,6 +15,7 @@ __all__ = ["HELP", "add_arguments", "run"]
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
+    """Add the command's options to the sub-command parser ``p``."""
     p.add_argument("--scenarios", type=scenario_range, default=(1, 2, 3, 4, 5, 6), metavar="RANGE",
                    help="scenarios to evaluate (default 1-6)")
     p.add_argument("--samples", type=_positive, default=2000, metavar="N", help="worlds per scenario (default 2000)")
@@ -36,6 +37,7 @@ def _progress_bar(total: int, samples: int):
 
 
 def run(args: argparse.Namespace) -> int:
+    """Run the command on the parsed ``args``; returns the exit code."""
     from ..grounding.evaluate import calibration_report, evaluate
     from ..grounding.weights import load_grounder
 

@@ -15,6 +15,7 @@ __all__ = ["HELP", "add_arguments", "run", "robot_would"]
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
+    """Add the command's options to the sub-command parser ``p``."""
     p.add_argument("scene", metavar="SCENE.json", help="scene file, or - for standard input")
     p.add_argument("instruction", metavar="INSTRUCTION")
     p.add_argument("--held", metavar="ID", default=None, help="the anchor the robot holds (what 'it' means)")
@@ -23,6 +24,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    """Run the command on the parsed ``args``; returns the exit code."""
     scene = load_scene(args.scene)  # validated first: nothing else runs on a bad scene
     if args.held is not None:
         scene = scene.with_held(args.held)

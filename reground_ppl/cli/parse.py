@@ -12,6 +12,7 @@ __all__ = ["HELP", "add_arguments", "run", "describe"]
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Add the command's options to the sub-command parser ``p``."""
     parser.add_argument("instruction", help='e.g. "pick up the apple to the right of the black mug"')
     parser.add_argument("--json", action="store_true", help="print one JSON document (instruction, steps, program)")
 
@@ -31,6 +32,7 @@ def describe(step) -> str:
 
 
 def run(args: argparse.Namespace) -> int:
+    """Run the command on the parsed ``args``; returns the exit code."""
     from ..language.cache import parse_cached  # spaCy loads only on a cache miss (language/cache.py)
 
     program = parse_cached(args.instruction)

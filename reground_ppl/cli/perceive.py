@@ -7,18 +7,21 @@ import os
 
 from ..errors import SimulationError
 
+__all__ = ["HELP", "MAX_FRAMES", "add_arguments", "perceive_scene", "run"]
+
 HELP = "render a seeded simulated table (pybullet), perceive and anchor it, print the scene"
 
 MAX_FRAMES = 50
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
+    """Add the command's options to the sub-command parser ``p``."""
     p.add_argument("--scene-seed", type=int, default=0, help="seed of the simulated scene (0 … 2**32-1)")
     p.add_argument("--objects", type=int, default=6, help="number of objects on the table (1 … 12)")
     p.add_argument("--frames", type=int, default=3,
                    help=f"frames perceived and fused by the anchoring system (1 … {MAX_FRAMES})")
     p.add_argument("--out", default=None, help="directory for PNGs: rgb, segmentation, anchors overlaid")
-    p.add_argument("--json", action="store_true", help="print the scene as one JSON document (docs/scene-format.md)")
+    p.add_argument("--json", action="store_true", help="print the scene as one JSON document (docs/guide/scene-format.md)")
     p.add_argument("--with-truth", action="store_true", help="add the simulated ground truth and the matching")
 
 
@@ -71,6 +74,7 @@ def perceive_scene(seed: int, n_objects: int, frames: int = 3):
 
 
 def run(args: argparse.Namespace) -> int:
+    """Run the command on the parsed ``args``; returns the exit code."""
     from . import print_json
 
     _validate(args)

@@ -37,6 +37,7 @@ __all__ = ["HELP", "add_arguments", "run"]
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
+    """Add the command's options to the sub-command parser ``p``."""
     p.add_argument("scene", metavar="SCENE.json", help="scene file, or - for standard input")
     p.add_argument("instruction", metavar="INSTRUCTION")
     p.add_argument("--method", default="auto", metavar="|".join(m for m in METHODS),
@@ -69,6 +70,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    """Run the command on the parsed ``args``; returns the exit code."""
     t0 = time.perf_counter()
     from ..errors import InferenceError
     from ..files import check_writable

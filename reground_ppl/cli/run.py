@@ -6,17 +6,21 @@ import argparse
 
 from ..errors import SimulationError
 
+__all__ = ["HELP", "MAX_INSTRUCTIONS", "add_arguments", "check_instructions", "run", "write_outputs", "print_anchors",
+           "print_session"]
+
 HELP = "carry out instructions on a seeded simulated table: perceive, relabel, act with the arm, perceive again"
 
 MAX_INSTRUCTIONS = 20
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
+    """Add the command's options to the sub-command parser ``p``."""
     p.add_argument("instructions", nargs="+", metavar="INSTRUCTION", help="instructions, carried out in order")
     p.add_argument("--scene-seed", type=int, default=0, help="seed of the simulated table (as `perceive`)")
     p.add_argument("--objects", type=int, default=6, help="number of objects on the table (1 … 12)")
     p.add_argument("--out", default=None, help="directory for run.json, PNG frames and the arm's GIF")
-    p.add_argument("--json", action="store_true", help="print the run as one JSON document (docs/commands.md)")
+    p.add_argument("--json", action="store_true", help="print the run as one JSON document (docs/guide/commands.md)")
     p.add_argument("--with-truth", action="store_true", help="add the simulator's final state (for checking)")
 
 
@@ -30,6 +34,7 @@ def check_instructions(instructions) -> list:
 
 
 def run(args: argparse.Namespace) -> int:
+    """Run the command on the parsed ``args``; returns the exit code."""
     from ..files import check_writable
     from ..perception.requests import check_request
     from ..perception.sim import random_scene
@@ -75,6 +80,7 @@ def _labels(labels: dict) -> str:
 
 
 def print_anchors(rows: list[dict], indent: str = "  ") -> None:
+    """Print one line per anchor row: id, position, top labels, colour."""
     for a in rows:
         x, y, z = a["position"]
         print(f"{indent}{a['id']:<11} ({x:.3f}, {y:.3f}, {z:.3f})  {_labels(a['labels']):<30} {a.get('color') or ''}")

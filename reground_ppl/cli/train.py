@@ -58,6 +58,7 @@ def _positive(text: str) -> int:
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
+    """Add the command's options to the sub-command parser ``p``."""
     p.add_argument("--model", choices=sorted(MODELS), default="grounder",
                    help="what to train: the grounder (default), the object classifier or the anchoring matcher")
     p.add_argument("--scenarios", type=scenario_range, default=(1, 2, 3, 4, 5, 6), metavar="RANGE",
@@ -86,6 +87,7 @@ def _check_writable(path: Path) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    """Run the command on the parsed ``args``; returns the exit code."""
     out = Path(args.out) if args.out else fresh_dir(f"train-{args.model}") / MODELS[args.model]
     # fail before half an hour of training, not after (a fresh folder is created when written)
     if args.out:

@@ -35,6 +35,8 @@ def _time(fn, reps: int) -> float:
 
 
 def bench_shift(reps: int = 5) -> dict:
+    """Time the Shift module's forward and backward pass on 64 grids: conv3d against the FFT and the sparse
+    forms (milliseconds, best of ``reps``)."""
     from .data import GridBuilder, generate_batch
     from .modules import Shift
 
@@ -102,6 +104,8 @@ def _top2(scene) -> torch.Tensor:
 
 
 def bench_likelihood(grounder, plain_configs: int = 256) -> dict:
+    """Time the grounding likelihood over every top-2 configuration of 10- and 20-anchor scenes: the fast path
+    against one grid pass per configuration (``plain_configs`` of them), with their largest difference."""
     from ..language.program import Pick, Place, IT, Program, Ref, Relation
     from .likelihood import GroundingLikelihood
 
@@ -151,6 +155,7 @@ def bench_likelihood(grounder, plain_configs: int = 256) -> dict:
 
 
 def main(argv=None) -> int:
+    """``python -m reground_ppl.grounding.bench``: print the benchmarks as one JSON document (or text)."""
     p = argparse.ArgumentParser(prog="python -m reground_ppl.grounding.bench",
                                 description=__doc__.split("\n\n")[0].replace("\n", " "))
     p.add_argument("--shift", action="store_true", help="only the Shift module: conv3d vs FFT vs sparse")

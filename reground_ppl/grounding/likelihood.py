@@ -10,7 +10,7 @@ its largest cell probability ``q_r = max_cells softmax(α·A_r, β)`` is near 1 
 matches, about ``1/k`` when ``k`` cells match equally well (the definite article's uniqueness
 presupposition fails) and near 0 when nothing matches (the null class or the empty cells win).
 With ``s = Σ_r log q_r`` and ``z = logit(e^s)``, Platt scaling fitted on held-out positive, absent
-and ambiguous worlds (:mod:`.train`) gives
+and ambiguous worlds (:mod:`~reground_ppl.grounding.train`) gives
 
 .. math::  \log p(g \mid c, i) = \max\bigl(\log σ(a z + b),\ \log 10^{-6}\bigr),
 

@@ -103,6 +103,8 @@ def _target_dist(sets: list[frozenset[int]], n_classes: int) -> torch.Tensor:
 
 
 def batch_loss(grounder: Grounder, x: torch.Tensor, groups: list[dict]) -> torch.Tensor:
+    """The cross-entropy of every Locate of a batch's programs against its target distribution over the cells
+    and the null class, summed over the groups of one layout and averaged per node."""
     total, n = 0.0, 0
     for g in groups:
         logits = tree_logits(grounder, x, g)

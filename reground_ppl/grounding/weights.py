@@ -47,6 +47,7 @@ def checksum_path(path: str | os.PathLike) -> Path:
 
 
 def sha256_of(data: bytes) -> str:
+    """The sha256 hex digest of ``data``."""
     return hashlib.sha256(data).hexdigest()
 
 

@@ -6,7 +6,7 @@ __all__ = ["IT", "Pick", "Place", "Program", "Ref", "Relation", "parse_instructi
 
 
 def parse_instruction(text: str, **kwargs):
-    """Parse an English instruction into a :class:`Program` (see :mod:`.parse`)."""
+    """Parse an English instruction into a :class:`Program` (see :mod:`~reground_ppl.language.parse`)."""
     from .parse import parse_instruction as _parse
 
     return _parse(text, **kwargs)

@@ -4,7 +4,7 @@ The inverse of the parser, for synthetic data (paper §5.1) and for the parser's
 Every choice (verb, wrapper, spellings and aliases, determiners, relative clauses, particles,
 punctuation) is drawn from a seeded :class:`random.Random`, so a seed fixes the sentence.
 
-It follows the parser's attachment rules (see :mod:`.parse`), which fix what English can say
+It follows the parser's attachment rules (see :mod:`~reground_ppl.language.parse`), which fix what English can say
 unambiguously:
 
 * a modifier attaches to the nearest preceding noun, an ``and`` modifier to the noun the modifier

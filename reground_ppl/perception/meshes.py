@@ -114,6 +114,7 @@ def swept_tube(path: np.ndarray, radii: np.ndarray, sides: int = 14) -> Mesh:
 
 
 def rotate(mesh: Mesh, R: np.ndarray) -> Mesh:
+    """The mesh ``(vertices, triangles, normals)`` rotated by the 3 × 3 matrix ``R``."""
     V, T, N = mesh
     return V @ R.T, T, N @ R.T
 

@@ -93,6 +93,7 @@ def fit_table_plane(points: np.ndarray, rng: np.random.Generator, iterations: in
 
 
 def height_above(points: np.ndarray, plane: Plane) -> np.ndarray:
+    """Each point's signed height above the table ``plane`` (metres, positive above)."""
     return points @ np.asarray(plane.normal) + plane.offset
 
 

@@ -2,7 +2,7 @@ r"""The answer of a relabelling, shared by both inference backends and free of t
 types, the decision rules on the posterior (paper §4 and §6; CONTRACT.md ``relabel``), the
 descriptions a question uses, and belief revision.
 
-:mod:`.relabel` (torch and Pyro: exact enumeration, Pyro, importance sampling, Eq. 13) and
+:mod:`~reground_ppl.reasoning.relabel` (torch and Pyro: exact enumeration, Pyro, importance sampling, Eq. 13) and
 :mod:`.fast` (numpy exact enumeration for small scenes, the command line's cold start) compute a
 posterior; everything after it — which relabels stand (:func:`decide`), the question to ask, the
 revision written back (:func:`revise`), the JSON — is this one module, so both backends answer

@@ -462,6 +462,8 @@ def independent_benchmark(grounder, n_per_kind: int = 1000, seed: int = 0, kinds
 
 
 def independent_summary(rows: list[dict]) -> list[dict]:
+    """The independent suite's rows summarised per kind and for all: scenes, correct share, wrong flips,
+    questions asked."""
     out = []
     groups = [(k, [r for r in rows if r["kind"] == k]) for k in dict.fromkeys(r["kind"] for r in rows)]
     for kind, sel in groups + [("all", rows)]:
@@ -505,6 +507,8 @@ def write_csv(rows: list[dict], path: str) -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
+    """``python -m reground_ppl.reasoning.bench STUDY``: run a study (scaling, importance, relabel, all) and
+    write its CSV and PNG files."""
     p = argparse.ArgumentParser(prog="python -m reground_ppl.reasoning.bench", description=__doc__.split("\n")[0])
     p.add_argument("study", choices=("scaling", "importance", "relabel", "all"))
     p.add_argument("--quick", action="store_true", help="small sizes (seconds)")

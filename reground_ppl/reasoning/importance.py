@@ -324,6 +324,8 @@ def marginal_errors(per1: torch.Tensor, per2: torch.Tensor, s1: torch.Tensor, s2
 
 
 def check_target_error(target_error: float | None) -> float | None:
+    """``target_error`` as a float in (0, 0.5), or None; anything else is an
+    :class:`~reground_ppl.errors.InferenceError`."""
     if target_error is None:
         return None
     if isinstance(target_error, bool) or not isinstance(target_error, (int, float)) \

@@ -25,7 +25,7 @@ Unnormalised, :math:`\sum_l E_a(l) = \mathbb{E}_{\text{unif}}[\prod_j p(l_j) \mi
 shrinks like :math:`\prod_j \max_l p(l_j) / N_c`), so :math:`E_a(l)` cannot be read as a
 probability: a threshold on it or a comparison across anchors is meaningless. The decision the
 paper takes from it is the per-anchor argmax, which equals the argmax of the Bayes *marginal* —
-not the joint MAP configuration that :mod:`.relabel` uses. :func:`eq13` reports the raw values,
+not the joint MAP configuration that :mod:`~reground_ppl.reasoning.relabel` uses. :func:`eq13` reports the raw values,
 their per-anchor normalisation and those per-anchor argmaxes.
 """
 

@@ -245,6 +245,9 @@ class BeliefState:
         self.history: list[RelabelResult] = []
 
     def tell(self, instruction: str | Program) -> RelabelResult:
+        """Relabel with ``instruction`` (text or a parsed program), write the posterior back into
+        :attr:`scene` and apply the grounded actions, unless the result asks a question; the result is also
+        appended to :attr:`history`."""
         if isinstance(instruction, str):
             from ..language import parse_instruction
 

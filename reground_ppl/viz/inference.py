@@ -48,7 +48,7 @@ def reference_rate(samples: Sequence[float], errors: Sequence[float]) -> float:
 
 
 def plot_error_vs_samples(rows: list[dict], ax=None, *, by: str = "proposal", title: str = ""):
-    """Log–log: mean max |marginal error| against samples, one line per ``by`` value, plus the
+    """Log–log: mean largest absolute marginal error against samples, one line per ``by`` value, plus the
     :math:`1/\\sqrt{S}` reference. ``rows`` need ``samples``, ``max_abs_error`` and ``by``."""
     require_columns(rows, ("samples", "max_abs_error", by), "error vs samples")
     fig, ax = new_axes(ax, (5.0, 3.8))

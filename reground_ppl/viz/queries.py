@@ -107,7 +107,7 @@ def prior_sweep(scene: Scene, program: Program, anchor_id: str, label: str, valu
 def error_sweep(scene: Scene, program: Program, samples: Sequence[int], *, grounder=None,
                 proposals: Sequence[str] = ("prior", "instruction"), seeds: Sequence[int] = (0, 1, 2),
                 top_k: int = 2) -> list[dict[str, Any]]:
-    """Max |marginal error| of importance sampling against exact enumeration, per proposal, sample
+    """Largest absolute marginal error of importance sampling against exact enumeration, per proposal, sample
     size and seed; also ESS and Pareto k̂ of each run. Rows: proposal, samples, seed,
     max_abs_error, ess, pareto_k, warning."""
     if grounder is None:
