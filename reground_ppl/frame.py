@@ -33,16 +33,20 @@ class Workspace:
 
     @property
     def lo(self) -> tuple[float, float, float]:
+        """The low corner ``(x, y, z)``."""
         return (self.x[0], self.y[0], self.z[0])
 
     @property
     def hi(self) -> tuple[float, float, float]:
+        """The high corner ``(x, y, z)``."""
         return (self.x[1], self.y[1], self.z[1])
 
     def contains(self, p: tuple[float, float, float] | list[float], tol: float = 1e-9) -> bool:
+        """Whether the point ``p`` lies inside the workspace (within ``tol``)."""
         return all(lo - tol <= v <= hi + tol for v, lo, hi in zip(p, self.lo, self.hi))
 
     def to_json(self) -> dict:
+        """The workspace as in the scene document: ``{"x": [lo, hi], "y": …, "z": …}``."""
         return {"x": list(self.x), "y": list(self.y), "z": list(self.z)}
 
 
@@ -59,10 +63,12 @@ class GridSpec:
 
     @property
     def cell_size(self) -> tuple[float, float, float]:
+        """The size of one cell along x, y and z (metres)."""
         return tuple((hi - lo) / n for lo, hi, n in zip(self.workspace.lo, self.workspace.hi, self.shape))  # type: ignore[return-value]
 
     @property
     def n_cells(self) -> int:
+        """The number of cells, W · H · L."""
         W, H, L = self.shape
         return W * H * L
 
@@ -75,18 +81,22 @@ class GridSpec:
         return tuple(out)  # type: ignore[return-value]
 
     def flat_index(self, cell: tuple[int, int, int]) -> int:
+        """The row-major flat index of ``cell`` ``(i, j, k)``."""
         _, H, L = self.shape
         i, j, k = cell
         return (i * H + j) * L + k
 
     def unflat(self, index: int) -> tuple[int, int, int]:
+        """The cell ``(i, j, k)`` of a flat ``index`` (the inverse of :meth:`flat_index`)."""
         _, H, L = self.shape
         return (index // (H * L), (index // L) % H, index % L)
 
     def cell_center(self, cell: tuple[int, int, int]) -> tuple[float, float, float]:
+        """The centre of ``cell`` in the table frame (metres)."""
         return tuple(lo + (i + 0.5) * s for i, lo, s in zip(cell, self.workspace.lo, self.cell_size))  # type: ignore[return-value]
 
     def to_json(self) -> dict:
+        """The grid as a JSON object: shape and workspace."""
         return {"shape": list(self.shape), "workspace": self.workspace.to_json()}
 
 

@@ -21,6 +21,8 @@ __all__ = ["Noun", "Adjective", "Preposition", "Vocabulary", "load_vocabulary", 
 
 @dataclass(frozen=True)
 class Noun:
+    """A category noun: its canonical name, aliases and WordNet id; ``generic`` for ``object``, true of every
+    anchor."""
     name: str
     aliases: tuple[str, ...] = ()
     wordnet: str | None = None
@@ -29,6 +31,8 @@ class Noun:
 
 @dataclass(frozen=True)
 class Adjective:
+    """An adjective: its canonical name, its kind (colour, size or shape), aliases and the group of
+    near-synonyms an anchor's size sets together."""
     name: str
     kind: str  # "colour" | "size" | "shape"
     aliases: tuple[str, ...] = ()
@@ -56,6 +60,8 @@ ADJECTIVE_KINDS = ("colour", "size", "shape")
 
 @dataclass(frozen=True)
 class Vocabulary:
+    """The words (nouns, adjectives, prepositions, verbs) read from ``data/vocabulary.json``, with the digest
+    that keys trained weights to this vocabulary. Use :func:`vocabulary` for the shipped one."""
     nouns: tuple[Noun, ...]
     adjectives: tuple[Adjective, ...]
     prepositions: tuple[Preposition, ...]
@@ -65,14 +71,17 @@ class Vocabulary:
     # --- indices -------------------------------------------------------------------------
     @property
     def noun_names(self) -> tuple[str, ...]:
+        """The nouns' canonical names, in channel order."""
         return tuple(n.name for n in self.nouns)
 
     @property
     def adjective_names(self) -> tuple[str, ...]:
+        """The adjectives' canonical names, in channel order."""
         return tuple(a.name for a in self.adjectives)
 
     @property
     def preposition_names(self) -> tuple[str, ...]:
+        """The prepositions' canonical names."""
         return tuple(p.name for p in self.prepositions)
 
     @property
@@ -82,6 +91,7 @@ class Vocabulary:
 
     @property
     def n_channels(self) -> int:
+        """The grid's channels: nouns, then adjectives."""
         return len(self.nouns) + len(self.adjectives)
 
     def noun_channel(self, name: str) -> int:
@@ -96,27 +106,33 @@ class Vocabulary:
             raise VocabularyError(f"unknown adjective {name!r}: not in the vocabulary") from None
 
     def verbs_of(self, action: str) -> tuple[str, ...]:
+        """The verbs of ``action`` (``pick`` or ``place``)."""
         return dict(self.verbs)[action]
 
     def noun_index(self, name: str) -> int:
+        """The channel of the noun ``name``; a :class:`~reground_ppl.errors.VocabularyError` for an unknown
+        one."""
         try:
             return self.noun_names.index(name)
         except ValueError:
             raise VocabularyError(f"unknown category {name!r}: not a noun of the vocabulary") from None
 
     def adjective(self, name: str) -> Adjective:
+        """The adjective entry ``name``."""
         for a in self.adjectives:
             if a.name == name:
                 return a
         raise VocabularyError(f"unknown adjective {name!r}")
 
     def preposition(self, name: str) -> Preposition:
+        """The preposition entry ``name``."""
         for p in self.prepositions:
             if p.name == name:
                 return p
         raise VocabularyError(f"unknown preposition {name!r}")
 
     def words_of_kind(self, kind: str) -> tuple[str, ...]:
+        """The adjectives of one ``kind`` (``colour``, ``size`` or ``shape``)."""
         return tuple(a.name for a in self.adjectives if a.kind == kind)
 
     def group_of(self, adjective: str) -> tuple[str, ...]:
@@ -128,12 +144,15 @@ class Vocabulary:
 
     # --- canonical forms ----------------------------------------------------------------------
     def canonical_noun(self, text: str) -> str | None:
+        """The canonical noun a spelling or alias ``text`` names, or None."""
         return _lookup(self)["noun"].get(_norm(text))
 
     def canonical_adjective(self, text: str) -> str | None:
+        """The canonical adjective a spelling or alias ``text`` names, or None."""
         return _lookup(self)["adjective"].get(_norm(text))
 
     def canonical_preposition(self, text: str) -> str | None:
+        """The canonical preposition a spelling ``text`` names, or None."""
         return _lookup(self)["preposition"].get(_norm(text))
 
     def preposition_phrases(self) -> dict[str, str]:
@@ -141,9 +160,11 @@ class Vocabulary:
         return dict(_lookup(self)["preposition"])
 
     def noun_phrases(self) -> dict[str, str]:
+        """Every accepted noun spelling → its canonical noun."""
         return dict(_lookup(self)["noun"])
 
     def adjective_phrases(self) -> dict[str, str]:
+        """Every accepted adjective spelling → its canonical adjective."""
         return dict(_lookup(self)["adjective"])
 
 

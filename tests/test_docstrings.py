@@ -1,11 +1,13 @@
 """Every public module, class and function has a docstring the API reference shows.
 
 Walks every module of the package: each has a module docstring and an ``__all__``; every class and
-function it lists has a docstring.
+function it lists has a docstring of its own (not the signature a dataclass writes), and so does
+every public method and property a listed class defines itself.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import importlib
 import inspect
 import pkgutil
@@ -23,7 +25,10 @@ def _modules():
 
 
 def _documented(obj) -> bool:
-    return bool((inspect.getdoc(obj) or "").strip())
+    doc = (inspect.getdoc(obj) or "").strip()
+    if inspect.isclass(obj) and dataclasses.is_dataclass(obj) and doc.startswith(f"{obj.__name__}("):
+        return False  # the signature dataclasses write when a class has no docstring of its own
+    return bool(doc)
 
 
 def _own_members(cls):
@@ -53,3 +58,14 @@ def test_every_public_class_and_function_has_a_docstring():
             if (inspect.isclass(obj) or inspect.isfunction(obj)) and not _documented(obj):
                 missing.append(f"{mod.__name__}.{name}")
     assert not missing, f"public names without a docstring: {missing}"
+
+
+def test_every_public_method_has_a_docstring():
+    missing = []
+    for mod in _modules():
+        for name in getattr(mod, "__all__", []):
+            obj = getattr(mod, name)
+            if inspect.isclass(obj) and obj.__module__ == mod.__name__:
+                missing += [f"{mod.__name__}.{name}.{m}" for m, fn in _own_members(obj)
+                            if fn is not None and not (fn.__doc__ or "").strip()]
+    assert not missing, f"{len(missing)} public methods without a docstring: {missing}"

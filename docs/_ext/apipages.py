@@ -99,7 +99,11 @@ def _data_elsewhere(pkg, name, obj, modules, exported) -> str | None:
 
 
 def _short_value(obj) -> bool:
-    return isinstance(obj, (int, float, str, bool, type(None))) and len(repr(obj)) <= 60
+    """Whether a constant's value is worth showing: a scalar or a small tuple of them."""
+    simple = (int, float, str, bool, type(None))
+    if isinstance(obj, (tuple, frozenset)):
+        return all(isinstance(x, simple) for x in obj) and len(repr(obj)) <= 120
+    return isinstance(obj, simple) and len(repr(obj)) <= 80
 
 
 def _page(info: ModuleInfo) -> str:
@@ -154,8 +158,14 @@ def _no_type_docstring(app, what, name, obj, options, lines) -> None:
             lines.clear()
 
 
+def _no_object_base(app, name, obj, options, bases) -> None:
+    """Leave out "Bases: object": every class has it."""
+    bases[:] = [b for b in bases if b is not object]
+
+
 def setup(app):
     """Register the page writer to run before Sphinx reads the sources."""
     app.connect("builder-inited", _generate)
     app.connect("autodoc-process-docstring", _no_type_docstring)
+    app.connect("autodoc-process-bases", _no_object_base)
     return {"parallel_read_safe": True, "parallel_write_safe": True}

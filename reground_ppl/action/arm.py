@@ -51,6 +51,7 @@ class IKResult:
     restarts: int
 
     def to_json(self) -> dict:
+        """The result as a JSON object: reachable, position and rotation errors, iterations, restarts."""
         return {"reachable": self.reachable, "position_error": self.position_error,
                 "rotation_error": self.rotation_error, "iterations": self.iterations, "restarts": self.restarts}
 
@@ -128,6 +129,8 @@ class ArmKinematics:
 
     # --- forward kinematics ---------------------------------------------------------------------
     def full_q(self, q: np.ndarray, fingers=None) -> np.ndarray:
+        """The model's configuration vector: the 7 arm joints of ``q`` followed by the finger joints
+        (``fingers``, default the kinematics' own)."""
         f = self.fingers if fingers is None else np.asarray(fingers, float)
         return np.concatenate([np.asarray(q, float)[:ARM_DOF], f])
 
@@ -139,6 +142,8 @@ class ArmKinematics:
                 if f.type == pin.FrameType.BODY}
 
     def fk(self, q: np.ndarray, frame: str = GRASP_FRAME) -> pin.SE3:
+        """The world pose (``pin.SE3``) of ``frame`` at the arm configuration ``q`` (the grasp frame by
+        default)."""
         qf = self.full_q(q)
         pin.framesForwardKinematics(self.model, self.data, qf)
         return self.base * self.data.oMf[self.model.getFrameId(frame)]

@@ -77,6 +77,7 @@ class Footprint:
         return 0.5 * self.short + 0.25 * (self.long - self.short) + 0.005
 
     def to_json(self) -> dict:
+        """The footprint as a JSON object (metres and radians, rounded to 0.1 mm); unset fields are left out."""
         doc = {k: round(float(getattr(self, k)), 4) for k in ("x", "y", "theta", "long", "short", "height", "front",
                                                                "front_width", "across", "wall_lean", "handle")
                if getattr(self, k) is not None}
@@ -247,6 +248,7 @@ class Grasp:
         return -self.lean if side >= 0 else self.lean
 
     def to_json(self) -> dict:
+        """The grasp as a JSON object: position, yaw, width, opening, kind, and the lean when there is one."""
         doc = {"position": [round(v, 4) for v in self.position], "yaw": round(self.yaw, 4),
                "width": round(self.width, 4), "opening": round(self.opening, 4), "kind": self.kind}
         if self.lean:

@@ -43,6 +43,8 @@ def min_jerk(tau: np.ndarray) -> np.ndarray:
 
 @dataclass(frozen=True)
 class Obstacle:
+    """An obstacle for the motion planner: an upright cylinder at ``(x, y)`` of ``radius`` and ``height`` on
+    the table (metres), with an optional narrower ``neck`` above a height (a bottle)."""
     x: float
     y: float
     radius: float
@@ -77,9 +79,11 @@ class Arm:
         self._command()
 
     def joints(self) -> np.ndarray:
+        """The 7 arm joints' current positions in the physics world (radians)."""
         return np.array([s[0] for s in p.getJointStates(self.body, list(range(ARM_DOF)), physicsClientId=self.client)])
 
     def finger_width(self) -> float:
+        """The current opening between the two fingers (metres)."""
         s = p.getJointStates(self.body, list(FINGER_JOINTS), physicsClientId=self.client)
         return float(s[0][0] + s[1][0])
 
@@ -165,6 +169,7 @@ class CollisionChecker:
         self.obstacles: list[int] = []
 
     def close(self) -> None:
+        """Disconnect the checker's own physics client (safe to call twice)."""
         if self.client >= 0:
             try:
                 p.disconnect(physicsClientId=self.client)
@@ -173,6 +178,7 @@ class CollisionChecker:
             self.client = -1
 
     def set_obstacles(self, obstacles: list[Obstacle]) -> None:
+        """Replace the obstacles the checker tests against with ``obstacles``."""
         c = self.client
         for b in self.obstacles:
             p.removeBody(b, physicsClientId=c)
@@ -203,4 +209,5 @@ class CollisionChecker:
         return True
 
     def clear_path(self, path, **kw) -> bool:
+        """Whether every configuration of ``path`` is clear (:meth:`clear` with ``kw``)."""
         return all(self.clear(q, **kw) for q in path)

@@ -85,6 +85,7 @@ class Disc:
 
     @property
     def is_rect(self) -> bool:
+        """Whether the footprint is an oriented rectangle (an elongated object) rather than a disc."""
         return self.half_long > 0.0
 
 

@@ -70,6 +70,8 @@ NECK_SHARE = 0.5  # … to this share of its body's radius
 
 @dataclass(frozen=True)
 class ArmConfig:
+    """Where the arm hangs and how it grasps: the base's position and yaw (upside down by default), the parked
+    and comfortable postures, the hand's opening and the finger forces."""
     base_position: tuple[float, float, float] = (0.45, 0.0, 1.05)
     base_yaw: float = 0.0
     inverted: bool = True
@@ -100,6 +102,9 @@ class ArmConfig:
 
 @dataclass
 class ActionResult:
+    """What one pick, place or park did: whether it was executed, the reason when not (``unreachable``,
+    ``blocked``, ``too wide``, ``slipped``, ``missed``), the object's resting pose (the simulator's truth,
+    for checking only), the simulated seconds and details."""
     action: str  # "pick" | "place" | "park"
     executed: bool
     reason: str | None  # None | "unreachable" | "blocked" | "too wide" | "slipped" | "missed"
@@ -108,6 +113,8 @@ class ActionResult:
     detail: dict = field(default_factory=dict)
 
     def to_json(self) -> dict:
+        """The result as the ``actions[]`` entry of ``run --json``: action, executed, reason, simulated
+        seconds, the object's pose."""
         doc = {"action": self.action, "executed": self.executed, "reason": self.reason,
                "seconds_simulated": round(self.seconds_simulated, 3)}
         if self.object_pose is not None:
@@ -161,6 +168,7 @@ class Robot:
         self._last_look: list | None = None  # the percepts of the last pick's look
 
     def close(self) -> None:
+        """Release the robot's collision checker (its second physics client)."""
         self.checker.close()
 
     # --- proprioception ---------------------------------------------------------------------

@@ -59,6 +59,8 @@ class NearestAnchoring:
         self._n = 0
 
     def step(self, observations, t: float) -> StepResult:
+        """Match one frame's ``observations`` at time ``t`` greedily to the nearest anchor within the gate;
+        unmatched ones acquire new anchors."""
         res = StepResult(t, [""] * len(observations))
         pairs = []
         for aid, (pos, _) in self.anchors.items():
@@ -106,10 +108,12 @@ class Tally:
     seconds: float = 0.0
 
     def add(self, other: "Tally") -> None:
+        """Add ``other``'s counts to this tally, field by field."""
         for k in self.__dataclass_fields__:
             setattr(self, k, getattr(self, k) + getattr(other, k))
 
     def summary(self) -> dict:
+        """The tally's figures: matches, misses, false positives, identity switches, MOTA and the rates."""
         gt = max(self.gt, 1)
         return {
             "gt": self.gt, "matches": self.matches, "misses": self.fn, "false_positives": self.fp,

@@ -105,10 +105,13 @@ class MatchFunction:
     features: tuple[str, ...] = FEATURES
 
     def probability(self, s: np.ndarray) -> np.ndarray:
+        """The match probability of each similarity vector in ``s`` (rows of :data:`FEATURES`): a logistic
+        function of the weighted sum."""
         z = np.asarray(s, dtype=float) @ np.asarray(self.weights) + self.bias
         return 1.0 / (1.0 + np.exp(-np.clip(z, -50, 50)))
 
     def to_json(self) -> dict:
+        """The function as a JSON object: features, weights, bias, threshold."""
         return {"features": list(self.features), "weights": list(self.weights), "bias": self.bias,
                 "threshold": self.threshold}
 

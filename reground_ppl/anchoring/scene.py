@@ -67,6 +67,7 @@ class Anchor:
 
     @property
     def top_label(self) -> str:
+        """The most likely label."""
         return self.top_labels(1)[0][0]
 
     def prior(self, k: int) -> dict[str, float]:
@@ -89,9 +90,11 @@ class Anchor:
         return dict(value)
 
     def with_labels(self, labels: Mapping[str, float]) -> "Anchor":
+        """A copy of the anchor with the label distribution ``labels``."""
         return replace(self, labels=dict(labels))
 
     def to_json(self) -> dict[str, Any]:
+        """The anchor as in the scene document: id, position, labels and the attributes it has."""
         doc: dict[str, Any] = {"id": self.id, "position": list(self.position), "labels": dict(self.labels)}
         for key in ATTRIBUTES:
             value = getattr(self, key)
@@ -102,6 +105,9 @@ class Anchor:
 
 @dataclass(frozen=True)
 class Scene:
+    """The scene document (CONTRACT.md "Scene"): the anchors, the workspace and the id of the anchor the robot
+    holds (what "it" means). Read with :func:`load_scene` / :func:`parse_scene`, which validate every
+    field; written with :func:`save_scene`."""
     anchors: tuple[Anchor, ...]
     workspace: Workspace = field(default_factory=lambda: DEFAULT_WORKSPACE)
     held: str | None = None
@@ -117,18 +123,21 @@ class Scene:
 
     @property
     def ids(self) -> tuple[str, ...]:
+        """The anchors' ids, in order."""
         return tuple(a.id for a in self.anchors)
 
     def __len__(self) -> int:
         return len(self.anchors)
 
     def anchor(self, anchor_id: str) -> Anchor:
+        """The anchor with id ``anchor_id``; a :class:`~reground_ppl.errors.SceneError` if there is none."""
         for a in self.anchors:
             if a.id == anchor_id:
                 return a
         raise SceneError(f"no anchor {anchor_id!r} in the scene")
 
     def index(self, anchor_id: str) -> int:
+        """The position of anchor ``anchor_id`` in :attr:`anchors`."""
         return self.ids.index(self.anchor(anchor_id).id)
 
     def with_labels(self, labels: Mapping[str, Mapping[str, float]]) -> "Scene":
@@ -137,9 +146,11 @@ class Scene:
         return replace(self, anchors=anchors)
 
     def with_held(self, held: str | None) -> "Scene":
+        """A copy of the scene holding ``held`` (an anchor id, or None for nothing)."""
         return replace(self, held=held)
 
     def to_json(self) -> dict[str, Any]:
+        """The scene document (the workspace only where it is not the default)."""
         doc: dict[str, Any] = {}
         if self.workspace_given or self.workspace != DEFAULT_WORKSPACE:
             doc["workspace"] = self.workspace.to_json()

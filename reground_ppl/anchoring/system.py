@@ -89,19 +89,25 @@ class AnchorRecord:
 
     @property
     def position(self) -> np.ndarray:
+        """The tracker's current position estimate (metres, table frame)."""
         return self.tracker.position
 
     def colour(self) -> dict[str, float]:
+        """The fused distribution over the colour words."""
         return {w: float(v) for w, v in zip(COLOUR_WORDS, self.colour_sum / self.n_obs)}
 
     def size(self) -> dict[str, float]:
+        """The fused size belief: ``{"big": p, "small": 1 - p}``."""
         p = self.big_sum / self.n_obs
         return {"big": p, "small": 1.0 - p}
 
     def shape(self) -> dict[str, float]:
+        """The fused distribution over the shape words."""
         return {w: v / self.n_obs for w, v in self.shape_sum.items()}
 
     def fuse(self, obs: Observation, t: float) -> None:
+        """Fuse the matched observation ``obs`` at time ``t``: update the tracker and the running category,
+        colour, size and shape beliefs."""
         self.tracker.update(obs.position)
         self.category_sum = self.category_sum + obs.category
         self.colour_hist = 0.7 * self.colour_hist + 0.3 * obs.colour_hist

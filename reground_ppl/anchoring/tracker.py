@@ -67,6 +67,8 @@ class AnchorTracker:
         self.t = float(t)
 
     def update(self, position) -> None:
+        """The Kalman update with a measured ``position``; the velocity is capped (a kitchen object is not a
+        projectile)."""
         self.kf.update(np.asarray(position, dtype=float))
         # a kitchen object is not a projectile: cap the velocity so a noisy jump is not extrapolated
         v = self.kf.x[[1, 3, 5]]
@@ -77,13 +79,16 @@ class AnchorTracker:
     # --- gating ------------------------------------------------------------------------------
     @property
     def position(self) -> np.ndarray:
+        """The estimated position ``(x, y, z)``."""
         return self.kf.x[[0, 2, 4]].copy()
 
     @property
     def velocity(self) -> np.ndarray:
+        """The estimated velocity ``(vx, vy, vz)``."""
         return self.kf.x[[1, 3, 5]].copy()
 
     def innovation_covariance(self) -> np.ndarray:
+        """The innovation covariance ``S = H P H^T + R`` of a position measurement."""
         H, P, R = self.kf.H, self.kf.P, self.kf.R
         return H @ P @ H.T + R
 
@@ -95,4 +100,6 @@ class AnchorTracker:
         return np.einsum("ni,ij,nj->n", y, S_inv, y)
 
     def gate(self, positions, threshold: float = GATE_CHI2) -> np.ndarray:
+        """Which of ``positions`` fall inside the Mahalanobis gate (squared distance ≤ ``threshold``, the χ²
+        99.99 % point for 3 degrees of freedom)."""
         return self.mahalanobis2(positions) <= threshold

@@ -127,10 +127,12 @@ class ArrayLikelihood:
 
     @property
     def expressions(self) -> list:
+        """Every referring expression of the program, nested ones included, in walk order."""
         return [e for r in self.refs for e in r.walk()]
 
     @property
     def top_slots(self) -> list[int]:
+        """The position of each step's top-level expression in :attr:`expressions`."""
         slots, at = [], 0
         for r in self.refs:
             slots.append(at)
@@ -139,6 +141,7 @@ class ArrayLikelihood:
 
     @property
     def n_anchors(self) -> int:
+        """The number of anchors of the compiled scene."""
         return len(self.cells)
 
     # --- compilation ----------------------------------------------------------------------------

@@ -71,6 +71,7 @@ class GrounderArrays:
 
     @property
     def shape(self) -> tuple[int, int, int]:
+        """The grid shape the weights were trained for."""
         return tuple(int(s) for s in self.meta["grid"]["shape"])
 
     def bank(self, name: str) -> tuple[np.ndarray, np.ndarray]:

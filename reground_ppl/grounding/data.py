@@ -82,21 +82,25 @@ class Obj:
 
     @property
     def colour_word(self) -> str | None:
+        """The object's colour as one word (the most likely one of a distribution), or None."""
         if self.colour is None or isinstance(self.colour, str):
             return self.colour
         return max(self.colour.items(), key=lambda kv: kv[1])[0]
 
     def attributes(self) -> dict[str, str]:
+        """The object's colour, size and shape words that are set."""
         out = {"colour": self.colour_word, "size": self.size, "shape": self.shape}
         return {k: v for k, v in out.items() if v is not None}
 
 
 @dataclass
 class World:
+    """A synthetic training or evaluation world: objects in the cells of a grid."""
     objects: list[Obj]
     spec: GridSpec = field(default_factory=GridSpec)
 
     def flat(self, n: int) -> int:
+        """The flat cell index of the ``n``-th object."""
         return self.spec.flat_index(self.objects[n].cell)
 
     def cells(self) -> dict[int, list[int]]:
@@ -192,6 +196,8 @@ class Constraints:
 
     @classmethod
     def draw(cls, seed: int, spec: GridSpec | None = None, vocab: Vocabulary | None = None) -> "Constraints":
+        """The seeded training constraints: which colours, sizes, shapes and grid columns each category may
+        show in training worlds (75 % of each)."""
         vocab = vocab or vocabulary()
         spec = spec or GridSpec()
         g = torch.Generator().manual_seed(int(seed))
@@ -212,11 +218,14 @@ class Constraints:
         return cls(colours, sizes, shapes, columns, int(seed))
 
     def tensors(self) -> dict[str, torch.Tensor]:
+        """The constraints as named boolean tensors, for saving with the weights."""
         return {"constraints.colours": self.colours, "constraints.sizes": self.sizes,
                 "constraints.shapes": self.shapes, "constraints.columns": self.columns}
 
     @classmethod
     def from_tensors(cls, t: dict[str, torch.Tensor], seed: int) -> "Constraints":
+        """The constraints read back from :meth:`tensors`' output ``t`` (and the ``seed`` they were drawn
+        with)."""
         return cls(t["constraints.colours"].bool(), t["constraints.sizes"].bool(), t["constraints.shapes"].bool(),
                    t["constraints.columns"].bool(), int(seed))
 
@@ -742,6 +751,8 @@ class GridBuilder:
         self.unknown = {kind: unknown_attribute(kind, v) for kind in ("colour", "size", "shape")}
 
     def vector(self, o: Obj) -> list[tuple[int, float]]:
+        """The object's sparse multi-hot grid vector, ``(channel, value)`` pairs; a left-out attribute is
+        spread over its kind's words."""
         out = [(self.noun[o.category], 1.0)] + [(c, 1.0) for c in self.obj]
         # a left-out attribute is unknown: spread over its kind's words, as grid.py reads a scene
         for value, kind in ((o.colour, "colour"), (o.size, "size"), (o.shape, "shape")):

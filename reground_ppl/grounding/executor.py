@@ -48,6 +48,7 @@ class RefBatch:
 
     @property
     def size(self) -> int:
+        """The number of expressions in the batch."""
         return int(self.noun.shape[0])
 
     def expand(self, B: int) -> "RefBatch":
@@ -72,6 +73,7 @@ class SparseGrids:
 
     @property
     def n_cells(self) -> int:
+        """The number of cells of one grid."""
         W, H, L = self.shape
         return W * H * L
 
@@ -79,9 +81,11 @@ class SparseGrids:
         return int(self.cells.shape[0])
 
     def rows(self, index: torch.Tensor) -> "SparseGrids":
+        """The grids selected by ``index``."""
         return SparseGrids(self.vectors[index], self.cells[index], self.empty[index], self.shape)
 
     def dense(self) -> torch.Tensor:
+        """The grids as a dense ``(B, cells + 1, C)`` tensor (the last cell collects padding)."""
         B, M, C = self.vectors.shape
         out = torch.zeros(B, self.n_cells + 1, C, dtype=self.vectors.dtype)
         out.scatter_(1, self.cells.unsqueeze(2).expand(B, M, C), self.vectors)
@@ -158,6 +162,7 @@ class Grounder(nn.Module):
 
     @property
     def shape(self) -> tuple[int, int, int]:
+        """The grid shape ``(W, H, L)`` the modules run on."""
         return self.spec.shape
 
     # --- execution ------------------------------------------------------------------------

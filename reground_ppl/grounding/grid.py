@@ -50,6 +50,7 @@ class SceneEncoding:
 
     @property
     def n_anchors(self) -> int:
+        """The number of anchors encoded."""
         return len(self.ids)
 
 

@@ -142,6 +142,7 @@ class GroundingLikelihood:
 
     @property
     def n_anchors(self) -> int:
+        """The number of anchors of the scene."""
         return self.enc.n_anchors
 
     # --- compilation (once per scene × program) ---------------------------------------------

@@ -50,6 +50,7 @@ class Detect(nn.Module):
 
     @property
     def n_words(self) -> int:
+        """The number of words (filters)."""
         return self.weight.shape[0]
 
     def forward(self, x: torch.Tensor, words: torch.Tensor) -> torch.Tensor:
@@ -132,6 +133,7 @@ class Shift(nn.Module):
 
     @property
     def n_words(self) -> int:
+        """The number of prepositions (kernels)."""
         return self.kernel.shape[0]
 
     def forward(self, a: torch.Tensor, words: torch.Tensor, impl: str = "fft") -> torch.Tensor:
@@ -202,9 +204,12 @@ class Locate(nn.Module):
 
     @property
     def scale(self) -> torch.Tensor:
+        """The learned softmax scale ``α`` (kept positive as the exponential of a parameter)."""
         return self.log_scale.exp()
 
     def forward(self, a: torch.Tensor) -> torch.Tensor:
+        """Locate's logits over the cells plus the learned *no referent* logit, ``(B, cells + 1)``, for the
+        attention maps ``a``."""
         B = a.shape[0]
         cells = self.scale * a.reshape(B, -1)
         return torch.cat([cells, self.null_logit.expand(B, 1)], dim=1)

@@ -40,6 +40,8 @@ _DEFAULT_HEIGHT = 0.04  # resting centre height of an unknown object
 
 @dataclass(frozen=True)
 class Placement:
+    """Where a place step puts its object (table frame, metres) and whether a free spot satisfying the
+    relation was found."""
     position: tuple[float, float, float]
     fits: bool  # a free spot satisfying the relation was found
 

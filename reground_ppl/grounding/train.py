@@ -39,6 +39,8 @@ __all__ = ["TrainConfig", "train", "collate", "tree_logits", "batch_loss", "accu
 
 @dataclass
 class TrainConfig:
+    """The curriculum's settings: the scenarios in order, the seed, batch size, Adam's learning rate and
+    betas, and when a scenario counts as learned (the moving error over fresh worlds below ``threshold``)."""
     scenarios: tuple[int, ...] = (1, 2, 3, 4, 5, 6)
     seed: int = 0
     batch: int = 64

@@ -28,10 +28,12 @@ IT = "it"  # the held / last picked object
 
 @dataclass(frozen=True)
 class Relation:
+    """A spatial relation of a referring expression: a canonical preposition and the expression it relates to."""
     preposition: str
     object: "Ref"
 
     def to_json(self) -> dict[str, Any]:
+        """The relation as in ``parse --json``: preposition and the nested expression."""
         return {"preposition": self.preposition, "object": self.object.to_json()}
 
 
@@ -52,9 +54,11 @@ class Ref:
         return cls(noun, adjs, tuple(relations))
 
     def to_json(self) -> dict[str, Any]:
+        """The expression as in ``parse --json``: noun, adjectives, relations."""
         return {"noun": self.noun, "adjectives": list(self.adjectives), "relations": [r.to_json() for r in self.relations]}
 
     def layout(self) -> str:
+        """The expression's module layout, e.g. ``And(Detect[mug], Detect[black])``."""
         parts = [f"Detect[{self.noun}]"] + [f"Detect[{a}]" for a in self.adjectives]
         parts += [f"Shift[{r.preposition}](Locate?({r.object.layout()}))" for r in self.relations]
         return parts[0] if len(parts) == 1 else f"And({', '.join(parts)})"
@@ -67,40 +71,50 @@ class Ref:
 
     @property
     def depth(self) -> int:
+        """The nesting depth: 1 for an expression without relations."""
         return 1 + max((r.object.depth for r in self.relations), default=0)
 
 
 @dataclass(frozen=True)
 class Pick:
+    """A pick step: pick up the object the expression refers to."""
     object: Ref
     action = "pick"
 
     def to_json(self) -> dict[str, Any]:
+        """The step as in ``parse --json``."""
         return {"action": "pick", "object": self.object.to_json()}
 
     def layout(self) -> str:
+        """The step's module layout, ``Locate(…)``."""
         return f"Locate({self.object.layout()})"
 
     def refs(self) -> tuple[Ref, ...]:
+        """The step's top-level referring expressions: the object."""
         return (self.object,)
 
 
 @dataclass(frozen=True)
 class Place:
+    """A place step: put the object (an expression, or ``"it"`` for the held one) in ``relation`` to the
+    reference."""
     object: Union[Ref, str]  # a Ref, or IT
     relation: str
     reference: Ref
     action = "place"
 
     def to_json(self) -> dict[str, Any]:
+        """The step as in ``parse --json`` (the object is ``"it"`` for the held one)."""
         obj = self.object if isinstance(self.object, str) else self.object.to_json()
         return {"action": "place", "object": obj, "relation": self.relation, "reference": self.reference.to_json()}
 
     def layout(self) -> str:
+        """The step's module layout, ``Position[relation](object, Locate(reference))``."""
         obj = self.object if isinstance(self.object, str) else f"Locate({self.object.layout()})"
         return f"Position[{self.relation}]({obj}, Locate({self.reference.layout()}))"
 
     def refs(self) -> tuple[Ref, ...]:
+        """The step's top-level referring expressions: the object (unless it is ``it``) and the reference."""
         return (self.reference,) if isinstance(self.object, str) else (self.object, self.reference)
 
 
@@ -109,12 +123,15 @@ Step = Union[Pick, Place]
 
 @dataclass(frozen=True)
 class Program:
+    """A parsed instruction: its steps in order (one or two)."""
     steps: tuple[Step, ...]
 
     def to_json(self) -> list[dict[str, Any]]:
+        """The steps as in ``parse --json``."""
         return [s.to_json() for s in self.steps]
 
     def layout(self) -> str:
+        """The program's module layout, the steps joined by ``;``."""
         return "; ".join(s.layout() for s in self.steps)
 
     def validate(self, vocab: Vocabulary | None = None) -> "Program":

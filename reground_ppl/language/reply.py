@@ -87,6 +87,7 @@ class Reply:
         return self.kind == "select"
 
     def to_json(self) -> dict:
+        """The parsed reply as a JSON object: its kind and the words it gave."""
         return {"kind": self.kind, "adjectives": list(self.adjectives), "noun": self.noun, "ordinal": self.ordinal,
                 "side": self.side, "relation": list(self.relation[:2]) + [list(self.relation[2])]
                 if self.relation else None, "negated": self.negated, "unknown_words": list(self.unknown_words)}

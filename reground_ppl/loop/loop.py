@@ -85,9 +85,11 @@ class StepReport:
 
     @property
     def moved(self) -> bool:
+        """Whether any action of the step was executed."""
         return any(a["executed"] for a in self.actions)
 
     def to_json(self) -> dict[str, Any]:
+        """The step as in ``run --json``."""
         return {"instruction": self.instruction, "program": self.program, "relabel": self.relabel,
                 "grounding": self.grounding, "actions": self.actions, "clarification": self.clarification,
                 "answer": self.answer, "revised": self.revised, "anchors": self.anchors, "held": self.held,

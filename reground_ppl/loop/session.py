@@ -43,6 +43,8 @@ def build_loop(objects, noise_seed: int, seed: int = 0, frames: int = 3, perceiv
 
 @dataclass
 class Session:
+    """A closed-loop session's outcome: the ``run --json`` document, each step's report, the pictures, the
+    arm's frames and the final anchor ↔ object matching."""
     doc: dict
     reports: list[StepReport]
     pictures: dict[str, np.ndarray] = field(default_factory=dict)

@@ -119,6 +119,8 @@ def search(seeds: range = range(0, 50), yaws: tuple[float, ...] = YAWS) -> tuple
 
 @dataclass(frozen=True)
 class Check:
+    """The showcase's physics check on the simulator's final state: the ball rests 3–20 cm in front of the
+    mug, within 5 cm of its line, on the table."""
     passed: bool
     dx: float | None  # mug x − ball x (metres); 0.03 … 0.20 passes
     dy: float | None  # |ball y − mug y|; ≤ 0.05 passes
@@ -127,6 +129,8 @@ class Check:
     mug: tuple[float, float, float] | None
 
     def to_json(self) -> dict:
+        """The check as in ``demo --json``: passed, the ball's offsets from the mug, whether it rests on the
+        table, the mug's posterior."""
         r = lambda v: None if v is None else round(float(v), 4)  # noqa: E731
         return {"passed": self.passed, "dx_m": r(self.dx), "dy_m": r(self.dy), "on_table": self.on_table,
                 "ball": None if self.ball is None else [r(v) for v in self.ball],

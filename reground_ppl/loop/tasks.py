@@ -57,6 +57,8 @@ REFERENCE_MARGIN = 0.015  # m: a relational pick's relation holds (a rival's fai
 
 @dataclass(frozen=True)
 class Task:
+    """A benchmark task written from a table's truth: its kind, the instructions, the target object and the
+    reference and relation it names."""
     table_seed: int
     kind: str
     instructions: tuple[str, ...]
@@ -67,9 +69,11 @@ class Task:
 
     @property
     def named(self) -> tuple[str, ...]:
+        """The ids of the objects the task names (target, pick reference, place reference)."""
         return tuple(i for i in (self.target, self.pick_reference, self.reference) if i is not None)
 
     def to_json(self) -> dict:
+        """The task as a JSON object (a row of the loop benchmark)."""
         return {"table_seed": self.table_seed, "kind": self.kind, "instructions": list(self.instructions),
                 "target": self.target, "reference": self.reference, "relation": self.relation,
                 "pick_reference": self.pick_reference}

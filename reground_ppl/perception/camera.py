@@ -42,10 +42,12 @@ class Camera:
     # --- intrinsics ------------------------------------------------------------------------
     @property
     def focal(self) -> float:
+        """The focal length in pixels, from the vertical field of view."""
         return (self.height / 2.0) / math.tan(math.radians(self.fov_y) / 2.0)
 
     @property
     def K(self) -> np.ndarray:
+        """The 3 × 3 intrinsic matrix."""
         f = self.focal
         return np.array([[f, 0.0, self.width / 2.0], [0.0, f, self.height / 2.0], [0.0, 0.0, 1.0]])
 
@@ -63,6 +65,7 @@ class Camera:
 
     @property
     def translation(self) -> np.ndarray:
+        """The camera's position in the table frame."""
         return np.asarray(self.eye, dtype=float)
 
     def scaled(self, width: int, height: int) -> "Camera":
@@ -87,6 +90,7 @@ class Camera:
         return [float(v) for v in M.T.reshape(-1)]
 
     def projection_matrix(self) -> list[float]:
+        """The OpenGL projection matrix pybullet renders with (column-major, 16 values)."""
         f = 1.0 / math.tan(math.radians(self.fov_y) / 2.0)
         a = self.width / self.height
         n, fa = self.near, self.far

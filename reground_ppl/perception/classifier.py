@@ -95,6 +95,7 @@ class ClassifierNet(nn.Module):
         self.head = nn.Sequential(nn.Linear(4 * w + n_geo, 96), nn.ReLU(), nn.Dropout(0.2), nn.Linear(96, n_classes))
 
     def forward(self, x: torch.Tensor, geo: torch.Tensor) -> torch.Tensor:
+        """Class logits for the RGB + height crops ``x`` and their geometric features ``geo``."""
         f = self.features(x).mean(dim=(2, 3))
         return self.head(torch.cat([f, geo], dim=1))
 
@@ -113,6 +114,7 @@ class PerceptionModel:
 
     @property
     def shapes(self) -> tuple[str, ...]:
+        """The shape word of each category the model knows."""
         return tuple(CATALOGUE[c].shape if c in CATALOGUE else "round" for c in self.categories)
 
     @torch.no_grad()

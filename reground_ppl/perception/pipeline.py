@@ -29,6 +29,8 @@ __all__ = ["Perceiver", "perceive_sequence", "truth_of"]
 
 @dataclass
 class Perceiver:
+    """The perception pipeline: the classifier (default the shipped one), the camera model and the workspace
+    percepts are kept in."""
     model: PerceptionModel | None = None
     camera: Camera = DEFAULT_CAMERA
     workspace: Workspace = DEFAULT_WORKSPACE
@@ -38,6 +40,8 @@ class Perceiver:
             self.model = default_model()
 
     def perceive(self, rgb: np.ndarray, depth: np.ndarray, t: float = 0.0, seed: int = 0) -> list[Observation]:
+        """The observations of one RGB-D frame: segment the percepts, compute their position, extent, colour,
+        size and shape, classify them."""
         model = self.model
         assert model is not None
         percepts, height, _ = segment(rgb, depth, self.camera, self.workspace, seed=seed)

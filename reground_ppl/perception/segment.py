@@ -50,6 +50,7 @@ class Percept:
 
     @property
     def area(self) -> int:
+        """The number of pixels."""
         return int(len(self.pixels))
 
 

@@ -294,11 +294,14 @@ class SimObject:
 
     @property
     def height(self) -> float:
+        """The object's height above its base (metres)."""
         return float(self.geometry.corners()[:, 2].max())
 
 
 @dataclass(frozen=True)
 class Lighting:
+    """The renderer's light: its direction and the ambient, diffuse and specular coefficients, with or without
+    shadows."""
     direction: tuple[float, float, float] = (0.4, 0.6, 1.0)
     ambient: float = 0.55
     diffuse: float = 0.45
@@ -307,6 +310,7 @@ class Lighting:
 
     @staticmethod
     def random(rng: np.random.Generator) -> "Lighting":
+        """Lighting drawn from ``rng``: a random direction above the table and random intensities."""
         az, el = rng.uniform(0, 2 * math.pi), rng.uniform(0.5, 1.45)
         return Lighting(
             (math.cos(az) * math.cos(el), math.sin(az) * math.cos(el), math.sin(el)),
@@ -334,6 +338,8 @@ class Frame:
 
 @dataclass(frozen=True)
 class TruthObject:
+    """The simulator's truth about one object: id, category, colour, size and shape words, and the position of
+    its bounding box's centre (table frame)."""
     id: str
     category: str
     color: str
@@ -342,6 +348,7 @@ class TruthObject:
     position: tuple[float, float, float]  # centre of the object's bounding box, table frame
 
     def to_json(self) -> dict:
+        """The object as in ``--with-truth`` output: id, category, colour, size, position."""
         return {"id": self.id, "category": self.category, "color": self.color, "size": self.size,
                 "position": [round(v, 4) for v in self.position]}
 
@@ -424,6 +431,8 @@ class FrameState:
 
 @dataclass(frozen=True)
 class Sequence:
+    """A scripted sequence of frames for the anchoring benchmark: the objects, each frame's poses and the
+    events (carried, hidden, pushed, taken away, put down)."""
     objects: tuple[SimObject, ...]
     frames: tuple[FrameState, ...]
     events: dict[str, object]
@@ -692,6 +701,7 @@ class World:
         self.close()
 
     def close(self) -> None:
+        """Disconnect the world's physics client (safe to call twice)."""
         if self.client is not None and self.client >= 0:
             try:
                 p.disconnect(physicsClientId=self.client)
@@ -701,6 +711,7 @@ class World:
 
     # objects
     def add(self, obj: SimObject, pose: tuple[float, float, float, float] | None = None) -> None:
+        """Put ``obj`` on the table, at ``pose`` ``(x, y, z, yaw)`` or its own."""
         g = obj.geometry
         rgba = [*obj.rgb, 1.0]
         c = self.client
@@ -787,6 +798,7 @@ class World:
         return t
 
     def remove(self, obj_id: str) -> None:
+        """Take the object ``obj_id`` off the table."""
         p.removeBody(self._bodies.pop(obj_id), physicsClientId=self.client)
         self.objects.pop(obj_id)
         self._poses.pop(obj_id)
@@ -819,6 +831,7 @@ class World:
         self.set_hand(state.hand)
 
     def truth(self) -> tuple[TruthObject, ...]:
+        """Every object's true category, attributes and current physics pose."""
         out = []
         for obj_id, obj in self.objects.items():
             pos, R = self.pose(obj_id)
@@ -857,6 +870,8 @@ class World:
         return image
 
     def render(self, lighting: Lighting = Lighting(), camera: Camera | None = None, noise: bool = True) -> Frame:
+        """Render the camera's RGB-D frame (with the sensor's depth noise) and the segmentation; a still world
+        is rendered once."""
         cam = camera or self.camera
         rgba, depth_buf, seg = self._camera_image(cam, lighting)
         rgb = np.asarray(rgba, dtype=np.uint8).reshape(cam.height, cam.width, 4)[:, :, :3].copy()

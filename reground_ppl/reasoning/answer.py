@@ -47,6 +47,8 @@ GroundFn = Callable[[Scene, Program, list[str]], dict]
 
 @dataclass
 class AnchorRevision:
+    """One anchor's revision: its prior and posterior over the candidate labels, the prior's most likely label
+    (``before``) and its label in the joint MAP (``after``)."""
     id: str
     prior: dict[str, float]
     posterior: dict[str, float]
@@ -55,15 +57,20 @@ class AnchorRevision:
 
     @property
     def relabelled(self) -> bool:
+        """Whether the MAP label differs from the prior's most likely one."""
         return self.before != self.after
 
     def to_json(self) -> dict[str, Any]:
+        """The entry of ``relabel --json``'s ``anchors``."""
         return {"id": self.id, "prior": _rounded(self.prior), "posterior": _rounded(self.posterior),
                 "before": self.before, "after": self.after, "relabelled": self.relabelled}
 
 
 @dataclass
 class RelabelResult:
+    """The result of :func:`~reground_ppl.reasoning.relabel.relabel`: the posterior, each anchor's revision,
+    the grounding under the MAP labelling and the question to ask, if any. :meth:`to_json` is the ``relabel
+    --json`` document."""
     instruction: str
     scene: Scene
     program: Program
@@ -77,17 +84,21 @@ class RelabelResult:
 
     @property
     def method(self) -> str:
+        """The inference method used."""
         return self.posterior.method
 
     @property
     def map_configuration(self) -> dict[str, str]:
+        """The joint MAP labelling, anchor id → label."""
         return {a.id: a.after for a in self.anchors}
 
     @property
     def relabelled(self) -> dict[str, tuple[str, str]]:
+        """The relabelled anchors, id → (before, after)."""
         return {a.id: (a.before, a.after) for a in self.anchors if a.relabelled}
 
     def to_json(self) -> dict[str, Any]:
+        """The ``relabel --json`` document."""
         p = self.posterior
         doc: dict[str, Any] = {
             "instruction": self.instruction,
@@ -177,6 +188,8 @@ class Decision:
         return min(max(r.values(), default=0.0) for r in self.referents)
 
     def to_json(self) -> dict[str, Any]:
+        """The decision's fields of ``relabel --json``: outcome, reason, referent probability and shares,
+        withheld anchors."""
         return {"outcome": self.outcome, "reason": self.reason,
                 "referent_probability": _finite(self.referent_probability),
                 "referents": [_rounded(r) for r in self.referents], "withheld": list(self.kept),

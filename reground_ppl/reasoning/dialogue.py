@@ -267,9 +267,11 @@ class AnsweredLikelihood:
         return pis, log_factor
 
     def referent_probabilities(self, configs) -> list:
+        """The referent shares of each configuration in ``configs``, revised by the replies."""
         return self._revised(configs)[0]
 
     def log_prob(self, configs):
+        """The base likelihood of ``configs`` times the replies' likelihood (in log space)."""
         base = self.base.log_prob(configs)
         return base + _like(base, self._revised(configs)[1])
 
@@ -312,6 +314,7 @@ class Exchange:
     likelihood: dict[str, float] = field(default_factory=dict)
 
     def to_json(self) -> dict[str, Any]:
+        """The exchange as an entry of ``dialogue`` in ``relabel --json``."""
         r = lambda d: {k: round(float(v), 6) for k, v in d.items()}  # noqa: E731
         return {"question": self.question, "answer": self.answer, "understood": self.understood,
                 "reply": self.reply.to_json(), "reply_likelihood": r(self.likelihood),
@@ -403,6 +406,7 @@ class Dialogue:
                        extra={**result.extra, "outcome": "cannot tell", "reason": reason})
 
     def to_json(self) -> list[dict[str, Any]]:
+        """Every exchange, in order, as in ``relabel --json``'s ``dialogue``."""
         return [e.to_json() for e in self.exchanges]
 
 

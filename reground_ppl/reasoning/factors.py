@@ -41,6 +41,7 @@ class TableLikelihood:
         self.n_anchors, self.n_nouns = n_anchors, n_nouns
 
     def log_prob(self, configs: torch.Tensor) -> torch.Tensor:
+        """The log-likelihood of each configuration of ``configs`` ``(B, N)``, vectorised."""
         B, N = configs.shape
         score = self.U.gather(1, configs.T).sum(0) if N else torch.zeros(B, dtype=torch.float64)
         counts = torch.zeros(B, self.n_nouns, dtype=torch.float64).scatter_add_(
@@ -49,6 +50,8 @@ class TableLikelihood:
         return F.logsigmoid(score)
 
     def log_prob_plain(self, configs: torch.Tensor) -> torch.Tensor:
+        """The same as :meth:`log_prob`, one configuration at a time in plain Python (the reference it is
+        tested against)."""
         out = []
         for row in configs.tolist():
             s = math.fsum(float(self.U[j, n]) for j, n in enumerate(row))
@@ -117,6 +120,7 @@ class SymbolicLikelihood:
         return m
 
     def log_prob(self, configs: torch.Tensor) -> torch.Tensor:
+        """The rule-based log-likelihood of each configuration of ``configs`` ``(B, N)``."""
         B = configs.shape[0]
         ok = torch.ones(B, dtype=torch.bool)
         if self.needs_held and self.held is None:
@@ -126,6 +130,7 @@ class SymbolicLikelihood:
         return torch.where(ok, self.log_hit, self.log_miss).to(torch.float64)
 
     def log_prob_plain(self, configs: torch.Tensor) -> torch.Tensor:
+        """The same as :meth:`log_prob`, one configuration at a time (the reference)."""
         return torch.cat([self.log_prob(configs[b : b + 1]) for b in range(configs.shape[0])])
 
     __call__ = log_prob

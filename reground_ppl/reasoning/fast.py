@@ -58,6 +58,7 @@ class ArrayCandidates(CandidateShape):
 
     @classmethod
     def from_scene(cls, scene: Scene, k: int, vocab: Vocabulary | None = None) -> "ArrayCandidates":
+        """Each anchor's top-``k`` labels of ``scene`` and their renormalised log prior, as arrays."""
         if isinstance(k, bool) or not isinstance(k, int) or k < 1:
             raise InferenceError(f"top-k: expected an integer >= 1, got {k!r}")
         vocab = vocab or vocabulary()
@@ -77,6 +78,7 @@ class ArrayCandidates(CandidateShape):
 
     @property
     def prior(self) -> np.ndarray:
+        """The renormalised prior over each anchor's candidates ``(N, K_max)``."""
         return np.exp(self.log_prior)
 
     def decode(self, linear: np.ndarray) -> np.ndarray:
@@ -88,9 +90,11 @@ class ArrayCandidates(CandidateShape):
         return (linear[:, None] // strides) % sizes
 
     def to_nouns(self, idx: np.ndarray) -> np.ndarray:
+        """The vocabulary noun indices of configurations given as candidate positions ``idx`` ``(B, N)``."""
         return np.take_along_axis(self.nouns, np.asarray(idx).T, axis=1).T if self.n_anchors else np.zeros_like(idx)
 
     def log_prior_of(self, idx: np.ndarray) -> np.ndarray:
+        """The log prior of each configuration of ``idx`` ``(B, N)``."""
         if not self.n_anchors:
             return np.zeros(idx.shape[0])
         return np.take_along_axis(self.log_prior, idx.T, axis=1).sum(axis=0)

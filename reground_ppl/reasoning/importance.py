@@ -124,6 +124,7 @@ class Proposal:
     log_q: torch.Tensor  # (N, K_max) float64, -inf at the padding
 
     def log_q_of(self, idx: torch.Tensor) -> torch.Tensor:
+        """The proposal's log-probability of each configuration of ``idx`` ``(S, N)``."""
         return self.log_q.reshape(-1)[self.target.flat(idx)].sum(1)
 
 

@@ -41,6 +41,7 @@ class ReferentPattern:
 
     @property
     def n_bits(self) -> int:
+        """The number of (expression, anchor) pairs the pattern tracks."""
         return len(self.pairs)
 
     def codes(self, idx: torch.Tensor) -> torch.Tensor:
@@ -79,6 +80,8 @@ class WeightedSum:
         self.count = 0
 
     def add(self, idx: torch.Tensor, log_w: torch.Tensor, score: torch.Tensor | None = None) -> None:
+        """Add a batch of configurations ``idx`` with log weights ``log_w`` (and log scores ``score`` for the
+        MAP, default the weights) to the running sums."""
         log_w = log_w.to(torch.float64)
         score = log_w if score is None else score.to(torch.float64)
         self.count += idx.shape[0]
@@ -116,6 +119,7 @@ class WeightedSum:
 
     @property
     def log_total(self) -> float:
+        """The log of the summed weights (the log evidence for exact enumeration)."""
         return self.shift + math.log(float(self.total)) if float(self.total) > 0 else -math.inf
 
     def log_per(self) -> torch.Tensor:
@@ -135,6 +139,7 @@ class WeightedSum:
         return float(self.pattern_w[hit].sum() / self.total)
 
     def marginals(self) -> torch.Tensor:
+        """The normalised marginals ``(N, K_max)``; NaN when no weight was positive."""
         per = self.per.reshape(self.cands.n_anchors, self.cands.k_max)
         if float(self.total) <= 0:
             return torch.full_like(per, math.nan)

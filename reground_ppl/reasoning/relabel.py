@@ -224,7 +224,7 @@ def referent_shares(likelihood, post: Posterior, program: Program, seed: int = 0
 
 
 class BeliefState:
-    """A scene that learns from a sequence of instructions (the paper's showcase, Fig. 5).
+    """A scene that learns from a sequence of instructions (the showcase of the paper's Fig. 5).
 
     ``tell(instruction)`` relabels, writes the posterior back (:func:`revise`) and applies the
     grounded actions (what is held, where a placed object now is); ``history`` keeps every result.

@@ -27,6 +27,7 @@ class CandidateShape:
 
     @property
     def n_anchors(self) -> int:
+        """The number of anchors."""
         return len(self.ids)
 
     @property
@@ -36,6 +37,7 @@ class CandidateShape:
 
     @property
     def k_max(self) -> int:
+        """The most candidates any anchor has."""
         return self.nouns.shape[1]
 
     @property
@@ -50,6 +52,9 @@ class CandidateShape:
 
 @dataclass
 class Posterior:
+    """A posterior over label configurations: each anchor's marginals over its candidates, the joint MAP, the
+    log evidence ``log p(g | i)`` and the method's diagnostics (configurations enumerated, or samples, ESS
+    and Pareto k̂)."""
     candidates: Any  # model.Candidates or fast.ArrayCandidates
     marginals: Any  # (N, K_max) float64, 0 at the padding
     map_index: Any  # (N,) long: candidate positions of the joint MAP
@@ -66,6 +71,7 @@ class Posterior:
 
     @property
     def map_labels(self) -> tuple[str, ...]:
+        """The joint MAP's label of each anchor."""
         return self.candidates.labels_of(self.map_index)
 
     @property
@@ -74,7 +80,9 @@ class Posterior:
         return math.exp(min(0.0, self.map_log_joint - self.log_evidence))
 
     def marginal(self, j: int) -> dict[str, float]:
+        """Anchor ``j``'s posterior over its candidate labels."""
         return {name: float(self.marginals[j, k]) for k, name in enumerate(self.candidates.labels[j])}
 
     def label_probability(self, j: int, label: str) -> float:
+        """The posterior probability that anchor ``j`` is ``label`` (0 for a label outside its candidates)."""
         return self.marginal(j).get(label, 0.0)

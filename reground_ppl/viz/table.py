@@ -128,6 +128,7 @@ class LocateMap:
 
     @property
     def best(self) -> float:
+        """The largest cell probability of the map."""
         return float(self.cells.max())
 
 
