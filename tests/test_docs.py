@@ -1,8 +1,9 @@
 """The documentation site builds without a warning, and shows what it promises: every module's API
 page, every benchmark page (found by glob), the four notebooks with their committed figures.
 
-The build is the one ``make docs`` runs (``-W --keep-going``), into a temporary folder so that the
-checkout is not touched; about 30 s of CPU (autodoc imports every module).
+The build is the one ``make docs`` runs (``-W --keep-going``), its output in a temporary folder (the
+generated sources ``docs/api/`` and ``docs/notebooks/``, ignored by git, are rewritten); about
+30 s of CPU (autodoc imports every module), 1.5–2.5 min wall on the loaded 2-core machine.
 """
 
 from __future__ import annotations
@@ -74,3 +75,18 @@ def test_notebooks_rendered_with_their_committed_outputs(site):
         html = (site / "notebooks" / f"{nb.stem}.html").read_text(encoding="utf-8")
         committed = nb.read_text(encoding="utf-8").count('"image/png"')
         assert committed > 0 and html.count("<img") >= committed, nb.name
+
+
+def test_pages_name_only_documented_objects(site):
+    """A page's reference to a class, function or module resolves to its API entry (a rename in
+    the code fails here instead of leaving a dead name on a page)."""
+    xref = re.compile(r'(<a [^>]*>)?<code class="xref py[^"]*"[^>]*>(.*?)</code>', re.S)
+    pages = [site / "index.html", site / "api.html"] + sorted((site / "guide").glob("*.html")) \
+        + sorted((site / "benchmarks").glob("*.html"))
+    dead = {}
+    for page in pages:
+        names = [re.sub("<[^>]+>", "", m.group(2)) for m in xref.finditer(page.read_text(encoding="utf-8"))
+                 if not m.group(1)]
+        if names:
+            dead[page.name] = names
+    assert not dead, dead
