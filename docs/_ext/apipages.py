@@ -16,6 +16,7 @@ from __future__ import annotations
 import importlib
 import inspect
 import pkgutil
+import re
 import shutil
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -98,6 +99,14 @@ def _data_elsewhere(pkg, name, obj, modules, exported) -> str | None:
     return None
 
 
+def _summary(doc: str | None) -> str:
+    """A module docstring's first paragraph on one line, its cross-references shown as literals
+    (they are written relative to their own module, which the package page is not)."""
+    first = inspect.cleandoc(doc or "").split("\n\n")[0]
+    first = re.sub(r":[a-z]+:`~?\.?([^`]+)`", lambda m: f"``{m.group(1)}``", first)
+    return " ".join(first.split())
+
+
 def _short_value(obj) -> bool:
     """Whether a constant's value is worth showing: a scalar or a small tuple of them."""
     simple = (int, float, str, bool, type(None))
@@ -112,8 +121,11 @@ def _page(info: ModuleInfo) -> str:
              # the tables name every entry in full: no current module to prefix them with
              ".. currentmodule:: None", ""]
     if info.submodules:
-        lines += ["**Modules**", "", ".. autosummary::", "   :nosignatures:", ""]
-        lines += [f"   {s}" for s in info.submodules]
+        # not autosummary: it would summarise reground_ppl.reasoning.relabel by the function of
+        # that name, and cut "Eq. 13" at its full stop
+        lines += ["**Modules**", "", ".. list-table::", "   :widths: 35 65", ""]
+        for sub in info.submodules:
+            lines += [f"   * - :mod:`{sub}`", f"     - {_summary(importlib.import_module(sub).__doc__)}"]
         lines += ["", ".. toctree::", "   :hidden:", ""]
         lines += [f"   {s}" for s in info.submodules]
         lines += [""]

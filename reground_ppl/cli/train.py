@@ -143,7 +143,7 @@ def _canonical_command(args: argparse.Namespace) -> str:
 
 
 def _train_perception(args: argparse.Namespace, out: Path) -> int:
-    """The perception's learned parts (issue 5): the CNN classifier and the anchoring match function."""
+    """The perception's learned parts: the CNN classifier and the anchoring match function."""
     if args.model == "classifier":
         from ..perception.classifier import train_classifier
 

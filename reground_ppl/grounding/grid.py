@@ -9,7 +9,7 @@ channels, then 26 adjective channels) placed in the cell its position falls in:
   (a *soft* multi-hot); a size also sets its near-synonyms (``big`` sets ``large``). An attribute
   the scene leaves out (CONTRACT.md: all optional) is *unknown*, not absent: it is spread evenly
   over its kind's words (:func:`unknown_attribute`; sizes: big / small 0.5 each). Zeros would read as
-  "none of these", and the trained Detect modules then score the noun itself low (issue 8: a
+  "none of these", and the trained Detect modules then score the noun itself low (a
   reference without size and shape lost its relation, p(g) 0.02 → 0.91 with this reading).
 
 **Two anchors in one cell** are not lost: the cell holds the element-wise maximum (the multi-hot

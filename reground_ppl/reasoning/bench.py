@@ -1,4 +1,4 @@
-r"""The inference study (issue 4, item 7): generated scenes, timings, errors, the relabelling benchmark.
+r"""The inference study: generated scenes, timings, errors, the relabelling benchmark.
 
 The functions here return rows (dicts); the scripts in ``inference/`` run them with the full
 settings and write CSV + PNG into ``--out`` (default: a fresh folder; the recorded ones are
@@ -390,7 +390,7 @@ def relabel_benchmark(grounder, n_scenes: int = 1000, seed: int = 0, samples: in
     return per_case, summary
 
 
-# --- the independent suite (issue 8): the relabel() path on scenes of evalscenes.py ------------------
+# --- the independent suite: the relabel() path on scenes of evalscenes.py ------------------
 
 
 def independent_case(grounder, case, method: str = "auto", seed: int = 0, rule: str = "referent") -> dict:
@@ -399,7 +399,7 @@ def independent_case(grounder, case, method: str = "auto", seed: int = 0, rule: 
 
     ``correct``: for a tie, a question is asked; else no question, every anchor's MAP label is its
     true category and the step acts on the expected anchor. ``outcome`` names the first failure.
-    ``rule="pattern"`` measures the answer rule before issue 8 (no referent posterior, no
+    ``rule="pattern"`` measures the older answer rule (no referent posterior, no
     no-referent or uniqueness outcome; a question when the MAP's label pattern has < 0.75)."""
     from ..language import parse_instruction
     from .relabel import relabel

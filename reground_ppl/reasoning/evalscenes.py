@@ -1,4 +1,4 @@
-r"""An independent generator of evaluation scenes for relabelling (issue 8) — never trained on.
+r"""An independent generator of evaluation scenes for relabelling — never trained on.
 
 Written from CONTRACT.md's semantics alone, in metres and in the table frame, and sharing no code
 with the grounder's training worlds (:mod:`reground_ppl.grounding.data`, which places objects on grid

@@ -129,7 +129,7 @@ class Proposal:
 
 
 def prior_proposal(target: Candidates) -> Proposal:
-    """(a) :math:`q = p(c)`."""
+    """Proposal (a), the prior itself: :math:`q = p(c)`."""
     return Proposal("prior", target, target.log_prior.clone())
 
 
@@ -158,7 +158,7 @@ def _boost(target: Candidates, base: torch.Tensor, nouns: set[str], weight: floa
 
 def instruction_proposal(target: Candidates, nouns: set[str], weight: float = 0.5,
                          temperature: float = 1.0) -> Proposal:
-    r"""(b) the prior with the candidates named in the instruction raised (see the module docs).
+    r"""Proposal (b): the prior with the candidates named in the instruction raised (see the module docs).
 
     :param weight: :math:`\alpha \in [0, 1)`, the mass moved to the candidates of one named noun.
     :param temperature: :math:`T \ge 1` flattens the prior part of the anchors that get a boost."""
@@ -176,7 +176,7 @@ def instruction_proposal(target: Candidates, nouns: set[str], weight: float = 0.
 
 def vocabulary_proposal(scene: Scene, k: int, nouns: set[str] = frozenset(), epsilon: float = 0.05,
                         weight: float = 0.5) -> Proposal:
-    """(c) over the full vocabulary (see the module docs): the top-K prior mixed with the
+    """Proposal (c), over the full vocabulary (see the module docs): the top-K prior mixed with the
     target's own distribution beyond the top-K, then the named nouns raised as in (b)."""
     if not 0.0 <= epsilon < 1.0 or not 0.0 <= weight < 1.0:
         raise InferenceError("vocabulary proposal: epsilon and weight must be in [0, 1)")
