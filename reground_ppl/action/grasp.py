@@ -300,10 +300,12 @@ def _wrap_yaw(yaw: float, prefer: float = 0.0) -> float:
 
 def plan_grasp(fp: Footprint, label: str, opening: float = 0.08, clearance: float = 0.008,
                towards: tuple[float, float] = (0.0, 0.0), prefer_yaw: float = 0.0,
-               lean_share: float = LEAN_SHARE) -> Grasp | str:
+               lean_share: float = LEAN_SHARE, tight: float | None = None) -> Grasp | str:
     """The grasp for a footprint and the anchor's label, or the reason there is none (``too wide``).
 
-    ``towards`` is the arm's base (a rim grasp takes the rim side nearest it)."""
+    ``towards`` is the arm's base (a rim grasp takes the rim side nearest it). ``tight``: a smaller
+    clearance a side for a body grasp where every other grasp is refused (not for vessels and
+    bottles, whose rim and neck grasps are measured)."""
     # the palm (the fingers' root) sits 4.7 cm above the grasp point: deeper than 3.5 cm below the
     # top it would land on a tall object's top (a bottle's cap) and knock it over
     z_body = float(np.clip(max(min(fp.height - 0.03, 0.5 * fp.height), fp.height - PALM_DEPTH), 0.015, 0.25))
@@ -340,4 +342,8 @@ def plan_grasp(fp: Footprint, label: str, opening: float = 0.08, clearance: floa
         # sight, which the camera sees whole: close along y (closing direction yaw − π/2 = −π/2)
         return Grasp((fp.x, fp.y, z_body), _wrap_yaw(0.0, prefer_yaw), fp.across,
                      min(opening, fp.across + 0.03), "across")
+    if label not in VESSELS + NECKED and tight is not None and body_width + 2 * tight <= opening:
+        # the last resort before "too wide": a body grasp with less room a side (issue 21: at 8 mm a
+        # 6.6 cm can was refused by the 8 cm hand; measured in docs/benchmarks/loop.md)
+        return Grasp((fp.x, fp.y, z_body), _wrap_yaw(fp.theta, prefer_yaw), fp.short, opening, "body")
     return "too wide"

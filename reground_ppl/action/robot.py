@@ -78,6 +78,8 @@ class ArmConfig:
     park: tuple[float, ...] = PARK
     comfort: tuple[float, ...] = COMFORT_HANGING
     opening: float = 0.08  # the Panda hand's largest opening (m)
+    # a body grasp with this clearance a side (m) where every other grasp is refused (None: "too wide")
+    tight_clearance: float | None = None
     finger_force: float = 20.0  # N per finger
     # N per finger for a rim or neck grasp (the object hangs off a small contact and swings): 70 N
     # in all, the Panda hand's continuous force; a bottle's neck grasp tilts half as much as at 20 N
@@ -432,7 +434,8 @@ class Robot:
         label = anchor.top_label
         bx, by = self.config.base_position[:2]
         grasp = plan_grasp(footprint, label, self.config.opening, towards=(bx, by),
-                           prefer_yaw=self.config.park[6] - math.pi / 4, lean_share=lean_share)
+                           prefer_yaw=self.config.park[6] - math.pi / 4, lean_share=lean_share,
+                           tight=self.config.tight_clearance)
         detail = {"footprint": footprint.to_json()}
         if isinstance(grasp, str):
             return self._result("pick", False, grasp, t0, detail)
@@ -556,8 +559,11 @@ class Robot:
         return self._result("pick", True, None, t0, detail)
 
     def place(self, position, others: list[Anchor] = (), *, relation: str | None = None,
-              reference: Anchor | None = None) -> ActionResult:
-        """Put the held object down at (the nearest free spot to) ``position``; release, retreat."""
+              reference: Anchor | None = None, any_yaw: bool = False) -> ActionResult:
+        """Put the held object down at (the nearest free spot to) ``position``; release, retreat.
+
+        ``any_yaw``: the hand may turn a quarter turn either way too (the object turns with it) —
+        a retry's other hand yaws, for an object whose turn about the vertical no one minds."""
         pos = _finite_point(position, "place position")
         if not self.config.workspace.contains(pos.tolist()):
             raise ActionError(f"place position {pos.round(4).tolist()} is outside the workspace")
@@ -629,7 +635,7 @@ class Robot:
         # the support
         # a round body looks the same turned about its axis: the hand may set it down at any of four
         # yaws (the spot is then checked for the hand at each below), else at yaw or a half turn
-        spin = grasp.kind == "body" and self._held_round
+        spin = (grasp.kind == "body" and self._held_round) or any_yaw
         turns = (0.0, math.pi, math.pi / 2, -math.pi / 2) if spin else (0.0, math.pi)
         hand = None if onto or spin else Hand(yaw, g_z, release, tuple(self._grasp_xy_offset))
 

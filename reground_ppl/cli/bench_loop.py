@@ -19,6 +19,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--address", default=None, help="a Ray cluster's address (default: start Ray locally)")
     p.add_argument("--first", type=int, default=0,
                    help="index of the first table (a chunk of a run: --first 0, 50, 100, … with --tables 50)")
+    p.add_argument("--tasks", default="present", choices=("present", "independent"),
+                   help="task set: present (loop/tasks.py, default) or independent (loop/independent.py: "
+                        "a person's tasks on random_scene tables, judged by the final state)")
     p.add_argument("--out", default=None, help="directory for rows.csv, rows.json, summary.json and success.png")
     p.add_argument("--merge", nargs="+", metavar="DIR", default=None,
                    help="run nothing: merge the result folders of a run's chunks into --out (summary recomputed)")
@@ -48,11 +51,12 @@ def run(args: argparse.Namespace) -> int:
             sys.stderr.write(f"\r{done}/{total} tables")
             sys.stderr.flush()
 
-    rows = run_bench(args.tables, args.seed, args.workers, args.address, progress=progress, first=args.first)
+    rows = run_bench(args.tables, args.seed, args.workers, args.address, progress=progress, first=args.first,
+                     tasks=args.tasks)
     if sys.stderr.isatty():
         sys.stderr.write("\n")
     summary = summarise(rows, time.perf_counter() - start)
-    summary.update({"seed": args.seed, "first": args.first, "workers": args.workers})
+    summary.update({"seed": args.seed, "first": args.first, "workers": args.workers, "tasks": args.tasks})
     if args.out is not None:
         write_results(args.out, rows, summary)
     return _report(args, summary)
@@ -66,7 +70,7 @@ def _report(args: argparse.Namespace, summary: dict) -> int:
         print_json(summary)
         return 0
     workers = summary.get("workers", args.workers)
-    print(f"closed loop: {summary['tables']} tables, {summary['wall_seconds']:.0f} s with {workers} worker(s)"
+    print(f"closed loop ({summary.get('tasks', 'present')} tasks): {summary['tables']} tables, {summary['wall_seconds']:.0f} s with {workers} worker(s)"
           + (f" ({len(summary['chunks'])} chunks merged)" if "chunks" in summary else ""))
     print(f"{'condition':<16}{'success':>9}{'top-2':>9}{'top-1 wrong':>13}{'asked':>7}{'s/task':>8}  failures")
     for c in CONDITIONS:
@@ -75,6 +79,10 @@ def _report(args: argparse.Namespace, summary: dict) -> int:
         fails = ", ".join(f"{k} {v}" for k, v in s["failures"].items() if v)
         print(f"{c:<16}{pct(s['success']):>9}{pct(s['success_top2']):>9}{pct(s['success_top1_wrong']):>13}"
               f"{s['clarifications']:>7}{s['seconds_per_task'] or 0.0:>8.2f}  {fails or '-'}")
+    f = summary["full"]
+    if "ends_holding" in f:
+        print(f"full: {f['ends_holding']} place task(s) ending held ({f['ends_holding_unexplained']} without a word why), "
+              f"{f['off_table']} object(s) off the table, {f['pick_attempts']} pick attempts")
     if args.out is not None:
         print(f"wrote {args.out}/ (rows.csv, rows.json, summary.json, success.png)")
     return 0

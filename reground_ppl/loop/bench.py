@@ -44,12 +44,13 @@ import numpy as np
 
 from ..errors import ParseError, SimulationError
 from .loop import replay_beliefs
-from .tasks import Task, bench_table, knocked, make_task, satisfied, visible_ids
+from .tasks import LIFTED, OFF_TABLE, Task, bench_table, knocked, make_task, satisfied, visible_ids
 
-__all__ = ["CONDITIONS", "STAGES", "rollout", "run_bench", "summarise", "write_results", "table_seeds",
+__all__ = ["CONDITIONS", "TASK_SETS", "STAGES", "rollout", "run_bench", "summarise", "write_results", "table_seeds",
            "truth_matching", "merge_results"]
 
 CONDITIONS = ("full", "perception_only", "paper_eq13", "oracle")
+TASK_SETS = ("present", "independent")  # loop/tasks.py's tasks, or loop/independent.py's
 STAGES = ("parse", "perception_missed", "clarification", "no_referent", "wrong_relabel", "wrong_referent",
           "grasp_failed", "place_failed", "disturbed")
 MAX_TABLES = 10_000
@@ -157,7 +158,7 @@ def _replay(table_seed: int, objects, frames: int, history: list[str], condition
 
 
 def _table_rows(table_seed: int, objects, task: Task, conditions: tuple[str, ...], frames: int, base,
-                build_seconds: float) -> list[dict]:
+                build_seconds: float, judge: Callable | None = None, knock: Callable | None = None) -> list[dict]:
     """Every condition on one table, sharing what is equal.
 
     The conditions start on one built and perceived table. Each condition keeps its own beliefs
@@ -171,8 +172,11 @@ def _table_rows(table_seed: int, objects, task: Task, conditions: tuple[str, ...
     (:func:`_replay`; its decision is checked to be the one taken on the original). Equal commands on
     equal deterministic worlds give equal final worlds, so each condition's row is the one a rollout
     of it alone gives (``tests/test_loop.py`` compares both). The table is perceived again only before a
-    later instruction; success is judged on the simulator's state. ``base`` is the built table
-    (closed here)."""
+    later instruction; success is judged on the simulator's state: ``judge(task, poses)`` (default
+    :func:`~.tasks.satisfied`), another object disturbed by ``knock(task, poses)`` (default
+    :func:`~.tasks.knocked`). ``base`` is the built table (closed here)."""
+    judge = judge or satisfied
+    knock = knock or knocked
     match = truth_matching(base)
     category = {o.id: o.category for o in objects}
     truth_cat = {aid: category[sid] for sid, aid in match.items()}
@@ -237,12 +241,12 @@ def _table_rows(table_seed: int, objects, task: Task, conditions: tuple[str, ...
                         if last:
                             final[c] = dict(poses)
                         else:
-                            knocks[c].append(bool(knocked(task, poses)))
+                            knocks[c].append(bool(knock(task, poses)))
                     if not last:
                         following.append((target, split_conds))
             branches = following
         return [_row(table_seed, c, objects, task, reports[c], match, truth_cat, labels0, c in parse_failed,
-                     c not in parse_failed and satisfied(task, final[c]), seconds[c], final[c], knocks[c])
+                     c not in parse_failed and judge(task, final[c]), seconds[c], final[c], knocks[c], knock)
                 for c in conditions]
     finally:
         for loop in opened:
@@ -250,24 +254,32 @@ def _table_rows(table_seed: int, objects, task: Task, conditions: tuple[str, ...
 
 
 def _row(table_seed, condition, objects, task, reports, match, truth_cat, labels0, parse_failed, success,
-         seconds, poses, knocks=()) -> dict:
+         seconds, poses, knocks=(), knock=knocked) -> dict:
     category = {o.id: o.category for o in objects}
     top = {sid: list(labels0.get(sid, {})) for sid in task.named}
+    # a place task that ends with the target off the table top, in the air (held), and whether the
+    # robot said why (an answer, a refused action, a put-down it reported)
+    holding = task.reference is not None and task.target in poses and poses[task.target][2] > LIFTED
+    said = any(r.answer is not None or any(not a["executed"] and a.get("reason") for a in r.actions)
+               for r in reports)
     return {
         "table_seed": table_seed, "condition": condition, "kind": task.kind, "objects": len(objects),
         "instructions": " | ".join(task.instructions), "success": bool(success),
-        "stage": None if success else _stage(task, reports, match, truth_cat, parse_failed, poses, knocks),
+        "stage": None if success else _stage(task, reports, match, truth_cat, parse_failed, poses, knocks, knock),
         "clarifications": sum(r.clarification is not None for r in reports),
         "seconds": round(seconds, 3),
         "top2": all(category[s] in top[s][:2] for s in task.named),
         "top1_wrong": any(not top[s] or top[s][0] != category[s] for s in task.named),
         "relabelled": ";".join(f"{a}:{v['before']}->{v['after']}" for r in reports for a, v in r.revised.items()
                                if v["before"] != v["after"]),
+        "ends_holding": bool(holding), "ends_holding_unexplained": bool(holding and not said),
+        "off_table": sum(p[2] < OFF_TABLE for p in poses.values()),
+        "attempts": sum(len(a.get("attempts", ())) or 1 for r in reports for a in r.actions if a["action"] == "pick"),
     }
 
 
 def _stage(task: Task, reports, match: dict[str, str], truth_cat: dict[str, str], parse_failed: bool,
-           poses: dict, knocks=()) -> str:
+           poses: dict, knocks=(), knock=knocked) -> str:
     """The first stage that went wrong, instruction by instruction (see the module docstring):
     ``disturbed`` as soon as an instruction's execution left another object off the table top
     (``knocks[k]``, :func:`~.tasks.knocked` after instruction ``k`` — a pick that knocks a pot over
@@ -297,35 +309,62 @@ def _stage(task: Task, reports, match: dict[str, str], truth_cat: dict[str, str]
                 return "grasp_failed" if a["action"] == "pick" else "place_failed"
         if k < len(knocks) and knocks[k]:
             return "disturbed"
-    if knocked(task, poses):
+    if knock(task, poses):
         return "disturbed"
     return "place_failed" if task.reference is not None else "grasp_failed"
 
 
-def rollout(table_seed: int, conditions: Iterable[str] = CONDITIONS, frames: int = 3) -> list[dict]:
+def rollout(table_seed: int, conditions: Iterable[str] = CONDITIONS, frames: int = 3,
+            tasks: str = "present") -> list[dict]:
     """Every condition on one table: one row each (a pure function of ``table_seed``). The task
-    names only objects in the camera's view of the built table (:func:`~.tasks.visible_ids`)."""
-    objects = bench_table(table_seed)
+    names only objects in the camera's view of the built table (:func:`~.tasks.visible_ids`).
+    ``tasks``: :data:`TASK_SETS` — ``present`` (:func:`~.tasks.bench_table`,
+    :func:`~.tasks.make_task`, :func:`~.tasks.satisfied`) or ``independent``
+    (:mod:`.independent`: a person's tasks on ``random_scene`` tables, judged by
+    :func:`~.independent.judge`, another object moved > 2 cm counting as disturbed)."""
+    if tasks not in TASK_SETS:
+        raise SimulationError(f"tasks: expected one of {', '.join(TASK_SETS)}, got {tasks!r}")
+    if tasks == "independent":
+        from . import independent as ind
+
+        objects = ind.independent_table(table_seed)
+    else:
+        objects = bench_table(table_seed)
     t0 = time.perf_counter()
     base = _build(table_seed, objects, frames)
     build_seconds = time.perf_counter() - t0
-    task = make_task(table_seed, objects, visible_ids(base.last_frame))
+    judge = knock = None
+    if tasks == "independent":
+        start = _poses(base)
+        task = ind.independent_task(table_seed, objects, visible_ids(base.last_frame))
+        judge = lambda task, poses: ind.judge(task, objects, start, poses)  # noqa: E731
+        knock = lambda task, poses: ind.moved_objects(task, start, poses)  # noqa: E731
+    else:
+        task = make_task(table_seed, objects, visible_ids(base.last_frame))
     if task is None:
         base.close()
         return []
-    return _table_rows(table_seed, objects, task, tuple(conditions), frames, base, build_seconds)
+    rows = _table_rows(table_seed, objects, task, tuple(conditions), frames, base, build_seconds, judge, knock)
+    if tasks != "present":
+        for r in rows:
+            r["tasks"] = tasks
+    return rows
 
 
-def _ray_rollout(table_seed: int, conditions: tuple[str, ...], frames: int) -> list[dict]:
-    return rollout(table_seed, conditions, frames)
+def _ray_rollout(table_seed: int, conditions: tuple[str, ...], frames: int, tasks: str = "present") -> list[dict]:
+    return rollout(table_seed, conditions, frames, tasks)
 
 
 def run_bench(tables: int = 300, seed: int = 0, workers: int = 1, address: str | None = None,
               conditions: tuple[str, ...] = CONDITIONS, frames: int = 3,
               progress: Callable[[int, int], None] | None = None,
-              on_rows: Callable[[int, list[dict]], None] | None = None, first: int = 0) -> list[dict]:
+              on_rows: Callable[[int, list[dict]], None] | None = None, first: int = 0,
+              tasks: str = "present") -> list[dict]:
     """All rows of a run, in table order. ``workers > 1`` or an ``address`` runs on Ray.
-    ``on_rows(k, rows)`` is called as each table's rows arrive (to keep partial results)."""
+    ``on_rows(k, rows)`` is called as each table's rows arrive (to keep partial results);
+    ``tasks`` picks the task set (:func:`rollout`)."""
+    if tasks not in TASK_SETS:
+        raise SimulationError(f"tasks: expected one of {', '.join(TASK_SETS)}, got {tasks!r}")
     if not 1 <= int(tables) <= MAX_TABLES:
         raise SimulationError(f"tables: {tables} is outside 1..{MAX_TABLES}")
     if not 1 <= int(workers) <= 256:
@@ -341,7 +380,7 @@ def run_bench(tables: int = 300, seed: int = 0, workers: int = 1, address: str |
     rows: list[dict] = []
     if workers == 1 and address is None:
         for k, s in enumerate(seeds):
-            table = rollout(s, conditions, frames)
+            table = rollout(s, conditions, frames, tasks)
             rows.extend(table)
             if on_rows:
                 on_rows(k, table)
@@ -364,7 +403,7 @@ def run_bench(tables: int = 300, seed: int = 0, workers: int = 1, address: str |
         # a worker process is replaced after 50 tables: its memory stays bounded whatever a
         # library keeps per table (the loop closes every physics client it opens)
         remote = ray.remote(num_cpus=1, max_calls=50)(_ray_rollout)
-        pending = {remote.remote(s, tuple(conditions), frames): k for k, s in enumerate(seeds)}
+        pending = {remote.remote(s, tuple(conditions), frames, tasks): k for k, s in enumerate(seeds)}
         results: dict[int, list[dict]] = {}
         while pending:
             done, _ = ray.wait(list(pending), num_returns=1)
@@ -402,6 +441,12 @@ def summarise(rows: list[dict], wall_seconds: float | None = None) -> dict:
             "success_top1_wrong": _rate([r for r in rs if r["top1_wrong"]]),
             "tasks_top1_wrong": sum(r["top1_wrong"] for r in rs),
             "by_kind": {k: _rate([r for r in rs if r["kind"] == k]) for k in sorted({r["kind"] for r in rs})},
+            # place tasks ending with the target held in the air (and of those, without a word why);
+            # objects below the table top at the end; pick attempts in all
+            "ends_holding": sum(bool(r.get("ends_holding")) for r in rs),
+            "ends_holding_unexplained": sum(bool(r.get("ends_holding_unexplained")) for r in rs),
+            "off_table": sum(int(r.get("off_table", 0)) for r in rs),
+            "pick_attempts": sum(int(r.get("attempts", 0)) for r in rs),
         }
     if wall_seconds is not None:
         out["wall_seconds"] = round(wall_seconds, 1)

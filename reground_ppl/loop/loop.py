@@ -79,6 +79,7 @@ class StepReport:
     answer: str | None = None
     actions: list[dict] = field(default_factory=list)
     revised: dict[str, dict] = field(default_factory=dict)  # anchor id → {before, after, posterior}
+    disturbed: list[str] = field(default_factory=list)  # anchors the arm moved, by the loop's own perception
     anchors: list[dict] = field(default_factory=list)
     held: str | None = None
     wall_seconds: float = 0.0
@@ -93,7 +94,7 @@ class StepReport:
         return {"instruction": self.instruction, "program": self.program, "relabel": self.relabel,
                 "grounding": self.grounding, "actions": self.actions, "clarification": self.clarification,
                 "answer": self.answer, "revised": self.revised, "anchors": self.anchors, "held": self.held,
-                "wall_seconds": round(self.wall_seconds, 3)}
+                "disturbed": self.disturbed, "wall_seconds": round(self.wall_seconds, 3)}
 
 
 def anchor_rows(scene: Scene) -> list[dict]:
@@ -153,6 +154,7 @@ class ClosedLoop:
         self.percepts: dict = {}  # anchor id → its latest Observation (footprint for grasps, pictures)
         self._frame_no = 0
         self._rest_z: dict[str, float] = {}  # a held anchor's centre height when it stood on the table
+        self._picked_from: dict[str, tuple] = {}  # … and where it stood (a put-down puts it back there)
         self._unparked = False  # the arm acted since it last parked
         self.belief_log: list[tuple] | None = None  # when a list: what execute did to the anchoring system
 
@@ -267,15 +269,29 @@ class ClosedLoop:
         import time
 
         start = time.perf_counter()
-        if report.answer is None:
-            for aid, v in report.revised.items():
+        acting = report.answer is None
+        grounding = report.grounding
+        if not acting and self.held is not None and _puts_held(report, self.held):
+            # told to put it somewhere, but a question is pending (or no referent): not held in the
+            # air until an answer comes — put down, saying so
+            why = "a question is pending" if report.clarification is not None else "I found no referent"
+            grounding = {"steps": [{"action": "put_down", "object": self.held, "why": why}]}
+            acting = True
+        if acting:
+            for aid, v in (report.revised.items() if report.answer is None else ()):
                 self.anchoring.revise(aid, v["posterior"])
             # the arm acts on the revised beliefs (a grasp is planned from the anchor's label too)
             scene = self.scene() if report.revised or getattr(report, "_scene", None) is None else report._scene
-            report.actions = self._act(report.grounding, scene, park=perceive)
+            before = {a.id: a.position for a in scene.anchors}
+            report.actions = self._act(grounding, scene, park=perceive)
             self._still()
             if perceive:
                 self.perceive()
+                from .recovery import disturbed, seen_at_spot
+
+                report.disturbed = disturbed(before, self.perceived_scene(),
+                                             {a["anchor"] for a in report.actions} | {self.held})
+                seen_at_spot(self, report.actions)
         report.held = self.held
         report.anchors = anchor_rows(self.perceived_scene())
         report.wall_seconds += time.perf_counter() - start
@@ -329,9 +345,14 @@ class ClosedLoop:
         self._unparked = False
 
     def _steps(self, grounding: dict, anchors: dict[str, Anchor], records: list[dict]) -> None:
+        from .recovery import put_down
+
         for step in grounding["steps"]:
             if step["action"] == "pick":
                 records.append(self._pick(step["target"], anchors))
+                continue
+            if step["action"] == "put_down":
+                records.append(put_down(self, step["object"], anchors, step["why"], _record))
                 continue
             obj = step["object"]
             if self.held != obj:
@@ -342,6 +363,9 @@ class ClosedLoop:
                 if self.held != obj:
                     break
             records.append(self._place(obj, step, anchors))
+            if self.held == obj and self.robot.holding:  # not placed: never left holding it in the air
+                why = f"the place {step.get('relation') or ''} was refused ({records[-1].get('reason')})"
+                records.append(put_down(self, obj, anchors, why, _record))
 
     def _others(self, anchors: dict[str, Anchor], *exclude: str) -> list[Anchor]:
         return [a for i, a in anchors.items() if i not in exclude and i != self.held]
@@ -357,29 +381,52 @@ class ClosedLoop:
         res = self.robot.pick(anchor, self._others(anchors, aid))
         self.t += float(res.seconds_simulated)
         if self.robot.holding:
-            self.held = aid
-            self._rest_z[aid] = float(anchor.position[2])
+            self._took(aid, anchor)
         self._unparked = True
+        if not self.robot.holding and res.reason == "missed":
+            from .recovery import retry_pick
+
+            return retry_pick(self, aid, anchors, _record(res, aid), _record)
         return _record(res, aid)
+
+    def _took(self, aid: str, anchor: Anchor) -> None:
+        self.held = aid
+        self._rest_z[aid] = float(anchor.position[2])
+        self._picked_from[aid] = tuple(float(v) for v in anchor.position)
 
     def _place(self, aid: str, step: dict, anchors: dict[str, Anchor]) -> dict:
         if step.get("position") is None:
             return _refused("place", aid, "no place position")
+        if self.robot._grasp is None:  # on the open fingers (a place's retreat lifted it): no grasp to place with
+            return _refused("place", aid, "it hangs on the open fingers")
         ref = anchors.get(step.get("reference"))
         if self._unparked:
             self._park()
         res = self.robot.place(tuple(float(v) for v in step["position"]), self._others(anchors, aid),
                                relation=step.get("relation"), reference=ref)
         self.t += float(res.seconds_simulated)
-        if not self.robot.holding:
-            spot = res.detail.get("place_position") or res.detail.get("spot") or step["position"]
-            z = self._rest_z.get(aid, float(anchors[aid].position[2]))
-            self._note("reset", aid, (float(spot[0]), float(spot[1]), z), self.t)
-            if aid in self.anchoring.anchors:
-                _reset_tracker(self.anchoring.anchors[aid], (float(spot[0]), float(spot[1]), z), self.t)
-            self.held = None
+        self._released(aid, res, step["position"], anchors)
         self._unparked = True
+        if res.executed:
+            from .recovery import fingers_empty
+
+            return fingers_empty(self, aid, _record(res, aid))
+        if not res.executed and res.reason in ("blocked", "unreachable") and self.robot.holding:
+            from .recovery import place_elsewhere
+
+            return place_elsewhere(self, aid, step, anchors, _record(res, aid), _record)
         return _record(res, aid)
+
+    def _released(self, aid: str, res, commanded, anchors: dict[str, Anchor]) -> None:
+        """After a place: where the fingers let go, the anchor's tracker is set to the spot."""
+        if self.robot.holding:
+            return
+        spot = res.detail.get("place_position") or res.detail.get("spot") or commanded
+        z = self._rest_z.get(aid, float(anchors[aid].position[2]))
+        self._note("reset", aid, (float(spot[0]), float(spot[1]), z), self.t)
+        if aid in self.anchoring.anchors:
+            _reset_tracker(self.anchoring.anchors[aid], (float(spot[0]), float(spot[1]), z), self.t)
+        self.held = None
 
 
 def _hold_still(anchoring: AnchoringSystem, held: str | None) -> None:
@@ -426,6 +473,13 @@ def _record(res, aid: str) -> dict:
 
 def _refused(action: str, aid: str | None, reason: str) -> dict:
     return {"action": action, "anchor": aid, "executed": False, "reason": reason, "seconds_simulated": 0.0}
+
+
+def _puts_held(report: StepReport, held: str) -> bool:
+    """Whether the instruction puts the held object somewhere ("put it …", or it by name)."""
+    if "](it," in (report.program or ""):
+        return True
+    return any(s.get("action") == "place" and s.get("object") == held for s in (report.grounding or {}).get("steps", []))
 
 
 def _no_referent(grounding: dict | None) -> str:

@@ -1,0 +1,172 @@
+"""Issue 21: the loop's recoveries (another spot, putting down, retrying a missed grasp) and the
+independent task generator. The planners are pure and checked against the place's own relation
+rule; the physics tests are tables where the recovery is needed."""
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from reground_ppl.action.place import Disc, satisfies
+from reground_ppl.action.recover import MAX_ALTERNATIVES, place_alternatives, put_down_points
+from reground_ppl.frame import DEFAULT_WORKSPACE as WS
+
+RELS = ("left of", "right of", "behind", "in front of", "next to")
+
+
+@settings(max_examples=60, deadline=None)
+@given(rx=st.floats(0.05, 0.75), ry=st.floats(-0.35, 0.35), rel=st.sampled_from(RELS),
+       dx=st.floats(-0.2, 0.2), dy=st.floats(-0.2, 0.2))
+def test_alternative_spots_keep_the_relation_inside_the_table(rx, ry, rel, dx, dy):
+    ref = Disc(rx, ry, 0.04)
+    commanded = (min(max(rx + dx, 0.0), 0.8), min(max(ry + dy, -0.4), 0.4), 0.1)
+    plan = place_alternatives(commanded, rel, ref)
+    assert len(plan) <= MAX_ALTERNATIVES and len(plan.why) == len(plan)
+    dists = [math.hypot(p[0] - commanded[0], p[1] - commanded[1]) for p in plan.points]
+    assert dists == sorted(dists)
+    for k, p in enumerate(plan.points):
+        assert satisfies(p[:2], rel, ref, commanded)  # the place's own rule, with its margin
+        assert WS.x[0] < p[0] < WS.x[1] and WS.y[0] < p[1] < WS.y[1] and p[2] == commanded[2]
+        assert math.hypot(p[0] - commanded[0], p[1] - commanded[1]) >= 0.04 - 1e-9
+        assert all(math.hypot(p[0] - q[0], p[1] - q[1]) >= 0.04 - 1e-9 for q in plan.points[:k])
+
+
+def test_alternatives_reach_out_to_the_relation_limit():
+    plan = place_alternatives((0.4, 0.1, 0.1), "left of", Disc(0.4, 0.0, 0.04), limit=40)
+    along = [p[1] for p in plan.points]
+    assert max(along) > 0.2  # farther out, to the band's 23.5 cm
+    assert any(abs(p[0] - 0.4) > 0.03 for p in plan.points)  # and to the sides within the wedge
+    assert place_alternatives((0.4, 0.1, 0.1), None, None).points == ()
+
+
+def test_put_down_goes_back_where_it_was_picked_first():
+    plan = put_down_points((0.3, -0.1, 0.04), here=(0.7, 0.0, 0.3))
+    assert plan.points[0] == (0.3, -0.1, 0.04) and plan.why[0] == "picked from"
+    assert plan.relation is None and len(plan) == 6
+    d = [round(math.hypot(p[0] - 0.3, p[1] + 0.1), 3) for p in plan.points]
+    assert d == sorted(d)
+    assert all(math.hypot(a[0] - b[0], a[1] - b[1]) >= 0.1 - 1e-9
+               for i, a in enumerate(plan.points) for b in plan.points[:i])
+
+
+# --- the independent generator ---------------------------------------------------------------
+
+def test_independent_tasks_name_pickable_objects_and_places_not_already_so():
+    from reground_ppl.loop.independent import (RELATIONS, holds, independent_table, independent_task, narrowest,
+                                               pickable)
+
+    kinds = set()
+    for seed in range(40):
+        objects = independent_table(seed)
+        task = independent_task(seed, objects)
+        assert task == independent_task(seed, independent_table(seed))  # seeded
+        if task is None:
+            continue
+        kinds.add(task.kind)
+        by = {o.id: o for o in objects}
+        t = by[task.target]
+        assert pickable(t) and t.category != "plate"
+        assert narrowest(t.geometry.corners()) <= 0.076 or t.geometry.shell is not None or t.category == "bottle"
+        if task.reference is not None:
+            r = by[task.reference]
+            assert task.relation in RELATIONS
+            from reground_ppl.loop.independent import _radius
+
+            assert not holds(task.relation, (t.x, t.y), (r.x, r.y), _radius(t), _radius(r))
+    assert kinds == {"pick", "relational_pick", "pick_place", "put"}
+
+
+def test_pickable_is_physical():
+    from reground_ppl.loop.independent import pickable
+    from reground_ppl.perception.sim import make_object
+
+    rng = np.random.default_rng(0)
+    assert not pickable(make_object("a", "plate", rng))
+    assert pickable(make_object("b", "bottle", rng, size="big"))  # its neck
+    assert pickable(make_object("c", "bowl", rng, size="big"))  # its rim
+    assert pickable(make_object("d", "block", rng))
+    assert not pickable(make_object("e", "jar", rng, size="big"))  # 12 cm, no rim, no neck
+
+
+def test_the_independent_judge():
+    from reground_ppl.loop.independent import independent_table, judge
+    from reground_ppl.loop.tasks import Task
+
+    objects = independent_table(1)[:3]
+    a, b, c = objects
+    start = {o.id: (o.x, o.y, 0.0, 0.0) for o in objects}
+    task = Task(1, "put", ("put it",), a.id, b.id, "left of")
+    from reground_ppl.loop.independent import _radius
+
+    gap = _radius(a) + _radius(b) + 0.04
+    there = dict(start, **{a.id: (b.x, b.y + gap, 0.0, 0.0)})
+    assert judge(task, objects, start, there)
+    assert not judge(task, objects, start, dict(there, **{a.id: (b.x, b.y + gap, 0.2, 0.0)}))  # held up
+    assert not judge(task, objects, start, dict(there, **{a.id: (b.x, b.y - gap, 0.0, 0.0)}))  # right of it
+    assert not judge(task, objects, start, dict(there, **{c.id: (c.x + 0.025, c.y, 0.0, 0.0)}))  # pushed 2.5 cm
+    assert judge(task, objects, start, dict(there, **{c.id: (c.x + 0.015, c.y, 0.0, 0.0)}))
+    pick = Task(1, "pick", ("pick up",), a.id)
+    assert judge(pick, objects, start, dict(start, **{a.id: (a.x, a.y, 0.1, 0.0)}))
+    assert not judge(pick, objects, start, start)
+
+
+def test_bench_rejects_an_unknown_task_set():
+    from reground_ppl.errors import SimulationError
+    from reground_ppl.loop.bench import rollout, run_bench
+
+    with pytest.raises(SimulationError, match="tasks"):
+        rollout(0, ("oracle",), tasks="mine")
+    with pytest.raises(SimulationError, match="tasks"):
+        run_bench(1, tasks="mine")
+
+
+def test_cli_rejects_an_unknown_task_set(capsys):
+    from reground_ppl.cli import main
+
+    with pytest.raises(SystemExit) as exc:
+        main(["bench", "loop", "--tables", "1", "--tasks", "mine"])
+    assert exc.value.code == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err[-1].startswith("error:") and "--tasks" in err[-1]
+
+
+# --- physics ---------------------------------------------------------------------------------
+
+from tests.test_loop import _loop, resources  # noqa: E402,F401  (the module's fixture)
+
+
+def test_a_refused_place_puts_the_object_back_and_says_so(resources):
+    """Table 918 (issue 21): every spot left of the orange is refused (a 14 cm mug beside a bowl);
+    the mug went back where it was picked up instead of hanging in the air."""
+    from reground_ppl.perception.sim import random_scene
+
+    loop = _loop(random_scene(918, 6), 918, resources)
+    with loop:
+        loop.tell("pick up the mug")
+        picked = loop._picked_from["mug-1"]
+        r = loop.tell("put it left of the orange")
+        mug = loop.world.pose4("sim-4")
+    place, down = r.actions
+    assert place["action"] == "place" and not place["executed"] and place["reason"] == "blocked"
+    assert len(place["attempts"]) > 1 and place["attempts"][0]["try"] == "commanded"
+    assert down["action"] == "put_down" and down["executed"] and down["put_down"] == "picked from"
+    assert "refused" in down["reason"] and down["said"].startswith("I put it down")
+    assert r.held is None and loop.held is None and not loop.robot.holding
+    assert abs(mug[2]) < 0.02 and math.hypot(mug[0] - picked[0], mug[1] - picked[1]) < 0.04
+
+
+def test_a_question_while_holding_puts_the_object_down(resources):
+    from tests.test_loop import twin_mugs
+
+    loop = _loop(twin_mugs(), 3, resources)
+    with loop:
+        loop.tell("pick up the bowl")
+        assert loop.held is not None
+        r = loop.tell("put it in front of the mug")
+        bowl = loop.world.pose4("sim-3")
+    assert r.clarification is not None
+    assert [a["action"] for a in r.actions] == ["put_down"] and r.actions[0]["executed"]
+    assert r.actions[0]["reason"] == "a question is pending"
+    assert r.held is None and abs(bowl[2]) < 0.02
