@@ -342,8 +342,11 @@ def plan_grasp(fp: Footprint, label: str, opening: float = 0.08, clearance: floa
         # sight, which the camera sees whole: close along y (closing direction yaw − π/2 = −π/2)
         return Grasp((fp.x, fp.y, z_body), _wrap_yaw(0.0, prefer_yaw), fp.across,
                      min(opening, fp.across + 0.03), "across")
-    if label not in VESSELS + NECKED and tight is not None and body_width + 2 * tight <= opening:
-        # the last resort before "too wide": a body grasp with less room a side (issue 21: at 8 mm a
-        # 6.6 cm can was refused by the 8 cm hand; measured in docs/benchmarks/loop.md)
-        return Grasp((fp.x, fp.y, z_body), _wrap_yaw(fp.theta, prefer_yaw), fp.short, opening, "body")
+    if label not in VESSELS + NECKED and tight is not None:
+        # the last resort before "too wide": less room a side (issue 21: at 8 mm a 6.6 cm can was
+        # refused by the 8 cm hand; measured in docs/benchmarks/loop.md) — the body, else across
+        if body_width + 2 * tight <= opening:
+            return Grasp((fp.x, fp.y, z_body), _wrap_yaw(fp.theta, prefer_yaw), fp.short, opening, "body")
+        if 0.0 < fp.across and fp.across + 2 * tight <= opening:
+            return Grasp((fp.x, fp.y, z_body), _wrap_yaw(0.0, prefer_yaw), fp.across, opening, "across")
     return "too wide"

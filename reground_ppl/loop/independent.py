@@ -25,9 +25,9 @@ For ``t`` REL ``r`` with unit axis ``u``, offset ``d = t − r`` (centres, metre
 .. math:: \text{holds} \iff s > 0,\ c \le s,\ -0.01 \le g \le 0.15
 
 (on that side rather than another, and near it rather than across the table); "next to" holds for
-``-0.01 ≤ g ≤ 0.10``. *Clearly* (a place spot, a relational pick's target) asks ``c ≤ 0.6 s`` and
-``0.01 ≤ g ≤ 0.12``; *clearly not* (a relational pick's rival) ``s ≤ 0`` or ``c ≥ 1.5 s`` or ``g >
-0.30``.
+``-0.01 ≤ g ≤ 0.08``. *Clearly* (a place spot, a relational pick's target) asks ``c ≤ 0.6 s`` and
+``0.01 ≤ g ≤ 0.12`` (next to: ``0.01 ≤ g ≤ 0.04``); *clearly not* (a relational pick's rival) ``s ≤
+0`` or ``c ≥ 1.5 s`` or ``g > 0.30`` (next to: ``g > 0.20``).
 
 **Kinds**: ``pick`` ("pick up the X" and other verbs), ``relational_pick`` ("grab the X left of
 the Y", every other X clearly not so), ``pick_place`` ("pick up the X", "put it REL the Y"),
@@ -114,19 +114,23 @@ def holds(rel: str, t, r, rt: float, rr: float) -> bool:
     """Whether ``t`` (xy, footprint radius ``rt``) stands ``rel`` ``r`` as a person judges it."""
     s, c, g = _parts(rel, t, r, rt, rr)
     if rel not in AXES:
-        return -0.01 <= g <= 0.10
+        return -0.01 <= g <= 0.08
     return s > 0 and c <= s and -0.01 <= g <= 0.15
 
 
 def clearly(rel: str, t, r, rt: float, rr: float) -> bool:
     """The relation without doubt (a place spot, a relational pick's target)."""
     s, c, g = _parts(rel, t, r, rt, rr)
-    return (rel not in AXES or (s > 0 and c <= 0.6 * s)) and 0.01 <= g <= 0.12
+    if rel not in AXES:
+        return 0.01 <= g <= 0.04
+    return s > 0 and c <= 0.6 * s and 0.01 <= g <= 0.12
 
 
 def clearly_not(rel: str, t, r, rt: float, rr: float) -> bool:
     s, c, g = _parts(rel, t, r, rt, rr)
-    return g > 0.30 or (rel in AXES and (s <= 0 or c >= 1.5 * s))
+    if rel not in AXES:
+        return g > 0.20
+    return g > 0.30 or s <= 0 or c >= 1.5 * s
 
 
 def _spot_exists(rel: str, target: SimObject, ref: SimObject, objects: list[SimObject]) -> bool:

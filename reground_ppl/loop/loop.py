@@ -51,6 +51,7 @@ Labeller = Callable[["ClosedLoop", Scene], Scene]
 # (The arm's own folded posture, 1.13 m up under the hanging base, leaves the place's transfer
 # height out of reach.)
 PARK_POSITION = (0.90, 0.0, 0.30)
+TIGHT_CLEARANCE = 0.003  # m a side: the loop's last-resort body grasp (ArmConfig.tight_clearance)
 
 
 @lru_cache(maxsize=1)
@@ -64,7 +65,9 @@ def arm_config():
     res = kin.ik(top_down(PARK_POSITION, 0.0))
     if not res.reachable:
         raise SimulationError(f"park: {PARK_POSITION} is out of the arm's reach ({res.position_error:.4f} m)")
-    return replace(base, park=tuple(float(v) for v in res.q))
+    # a body grasp with 3 mm a side where every other grasp is refused: 21 of 21 such grasps of 6.2–7.8 cm
+    # wide cans, jars, boxes, balls and fruit lifted (docs/benchmarks/loop.md); 8 mm refused a 6.6 cm can
+    return replace(base, park=tuple(float(v) for v in res.q), tight_clearance=TIGHT_CLEARANCE)
 
 
 @dataclass
