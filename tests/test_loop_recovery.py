@@ -170,3 +170,47 @@ def test_a_question_while_holding_puts_the_object_down(resources):
     assert [a["action"] for a in r.actions] == ["put_down"] and r.actions[0]["executed"]
     assert r.actions[0]["reason"] == "a question is pending"
     assert r.held is None and abs(bowl[2]) < 0.02
+
+
+def test_the_tight_grasp_is_only_a_last_resort():
+    from reground_ppl.action.grasp import Footprint, plan_grasp
+
+    can = Footprint(0.3, 0.1, 0.0, 0.072, 0.072, 0.11, front=0.26, front_width=0.07, round_=True, across=0.072)
+    assert plan_grasp(can, "can") == "too wide"  # 8 mm a side: 7.2 + 1.6 > 8 cm
+    g = plan_grasp(can, "can", tight=0.003)
+    assert g.kind == "body" and g.width == pytest.approx(0.072) and g.opening == pytest.approx(0.08)
+    assert plan_grasp(can, "can", tight=0.005) == "too wide"  # 7.2 + 1.0 > 8
+    duck = Footprint(0.3, 0.1, 0.0, 0.082, 0.082, 0.07, front=0.26, front_width=0.07, round_=True, across=0.07)
+    assert plan_grasp(duck, "toy", tight=0.003).kind == "across"
+    narrow = Footprint(0.3, 0.1, 0.4, 0.09, 0.05, 0.06, front=0.28, front_width=0.05)
+    assert plan_grasp(narrow, "box", tight=0.003) == plan_grasp(narrow, "box")  # nothing changes where a grasp was
+    pot = Footprint(0.3, 0.1, 0.0, 0.072, 0.072, 0.1, front=0.26, front_width=0.07, round_=True, across=0.072)
+    assert plan_grasp(pot, "pot", tight=0.003).kind == "rim"  # vessels keep their measured rim grasp
+
+
+def test_a_missed_grasp_is_retried_from_a_fresh_look(resources):
+    """A lone 7.7 cm can (inference/grasp_width.py, object 48) at the 3 mm last-resort clearance: the
+    first grasp closes on nothing; the loop parks, looks again, and the second grasp lifts it."""
+    from dataclasses import replace
+
+    from reground_ppl.action import Robot
+    from reground_ppl.loop.loop import ClosedLoop, arm_config
+    from reground_ppl.perception.sim import World, make_object
+
+    rng = np.random.default_rng([48, 77])
+    can = make_object("sim-1", str(rng.choice(("can", "cup", "jar", "ball", "apple", "orange", "toy", "box", "book"))),
+                      rng)
+    can = replace(can, x=float(rng.uniform(0.15, 0.65)), y=float(rng.uniform(-0.25, 0.25)))
+    assert can.category == "can"
+    perceiver, grounder = resources
+    world = World(perceiver.camera, noise_seed=48)
+    world.add(can)
+    world.settle()
+    loop = ClosedLoop(world, Robot(world, arm_config(), seed=48), perceiver, grounder, seed=48)
+    with loop:
+        loop.perceive()
+        r = loop.tell("pick up the can")
+        z = world.pose4("sim-1")[2]
+    (pick,) = r.actions
+    assert [a["reason"] for a in pick["attempts"]] == ["missed", None]
+    assert pick["executed"] and r.held == "can-1" and z > 0.02 and r.disturbed == []
