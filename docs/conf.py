@@ -43,7 +43,7 @@ root_doc = "index"
 
 # notebooks: shown exactly as committed (tests/test_notebooks.py re-executes them)
 nb_execution_mode = "off"
-nb_output_stderr = "show"
+nb_output_stderr = "remove"  # pybullet prints its build time on stderr
 nb_merge_streams = True
 myst_enable_extensions = ["dollarmath", "colon_fence", "deflist"]
 myst_heading_anchors = 3
