@@ -139,7 +139,9 @@ def _page(info: ModuleInfo) -> str:
     for name, directive in info.documented:
         lines += [f".. {directive}:: {info.name}.{name}"]
         if directive == "autoclass":
-            lines += ["   :members:", "   :show-inheritance:"]
+            lines += ["   :members:"]
+            if getattr(mod, name).__bases__ != (object,):  # "Bases: object" says nothing
+                lines += ["   :show-inheritance:"]
         elif directive == "autodata" and not _short_value(getattr(mod, name)):
             lines += ["   :no-value:"]
         lines += [""]
@@ -170,14 +172,8 @@ def _no_type_docstring(app, what, name, obj, options, lines) -> None:
             lines.clear()
 
 
-def _no_object_base(app, name, obj, options, bases) -> None:
-    """Leave out "Bases: object": every class has it."""
-    bases[:] = [b for b in bases if b is not object]
-
-
 def setup(app):
     """Register the page writer to run before Sphinx reads the sources."""
     app.connect("builder-inited", _generate)
     app.connect("autodoc-process-docstring", _no_type_docstring)
-    app.connect("autodoc-process-bases", _no_object_base)
     return {"parallel_read_safe": True, "parallel_write_safe": True}
