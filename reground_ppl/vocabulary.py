@@ -1,7 +1,11 @@
 """The vocabulary: nouns, adjectives, prepositions and verbs, loaded from ``data/vocabulary.json``.
 
 That data file is the single source of truth; nothing else lists words. Its order fixes the grid's
-channels: the 102 nouns first, then the 26 adjectives (``C = 128``). To add a word, add an entry (or
+channels: the 102 nouns first (the 101 categories of the anchoring system and the generic
+"object"), then the 26 adjectives (``C = 128``). Nouns marked ``"grid": false`` — the 26 objects and
+fixtures LIBERO's instructions name, and the table — have no channel yet (:attr:`Vocabulary.extra_nouns`):
+the parser reads them, the grounder says it cannot ground them. Descriptors (makers, materials),
+superlatives and ordinals only reach the parser. To add a word, add an entry (or
 an alias) to the file; the parser, the grid and the synthetic data pick it up, and the grounder's
 weights (keyed by :attr:`Vocabulary.digest`) must be retrained.
 """
@@ -16,7 +20,7 @@ from importlib import resources
 
 from .errors import VocabularyError
 
-__all__ = ["Noun", "Adjective", "Preposition", "Vocabulary", "load_vocabulary", "vocabulary"]
+__all__ = ["Noun", "Adjective", "Preposition", "Descriptor", "Superlative", "Ordinal", "Vocabulary", "load_vocabulary", "vocabulary"]
 
 
 @dataclass(frozen=True)
@@ -27,6 +31,9 @@ class Noun:
     aliases: tuple[str, ...] = ()
     wordnet: str | None = None
     generic: bool = False  # "object": true of every anchor
+    container: bool = False  # "from X" reads as "in X" (else "on X")
+    place: bool = False  # names the table (the workspace) itself, never an anchor's label
+    grid: bool = True  # has a grid channel (False: the parser reads it, the grounder is not trained for it)
 
 
 @dataclass(frozen=True)
@@ -54,6 +61,39 @@ class Preposition:
     aliases: tuple[str, ...] = ()
 
 
+@dataclass(frozen=True)
+class Descriptor:
+    """A maker or material word of an object's name ("akita", "wooden"): accepted in a noun
+    phrase, no grid channel (perception does not observe it), never part of a program."""
+
+    name: str
+    aliases: tuple[str, ...] = ()
+    note: str = ""
+
+
+@dataclass(frozen=True)
+class Superlative:
+    """A selector word: which of an expression's referents is meant. ``kind``: ``axis`` (the
+    extreme along ``direction`` in the table frame: leftmost +y, frontmost −x, topmost +z),
+    ``middle`` (the median of a row), ``distance`` (to a reference, ``direction[2]`` −1 closest,
+    +1 farthest) or ``size`` (+1 biggest, −1 smallest)."""
+
+    name: str
+    kind: str
+    direction: tuple[int, int, int]
+    aliases: tuple[str, ...] = ()
+
+
+@dataclass(frozen=True)
+class Ordinal:
+    """An ordinal word and its rank (``last`` = −1: the first from the other end)."""
+
+    name: str
+    rank: int
+    aliases: tuple[str, ...] = ()
+
+
+SUPERLATIVE_KINDS = ("axis", "middle", "distance", "size")
 PREPOSITION_KINDS = ("direction", "adjacent", "proximity", "distance", "support", "vertical", "containment")
 ADJECTIVE_KINDS = ("colour", "size", "shape")
 
@@ -67,6 +107,10 @@ class Vocabulary:
     prepositions: tuple[Preposition, ...]
     verbs: tuple[tuple[str, tuple[str, ...]], ...]  # (action, verb phrases)
     digest: str  # sha256 of the channel layout and prepositions: keys trained weights to this vocabulary
+    descriptors: tuple[Descriptor, ...] = ()
+    extra_nouns: tuple[Noun, ...] = ()  # nouns without a grid channel (``grid: false``)
+    superlatives: tuple[Superlative, ...] = ()
+    ordinals: tuple[Ordinal, ...] = ()
 
     # --- indices -------------------------------------------------------------------------
     @property
@@ -86,8 +130,20 @@ class Vocabulary:
 
     @property
     def categories(self) -> tuple[str, ...]:
-        """The labels a perception may give an anchor: every noun but the generic one."""
-        return tuple(n.name for n in self.nouns if not n.generic)
+        """The labels a perception may give an anchor: every noun but the generic one and the table."""
+        return tuple(n.name for n in self.nouns if not n.generic and not n.place)
+
+    @property
+    def all_nouns(self) -> tuple[Noun, ...]:
+        """The grid's nouns, then those without a channel (what the parser reads)."""
+        return self.nouns + self.extra_nouns
+
+    def noun(self, name: str) -> Noun:
+        """The entry of a canonical noun (with or without a grid channel)."""
+        for n in self.all_nouns:
+            if n.name == name:
+                return n
+        raise VocabularyError(f"unknown noun {name!r}: not in the vocabulary")
 
     @property
     def n_channels(self) -> int:
@@ -167,6 +223,37 @@ class Vocabulary:
         """Every accepted adjective spelling → its canonical adjective."""
         return dict(_lookup(self)["adjective"])
 
+    def descriptor_phrases(self) -> dict[str, str]:
+        """Every spelling of a descriptor (maker, material) → its canonical name."""
+        return dict(_lookup(self)["descriptor"])
+
+    def superlative_phrases(self) -> dict[str, str]:
+        """Every spelling of a superlative ("far left", "closest to you") → its canonical name."""
+        return dict(_lookup(self)["superlative"])
+
+    def ordinal_phrases(self) -> dict[str, str]:
+        """Every spelling of an ordinal ("2nd") → its canonical name."""
+        return dict(_lookup(self)["ordinal"])
+
+    @property
+    def superlative_names(self) -> tuple[str, ...]:
+        """The canonical superlatives, in file order."""
+        return tuple(s.name for s in self.superlatives)
+
+    def superlative(self, name: str) -> Superlative:
+        """The entry of a canonical superlative."""
+        for s in self.superlatives:
+            if s.name == name:
+                return s
+        raise VocabularyError(f"unknown superlative {name!r}")
+
+    def ordinal(self, name: str) -> Ordinal:
+        """The entry of a canonical ordinal."""
+        for o in self.ordinals:
+            if o.name == name:
+                return o
+        raise VocabularyError(f"unknown ordinal {name!r}")
+
 
 def _norm(text: str) -> str:
     return " ".join(text.lower().replace("_", " ").split())
@@ -174,8 +261,10 @@ def _norm(text: str) -> str:
 
 @lru_cache(maxsize=8)
 def _lookup(v: Vocabulary) -> dict[str, dict[str, str]]:
-    out: dict[str, dict[str, str]] = {"noun": {}, "adjective": {}, "preposition": {}}
-    for kind, entries in (("noun", v.nouns), ("adjective", v.adjectives), ("preposition", v.prepositions)):
+    out: dict[str, dict[str, str]] = {k: {} for k in ("noun", "adjective", "preposition", "descriptor",
+                                                      "superlative", "ordinal")}
+    for kind, entries in (("noun", v.all_nouns), ("adjective", v.adjectives), ("preposition", v.prepositions),
+                          ("descriptor", v.descriptors), ("superlative", v.superlatives), ("ordinal", v.ordinals)):
         table = out[kind]
         for e in entries:
             for spelling in (e.name, *e.aliases):
@@ -188,10 +277,18 @@ def _lookup(v: Vocabulary) -> dict[str, dict[str, str]]:
 
 def _parse(doc: dict, digest: str) -> Vocabulary:
     try:
-        nouns = tuple(
-            Noun(n["name"], tuple(n.get("aliases", ())), n.get("wordnet"), bool(n.get("generic", False)))
+        every = tuple(
+            Noun(n["name"], tuple(n.get("aliases", ())), n.get("wordnet"), bool(n.get("generic", False)),
+                 bool(n.get("container", False)), bool(n.get("place", False)), bool(n.get("grid", True)))
             for n in doc["nouns"]
         )
+        nouns = tuple(n for n in every if n.grid)
+        extra_nouns = tuple(n for n in every if not n.grid)
+        descriptors = tuple(Descriptor(e["name"], tuple(e.get("aliases", ())), str(e.get("note", "")))
+                            for e in doc.get("descriptors", ()))
+        superlatives = tuple(Superlative(e["name"], e["kind"], tuple(int(x) for x in e["direction"]),
+                                         tuple(e.get("aliases", ()))) for e in doc.get("superlatives", ()))
+        ordinals = tuple(Ordinal(e["name"], int(e["rank"]), tuple(e.get("aliases", ()))) for e in doc.get("ordinals", ()))
         adjectives = tuple(
             Adjective(a["name"], a["kind"], tuple(a.get("aliases", ())), a.get("group")) for a in doc["adjectives"]
         )
@@ -202,21 +299,25 @@ def _parse(doc: dict, digest: str) -> Vocabulary:
         verbs = tuple((k, tuple(v)) for k, v in doc["verbs"].items())
     except (KeyError, TypeError, ValueError, AttributeError) as exc:
         raise VocabularyError(f"malformed ({type(exc).__name__}: {str(exc)[:60]})") from None
-    words = [w for e in (*nouns, *adjectives, *prepositions) for w in (e.name, *e.aliases)]
+    words = [w for e in (*nouns, *extra_nouns, *adjectives, *prepositions, *descriptors, *superlatives, *ordinals)
+             for w in (e.name, *e.aliases)]
     words += [k for k, _ in verbs] + [w for _, v in verbs for w in v]
     if not all(isinstance(w, str) and w.strip() for w in words):
         raise VocabularyError("every name, alias and verb must be a non-empty string")
-    for kind, names in (("noun", [n.name for n in nouns]), ("adjective", [a.name for a in adjectives]),
+    for kind, names in (("noun", [n.name for n in (*nouns, *extra_nouns)]), ("adjective", [a.name for a in adjectives]),
                         ("preposition", [p.name for p in prepositions])):
         if len(set(names)) != len(names):
             raise VocabularyError(f"vocabulary: a {kind} is listed twice")
     for a in adjectives:
         if a.kind not in ADJECTIVE_KINDS:
             raise VocabularyError(f"vocabulary: adjective {a.name!r} has unknown kind {a.kind!r}")
+    for e in superlatives:
+        if e.kind not in SUPERLATIVE_KINDS:
+            raise VocabularyError(f"vocabulary: superlative {e.name!r} has unknown kind {e.kind!r}")
     for p in prepositions:
         if p.kind not in PREPOSITION_KINDS:
             raise VocabularyError(f"vocabulary: preposition {p.name!r} has unknown kind {p.kind!r}")
-    v = Vocabulary(nouns, adjectives, prepositions, verbs, digest)
+    v = Vocabulary(nouns, adjectives, prepositions, verbs, digest, descriptors, extra_nouns, superlatives, ordinals)
     _lookup(v)  # fail early on clashing aliases
     return v
 
@@ -248,7 +349,7 @@ def _digest(v: Vocabulary) -> str:
     """Hash of what trained weights depend on: the channel order (nouns, adjectives and their size
     groups) and the prepositions with their meaning. Aliases and verbs only touch the parser."""
     key = {
-        "nouns": [[n.name, n.generic] for n in v.nouns],
+        "nouns": [[n.name, n.generic] + (["place"] if n.place else []) for n in v.nouns],
         "adjectives": [[a.name, a.kind, a.group] for a in v.adjectives],
         "prepositions": [[p.name, p.kind, list(p.direction)] for p in v.prepositions],
     }

@@ -62,7 +62,8 @@ BAD = [
     ["parse", "pick up " + "the red mug " * 50],
     ["parse", "pick up the ball left of"],
     ["parse", "pick up the ball left of", "--json"],
-    ["parse", "move the ball to the plate", "--json"],
+    ["parse", "move the ball to the", "--json"],
+    ["parse", "pick up the bowl between the plate", "--json"],
     ["parse"],  # no instruction: a usage error, also exit 2
 ]
 

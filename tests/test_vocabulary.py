@@ -13,11 +13,21 @@ REQUIRED_PREPS = ["left of", "right of", "in front of", "behind", "next to", "ne
                   "on", "on top of", "above", "under", "below", "far from", "in"]
 
 
+def _libero_nouns():
+    doc = json.loads((Path(__file__).parents[1] / "reground_ppl" / "data" / "vocabulary.json").read_text())
+    return [type("N", (), {"name": n["name"], "wordnet": n.get("wordnet")}) for n in doc["nouns"]
+            if n.get("source") == "libero"]
+
+
 def test_sizes_match_the_paper():
+    """The paper's 101 categories (+ the generic noun), 26 adjectives and 27 prepositions on the grid;
+    LIBERO's 26 objects and fixtures and the table (a place, not a label) without a channel yet."""
     v = vocabulary()
     assert (len(v.nouns), len(v.adjectives), len(v.prepositions)) == (102, 26, 27)
     assert v.n_channels == 128
     assert len(v.categories) == 101
+    assert len(v.extra_nouns) == 27 and [n.name for n in v.extra_nouns if n.place] == ["table"]
+    assert v.canonical_noun("ketchup") == "ketchup" and v.noun("basket").container
 
 
 def test_nouns_are_the_anchoring_categories():
@@ -25,7 +35,9 @@ def test_nouns_are_the_anchoring_categories():
     names = set(v.noun_names)
     if REF.exists():
         ref = [l.split()[1] for l in REF.read_text().splitlines() if l.strip() and not l.startswith("#")]
+        libero = {n.name for n in _libero_nouns()}
         assert {("spatula" if r == "spatual" else r) for r in ref} == set(v.categories)
+        assert len(libero) == 26 and not libero & set(ref) and libero < {n.name for n in v.extra_nouns}
     assert "object" in names and v.canonical_noun("thing") == "object" and v.canonical_noun("item") == "object"
     assert v.canonical_noun("spatual") == "spatula"
 

@@ -19,8 +19,18 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def _ref(ref) -> str:
     words = " ".join([*ref.adjectives, ref.noun.replace("_", " ")])
-    rels = " and ".join(f"{r.preposition} {_ref(r.object)}" for r in ref.relations)
-    return f"the {words}" + (f" [{rels}]" if rels else "")
+    if ref.count is not None:
+        words = f"{ref.count} × {words}"
+    if ref.selector is not None:
+        rank = "" if ref.selector.rank == 1 else f" #{ref.selector.rank}"
+        of = "" if ref.selector.reference is None else f" to {_ref(ref.selector.reference)}"
+        words = f"{ref.selector.word}{rank}{of} {words}"
+    rels = [("not " if r.negated else "") + f"{r.preposition} " + " and ".join(_ref(o) for o in r.objects())
+            for r in ref.relations]
+    if ref.part_of is not None:
+        rels.append(f"of {_ref(ref.part_of)}")
+    rels_text = " and ".join(rels)
+    return f"the {words}" + (f" [{rels_text}]" if rels_text else "")
 
 
 def describe(step) -> str:
@@ -28,6 +38,9 @@ def describe(step) -> str:
     if step.action == "pick":
         return f"pick {_ref(step.object)}"
     obj = step.object if isinstance(step.object, str) else _ref(step.object)
+    if step.action != "place":
+        dest = "" if step.reference is None else f" {step.relation} {_ref(step.reference)}"
+        return f"{step.action.replace('_', ' ')} {obj}{dest}"
     return f"place {obj} {step.relation} {_ref(step.reference)}"
 
 

@@ -51,7 +51,7 @@ from ..frame import GridSpec
 from ..language.program import IT, Pick, Place, Program, Ref, Relation
 from ..vocabulary import Vocabulary, vocabulary
 from .grid import unknown_attribute
-from .semantics import holds
+from .semantics import between, holds, part_of, select, table_place
 
 __all__ = ["Obj", "World", "Sample", "Constraints", "generate", "generate_batch", "resolve", "render",
            "SCENARIOS", "SIZES", "MAX_OBJECTS", "N_DISTRACTORS", "GridBuilder"]
@@ -157,21 +157,48 @@ def resolve(world: World, ref: Ref, vocab: Vocabulary | None = None, _table=None
     spec = world.spec
     out: list[frozenset[int]] = []
 
+    places = {n.name for n in vocab.all_nouns if n.place}
+    occupied = {spec.unflat(c) for c in table}
+
     def walk(r: Ref) -> frozenset[int]:
         slot = len(out)
         out.append(frozenset())
+        if r.noun in places:  # the table: its cells, or those of the place a selector names
+            W, H, L = spec.shape
+            out[slot] = frozenset(spec.flat_index((i, j, k)) for i in range(W) for j in range(H) for k in range(L)
+                                  if r.selector is None or table_place(r.selector.word, (i, j, k), spec.shape, vocab))
+            return out[slot]
         cand = [c for c, (cats, words) in table.items()
                 if (r.noun in generic or r.noun in cats) and all(a in words for a in r.adjectives)]
         for rel in r.relations:
-            prep = vocab.preposition(rel.preposition)
-            sub = walk(rel.object)
-            subc = [spec.unflat(c) for c in sub]
-            keep = []
-            for c in cand:
-                t = spec.unflat(c)
-                if any(holds(prep, (t[0] - s[0], t[1] - s[1], t[2] - s[2])) for s in subc):
-                    keep.append(c)
-            cand = keep
+            if rel.second is not None:  # between A and B
+                suba = [spec.unflat(c) for c in walk(rel.object)]
+                subb = [spec.unflat(c) for c in walk(rel.second)]
+                test = lambda t: any(between(t, a, b) for a in suba for b in subb)  # noqa: E731
+            elif rel.object.noun in places:  # on the table (resting on it, not on another object) / a place of it
+                region = {spec.unflat(c) for c in walk(rel.object)}
+                test = lambda t: t in region and (t[2] == 0 or (t[0], t[1], t[2] - 1) not in occupied)  # noqa: E731
+            else:
+                prep = vocab.preposition(rel.preposition)
+                subc = [spec.unflat(c) for c in walk(rel.object)]
+                test = lambda t: any(holds(prep, (t[0] - s[0], t[1] - s[1], t[2] - s[2])) for s in subc)  # noqa: E731
+            cand = [c for c in cand if test(spec.unflat(c)) != rel.negated]
+        if r.part_of is not None:
+            wholes = [spec.unflat(c) for c in walk(r.part_of)]
+            cand = [c for c in cand if any(part_of(spec.unflat(c), w) for w in wholes)]
+        if r.selector is not None:
+            ref_cell = None
+            if r.selector.reference is not None:
+                sub = walk(r.selector.reference)
+                ref_cell = spec.unflat(next(iter(sub))) if len(sub) == 1 else None
+            if r.selector.reference is not None and ref_cell is None:
+                cand = []  # "closest to the plate" with no one plate
+            else:
+                big = {spec.unflat(c) for c in cand if "big" in table[c][1]}
+                picked = select(r.selector.word, r.selector.rank, [spec.unflat(c) for c in cand], vocab, ref_cell, big)
+                cand = [spec.flat_index(t) for t in picked]
+        if r.count is not None and len(cand) != r.count:
+            cand = []
         out[slot] = frozenset(cand)
         return out[slot]
 

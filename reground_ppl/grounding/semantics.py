@@ -22,6 +22,34 @@ containment     ``dx = dy = 0`` and ``dz ∈ {−1, 0}`` (in, inside: within the
 
 :func:`region` gives the relation as a boolean map over kernel offsets, shaped like a Shift
 kernel ``(2W+1, 2H+1, 2L+1)`` (offset ``d`` at index ``d + (W, H, L)``).
+
+**Forms past the paper's grammar** (``docs/guide/grammar.md``). They are the ground truth of
+the synthetic data's oracle (:func:`~.data.resolve`); the grounder does not execute them yet
+(:func:`~reground_ppl.language.program.unsupported`). On a set ``S`` of candidate cells:
+
+==================  ============================================================================
+form                its cells
+==================  ============================================================================
+between A and B     :func:`between`: ``t ∉ {a, b}``, ``t``'s projection on the segment ``ab``
+                    lies strictly inside it (``0 < λ < 1``), its horizontal distance from the
+                    segment is ≤ 1 cell and ``|dz| ≤ 1`` from the segment's height
+not P               the cells of ``S`` for which ``P`` holds with *no* cell of the reference's set
+leftmost, …         :func:`select`: the cells of ``S`` with the ``rank``-th largest ``c·u``
+(axis ``u``)        (``u`` the superlative's direction: leftmost +y, frontmost −x, topmost +z;
+                    ties share the rank, so a tie at the asked rank is no unique referent)
+middle              the median along the row's longer axis (the axis of larger spread of ``S``);
+                    needs an odd ``|S| ≥ 3``
+closest, farthest   the ``rank``-th smallest / largest Euclidean distance (in cells) to the
+                    reference's one cell; without a reference the person at the front edge:
+                    closest = frontmost, farthest = backmost
+biggest, smallest   the cells of ``S`` whose size word is big (small) when the others are not
+places of the       :func:`table_place`: the table's thirds — left side ``j ≥ ⌈2H/3⌉``, right
+table               side ``j < ⌊H/3⌋``, front ``i < ⌊W/3⌋``, back ``i ≥ ⌈2W/3⌉``, center
+                    both middle thirds; any layer
+part of W           :func:`part_of`: within the whole's footprint, ``max(|dx|, |dy|) ≤ 1``, any
+                    ``dz`` (a cabinet's drawers, a caddy's compartments)
+both N              exactly two cells in ``S``
+==================  ============================================================================
 """
 
 from __future__ import annotations
@@ -34,7 +62,7 @@ from ..vocabulary import Preposition, Vocabulary, vocabulary
 if TYPE_CHECKING:
     import torch
 
-__all__ = ["holds", "region", "ADJACENT", "NEAR", "FAR"]
+__all__ = ["holds", "region", "between", "select", "table_place", "part_of", "ADJACENT", "NEAR", "FAR"]
 
 ADJACENT = 2  # cells (5 cm each on the default grid)
 NEAR = 4
@@ -93,3 +121,92 @@ def region(name: str, shape: tuple[int, int, int] = (16, 16, 4), vocab: Vocabula
     if vocab.digest == vocabulary().digest:
         return _region(name, tuple(shape))
     return _offsets_map(vocab.preposition(name), tuple(shape))
+
+
+Cell = tuple[int, int, int]
+
+
+def between(t: Cell, a: Cell, b: Cell) -> bool:
+    """Whether cell ``t`` lies between cells ``a`` and ``b`` (see the module's table)."""
+    if t == a or t == b:
+        return False
+    ax, ay = b[0] - a[0], b[1] - a[1]
+    n2 = ax * ax + ay * ay
+    if n2 == 0:
+        return False
+    tx, ty = t[0] - a[0], t[1] - a[1]
+    lam = (tx * ax + ty * ay) / n2
+    if not 0.0 < lam < 1.0:
+        return False
+    cross = tx * ay - ty * ax
+    if cross * cross > n2:  # horizontal distance from the line ≤ 1 cell
+        return False
+    z = a[2] + lam * (b[2] - a[2])
+    return abs(t[2] - z) <= 1.0
+
+
+def part_of(t: Cell, whole: Cell) -> bool:
+    """Whether a part at ``t`` belongs to the whole at ``whole``: inside its footprint, any height."""
+    return max(abs(t[0] - whole[0]), abs(t[1] - whole[1])) <= 1
+
+
+def table_place(word: str, t: Cell, shape: tuple[int, int, int], vocab: Vocabulary | None = None) -> bool:
+    """Whether cell ``t`` is in the place of the table that the superlative ``word`` names
+    ("leftmost" → the left side, "middle" → the center)."""
+    vocab = vocab or vocabulary()
+    W, H, _ = shape
+    sup = vocab.superlative(word)
+    i, j, _ = t
+    if sup.kind == "middle":
+        return W // 3 <= i < W - W // 3 and H // 3 <= j < H - H // 3
+    if sup.kind != "axis":
+        raise ValueError(f"{word!r} names no place of the table")
+    ux, uy, _ = sup.direction
+    if ux:
+        return i >= W - W // 3 if ux > 0 else i < W // 3
+    if uy:
+        return j >= H - H // 3 if uy > 0 else j < H // 3
+    raise ValueError(f"{word!r} names no place of the table")
+
+
+def select(word: str, rank: int, cells, vocab: Vocabulary | None = None, reference: Cell | None = None,
+           big: set | None = None) -> frozenset:
+    """The cells of ``cells`` that the superlative ``word`` with ordinal ``rank`` picks (see the
+    module's table); ``big``: the cells whose size word is big (for biggest / smallest). An empty
+    or many-celled answer means no unique referent."""
+    vocab = vocab or vocabulary()
+    cells = sorted(set(cells))
+    sup = vocab.superlative(word)
+    if not cells:
+        return frozenset()
+    if sup.kind == "axis":
+        return _ranked(cells, lambda c: sum(a * b for a, b in zip(c, sup.direction)), rank)
+    if sup.kind == "distance":
+        if reference is None:  # the person at the front edge
+            sign = -1 if sup.direction[2] < 0 else 1
+            return _ranked(cells, lambda c: sign * c[0], rank)
+        sign = -1 if sup.direction[2] < 0 else 1
+        return _ranked(cells, lambda c: sign * sum((a - b) ** 2 for a, b in zip(c, reference)), rank)
+    if sup.kind == "middle":
+        if len(cells) < 3 or len(cells) % 2 == 0 or rank != 1:
+            return frozenset()
+        spread = [max(c[a] for c in cells) - min(c[a] for c in cells) for a in (0, 1)]
+        axis = 1 if spread[1] >= spread[0] else 0
+        values = sorted(c[axis] for c in cells)
+        mid = values[len(values) // 2]
+        if values.count(mid) != 1:
+            return frozenset()
+        return frozenset(c for c in cells if c[axis] == mid)
+    # size: the big ones (biggest) or the small ones (smallest), when they differ from the rest
+    big = big or set()
+    want = {c for c in cells if (c in big) == (sup.direction[2] > 0)}
+    return frozenset(want) if rank == 1 and len(want) < len(cells) else frozenset()
+
+
+def _ranked(cells, key, rank: int) -> frozenset:
+    """The cells with the ``rank``-th largest key (ties share a rank)."""
+    values = sorted({key(c) for c in cells}, reverse=True)
+    if rank > len(values):
+        return frozenset()
+    v = values[rank - 1]
+    return frozenset(c for c in cells if key(c) == v)

@@ -56,6 +56,20 @@ PARTICIPLES = ("located", "placed", "positioned", "situated", "sitting", "standi
 PICK_PARTICLES = ("up", "me")
 PLACE_PARTICLES = ("down", "back")
 GENERIC_ONE = "one"  # "the red one" = the red object
+# Past the paper's grammar: a count determiner, negation, "between A and B", sources,
+# parts ("of"), a bare destination ("to the box"), place phrases ("the bowl on the left") and the
+# "turn / switch X on" verbs whose particle follows the object.
+BOTH = "both"
+NOT_WORDS = ("not", "n't", "never")
+BETWEEN_WORDS = ("between", "in between")
+SOURCE_WORDS = ("from", "out of", "off")
+PART_WORD = "of"
+TO_WORDS = ("to", "towards", "toward")
+PLACE_PREPS = ("on", "at", "in", "to", "towards")  # "the book on the left", "the bowl at the front"
+SPLIT_VERBS = {"turn": "turn", "switch": "turn", "power": "turn"}  # "switch the stove on"
+SPLIT_PARTICLES = {"on": "turn_on", "off": "turn_off"}
+ORDINAL_FROM = ("from", "from the")
+THEM_FORMS = ("them", "both of them")
 
 
 class _NoTorch(importlib.abc.MetaPathFinder):
@@ -297,6 +311,9 @@ class Lexicon:
     trailers: frozenset[tuple[str, ...]]
     separators: frozenset[tuple[str, ...]]
     rel_verbs: frozenset[tuple[str, ...]]
+    descriptors: dict[tuple[str, ...], str]
+    superlatives: dict[tuple[str, ...], str]
+    ordinals: dict[tuple[str, ...], str]
     known_words: frozenset[str]  # every single token the grammar knows (for "unknown word" messages)
 
 
@@ -316,9 +333,14 @@ def lexicon(vocab: Vocabulary) -> Lexicon:
                 raise ParseError(f"vocabulary: verb {phrase!r} is listed for both {verbs[key][0]!r} and {action!r}")
             verbs[key] = (action, phrase)
     generic = next((n.name for n in vocab.nouns if n.generic), "object")
-    tables = [nouns, adjectives, prepositions, verbs]
+    descriptors = {_toks(s): n for s, n in vocab.descriptor_phrases().items()}
+    superlatives = {_toks(s): n for s, n in vocab.superlative_phrases().items()}
+    ordinals = {_toks(s): n for s, n in vocab.ordinal_phrases().items()}
+    tables = [nouns, adjectives, prepositions, verbs, descriptors, superlatives, ordinals]
     function = (WRAPPERS, TRAILERS, SEPARATORS, DETERMINERS, IT_FORMS, INTENSIFIERS, COLOUR_SUFFIXES, REL_PRONOUNS,
-                REL_VERBS, PARTICIPLES, PICK_PARTICLES, PLACE_PARTICLES, (GENERIC_ONE,))
+                REL_VERBS, PARTICIPLES, PICK_PARTICLES, PLACE_PARTICLES, (GENERIC_ONE,), (BOTH,), NOT_WORDS,
+                BETWEEN_WORDS, SOURCE_WORDS, (PART_WORD,), TO_WORDS, PLACE_PREPS, tuple(SPLIT_VERBS),
+                tuple(SPLIT_PARTICLES), THEM_FORMS, ("side", "'s"))
     known = {w for t in tables for key in t for w in key} | {w for group in function for p in group for w in _toks(p)}
     return Lexicon(
         nouns=nouns,
@@ -330,5 +352,8 @@ def lexicon(vocab: Vocabulary) -> Lexicon:
         trailers=frozenset(_toks(p) for p in TRAILERS),
         separators=frozenset(_toks(p) for p in SEPARATORS),
         rel_verbs=frozenset(_toks(p) for p in REL_VERBS),
+        descriptors=descriptors,
+        superlatives=superlatives,
+        ordinals=ordinals,
         known_words=frozenset(known),
     )

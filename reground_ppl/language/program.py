@@ -11,6 +11,20 @@ The module layout (paper Fig. 1) of a referring expression ``Ref(n, (a1, …), (
 
 with ``Locate`` over the result for the step's target, and ``Position[p](object, Locate(reference))``
 for a place step.
+
+Forms past the paper's grammar (their grid semantics: ``docs/guide/grammar.md``):
+
+* a :class:`Selector` on an expression — a superlative ("the leftmost mug", "the mug closest to
+  the plate", "the biggest bowl"), an ordinal ("the second mug from the left") or "the middle
+  mug"; on the noun ``table`` it names a place of the table ("the table center", "the left side of
+  the table");
+* a relation's negation ("the bowl that is not next to the plate") and ``between`` with two
+  objects ("between the plate and the ramekin");
+* a part of a whole (``part_of``: "the top drawer of the cabinet") and a count ("both moka pots");
+* an :class:`Operate` step: the other verbs LIBERO uses (open, close, turn on / off, push).
+
+The grounder executes the paper's forms; :func:`unsupported` names the first of the others a
+program uses, so that grounding says what it cannot do instead of guessing.
 """
 
 from __future__ import annotations
@@ -21,20 +35,72 @@ from typing import Any, Iterator, Union
 from ..errors import ProgramError
 from ..vocabulary import Vocabulary, vocabulary
 
-__all__ = ["IT", "Ref", "Relation", "Pick", "Place", "Step", "Program", "program_refs"]
+__all__ = ["IT", "Ref", "Relation", "Selector", "Pick", "Place", "Operate", "Step", "Program", "program_refs",
+           "unsupported", "OPERATE_ACTIONS", "BETWEEN"]
 
 IT = "it"  # the held / last picked object
+OPERATE_ACTIONS = ("open", "close", "turn_on", "turn_off", "push")
+BETWEEN = "between"
+
+
+@dataclass(frozen=True)
+class Selector:
+    """Which of an expression's referents is meant: ``word`` a canonical superlative of the
+    vocabulary (``leftmost``, ``frontmost``, ``middle``, ``closest``, ``biggest`` …), ``rank`` its
+    ordinal (1 = the first: "the second mug from the left" is ``leftmost`` rank 2; "the last …
+    from the left" is ``rightmost`` rank 1) and, for ``closest`` / ``farthest``, the ``reference``
+    (None: the person at the table's front edge)."""
+
+    word: str
+    rank: int = 1
+    reference: "Ref | None" = None
+
+    def to_json(self) -> dict[str, Any]:
+        """The selector as in ``parse --json``: word, rank (and the reference when set)."""
+        out: dict[str, Any] = {"word": self.word, "rank": self.rank}
+        if self.reference is not None:
+            out["reference"] = self.reference.to_json()
+        return out
+
+    def layout(self) -> str:
+        """The selector's layout with ``{}`` for the expression it selects from."""
+        rank = "" if self.rank == 1 else f"#{self.rank}"
+        ref = "" if self.reference is None else f", Locate({self.reference.layout()})"
+        return f"Select[{self.word}{rank}]({{}}{ref})"
 
 
 @dataclass(frozen=True)
 class Relation:
-    """A spatial relation of a referring expression: a canonical preposition and the expression it relates to."""
+    """A spatial relation of a referring expression: a canonical preposition and the expression it
+    relates to; ``between`` also has a ``second`` object; ``negated``: the relation must not hold
+    ("not next to")."""
+
     preposition: str
     object: "Ref"
+    negated: bool = False
+    second: "Ref | None" = None
 
     def to_json(self) -> dict[str, Any]:
-        """The relation as in ``parse --json``: preposition and the nested expression."""
-        return {"preposition": self.preposition, "object": self.object.to_json()}
+        """The relation as in ``parse --json``: preposition and the nested expression (for
+        ``between`` also ``objects``; ``negated`` when true)."""
+        out: dict[str, Any] = {"preposition": self.preposition, "object": self.object.to_json()}
+        if self.second is not None:
+            out["objects"] = [self.object.to_json(), self.second.to_json()]
+        if self.negated:
+            out["negated"] = True
+        return out
+
+    def objects(self) -> tuple["Ref", ...]:
+        """The related expressions: one, or two for ``between``."""
+        return (self.object,) if self.second is None else (self.object, self.second)
+
+    def layout(self) -> str:
+        """The relation's module layout, e.g. ``Shift[left of](Locate?(Detect[mug]))``."""
+        if self.second is not None:
+            inner = f"Between(Locate?({self.object.layout()}), Locate?({self.second.layout()}))"
+        else:
+            inner = f"Shift[{self.preposition}](Locate?({self.object.layout()}))"
+        return f"Not({inner})" if self.negated else inner
 
 
 @dataclass(frozen=True)
@@ -44,30 +110,73 @@ class Ref:
     noun: str
     adjectives: tuple[str, ...] = ()
     relations: tuple[Relation, ...] = ()
+    selector: Selector | None = None
+    part_of: "Ref | None" = None  # "the top drawer of the cabinet": the drawer, part of the cabinet
+    count: int | None = None  # "both moka pots": 2
 
     @classmethod
-    def make(cls, noun: str, adjectives=(), relations=(), vocab: Vocabulary | None = None) -> "Ref":
+    def make(cls, noun: str, adjectives=(), relations=(), vocab: Vocabulary | None = None,
+             selector: Selector | None = None, part_of: "Ref | None" = None, count: int | None = None) -> "Ref":
         """Build with adjectives put in canonical (vocabulary) order, duplicates dropped."""
         vocab = vocab or vocabulary()
         order = {a: i for i, a in enumerate(vocab.adjective_names)}
         adjs = tuple(sorted(set(adjectives), key=lambda a: order.get(a, len(order))))
-        return cls(noun, adjs, tuple(relations))
+        return cls(noun, adjs, tuple(relations), selector, part_of, count)
 
     def to_json(self) -> dict[str, Any]:
-        """The expression as in ``parse --json``: noun, adjectives, relations."""
-        return {"noun": self.noun, "adjectives": list(self.adjectives), "relations": [r.to_json() for r in self.relations]}
+        """The expression as in ``parse --json``: noun, adjectives, relations (and selector,
+        part_of, count when set)."""
+        out: dict[str, Any] = {"noun": self.noun, "adjectives": list(self.adjectives),
+                               "relations": [r.to_json() for r in self.relations]}
+        if self.selector is not None:
+            out["selector"] = self.selector.to_json()
+        if self.part_of is not None:
+            out["part_of"] = self.part_of.to_json()
+        if self.count is not None:
+            out["count"] = self.count
+        return out
 
     def layout(self) -> str:
         """The expression's module layout, e.g. ``And(Detect[mug], Detect[black])``."""
         parts = [f"Detect[{self.noun}]"] + [f"Detect[{a}]" for a in self.adjectives]
-        parts += [f"Shift[{r.preposition}](Locate?({r.object.layout()}))" for r in self.relations]
-        return parts[0] if len(parts) == 1 else f"And({', '.join(parts)})"
+        parts += [r.layout() for r in self.relations]
+        if self.part_of is not None:
+            parts.append(f"PartOf(Locate?({self.part_of.layout()}))")
+        out = parts[0] if len(parts) == 1 else f"And({', '.join(parts)})"
+        if self.selector is not None:
+            out = self.selector.layout().replace("{}", out, 1)
+        if self.count is not None:
+            out = f"Count[{self.count}]({out})"
+        return out
 
     def walk(self) -> Iterator["Ref"]:
         """This expression and every nested one, outermost first."""
         yield self
         for r in self.relations:
-            yield from r.object.walk()
+            for o in r.objects():
+                yield from o.walk()
+        if self.part_of is not None:
+            yield from self.part_of.walk()
+        if self.selector is not None and self.selector.reference is not None:
+            yield from self.selector.reference.walk()
+
+    def beyond_paper(self) -> str | None:
+        """The first form of this expression (nested ones included) past the paper's grammar."""
+        for r in self.walk():
+            if r.selector is not None:
+                return f"{'a place of the table' if r.noun == 'table' else 'the selector'} {r.selector.word!r}"
+            if r.part_of is not None:
+                return f"a part ({r.noun!r} of {r.part_of.noun!r})"
+            if r.count is not None:
+                return f"a count ({r.count} × {r.noun!r})"
+            if r.noun == "table":
+                return "the table as a referent"
+            for rel in r.relations:
+                if rel.second is not None:
+                    return "'between'"
+                if rel.negated:
+                    return f"a negated relation ('not {rel.preposition}')"
+        return None
 
     @property
     def depth(self) -> int:
@@ -118,7 +227,39 @@ class Place:
         return (self.reference,) if isinstance(self.object, str) else (self.object, self.reference)
 
 
-Step = Union[Pick, Place]
+@dataclass(frozen=True)
+class Operate:
+    """A verb past pick and place (``action`` in :data:`OPERATE_ACTIONS`): "open the top drawer",
+    "turn on the stove", "push the plate to the front of the stove" (``relation`` and
+    ``reference``: where to, optional). ``object`` is a :class:`Ref` or :data:`IT`."""
+
+    action: str
+    object: Union[Ref, str]
+    relation: str | None = None
+    reference: Ref | None = None
+
+    def to_json(self) -> dict[str, Any]:
+        """The step as in ``parse --json``: action, object (and relation, reference for a push)."""
+        obj = self.object if isinstance(self.object, str) else self.object.to_json()
+        out: dict[str, Any] = {"action": self.action, "object": obj}
+        if self.reference is not None:
+            out["relation"] = self.relation
+            out["reference"] = self.reference.to_json()
+        return out
+
+    def layout(self) -> str:
+        """The step's layout, e.g. ``Open(Locate(Detect[drawer]))``."""
+        obj = self.object if isinstance(self.object, str) else f"Locate({self.object.layout()})"
+        dest = "" if self.reference is None else f", Position[{self.relation}](Locate({self.reference.layout()}))"
+        return f"{self.action.title().replace('_', '')}({obj}{dest})"
+
+    def refs(self) -> tuple[Ref, ...]:
+        """The step's top-level expressions: the object (unless "it"), then the reference."""
+        out = () if isinstance(self.object, str) else (self.object,)
+        return out + (() if self.reference is None else (self.reference,))
+
+
+Step = Union[Pick, Place, Operate]
 
 
 @dataclass(frozen=True)
@@ -137,15 +278,22 @@ class Program:
     def validate(self, vocab: Vocabulary | None = None) -> "Program":
         """Raise :class:`ProgramError` naming the first word the vocabulary lacks."""
         vocab = vocab or vocabulary()
-        nouns, adjs, preps = set(vocab.noun_names), set(vocab.adjective_names), set(vocab.preposition_names)
+        nouns = {n.name for n in vocab.all_nouns}
+        adjs, preps = set(vocab.adjective_names), set(vocab.preposition_names)
+        sels = set(vocab.superlative_names)
         if not self.steps:
             raise ProgramError("program: no steps")
         for step in self.steps:
-            if isinstance(step, Place):
-                if step.relation not in preps:
+            if isinstance(step, Operate):
+                if step.action not in OPERATE_ACTIONS:
+                    raise ProgramError(f"program: unknown action {step.action!r}")
+                if (step.reference is None) != (step.relation is None):
+                    raise ProgramError("program: a destination needs both 'relation' and 'reference'")
+            if isinstance(step, (Place, Operate)):
+                if step.relation is not None and step.relation not in preps:
                     raise ProgramError(f"program: unknown preposition {step.relation!r}")
                 if isinstance(step.object, str) and step.object != IT:
-                    raise ProgramError(f"program: place object must be a referring expression or 'it', got {step.object!r}")
+                    raise ProgramError(f"program: the object must be a referring expression or 'it', got {step.object!r}")
             for ref in step.refs():
                 for r in ref.walk():
                     if r.noun not in nouns:
@@ -154,8 +302,20 @@ class Program:
                         if a not in adjs:
                             raise ProgramError(f"program: unknown adjective {a!r}")
                     for rel in r.relations:
-                        if rel.preposition not in preps:
+                        if rel.preposition == BETWEEN:
+                            if rel.second is None:
+                                raise ProgramError("program: 'between' needs two objects")
+                        elif rel.preposition not in preps:
                             raise ProgramError(f"program: unknown preposition {rel.preposition!r}")
+                        elif rel.second is not None:
+                            raise ProgramError(f"program: {rel.preposition!r} takes one object")
+                    if r.selector is not None:
+                        if r.selector.word not in sels:
+                            raise ProgramError(f"program: unknown selector {r.selector.word!r}")
+                        if r.selector.rank < 1:
+                            raise ProgramError(f"program: selector rank must be ≥ 1, got {r.selector.rank}")
+                    if r.count is not None and r.count < 2:
+                        raise ProgramError(f"program: a count must be ≥ 2, got {r.count}")
         return self
 
     @classmethod
@@ -174,17 +334,44 @@ class Program:
             for n, r in enumerate(rels):
                 if not isinstance(r, dict) or not isinstance(r.get("preposition"), str):
                     raise ProgramError(f"{where}.relations[{n}]: expected a preposition and an object")
-                relations.append(Relation(r["preposition"], ref(r.get("object"), f"{where}.relations[{n}].object")))
-            return Ref.make(doc["noun"], adjs, relations, vocab)
+                objs = r.get("objects")
+                second = None
+                if objs is not None:
+                    if not isinstance(objs, list) or len(objs) != 2:
+                        raise ProgramError(f"{where}.relations[{n}].objects: expected two objects")
+                    second = ref(objs[1], f"{where}.relations[{n}].objects[1]")
+                relations.append(Relation(r["preposition"], ref(r.get("object"), f"{where}.relations[{n}].object"),
+                                          bool(r.get("negated", False)), second))
+            selector = None
+            if doc.get("selector") is not None:
+                sel = doc["selector"]
+                if not isinstance(sel, dict) or not isinstance(sel.get("word"), str) or not isinstance(sel.get("rank", 1), int):
+                    raise ProgramError(f"{where}.selector: expected a 'word' and an integer 'rank'")
+                sref = None if sel.get("reference") is None else ref(sel["reference"], f"{where}.selector.reference")
+                selector = Selector(sel["word"], sel.get("rank", 1), sref)
+            part_of = None if doc.get("part_of") is None else ref(doc["part_of"], f"{where}.part_of")
+            count = doc.get("count")
+            if count is not None and (not isinstance(count, int) or isinstance(count, bool)):
+                raise ProgramError(f"{where}.count: expected an integer")
+            return Ref.make(doc["noun"], adjs, relations, vocab, selector, part_of, count)
 
         if not isinstance(steps, list):
             raise ProgramError("program: expected a list of steps")
         out: list[Step] = []
+        actions = ("pick", "place", *OPERATE_ACTIONS)
         for n, s in enumerate(steps):
             where = f"steps[{n}]"
-            if not isinstance(s, dict) or s.get("action") not in ("pick", "place"):
-                raise ProgramError(f"{where}: 'action' must be 'pick' or 'place'")
-            if s["action"] == "pick":
+            if not isinstance(s, dict) or s.get("action") not in actions:
+                raise ProgramError(f"{where}: 'action' must be one of {', '.join(actions)}")
+            if s["action"] in OPERATE_ACTIONS:
+                obj = s.get("object")
+                obj = obj if obj == IT else ref(obj, f"{where}.object")
+                dest = None if s.get("reference") is None else ref(s["reference"], f"{where}.reference")
+                rel = s.get("relation")
+                if dest is not None and not isinstance(rel, str):
+                    raise ProgramError(f"{where}: a destination needs a 'relation'")
+                out.append(Operate(s["action"], obj, rel if dest is not None else None, dest))
+            elif s["action"] == "pick":
                 out.append(Pick(ref(s.get("object"), f"{where}.object")))
             else:
                 obj = s.get("object")
@@ -195,8 +382,33 @@ class Program:
         return cls(tuple(out)).validate(vocab)
 
 
+def unsupported(program: Program, vocab: Vocabulary | None = None) -> str | None:
+    """What of ``program`` the grounder cannot execute yet (the forms past the paper's
+    grammar, the actions other than pick and place, a noun without a grid channel), as a phrase
+    for a message; None if all."""
+    vocab = vocab or vocabulary()
+    grid = set(vocab.noun_names)
+    for step in program.steps:
+        if isinstance(step, Operate):
+            return f"the action {step.action!r}"
+        for ref in step.refs():
+            why = ref.beyond_paper()
+            if why is not None:
+                return why
+            for r in ref.walk():
+                if r.noun not in grid:
+                    return f"the noun {r.noun!r} (no grid channel: it is not trained for LIBERO's objects yet)"
+    return None
+
+
 def program_refs(program: Program) -> list[Ref]:
-    """The top-level referring expressions of a program, step by step ("it" is none)."""
+    """The top-level referring expressions of a program, step by step ("it" is none).
+
+    :raises ProgramError: for a program the grounder cannot execute (:func:`unsupported`)."""
+    why = unsupported(program)
+    if why is not None:
+        raise ProgramError(f"the grounder cannot execute {why} yet: it grounds pick and place with nouns, adjectives "
+                           f"and the vocabulary's spatial relations")
     out: list[Ref] = []
     for step in program.steps:
         out.extend(step.refs())

@@ -110,6 +110,15 @@ def anchor_rows(scene: Scene) -> list[dict]:
     return rows
 
 
+def _cannot_yet(program) -> str | None:
+    """The answer to a program the grounder cannot execute yet (an open / turn on step, a
+    superlative, between …), else None."""
+    from ..language.program import unsupported
+
+    why = unsupported(program)
+    return None if why is None else f"I cannot do that yet: the grounder does not execute {why}."
+
+
 class ClosedLoop:
     """The world, the camera and perceiver, the anchoring system and the robot, in one loop.
 
@@ -241,6 +250,11 @@ class ClosedLoop:
         start = time.perf_counter()
         program = parse_instruction(instruction)
         report = StepReport(instruction, program.layout())
+        cannot = _cannot_yet(program)
+        if cannot is not None:  # parsed, but past what the grounder executes: say so, move nothing
+            report.answer = cannot
+            report.wall_seconds = time.perf_counter() - start
+            return report
         scene = self.scene()
         if self.mode == "perception_only":
             from ..grounding.ground import ground
