@@ -1,9 +1,11 @@
 r"""The closed loop (paper Fig. 2 and §6): perceive → anchor → instruct → relabel → act → re-acquire.
 
-One :class:`ClosedLoop` holds the simulated :class:`~reground_ppl.perception.sim.World`, the camera
-and :class:`~reground_ppl.perception.pipeline.Perceiver`, the
-:class:`~reground_ppl.anchoring.system.AnchoringSystem` (its Kalman trackers and label beliefs) and
-the :class:`~reground_ppl.action.Robot`.
+One :class:`ClosedLoop` holds a world (:class:`~reground_ppl.perception.world.World`: the pybullet
+table or a LIBERO environment), its camera's :class:`~reground_ppl.perception.pipeline.Perceiver`,
+the :class:`~reground_ppl.anchoring.system.AnchoringSystem` (its Kalman trackers and label beliefs)
+and the arm (:class:`~reground_ppl.action.interface.Manipulator`: the pybullet
+:class:`~reground_ppl.action.Robot` by default). It talks to the world only through those two
+interfaces, so nothing below branches on which world it is.
 
 * :meth:`ClosedLoop.perceive` renders the camera, perceives and steps the anchoring system; the
   held anchor is not in view (the arm parks out of the image) and follows the gripper by
@@ -122,8 +124,9 @@ def _cannot_yet(program) -> str | None:
 class ClosedLoop:
     """The world, the camera and perceiver, the anchoring system and the robot, in one loop.
 
-    :param world: the simulated table (with physics); the loop closes it on :meth:`close`.
-    :param robot: the arm acting in ``world`` (default: a :class:`~reground_ppl.action.Robot` on it).
+    :param world: a :class:`~reground_ppl.perception.world.World`; the loop closes it on :meth:`close`.
+    :param robot: a :class:`~reground_ppl.action.interface.Manipulator` acting in ``world`` (default:
+        a :class:`~reground_ppl.action.Robot` on the pybullet table).
     :param mode: one of :data:`MODES`.
     :param frames: frames perceived and fused at each :meth:`perceive`.
     :param seed: seeds the importance sampler when ``auto`` falls back to it.
@@ -188,11 +191,9 @@ class ClosedLoop:
     # --- perception -------------------------------------------------------------------------------
     def perceive(self, frames: int | None = None) -> Scene:
         """Render and perceive ``frames`` frames (default :attr:`frames`), step the anchoring system."""
-        from ..perception.sim import Lighting
-
         for _ in range(frames or self.frames):
             self._follow_held()
-            frame = self.world.render(Lighting())
+            frame = self.world.render()  # the world interface: rgb, metric depth, camera
             obs = self.perceiver.perceive(frame.rgb, frame.depth, t=self.t, seed=self._frame_no)
             self._note("step", obs, self.t)
             self.last_step = self.anchoring.step(obs, self.t)

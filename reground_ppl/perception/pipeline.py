@@ -8,6 +8,7 @@ the depth and the camera model go in.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Callable
 
 import numpy as np
 
@@ -30,10 +31,13 @@ __all__ = ["Perceiver", "perceive_sequence", "truth_of"]
 @dataclass
 class Perceiver:
     """The perception pipeline: the classifier (default the shipped one), the camera model and the workspace
-    percepts are kept in."""
+    percepts are kept in. ``segmenter`` has :func:`~.segment.segment`'s signature (LIBERO's stacked
+    scenes: :func:`~.stacked.segment_stacked`)."""
+
     model: PerceptionModel | None = None
     camera: Camera = DEFAULT_CAMERA
     workspace: Workspace = DEFAULT_WORKSPACE
+    segmenter: Callable = segment
 
     def __post_init__(self) -> None:
         if self.model is None:
@@ -44,7 +48,7 @@ class Perceiver:
         size and shape, classify them."""
         model = self.model
         assert model is not None
-        percepts, height, _ = segment(rgb, depth, self.camera, self.workspace, seed=seed)
+        percepts, height, _ = self.segmenter(rgb, depth, self.camera, self.workspace, seed=seed)
         if not percepts:
             return []
         geoms = [geometry(pc.points) for pc in percepts]

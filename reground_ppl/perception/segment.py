@@ -25,7 +25,8 @@ import numpy as np
 from ..frame import DEFAULT_WORKSPACE, Workspace
 from .camera import Camera
 
-__all__ = ["Plane", "Percept", "fit_table_plane", "height_above", "object_mask", "segment"]
+__all__ = ["Plane", "Percept", "fit_table_plane", "height_above", "object_mask", "above_table", "default_min_area",
+           "percepts_of", "segment"]
 
 
 @dataclass(frozen=True)
@@ -180,6 +181,23 @@ def _groups(labels: np.ndarray, n: int) -> list[np.ndarray]:
     return [order[bounds[k]: bounds[k + 1]] for k in range(n)]
 
 
+def default_min_area(h: int, w: int) -> int:
+    """Pixels below which a component is a fragment: 150 at 640 × 480, scaled with the image."""
+    return max(12, int(150 * (h * w) / (640 * 480)))
+
+
+def above_table(depth: np.ndarray, camera: Camera, workspace: Workspace = DEFAULT_WORKSPACE, seed: int = 0):
+    """Steps 1–3 of the module: ``(valid, points (H, W, 3), plane, height (H, W), object mask)``."""
+    valid = np.isfinite(depth) & (depth > camera.near) & (depth < camera.far * 0.999)
+    pts = camera.backproject(np.where(valid, depth, camera.far).astype(np.float64))
+    plane = fit_table_plane(pts[::3, ::3][valid[::3, ::3]], np.random.default_rng(seed))  # a ninth is plenty
+    height = height_above(pts, plane)
+    mask = object_mask(pts, height, workspace, valid=valid)
+    # open the mask a little: lone noisy pixels at silhouettes are not objects
+    mask = cv2.morphologyEx(mask.astype(np.uint8), cv2.MORPH_OPEN, np.ones((2, 2), np.uint8)).astype(bool)
+    return valid, pts, plane, height, mask
+
+
 def segment(rgb: np.ndarray, depth: np.ndarray, camera: Camera, workspace: Workspace = DEFAULT_WORKSPACE,
             seed: int = 0, min_area: int | None = None, tau0: float = 0.006, tau1: float = 0.008,
             merge_gap: float = 0.025) -> tuple[list[Percept], np.ndarray, Plane]:
@@ -189,14 +207,8 @@ def segment(rgb: np.ndarray, depth: np.ndarray, camera: Camera, workspace: Works
     """
     h, w = depth.shape
     if min_area is None:
-        min_area = max(12, int(150 * (h * w) / (640 * 480)))
-    valid = np.isfinite(depth) & (depth > camera.near) & (depth < camera.far * 0.999)
-    pts = camera.backproject(np.where(valid, depth, camera.far).astype(np.float64))
-    plane = fit_table_plane(pts[::3, ::3][valid[::3, ::3]], np.random.default_rng(seed))  # a ninth is plenty
-    height = height_above(pts, plane)
-    mask = object_mask(pts, height, workspace, valid=valid)
-    # open the mask a little: lone noisy pixels at silhouettes are not objects
-    mask = cv2.morphologyEx(mask.astype(np.uint8), cv2.MORPH_OPEN, np.ones((2, 2), np.uint8)).astype(bool)
+        min_area = default_min_area(h, w)
+    valid, pts, plane, height, mask = above_table(depth, camera, workspace, seed)
     cut = _cuts(pts, depth, mask, tau0, tau1)
     n, labels = cv2.connectedComponents((mask & ~cut).astype(np.uint8), connectivity=4)
     labels = labels.astype(np.int32) - 1  # −1: not an object pixel
@@ -220,10 +232,15 @@ def segment(rgb: np.ndarray, depth: np.ndarray, camera: Camera, workspace: Works
             if np.isfinite(d):
                 keep[g] = owner[j]
     labels = keep.reshape(labels.shape)
+    return percepts_of(labels, len(big), pts, height, rgb), np.where(valid, height, 0.0).astype(np.float32), plane
+
+
+def percepts_of(labels: np.ndarray, n: int, pts: np.ndarray, height: np.ndarray, rgb: np.ndarray) -> list[Percept]:
+    """One :class:`Percept` per label ``0 … n−1`` of ``labels`` (−1: no object)."""
     percepts: list[Percept] = []
     points_up = pts.copy()
     points_up[..., 2] = height
-    for k in range(len(big)):
+    for k in range(n):
         m = labels == k
         rows, cols = np.nonzero(m)
         percepts.append(
@@ -236,4 +253,4 @@ def segment(rgb: np.ndarray, depth: np.ndarray, camera: Camera, workspace: Works
                 rgb=rgb[m],
             )
         )
-    return percepts, np.where(valid, height, 0.0).astype(np.float32), plane
+    return percepts

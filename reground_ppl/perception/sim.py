@@ -25,6 +25,7 @@ from typing import Callable
 import numpy as np
 
 from .requests import MAX_OBJECTS, check_request
+from .world import Frame, TruthObject  # the world interface's frame and truth (re-exported)
 
 
 def _import_pybullet():
@@ -319,38 +320,6 @@ class Lighting:
             float(rng.uniform(0.0, 0.3)),
             bool(rng.random() < 0.7),
         )
-
-
-@dataclass(frozen=True)
-class Frame:
-    """One RGB-D image: ``rgb`` (H, W, 3) uint8, ``depth`` (H, W) metres along the optical axis.
-
-    ``truth`` (H, W) holds the index into ``objects`` of the object seen at each pixel (−1: table,
-    hand or background) — ground truth for evaluation only.
-    """
-
-    rgb: np.ndarray
-    depth: np.ndarray
-    camera: Camera
-    truth: np.ndarray
-    objects: tuple["TruthObject", ...]
-
-
-@dataclass(frozen=True)
-class TruthObject:
-    """The simulator's truth about one object: id, category, colour, size and shape words, and the position of
-    its bounding box's centre (table frame)."""
-    id: str
-    category: str
-    color: str
-    size: str
-    shape: str
-    position: tuple[float, float, float]  # centre of the object's bounding box, table frame
-
-    def to_json(self) -> dict:
-        """The object as in ``--with-truth`` output: id, category, colour, size, position."""
-        return {"id": self.id, "category": self.category, "color": self.color, "size": self.size,
-                "position": [round(v, 4) for v in self.position]}
 
 
 def _yaw_matrix(yaw: float) -> np.ndarray:

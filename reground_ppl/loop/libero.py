@@ -1,0 +1,186 @@
+r"""The closed loop on LIBERO: task ``i`` × init state ``j`` of a suite, judged by the environment.
+
+One **episode** (:func:`episode`) is LIBERO's protocol with zero demonstrations: the environment
+starts from the task's ``j``-th fixed init state (:class:`~reground_ppl.perception.libero.LiberoWorld`,
+the objects let settle for LIBERO's 10 no-op steps); the arm parks out of the camera's box; the
+:class:`~.loop.ClosedLoop` perceives the agentview RGB-D frame, is told the task's instruction,
+reasons and acts with LIBERO's Panda through its own controller
+(:class:`~reground_ppl.action.libero.LiberoArm`) within the suite's step limit. Success is the
+environment's own goal check (``_check_success`` over the BDDL goal) at any step of the episode.
+
+Conditions (as :mod:`.bench`'s): ``full`` — the posterior with the perception's priors;
+``perception_only`` — perception's top-1 labels, no relabelling; ``oracle`` — the true categories as
+perception (one-hot labels on the anchors matched to the objects, from the segmentation render:
+what is left is the parse's, the grounder's and the arm's share). ``full`` and ``perception_only``
+need the LIBERO classifier (``models/libero_classifier.safetensors``); without it they are refused.
+
+A failure is put down to the first stage that went wrong (:data:`STAGES`): the parse; perception
+(an object the goal names not perceived); a question asked; no referent; a wrong referent (the
+pick names another anchor than the one matched to the goal's object); the grasp; the place; the
+goal not reached after every command was carried out. The truth (the segmentation render, the
+goal's object names) is read here only, to judge and for the oracle, never by the loop.
+
+Each condition runs its own episode from the init state, so a row is a pure function of
+``(suite, task, init, condition)`` (the simulator, the renderer and every seeded step are
+deterministic; tested).
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from typing import Iterable
+
+from ..errors import ParseError, SimulationError
+
+__all__ = ["CONDITIONS", "STAGES", "episode", "task_rows", "check_conditions", "LIBERO_MODEL"]
+
+CONDITIONS = ("full", "perception_only", "oracle")
+STAGES = ("parse", "perception", "clarification", "no_referent", "wrong_referent", "grasp", "place", "goal")
+LIBERO_MODEL = "libero_classifier.safetensors"
+_CACHE: dict[str, object] = {}
+
+
+def _vocabulary_nouns() -> frozenset[str]:
+    from ..vocabulary import vocabulary
+
+    return frozenset(vocabulary().categories)
+
+
+def _libero_model():
+    """The LIBERO classifier shipped in models/, or None."""
+    if "model" not in _CACHE:
+        from ..perception.classifier import load_classifier
+        from ..resources import models_dir
+
+        path = os.path.join(models_dir(), LIBERO_MODEL)
+        _CACHE["model"] = load_classifier(path) if os.path.exists(path) else None
+    return _CACHE["model"]
+
+
+def check_conditions(conditions: Iterable[str]) -> tuple[str, ...]:
+    """The conditions, validated (:class:`SimulationError` names the fault)."""
+    out = tuple(conditions)
+    for c in out:
+        if c not in CONDITIONS:
+            raise SimulationError(f"condition {c!r}: expected one of {', '.join(CONDITIONS)}")
+    if not out:
+        raise SimulationError("conditions: at least one is needed")
+    if any(c != "oracle" for c in out) and _libero_model() is None:
+        raise SimulationError(f"conditions {', '.join(c for c in out if c != 'oracle')} need the LIBERO classifier "
+                              f"models/{LIBERO_MODEL}; train it with `reground train --model libero-classifier` "
+                              "or run --conditions oracle")
+    return out
+
+
+def _resources():
+    """The grounder and the perception model, loaded once per process."""
+    if "grounder" not in _CACHE:
+        import torch
+
+        from ..grounding.weights import load_grounder
+        from ..perception.classifier import default_model
+
+        torch.set_num_threads(1)
+        _CACHE["grounder"] = load_grounder()
+        _CACHE["fallback"] = default_model()
+    return _CACHE["grounder"], _libero_model() or _CACHE["fallback"]
+
+
+def _world(suite: str, task: int):
+    """The task's environment, kept per process (building one costs ~15 s; a reset ~0.3 s)."""
+    from ..perception.libero import LiberoWorld, load_task
+
+    key = f"world:{suite}:{task}"
+    if key not in _CACHE:
+        for k in [k for k in _CACHE if k.startswith("world:")]:
+            _CACHE.pop(k).close()  # one environment at a time (each holds ~0.5 GB)
+        _CACHE[key] = LiberoWorld(load_task(suite, task), truth_masks=True)
+    return _CACHE[key]
+
+
+def _goal(world) -> tuple[str | None, str | None, str | None]:
+    """The BDDL goal's first predicate: ``(relation, object, reference)`` (judging only)."""
+    goal = world.env.env.parsed_problem.get("goal_state") or []
+    first = goal[0] if goal else []
+    while first and isinstance(first[0], list):  # (and (on a b) …)
+        first = first[0]
+    if len(first) >= 2 and isinstance(first[0], str):
+        return first[0], first[1], first[2] if len(first) > 2 else None
+    return None, None, None
+
+
+def episode(suite: str, task: int, init: int, condition: str = "oracle") -> dict:
+    """One episode of ``condition`` (module docstring): its row."""
+    from ..action.libero import LiberoArm
+    from ..perception.libero import LIBERO_WORKSPACE
+    from ..perception.pipeline import Perceiver
+    from ..perception.stacked import segment_stacked
+    from .bench import truth_matching
+    from .loop import ClosedLoop
+
+    t0 = time.perf_counter()
+    world = _world(suite, task)
+    world.reset(init)
+    grounder, model = _resources()
+    arm = LiberoArm(world)
+    arm.park()
+    perceiver = Perceiver(model, camera=world.camera, workspace=LIBERO_WORKSPACE, segmenter=segment_stacked)
+    loop = ClosedLoop(world, arm, perceiver, grounder, frames=1, seed=init)
+    loop.perceive()
+    relation, obj, ref = _goal(world)
+    match = truth_matching(loop)  # simulated object → anchor (judging; the oracle's labels)
+    nouns = _vocabulary_nouns()
+    category = {o.id: o.category for o in loop.last_frame.objects}
+    # (an object whose category the vocabulary lacks keeps its perceived labels)
+    truth_cat = {aid: category[sid] for sid, aid in match.items() if category[sid] in nouns}
+    if condition == "oracle":
+        loop.configure("full", lambda lp, scene: scene.with_labels(
+            {aid: {truth_cat[aid]: 1.0} for aid in scene.ids if aid in truth_cat}))
+    else:
+        loop.configure(condition)
+    row = {"suite": suite, "task": int(task), "init": int(init), "condition": condition,
+           "language": world.task.language, "goal": [relation, obj, ref]}
+    report, stage = None, None
+    try:
+        report = loop.decide(world.task.language)
+    except ParseError as err:
+        stage, row["error"] = "parse", str(err)
+    if report is not None:
+        loop.execute(report, perceive=False)
+        stage = _stage(report, match, obj, ref)
+    world.settle(0.5)
+    success = bool(world.succeeded)
+    row.update({
+        "success": success,
+        "stage": None if success else stage or "goal",
+        "program": getattr(report, "program", None),
+        "actions": [{"action": a["action"], "executed": a["executed"], "reason": a["reason"]}
+                    for a in (report.actions if report else [])],
+        "steps": int(world.steps), "success_step": world.success_step, "max_steps": int(world.task.max_steps),
+        "seconds": round(time.perf_counter() - t0, 2),
+    })
+    return row
+
+
+def _stage(report, match: dict[str, str], obj: str | None, ref: str | None) -> str | None:
+    """The first stage that went wrong (None: every command carried out)."""
+    if obj is not None and obj not in match or ref is not None and ref not in match:
+        return "perception"
+    if report.clarification is not None:
+        return "clarification"
+    if report.answer is not None:
+        return "no_referent"
+    for step in (report.grounding or {}).get("steps", []):
+        target = step.get("target") if step["action"] == "pick" else step.get("object")
+        if obj is not None and target != match.get(obj):
+            return "wrong_referent"
+    for a in report.actions:
+        if not a["executed"]:
+            return "grasp" if a["action"] == "pick" else "place"
+    return None
+
+
+def task_rows(suite: str, task: int, inits: Iterable[int], conditions: Iterable[str]) -> list[dict]:
+    """Every init state × condition of one task (one environment built for them all)."""
+    return [episode(suite, task, j, c) for j in inits for c in conditions]

@@ -1,0 +1,161 @@
+r"""Segmentation of scenes where objects touch and stand on each other (LIBERO's bowl on a cookie box,
+on a ramekin, on the stove, at a plate's rim), from one RGB-D frame and the camera model alone.
+
+:func:`~.segment.segment` assumes objects stand apart on the table (it merges components within
+2.5 cm on the table plane). Here the same back-projection, table plane and object mask
+(:func:`~.segment.above_table`) are cut into *fragments* along two kinds of edges:
+
+* **depth edges** — 4-neighbours whose 3-D points are farther apart than ``τ(Z) = τ_0 + τ_1 Z``
+  (the farther pixel is cut, as in :func:`~.segment.segment`);
+* **colour edges** — 4-neighbours whose CIE L*a*b* colours differ by more than ``ΔE_cut``
+  (a black bowl at a white plate's rim, where depth is continuous).
+
+Fragments that touch in the image (within two pixels, across a cut) are then joined into objects
+when they are one object seen in two parts: **not stacked**, mean colours within ``ΔE_merge``
+(lightness weighted a quarter: shading darkens one surface unevenly, a black bowl's inside reads
+darker than its lit outside) and not side by side — together their footprint's box on the table
+is at most ``grow`` times the larger one's (a bowl's inside, seen beyond its rim, adds little to
+the rim's footprint; a ramekin beside the bowl doubles it).
+
+Stacked: fragment ``a`` stands on fragment ``b`` when ``a`` is the higher one and its low points
+lie at or above ``b``'s top,
+
+.. math:: h_{5\%}(a) \ge h_{95\%}(b) - \delta \quad\text{and}\quad h_{95\%}(a) > h_{95\%}(b) + \delta,
+
+(a bowl's outside wall starts where the box's lid is and rises above it; a bowl's far rim is as
+high as its near one). Fragments smaller than the minimum area join the
+neighbour they share the longest border with, or are dropped.
+"""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+
+from ..frame import DEFAULT_WORKSPACE, Workspace
+from .camera import Camera
+from .segment import Percept, Plane, _cuts, _groups, above_table, default_min_area, percepts_of
+
+__all__ = ["segment_stacked", "colour_cuts"]
+
+# neighbour offsets within two pixels (one direction each): fragments separated by a one-pixel cut touch
+_OFFSETS = ((0, 1), (1, 0), (1, 1), (1, -1), (0, 2), (2, 0))
+
+
+def colour_cuts(lab: np.ndarray, mask: np.ndarray, threshold: float) -> np.ndarray:
+    """Pixels on a colour edge: both 4-neighbours of a pair whose L*a*b* distance exceeds ``threshold``."""
+    cut = np.zeros(mask.shape, dtype=bool)
+    for a, b in (((slice(None, -1), slice(None)), (slice(1, None), slice(None))),
+                 ((slice(None), slice(None, -1)), (slice(None), slice(1, None)))):
+        d = np.linalg.norm(lab[b] - lab[a], axis=-1)
+        edge = (d > threshold) & mask[a] & mask[b]
+        cut[a] |= edge
+        cut[b] |= edge
+    return cut
+
+
+def _colour_distance(a: np.ndarray, b: np.ndarray) -> float:
+    """L*a*b* distance with lightness weighted a quarter: shading darkens one surface unevenly."""
+    d = np.asarray(a) - np.asarray(b)
+    return float(np.sqrt((d[0] / 4.0) ** 2 + d[1] ** 2 + d[2] ** 2))
+
+
+def _diagonal(xy: np.ndarray) -> float:
+    """The diagonal of a footprint's box on the table (2–98 % of its points)."""
+    lo, hi = np.percentile(xy[:: max(1, len(xy) // 400)], [2, 98], axis=0)
+    return float(np.hypot(*(hi - lo)))
+
+
+def _shift(labels: np.ndarray, dy: int, dx: int) -> tuple[np.ndarray, np.ndarray]:
+    """``labels`` and its neighbour at ``(+dy, +dx)``, both cropped to where both exist."""
+    h, w = labels.shape
+    a = labels[max(0, -dy): h - max(0, dy), max(0, -dx): w - max(0, dx)]
+    b = labels[max(0, dy): h - max(0, -dy) or None, max(0, dx): w - max(0, -dx) or None]
+    return a, b
+
+
+def _borders(labels: np.ndarray, n: int) -> np.ndarray:
+    """``(n, n)`` counts of neighbouring pixel pairs (within two pixels) between fragments."""
+    counts = np.zeros((n, n), dtype=np.int64)
+    for dy, dx in _OFFSETS:
+        a, b = _shift(labels, dy, dx)
+        sel = (a >= 0) & (b >= 0) & (a != b)
+        np.add.at(counts, (a[sel], b[sel]), 1)
+    return counts + counts.T
+
+
+def segment_stacked(rgb: np.ndarray, depth: np.ndarray, camera: Camera, workspace: Workspace = DEFAULT_WORKSPACE,
+                    seed: int = 0, min_area: int | None = None, tau0: float = 0.006, tau1: float = 0.008,
+                    colour_cut: float = 28.0, colour_merge: float = 8.0, stack_gap: float = 0.012, grow: float = 1.35,
+                    exclude: np.ndarray | None = None) -> tuple[list[Percept], np.ndarray, Plane]:
+    """Percepts of one RGB-D frame: ``(percepts, height map (H, W), table plane)`` (module docstring).
+
+    :param exclude: ``(H, W)`` bool pixels that are not objects whatever their height (the robot's
+        own hand, from its kinematics).
+    """
+    h, w = depth.shape
+    if min_area is None:
+        min_area = default_min_area(h, w)
+    valid, pts, plane, height, mask = above_table(depth, camera, workspace, seed)
+    if exclude is not None:
+        mask &= ~exclude
+    lab = cv2.cvtColor(np.ascontiguousarray(rgb, dtype=np.uint8), cv2.COLOR_RGB2LAB).astype(np.float64)
+    lab[..., 0] *= 100.0 / 255.0  # opencv's 8-bit L* spans 0..255
+    lab[..., 1:] -= 128.0
+    cut = _cuts(pts, depth, mask, tau0, tau1) | colour_cuts(lab, mask, colour_cut)
+    n, labels = cv2.connectedComponents((mask & ~cut).astype(np.uint8), connectivity=4)
+    labels = labels.astype(np.int32) - 1
+    groups = _groups(labels + 1, n)[1:]
+    n = len(groups)
+    if n == 0:
+        return [], np.where(valid, height, 0.0).astype(np.float32), plane
+    flat_h = height.ravel()
+    flat_lab = lab.reshape(-1, 3)
+    size = np.array([len(g) for g in groups])
+    colour = np.stack([flat_lab[g].mean(0) if len(g) else np.zeros(3) for g in groups])
+    lo = np.array([np.percentile(flat_h[g], 5) if len(g) else 0.0 for g in groups])
+    hi = np.array([np.percentile(flat_h[g], 95) if len(g) else 0.0 for g in groups])
+    border = _borders(labels, n)
+    parent = list(range(n))
+
+    def root(i: int) -> int:
+        while parent[i] != i:
+            parent[i] = parent[parent[i]]
+            i = parent[i]
+        return i
+
+    # join same-surface fragments of real size, the longest shared borders first
+    pairs = [(border[i, j], i, j) for i in range(n) for j in range(i + 1, n)
+             if border[i, j] > 0 and size[i] >= 4 and size[j] >= 4]
+    flat_xy = pts.reshape(-1, 3)[:, :2]
+    for _, i, j in sorted(pairs, reverse=True):
+        upper, lower = (i, j) if hi[i] > hi[j] else (j, i)
+        if lo[upper] >= hi[lower] - stack_gap and hi[upper] > hi[lower] + stack_gap:
+            continue  # one stands on the other
+        if _colour_distance(colour[i], colour[j]) > colour_merge:
+            continue  # other colours
+        a, b = groups[i], groups[j]
+        if _diagonal(flat_xy[np.concatenate([a, b])]) > grow * max(_diagonal(flat_xy[a]), _diagonal(flat_xy[b])):
+            continue  # side by side: together they cover much more of the table than either
+        parent[root(j)] = root(i)
+    merged: dict[int, list[int]] = {}
+    for i in range(n):
+        merged.setdefault(root(i), []).append(i)
+    objects = [m for m in merged.values() if size[m].sum() >= min_area]
+    owner = np.full(n, -1)
+    for k, m in enumerate(objects):
+        owner[m] = k
+    # a fragment too small to be an object joins the object it borders most
+    for m in merged.values():
+        if size[m].sum() >= min_area:
+            continue
+        b = border[m].sum(0)
+        b[m] = 0
+        b[owner < 0] = 0
+        if b.max() > 0:
+            owner[m] = owner[int(np.argmax(b))]
+    keep = np.full(labels.size, -1, dtype=np.int32)
+    for i, g in enumerate(groups):
+        keep[g] = owner[i]
+    labels = keep.reshape(labels.shape)
+    return percepts_of(labels, len(objects), pts, height, rgb), np.where(valid, height, 0.0).astype(np.float32), plane
