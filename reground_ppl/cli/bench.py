@@ -14,9 +14,9 @@ import importlib.util
 
 __all__ = ["HELP", "BENCHMARKS", "add_arguments", "run"]
 
-HELP = "benchmarks of the acting system: 'bench action' (the arm) and 'bench loop' (the closed loop)"
+HELP = "benchmarks of the acting system: 'bench action' (the arm), 'bench loop' (the closed loop), 'bench libero' (LIBERO)"
 
-BENCHMARKS = ("action", "loop")
+BENCHMARKS = ("action", "loop", "libero")
 
 
 def _available() -> list[str]:

@@ -20,6 +20,7 @@ MODELS = {  # --model → its file name; by default written into a fresh folder 
     "grounder": "grounder.pt",
     "classifier": "classifier.safetensors",
     "matcher": "matcher.json",
+    "libero-classifier": "libero_classifier.safetensors",
 }
 
 __all__ = ["HELP", "add_arguments", "run", "scenario_range"]
@@ -60,7 +61,8 @@ def _positive(text: str) -> int:
 def add_arguments(p: argparse.ArgumentParser) -> None:
     """Add the command's options to the sub-command parser ``p``."""
     p.add_argument("--model", choices=sorted(MODELS), default="grounder",
-                   help="what to train: the grounder (default), the object classifier or the anchoring matcher")
+                   help="what to train: the grounder (default), the object classifier, the anchoring matcher or the "
+                        "LIBERO classifier (renders of generated LIBERO scenes)")
     p.add_argument("--scenarios", type=scenario_range, default=(1, 2, 3, 4, 5, 6), metavar="RANGE",
                    help="curriculum scenarios, in order (default 1-6)")
     p.add_argument("--out", default=None, metavar="PATH",
@@ -143,9 +145,12 @@ def _canonical_command(args: argparse.Namespace) -> str:
 
 
 def _train_perception(args: argparse.Namespace, out: Path) -> int:
-    """The perception's learned parts: the CNN classifier and the anchoring match function."""
-    if args.model == "classifier":
-        from ..perception.classifier import train_classifier
+    """The perception's learned parts: the CNN classifiers (pybullet's, LIBERO's) and the anchoring match function."""
+    if args.model in ("classifier", "libero-classifier"):
+        if args.model == "classifier":
+            from ..perception.classifier import train_classifier
+        else:  # renders of generated LIBERO scenes (perception/libero_train.py)
+            from ..perception.libero_train import train_libero_classifier as train_classifier
 
         metrics = train_classifier(out, seed=args.seed)
         print(f"wrote {out}: " + ", ".join(f"{k} {v:.3f}" for k, v in metrics.items() if isinstance(v, float)))

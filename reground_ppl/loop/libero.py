@@ -33,7 +33,8 @@ from typing import Iterable
 
 from ..errors import ParseError, SimulationError
 
-__all__ = ["CONDITIONS", "STAGES", "episode", "task_rows", "check_conditions", "LIBERO_MODEL"]
+__all__ = ["CONDITIONS", "STAGES", "episode", "task_rows", "check_conditions", "check_request", "run_libero",
+           "summarise", "LIBERO_MODEL"]
 
 CONDITIONS = ("full", "perception_only", "oracle")
 STAGES = ("parse", "perception", "clarification", "no_referent", "wrong_referent", "grasp", "place", "goal")
@@ -132,11 +133,9 @@ def episode(suite: str, task: int, init: int, condition: str = "oracle") -> dict
     match = truth_matching(loop)  # simulated object → anchor (judging; the oracle's labels)
     nouns = _vocabulary_nouns()
     category = {o.id: o.category for o in loop.last_frame.objects}
-    # (an object whose category the vocabulary lacks keeps its perceived labels)
     truth_cat = {aid: category[sid] for sid, aid in match.items() if category[sid] in nouns}
     if condition == "oracle":
-        loop.configure("full", lambda lp, scene: scene.with_labels(
-            {aid: {truth_cat[aid]: 1.0} for aid in scene.ids if aid in truth_cat}))
+        loop.configure("full", lambda lp, scene: _oracle(scene, truth_cat))
     else:
         loop.configure(condition)
     row = {"suite": suite, "task": int(task), "init": int(init), "condition": condition,
@@ -163,6 +162,17 @@ def episode(suite: str, task: int, init: int, condition: str = "oracle") -> dict
     return row
 
 
+def _oracle(scene, truth_cat: dict[str, str]):
+    """The true categories as perception: the anchors matched to an object the vocabulary has a
+    word for, labelled one-hot; a percept of no such object (a fixture or an object the vocabulary
+    cannot name, a fragment) has no true category and is not in the oracle's scene."""
+    from dataclasses import replace
+
+    keep = tuple(a.with_labels({truth_cat[a.id]: 1.0}) for a in scene.anchors
+                 if a.id in truth_cat or a.id == scene.held)
+    return replace(scene, anchors=keep)
+
+
 def _stage(report, match: dict[str, str], obj: str | None, ref: str | None) -> str | None:
     """The first stage that went wrong (None: every command carried out)."""
     if obj is not None and obj not in match or ref is not None and ref not in match:
@@ -184,3 +194,82 @@ def _stage(report, match: dict[str, str], obj: str | None, ref: str | None) -> s
 def task_rows(suite: str, task: int, inits: Iterable[int], conditions: Iterable[str]) -> list[dict]:
     """Every init state × condition of one task (one environment built for them all)."""
     return [episode(suite, task, j, c) for j in inits for c in conditions]
+
+
+def check_request(suite: str, tasks: Iterable[int] | None, episodes: int) -> tuple[list[int], int]:
+    """The run's task indices and episodes a task, validated against the installed suite."""
+    from ..perception.libero import _suite
+
+    s = _suite(suite)
+    tasks = list(range(s.n_tasks)) if tasks is None else [int(t) for t in tasks]
+    if not tasks:
+        raise SimulationError("--tasks: no task index given")
+    for t in tasks:
+        if not 0 <= t < s.n_tasks:
+            raise SimulationError(f"task index {t} is outside 0..{s.n_tasks - 1} of suite {suite!r}")
+    if len(set(tasks)) != len(tasks):
+        raise SimulationError("--tasks: a task index is listed twice")
+    if not 1 <= int(episodes) <= 50:
+        raise SimulationError(f"--episodes {episodes}: LIBERO has 50 init states a task (1..50)")
+    return tasks, int(episodes)
+
+
+def _remote_rows(suite: str, task: int, inits: list[int], conditions: tuple[str, ...]) -> list[dict]:
+    return task_rows(suite, task, inits, conditions)
+
+
+def run_libero(suite: str, tasks: Iterable[int] | None = None, episodes: int = 50,
+               conditions: Iterable[str] = ("full",), workers: int = 1, progress=None) -> list[dict]:
+    """Every (task, init < ``episodes``) × condition of ``suite``: the rows, in order. Serial, or on
+    Ray with ``workers`` processes (one task's episodes a job; identical rows either way)."""
+    tasks, episodes = check_request(suite, tasks, episodes)
+    conditions = check_conditions(conditions)
+    jobs = [(t, list(range(episodes))) for t in tasks]
+    rows: list[dict] = []
+    if workers <= 1:
+        for k, (t, inits) in enumerate(jobs):
+            rows.extend(task_rows(suite, t, inits, conditions))
+            if progress:
+                progress(k + 1, len(jobs))
+        return rows
+    import ray
+
+    ray.init(num_cpus=int(workers), include_dashboard=False, log_to_driver=False, ignore_reinit_error=True)
+    try:
+        remote = ray.remote(num_cpus=1)(_remote_rows)
+        # a job per task and a slice of its init states, so that W workers share a short run
+        size = max(1, -(-episodes * len(tasks) // (2 * int(workers) * len(tasks))))
+        pieces = [(t, inits[i:i + size]) for t, inits in jobs for i in range(0, len(inits), size)]
+        refs = [remote.remote(suite, t, part, conditions) for t, part in pieces]
+        for k, ref in enumerate(refs):
+            rows.extend(ray.get(ref))
+            if progress:
+                progress(k + 1, len(refs))
+    finally:
+        ray.shutdown()
+    return rows
+
+
+def summarise(suite: str, rows: list[dict], wall_seconds: float | None = None) -> dict:
+    """CONTRACT.md's ``bench libero --json`` document."""
+    conditions = [c for c in CONDITIONS if any(r["condition"] == c for r in rows)]
+    out: dict = {"suite": suite, "episodes": {}, "tasks": []}
+    for r in rows:
+        out["episodes"][str(r["task"])] = out["episodes"].get(str(r["task"]), 0) + (r["condition"] == conditions[0])
+    for c in conditions:
+        mine = [r for r in rows if r["condition"] == c]
+        failures = {s: sum(r["stage"] == s for r in mine) for s in STAGES}
+        out[c] = {"success": round(sum(r["success"] for r in mine) / len(mine), 4), "episodes": len(mine),
+                  "failures": failures,
+                  "seconds_per_episode": round(sum(r["seconds"] for r in mine) / len(mine), 2),
+                  "steps_per_success": round(sum(r["success_step"] for r in mine if r["success"]) /
+                                             max(1, sum(r["success"] for r in mine)), 1)}
+    for t in sorted({r["task"] for r in rows}):
+        mine = [r for r in rows if r["task"] == t]
+        out["tasks"].append({"task": t, "language": mine[0]["language"],
+                             "success": {c: round(sum(r["success"] for r in mine if r["condition"] == c) /
+                                                  max(1, sum(r["condition"] == c for r in mine)), 4)
+                                         for c in conditions}})
+    if wall_seconds is not None:
+        out["wall_seconds"] = round(wall_seconds, 1)
+    return out

@@ -51,6 +51,10 @@ __all__ = [
     "PerceptionModel",
     "crop",
     "render_dataset",
+    "labelled_object",
+    "fit_network",
+    "render_splits",
+    "ranking",
     "train_classifier",
     "load_classifier",
     "default_model",
@@ -131,6 +135,17 @@ class PerceptionModel:
 # --- data ----------------------------------------------------------------------------------------
 
 
+def labelled_object(percept: Percept, truth: np.ndarray) -> int | None:
+    """Training labels only: the simulated object a percept shows, when one object covers ≥ 80 % of
+    its pixels and it covers ≥ 50 % of that object's visible pixels (else None: fragments and merged
+    pairs would only teach noise)."""
+    ks, cs = np.unique(truth[percept.mask], return_counts=True)
+    k = int(ks[np.argmax(cs)])
+    if k < 0 or cs.max() < 0.8 * percept.area or cs.max() < 0.5 * int((truth == k).sum()):
+        return None
+    return k
+
+
 def render_dataset(seed: int, n_scenes: int, jitter: bool = True, log=None) -> dict[str, np.ndarray]:
     """Render ``n_scenes`` random scenes, segment them, label each percept from the simulator.
 
@@ -154,10 +169,8 @@ def render_dataset(seed: int, n_scenes: int, jitter: bool = True, log=None) -> d
         percepts, height, _ = segment(frame.rgb, frame.depth, cam, seed=scene_seed)
         by_id = {o.id: o for o in objects}
         for pc in percepts:
-            labels = frame.truth[pc.mask]
-            ks, cs = np.unique(labels, return_counts=True)
-            k = int(ks[np.argmax(cs)])
-            if k < 0 or cs.max() < 0.8 * pc.area or cs.max() < 0.5 * int((frame.truth == k).sum()):
+            k = labelled_object(pc, frame.truth)
+            if k is None:
                 continue
             t = frame.objects[k]
             obj = by_id[t.id]
@@ -226,12 +239,7 @@ def evaluate(model: PerceptionModel, data: dict[str, np.ndarray]) -> dict:
     """Top-1 / top-2 accuracy, per-category top-1, confusion matrix, colour and size accuracy."""
     probs = model.predict(data["crops"], data["geo"])
     y = data["category"]
-    order = np.argsort(-probs, axis=1)
-    top1 = order[:, 0] == y
-    top2 = (order[:, :2] == y[:, None]).any(axis=1)
-    C = len(model.categories)
-    confusion = np.zeros((C, C), dtype=np.int64)
-    np.add.at(confusion, (y, order[:, 0]), 1)
+    top1, top2, confusion = ranking(probs, y, len(model.categories))
     per_cat = {c: float(top1[y == k].mean()) if (y == k).any() else None for k, c in enumerate(model.categories)}
     feats = colour_features(data["hist"])
     zc = feats @ model.colour_weight + model.colour_bias
@@ -267,32 +275,10 @@ def evaluate(model: PerceptionModel, data: dict[str, np.ndarray]) -> dict:
     }
 
 
-def train_classifier(out_path: str | os.PathLike = DEFAULT_PATH, seed: int = 0, train_scenes: int = 1200,
-                     val_scenes: int = 150, test_scenes: int = 300, epochs: int = 12, threads: int = 2,
-                     cache: str | None = None, log=print) -> dict:
-    """Render data, train the CNN, fit temperature, colour model and nominal extents, save.
-
-    Writes ``out_path`` (safetensors), ``<stem>.json`` (sha256 + metrics) and
-    ``<stem>_confusion.png``; returns the metrics on the held-out test scenes.
-    """
-    torch.set_num_threads(threads)
-    torch.manual_seed(seed)
-    t_start = time.time()
-    sets = {}
-    for name, n, offset in (("train", train_scenes, 1), ("val", val_scenes, 2), ("test", test_scenes, 3)):
-        path = f"{cache}-{name}-{seed}-{n}.npz" if cache else None
-        if path and os.path.exists(path):
-            sets[name] = dict(np.load(path))
-            continue
-        log(f"rendering {name}: {n} scenes")
-        sets[name] = render_dataset(seed * 1000 + offset, n, log=log)
-        if path:
-            np.savez_compressed(path, **sets[name])
-    t_data = time.time() - t_start
-    tr, va = sets["train"], sets["val"]
-    log(f"data: {len(tr['category'])} train, {len(va['category'])} val, {len(sets['test']['category'])} test percepts ({t_data:.0f} s)")
-
-    net = ClassifierNet(len(CATEGORIES))
+def fit_network(tr: dict, va: dict, n_classes: int, epochs: int, seed: int, log=print) -> ClassifierNet:
+    """The CNN trained on ``tr`` (``crops``, ``geo``, ``category``), validated on ``va`` each epoch:
+    AdamW with a one-cycle schedule, batches of 128, mirrored and brightness-jittered crops."""
+    net = ClassifierNet(n_classes)
     opt = torch.optim.AdamW(net.parameters(), lr=3e-3, weight_decay=1e-4)
     n = len(tr["category"])
     batch = 128
@@ -323,6 +309,54 @@ def train_classifier(out_path: str | os.PathLike = DEFAULT_PATH, seed: int = 0, 
             total += loss.item() * len(idx)
         val_acc = float((_logits(net, va["crops"], va["geo"]).argmax(1).numpy() == va["category"]).mean())
         log(f"  epoch {epoch + 1}/{epochs}: loss {total / n:.4f}, val top-1 {val_acc:.4f} ({time.time() - t0:.0f} s)")
+    return net
+
+
+def render_splits(render, sizes: tuple[int, int, int], seed: int, cache: str | None, tag: str, log=print) -> dict:
+    """The train / val / test sets, ``render(seed·1000 + 1|2|3, n)`` each (disjoint seeds), read from
+    and written to ``<cache>-<split>-<seed>-<n><tag>.npz`` when ``cache`` is given."""
+    sets = {}
+    for (name, offset), n in zip((("train", 1), ("val", 2), ("test", 3)), sizes):
+        path = f"{cache}-{name}-{seed}-{n}{tag}.npz" if cache else None
+        if path and os.path.exists(path):
+            sets[name] = dict(np.load(path))
+            continue
+        log(f"rendering {name}: {n} scenes")
+        sets[name] = render(seed * 1000 + offset, n)
+        if path:
+            np.savez_compressed(path, **sets[name])
+    return sets
+
+
+def ranking(probs: np.ndarray, y: np.ndarray, n_classes: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Per sample: top-1 right, top-2 right; and the confusion matrix (true × top-1)."""
+    order = np.argsort(-probs, axis=1)
+    top1 = order[:, 0] == y
+    top2 = (order[:, :2] == y[:, None]).any(axis=1)
+    confusion = np.zeros((n_classes, n_classes), dtype=np.int64)
+    np.add.at(confusion, (y, order[:, 0]), 1)
+    return top1, top2, confusion
+
+
+def train_classifier(out_path: str | os.PathLike = DEFAULT_PATH, seed: int = 0, train_scenes: int = 1200,
+                     val_scenes: int = 150, test_scenes: int = 300, epochs: int = 12, threads: int = 2,
+                     cache: str | None = None, log=print) -> dict:
+    """Render data, train the CNN, fit temperature, colour model and nominal extents, save.
+
+    Writes ``out_path`` (safetensors), ``<stem>.json`` (sha256 + metrics) and
+    ``<stem>_confusion.png``; returns the metrics on the held-out test scenes.
+    """
+    torch.set_num_threads(threads)
+    torch.manual_seed(seed)
+    t_start = time.time()
+    sets = render_splits(lambda s, n: render_dataset(s, n, log=log), (train_scenes, val_scenes, test_scenes),
+                         seed, cache, "", log)
+    t_data = time.time() - t_start
+    tr, va = sets["train"], sets["val"]
+    log(f"data: {len(tr['category'])} train, {len(va['category'])} val, {len(sets['test']['category'])} test percepts ({t_data:.0f} s)")
+
+    t0 = time.time()
+    net = fit_network(tr, va, len(CATEGORIES), epochs, seed, log)
     t_train = time.time() - t0
     T = _fit_temperature(_logits(net, va["crops"], va["geo"]), torch.from_numpy(va["category"]).long())
     cw, cb = _fit_colour(colour_features(tr["hist"]), tr["colour"], seed)

@@ -115,7 +115,9 @@ class LiberoTask:
 def _suite(name: str):
     bench = _benchmarks()
     if name not in bench:
-        raise SimulationError(f"unknown LIBERO suite {name!r}; known: {', '.join(sorted(bench))}")
+        standard = [n for n in STEP_LIMITS if n in bench]
+        raise SimulationError(f"unknown LIBERO suite {name!r}; known: {', '.join(standard)} and "
+                              f"{len(bench) - len(standard)} more (LIBERO-PRO's perturbations, e.g. libero_spatial_swap)")
     import contextlib
     import io
 
@@ -161,7 +163,7 @@ class LiberoWorld:
 
     camera_name = "agentview"
 
-    def __init__(self, task: LiberoTask, resolution: int = 256, truth_masks: bool = False):
+    def __init__(self, task: LiberoTask, resolution: int = 256, truth_masks: bool = False, init: bool = True):
         os.environ.setdefault("MUJOCO_GL", "egl")
         from libero.libero.envs.env_wrapper import ControlEnv
 
@@ -176,7 +178,8 @@ class LiberoWorld:
         self.steps = 0
         self.gripper = -1.0  # the last gripper command (−1 open, +1 closed): held while idle
         self.init = -1
-        self.reset(0)
+        if init:
+            self.reset(0)
 
     # --- life cycle ---------------------------------------------------------------------------
     def reset(self, init: int) -> None:
@@ -187,6 +190,17 @@ class LiberoWorld:
         self.env.reset()
         self.env.set_init_state(self.task.init_states[int(init)])
         self.init = int(init)
+        self._start()
+
+    def reset_random(self) -> None:
+        """Start from the environment's own random placement of the objects in their BDDL regions
+        (robosuite's placement sampler, which draws from numpy's global random state): training
+        scenes only, never an evaluated episode."""
+        self.env.reset()
+        self.init = -1
+        self._start()
+
+    def _start(self) -> None:
         self.gripper = -1.0
         # the init states hold the objects a few centimetres above their supports: they drop and
         # come to rest in the first steps, which LIBERO's evaluations wait out with no-op actions

@@ -10,11 +10,12 @@ on a ramekin, on the stove, at a plate's rim), from one RGB-D frame and the came
 * **colour edges** — 4-neighbours whose CIE L*a*b* colours differ by more than ``ΔE_cut``
   (a black bowl at a white plate's rim, where depth is continuous).
 
-Fragments that touch in the image (within two pixels, across a cut) are then joined into objects
+Fragments that touch in the image (within three pixels, across a cut) are then joined into objects
 when they are one object seen in two parts: **not stacked**, mean colours within ``ΔE_merge``
 (lightness weighted a quarter: shading darkens one surface unevenly, a black bowl's inside reads
 darker than its lit outside) and not side by side — together their footprint's box on the table
-is at most ``grow`` times the larger one's (a bowl's inside, seen beyond its rim, adds little to
+is at most ``grow`` times the larger one's. Each test is made on the groups joined so far, so
+no chain of fragments links two objects (a bowl's inside, seen beyond its rim, adds little to
 the rim's footprint; a ramekin beside the bowl doubles it).
 
 Stacked: fragment ``a`` stands on fragment ``b`` when ``a`` is the higher one and its low points
@@ -38,8 +39,9 @@ from .segment import Percept, Plane, _cuts, _groups, above_table, default_min_ar
 
 __all__ = ["segment_stacked", "colour_cuts"]
 
-# neighbour offsets within two pixels (one direction each): fragments separated by a one-pixel cut touch
-_OFFSETS = ((0, 1), (1, 0), (1, 1), (1, -1), (0, 2), (2, 0))
+# neighbour offsets within three pixels (one direction each): fragments separated by a cut band (the
+# depth and colour cuts of a rim together, slivers too small to be fragments) still touch
+_OFFSETS = ((0, 1), (1, 0), (1, 1), (1, -1), (0, 2), (2, 0), (2, 2), (2, -2), (0, 3), (3, 0), (1, 3), (3, 1), (1, -3), (3, -1))
 
 
 def colour_cuts(lab: np.ndarray, mask: np.ndarray, threshold: float) -> np.ndarray:
@@ -75,7 +77,7 @@ def _shift(labels: np.ndarray, dy: int, dx: int) -> tuple[np.ndarray, np.ndarray
 
 
 def _borders(labels: np.ndarray, n: int) -> np.ndarray:
-    """``(n, n)`` counts of neighbouring pixel pairs (within two pixels) between fragments."""
+    """``(n, n)`` counts of neighbouring pixel pairs (within three pixels) between fragments."""
     counts = np.zeros((n, n), dtype=np.int64)
     for dy, dx in _OFFSETS:
         a, b = _shift(labels, dy, dx)
@@ -86,7 +88,7 @@ def _borders(labels: np.ndarray, n: int) -> np.ndarray:
 
 def segment_stacked(rgb: np.ndarray, depth: np.ndarray, camera: Camera, workspace: Workspace = DEFAULT_WORKSPACE,
                     seed: int = 0, min_area: int | None = None, tau0: float = 0.006, tau1: float = 0.008,
-                    colour_cut: float = 28.0, colour_merge: float = 8.0, stack_gap: float = 0.012, grow: float = 1.35,
+                    colour_cut: float = 28.0, colour_merge: float = 8.0, stack_gap: float = 0.012, grow: float = 1.6,
                     exclude: np.ndarray | None = None) -> tuple[list[Percept], np.ndarray, Plane]:
     """Percepts of one RGB-D frame: ``(percepts, height map (H, W), table plane)`` (module docstring).
 
@@ -128,16 +130,30 @@ def segment_stacked(rgb: np.ndarray, depth: np.ndarray, camera: Camera, workspac
     pairs = [(border[i, j], i, j) for i in range(n) for j in range(i + 1, n)
              if border[i, j] > 0 and size[i] >= 4 and size[j] >= 4]
     flat_xy = pts.reshape(-1, 3)[:, :2]
+    members = {i: [i] for i in range(n)}
+
+    def stats(r: int):
+        """A group's (pixels, mean colour, low and high heights, footprint diagonal): merges are
+        judged on the groups joined so far, so that no chain of fragments links two objects."""
+        idx = np.concatenate([groups[k] for k in members[r]])
+        w = size[members[r]].astype(float)
+        return idx, (colour[members[r]] * w[:, None]).sum(0) / w.sum(), np.percentile(flat_h[idx], 5), \
+            np.percentile(flat_h[idx], 95), _diagonal(flat_xy[idx])
+
     for _, i, j in sorted(pairs, reverse=True):
-        upper, lower = (i, j) if hi[i] > hi[j] else (j, i)
-        if lo[upper] >= hi[lower] - stack_gap and hi[upper] > hi[lower] + stack_gap:
+        ri, rj = root(i), root(j)
+        if ri == rj:
+            continue
+        (ia, ca, la, ha, da), (ib, cb, lb, hb, db) = stats(ri), stats(rj)
+        (lu, hu), hl = ((la, ha), hb) if ha > hb else ((lb, hb), ha)
+        if lu >= hl - stack_gap and hu > hl + stack_gap:
             continue  # one stands on the other
-        if _colour_distance(colour[i], colour[j]) > colour_merge:
+        if _colour_distance(ca, cb) > colour_merge:
             continue  # other colours
-        a, b = groups[i], groups[j]
-        if _diagonal(flat_xy[np.concatenate([a, b])]) > grow * max(_diagonal(flat_xy[a]), _diagonal(flat_xy[b])):
+        if _diagonal(flat_xy[np.concatenate([ia, ib])]) > grow * max(da, db):
             continue  # side by side: together they cover much more of the table than either
-        parent[root(j)] = root(i)
+        parent[rj] = ri
+        members[ri] += members.pop(rj)
     merged: dict[int, list[int]] = {}
     for i in range(n):
         merged.setdefault(root(i), []).append(i)

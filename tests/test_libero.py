@@ -1,0 +1,123 @@
+"""LIBERO behind the world interface: the camera model from MuJoCo, perception's positions against
+MuJoCo's truth, one real episode judged by the environment's own goal check, determinism, and the
+benchmark's bad requests (one ``error:`` line, exit 2)."""
+
+import numpy as np
+import pytest
+
+from reground_ppl.cli import main
+
+
+@pytest.fixture(scope="module")
+def spatial8():
+    """libero_spatial task 8 ("… the black bowl next to the plate …"), the loop's cached world."""
+    from reground_ppl.loop.libero import _world
+
+    return _world("libero_spatial", 8)
+
+
+def test_worlds_conform_to_the_interface(spatial8):
+    from reground_ppl.action import Robot
+    from reground_ppl.action.interface import Manipulator
+    from reground_ppl.action.libero import LiberoArm
+    from reground_ppl.loop.loop import arm_config
+    from reground_ppl.perception.sim import World as TableWorld
+    from reground_ppl.perception.world import World
+
+    assert isinstance(spatial8, World)
+    assert isinstance(LiberoArm(spatial8), Manipulator)
+    with TableWorld() as table:
+        robot = Robot(table, arm_config())
+        try:
+            assert isinstance(table, World) and isinstance(robot, Manipulator)
+        finally:
+            robot.close()
+
+
+def test_camera_from_the_model_backprojects_onto_the_objects(spatial8):
+    """Depth → metric, intrinsics and pose from MuJoCo: each object's truth-masked pixels back-project
+    to points whose top is the object's box top (±6 mm) and whose box contains the projected centre."""
+    from reground_ppl.action.libero import LiberoArm
+
+    spatial8.reset(0)
+    LiberoArm(spatial8).park()
+    frame = spatial8.render()
+    pts = frame.camera.backproject(frame.depth.astype(np.float64))
+    seen = 0
+    for k, o in enumerate(frame.objects):
+        m = frame.truth == k
+        if m.sum() < 50:
+            continue
+        seen += 1
+        lo, hi = spatial8.aabb(o.id)
+        assert abs(np.percentile(pts[m][:, 2], 99) - hi[2]) < 0.006, o.id
+        u, v = frame.camera.project(np.asarray([o.position]))[0]
+        rows, cols = np.nonzero(m)
+        assert cols.min() - 2 <= u <= cols.max() + 2 and rows.min() - 2 <= v <= rows.max() + 2, o.id
+    assert seen >= 5
+
+
+def test_perceived_positions_against_mujoco(spatial8):
+    """Segmentation of the agentview RGB-D alone (the render's mask only judges) against MuJoCo's box
+    centres on the table, init states 0-2, 15 movable objects. Measured (the target is every object
+    within 1.5 cm, not met yet): 13 found as one percept (2 merged with a neighbour), 11 of them
+    within 1.5 cm (median 4.8 mm), two bowls 2.7 and 3.2 cm off (their near wall cut from their
+    inside). The assertions hold that level."""
+    from reground_ppl.action.libero import LiberoArm
+    from reground_ppl.perception.attributes import geometry
+    from reground_ppl.perception.libero import LIBERO_WORKSPACE
+    from reground_ppl.perception.stacked import segment_stacked
+
+    errors, missed = [], 0
+    for init in range(3):
+        spatial8.reset(init)
+        LiberoArm(spatial8).park()
+        f = spatial8.render()
+        percepts, _, _ = segment_stacked(f.rgb, f.depth, f.camera, LIBERO_WORKSPACE, seed=init)
+        for k, o in enumerate(f.objects):
+            if o.category in ("cabinet", "stove"):
+                continue
+            own = [pc for pc in percepts if (f.truth[pc.mask] == k).sum() >= 0.8 * pc.area
+                   and (f.truth[pc.mask] == k).sum() >= 0.5 * (f.truth == k).sum()]
+            if not own:
+                missed += 1
+                continue
+            p = geometry(own[0].points).position
+            errors.append(float(np.hypot(p[0] - o.position[0], p[1] - o.position[1])))
+    errors = np.asarray(errors)
+    assert missed <= 2
+    assert np.median(errors) < 0.006
+    assert np.mean(errors < 0.015) >= 0.8, errors.round(3).tolist()
+
+
+def test_one_episode_end_to_end_by_the_environments_check():
+    """libero_goal task 8, init state 0, "put the bowl on the plate": perceive → parse → posterior →
+    pick the bowl by its rim → place it on the plate, through LIBERO's controller within the suite's
+    300 steps; success is the environment's ``_check_success`` over the BDDL goal. The same
+    (suite, task, init, condition) gives the same row."""
+    from reground_ppl.loop.libero import episode
+
+    row = episode("libero_goal", 8, 0, "oracle")
+    assert row["success"], row
+    assert row["stage"] is None and row["steps"] <= 300 and row["success_step"] <= row["steps"]
+    assert [a["action"] for a in row["actions"]] == ["pick", "place"]
+    again = episode("libero_goal", 8, 0, "oracle")
+    assert {k: v for k, v in again.items() if k != "seconds"} == {k: v for k, v in row.items() if k != "seconds"}
+
+
+@pytest.mark.parametrize("argv,needle", [
+    (["--suite", "libero_nope"], "unknown LIBERO suite"),
+    (["--suite", "libero_spatial", "--tasks", "10"], "outside 0..9"),
+    (["--suite", "libero_spatial", "--tasks", "-1"], "outside 0..9"),
+    (["--suite", "libero_spatial", "--tasks", "1,1"], "twice"),
+    (["--suite", "libero_spatial", "--tasks", "a"], "task indices"),
+    (["--suite", "libero_spatial", "--episodes", "0"], "50 init states"),
+    (["--suite", "libero_spatial", "--conditions", "magic"], "magic"),
+    (["--suite", "libero_spatial", "--workers", "0"], "--workers"),
+])
+def test_bad_requests_are_one_error_line(argv, needle, capsys):
+    with pytest.raises(SystemExit) as exc:
+        raise SystemExit(main(["bench", "libero", *argv]))
+    assert exc.value.code == 2
+    out, err = capsys.readouterr()
+    assert out == "" and err.startswith("error:") and needle in err and err.count("\n") == 1
