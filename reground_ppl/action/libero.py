@@ -159,11 +159,12 @@ class LiberoArm:
         return p
 
     def close(self) -> None:
-        pass
+        """Nothing to release: the arm is the world's (the world closes the environment)."""
 
     # --- motion ----------------------------------------------------------------------------------
     @property
     def steps_left(self) -> int:
+        """Control steps left in the episode (the world's step limit)."""
         return self.world.steps_left
 
     def look(self, anchor: Anchor, limit: float = 0.05) -> np.ndarray | None:

@@ -9,6 +9,8 @@ import os
 import sys
 import time
 
+__all__ = ["HELP", "add_arguments", "run"]
+
 HELP = "LIBERO / LIBERO-PRO benchmark: task i x init state j of a suite, the environment's own success check"
 
 
@@ -27,6 +29,7 @@ def _conditions(text: str) -> list[str]:
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
+    """Add the benchmark's options to the sub-command parser ``p``."""
     p.add_argument("--suite", required=True, metavar="NAME",
                    help="a suite of the installed benchmark: libero_spatial, libero_object, libero_goal, libero_10, "
                         "libero_90, or a LIBERO-PRO suite such as libero_spatial_swap")
@@ -42,6 +45,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    """Validate the request, run the episodes, print (or ``--json``) and write the summary."""
     from ..files import check_writable
     from ..loop.libero import check_conditions, check_request, run_libero, summarise
 

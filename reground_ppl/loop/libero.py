@@ -3,12 +3,12 @@ r"""The closed loop on LIBERO: task ``i`` × init state ``j`` of a suite, judged
 One **episode** (:func:`episode`) is LIBERO's protocol with zero demonstrations: the environment
 starts from the task's ``j``-th fixed init state (:class:`~reground_ppl.perception.libero.LiberoWorld`,
 the objects let settle for LIBERO's 10 no-op steps); the arm parks out of the camera's box; the
-:class:`~.loop.ClosedLoop` perceives the agentview RGB-D frame, is told the task's instruction,
+:class:`~reground_ppl.loop.loop.ClosedLoop` perceives the agentview RGB-D frame, is told the task's instruction,
 reasons and acts with LIBERO's Panda through its own controller
 (:class:`~reground_ppl.action.libero.LiberoArm`) within the suite's step limit. Success is the
 environment's own goal check (``_check_success`` over the BDDL goal) at any step of the episode.
 
-Conditions (as :mod:`.bench`'s): ``full`` — the posterior with the perception's priors;
+Conditions (as :mod:`reground_ppl.loop.bench`'s): ``full`` — the posterior with the perception's priors;
 ``perception_only`` — perception's top-1 labels, no relabelling; ``oracle`` — the true categories as
 perception (one-hot labels on the anchors matched to the objects, from the segmentation render:
 what is left is the parse's, the grounder's and the arm's share). ``full`` and ``perception_only``

@@ -108,6 +108,7 @@ class LiberoTask:
 
     @property
     def max_steps(self) -> int:
+        """The episode's step limit (:func:`step_limit` of the suite)."""
         return step_limit(self.suite)
 
 
@@ -222,6 +223,7 @@ class LiberoWorld:
         self.close()
 
     def close(self) -> None:
+        """Close the environment (its MuJoCo model and renderer)."""
         if getattr(self, "env", None) is not None:
             self.env.close()
             self.env = None
@@ -351,6 +353,7 @@ class LiberoWorld:
     # --- control ----------------------------------------------------------------------------
     @property
     def steps_left(self) -> int:
+        """Control steps left before the task's step limit."""
         return self.task.max_steps - self.steps
 
     def step(self, action) -> bool:

@@ -8,12 +8,12 @@ a ramekin or a plate. The environment samples the objects' placements inside the
 (robosuite's placement initializer, seeded) and a few no-op steps let them settle; the camera is
 jittered (±2 cm, ±2°) and the lights' intensity (×0.6–1.3) and position are randomised before each
 render. Percepts are segmented by the same perception that runs at test time
-(:func:`~.stacked.segment_stacked`) and labelled from the segmentation render — the simulator's
+(:func:`~reground_ppl.perception.stacked.segment_stacked`) and labelled from the segmentation render — the simulator's
 mask is used here, to label training data, and nowhere at test time: a percept is kept when one
 object covers ≥ 80 % of its pixels and it covers ≥ 50 % of that object's visible pixels.
 
 Training (:func:`train_libero_classifier`) fits the same network as the pybullet classifier
-(:class:`~.classifier.ClassifierNet`, :func:`~.classifier.fit_network`) over LIBERO's categories
+(:class:`~reground_ppl.perception.classifier.ClassifierNet`, :func:`~reground_ppl.perception.classifier.fit_network`) over LIBERO's categories
 (:data:`CATEGORIES`, the vocabulary's nouns), its temperature on a validation split, the colour
 model from the object names' colour words (the black bowl, the red mug, the white plate …)
 starting from and regularised toward the shipped colour model, and the nominal extents; the test

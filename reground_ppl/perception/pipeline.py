@@ -31,8 +31,8 @@ __all__ = ["Perceiver", "perceive_sequence", "truth_of"]
 @dataclass
 class Perceiver:
     """The perception pipeline: the classifier (default the shipped one), the camera model and the workspace
-    percepts are kept in. ``segmenter`` has :func:`~.segment.segment`'s signature (LIBERO's stacked
-    scenes: :func:`~.stacked.segment_stacked`)."""
+    percepts are kept in. ``segmenter`` has :func:`~reground_ppl.perception.segment.segment`'s signature (LIBERO's
+    stacked scenes: :func:`~reground_ppl.perception.stacked.segment_stacked`)."""
 
     model: PerceptionModel | None = None
     camera: Camera = DEFAULT_CAMERA

@@ -1,12 +1,12 @@
 r"""Segmentation of scenes where objects touch and stand on each other (LIBERO's bowl on a cookie box,
 on a ramekin, on the stove, at a plate's rim), from one RGB-D frame and the camera model alone.
 
-:func:`~.segment.segment` assumes objects stand apart on the table (it merges components within
+:func:`~reground_ppl.perception.segment.segment` assumes objects stand apart on the table (it merges components within
 2.5 cm on the table plane). Here the same back-projection, table plane and object mask
-(:func:`~.segment.above_table`) are cut into *fragments* along two kinds of edges:
+(:func:`~reground_ppl.perception.segment.above_table`) are cut into *fragments* along two kinds of edges:
 
 * **depth edges** — 4-neighbours whose 3-D points are farther apart than ``τ(Z) = τ_0 + τ_1 Z``
-  (the farther pixel is cut, as in :func:`~.segment.segment`);
+  (the farther pixel is cut, as in :func:`~reground_ppl.perception.segment.segment`);
 * **colour edges** — 4-neighbours whose CIE L*a*b* colours differ by more than ``ΔE_cut``
   (a black bowl at a white plate's rim, where depth is continuous).
 
