@@ -158,6 +158,21 @@ class LiberoArm:
             p = p + np.asarray(self._grasp.offset)
         return p
 
+    def _touching(self) -> bool:
+        """A finger pad in contact with something that is not the robot (the fingers' touch, as the
+        loop's recoveries ask the pybullet arm)."""
+        sim = self.world.env.sim
+        m, d = sim.model, sim.data
+        fingers = {m.body_name2id(n) for n in ("gripper0_leftfinger", "gripper0_rightfinger",
+                                                "gripper0_finger_joint1_tip", "gripper0_finger_joint2_tip")}
+        body = m._model.geom_bodyid
+        robot = {b for b in range(m._model.nbody) if (m.body_id2name(b) or "").startswith(("robot0", "gripper0", "mount0"))}
+        for c in d.contact[: d.ncon]:
+            a, b = int(body[c.geom1]), int(body[c.geom2])
+            if (a in fingers and b not in robot) or (b in fingers and a not in robot):
+                return True
+        return False
+
     def close(self) -> None:
         """Nothing to release: the arm is the world's (the world closes the environment)."""
 
@@ -257,7 +272,7 @@ class LiberoArm:
         return self._result("pick", True, None, s0, {"grasp": plan.kind, "gap": round(self.finger_gap(), 4)})
 
     def place(self, position, others: Sequence[Anchor] = (), *, relation: str | None = None,
-              reference: Anchor | None = None) -> ActionResult:
+              reference: Anchor | None = None, any_yaw: bool = False) -> ActionResult:
         """Lower the held object at ``position`` (``on`` a reference: onto its top) and let go."""
         s0 = self.world.steps
         plan = self._grasp
