@@ -44,7 +44,7 @@ import numpy as np
 
 from ..errors import ParseError, SimulationError
 from .loop import replay_beliefs
-from .tasks import LIFTED, OFF_TABLE, Task, bench_table, knocked, make_task, satisfied, visible_ids
+from .tasks import OFF_TABLE, Task, bench_table, knocked, make_task, satisfied, visible_ids
 
 __all__ = ["CONDITIONS", "TASK_SETS", "STAGES", "rollout", "run_bench", "summarise", "write_results", "table_seeds",
            "truth_matching", "merge_results"]
@@ -143,6 +143,16 @@ def _copy_beliefs(anchoring):
     return copy.deepcopy(anchoring, {id(anchoring.match): anchoring.match})
 
 
+def _in_hand(loop, sid: str) -> bool:
+    """Evaluation only: whether the arm (its fingers) touches simulated object ``sid`` (held, or hooked)."""
+    from ..perception.sim import p
+
+    world = loop.world
+    if sid not in world.objects:
+        return False
+    return bool(p.getContactPoints(loop.robot.arm.body, world.body(sid), physicsClientId=world.client))
+
+
 def _poses(loop) -> dict:
     return {i: loop.world.pose4(i) for i in loop.world.objects}
 
@@ -185,6 +195,7 @@ def _table_rows(table_seed: int, objects, task: Task, conditions: tuple[str, ...
     seconds = {c: build_seconds for c in conditions}
     knocks: dict[str, list[bool]] = {c: [] for c in conditions}  # another object knocked, per instruction
     final: dict[str, dict] = {}
+    in_hand: dict[str, bool] = {}  # the target touched by the fingers at the end (truth)
     parse_failed: set[str] = set()
     opened = [base]
     beliefs = {c: base.anchoring for c in conditions}
@@ -240,13 +251,15 @@ def _table_rows(table_seed: int, objects, task: Task, conditions: tuple[str, ...
                         seconds[c] += mine.wall_seconds + (0.0 if mine is report else acted)
                         if last:
                             final[c] = dict(poses)
+                            in_hand[c] = _in_hand(target, task.target)
                         else:
                             knocks[c].append(bool(knock(task, poses)))
                     if not last:
                         following.append((target, split_conds))
             branches = following
         return [_row(table_seed, c, objects, task, reports[c], match, truth_cat, labels0, c in parse_failed,
-                     c not in parse_failed and judge(task, final[c]), seconds[c], final[c], knocks[c], knock)
+                     c not in parse_failed and judge(task, final[c]), seconds[c], final[c], knocks[c], knock,
+                     in_hand.get(c, False))
                 for c in conditions]
     finally:
         for loop in opened:
@@ -254,12 +267,12 @@ def _table_rows(table_seed: int, objects, task: Task, conditions: tuple[str, ...
 
 
 def _row(table_seed, condition, objects, task, reports, match, truth_cat, labels0, parse_failed, success,
-         seconds, poses, knocks=(), knock=knocked) -> dict:
+         seconds, poses, knocks=(), knock=knocked, in_hand: bool = False) -> dict:
     category = {o.id: o.category for o in objects}
     top = {sid: list(labels0.get(sid, {})) for sid in task.named}
-    # a place task that ends with the target off the table top, in the air (held), and whether the
-    # robot said why (an answer, a refused action, a put-down it reported)
-    holding = task.reference is not None and task.target in poses and poses[task.target][2] > LIFTED
+    # a place task that ends with the target in the fingers (truth: in contact with a finger), and
+    # whether the robot said why (an answer, a refused action, a put-down it reported)
+    holding = task.reference is not None and in_hand
     said = any(r.answer is not None or any(not a["executed"] and a.get("reason") for a in r.actions)
                for r in reports)
     return {
