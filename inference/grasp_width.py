@@ -1,4 +1,4 @@
-"""Grasps of objects near the open hand's width (issue 21's "too wide"): lone objects 6.2–7.8 cm wide
+"""Grasps of objects near the open hand's width (the planner's "too wide"): lone objects 6.2–7.8 cm wide
 by truth (cans, cups, jars, balls, apples, oranges, the toy duck, boxes, books) on the simulated
 table, each picked once through the closed loop ("pick up the X"), with the loop's arm at a given
 last-resort clearance a side (``none``: the planner's 8 mm only). Prints one JSON line per object

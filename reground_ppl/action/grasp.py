@@ -343,7 +343,7 @@ def plan_grasp(fp: Footprint, label: str, opening: float = 0.08, clearance: floa
         return Grasp((fp.x, fp.y, z_body), _wrap_yaw(0.0, prefer_yaw), fp.across,
                      min(opening, fp.across + 0.03), "across")
     if label not in VESSELS + NECKED and tight is not None:
-        # the last resort before "too wide": less room a side (issue 21: at 8 mm a 6.6 cm can was
+        # the last resort before "too wide": less room a side (at 8 mm a 6.6 cm can was
         # refused by the 8 cm hand; measured in docs/benchmarks/loop.md) — the body, else across
         if body_width + 2 * tight <= opening:
             return Grasp((fp.x, fp.y, z_body), _wrap_yaw(fp.theta, prefer_yaw), fp.short, opening, "body")

@@ -1,4 +1,4 @@
-r"""What the robot does when an action does not go as planned (issue 21): pure planners returning
+r"""What the robot does when an action does not go as planned: pure planners returning
 frozen plans; the closed loop executes them (:mod:`reground_ppl.loop.recovery`).
 
 **Another spot** (:func:`place_alternatives`). A place the planner refuses (``blocked``,

@@ -1,4 +1,4 @@
-r"""A second, independent task generator for the closed loop (issue 21) — tasks a person would give.
+r"""A second, independent task generator for the closed loop — tasks a person would give.
 
 Written from CONTRACT.md's frame words and the simulator's truth alone, apart from
 :mod:`.tasks` (whose tasks pass the planner's own feasibility rules: its grasp clearance, its

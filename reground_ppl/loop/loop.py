@@ -24,6 +24,10 @@ interfaces, so nothing below branches on which world it is.
   carried object keeps its anchor: after a place its tracker is set to the place spot, and the
   percept that appears there is re-acquired through the Kalman gate and the learned matcher.
 
+When an action does not go as planned the loop recovers (:mod:`.recovery`): a missed grasp is
+retried from a fresh look, a refused place tried at other spots of the relation, and an object it
+cannot place as told is put back down rather than held in the air.
+
 Nothing here reads the simulator's truth. The mode ``perception_only`` grounds under perception's
 top-1 labels and never revises (the benchmark's baseline); ``labeller`` lets a benchmark swap the
 perceived labels for others (the oracle condition) — the loop itself does not know where they come
@@ -275,7 +279,7 @@ class ClosedLoop:
         if report.clarification is not None:
             report.answer = report.clarification
         elif grounding is None or not grounding.get("grounded"):
-            report.answer = _no_referent(grounding)
+            report.answer = _no_referent(grounding, report.program)
         report.wall_seconds = time.perf_counter() - start
         report._scene = scene  # type: ignore[attr-defined]
         return report
@@ -500,7 +504,7 @@ def _puts_held(report: StepReport, held: str) -> bool:
     return any(s.get("action") == "place" and s.get("object") == held for s in (report.grounding or {}).get("steps", []))
 
 
-def _no_referent(grounding: dict | None) -> str:
+def _no_referent(grounding: dict | None, program: str | None = None) -> str:
     if not grounding:
         return "I cannot ground that instruction."
     for step in grounding.get("steps", []):
@@ -508,7 +512,9 @@ def _no_referent(grounding: dict | None) -> str:
             return "I see no such object to pick up."
         if step["action"] == "place":
             if step.get("object") is None:
-                return "I am not holding anything."
+                # "put it …" with nothing held, or the object named not seen
+                return "I am not holding anything." if program is None or "](it," in program else \
+                    "I see no such object to put there."
             if step.get("reference") is None:
                 return "I see no such object to put it next to."
     return "I cannot ground that instruction."

@@ -1,4 +1,4 @@
-"""The closed loop's recoveries (issue 21): retry a missed grasp from a fresh look, another spot for
+"""The closed loop's recoveries: retry a missed grasp from a fresh look, another spot for
 a refused place, put the held object down rather than hold it in the air, and what the robot's own
 perception says was disturbed. The plans are :mod:`reground_ppl.action.recover`'s; this module
 executes them on a :class:`~.loop.ClosedLoop` (its robot, its anchoring system) and records every
