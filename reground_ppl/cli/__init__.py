@@ -41,7 +41,7 @@ from ..errors import OutputError, RegroundError
 __all__ = ["main", "COMMANDS", "print_json", "build_parser", "THREADS_ENV"]
 
 # The registry, in CONTRACT.md's order. A command whose module is absent is simply not offered.
-COMMANDS = ("parse", "ground", "relabel", "train", "eval", "perceive", "run", "demo", "bench")
+COMMANDS = ("parse", "ground", "relabel", "train", "calibrate", "eval", "perceive", "run", "demo", "bench")
 THREADS_ENV = "REGROUND_THREADS"
 
 

@@ -14,9 +14,10 @@ import importlib.util
 
 __all__ = ["HELP", "BENCHMARKS", "add_arguments", "run"]
 
-HELP = "benchmarks of the acting system: 'bench action' (the arm), 'bench loop' (the closed loop), 'bench libero' (LIBERO)"
+HELP = ("benchmarks of the acting system: 'bench action' (the arm), 'bench loop' (the closed loop), "
+        "'bench libero' (LIBERO), 'bench dialogue' (answers)")
 
-BENCHMARKS = ("action", "loop", "libero")
+BENCHMARKS = ("action", "loop", "libero", "dialogue")
 
 
 def _available() -> list[str]:

@@ -33,7 +33,36 @@ from . import print_json
 
 HELP = "revise perception labels from what an instruction implies (Bayesian belief revision)"
 
-__all__ = ["HELP", "add_arguments", "run"]
+__all__ = ["HELP", "add_arguments", "run", "add_risk_argument", "risk_threshold", "check_answers"]
+
+
+def add_risk_argument(p: argparse.ArgumentParser) -> None:
+    from ..reasoning.risk import EPS_MAX
+
+    p.add_argument("--risk", type=float, default=None, metavar="EPS",
+                   help="the largest accepted rate of acting on a wrong referent (default: the calibration's, "
+                        f"models/risk.md); the act/ask threshold is calibrated for it; outside the calibrated "
+                        f"range (up to {EPS_MAX:g}) it is an error")
+
+
+def check_answers(answers) -> None:
+    """Every ``--answer`` is a reply (not empty, not over-long, text), before any work."""
+    from ..errors import ReplyError
+    from ..language.reply import check_reply
+
+    for n, text in enumerate(answers, 1):
+        try:
+            check_reply(text)
+        except ReplyError as exc:
+            raise ReplyError(f"--answer {n}: {exc}") from None
+
+
+def risk_threshold(eps: float | None):
+    """The act/ask share for ``--risk`` (the default risk when not given), from the shipped
+    calibration; an EPS outside its range is an ``error:`` (exit 2)."""
+    from ..reasoning.risk import default_eps, threshold_for
+
+    return threshold_for(default_eps() if eps is None else eps)
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -65,6 +94,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--answer", action="append", default=[], metavar="TEXT",
                    help="the person's reply to the question the instruction raises (repeatable: the first "
                         "reply to the first question, and so on), e.g. 'the blue one', 'the second', 'neither'")
+    add_risk_argument(p)
     p.add_argument("--json", action="store_true",
                    help="print one JSON document (seconds: inference only; seconds_total: the whole request)")
 
@@ -91,14 +121,8 @@ def run(args: argparse.Namespace) -> int:
         raise InferenceError(f"--target-error applies to importance sampling, not --method {args.method}")
     if not args.instruction.strip():
         raise InferenceError("instruction: empty")
-    from ..errors import ReplyError
-    from ..language.reply import check_reply
-
-    for n, text in enumerate(args.answer, 1):
-        try:
-            check_reply(text)
-        except ReplyError as exc:
-            raise ReplyError(f"--answer {n}: {exc}") from None
+    check_answers(args.answer)
+    threshold = risk_threshold(args.risk)
     if args.out:
         check_writable(args.out, kind="file")
     timings: dict[str, float] = {}
@@ -142,7 +166,7 @@ def run(args: argparse.Namespace) -> int:
             t = lap("likelihood_setup", t)
             def rerun(lik):
                 return relabel_fast(scene, program, arrays, top_k=args.top_k, budget=args.budget, seed=args.seed,
-                                    instruction=args.instruction, likelihood=lik)
+                                    instruction=args.instruction, likelihood=lik, clarify_threshold=threshold)
 
             result = rerun(likelihood)
             t = lap("relabel", t)
@@ -160,7 +184,8 @@ def run(args: argparse.Namespace) -> int:
         def rerun(lik):
             return relabel(scene, program, lik, grounder=grounder, method=args.method, top_k=args.top_k,
                            samples=args.samples, seed=args.seed, budget=args.budget, proposal=args.proposal,
-                           instruction=args.instruction, target_error=args.target_error)
+                           instruction=args.instruction, target_error=args.target_error,
+                           clarify_threshold=threshold)
 
         result = rerun(likelihood)
         t = lap("relabel", t)
@@ -182,6 +207,7 @@ def run(args: argparse.Namespace) -> int:
     if post.extra.get("mc_error") is not None:
         doc["mc_error"] = post.extra["mc_error"]
         doc["target_error"] = post.extra.get("target_error")
+    doc["risk"] = {**threshold.to_json(), "default": args.risk is None}
     doc["dialogue"] = dialogue.to_json()
     doc["unused_answers"] = answers  # replies given with no question pending (CONTRACT: not an error)
     doc["backend"] = backend  # numpy (the small-scene path) or torch

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import sys
 
 from ..errors import SimulationError
 
@@ -22,6 +23,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--out", default=None, help="directory for run.json, PNG frames and the arm's GIF")
     p.add_argument("--json", action="store_true", help="print the run as one JSON document (docs/guide/commands.md)")
     p.add_argument("--with-truth", action="store_true", help="add the simulator's final state (for checking)")
+    p.add_argument("--answer", action="append", default=[], metavar="TEXT",
+                   help="a reply to the robot's questions (repeatable, consumed in order); on a terminal the "
+                        "robot asks for what is not given")
+    from .relabel import add_risk_argument
+
+    add_risk_argument(p)
 
 
 def check_instructions(instructions) -> list:
@@ -41,13 +48,19 @@ def run(args: argparse.Namespace) -> int:
     from ..loop.session import build_loop, run_session
     from . import print_json
 
+    from .relabel import check_answers, risk_threshold
+
     check_request(args.objects, args.scene_seed)
     check_instructions(args.instructions)
+    check_answers(args.answer)
+    threshold = risk_threshold(args.risk)
     if args.out is not None:
         check_writable(args.out, kind="dir")
-    loop = build_loop(random_scene(args.scene_seed, args.objects), noise_seed=args.scene_seed, seed=args.scene_seed)
+    loop = build_loop(random_scene(args.scene_seed, args.objects), noise_seed=args.scene_seed, seed=args.scene_seed,
+                      threshold=threshold)
     with loop:
-        session = run_session(loop, args.instructions, args.scene_seed, args.with_truth, pictures=args.out is not None)
+        session = run_session(loop, args.instructions, args.scene_seed, args.with_truth, pictures=args.out is not None,
+                              answers=args.answer, ask=_prompt if sys.stdin.isatty() else None)
         if args.out is not None:
             write_outputs(args.out, session, "run.json")
     if args.json:
@@ -57,6 +70,18 @@ def run(args: argparse.Namespace) -> int:
         if args.out is not None:
             print(f"wrote {args.out}/ (run.json, PNG frames, motion.gif)")
     return 0
+
+
+def _prompt(question: str) -> str | None:
+    """Ask on the terminal (stderr, so that ``--json`` stays one document); an empty line or the
+    end of input is no reply."""
+    sys.stderr.write(f"robot: {question}\nyou: ")
+    sys.stderr.flush()
+    try:
+        line = input()
+    except EOFError:
+        return None
+    return line if line.strip() else None
 
 
 def write_outputs(out: str, session, json_name: str, extra: dict | None = None) -> None:
@@ -101,6 +126,9 @@ def print_session(doc: dict, title: str) -> None:
             post = ", ".join(f"{c} {p:.3f}" for c, p in v["posterior"].items())
             mark = f"relabelled {v['before']} → {v['after']}" if v["before"] != v["after"] else "revised"
             print(f"  {aid}: {mark} (posterior {post})")
+        for e in step.get("dialogue", []):
+            print(f"  asked: {e['question']}\n  reply: {e['answer']!r}"
+                  f"{'' if e['understood'] else ' (not understood)'}")
         if step["clarification"]:
             print(f"  asks: {step['clarification']}  (nothing done)")
         elif step["answer"]:

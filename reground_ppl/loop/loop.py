@@ -92,6 +92,7 @@ class StepReport:
     anchors: list[dict] = field(default_factory=list)
     held: str | None = None
     wall_seconds: float = 0.0
+    dialogue: list[dict] = field(default_factory=list)  # questions and replies (reasoning/dialogue.py)
 
     @property
     def moved(self) -> bool:
@@ -103,7 +104,7 @@ class StepReport:
         return {"instruction": self.instruction, "program": self.program, "relabel": self.relabel,
                 "grounding": self.grounding, "actions": self.actions, "clarification": self.clarification,
                 "answer": self.answer, "revised": self.revised, "anchors": self.anchors, "held": self.held,
-                "disturbed": self.disturbed, "wall_seconds": round(self.wall_seconds, 3)}
+                "disturbed": self.disturbed, "wall_seconds": round(self.wall_seconds, 3), "dialogue": self.dialogue}
 
 
 def anchor_rows(scene: Scene) -> list[dict]:
@@ -135,11 +136,12 @@ class ClosedLoop:
     :param frames: frames perceived and fused at each :meth:`perceive`.
     :param seed: seeds the importance sampler when ``auto`` falls back to it.
     :param labeller: ``(loop, scene) → scene`` applied to the perceived scene before reasoning.
+    :param threshold: the act/ask share (default: calibrated for the default risk, ``--risk``).
     """
 
     def __init__(self, world, robot=None, perceiver=None, grounder=None, anchoring: AnchoringSystem | None = None,
                  mode: str = "full", frames: int = 3, seed: int = 0, labeller: Labeller | None = None,
-                 method: str | None = None):
+                 method: str | None = None, threshold: float | None = None):
         if mode not in MODES:
             raise SimulationError(f"mode: expected one of {', '.join(MODES)}, got {mode!r}")
         if not 1 <= int(frames) <= 50:
@@ -176,6 +178,9 @@ class ClosedLoop:
         self._picked_from: dict[str, tuple] = {}  # … and where it stood (a put-down puts it back there)
         self._unparked = False  # the arm acted since it last parked
         self.belief_log: list[tuple] | None = None  # when a list: what execute did to the anchoring system
+        from .asking import Asking
+
+        self.asking = Asking(threshold)  # the pending question, if any
 
     # --- life cycle -------------------------------------------------------------------------------
     def __enter__(self) -> "ClosedLoop":
@@ -239,11 +244,48 @@ class ClosedLoop:
         return self.labeller(self, scene) if self.labeller is not None else scene
 
     # --- one instruction -------------------------------------------------------------------------
-    def tell(self, instruction: str) -> StepReport:
+    def tell(self, instruction: str | None = None, *, reply: str | None = None) -> StepReport:
         """Parse, reason, act, perceive again (see the module docstring): :meth:`execute` of
         :meth:`decide`. Parse faults raise :class:`~reground_ppl.errors.ParseError`; everything else
-        is an answer in the report."""
-        return self.execute(self.decide(instruction))
+        is an answer in the report. ``reply``: the person's reply to the last question instead
+        (:meth:`hear`; :class:`~reground_ppl.errors.ReplyError` when none is pending)."""
+        if (instruction is None) == (reply is None):
+            raise SimulationError("tell: give an instruction or a reply, not both or neither")
+        return self.execute(self.hear(reply) if reply is not None else self.decide(instruction))
+
+    @property
+    def question(self) -> str | None:
+        """The question awaiting the person's reply, if any."""
+        return self.asking.pending
+
+    def hear(self, reply: str) -> StepReport:
+        """The reply to the pending question: the instruction's step decided again with it as
+        evidence (:mod:`.asking`); nothing changes yet (as :meth:`decide`)."""
+        import time
+
+        start = time.perf_counter()
+        result, exchanges = self.asking.hear(reply)
+        report = StepReport(self.asking.instruction, self.asking.program.layout())
+        self._take(report, result)
+        report.dialogue = exchanges
+        report.wall_seconds = time.perf_counter() - start
+        report._scene = self.asking.scene  # type: ignore[attr-defined]
+        return report
+
+    def _take(self, report: StepReport, result) -> None:
+        """A relabelling's answer into the step's report: the revisions to write, the question, or
+        why nothing is done."""
+        report.relabel = result.to_json()
+        report.grounding = grounding = result.grounding
+        report.clarification = result.clarification
+        if result.clarification is None and grounding is not None and grounding.get("grounded"):
+            report.revised = self._revisions(result)
+        if report.clarification is not None:
+            report.answer = report.clarification
+        elif result.extra.get("outcome") == "cannot tell":
+            report.answer = result.extra["reason"] + "."
+        elif grounding is None or not grounding.get("grounded"):
+            report.answer = _no_referent(grounding, report.program)
 
     def decide(self, instruction: str) -> StepReport:
         """Parse and reason on the current scene; nothing changes yet (the report says what
@@ -264,22 +306,13 @@ class ClosedLoop:
         if self.mode == "perception_only":
             from ..grounding.ground import ground
 
-            grounding = ground(self.grounder, scene, program, held=scene.held, instruction=instruction)
+            self.asking.drop()
+            report.grounding = grounding = ground(self.grounder, scene, program, held=scene.held,
+                                                  instruction=instruction)
+            if not grounding.get("grounded"):
+                report.answer = _no_referent(grounding, report.program)
         else:
-            from ..reasoning.relabel import relabel
-
-            result = relabel(scene, program, grounder=self.grounder, method=self.method, seed=self.seed,
-                             instruction=instruction)
-            report.relabel = result.to_json()
-            grounding = result.grounding
-            report.clarification = result.clarification
-            if result.clarification is None and grounding is not None and grounding.get("grounded"):
-                report.revised = self._revisions(result)
-        report.grounding = grounding
-        if report.clarification is not None:
-            report.answer = report.clarification
-        elif grounding is None or not grounding.get("grounded"):
-            report.answer = _no_referent(grounding, report.program)
+            self._take(report, self.asking.reason(self.grounder, scene, program, instruction, self.method, self.seed))
         report.wall_seconds = time.perf_counter() - start
         report._scene = scene  # type: ignore[attr-defined]
         return report

@@ -240,7 +240,7 @@ def _shares_of(likelihood) -> Callable:
 
 
 def decide(scene: Scene, program: Program, post: Posterior, likelihood: Any = None,
-           threshold: float = CLARIFY_THRESHOLD, min_share: float = CLARIFY_MIN_SHARE, seed: int = 0) -> Decision:
+           threshold: float | None = None, min_share: float = CLARIFY_MIN_SHARE, seed: int = 0) -> Decision:
     r"""The answer the posterior supports.
 
     1. **Nothing held** — a step says "it" and the robot holds nothing: nothing is revised.
@@ -256,14 +256,24 @@ def decide(scene: Scene, program: Program, post: Posterior, likelihood: Any = No
        (:func:`referent_shares`); when the largest is below ``threshold``, the anchors with a share
        of at least ``min_share`` that do not contradict a said adjective are offered.
 
+    ``threshold``: a share, or a stated risk's :class:`~.risk.RiskRule` (its share for the scene's
+    class); default the rule calibrated for the default risk (:func:`~.risk.default_threshold`;
+    ``reground relabel --risk EPS``), which replaced the fixed :data:`CLARIFY_THRESHOLD`.
+
     Without a likelihood that exposes referents (a rule-based one), 2–4 fall back to the label
     pattern rule of :func:`clarification`."""
+    if threshold is None:
+        from .risk import default_threshold
+
+        threshold = default_threshold()
+    if hasattr(threshold, "for_scene"):  # a stated risk's rule: the share calibrated for this class of scene
+        threshold = threshold.for_scene(scene, program)
     if _nothing_held(scene, program):
         return Decision("nothing held", reason="nothing is held: 'it' names no object",
                         kept=tuple(a.id for a in scene.anchors))
     cands = post.candidates
     if likelihood is None:
-        q = clarification(scene, post, program, threshold, min_share)
+        q = clarification(scene, post, program, CLARIFY_THRESHOLD if threshold is None else threshold, min_share)
         return Decision("ambiguous" if q else "grounded", q)
     referent_shares = _shares_of(likelihood)
     map_nouns = cands.to_nouns(post.map_index[None])  # (1, N), a torch or numpy row alike
@@ -448,7 +458,8 @@ def _act(scene: Scene, result: RelabelResult) -> Scene:
 
 
 def finish(scene: Scene, program: Program, cands: Any, post: Posterior, likelihood: Any, method: str, top_k: int,
-           start: float, ground_fn: Callable[[list[str]], dict] | None, instruction: str | None, clarify_threshold: float,
+           start: float, ground_fn: Callable[[list[str]], dict] | None, instruction: str | None,
+           clarify_threshold: float | None,
            seed: int) -> RelabelResult:
     """Everything after inference, for both backends: the revisions, the decision (withheld
     relabels, the question), the grounding under the answer's labels and the result.

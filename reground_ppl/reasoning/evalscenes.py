@@ -38,6 +38,16 @@ and whether a question is due):
     no question asked.
 ``large``
     the kinds above, 18–30 anchors.
+
+One kind beyond :data:`KINDS` (the relabelling suite's) serves the dialogue's risk calibration
+(:mod:`.risk`, :data:`DIALOGUE_KINDS`):
+
+``uncertain-pair``
+    "pick up the pear" where two anchors list *pear* with uncertain probabilities
+    :math:`p_1, p_2 \sim U(0.2, 0.8)` (first or second label) and the truth is drawn from those
+    priors (each is a pear with its probability, at least one is): perception's probabilities taken
+    at their word. The person means the pear — one of the two at random when both are; then a
+    question is due. The pair is alike in colour half the time.
 """
 
 from __future__ import annotations
@@ -51,10 +61,13 @@ from ..frame import DEFAULT_WORKSPACE
 from ..language.program import IT, Pick, Place, Program, Ref, Relation
 from ..vocabulary import vocabulary
 
-__all__ = ["EvalCase", "KINDS", "BASE_KINDS", "eval_case", "eval_cases", "inside", "outside", "RELATIONS"]
+__all__ = ["EvalCase", "KINDS", "BASE_KINDS", "DIALOGUE_KINDS", "eval_case", "eval_cases", "inside", "outside",
+           "RELATIONS"]
 
 BASE_KINDS = ("target", "reference", "tie", "implied-reference", "consistent")
 KINDS = BASE_KINDS + ("large",)
+DIALOGUE_KINDS = ("uncertain-pair",)
+PAIR_PRIOR = (0.2, 0.8)  # uncertain-pair: each anchor's probability of the named noun
 AXES = {"left of": (0.0, 1.0), "right of": (0.0, -1.0), "behind": (1.0, 0.0), "in front of": (-1.0, 0.0)}
 DIAGONALS = {"front left of": (-1.0, 1.0), "front right of": (-1.0, -1.0), "back left of": (1.0, 1.0),
              "back right of": (1.0, -1.0)}
@@ -353,6 +366,28 @@ def _build(kind: str, seed: int, n: int) -> EvalCase | None:
         ref = Ref(tcat, (colour,), (Relation(rel, Ref(named)),))
         return EvalCase(kind, seed, b.scene(), _pick_text(rng, ref), Program((Pick(ref),)), b.truth, tid, False,
                         rel, round(math.dist(tpos, rpos), 4))
+    if kind == "uncertain-pair":
+        named, c1, c2 = b.fresh(3)
+        for _ in range(100):
+            p = (rng.uniform(*PAIR_PRIOR), rng.uniform(*PAIR_PRIOR))
+            is_named = tuple(rng.random() < q for q in p)
+            if any(is_named):  # the instruction presupposes a pear: the truth given that one exists
+                break
+        alike = rng.random() < 0.5
+        shared = rng.choice(colours)
+        ids = []
+        for q, other, yes in zip(p, (c1, c2), is_named):
+            pos = b.table.place()
+            if pos is None:
+                return None
+            labels = dict(sorted({named: round(q, 4), other: round(1.0 - q, 4)}.items(), key=lambda kv: -kv[1]))
+            colour = shared if alike or not ids else _other_colour(rng, colours, [shared])
+            ids.append(b.add(named if yes else other, labels, pos, colour))
+        meant = rng.choice([i for i, yes in zip(ids, is_named) if yes])
+        b.filler(n - len(b.anchors), [])
+        ref = Ref(named)
+        return EvalCase(kind, seed, b.scene(), _pick_text(rng, ref), Program((Pick(ref),)), b.truth, meant,
+                        all(is_named))
     if kind == "consistent":
         variant = rng.choice(("colour", "relation", "plain", "place"))
         tcat, rcat = b.fresh(2)
@@ -395,8 +430,8 @@ def _build(kind: str, seed: int, n: int) -> EvalCase | None:
 
 def eval_case(kind: str, seed: int) -> EvalCase:
     """One evaluation case of ``kind`` (:data:`KINDS`); the same seed gives the same case."""
-    if kind not in KINDS:
-        raise ValueError(f"kind: expected one of {', '.join(KINDS)}, got {kind!r}")
+    if kind not in KINDS + DIALOGUE_KINDS:
+        raise ValueError(f"kind: expected one of {', '.join(KINDS + DIALOGUE_KINDS)}, got {kind!r}")
     rng = random.Random(f"{kind}:{seed}")
     for attempt in range(100):
         if kind == "large":

@@ -36,7 +36,7 @@ from ..anchoring.scene import Scene
 from ..errors import InferenceError
 from ..language.program import Program
 from ..vocabulary import Vocabulary, vocabulary
-from .answer import CLARIFY_THRESHOLD, MATERIAL, REFERENT_ENUM, RelabelResult, finish, program_nouns
+from .answer import MATERIAL, REFERENT_ENUM, RelabelResult, finish, program_nouns
 from .limits import DEFAULT_BUDGET, MAX_BUDGET, MAX_SEED, check_int
 from .result import CandidateShape, Posterior
 
@@ -190,7 +190,7 @@ def fast_applicable(scene: Scene, top_k: int, budget: int = DEFAULT_BUDGET, meth
 
 
 def relabel_fast(scene: Scene, program: Program, arrays, *, top_k: int = 2, budget: int = DEFAULT_BUDGET,
-                 seed: int = 0, instruction: str | None = None, clarify_threshold: float = CLARIFY_THRESHOLD,
+                 seed: int = 0, instruction: str | None = None, clarify_threshold: float | None = None,
                  likelihood=None) -> RelabelResult:
     """:func:`~.relabel.relabel` with ``method="exact"`` for a small scene, in numpy.
 

@@ -67,7 +67,7 @@ def relabel(scene: Scene, program: Program, likelihood: Any = None, *, grounder:
             ground_fn: GroundFn | None = None, method: str = "auto", top_k: int = DEFAULT_TOP_K,
             samples: int | None = None, seed: int = 0, budget: int = DEFAULT_BUDGET,
             proposal: str = "instruction", chunk: int = DEFAULT_CHUNK, instruction: str | None = None,
-            clarify_threshold: float = CLARIFY_THRESHOLD, target_error: float | None = None) -> RelabelResult:
+            clarify_threshold: float | None = None, target_error: float | None = None) -> RelabelResult:
     """Revise ``scene``'s labels given the instruction ``program``.
 
     :param likelihood: the grounding likelihood — a batched ``loglik(configs)`` or an object with

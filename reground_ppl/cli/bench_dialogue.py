@@ -1,0 +1,56 @@
+"""``reground bench dialogue``: the closed loop on tables where two objects fit the named category,
+a simulated person answering the robot's questions from the simulator's truth
+(:mod:`reground_ppl.loop.dialogue_bench`)."""
+
+from __future__ import annotations
+
+import argparse
+import json
+
+HELP = "closed loop with a simulated person who answers: success with at most one answer, wrong actions"
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--tables", type=int, default=60, help="table seeds to try (default 60; not all qualify)")
+    p.add_argument("--first", type=int, default=0, help="the first table seed (default 0)")
+    p.add_argument("--risk", type=float, default=None, metavar="EPS", help="the stated risk (default: the calibration's)")
+    p.add_argument("--max-answers", type=int, default=2, help="replies the person gives at most (default 2)")
+    p.add_argument("--out", default=None, help="directory for rows.json and summary.json")
+    p.add_argument("--json", action="store_true", help="print the summary as one JSON document")
+
+
+def run(args: argparse.Namespace) -> int:
+    import sys
+
+    from ..files import check_writable, output_dir
+    from ..loop.dialogue_bench import rollout, summarise
+    from ..reasoning.limits import check_int
+    from . import print_json
+    from .relabel import risk_threshold
+
+    check_int("tables", args.tables, 1, 10_000)
+    check_int("first", args.first, 0, 1 << 31)
+    check_int("max answers", args.max_answers, 0, 2)
+    rule = risk_threshold(args.risk)
+    if args.out is not None:
+        check_writable(args.out, kind="dir")
+    rows, skipped = [], 0
+    for seed in range(args.first, args.first + args.tables):
+        row = rollout(seed, args.max_answers, threshold=rule)
+        if row is None:
+            skipped += 1
+        else:
+            rows.append(row)
+        if sys.stderr.isatty():
+            sys.stderr.write(f"\r{seed - args.first + 1}/{args.tables} tables, {len(rows)} qualified")
+    summary = {**summarise(rows), "skipped": skipped, "risk": rule.to_json(),
+               "first": args.first, "tried": args.tables}
+    if args.out is not None:
+        with output_dir(args.out) as tmp:
+            (tmp / "rows.json").write_text(json.dumps(rows, indent=1) + "\n", encoding="utf-8")
+            (tmp / "summary.json").write_text(json.dumps(summary, indent=1) + "\n", encoding="utf-8")
+    if args.json:
+        print_json(summary)
+    else:
+        print(json.dumps(summary, indent=1))
+    return 0

@@ -1,0 +1,197 @@
+r"""The closed loop with a person who answers (issue 22): tables where two objects fit the named
+category by perception, a simulated person who replies from the simulator's truth.
+
+**Tables** (:func:`pair_objects`, :func:`pair_table`): seeded tables of 5–8 objects holding both
+members of a confusable pair (mug/pot, ball/orange, cup/can; in one colour half the time) among
+others of the simulator's categories, placed as the closed-loop benchmark places them
+(:func:`~.tasks.scatter`), built and perceived as there. Perception tells the pair apart well on a
+clean table (three fused frames: ≥ 0.92 on 14 of 16 pair objects of tables 0–7), so the benchmark
+lowers its confidence once, after the first perception (:func:`uncertain_pair`, reading no truth):
+an anchor perceived as one member of the pair gets the belief ``{its label: q, the other member:
+1 − q}`` (:meth:`~reground_ppl.anchoring.system.AnchoringSystem.revise`, so later fusion and the
+loop's own revisions build on it), :math:`q \sim U(` :data:`PAIR_CONFIDENCE` :math:`)` seeded per
+table and anchor — below 0.5 its top label turns to the other member. The meant object is one the
+arm can grasp (:func:`~.tasks.graspable`, as the closed-loop benchmark's tasks). A table qualifies
+for a noun :math:`N`
+when exactly one object *is* an :math:`N` (so "the :math:`N`" means one object) and at least two
+anchors list :math:`N` with perception's probability in :data:`UNCERTAIN` — both labels uncertain.
+The task: "pick up the :math:`N`". Tables that do not qualify are skipped (and counted).
+
+**The person** (:class:`Person`) knows which object is meant (the truth) and answers the robot's
+question about the offered anchors: "neither" when the meant object is none of them (by the
+truth matching of the last frame), yes / no to a single offer, else what tells the meant object
+apart from the other options — its true colour when the options' perceived colours differ, else a
+side (the table frame's left/right, front/back, by the anchors' positions), else its place in the
+question. The phrasings (:data:`PHRASES`) were written for this benchmark, apart from the reply
+parser's tests (tests/test_dialogue.py).
+
+A rollout (:func:`rollout`) is judged on the simulator's final poses
+(:func:`~.tasks.satisfied`): ``success`` (the meant object held, nothing else lifted or knocked),
+``answers`` (replies used), ``wrong_action`` (the arm picked an object other than the meant one).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from .tasks import CONFUSABLE, Task, graspable, satisfied, scatter
+
+__all__ = ["UNCERTAIN", "PAIR_CONFIDENCE", "PHRASES", "Person", "pair_objects", "uncertain_pair", "pair_table",
+           "rollout", "summarise"]
+
+UNCERTAIN = (0.2, 0.8)  # perception's probability of the named noun on both fitting anchors
+PAIR_CONFIDENCE = (0.3, 0.8)  # the lowered confidence of an anchor perceived as a member of the pair
+PHRASES = {  # the simulated person's ways of saying it (not the parser tests' phrasings)
+    "colour": ("it's the {c} one", "{c}", "I want the {c} one", "the {c} one, please", "that {c} one"),
+    "side": ("the one over on the {s}", "the {s} one", "on the {s}", "the one more to the {s}",
+             "it's the one at the {s}"),
+    "ordinal": ("the {o} one you said", "{o}", "your {o} one", "the {o}"),
+    "none": ("none of those", "neither one", "it's neither", "no, neither of them"),
+    "yes": ("yes, that's it", "yep", "yes please", "exactly"),
+    "no": ("no, not that one", "nope", "no"),
+}
+ORDINAL_WORDS = ("first", "second", "third")
+
+
+@dataclass
+class Person:
+    """Answers from the truth (module docstring); ``k`` turns the phrase bank (a seeded choice)."""
+
+    meant_anchor: str | None  # the anchor matched to the meant object (None: not perceived)
+    meant_colour: str
+    k: int = 0
+
+    def reply(self, loop, options: list[str]) -> str:
+        self.k += 1
+        scene = loop.scene()
+
+        def say(kind: str, **fields) -> str:
+            bank = PHRASES[kind]
+            return bank[self.k % len(bank)].format(**fields)
+
+        if len(options) == 1:
+            return say("yes" if options[0] == self.meant_anchor else "no")
+        if self.meant_anchor not in options:
+            return say("none")
+        anchors = {i: scene.anchor(i) for i in options}
+
+        def colour(a):
+            dist = a.attribute("color")
+            return max(dist.items(), key=lambda kv: kv[1])[0] if dist else None
+
+        others = [anchors[i] for i in options if i != self.meant_anchor]
+        me = anchors[self.meant_anchor]
+        if colour(me) is not None and all(colour(o) not in (None, colour(me)) for o in others):
+            return say("colour", c=self.meant_colour)
+        for axis, (plus, minus) in ((1, ("left", "right")), (0, ("back", "front"))):
+            gaps = [me.position[axis] - o.position[axis] for o in others]
+            if all(g > 0.05 for g in gaps):
+                return say("side", s=plus)
+            if all(g < -0.05 for g in gaps):
+                return say("side", s=minus)
+        return say("ordinal", o=ORDINAL_WORDS[options.index(self.meant_anchor)])
+
+
+def pair_objects(table_seed: int) -> list:
+    """A seeded table holding both members of a confusable pair (module docstring)."""
+    from ..perception.sim import CATEGORIES, make_object
+
+    for attempt in range(50):
+        rng = np.random.default_rng([int(table_seed), 22, attempt])
+        pair = CONFUSABLE[int(rng.integers(len(CONFUSABLE)))]
+        colour = None
+        objs = []
+        for k, cat in enumerate(pair):
+            obj = make_object(f"sim-{k + 1}", cat, rng, color=colour)
+            colour = obj.color if rng.random() < 0.5 else None
+            objs.append(obj)
+        others = [c for c in CATEGORIES if c not in pair]
+        for k, cat in enumerate(rng.choice(others, size=int(rng.integers(3, 7)), replace=False)):
+            objs.append(make_object(f"sim-{k + 3}", str(cat), rng))
+        table = scatter(objs, rng)
+        if table is not None:
+            return table
+    raise ValueError(f"pair table {table_seed}: cannot place the objects")  # pragma: no cover
+
+
+def uncertain_pair(loop, pair: tuple[str, str], table_seed: int) -> None:
+    """Lower perception's confidence between the pair's members, once (module docstring)."""
+    import zlib
+
+    for a in loop.perceived_scene().anchors:
+        if a.top_label in pair:
+            other = pair[1] if a.top_label == pair[0] else pair[0]
+            q = float(np.random.default_rng([int(table_seed), zlib.crc32(a.id.encode())]).uniform(*PAIR_CONFIDENCE))
+            loop.anchoring.revise(a.id, {a.top_label: q, other: 1.0 - q})
+
+
+def pair_table(table_seed: int, frames: int = 3):
+    """The built, perceived loop and the task when the table qualifies (module docstring), else
+    ``(loop, None, None)``; the caller closes the loop."""
+    from .bench import _build, truth_matching
+
+    objects = pair_objects(table_seed)
+    loop = _build(table_seed, objects, frames)
+    uncertain_pair(loop, (objects[0].category, objects[1].category), table_seed)
+    scene = loop.scene()
+    match = truth_matching(loop)
+    for pair in CONFUSABLE:
+        for noun in pair:
+            fitting = [a.id for a in scene.anchors if UNCERTAIN[0] <= a.labels.get(noun, 0.0) <= UNCERTAIN[1]]
+            meant = [o for o in objects if o.category == noun]
+            if len(fitting) >= 2 and len(meant) == 1 and match.get(meant[0].id) in fitting and graspable(meant[0]):
+                task = Task(table_seed, "pick", (f"pick up the {noun.replace('_', ' ')}",), meant[0].id)
+                return loop, task, Person(match[meant[0].id], meant[0].color, k=table_seed)
+    return loop, None, None
+
+
+def rollout(table_seed: int, max_answers: int = 2, frames: int = 3, threshold=None) -> dict | None:
+    """One qualifying table's task with the person answering; ``None`` when the table does not
+    qualify. ``threshold``: the act/ask share or a stated risk's rule (default: the default risk's)."""
+    start = time.perf_counter()
+    loop, task, person = pair_table(table_seed, frames)
+    with loop:
+        if task is None:
+            return None
+        loop.asking.threshold = threshold
+        report = loop.decide(task.instructions[0])
+        first = report.relabel or {}
+        first_target = ((report.grounding or {}).get("steps") or [{}])[0].get("target")
+        questions, answers, replies = (1 if report.clarification else 0), 0, []
+        while report.clarification is not None and answers < max_answers:
+            options = list(report.relabel.get("options") or [])
+            text = person.reply(loop, options)
+            replies.append(text)
+            answers += 1
+            report = loop.hear(text)
+            questions += 1 if report.clarification else 0
+        loop.execute(report, perceive=False)
+        poses = {i: loop.world.pose4(i) for i in loop.world.objects}
+        picked = [a["anchor"] for a in report.actions if a["action"] == "pick" and a["executed"]]
+        ok = satisfied(task, poses)
+        return {"table_seed": table_seed, "instruction": task.instructions[0], "meant": person.meant_anchor,
+                "questions": questions, "answers": answers, "replies": replies, "success": ok,
+                "asked_unanswered": report.clarification is not None,
+                "outcome": (report.relabel or {}).get("outcome"),
+                "wrong_action": bool(picked and picked[0] != person.meant_anchor),
+                "acted": bool(picked), "seconds": round(time.perf_counter() - start, 2),
+                # the first decision, to read what another threshold would have done: its share and the
+                # referent the step would act on without asking (the grounding under the MAP labels)
+                "first_share": first.get("referent_probability"), "first_outcome": first.get("outcome"),
+                "first_target": first_target}
+
+
+def summarise(rows: list[dict]) -> dict:
+    n = len(rows)
+    if not n:
+        return {"tables": 0}
+    ok1 = [r for r in rows if r["success"] and r["answers"] <= 1]
+    return {"tables": n, "success": sum(r["success"] for r in rows) / n,
+            "success_at_most_one_answer": len(ok1) / n,
+            "wrong_actions": sum(r["wrong_action"] for r in rows), "wrong_action_rate": sum(r["wrong_action"] for r in rows) / n,
+            "asked": sum(r["questions"] > 0 for r in rows) / n,
+            "answers_mean": sum(r["answers"] for r in rows) / n,
+            "seconds_per_table": sum(r["seconds"] for r in rows) / n}

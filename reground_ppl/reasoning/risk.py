@@ -1,0 +1,311 @@
+r"""Asking with a stated risk: the act/ask threshold calibrated so that acting on a wrong referent
+happens at most at the rate the user sets (conformal risk control; KnowNo, Ren et al., CoRL 2023).
+
+The answer acts when it is sure of the referent: the smallest top referent share over the
+instruction's expressions, :math:`s = \min_r \max_a P(\text{ref}_r = a \mid g, i)`
+(:attr:`~.answer.Decision.referent_probability`), exceeds a threshold :math:`t`; else it asks.
+Acting on scene :math:`i` with threshold :math:`t` costs the loss
+
+.. math:: L_i(t) = \mathbb{1}[\text{the answer acts on scene } i,\ s_i > t,\ \text{its referent is wrong}],
+
+non-increasing in :math:`t` and bounded by 1. **Conformal risk control** (Angelopoulos, Bates,
+Fisch, Lei, Schuster, 2022, Theorem 1) on :math:`n` calibration scenes exchangeable with the new
+one: with
+
+.. math:: \hat t(\varepsilon) = \inf\Big\{ t : \frac{n}{n+1} \hat R_n(t) + \frac{1}{n+1} \le \varepsilon \Big\},
+          \qquad \hat R_n(t) = \frac1n \sum_{i=1}^n L_i(t),
+
+:math:`\mathbb{E}[L_{n+1}(\hat t)] \le \varepsilon`: the rate of wrong actions on fresh scenes is at
+most :math:`\varepsilon`, and no smaller threshold (fewer questions) has that bound on the
+calibration set. The losses only change at the top shares of the calibration scenes the answer got
+wrong, :math:`w_1 \ge w_2 \ge \dots \ge w_W`, so with :math:`K = \lfloor \varepsilon (n + 1) \rfloor - 1`
+wrong actions allowed, :math:`\hat t = w_{K+1}` (act iff :math:`s > w_{K+1}`), or :math:`-\infty`
+when :math:`K \ge W`. The bound needs :math:`K \ge 0`: :math:`\varepsilon \ge 1/(n+1)`, the
+calibrated range's lower end (:data:`EPS_MAX` its upper one).
+
+**Per class** (Mondrian conformal risk control: the same bound within each class of scenes, by
+calibrating on that class alone; Vovk, Gammerman, Shafer 2005, §4.5): a scene is *contested*
+(:func:`scene_class`) when two or more anchors fit a named noun by perception, each with a
+probability in :data:`CONTESTED` — both labels uncertain — and *clear* otherwise. The class is read
+off the scene and the instruction (never the truth), so each class has its own :math:`\hat t`, and
+the rate of wrong actions is at most :math:`\varepsilon` among contested scenes and among clear
+ones alike — not only over their mixture, where the many clear scenes would hide the contested
+ones. The range's lower end is set by the smaller class.
+
+**A floor.** The shares the rule acts on are never below the fixed share 2/3 (:data:`FLOOR`): the
+generator's clear scenes hold almost no near-ambiguity (one wrong action in 489 calibration scenes
+at any threshold), so their calibrated threshold falls to 0 — yet a relation that two alike objects
+both satisfy (``tests/test_relabel_answers.py``'s two lemons, 0.60 / 0.40) is a real question the
+generator does not draw. Raising a threshold only lowers the loss, so the bound still holds; the
+price is that above the default risk the rule asks as the fixed share did.
+
+The calibration file (``models/risk.json``, checksum ``models/risk.sha256``, card ``models/risk.md``)
+holds :math:`n`, the :math:`w_j`, the calibration and test seeds of the independent evaluation
+generator (:mod:`.evalscenes`) and the coverage check on the test seeds; ``reground calibrate``
+rebuilds it (:func:`calibrate`). The guarantee is marginal over that generator's scenes; tables of
+another distribution (the closed loop's perceived ones) are measured, not guaranteed
+(docs/benchmarks/dialogue.md).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+from dataclasses import dataclass
+from functools import lru_cache
+from pathlib import Path
+from typing import Any, Iterable
+
+from ..errors import InferenceError, WeightsError
+
+__all__ = ["EPS_MAX", "FIXED_SHARE", "CONTESTED", "CLASSES", "scene_class", "RiskRule", "RiskCalibration",
+           "load_calibration", "default_eps", "default_threshold", "threshold_for", "case_row", "calibration_rows",
+           "curve", "calibrate", "document", "FLOOR", "EPS_GRID"]
+
+EPS_MAX = 0.5  # a stated risk above one wrong action in two is no risk a person states
+FIXED_SHARE = 2 / 3  # the hand-set rule this replaces (answer.CLARIFY_THRESHOLD), for comparison
+CONTESTED = (0.2, 0.8)  # perception's probability of a named noun on each of two anchors: contested
+CLASSES = ("clear", "contested")
+FLOOR = FIXED_SHARE  # the stated risk never acts where the fixed share would ask (module docstring)
+
+
+def scene_class(scene, program) -> str:
+    """``"contested"`` when two or more anchors list a noun the instruction names with perception's
+    probability in :data:`CONTESTED`, else ``"clear"`` (module docstring)."""
+    from .answer import program_nouns
+
+    for noun in program_nouns(program):
+        if sum(CONTESTED[0] <= a.labels.get(noun, 0.0) <= CONTESTED[1] for a in scene.anchors) >= 2:
+            return "contested"
+    return "clear"
+
+
+@dataclass(frozen=True)
+class RiskRule:
+    """The act/ask shares for a stated risk, one per class; :func:`~.answer.decide` asks it for the
+    scene's (:meth:`for_scene`): act iff the top referent share is at least that."""
+
+    eps: float
+    thresholds: dict
+
+    def for_class(self, cls: str) -> float:
+        return self.thresholds[cls]
+
+    def for_scene(self, scene, program) -> float:
+        return self.thresholds[scene_class(scene, program)]
+
+    def to_json(self) -> dict:
+        return {"eps": self.eps, "thresholds": dict(self.thresholds)}
+
+
+@dataclass(frozen=True)
+class RiskCalibration:
+    """Per class: ``n`` calibration scenes and the top shares of those the answer acted on wrongly."""
+
+    n: dict  # class → calibration scenes
+    wrong_shares: dict  # class → descending tuple
+    doc: dict
+
+    @property
+    def eps_range(self) -> tuple[float, float]:
+        return 1.0 / (min(self.n.values()) + 1), EPS_MAX
+
+    @property
+    def default_eps(self) -> float:
+        """The default risk: the smallest of the calibration's grid whose thresholds do not exceed
+        the fixed 2/3 share in any class on the calibration split (so the default asks no more than
+        that rule did, now with a stated bound); recorded in the file."""
+        return float(self.doc.get("default_eps", EPS_MAX))
+
+    def threshold(self, eps: float, cls: str = "clear") -> float:
+        r""":math:`\hat t(\varepsilon)` of class ``cls`` (module docstring): act iff the top share exceeds it.
+
+        :raises InferenceError: ``eps`` outside the calibrated range."""
+        lo, hi = self.eps_range
+        if isinstance(eps, bool) or not isinstance(eps, (int, float)) or not math.isfinite(eps) or not lo <= eps <= hi:
+            raise InferenceError(f"risk: {eps!r} is outside the calibrated range [{lo:.4g}, {hi:g}] "
+                                 f"({min(self.n.values())} calibration scenes in the smallest class; "
+                                 "reground calibrate rebuilds it)")
+        n, wrong = self.n[cls], self.wrong_shares[cls]
+        k = math.floor(eps * (n + 1) + 1e-9) - 1
+        return -math.inf if k >= len(wrong) else float(wrong[k])
+
+    def rule(self, eps: float) -> RiskRule:
+        r"""The per-class ``>=`` shares for ``eps``: just above :math:`\hat t`, at least :data:`FLOOR`."""
+        def share(t: float) -> float:
+            return max(FLOOR, 0.0 if t == -math.inf else math.nextafter(t, math.inf))
+
+        return RiskRule(float(eps), {c: share(self.threshold(eps, c)) for c in self.n})
+
+
+def default_eps() -> float:
+    """The shipped calibration's default risk (:attr:`RiskCalibration.default_eps`)."""
+    return load_calibration().default_eps
+
+
+def default_threshold() -> RiskRule:
+    """The act/ask rule at the default risk (what :func:`~.answer.decide` uses unless told)."""
+    return threshold_for(default_eps())
+
+
+def threshold_for(eps: float, calibration: RiskCalibration | None = None) -> RiskRule:
+    """The rule for ``eps`` (:meth:`RiskCalibration.rule`) of the shipped calibration or ``calibration``."""
+    return (calibration or load_calibration()).rule(eps)
+
+
+def _path() -> Path:
+    from ..resources import models_dir
+
+    return models_dir() / "risk.json"
+
+
+@lru_cache(maxsize=4)
+def load_calibration(path: str | None = None) -> RiskCalibration:
+    """The shipped calibration (``models/risk.json``), verified against ``risk.sha256``.
+
+    :raises WeightsError: missing, altered (checksum) or malformed."""
+    p = Path(path) if path else _path()
+    try:
+        raw = p.read_bytes()
+    except OSError as exc:
+        raise WeightsError(f"risk calibration {str(p)!r}: {exc.strerror or exc} (reground calibrate writes it)") from None
+    sums = p.with_suffix(".sha256")
+    try:
+        want = sums.read_text(encoding="utf-8").split()[0]
+    except (OSError, IndexError):
+        raise WeightsError(f"risk calibration {str(p)!r}: its checksum file {sums.name} is missing") from None
+    if hashlib.sha256(raw).hexdigest() != want:
+        raise WeightsError(f"risk calibration {str(p)!r}: checksum does not match {sums.name}")
+    try:
+        doc = json.loads(raw.decode("utf-8"))
+        classes = doc["classes"]
+        n = {c: int(classes[c]["n"]) for c in CLASSES}
+        wrong = {c: tuple(sorted((float(w) for w in classes[c]["wrong_shares"]), reverse=True)) for c in CLASSES}
+    except (ValueError, KeyError, TypeError, UnicodeDecodeError, AttributeError) as exc:
+        raise WeightsError(f"risk calibration {str(p)!r}: malformed ({type(exc).__name__})") from None
+    for c in CLASSES:
+        if n[c] < 1 or len(wrong[c]) > n[c]:
+            raise WeightsError(f"risk calibration {str(p)!r}: class {c}: {len(wrong[c])} wrong of {n[c]} scenes")
+    return RiskCalibration(n, wrong, doc)
+
+
+# --- the calibration and test rows ------------------------------------------------------------------
+
+
+def _true_referent(case, noun: str) -> str | None:
+    if case.expect is not None:
+        return case.expect
+    fits = [i for i, t in case.truth.items() if t == noun]
+    return fits[0] if fits else None
+
+
+def case_row(grounder, case, seed: int = 0) -> dict:
+    """One :class:`~.evalscenes.EvalCase` through :func:`~.relabel.relabel` at threshold 0 (so the
+    answer acts wherever it may): its top share ``s``, whether it ``acts`` at all (an answer with
+    no referent, nothing held, or a question to keep "the N" unique does not, whatever the
+    threshold), the referent acted on and whether it is ``wrong``."""
+    from ..language import parse_instruction
+    from .relabel import relabel
+
+    program = parse_instruction(case.instruction)
+    result = relabel(case.scene, program, grounder=grounder, seed=seed, instruction=case.instruction,
+                     clarify_threshold=0.0)
+    s = result.extra.get("referent_probability")
+    steps = (result.grounding or {}).get("steps") or [{}]
+    step = steps[0]
+    acted = step.get("target") if step.get("action") == "pick" else step.get("reference")
+    acts = result.clarification is None and result.extra.get("outcome") == "grounded" and acted is not None \
+        and bool((result.grounding or {}).get("grounded"))
+    noun = next((r.noun for st in program.steps for r in st.refs()), "")
+    truth = _true_referent(case, noun)
+    return {"kind": case.kind, "base": case.base, "seed": case.seed, "class": scene_class(case.scene, program),
+            "s": float(s) if s is not None else 0.0,
+            "acts": acts, "acted": acted, "truth": truth, "wrong": bool(acts and acted != truth),
+            "forced_question": result.clarification is not None}
+
+
+def calibration_rows(grounder, kinds: Iterable[str], n_per_kind: int, seed: int, progress: bool = False) -> list[dict]:
+    from tqdm import tqdm
+
+    from .evalscenes import eval_case
+
+    jobs = [(k, seed + i) for k in kinds for i in range(n_per_kind)]
+    return [case_row(grounder, eval_case(k, s)) for k, s in tqdm(jobs, desc="risk", disable=not progress)]
+
+
+def curve(rows: list[dict], rules: dict) -> list[dict]:
+    """Per rule (name → a :class:`RiskRule` or a fixed ``>=`` share): the wrong-action rate and the
+    question rate on ``rows`` (a question: the answer may act but its share is below the threshold,
+    or it asks to keep "the N" unique), over all rows and per class."""
+    out = []
+    for name, rule in rules.items():
+        def thr(cls):
+            return rule.for_class(cls) if isinstance(rule, RiskRule) else rule
+
+        row: dict[str, Any] = {"rule": name}
+        for group in (None,) + CLASSES:
+            sel = [r for r in rows if group is None or r["class"] == group]
+            n = len(sel)
+            wrong = sum(r["wrong"] for r in sel if r["acts"] and r["s"] >= thr(r["class"]))
+            asked = sum(1 for r in sel if r["forced_question"] or (r["acts"] and r["s"] < thr(r["class"])))
+            tag = "" if group is None else f"_{group}"
+            if group is not None:
+                row[f"threshold{tag}"] = thr(group)
+            row.update({f"scenes{tag}": n, f"wrong_actions{tag}": wrong,
+                        f"wrong_action_rate{tag}": wrong / n if n else None, f"questions{tag}": asked,
+                        f"question_rate{tag}": asked / n if n else None})
+        out.append(row)
+    return out
+
+
+def calibrate(grounder, n_per_kind: int = 150, calibration_seed: int = 200_000, test_seed: int = 300_000,
+              kinds: Iterable[str] | None = None, progress: bool = False) -> tuple[dict, list[dict], list[dict]]:
+    """Calibrate on ``n_per_kind`` scenes of each kind from ``calibration_seed`` and check the
+    coverage on as many from ``test_seed`` (distinct seeds); the calibration document (what
+    ``models/risk.json`` holds), the test rows and the risk–questions curve on them."""
+    from ..resources import grounder_weights
+    from .evalscenes import DIALOGUE_KINDS, KINDS
+
+    kinds = tuple(kinds) if kinds is not None else KINDS + DIALOGUE_KINDS
+    cal = calibration_rows(grounder, kinds, n_per_kind, calibration_seed, progress)
+    test = calibration_rows(grounder, kinds, n_per_kind, test_seed, progress)
+    classes = {c: {"n": sum(r["class"] == c for r in cal),
+                   "wrong_shares": [round(r["s"], 12) for r in sorted(cal, key=lambda r: -r["s"])
+                                    if r["class"] == c and r["wrong"]]} for c in CLASSES}
+    sums = Path(grounder_weights()).with_suffix(".sha256")
+    meta = {"calibration": {"generator": "reground_ppl/reasoning/evalscenes.py", "kinds": list(kinds),
+                            "per_kind": n_per_kind, "seeds": [calibration_seed, calibration_seed + n_per_kind - 1]},
+            "test": {"seeds": [test_seed, test_seed + n_per_kind - 1], "scenes": len(test)},
+            "grounder_sha256": sums.read_text(encoding="utf-8").split()[0] if sums.exists() else None}
+    doc, rows = document(classes, test, meta)
+    return doc, test, rows
+
+
+EPS_GRID = (0.002, 0.005, 0.01, 0.02, 0.03, 0.05, 0.075, 0.1, 0.15, 0.2, 0.3, 0.5)
+
+
+def document(classes: dict, test: list[dict], meta: dict) -> tuple[dict, list[dict]]:
+    """The calibration document from the per-class calibration (``n``, ``wrong_shares``) and the
+    test rows: the default risk, the coverage check (the curve on the test rows, beside the fixed
+    share) — a pure function of its inputs, so the shipped file is rebuilt bit for bit."""
+    doc: dict[str, Any] = {
+        "method": "conformal risk control (Angelopoulos et al. 2022, Thm 1) per class of scene (Mondrian) on the "
+                  "loss 1[act, s > t, wrong referent]; act iff the smallest top referent share s exceeds t(eps) "
+                  "and is at least the fixed share's floor",
+        "n": sum(v["n"] for v in classes.values()), "classes": classes, "contested": list(CONTESTED),
+        "eps_max": EPS_MAX, "floor": FLOOR, **meta}
+    table = RiskCalibration({c: v["n"] for c, v in classes.items()},
+                            {c: tuple(v["wrong_shares"]) for c, v in classes.items()}, doc)
+    grid = tuple(e for e in EPS_GRID if table.eps_range[0] <= e <= EPS_MAX)
+    # the default: the smallest risk whose calibrated thresholds (before the floor) stay within the
+    # fixed share in every class — so it asks no more than the fixed rule did
+    doc["default_eps"] = next((e for e in grid if all(table.threshold(e, c) <= FIXED_SHARE for c in table.n)), EPS_MAX)
+    rules: dict[str, Any] = {f"risk {e:g}": threshold_for(e, table) for e in grid}
+    rules["fixed 2/3"] = FIXED_SHARE
+    rows = curve(test, rules)
+    for r in rows:
+        if r["rule"].startswith("risk "):
+            r["eps"] = float(r["rule"].split()[1])
+    doc["coverage_check"] = [{k: (round(v, 6) if isinstance(v, float) else v) for k, v in r.items()} for r in rows]
+    return doc, rows

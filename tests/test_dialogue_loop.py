@@ -1,0 +1,39 @@
+"""The closed loop hears the answer (issue 22): a question on two alike mugs, the reply "the left
+one" picks the left mug; a reply with no question pending is a ReplyError; ``run --answer``."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from reground_ppl.errors import ReplyError
+from test_loop import _loop, twin_mugs
+
+
+@pytest.fixture(scope="module")
+def resources():
+    import torch
+
+    from reground_ppl.grounding.weights import load_grounder
+    from reground_ppl.perception.pipeline import Perceiver
+
+    torch.set_num_threads(1)
+    return Perceiver(), load_grounder()
+
+
+def test_the_reply_settles_the_question_and_the_arm_acts(resources):
+    loop = _loop(twin_mugs(), 3, resources)
+    with loop:
+        with pytest.raises(ReplyError, match="no question is pending"):
+            loop.tell(reply="the left one")
+        r = loop.tell("pick up the mug")
+        assert r.clarification is not None and loop.question == r.clarification and r.actions == []
+        options = r.relabel["options"]
+        left = max(options, key=lambda i: loop.perceived_scene().anchor(i).position[1])
+        r = loop.tell(reply="the left one")
+        assert loop.question is None and r.clarification is None
+        assert [a["anchor"] for a in r.actions if a["action"] == "pick"] == [left] and loop.held == left
+        (e,) = r.dialogue
+        assert e["answer"] == "the left one" and e["posterior_after"][left] > 0.9
+        json.dumps(r.to_json(), allow_nan=False)

@@ -1,0 +1,99 @@
+"""The stated risk (issue 22): the conformal threshold against a brute-force search, the shipped
+calibration's checksum and range, the coverage on the test seeds, ``--risk`` outside the range."""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+import os
+import shutil
+import subprocess
+import sys
+
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from reground_ppl.errors import InferenceError, WeightsError
+from reground_ppl.reasoning.risk import (EPS_MAX, FLOOR, RiskCalibration, curve, load_calibration, threshold_for)
+from reground_ppl.resources import models_dir
+
+DATA = os.path.join(os.path.dirname(__file__), "data")
+
+
+def _brute(n: int, wrong: list[float], eps: float) -> float:
+    """The smallest t (over -inf and the wrong shares) with (#{w > t} + 1) / (n + 1) <= eps."""
+    for t in [-math.inf] + sorted(set(wrong)):
+        if (sum(w > t for w in wrong) + 1) / (n + 1) <= eps + 1e-12:
+            return t
+    raise AssertionError("no threshold")
+
+
+@settings(max_examples=200, deadline=None, derandomize=True, database=None)
+@given(st.integers(1, 300), st.data())
+def test_threshold_is_the_smallest_with_the_bound(n, data):
+    wrong = data.draw(st.lists(st.floats(0.0, 1.0), max_size=n))
+    eps = data.draw(st.floats(1.0 / (n + 1), EPS_MAX))
+    cal = RiskCalibration({"clear": n, "contested": n}, {"clear": tuple(sorted(wrong, reverse=True)),
+                                                         "contested": ()}, {})
+    assert cal.threshold(eps, "clear") == _brute(n, wrong, eps)
+    assert cal.threshold(eps, "contested") == -math.inf
+
+
+def test_eps_outside_the_range_is_refused():
+    cal = RiskCalibration({"clear": 199, "contested": 99}, {"clear": (), "contested": (0.9, 0.5)}, {})
+    for eps in (0.0, 0.009, 0.51, float("nan"), -1.0):
+        with pytest.raises(InferenceError, match="outside the calibrated range"):
+            cal.threshold(eps, "contested")
+    assert cal.threshold(0.01, "contested") == 0.9 and cal.threshold(0.03, "contested") == -math.inf
+    rule = cal.rule(0.01)  # just above the threshold, never below the fixed share
+    assert rule.for_class("contested") == math.nextafter(0.9, 1.0) and rule.for_class("clear") == FLOOR
+
+
+def test_shipped_calibration_is_verified(tmp_path):
+    cal = load_calibration()
+    assert sum(cal.n.values()) >= 1000 and cal.eps_range[0] < 0.01
+    assert cal.doc["calibration"]["seeds"][1] < cal.doc["test"]["seeds"][0]  # distinct seeds
+    bad = tmp_path / "risk.json"
+    shutil.copy(models_dir() / "risk.sha256", tmp_path / "risk.sha256")
+    bad.write_bytes((models_dir() / "risk.json").read_bytes().replace(b'"n": ', b'"n": 1'))
+    with pytest.raises(WeightsError, match="checksum"):
+        load_calibration(str(bad))
+
+
+def test_coverage_on_the_test_seeds():
+    """On scenes not used to calibrate, the wrong-action rate stays within EPS (plus the binomial
+    noise of the test's size: 3 standard errors) and the question rate falls as EPS grows."""
+    cal = load_calibration()
+    check = [r for r in cal.doc["coverage_check"] if "eps" in r]
+    for tag in ("", "_clear", "_contested"):
+        n = check[0]["scenes" + tag]
+        for r in check:
+            se = math.sqrt(r["eps"] * (1 - r["eps"]) / n)
+            assert r["wrong_action_rate" + tag] <= r["eps"] + 3 * se, (tag, r)
+    rates = [r["question_rate"] for r in sorted(check, key=lambda r: r["eps"])]
+    assert all(a >= b for a, b in zip(rates, rates[1:]))
+
+
+def test_curve_counts():
+    rows = [{"acts": True, "s": 0.9, "wrong": False, "forced_question": False, "class": "clear"},
+            {"acts": True, "s": 0.55, "wrong": True, "forced_question": False, "class": "contested"},
+            {"acts": False, "s": 0.0, "wrong": False, "forced_question": True, "class": "clear"}]
+    (a, b) = curve(rows, {"low": 0.5, "high": 0.6})
+    assert (a["wrong_actions"], a["questions"]) == (1, 1) and (b["wrong_actions"], b["questions"]) == (0, 2)
+
+
+def test_cli_risk_outside_the_range_exits_2():
+    proc = subprocess.run([sys.executable, "-m", "reground_ppl", "relabel", os.path.join(DATA, "perceived_seed5.json"),
+                           "pick up the apple", "--risk", "0.9"], capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 2 and proc.stderr.startswith("error: risk: 0.9 is outside the calibrated range")
+    assert not proc.stdout
+
+
+def test_cli_risk_sets_the_threshold():
+    proc = subprocess.run([sys.executable, "-m", "reground_ppl", "relabel", os.path.join(DATA, "perceived_seed5.json"),
+                           "pick up the apple", "--risk", "0.05", "--json"], capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    doc = json.loads(proc.stdout)
+    assert doc["risk"] == {**threshold_for(0.05).to_json(), "default": False}
