@@ -19,7 +19,7 @@ from reground_ppl.grounding.likelihood import GroundingLikelihood
 from reground_ppl.grounding.weights import load_grounder
 from reground_ppl.language import parse_instruction
 from reground_ppl.language.reply import parse_reply
-from reground_ppl.reasoning.dialogue import (NONE, AnsweredLikelihood, AnswerEvidence, Dialogue, compatibility,
+from reground_ppl.reasoning.dialogue import (MISUNDERSTANDING, NONE, AnsweredLikelihood, AnswerEvidence, Dialogue, compatibility,
                                              referent_matrix, reply_likelihood)
 from reground_ppl.reasoning.model import Candidates
 from reground_ppl.reasoning.relabel import relabel, revise
@@ -76,7 +76,7 @@ def test_single_configuration_update_is_bayes_over_the_options(grounder):
     d.reply("the second one")
     e = d.exchanges[0]
     before, lik = e.posterior_before, e.likelihood
-    assert lik["lemon-1"] == pytest.approx(1.0) and lik["lemon-2"] == pytest.approx(0.05)
+    assert lik["lemon-1"] == pytest.approx(1.0) and lik["lemon-2"] == pytest.approx(MISUNDERSTANDING)
     z = sum(before[h] * lik[h] for h in before if h in lik)
     assert e.posterior_after["lemon-1"] == pytest.approx(before["lemon-1"] * lik["lemon-1"] / z, abs=1e-6)
     assert d.pending is None and d.result.grounding["steps"][0]["target"] == "lemon-1"

@@ -39,7 +39,7 @@ KINDS = ("select", "yes", "no", "none", "unknown")
 # phrase (token tuples) → meaning; longest match first
 _YES = ("yes", "yeah", "yep", "yup", "ya", "aye", "correct", "exactly", "indeed", "sure", "of course",
         "that is it", "that 's it", "that is the one", "that 's the one", "that 's right", "that is right",
-        "yes please", "affirmative", "ok", "okay", "right one")
+        "yes please", "affirmative", "ok", "okay")  # not "right one": "the right one" is a side
 _NO = ("no", "nope", "nah", "not that one", "not this one", "wrong", "incorrect", "no way", "negative")
 _NONE = ("neither", "neither one", "neither of them", "neither of those", "none", "none of them",
          "none of those", "none of these", "not any of them", "not any of those", "something else",

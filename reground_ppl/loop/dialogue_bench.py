@@ -6,11 +6,14 @@ members of a confusable pair (mug/pot, ball/orange, cup/can; in one colour half 
 others of the simulator's categories, placed as the closed-loop benchmark places them
 (:func:`~.tasks.scatter`), built and perceived as there. Perception tells the pair apart well on a
 clean table (three fused frames: ≥ 0.92 on 14 of 16 pair objects of tables 0–7), so the benchmark
-lowers its confidence once, after the first perception (:func:`uncertain_pair`, reading no truth):
-an anchor perceived as one member of the pair gets the belief ``{its label: q, the other member:
-1 − q}`` (:meth:`~reground_ppl.anchoring.system.AnchoringSystem.revise`, so later fusion and the
-loop's own revisions build on it), :math:`q \sim U(` :data:`PAIR_CONFIDENCE` :math:`)` seeded per
-table and anchor — below 0.5 its top label turns to the other member. The meant object is one the
+makes it uncertain — and *calibrated*, as the risk's calibration scenes are — once, after the
+first perception (:func:`uncertain_pair`; the benchmark reads the truth here, as the oracle
+condition does, the loop never): the anchor of each pair object gets the belief
+``{A: p, B: 1 − p}`` over the pair's members, :math:`p \sim U(` :data:`PAIR_CONFIDENCE` :math:`)`,
+where A is the object's true category with probability :math:`p` (else the other member), seeded
+per table and object (:meth:`~reground_ppl.anchoring.system.AnchoringSystem.revise`, so later fusion
+and the loop's own revisions build on it). Among anchors given a label at probability :math:`p`, a
+share :math:`p` are that label — perception's probabilities taken at their word. The meant object is one the
 arm can grasp (:func:`~.tasks.graspable`, as the closed-loop benchmark's tasks). A table qualifies
 for a noun :math:`N`
 when exactly one object *is* an :math:`N` (so "the :math:`N`" means one object) and at least two
@@ -27,7 +30,8 @@ parser's tests (tests/test_dialogue.py).
 
 A rollout (:func:`rollout`) is judged on the simulator's final poses
 (:func:`~.tasks.satisfied`): ``success`` (the meant object held, nothing else lifted or knocked),
-``answers`` (replies used), ``wrong_action`` (the arm picked an object other than the meant one).
+``answers`` (replies used), ``wrong_action`` (the arm was sent to pick an object other than the
+meant one, whether the grasp succeeded or not).
 """
 
 from __future__ import annotations
@@ -43,7 +47,7 @@ __all__ = ["UNCERTAIN", "PAIR_CONFIDENCE", "PHRASES", "Person", "pair_objects", 
            "rollout", "summarise"]
 
 UNCERTAIN = (0.2, 0.8)  # perception's probability of the named noun on both fitting anchors
-PAIR_CONFIDENCE = (0.3, 0.8)  # the lowered confidence of an anchor perceived as a member of the pair
+PAIR_CONFIDENCE = (0.2, 0.8)  # perception's probability of the top label on each pair object's anchor
 PHRASES = {  # the simulated person's ways of saying it (not the parser tests' phrasings)
     "colour": ("it's the {c} one", "{c}", "I want the {c} one", "the {c} one, please", "that {c} one"),
     "side": ("the one over on the {s}", "the {s} one", "on the {s}", "the one more to the {s}",
@@ -117,15 +121,21 @@ def pair_objects(table_seed: int) -> list:
     raise ValueError(f"pair table {table_seed}: cannot place the objects")  # pragma: no cover
 
 
-def uncertain_pair(loop, pair: tuple[str, str], table_seed: int) -> None:
-    """Lower perception's confidence between the pair's members, once (module docstring)."""
-    import zlib
+def uncertain_pair(loop, objects: list, table_seed: int) -> None:
+    """Make perception uncertain and calibrated between the pair's members, once (module docstring).
+    ``objects[:2]`` are the pair."""
+    from .bench import truth_matching
 
-    for a in loop.perceived_scene().anchors:
-        if a.top_label in pair:
-            other = pair[1] if a.top_label == pair[0] else pair[0]
-            q = float(np.random.default_rng([int(table_seed), zlib.crc32(a.id.encode())]).uniform(*PAIR_CONFIDENCE))
-            loop.anchoring.revise(a.id, {a.top_label: q, other: 1.0 - q})
+    match = truth_matching(loop)
+    pair = (objects[0].category, objects[1].category)
+    for k, obj in enumerate(objects[:2]):
+        if obj.id not in match:
+            continue
+        rng = np.random.default_rng([int(table_seed), 7, k])
+        p = float(rng.uniform(*PAIR_CONFIDENCE))
+        other = pair[1 - k]
+        top, second = (obj.category, other) if rng.random() < p else (other, obj.category)
+        loop.anchoring.revise(match[obj.id], {top: p, second: 1.0 - p})
 
 
 def pair_table(table_seed: int, frames: int = 3):
@@ -135,7 +145,7 @@ def pair_table(table_seed: int, frames: int = 3):
 
     objects = pair_objects(table_seed)
     loop = _build(table_seed, objects, frames)
-    uncertain_pair(loop, (objects[0].category, objects[1].category), table_seed)
+    uncertain_pair(loop, objects, table_seed)
     scene = loop.scene()
     match = truth_matching(loop)
     for pair in CONFUSABLE:
@@ -170,14 +180,14 @@ def rollout(table_seed: int, max_answers: int = 2, frames: int = 3, threshold=No
             questions += 1 if report.clarification else 0
         loop.execute(report, perceive=False)
         poses = {i: loop.world.pose4(i) for i in loop.world.objects}
-        picked = [a["anchor"] for a in report.actions if a["action"] == "pick" and a["executed"]]
+        picked = [a["anchor"] for a in report.actions if a["action"] == "pick"]  # commanded, done or not
         ok = satisfied(task, poses)
         return {"table_seed": table_seed, "instruction": task.instructions[0], "meant": person.meant_anchor,
                 "questions": questions, "answers": answers, "replies": replies, "success": ok,
                 "asked_unanswered": report.clarification is not None,
                 "outcome": (report.relabel or {}).get("outcome"),
                 "wrong_action": bool(picked and picked[0] != person.meant_anchor),
-                "acted": bool(picked), "seconds": round(time.perf_counter() - start, 2),
+                "acted": bool(picked), "grasped": any(a["action"] == "pick" and a["executed"] for a in report.actions), "seconds": round(time.perf_counter() - start, 2),
                 # the first decision, to read what another threshold would have done: its share and the
                 # referent the step would act on without asking (the grounding under the MAP labels)
                 "first_share": first.get("referent_probability"), "first_outcome": first.get("outcome"),

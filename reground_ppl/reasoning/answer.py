@@ -254,7 +254,8 @@ def decide(scene: Scene, program: Program, post: Posterior, likelihood: Any = No
        only to make "the N" unique, so it is withheld and the person is asked which one is meant.
     4. **Clarification** — per expression, the posterior share of each anchor being its referent
        (:func:`referent_shares`); when the largest is below ``threshold``, the anchors with a share
-       of at least ``min_share`` that do not contradict a said adjective are offered.
+       of at least ``min_share`` that do not contradict a said adjective are offered (one of them
+       alone as a yes/no question).
 
     ``threshold``: a share, or a stated risk's :class:`~.risk.RiskRule` (its share for the scene's
     class); default the rule calibrated for the default risk (:func:`~.risk.default_threshold`;
@@ -306,7 +307,9 @@ def decide(scene: Scene, program: Program, post: Posterior, likelihood: Any = No
         if top >= threshold and not unique:
             continue
         options = [i for i, p in shares.items() if p >= min_share and not _contradicts(scene.anchor(i), ref)][:3]
-        if len(options) >= 2 or (options and k in answered):
+        # one option below the threshold is asked too (a yes/no question): acting on it would be the
+        # risk the threshold is calibrated against (reasoning/risk.py counts every such scene as asked)
+        if options:
             return Decision("ambiguous", _question(scene, options, ref), f"'the {ref.noun}' could be any of "
                             f"{', '.join(options)}", kept, refs, map_lik, tuple(options), k)
     return Decision("grounded", None, None, kept, refs, map_lik)

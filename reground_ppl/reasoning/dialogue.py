@@ -59,7 +59,7 @@ from .answer import MATERIAL, RelabelResult
 __all__ = ["MISUNDERSTANDING", "MAX_QUESTIONS", "MATCH_MIN", "NONE", "AnswerEvidence", "AnsweredLikelihood",
            "Exchange", "Dialogue", "compatibility", "reply_likelihood", "referent_matrix"]
 
-MISUNDERSTANDING = 0.05  # μ: the chance a parsed reply says nothing about the referent
+MISUNDERSTANDING = 0.01  # μ: the chance a parsed reply says nothing about the referent (a slip, a mishearing)
 MAX_QUESTIONS = 3  # the first question and two more; then the step says it cannot tell
 MATCH_MIN = 0.2  # a reply whose best fit c_y(h) is below this matches no option
 NONE = "none"  # the hypothesis "none of the offered"
