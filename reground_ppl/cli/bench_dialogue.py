@@ -9,8 +9,11 @@ import json
 
 HELP = "closed loop with a simulated person who answers: success with at most one answer, wrong actions"
 
+__all__ = ["HELP", "add_arguments", "run"]
+
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
+    """The benchmark's options."""
     p.add_argument("--tables", type=int, default=60, help="table seeds to try (default 60; not all qualify)")
     p.add_argument("--first", type=int, default=0, help="the first table seed (default 0)")
     p.add_argument("--risk", type=float, default=None, metavar="EPS", help="the stated risk (default: the calibration's)")
@@ -20,6 +23,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    """Run the tables, print (and with ``--out`` write) the rows' summary."""
     import sys
 
     from ..files import check_writable, output_dir

@@ -17,6 +17,7 @@ __all__ = ["HELP", "add_arguments", "run", "plot_curve"]
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
+    """The calibration's options."""
     p.add_argument("--per-kind", type=int, default=150, metavar="N",
                    help="scenes of each kind for calibration, and as many for the coverage test (default 150)")
     p.add_argument("--calibration-seed", type=int, default=200_000, metavar="S",
@@ -27,6 +28,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    """Calibrate, check the coverage, write the folder (all or nothing)."""
     import hashlib
     import json
 

@@ -37,6 +37,7 @@ __all__ = ["HELP", "add_arguments", "run", "add_risk_argument", "risk_threshold"
 
 
 def add_risk_argument(p: argparse.ArgumentParser) -> None:
+    """``--risk EPS`` (``relabel`` and ``run``)."""
     from ..reasoning.risk import EPS_MAX
 
     p.add_argument("--risk", type=float, default=None, metavar="EPS",

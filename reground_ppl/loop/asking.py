@@ -31,6 +31,7 @@ class Asking:
 
     @property
     def pending(self) -> str | None:
+        """The question awaiting a reply, if any."""
         return self.dialogue.pending if self.dialogue is not None else None
 
     def reason(self, grounder, scene, program, instruction: str, method: str, seed: int):
@@ -64,4 +65,5 @@ class Asking:
         return result, exchanges
 
     def drop(self) -> None:
+        """Forget the pending question (a new instruction, or a mode that never asks)."""
         self.dialogue = None

@@ -69,6 +69,7 @@ class Person:
     k: int = 0
 
     def reply(self, loop, options: list[str]) -> str:
+        """The reply to a question offering ``options`` (anchor ids, in the question's order)."""
         self.k += 1
         scene = loop.scene()
 
@@ -195,6 +196,7 @@ def rollout(table_seed: int, max_answers: int = 2, frames: int = 3, threshold=No
 
 
 def summarise(rows: list[dict]) -> dict:
+    """Success (all, with at most one answer), wrong actions, questions and answers over the rows."""
     n = len(rows)
     if not n:
         return {"tables": 0}

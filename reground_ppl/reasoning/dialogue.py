@@ -63,7 +63,7 @@ MISUNDERSTANDING = 0.01  # μ: the chance a parsed reply says nothing about the 
 MAX_QUESTIONS = 3  # the first question and two more; then the step says it cannot tell
 MATCH_MIN = 0.2  # a reply whose best fit c_y(h) is below this matches no option
 NONE = "none"  # the hypothesis "none of the offered"
-SIDE_SCALE = 0.02  # m: how sharply a side word tells options apart by their position along its axis
+SIDE_SCALE = 0.005  # m: how sharply a side word tells options apart by their position along its axis
 RELATION_SCALE = 0.02  # m: the sigmoid width of a direction relation's fit
 NEAR_SCALE = 0.08  # m: the length scale of "next to" / "near"
 

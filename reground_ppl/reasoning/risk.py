@@ -90,12 +90,15 @@ class RiskRule:
     thresholds: dict
 
     def for_class(self, cls: str) -> float:
+        """The share for class ``cls``."""
         return self.thresholds[cls]
 
     def for_scene(self, scene, program) -> float:
+        """The share for the class of ``scene`` under ``program`` (:func:`scene_class`)."""
         return self.thresholds[scene_class(scene, program)]
 
     def to_json(self) -> dict:
+        """``{"eps", "thresholds"}``."""
         return {"eps": self.eps, "thresholds": dict(self.thresholds)}
 
 
@@ -109,6 +112,7 @@ class RiskCalibration:
 
     @property
     def eps_range(self) -> tuple[float, float]:
+        """The calibrated range of EPS: from ``1 / (n + 1)`` of the smaller class to :data:`EPS_MAX`."""
         return 1.0 / (min(self.n.values()) + 1), EPS_MAX
 
     @property
@@ -226,6 +230,7 @@ def case_row(grounder, case, seed: int = 0) -> dict:
 
 
 def calibration_rows(grounder, kinds: Iterable[str], n_per_kind: int, seed: int, progress: bool = False) -> list[dict]:
+    """:func:`case_row` for ``n_per_kind`` cases of each kind, seeds ``seed`` … ``seed + n_per_kind − 1``."""
     from tqdm import tqdm
 
     from .evalscenes import eval_case
