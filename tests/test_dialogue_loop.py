@@ -37,3 +37,16 @@ def test_the_reply_settles_the_question_and_the_arm_acts(resources):
         (e,) = r.dialogue
         assert e["answer"] == "the left one" and e["posterior_after"][left] > 0.9
         json.dumps(r.to_json(), allow_nan=False)
+
+
+@pytest.mark.parametrize("args, message", [
+    (["--answer", ""], "error: --answer 1: empty reply"),
+    (["--answer", "the blue one", "--answer", "\x00"], "error: --answer 2: reply: invalid character U+0000"),
+    (["--risk", "0.9"], "error: risk: 0.9 is outside the calibrated range"),
+])
+def test_run_refuses_bad_answers_and_risks_before_building(capsys, args, message):
+    from reground_ppl.cli import main
+
+    assert main(["run", "--scene-seed", "0", "pick up the ball", *args]) == 2
+    out, err = capsys.readouterr()
+    assert err.startswith(message) and out == ""
