@@ -39,11 +39,34 @@ def test_perceive_seed1_matches_the_truth(seed1):
         assert set(t) == {"id", "category", "color", "size", "position", "anchor"}
 
 
-def test_perceive_labels_follow_the_candidate_rule(seed1):
-    for a in seed1["anchors"]:
-        top = max(a["labels"].values())
-        n = len(a["labels"])
-        assert n == (1 if top > 0.95 else 2 if top > 0.65 else 3) or top > 0.9499
+@pytest.fixture(scope="module")
+def seed17():
+    """A table where perception is unsure of some objects: its anchors' top labels are 0.32, 0.71,
+    0.90 and ≥ 0.98 (so every branch of the candidate rule is taken)."""
+    import contextlib
+    import io
+
+    buf = io.StringIO()
+    with contextlib.redirect_stdout(buf):
+        rc = main(["perceive", "--scene-seed", "17", "--objects", "8", "--json"])
+    assert rc == 0
+    return json.loads(buf.getvalue())
+
+
+def _rule(top: float) -> int:
+    return 1 if top > 0.95 else 2 if top > 0.65 else 3
+
+
+def test_perceive_labels_follow_the_candidate_rule(seed17):
+    counts = []
+    for a in seed17["anchors"]:
+        values = list(a["labels"].values())
+        assert values == sorted(values, reverse=True)  # the top candidates, most likely first
+        top = values[0]
+        # probabilities are floored to 1e-4: a top of 0.95004 prints as 0.95 and keeps one label
+        assert len(values) in {_rule(top), _rule(top + 1e-4)}, a
+        counts.append(len(values))
+    assert sorted(set(counts)) == [1, 2, 3]  # the fixture exercises every branch of the rule
 
 
 def test_perceive_writes_pngs_and_text(tmp_path, capsys):

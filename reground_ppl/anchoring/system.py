@@ -7,8 +7,17 @@ scored by the learned match function over their similarities (:mod:`.matching`),
 Hungarian algorithm assigns many percepts to many anchors at once. A matched anchor is
 **re-acquired**: its filter is updated and its attributes fused. A percept left over **acquires** a
 new anchor. (Pairs within ``reach`` of the prediction are candidates too: a pushed object jumps
-further than its filter expects.) An anchor unseen for ``timeout`` seconds is retired; until then it survives occlusion
-at its predicted position.
+further than its filter expects.)
+
+**Keeping an anchor while it is not seen.** An anchor no percept matches keeps its last state and
+only its filter's prediction runs, so its uncertainty grows (up to the tracker's cap) and its gate
+widens until the object is seen again and re-acquired. It is retired only on evidence that the
+object is gone: unseen for more than ``timeout`` seconds **and** *missed* in at least
+``misses`` frames, a frame counting as a miss only when its :class:`~reground_ppl.perception.pipeline.View`
+shows the anchor's place empty (the camera sees through it to the table behind). A place hidden
+by another object, covered by a neighbour's percept, or under the person's hand is no evidence;
+an arm action that takes seconds between two frames is not either. Observations without a view
+(a plain list) count every unmatched frame as a miss.
 
 **Category fusion.** The perceptual category distribution is the running mean of the classifier's
 outputs over re-observations, ``p̄_n = (1/n) Σ_k p_k`` (as in the authors' system). A product of the
@@ -64,6 +73,7 @@ class AnchorRecord:
     created: float
     last_seen: float
     n_obs: int = 1
+    missed: int = 0  # frames since last seen whose view showed the anchor's place empty
     revision: np.ndarray | None = None  # likelihood ratio L(c) from belief revisions
     revisions: int = 0
 
@@ -118,6 +128,7 @@ class AnchorRecord:
         self.extent = 0.8 * self.extent + 0.2 * obs.extent
         self.last_seen = t
         self.n_obs += 1
+        self.missed = 0
 
 
 @dataclass
@@ -135,10 +146,14 @@ class AnchoringSystem:
     """Acquire / re-acquire / retire anchors from a stream of observations."""
 
     def __init__(self, categories: tuple[str, ...], match: MatchFunction | None = None, timeout: float = 3.0,
-                 gate: float = GATE_CHI2, reach: float = 0.10, sigma_measure: float = 0.01, sigma_accel: float = 0.5):
+                 gate: float = GATE_CHI2, reach: float = 0.10, sigma_measure: float = 0.01, sigma_accel: float = 0.5,
+                 misses: int = 5):
         self.categories = tuple(categories)
         self.match = match if match is not None else load_match_function()
         self.timeout = float(timeout)
+        if int(misses) < 1:
+            raise SceneError(f"anchoring: misses must be at least 1, got {misses}")
+        self.misses = int(misses)
         self.gate = float(gate)
         self.reach = float(reach)
         self.sigma_measure = sigma_measure
@@ -175,10 +190,12 @@ class AnchoringSystem:
         return ids, feats, d2, feasible
 
     def step(self, observations: list[Observation], t: float,
-             oracle: Mapping[int, str | None | bool] | None = None) -> StepResult:
+             oracle: Mapping[int, str | None | bool] | None = None, view=None) -> StepResult:
         """Process one frame's observations at time ``t`` (seconds, non-decreasing).
 
-        ``oracle`` (training only) maps a percept index to the anchor id it truly belongs to
+        ``view`` (default: the observations' own, when they are a
+        :class:`~reground_ppl.perception.pipeline.Percepts` list) tells which unmatched anchors'
+        places the frame shows empty (see the module docstring). ``oracle`` (training only) maps a percept index to the anchor id it truly belongs to
         (``None``: a new object; ``False``: no object, skip it); the system then follows it and
         records every gated pair's features with its truth in :attr:`training_pairs`.
         """
@@ -214,11 +231,23 @@ class AnchoringSystem:
                 a = self._acquire(o, t)
                 result.assignment[j] = a.id
                 result.acquired.append(a.id)
+        self._count_misses(t, view if view is not None else getattr(observations, "view", None))
         for aid in list(self.anchors):
-            if t - self.anchors[aid].last_seen > self.timeout:
+            a = self.anchors[aid]
+            if t - a.last_seen > self.timeout and a.missed >= self.misses:
                 self.retired[aid] = self.anchors.pop(aid)
                 result.retired.append(aid)
         return result
+
+    def _count_misses(self, t: float, view) -> None:
+        """A frame is a miss for an unmatched anchor when ``view`` shows its place empty (or there
+        is no view); an anchor marked seen at ``t`` (the loop's proprioception) is not missed."""
+        for a in self.anchors.values():
+            if a.last_seen >= t:  # matched in this frame, acquired in it, or held
+                a.missed = 0
+                continue
+            if view is None or view.empty(a.position, a.extent):
+                a.missed += 1
 
     def _acquire(self, o: Observation, t: float) -> AnchorRecord:
         top = self.categories[int(np.argmax(o.category))]

@@ -15,9 +15,9 @@ import importlib.util
 __all__ = ["HELP", "BENCHMARKS", "add_arguments", "run"]
 
 HELP = ("benchmarks of the acting system: 'bench action' (the arm), 'bench loop' (the closed loop), "
-        "'bench libero' (LIBERO), 'bench dialogue' (answers)")
+        "'bench libero' (LIBERO), 'bench dialogue' (answers), 'bench soak' (long sessions)")
 
-BENCHMARKS = ("action", "loop", "libero", "dialogue")
+BENCHMARKS = ("action", "loop", "libero", "dialogue", "soak")
 
 
 def _available() -> list[str]:

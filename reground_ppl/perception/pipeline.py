@@ -1,8 +1,21 @@
-"""The perceptual system end to end: one RGB-D frame → :class:`~.attributes.Observation` per percept.
+r"""The perceptual system end to end: one RGB-D frame → :class:`~.attributes.Observation` per percept.
 
 Segmentation (:mod:`.segment`) → geometry and HSV histogram (:mod:`.attributes`) → the classifier
 on all crops at once (:mod:`.classifier`) → colour, size and shape distributions. Only the image,
 the depth and the camera model go in.
+
+A frame also says where nothing is. :meth:`Perceiver.perceive` returns its observations as a
+:class:`Percepts` list carrying the frame's :class:`View`: for a point ``p`` of the table frame,
+its pixel ``(u, v)`` and its depth ``Z_p`` along the optical axis, the measured depth ``Z_m(u, v)``
+tells
+
+.. math:: Z_m > Z_p + δ:\ \text{seen through (nothing at } p\text{)},\qquad
+          Z_m < Z_p - δ:\ \text{hidden (something in front)},\qquad
+          \text{else: occupied}.
+
+The anchoring system counts an unmatched anchor as *missed* only when its place is seen through
+(negative information): an object occluded by another, merged with a neighbour in the image or
+under the person's hand leaves its anchor alone.
 """
 
 from __future__ import annotations
@@ -25,7 +38,60 @@ from .camera import DEFAULT_CAMERA, Camera
 from .classifier import PerceptionModel, crop, default_model
 from .segment import segment
 
-__all__ = ["Perceiver", "perceive_sequence", "truth_of"]
+__all__ = ["Perceiver", "Percepts", "View", "perceive_sequence", "truth_of"]
+
+
+@dataclass(frozen=True)
+class View:
+    """A frame's depth along every pixel's ray: evidence of where no object stands.
+
+    :param margin: ``δ`` (metres): depth agreement within it is "occupied"; it covers the depth
+        noise (σ ≈ 1.2 mm · Z² at the table's far edge ≈ 1.3 mm) many times over.
+    """
+
+    camera: Camera
+    depth: np.ndarray  # (H, W) metric depth; NaN where the sensor gave nothing
+    margin: float = 0.01
+
+    def seen_through(self, points) -> np.ndarray:
+        """Per table-frame point ``(N, 3)``: 1 seen through, 0 occupied, −1 hidden, −2 out of view
+        (or no depth measured there)."""
+        cam = self.camera
+        pts = np.atleast_2d(np.asarray(points, dtype=float))
+        z_p = (pts - cam.translation) @ cam.rotation[:, 2]
+        uv = np.rint(cam.project(pts)).astype(int)
+        h, w = self.depth.shape
+        out = np.full(len(pts), -2, dtype=int)
+        inside = (uv[:, 0] >= 0) & (uv[:, 0] < w) & (uv[:, 1] >= 0) & (uv[:, 1] < h) & (z_p > cam.near)
+        for k in np.flatnonzero(inside):
+            z_m = self.depth[uv[k, 1], uv[k, 0]]
+            if not np.isfinite(z_m):
+                continue
+            out[k] = 1 if z_m > z_p[k] + self.margin else 0 if z_m >= z_p[k] - self.margin else -1
+        return out
+
+    def empty(self, position, extent: float) -> bool:
+        """Whether the frame shows nothing where an object of ``extent`` (m) would stand at
+        ``position``: its centre and four points half-way to its rim (at least 1.5 cm above the
+        table, so a plate's spot is tested inside the plate), at least three seen through and none
+        occupied or hidden (an object partly hidden is not shown absent)."""
+        x, y, z = (float(v) for v in position)
+        z = max(z, 0.015)
+        r = 0.25 * max(float(extent), 0.02)
+        probe = np.array([[x, y, z], [x + r, y, z], [x - r, y, z], [x, y + r, z], [x, y - r, z]])
+        s = self.seen_through(probe)
+        return bool((s == 1).sum() >= 3 and not ((s == 0) | (s == -1)).any())
+
+
+class Percepts(list):
+    """A frame's :class:`~.attributes.Observation` list, with the frame's :class:`View` (``None``
+    when there is no depth to judge by)."""
+
+    view: View | None = None
+
+    def __init__(self, observations=(), view: View | None = None):
+        super().__init__(observations)
+        self.view = view
 
 
 @dataclass
@@ -43,14 +109,15 @@ class Perceiver:
         if self.model is None:
             self.model = default_model()
 
-    def perceive(self, rgb: np.ndarray, depth: np.ndarray, t: float = 0.0, seed: int = 0) -> list[Observation]:
+    def perceive(self, rgb: np.ndarray, depth: np.ndarray, t: float = 0.0, seed: int = 0) -> "Percepts":
         """The observations of one RGB-D frame: segment the percepts, compute their position, extent, colour,
-        size and shape, classify them."""
+        size and shape, classify them; a :class:`Percepts` list, with the frame's :class:`View`."""
         model = self.model
         assert model is not None
         percepts, height, _ = self.segmenter(rgb, depth, self.camera, self.workspace, seed=seed)
+        view = View(self.camera, np.asarray(depth))
         if not percepts:
-            return []
+            return Percepts((), view)
         geoms = [geometry(pc.points) for pc in percepts]
         crops = np.stack([crop(rgb, height, pc) for pc in percepts])
         probs = model.predict(crops, np.stack([g.features() for g in geoms]))
@@ -71,7 +138,7 @@ class Perceiver:
                 mask=pc.mask,
                 bbox=pc.bbox,
             ))
-        return out
+        return Percepts(out, view)
 
 
 def truth_of(observation_mask: np.ndarray, truth: np.ndarray, purity: float = 0.5) -> int | None:

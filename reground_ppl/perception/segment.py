@@ -8,11 +8,15 @@
 3. **Object mask.** Points ``h ∈ (h_min, z_max]`` above the table and inside the workspace's
    footprint; points above the workspace (the person's hand) are not objects.
 4. **Percepts.** Neighbouring pixels belong together when their 3-D points are closer than
-   ``τ(Z) = τ_0 + τ_1 Z``: a depth discontinuity separates an object from the one it occludes
-   (objects on the table do not touch). Components closer than ``merge_gap`` on the table plane
-   (a bottle cut in two by the hand above it), or a small part within 3 cm in 3-D (a mug's handle),
-   are one object and are merged; fragments too small to be an object join the nearest component
-   within 2 cm in 3-D, or are dropped.
+   ``τ(Z) = τ_0 + τ_1 Z``: a depth discontinuity separates an object from the one it occludes or
+   stands beside. Components closer than ``merge_gap`` on the table plane (a bottle cut in two by
+   the hand above it), or a small part within 3 cm in 3-D (a mug's handle), are one object and are
+   merged — but only when their colours agree (Bhattacharyya coefficient of their HSV histograms
+   ``≥ colour_min``): the robot puts objects down closer than the scenes' spacing, and a bottle set
+   1.5 cm beside a ball is two objects whose depth edge and colour edge both say so. Two parts of
+   one colour that a nearer object cuts apart in the image (a plate behind a bottle) are joined
+   (:func:`_merge_across_occluders`). Fragments too small to be an object join the nearest
+   component within 2 cm in 3-D, or are dropped.
 """
 
 from __future__ import annotations
@@ -23,6 +27,7 @@ import cv2
 import numpy as np
 
 from ..frame import DEFAULT_WORKSPACE, Workspace
+from .attributes import hsv_histogram
 from .camera import Camera
 
 __all__ = ["Plane", "Percept", "fit_table_plane", "height_above", "object_mask", "above_table", "default_min_area",
@@ -129,14 +134,16 @@ def _cuts(points: np.ndarray, depth: np.ndarray, mask: np.ndarray, tau0: float, 
 
 
 def _merge_touching(groups: list[np.ndarray], flat_pts: np.ndarray, xy_gap: float = 0.025, part_gap: float = 0.03,
-                    part_ratio: float = 0.34) -> list[np.ndarray]:
+                    part_ratio: float = 0.34, colours: list[np.ndarray] | None = None,
+                    colour_min: float = 0.5) -> list[np.ndarray]:
     """Merge components that are parts of one object cut apart by a depth step.
 
-    Objects stand on the table with their footprints at least :data:`~.sim.GAP` apart, so two
-    components whose points come within ``xy_gap`` of each other *on the table plane* are one
-    object: the top and bottom of a bottle seen on either side of the hand above it. A small part
-    (under ``part_ratio`` of the other's pixels) within ``part_gap`` in 3-D is one too: a mug's
-    handle seen beside its body.
+    Two components whose points come within ``xy_gap`` of each other *on the table plane* may be
+    one object: the top and bottom of a bottle seen on either side of the hand above it. A small
+    part (under ``part_ratio`` of the other's pixels) within ``part_gap`` in 3-D may be one too: a
+    mug's handle seen beside its body. Either merges only when the parts' colour histograms
+    (``colours``, one per group) agree, ``Σ_b √(h_i(b) h_j(b)) ≥ colour_min``: two objects standing
+    close together (a bottle put down beside a ball) are separated by their colour edge.
     """
     from scipy.spatial import cKDTree
 
@@ -148,6 +155,26 @@ def _merge_touching(groups: list[np.ndarray], flat_pts: np.ndarray, xy_gap: floa
     trees2 = [cKDTree(s_[:, :2]) for s_ in subs]
     lo = np.stack([s_.min(0) for s_ in subs])
     hi = np.stack([s_.max(0) for s_ in subs])
+
+    def same(i: int, j: int) -> bool:
+        if np.any(lo[i, :2] - hi[j, :2] > part_gap) or np.any(lo[j, :2] - hi[i, :2] > part_gap):
+            return False  # footprints' boxes apart: no point pair can be close
+        if colours is not None and float(np.sum(np.sqrt(colours[i] * colours[j]))) < colour_min:
+            return False  # a colour edge: two objects, however close
+        d2, _ = trees2[i].query(subs[j][:, :2], distance_upper_bound=xy_gap)
+        if np.isfinite(d2).any():
+            return True
+        if min(len(groups[i]), len(groups[j])) < part_ratio * max(len(groups[i]), len(groups[j])):
+            d3, _ = trees3[i].query(subs[j], distance_upper_bound=part_gap)
+            return bool(np.isfinite(d3).any())
+        return False
+
+    return _join(groups, same)
+
+
+def _join(groups: list[np.ndarray], same) -> list[np.ndarray]:
+    """The unions of the groups that ``same(i, j)`` (asked for ``i < j``) links, transitively."""
+    n = len(groups)
     parent = list(range(n))
 
     def root(i: int) -> int:
@@ -158,19 +185,59 @@ def _merge_touching(groups: list[np.ndarray], flat_pts: np.ndarray, xy_gap: floa
 
     for i in range(n):
         for j in range(i + 1, n):
-            if np.any(lo[i, :2] - hi[j, :2] > part_gap) or np.any(lo[j, :2] - hi[i, :2] > part_gap):
-                continue  # footprints' boxes apart: no point pair can be close
-            d2, _ = trees2[i].query(subs[j][:, :2], distance_upper_bound=xy_gap)
-            same = np.isfinite(d2).any()
-            if not same and min(len(groups[i]), len(groups[j])) < part_ratio * max(len(groups[i]), len(groups[j])):
-                d3, _ = trees3[i].query(subs[j], distance_upper_bound=part_gap)
-                same = np.isfinite(d3).any()
-            if same:
+            if root(i) != root(j) and same(i, j):
                 parent[root(j)] = root(i)
     merged: dict[int, list[np.ndarray]] = {}
     for i, g in enumerate(groups):
         merged.setdefault(root(i), []).append(g)
     return [np.concatenate(v) for v in merged.values()]
+
+
+def _merge_across_occluders(groups: list[np.ndarray], flat_pts: np.ndarray, depth: np.ndarray,
+                            colours: list[np.ndarray], colour_min: float = 0.5, max_gap: float = 0.10,
+                            max_extent: float = 0.30, step_min: float = 0.02) -> list[np.ndarray]:
+    """Join the parts of one object that a nearer object cuts apart in the image (amodal
+    completion): a plate behind a bottle is seen as a large part and a sliver on the bottle's
+    other side. Two components are one object when their colours agree
+    (``Σ √(h_i h_j) ≥ colour_min``), their footprints come within ``max_gap`` on the table, the
+    image segment between their nearest pixels runs over a surface at least ``step_min`` nearer
+    the camera than both ends (the occluder: 70 % of its pixels, none farther), the two ends stand at about the same height
+    (within 3 cm: one surface continued behind it), and together they span at most ``max_extent``.
+    """
+    from scipy.spatial import cKDTree
+
+    n = len(groups)
+    if n < 2:
+        return groups
+    h, w = depth.shape
+    subs = [g[:: max(1, len(g) // 400)] for g in groups]
+    pix = [np.stack(np.divmod(s_, w), axis=1) for s_ in subs]  # (row, col)
+
+    def same(i: int, j: int) -> bool:
+        if float(np.sum(np.sqrt(colours[i] * colours[j]))) < colour_min:
+            return False
+        pi, pj = flat_pts[subs[i]], flat_pts[subs[j]]
+        span = np.vstack([pi[:, :2], pj[:, :2]])
+        if np.any(span.max(0) - span.min(0) > max_extent):
+            return False
+        gap, _ = cKDTree(pi[:, :2]).query(pj[:, :2], k=1)
+        if float(gap.min()) > max_gap:
+            return False
+        d, k = cKDTree(pix[i]).query(pix[j], k=1)
+        b = int(np.argmin(d))
+        a = int(k[b])
+        (r0, c0), (r1, c1) = pix[i][a], pix[j][b]
+        steps = int(max(abs(r1 - r0), abs(c1 - c0)))
+        if steps < 3 or abs(float(pi[a, 2] - pj[b, 2])) > 0.03:
+            return False  # adjacent in the image (a depth edge between them), or not one surface
+        rr = np.rint(np.linspace(r0, r1, steps + 1)[1:-1]).astype(int)
+        cc = np.rint(np.linspace(c0, c1, steps + 1)[1:-1]).astype(int)
+        between = depth[rr, cc]
+        ends = min(float(depth[r0, c0]), float(depth[r1, c1]))
+        # the occluder covers the gap (the pixels at its silhouette may still show the object)
+        return bool(np.all(between < ends + step_min) and np.mean(between < ends - step_min) >= 0.7)
+
+    return _join(groups, same)
 
 
 def _groups(labels: np.ndarray, n: int) -> list[np.ndarray]:
@@ -200,10 +267,11 @@ def above_table(depth: np.ndarray, camera: Camera, workspace: Workspace = DEFAUL
 
 def segment(rgb: np.ndarray, depth: np.ndarray, camera: Camera, workspace: Workspace = DEFAULT_WORKSPACE,
             seed: int = 0, min_area: int | None = None, tau0: float = 0.006, tau1: float = 0.008,
-            merge_gap: float = 0.025) -> tuple[list[Percept], np.ndarray, Plane]:
+            merge_gap: float = 0.025, colour_min: float = 0.5) -> tuple[list[Percept], np.ndarray, Plane]:
     """Percepts of one RGB-D frame: ``(percepts, height map (H, W), table plane)``.
 
-    ``min_area`` (pixels, default scaled to 150 at 640 × 480) separates objects from fragments.
+    ``min_area`` (pixels, default scaled to 150 at 640 × 480) separates objects from fragments;
+    ``colour_min`` is the colour agreement two parts need to be merged into one percept (0: any).
     """
     h, w = depth.shape
     if min_area is None:
@@ -214,7 +282,12 @@ def segment(rgb: np.ndarray, depth: np.ndarray, camera: Camera, workspace: Works
     labels = labels.astype(np.int32) - 1  # −1: not an object pixel
     groups = _groups(labels + 1, n)[1:]
     flat_pts = pts.reshape(-1, 3)
-    big = _merge_touching([g for g in groups if len(g) >= min_area], flat_pts, merge_gap)
+    big = [g for g in groups if len(g) >= min_area]
+    flat_rgb = rgb.reshape(-1, 3)
+    big = _merge_touching(big, flat_pts, merge_gap, colours=[hsv_histogram(flat_rgb[g]) for g in big],
+                          colour_min=colour_min)
+    big = _merge_across_occluders(big, flat_pts, np.where(valid, depth, camera.far), [hsv_histogram(flat_rgb[g]) for g in big],
+                                  colour_min=colour_min)
     small = [g for g in groups if 0 < len(g) < min_area]
     keep = np.full(labels.size, -1, dtype=np.int32)
     for k, g in enumerate(big):

@@ -1,0 +1,63 @@
+"""``reground bench soak``: long sessions of random pick / put instructions; do the anchors hold?"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+
+HELP = "soak benchmark: long sessions of random pick / put instructions on seeded tables, anchors scored on truth"
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--tables", type=int, default=10, help="seeded tables, one session each (default 10)")
+    p.add_argument("--instructions", type=int, default=100, help="instructions per session (default 100)")
+    p.add_argument("--seed", type=int, default=0, help="run seed: tables seed·1000 + k (default 0)")
+    p.add_argument("--objects", type=int, default=8, help="objects on each table (default 8)")
+    p.add_argument("--workers", type=int, default=1, help="sessions in parallel, one process each (default 1)")
+    p.add_argument("--out", default=None, help="write rows.json and summary.json into this directory")
+    p.add_argument("--json", action="store_true", help="print the summary as one JSON document")
+
+
+def run(args: argparse.Namespace) -> int:
+    import json
+    from pathlib import Path
+
+    from ..files import atomic_write, check_writable
+    from ..loop.soak import check_soak_args, run_soak, summarise_soak
+
+    check_soak_args(args.tables, args.instructions, args.objects, args.workers)
+    if args.out is not None:
+        check_writable(args.out, kind="dir")
+
+    def progress(table: int, done: int, total: int) -> None:
+        if sys.stderr.isatty():
+            sys.stderr.write(f"\rtable {table}: {done}/{total} instructions")
+            sys.stderr.flush()
+
+    start = time.perf_counter()
+    rows = run_soak(args.tables, args.instructions, args.seed, args.objects, args.workers, progress=progress)
+    if sys.stderr.isatty():
+        sys.stderr.write("\n")
+    summary = summarise_soak(rows, time.perf_counter() - start)
+    summary.update({"seed": args.seed, "objects": args.objects, "workers": args.workers})
+    if args.out is not None:
+        out = Path(args.out)
+        out.mkdir(parents=True, exist_ok=True)
+        atomic_write(out / "rows.json", json.dumps(rows, indent=1) + "\n")
+        atomic_write(out / "summary.json", json.dumps(summary, indent=1) + "\n")
+    if args.json:
+        from . import print_json
+
+        print_json(summary)
+        return 0
+    print(f"soak: {summary['tables']} tables, {summary['instructions']} instructions ({summary['executed']} moved "
+          f"something), {summary['wall_seconds']:.0f} s with {args.workers} worker(s)")
+    print(f"anchored within {100 * summary['radius_m']:.0f} cm with the true label in the top 2: "
+          f"{100 * summary['anchored']:.2f} % of {summary['object_steps']} object-steps "
+          f"(far {summary['far']}, wrong label {summary['wrong_label']}, no anchor {summary['no_anchor']})")
+    print(f"anchors lost for good {summary['lost_for_good']}, retired while present {summary['retired_present']}, "
+          f"id switches {summary['id_switches']}, duplicates {summary['duplicates']}, knocked {summary['knocked']}")
+    print(f"memory: max RSS {summary['rss_mb_max']:.0f} MB, largest growth over a session "
+          f"{summary['rss_mb_growth_max']:.1f} MB; {summary['seconds_per_instruction']:.2f} s per instruction")
+    return 0

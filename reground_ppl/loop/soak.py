@@ -1,0 +1,255 @@
+r"""The soak benchmark: long sessions of random pick / put instructions, do the anchors hold?
+
+One seeded table (:func:`~reground_ppl.perception.sim.random_scene`, 8 objects by default) is
+built once (:func:`~.session.build_loop`) and told ``instructions`` instructions in a row through
+:meth:`~.loop.ClosedLoop.tell`, each written from the simulator's truth at that moment
+(:func:`soak_instruction`): "pick up the X" while the hand is empty, "put it REL the Y" while it
+holds something, X and Y named by a category no other object on the table has (else by colour and
+category). Nothing the loop does reads the truth; the benchmark reads it after every instruction
+to score the anchors.
+
+After every instruction, for every object **standing on the table** (its frame within
+``[OFF_TABLE, LIFTED]`` of the table top: not held, not knocked over or off) — seen by the camera
+or not — its anchor is the one its largest percept was assigned to in the last frame, or, when no
+percept shows it (occluded, merged), the anchor it had before if that is still alive. An
+**object-step is anchored** when that anchor exists, lies within ``radius`` (3 cm, in 3-D) of the
+object's true centre and lists the true category among its top two labels. Figures:
+
+- ``anchored``: the share of anchored object-steps (target ≥ 98 %);
+- ``lost_for_good``: objects standing on the table at the end of a session whose anchor was
+  retired while they stood there and that no anchor tracks at the end (target 0);
+- ``retired_present``: anchors retired while their object stood on the table (re-acquired or not);
+- ``id_switches``: an object's anchor changing from one live anchor to another;
+- ``duplicates``: object-steps where a second live anchor lies within ``radius`` of the object and
+  is not another object's anchor (one object, two anchors);
+- ``knocked``: objects no longer standing on the table (a physics outcome, not the anchors');
+- memory: the process's resident set size before and after each session (MB), and seconds per
+  instruction.
+
+``reground bench soak [--tables 10] [--instructions 100] [--seed 0] [--objects 8] [--workers 1]
+[--json]``.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..errors import SimulationError
+from .tasks import LIFTED, OFF_TABLE, PLACE_RELATIONS
+
+__all__ = ["soak_instruction", "soak_table", "run_soak", "summarise_soak", "SoakTally", "RADIUS", "check_soak_args"]
+
+RADIUS = 0.03  # m: an anchor this close to its object's true centre is where the object is
+
+
+def _rss_mb() -> float:
+    """The process's resident set size now (MB; Linux ``/proc``, else the peak from ``resource``)."""
+    try:
+        with open("/proc/self/status", encoding="ascii") as f:
+            for line in f:
+                if line.startswith("VmRSS:"):
+                    return int(line.split()[1]) / 1024.0
+    except OSError:
+        pass
+    import resource
+
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+
+
+def _name(obj, others) -> str | None:
+    """The shortest description naming ``obj`` alone among ``others``: its category, else colour
+    and category (``None`` when neither is unique)."""
+    same = [o for o in others if o.id != obj.id and o.category == obj.category]
+    if not same:
+        return f"the {obj.category}"
+    if all(o.color != obj.color for o in same):
+        return f"the {obj.color} {obj.category}"
+    return None
+
+
+def soak_instruction(rng: np.random.Generator, standing: list, holding: bool) -> str | None:
+    """One random instruction from the truth: a pick of a nameable standing object while the hand
+    is empty, else "put it REL Y" for a nameable reference; ``None`` when nothing can be named."""
+    order = [standing[int(k)] for k in rng.permutation(len(standing))]
+    for obj in order:
+        desc = _name(obj, standing)
+        if desc is None:
+            continue
+        if not holding:
+            return f"pick up {desc}"
+        rel = str(rng.choice(list(PLACE_RELATIONS)))
+        return f"put it {rel} {desc}"
+    return None
+
+
+@dataclass
+class SoakTally:
+    """Counts over one session (or many: :meth:`add`)."""
+
+    object_steps: int = 0
+    anchored: int = 0
+    far: int = 0  # not anchored because the anchor is over ``radius`` away (or absent)
+    wrong_label: int = 0  # near enough, but the true category not in the top two
+    no_anchor: int = 0
+    id_switches: int = 0
+    duplicates: int = 0
+    retired_present: int = 0
+    lost_for_good: int = 0
+    knocked: int = 0
+    instructions: int = 0
+    executed: int = 0
+    seconds: float = 0.0
+    first_unanchored: list = field(default_factory=list)  # (table, instruction k, category, reason)
+
+    def add(self, other: "SoakTally") -> None:
+        for k in self.__dataclass_fields__:
+            v = getattr(other, k)
+            setattr(self, k, getattr(self, k) + v)
+
+
+def _standing(loop) -> dict[str, object]:
+    """Truth objects whose frame stands on the table top (evaluation only)."""
+    out = {}
+    for t in loop.world.truth():
+        z = loop.world.pose4(t.id)[2]
+        if OFF_TABLE <= z <= LIFTED:
+            out[t.id] = t
+    return out
+
+
+def soak_table(table_seed: int, instructions: int, objects: int = 8, radius: float = RADIUS,
+               progress=None) -> dict:
+    """One session: the table ``random_scene(table_seed, objects)``, ``instructions`` instructions.
+    Returns a row: the :class:`SoakTally` as a dict plus memory and per-instruction anchored shares."""
+    from ..perception.sim import random_scene
+    from .bench import truth_matching
+    from .session import build_loop
+
+    loop = build_loop(random_scene(table_seed, objects), noise_seed=table_seed, seed=table_seed)
+    rss0 = _rss_mb()  # after the models and the world are loaded: what the session itself adds
+    rng = np.random.default_rng([int(table_seed), 211])
+    ty = SoakTally()
+    try:
+        assoc: dict[str, str | None] = dict(truth_matching(loop))
+        lost: set[str] = set()
+        per_step = []
+        start = time.perf_counter()
+        for k in range(instructions):
+            standing = _standing(loop)
+            text = soak_instruction(rng, list(standing.values()), loop.held is not None)
+            if text is None:
+                break
+            report = loop.tell(text)
+            ty.instructions += 1
+            ty.executed += int(report.moved)
+            standing = _standing(loop)
+            alive = loop.anchoring.anchors
+            seen = truth_matching(loop)
+            retired = set(loop.anchoring.retired)
+            ok = 0
+            for oid, t in standing.items():
+                before = assoc.get(oid)
+                now = seen.get(oid) or (before if before in alive else None)
+                if before is not None and before in retired and oid not in lost:
+                    ty.retired_present += 1
+                    lost.add(oid)
+                if before is not None and now is not None and now != before and before in alive:
+                    ty.id_switches += 1
+                assoc[oid] = now
+                ty.object_steps += 1
+                good = False
+                if now is None:
+                    ty.no_anchor += 1
+                    reason = "no anchor"
+                else:
+                    a = alive[now]
+                    d = float(np.linalg.norm(a.position - np.asarray(t.position)))
+                    top2 = a.labels(2)
+                    if d > radius:
+                        ty.far += 1
+                        reason = f"{now} {100 * d:.1f} cm away"
+                    elif t.category not in top2:
+                        ty.wrong_label += 1
+                        reason = f"{now} labelled {'/'.join(top2)}"
+                    else:
+                        good = True
+                if good:
+                    ok += 1
+                elif len(ty.first_unanchored) < 10:
+                    ty.first_unanchored.append((table_seed, k + 1, t.category, reason))
+                mine = {assoc.get(o) for o in standing}
+                ty.duplicates += sum(1 for aid, a in alive.items() if aid != now and aid not in mine
+                                     and float(np.linalg.norm(a.position - np.asarray(t.position))) <= radius)
+            ty.anchored += ok
+            per_step.append(ok / max(len(standing), 1))
+            if progress is not None:
+                progress(table_seed, k + 1, instructions)
+        ty.seconds = time.perf_counter() - start
+        standing = _standing(loop)
+        ty.knocked = objects - len(standing)
+        ty.lost_for_good = sum(1 for oid in lost if oid in standing and assoc.get(oid) is None)
+        rss1 = _rss_mb()
+    finally:
+        loop.close()
+    row = {k: getattr(ty, k) for k in SoakTally.__dataclass_fields__}
+    row.update({"table_seed": table_seed, "objects": objects, "rss_mb_start": round(rss0, 1),
+                "rss_mb_end": round(rss1, 1), "anchored_by_step": [round(v, 4) for v in per_step]})
+    return row
+
+
+def check_soak_args(tables: int, instructions: int, objects: int, workers: int) -> None:
+    """Bad sizes → :class:`SimulationError` (the CLI's ``error:`` line, exit 2)."""
+    if not 1 <= int(tables) <= 1000:
+        raise SimulationError(f"tables: {tables} is outside 1..1000")
+    if not 1 <= int(instructions) <= 10000:
+        raise SimulationError(f"instructions: {instructions} is outside 1..10000")
+    if not 2 <= int(objects) <= 10:
+        raise SimulationError(f"objects: {objects} is outside 2..10 (the scenes hold at most 10)")
+    if not 1 <= int(workers) <= 64:
+        raise SimulationError(f"workers: {workers} is outside 1..64")
+
+
+def _worker(args) -> dict:
+    import torch
+
+    torch.set_num_threads(1)
+    return soak_table(*args)
+
+
+def run_soak(tables: int = 10, instructions: int = 100, seed: int = 0, objects: int = 8, workers: int = 1,
+             progress=None) -> list[dict]:
+    """Rows of :func:`soak_table` for tables ``seed·1000 + k``, ``k < tables`` (``workers``
+    processes; each row depends only on its table seed, so the rows do not depend on ``workers``)."""
+    check_soak_args(tables, instructions, objects, workers)
+    jobs = [(int(seed) * 1000 + k, int(instructions), int(objects)) for k in range(int(tables))]
+    if workers == 1:
+        return [soak_table(*job, progress=progress) for job in jobs]
+    import multiprocessing as mp
+
+    with mp.get_context("spawn").Pool(int(workers)) as pool:
+        return list(pool.map(_worker, jobs, chunksize=1))
+
+
+def summarise_soak(rows: list[dict], wall_seconds: float | None = None) -> dict:
+    """The figures over all sessions (module docstring)."""
+    total = SoakTally()
+    for r in rows:
+        total.add(SoakTally(**{k: r[k] for k in SoakTally.__dataclass_fields__}))
+    steps = max(total.object_steps, 1)
+    return {
+        "tables": len(rows), "instructions": total.instructions, "executed": total.executed,
+        "object_steps": total.object_steps, "anchored": total.anchored / steps,
+        "anchored_count": total.anchored, "far": total.far, "wrong_label": total.wrong_label,
+        "no_anchor": total.no_anchor, "id_switches": total.id_switches, "duplicates": total.duplicates,
+        "retired_present": total.retired_present, "lost_for_good": total.lost_for_good, "knocked": total.knocked,
+        "seconds_per_instruction": total.seconds / max(total.instructions, 1),
+        "rss_mb_max": max((r["rss_mb_end"] for r in rows), default=None),
+        "rss_mb_growth_max": max((r["rss_mb_end"] - r["rss_mb_start"] for r in rows), default=None),
+        "worst_table": min(rows, key=lambda r: r["anchored"] / max(r["object_steps"], 1))["table_seed"] if rows else None,
+        "first_unanchored": [list(x) for x in total.first_unanchored[:10]],
+        "wall_seconds": None if wall_seconds is None else round(wall_seconds, 1),
+        "radius_m": RADIUS,
+    }

@@ -1,0 +1,162 @@
+"""The tracker's noise model (process noise Q, its cap) and keeping anchors through long absences.
+
+The process noise ``Q(Δ) = σ_a² diag₃[[Δ⁴/4, Δ³/2], [Δ³/2, Δ²]]`` is what lets an anchor that goes
+unseen grow its uncertainty even after many static observations have shrunk its velocity
+variance: each test below fails with Q removed from :meth:`AnchorTracker.predict`.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from reground_ppl.anchoring.system import AnchoringSystem
+from reground_ppl.anchoring.tracker import AnchorTracker
+from reground_ppl.perception.camera import DEFAULT_CAMERA, _rays
+from reground_ppl.perception.pipeline import Percepts, View
+
+from test_anchoring_system import CATS, HAND, _scene_obs
+
+
+def _static(track_frames: int = 50, dt: float = 0.2, p=(0.4, 0.0, 0.05)) -> AnchorTracker:
+    tr = AnchorTracker(list(p), 0.0)
+    for k in range(1, track_frames + 1):
+        tr.predict(dt * k)
+        tr.update(list(p))
+    return tr
+
+
+def _naive_predict(x, P, dt, var):
+    """Textbook constant-velocity prediction per axis, written out without filterpy."""
+    F1 = np.array([[1.0, dt], [0.0, 1.0]])
+    Q1 = var * np.array([[dt**4 / 4, dt**3 / 2], [dt**3 / 2, dt**2]])
+    F = np.kron(np.eye(3), F1)
+    Q = np.kron(np.eye(3), Q1)
+    return F @ x, F @ P @ F.T + Q
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.floats(0.01, 1.0), st.floats(0.05, 2.0), st.integers(0, 2**31 - 1))
+def test_predict_is_the_textbook_constant_velocity_step_with_process_noise(dt, sigma_a, seed):
+    rng = np.random.default_rng(seed)
+    tr = AnchorTracker(list(rng.uniform(0, 0.5, 3)), 0.0, sigma_accel=sigma_a, sigma_max=10.0)
+    A = rng.normal(size=(6, 6)) * 0.01
+    tr.kf.P = A @ A.T + np.eye(6) * 1e-4  # any positive definite covariance
+    tr.kf.x = rng.normal(size=6) * 0.1
+    x, P = _naive_predict(tr.kf.x.copy(), tr.kf.P.copy(), dt, sigma_a**2)
+    tr.predict(dt)
+    assert np.allclose(tr.kf.x, x, atol=1e-12)
+    assert np.allclose(tr.kf.P, P, rtol=1e-9, atol=1e-14)
+
+
+def test_an_unseen_static_anchor_grows_its_uncertainty_by_the_process_noise():
+    tr = _static()
+    before = np.diag(tr.kf.P)[[0, 2, 4]].copy()
+    dt = 0.3
+    tr.predict(10.0 + dt)  # unseen for 0.3 s
+    grown = np.diag(tr.kf.P)[[0, 2, 4]] - before
+    q_pos = tr.sigma_accel**2 * dt**4 / 4  # the white-noise acceleration's share of the growth
+    assert np.all(grown >= q_pos)
+    # and the velocity's variance stays at Q's steady state instead of collapsing to nothing
+    assert tr.kf.P[1, 1] > 0.05**2
+
+
+def test_after_a_long_static_track_an_object_put_back_nearby_is_still_inside_the_gate():
+    tr = _static()
+    tr.predict(10.0 + 1.6)  # eight frames under the hand
+    assert tr.gate([[0.43, 0.02, 0.05]])[0]  # put back 3.6 cm away
+    assert not tr.gate([[0.4, 0.3, 0.05]])[0]  # across the table: a new percept
+
+
+def test_the_growth_is_capped_and_the_covariance_stays_positive_definite():
+    tr = _static()
+    tr.predict(10.0 + 600.0)  # ten minutes unseen (a long session)
+    sd = np.sqrt(np.diag(tr.kf.P))
+    assert np.allclose(sd[[0, 2, 4]], tr.sigma_max)
+    assert np.all(np.linalg.eigvalsh(tr.kf.P) > 0)
+    assert tr.gate([[0.4 + 0.1, 0.0, 0.05]])[0]  # 10 cm: within the capped gate
+    assert not tr.gate([[0.4 + 0.4, 0.0, 0.05]])[0]
+
+
+def test_process_noise_scales_with_sigma_accel():
+    quiet, loud = _static(), _static()
+    quiet.sigma_accel, loud.sigma_accel = 0.1, 1.0
+    dt = 0.3
+    quiet.predict(10.0 + dt)
+    loud.predict(10.0 + dt)
+    # the F P Fᵀ term is shared; what differs is Q's position entry, (1.0² − 0.1²) Δ⁴/4
+    assert loud.kf.P[0, 0] - quiet.kf.P[0, 0] == pytest.approx((1.0 - 0.01) * dt**4 / 4, rel=1e-9)
+
+
+# --- keeping anchors while unseen -----------------------------------------------------------------
+
+
+def _table_depth(camera=DEFAULT_CAMERA) -> np.ndarray:
+    """Metric depth of the empty table plane z = 0 for every pixel (the rays hit it)."""
+    rays = _rays(camera, camera.height, camera.width)
+    return (-camera.translation[2] / rays[..., 2]).astype(np.float32)
+
+
+def test_view_tells_seen_through_from_occupied_and_hidden():
+    cam = DEFAULT_CAMERA
+    depth = _table_depth(cam)
+    p = np.array([[0.45, 0.05, 0.03]])
+    assert View(cam, depth).seen_through(p)[0] == 1  # the ray reaches the table behind it
+    z_p = float((p[0] - cam.translation) @ cam.rotation[:, 2])
+    u, v = np.rint(cam.project(p)[0]).astype(int)
+    at = depth.copy()
+    at[v - 3: v + 4, u - 3: u + 4] = z_p  # a surface right there
+    assert View(cam, at).seen_through(p)[0] == 0
+    front = depth.copy()
+    front[v - 3: v + 4, u - 3: u + 4] = z_p - 0.2  # something between the camera and it
+    assert View(cam, front).seen_through(p)[0] == -1
+    assert View(cam, depth).seen_through([[0.4, 3.0, 0.03]])[0] == -2  # out of view
+    assert View(cam, depth).empty((0.45, 0.05, 0.03), 0.06)
+    assert not View(cam, front).empty((0.45, 0.05, 0.03), 0.06)
+
+
+def test_an_anchor_hidden_for_long_keeps_its_state_and_is_reacquired():
+    cam = DEFAULT_CAMERA
+    s = AnchoringSystem(CATS, match=HAND, timeout=2.0)
+    for k in range(5):
+        s.step(_scene_obs(0.2 * k), 0.2 * k)
+    mug = s.anchors["mug-1"]
+    u, v = np.rint(cam.project(np.array([mug.position]))[0]).astype(int)
+    hidden = _table_depth(cam)
+    hidden[max(v - 40, 0): v + 40, max(u - 40, 0): u + 40] = 0.3  # a tall object put in front of it
+    t = 1.0
+    for k in range(60):  # twelve seconds of frames, and a 20 s arm action in the middle
+        t += 20.0 if k == 30 else 0.2
+        r = s.step(Percepts(_scene_obs(t)[1:], View(cam, hidden)), t)
+        assert r.retired == []
+    assert "mug-1" in s.anchors and np.allclose(s.anchors["mug-1"].position, (0.3, 0.1, 0.05), atol=0.01)
+    r = s.step(Percepts(_scene_obs(t + 0.2, mug_pos=(0.32, 0.11, 0.05)), View(cam, _table_depth(cam))), t + 0.2)
+    assert r.assignment[0] == "mug-1" and r.acquired == []
+
+
+def test_an_anchor_whose_place_is_seen_empty_is_retired_after_the_misses():
+    cam = DEFAULT_CAMERA
+    s = AnchoringSystem(CATS, match=HAND, timeout=2.0, misses=5)
+    for k in range(5):
+        s.step(_scene_obs(0.2 * k), 0.2 * k)
+    empty = View(cam, _table_depth(cam))
+    t = 0.8 + 30.0  # an arm action of 30 s: long past the timeout, but only one frame of evidence
+    r = s.step(Percepts(_scene_obs(t)[1:], empty), t)
+    assert r.retired == []
+    retired_at = None
+    for k in range(1, 10):
+        r = s.step(Percepts(_scene_obs(t + 0.2 * k)[1:], empty), t + 0.2 * k)
+        if "mug-1" in r.retired:
+            retired_at = k
+            break
+    assert retired_at == 4  # the fifth frame showing its place empty
+    assert "ball-1" in s.anchors
+
+
+def test_misses_must_be_positive():
+    from reground_ppl.errors import SceneError
+
+    with pytest.raises(SceneError):
+        AnchoringSystem(CATS, match=HAND, misses=0)
