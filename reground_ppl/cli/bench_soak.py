@@ -57,7 +57,8 @@ def run(args: argparse.Namespace) -> int:
           f"{100 * summary['anchored']:.2f} % of {summary['object_steps']} object-steps "
           f"(far {summary['far']}, wrong label {summary['wrong_label']}, no anchor {summary['no_anchor']})")
     print(f"anchors lost for good {summary['lost_for_good']}, retired while present {summary['retired_present']}, "
-          f"id switches {summary['id_switches']}, duplicates {summary['duplicates']}, knocked {summary['knocked']}")
-    print(f"memory: max RSS {summary['rss_mb_max']:.0f} MB, largest growth over a session "
+          f"id switches {summary['id_switches']}, duplicates {summary['duplicates']}, phantoms {summary['phantoms']}, "
+          f"knocked {summary['knocked']}")
+    print(f"memory: max RSS {summary['rss_mb_max']:.0f} MB, largest growth after the first instruction "
           f"{summary['rss_mb_growth_max']:.1f} MB; {summary['seconds_per_instruction']:.2f} s per instruction")
     return 0

@@ -9,8 +9,8 @@ category). Nothing the loop does reads the truth; the benchmark reads it after e
 to score the anchors.
 
 After every instruction, for every object **standing on the table** (its frame within
-``[OFF_TABLE, LIFTED]`` of the table top: not held, not knocked over or off) — seen by the camera
-or not — its anchor is the one its largest percept was assigned to in the last frame, or, when no
+``[OFF_TABLE, LIFTED]`` of the table top: not held, not knocked over or off) that perception has
+seen at least once — in view now or not — its anchor is the one its largest percept was assigned to in the last frame, or, when no
 percept shows it (occluded, merged), the anchor it had before if that is still alive. An
 **object-step is anchored** when that anchor exists, lies within ``radius`` (3 cm, in 3-D) of the
 object's true centre and lists the true category among its top two labels. Figures:
@@ -19,12 +19,18 @@ object's true centre and lists the true category among its top two labels. Figur
 - ``lost_for_good``: objects standing on the table at the end of a session whose anchor was
   retired while they stood there and that no anchor tracks at the end (target 0);
 - ``retired_present``: anchors retired while their object stood on the table (re-acquired or not);
-- ``id_switches``: an object's anchor changing from one live anchor to another;
+- ``id_switches``: an object's anchor changing from one live anchor to another (a change after a
+  retirement is counted in ``retired_present``);
 - ``duplicates``: object-steps where a second live anchor lies within ``radius`` of the object and
   is not another object's anchor (one object, two anchors);
+- ``phantoms``: anchor-steps of live anchors, not held, with no object on the table within
+  ``2 · radius`` (an anchor kept for an object that is not there);
+- ``never_seen``: object-steps of objects hidden from the camera since the start (table 7's duck
+  behind a jar): no anchor was ever there to keep, so they are not object-steps;
 - ``knocked``: objects no longer standing on the table (a physics outcome, not the anchors');
-- memory: the process's resident set size before and after each session (MB), and seconds per
-  instruction.
+- memory: the process's resident set size when the table is built, after the first instruction
+  (which loads spaCy, the reasoning and the planner) and at the end (MB); ``rss_mb_growth_max`` is
+  the largest growth from the first instruction to the end; and seconds per instruction.
 
 ``reground bench soak [--tables 10] [--instructions 100] [--seed 0] [--objects 8] [--workers 1]
 [--json]``.
@@ -94,8 +100,10 @@ class SoakTally:
     far: int = 0  # not anchored because the anchor is over ``radius`` away (or absent)
     wrong_label: int = 0  # near enough, but the true category not in the top two
     no_anchor: int = 0
+    never_seen: int = 0  # object-steps of objects hidden since the start (not counted in object_steps)
     id_switches: int = 0
     duplicates: int = 0
+    phantoms: int = 0
     retired_present: int = 0
     lost_for_good: int = 0
     knocked: int = 0
@@ -120,6 +128,14 @@ def _standing(loop) -> dict[str, object]:
     return out
 
 
+def _phantoms(loop, radius: float) -> int:
+    """Live anchors, not held, with no object on the table (standing or knocked over) within
+    ``2 · radius`` on the table plane: anchors kept for an object that is not there."""
+    objects = [np.asarray(t.position[:2]) for t in loop.world.truth() if loop.world.pose4(t.id)[2] >= OFF_TABLE]
+    return sum(1 for aid, a in loop.anchoring.anchors.items() if aid != loop.held
+               and all(float(np.linalg.norm(a.position[:2] - p)) > 2 * radius for p in objects))
+
+
 def soak_table(table_seed: int, instructions: int, objects: int = 8, radius: float = RADIUS,
                progress=None) -> dict:
     """One session: the table ``random_scene(table_seed, objects)``, ``instructions`` instructions.
@@ -129,11 +145,12 @@ def soak_table(table_seed: int, instructions: int, objects: int = 8, radius: flo
     from .session import build_loop
 
     loop = build_loop(random_scene(table_seed, objects), noise_seed=table_seed, seed=table_seed)
-    rss0 = _rss_mb()  # after the models and the world are loaded: what the session itself adds
+    rss0 = rss_warm = _rss_mb()  # after the models and the world are loaded
     rng = np.random.default_rng([int(table_seed), 211])
     ty = SoakTally()
     try:
         assoc: dict[str, str | None] = dict(truth_matching(loop))
+        acquired: set[str] = set(assoc)  # objects perception has seen (an anchor to keep)
         lost: set[str] = set()
         per_step = []
         start = time.perf_counter()
@@ -143,16 +160,23 @@ def soak_table(table_seed: int, instructions: int, objects: int = 8, radius: flo
             if text is None:
                 break
             report = loop.tell(text)
+            if k == 0:
+                rss_warm = _rss_mb()  # spaCy, the reasoning and the planner load on the first instruction
             ty.instructions += 1
             ty.executed += int(report.moved)
             standing = _standing(loop)
             alive = loop.anchoring.anchors
             seen = truth_matching(loop)
             retired = set(loop.anchoring.retired)
-            ok = 0
+            ok = counted = 0
             for oid, t in standing.items():
                 before = assoc.get(oid)
                 now = seen.get(oid) or (before if before in alive else None)
+                if oid not in acquired and now is None:
+                    ty.never_seen += 1  # hidden since the start: no anchor was ever there to keep
+                    continue
+                acquired.add(oid)
+                counted += 1
                 if before is not None and before in retired and oid not in lost:
                     ty.retired_present += 1
                     lost.add(oid)
@@ -184,7 +208,8 @@ def soak_table(table_seed: int, instructions: int, objects: int = 8, radius: flo
                 ty.duplicates += sum(1 for aid, a in alive.items() if aid != now and aid not in mine
                                      and float(np.linalg.norm(a.position - np.asarray(t.position))) <= radius)
             ty.anchored += ok
-            per_step.append(ok / max(len(standing), 1))
+            ty.phantoms += _phantoms(loop, radius)
+            per_step.append(ok / max(counted, 1))
             if progress is not None:
                 progress(table_seed, k + 1, instructions)
         ty.seconds = time.perf_counter() - start
@@ -196,7 +221,8 @@ def soak_table(table_seed: int, instructions: int, objects: int = 8, radius: flo
         loop.close()
     row = {k: getattr(ty, k) for k in SoakTally.__dataclass_fields__}
     row.update({"table_seed": table_seed, "objects": objects, "rss_mb_start": round(rss0, 1),
-                "rss_mb_end": round(rss1, 1), "anchored_by_step": [round(v, 4) for v in per_step]})
+                "rss_mb_after_first": round(rss_warm, 1), "rss_mb_end": round(rss1, 1),
+                "anchored_by_step": [round(v, 4) for v in per_step]})
     return row
 
 
@@ -243,11 +269,13 @@ def summarise_soak(rows: list[dict], wall_seconds: float | None = None) -> dict:
         "tables": len(rows), "instructions": total.instructions, "executed": total.executed,
         "object_steps": total.object_steps, "anchored": total.anchored / steps,
         "anchored_count": total.anchored, "far": total.far, "wrong_label": total.wrong_label,
-        "no_anchor": total.no_anchor, "id_switches": total.id_switches, "duplicates": total.duplicates,
+        "no_anchor": total.no_anchor, "never_seen": total.never_seen, "id_switches": total.id_switches, "duplicates": total.duplicates,
+        "phantoms": total.phantoms,
         "retired_present": total.retired_present, "lost_for_good": total.lost_for_good, "knocked": total.knocked,
         "seconds_per_instruction": total.seconds / max(total.instructions, 1),
         "rss_mb_max": max((r["rss_mb_end"] for r in rows), default=None),
-        "rss_mb_growth_max": max((r["rss_mb_end"] - r["rss_mb_start"] for r in rows), default=None),
+        "rss_mb_growth_max": max((r["rss_mb_end"] - r.get("rss_mb_after_first", r["rss_mb_start"]) for r in rows),
+                                 default=None),
         "worst_table": min(rows, key=lambda r: r["anchored"] / max(r["object_steps"], 1))["table_seed"] if rows else None,
         "first_unanchored": [list(x) for x in total.first_unanchored[:10]],
         "wall_seconds": None if wall_seconds is None else round(wall_seconds, 1),

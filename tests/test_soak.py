@@ -1,0 +1,93 @@
+"""The soak benchmark (long sessions, anchors scored on truth): a small session in the default
+suite, ten tables of a hundred instructions under ``-m slow``, and its command's bad inputs."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from reground_ppl.cli import main
+from reground_ppl.loop.soak import SoakTally, soak_instruction, soak_table, summarise_soak
+from reground_ppl.perception.sim import random_scene
+
+
+def test_instructions_name_one_object_and_follow_the_hand():
+    objs = random_scene(5, 8)
+    rng = np.random.default_rng(0)
+    for _ in range(50):
+        pick = soak_instruction(rng, objs, holding=False)
+        assert pick.startswith("pick up the ")
+        put = soak_instruction(rng, objs, holding=True)
+        assert put.split(" the ")[0] in {"put it left of", "put it right of", "put it behind", "put it in front of"}
+    # two yellow lemons on table 5: neither can be named
+    lemons = [o for o in objs if o.category == "lemon"]
+    assert len(lemons) == 2
+    named = {soak_instruction(np.random.default_rng(k), objs, False) for k in range(200)}
+    assert "pick up the lemon" not in named
+    assert soak_instruction(rng, lemons, holding=False) is None  # two yellow lemons: nothing nameable
+
+
+@pytest.fixture(scope="module")
+def session():
+    return soak_table(5, 6)  # the issue's table: random_scene(5, 8), noise seed 5, robot seed 5
+
+
+def test_a_short_session_keeps_every_anchor(session):
+    row = session
+    assert row["instructions"] == 6 and row["object_steps"] >= 6 * 6
+    assert row["anchored"] + row["far"] + row["wrong_label"] + row["no_anchor"] == row["object_steps"]
+    assert row["lost_for_good"] == 0 and row["retired_present"] == 0
+    assert row["anchored"] / row["object_steps"] >= 0.95, row["first_unanchored"]
+    assert len(row["anchored_by_step"]) == 6
+    s = summarise_soak([row])
+    assert s["tables"] == 1 and s["anchored"] == pytest.approx(row["anchored"] / row["object_steps"])
+    assert set(SoakTally.__dataclass_fields__) <= set(row)
+
+
+@pytest.mark.slow
+def test_soak_ten_tables_of_a_hundred_instructions():
+    from reground_ppl.loop.soak import run_soak
+
+    rows = run_soak(10, 100, seed=0, workers=2)
+    s = summarise_soak(rows)
+    assert s["instructions"] >= 10 * 90  # a session ends early only when nothing can be named
+    assert s["anchored"] >= 0.98, s["first_unanchored"]
+    assert s["lost_for_good"] == 0
+    assert s["rss_mb_growth_max"] < 200  # no leak over a hundred instructions
+
+
+@pytest.mark.parametrize("argv", [
+    ["--tables", "0"], ["--tables", "5000"], ["--instructions", "0"], ["--objects", "1"],
+    ["--objects", "11"], ["--workers", "0"], ["--tables", "two"],
+])
+def test_bench_soak_bad_inputs_exit_2(argv, capsys):
+    try:
+        rc = main(["bench", "soak", *argv, "--json"])
+    except SystemExit as exc:  # argparse's own refusals
+        rc = exc.code
+    assert rc == 2
+    cap = capsys.readouterr()
+    assert cap.err.startswith("error:") and len(cap.err.strip().splitlines()) == 1
+    assert cap.out == ""
+
+
+def test_bench_soak_out_that_is_a_file_exits_2(tmp_path, capsys):
+    f = tmp_path / "file"
+    f.write_text("keep")
+    assert main(["bench", "soak", "--tables", "1", "--instructions", "1", "--out", str(f)]) == 2
+    assert capsys.readouterr().err.startswith("error:")
+    assert f.read_text() == "keep"
+
+
+def test_bench_soak_json(tmp_path, capsys):
+    out = tmp_path / "soak"
+    assert main(["bench", "soak", "--tables", "1", "--instructions", "2", "--seed", "3", "--out", str(out), "--json"]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    for key in ("anchored", "lost_for_good", "id_switches", "retired_present", "duplicates", "rss_mb_max",
+                "object_steps", "seconds_per_instruction"):
+        assert key in doc
+    assert doc["tables"] == 1 and doc["instructions"] == 2
+    assert json.loads((out / "summary.json").read_text())["object_steps"] == doc["object_steps"]
+    assert len(json.loads((out / "rows.json").read_text())) == 1
