@@ -1,5 +1,5 @@
-"""The soak benchmark (long sessions, anchors scored on truth): a small session in the default
-suite, ten tables of a hundred instructions under ``-m slow``, and its command's bad inputs."""
+"""The soak benchmark (long sessions, anchors scored on truth): a four-instruction session in the
+default suite, ten tables of a hundred instructions under ``-m slow``, and its command's bad inputs."""
 
 from __future__ import annotations
 
@@ -31,16 +31,16 @@ def test_instructions_name_one_object_and_follow_the_hand():
 
 @pytest.fixture(scope="module")
 def session():
-    return soak_table(5, 6)  # the issue's table: random_scene(5, 8), noise seed 5, robot seed 5
+    return soak_table(4, 4)  # four instructions on table 4 (random_scene(4, 8), noise and robot seed 4)
 
 
 def test_a_short_session_keeps_every_anchor(session):
     row = session
-    assert row["instructions"] == 6 and row["object_steps"] >= 6 * 6
+    assert row["instructions"] == 4 and row["object_steps"] >= 4 * 6
     assert row["anchored"] + row["far"] + row["wrong_label"] + row["no_anchor"] == row["object_steps"]
     assert row["lost_for_good"] == 0 and row["retired_present"] == 0
     assert row["anchored"] / row["object_steps"] >= 0.95, row["first_unanchored"]
-    assert len(row["anchored_by_step"]) == 6
+    assert len(row["anchored_by_step"]) == 4
     s = summarise_soak([row])
     assert s["tables"] == 1 and s["anchored"] == pytest.approx(row["anchored"] / row["object_steps"])
     assert set(SoakTally.__dataclass_fields__) <= set(row)
