@@ -6,10 +6,13 @@ import argparse
 import sys
 import time
 
+__all__ = ["HELP", "add_arguments", "run"]
+
 HELP = "soak benchmark: long sessions of random pick / put instructions on seeded tables, anchors scored on truth"
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
+    """The options of ``reground bench soak`` (sizes, seed, workers, output)."""
     p.add_argument("--tables", type=int, default=10, help="seeded tables, one session each (default 10)")
     p.add_argument("--instructions", type=int, default=100, help="instructions per session (default 100)")
     p.add_argument("--seed", type=int, default=0, help="run seed: tables seed·1000 + k (default 0)")
@@ -20,6 +23,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    """Run the soak benchmark; print its summary (``--json``: one document); bad sizes exit 2."""
     import json
     from pathlib import Path
 

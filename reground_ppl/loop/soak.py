@@ -113,6 +113,7 @@ class SoakTally:
     first_unanchored: list = field(default_factory=list)  # (table, instruction k, category, reason)
 
     def add(self, other: "SoakTally") -> None:
+        """Add ``other``'s counts into this tally, field by field (sessions summed into a run)."""
         for k in self.__dataclass_fields__:
             v = getattr(other, k)
             setattr(self, k, getattr(self, k) + v)
