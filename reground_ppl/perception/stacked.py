@@ -115,22 +115,13 @@ def segment_stacked(rgb: np.ndarray, depth: np.ndarray, camera: Camera, workspac
     flat_lab = lab.reshape(-1, 3)
     size = np.array([len(g) for g in groups])
     colour = np.stack([flat_lab[g].mean(0) if len(g) else np.zeros(3) for g in groups])
-    lo = np.array([np.percentile(flat_h[g], 5) if len(g) else 0.0 for g in groups])
-    hi = np.array([np.percentile(flat_h[g], 95) if len(g) else 0.0 for g in groups])
     border = _borders(labels, n)
-    parent = list(range(n))
-
-    def root(i: int) -> int:
-        while parent[i] != i:
-            parent[i] = parent[parent[i]]
-            i = parent[i]
-        return i
-
     # join same-surface fragments of real size, the longest shared borders first
     pairs = [(border[i, j], i, j) for i in range(n) for j in range(i + 1, n)
              if border[i, j] > 0 and size[i] >= 4 and size[j] >= 4]
     flat_xy = pts.reshape(-1, 3)[:, :2]
-    members = {i: [i] for i in range(n)}
+    members = {i: [i] for i in range(n)}  # a joined group's fragments, under its first fragment
+    owner = list(range(n))  # the group each fragment belongs to now
 
     def stats(r: int):
         """A group's (pixels, mean colour, low and high heights, footprint diagonal): merges are
@@ -141,7 +132,7 @@ def segment_stacked(rgb: np.ndarray, depth: np.ndarray, camera: Camera, workspac
             np.percentile(flat_h[idx], 95), _diagonal(flat_xy[idx])
 
     for _, i, j in sorted(pairs, reverse=True):
-        ri, rj = root(i), root(j)
+        ri, rj = owner[i], owner[j]
         if ri == rj:
             continue
         (ia, ca, la, ha, da), (ib, cb, lb, hb, db) = stats(ri), stats(rj)
@@ -152,11 +143,12 @@ def segment_stacked(rgb: np.ndarray, depth: np.ndarray, camera: Camera, workspac
             continue  # other colours
         if _diagonal(flat_xy[np.concatenate([ia, ib])]) > grow * max(da, db):
             continue  # side by side: together they cover much more of the table than either
-        parent[rj] = ri
+        for k in members[rj]:
+            owner[k] = ri
         members[ri] += members.pop(rj)
     merged: dict[int, list[int]] = {}
     for i in range(n):
-        merged.setdefault(root(i), []).append(i)
+        merged.setdefault(owner[i], []).append(i)
     objects = [m for m in merged.values() if size[m].sum() >= min_area]
     owner = np.full(n, -1)
     for k, m in enumerate(objects):
