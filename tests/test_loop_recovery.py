@@ -155,6 +155,13 @@ def test_a_refused_place_puts_the_object_back_and_says_so(resources):
     assert "refused" in down["reason"] and down["said"].startswith("I put it down")
     assert r.held is None and loop.held is None and not loop.robot.holding
     assert abs(mug[2]) < 0.02 and math.hypot(mug[0] - picked[0], mug[1] - picked[1]) < 0.04
+    # every search stayed within its planning budget (one IK, ≤ 13 restarts × 200 iterations, may overrun it)
+    from reground_ppl.action.recover import PLACE_BUDGET, RECOVERY_BUDGET, TRY_BUDGET
+
+    spent = [a["planning"]["ik_iterations"] for a in place["attempts"]]
+    assert spent[0] <= PLACE_BUDGET + 2600 and all(s <= TRY_BUDGET + 2600 for s in spent[1:])
+    assert sum(spent[1:]) <= RECOVERY_BUDGET + 2600
+    assert all(a["planning"]["ik_iterations"] <= TRY_BUDGET + 2600 for a in down["attempts"])
 
 
 def test_a_question_while_holding_puts_the_object_down(resources):
@@ -170,6 +177,53 @@ def test_a_question_while_holding_puts_the_object_down(resources):
     assert [a["action"] for a in r.actions] == ["put_down"] and r.actions[0]["executed"]
     assert r.actions[0]["reason"] == "a question is pending"
     assert r.held is None and abs(bowl[2]) < 0.02
+
+
+def test_a_place_search_stops_at_its_budget(resources):
+    """A place whose search may spend no IK iteration is refused, saying so, and nothing moves;
+    with the commanded place's budget the same place is done, having spent a part of it."""
+    from tests.test_loop import twin_mugs
+
+    from reground_ppl.action.recover import PLACE_BUDGET
+
+    loop = _loop(twin_mugs(), 3, resources)
+    with loop:
+        loop.tell("pick up the bowl")
+        assert loop.robot.holding
+        where = loop._picked_from["bowl-1"]
+        others = loop._others({a.id: a for a in loop.perceived_scene().anchors}, "bowl-1")
+        q = loop.robot.arm.joints().copy()
+        res = loop.robot.place(where, others, budget=0)
+        assert not res.executed and res.reason == "blocked" and "planning budget" in res.detail["why"]
+        assert res.detail["planning"]["ik_iterations"] == 0
+        assert np.allclose(loop.robot.arm.joints(), q) and loop.robot.holding
+        res = loop.robot.place(where, others, budget=PLACE_BUDGET)
+        assert res.executed and 0 < res.detail["planning"]["ik_iterations"] < PLACE_BUDGET
+
+
+def test_the_ik_answers_kept_are_the_solver_s_own(resources):
+    """An IK from the comfortable posture is kept (the same target: the same answer, no iteration
+    spent); one from another start is solved afresh."""
+    from reground_ppl.action import Robot, top_down
+    from reground_ppl.loop.loop import arm_config
+    from reground_ppl.perception.sim import World
+
+    world = World(resources[0].camera, noise_seed=0)
+    robot = Robot(world, arm_config(), seed=0)
+    try:
+        comfort = np.array(robot.config.comfort)
+        q1 = robot._ik([0.5, -0.1, 0.2], 0.3, comfort)
+        spent = robot.ik_iterations
+        assert spent > 0
+        q2 = robot._ik([0.5, -0.1, 0.2], 0.3, comfort)
+        assert robot.ik_iterations == spent and np.array_equal(q1, q2)
+        fresh = robot.kin.ik(top_down([0.5, -0.1, 0.2], 0.3), q0=comfort, seed=0)
+        assert np.array_equal(fresh.q, q1)
+        robot._ik([0.5, -0.1, 0.2], 0.3, q1)  # another start: solved
+        assert robot.ik_iterations > spent
+    finally:
+        robot.close()
+        world.close()
 
 
 def test_the_tight_grasp_is_only_a_last_resort():

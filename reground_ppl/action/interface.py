@@ -37,8 +37,10 @@ class Manipulator(Protocol):
         ...
 
     def place(self, position, others: Sequence["Anchor"] = (), *, relation: str | None = None,
-              reference: "Anchor | None" = None) -> "ActionResult":
-        """Put the held object down at (the nearest free spot to) ``position``."""
+              reference: "Anchor | None" = None, any_yaw: bool = False,
+              budget: int | None = None) -> "ActionResult":
+        """Put the held object down at (the nearest free spot to) ``position``; ``any_yaw``: the hand
+        may turn a quarter turn too; ``budget``: the most IK iterations its spot search may spend."""
         ...
 
     def park(self) -> "ActionResult":

@@ -272,8 +272,9 @@ class LiberoArm:
         return self._result("pick", True, None, s0, {"grasp": plan.kind, "gap": round(self.finger_gap(), 4)})
 
     def place(self, position, others: Sequence[Anchor] = (), *, relation: str | None = None,
-              reference: Anchor | None = None, any_yaw: bool = False) -> ActionResult:
-        """Lower the held object at ``position`` (``on`` a reference: onto its top) and let go."""
+              reference: Anchor | None = None, any_yaw: bool = False, budget: int | None = None) -> ActionResult:
+        """Lower the held object at ``position`` (``on`` a reference: onto its top) and let go (no spot
+        search: ``any_yaw`` and the planning ``budget`` have nothing to bound)."""
         s0 = self.world.steps
         plan = self._grasp
         if plan is None or not self.holding:

@@ -25,11 +25,20 @@ from ..frame import DEFAULT_WORKSPACE, Workspace
 from .place import DIRECTION_BAND, RELATION_MARGIN, Disc, satisfies
 
 __all__ = ["PlacePlan", "place_alternatives", "put_down_points", "MAX_PICK_ATTEMPTS", "MAX_ALTERNATIVES",
-           "MAX_PUT_DOWN"]
+           "MAX_PUT_DOWN", "PLACE_BUDGET", "TRY_BUDGET", "RECOVERY_BUDGET", "PUT_DOWN_BUDGET"]
 
 MAX_PICK_ATTEMPTS = 3  # a missed grasp is looked at again and retried, at most this many tries in all
 MAX_ALTERNATIVES = 8  # other commanded points tried for a refused place
 MAX_PUT_DOWN = 6  # points tried to put a held object down
+# Planning budgets, in IK iterations (deterministic, unlike seconds; one iteration ≈ 0.1 ms on an
+# idle core, ≈ 0.4 ms on the shared loaded one). An unreachable IK target costs ~300 (13 restarts),
+# a found spot's plan a few hundred in all: the commanded place may search ~300 unreachable targets,
+# each other spot ~70, all of them together ~270, the put-down as many again — a refused place's
+# recoveries end within ~1–2 min on a loaded core instead of the half hour a table once took.
+PLACE_BUDGET = 100_000  # the commanded place
+TRY_BUDGET = 20_000  # one other spot (or one put-down point)
+RECOVERY_BUDGET = 80_000  # all the other spots of one place together
+PUT_DOWN_BUDGET = 80_000  # all the put-down points together
 EDGE = 0.06  # m: alternative points keep this far inside the workspace (the place keeps the object's radius)
 
 
@@ -109,3 +118,4 @@ def put_down_points(picked_from, here=None, workspace: Workspace = DEFAULT_WORKS
         if all(math.hypot(x - q[0], y - q[1]) >= 0.10 for q in pts):
             pts.append((x, y, "free spot"))
     return PlacePlan(tuple((x, y, pz) for x, y, _ in pts), tuple(w for _, _, w in pts), None)
+

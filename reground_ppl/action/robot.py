@@ -20,6 +20,7 @@ waypoints and joint interpolation (:mod:`.motion`), checked for collisions befor
 from __future__ import annotations
 
 import math
+import time
 from dataclasses import dataclass, field, replace
 from typing import Callable
 
@@ -141,6 +142,10 @@ class _Unreachable(Exception):
     pass
 
 
+class _OutOfBudget(Exception):
+    """The planning budget of an action (IK iterations) is spent."""
+
+
 class Robot:
     """The Panda in ``world`` (same pybullet client), planned by pinocchio. See the module's text."""
 
@@ -168,6 +173,12 @@ class Robot:
         self._roll = 0.0  # and its roll (a rim grasp on a sloping wall)
         self._seen: list[Obstacle] = []  # the obstacles of the last look (for the fold to the park)
         self._last_look: list | None = None  # the percepts of the last pick's look
+        # IK from the comfortable posture is a pure function of its target (the solver's restarts are
+        # seeded): each answer kept, so a spot search that asks again (the other footprint model,
+        # the rise-first heights) does not solve again
+        self._ik_memo: dict[tuple, tuple[np.ndarray, bool, float]] = {}
+        self.ik_iterations = 0  # IK iterations solved since the last action began (its planning cost)
+        self._ik_limit: int | None = None  # … and the most it may spend (a place's budget)
 
     def close(self) -> None:
         """Release the robot's collision checker (its second physics client)."""
@@ -215,10 +226,23 @@ class Robot:
 
     # --- planning -----------------------------------------------------------------------------
     def _ik(self, position, yaw: float, q0: np.ndarray, tilt: float = 0.0, roll: float = 0.0) -> np.ndarray:
-        res = self.kin.ik(top_down(position, yaw, tilt, roll), q0=q0, seed=self.seed)
-        if not res.reachable:
-            raise _Unreachable(f"{np.round(position, 3).tolist()}: residual {res.position_error:.4f} m")
-        return res.q
+        if self._ik_limit is not None and self.ik_iterations >= self._ik_limit:
+            raise _OutOfBudget()
+        key = None
+        if np.array_equal(q0, self.config.comfort):
+            key = (*(float(v) for v in position), float(yaw), float(tilt), float(roll))
+        hit = self._ik_memo.get(key) if key is not None else None
+        if hit is None:
+            res = self.kin.ik(top_down(position, yaw, tilt, roll), q0=q0, seed=self.seed)
+            self.ik_iterations += res.iterations
+            hit = (res.q, res.reachable, res.position_error)
+            if key is not None:
+                if len(self._ik_memo) >= 20_000:
+                    self._ik_memo.clear()
+                self._ik_memo[key] = hit
+        if not hit[1]:
+            raise _Unreachable(f"{np.round(position, 3).tolist()}: residual {hit[2]:.4f} m")
+        return hit[0].copy()
 
     def _line(self, a, b, yaw: float, q0: np.ndarray, step: float = 0.01, tilt: float = 0.0,
               roll: float = 0.0) -> list[np.ndarray]:
@@ -559,11 +583,14 @@ class Robot:
         return self._result("pick", True, None, t0, detail)
 
     def place(self, position, others: list[Anchor] = (), *, relation: str | None = None,
-              reference: Anchor | None = None, any_yaw: bool = False) -> ActionResult:
+              reference: Anchor | None = None, any_yaw: bool = False, budget: int | None = None) -> ActionResult:
         """Put the held object down at (the nearest free spot to) ``position``; release, retreat.
 
         ``any_yaw``: the hand may turn a quarter turn either way too (the object turns with it) —
-        a retry's other hand yaws, for an object whose turn about the vertical no one minds."""
+        a retry's other hand yaws, for an object whose turn about the vertical no one minds.
+        ``budget``: the most IK iterations the spot search may spend (``None``: unbounded); spent,
+        the place is refused (``blocked``). ``detail["planning"]`` records what it spent (IK
+        iterations and seconds)."""
         pos = _finite_point(position, "place position")
         if not self.config.workspace.contains(pos.tolist()):
             raise ActionError(f"place position {pos.round(4).tolist()} is outside the workspace")
@@ -648,74 +675,84 @@ class Robot:
             return spot[0] - (c * ox - s_ * oy), spot[1] - (s_ * ox + c * oy), y_t
         plan = None
         why = "no free spot within 20 cm"
-        # the nearest free spot that keeps the relation and that the arm reaches without collision
-        # a 2 cm gap between footprints: anchors' positions are ~1.5 cm off the truth at worst
-        # the rectangles first; where they leave no spot that works, the discs of the extents (the
-        # model before them: table 90's can between a box's corner and two plates found no spot)
-        models = [discs] + ([plain] if plain != discs else [])
-        for discs in models:
-            n_spot = 0
-            for spot in free_spots(pos[:2], self._held_extent, discs, self.config.workspace, relation,
-                                   ref, gap=PLACE_GAP, support=ref if onto else None, hand=hand):
-                if spin and not onto and not any(hand_clear(gp[:2], gp[2], g_z, release, discs)
-                                                 for gp in (grasp_point(spot, t) for t in turns)):
-                    continue
-                n_spot += 1
-                if n_spot > 12:
-                    break
-                near = [o.height for o in obstacles
-                        if math.hypot(o.x - spot[0], o.y - spot[1]) < o.radius + self._held_radius + NEAR]
-                z_near = max(g_z + 0.05, max(near + [support_z], default=0.0) + self.config.transfer_clearance +
-                             self._grasp_offset)
-                tilt = self._tilt
-                for turn, tilt in [(t, a) for a in tilts for t in turns]:
-                    # the hand may turn: the object turns with it
-                    gx, gy, y_t = grasp_point(spot, turn)
-                    if not onto and not hand_clear((gx, gy), y_t, g_z, release, discs):
-                        why = "the hand would meet a neighbour"
+        # the search is bounded (``budget``: IK iterations, a deterministic stand-in for its seconds)
+        self.ik_iterations, self._ik_limit = 0, budget
+        planning = time.perf_counter()
+        try:
+            # the nearest free spot that keeps the relation and that the arm reaches without collision
+            # a 2 cm gap between footprints: anchors' positions are ~1.5 cm off the truth at worst
+            # the rectangles first; where they leave no spot that works, the discs of the extents (the
+            # model before them: table 90's can between a box's corner and two plates found no spot)
+            models = [discs] + ([plain] if plain != discs else [])
+            for discs in models:
+                n_spot = 0
+                for spot in free_spots(pos[:2], self._held_extent, discs, self.config.workspace, relation,
+                                       ref, gap=PLACE_GAP, support=ref if onto else None, hand=hand):
+                    if spin and not onto and not any(hand_clear(gp[:2], gp[2], g_z, release, discs)
+                                                     for gp in (grasp_point(spot, t) for t in turns)):
                         continue
-                    target = np.array([gx, gy, g_z])
-                    try:
-                        # straight across in one joint move to the top of the descent where nothing
-                        # (arm or carried object) meets an obstacle on the way — higher tops first
-                        # lift the dip of a joint move —, else rise first, then across
-                        found = False
-                        for z in sorted({z_near, z_near + 0.05, z_near + 0.10, max(safe, z_near)}):
-                            up = []
-                            try:
+                    n_spot += 1
+                    if n_spot > 12:
+                        break
+                    near = [o.height for o in obstacles
+                            if math.hypot(o.x - spot[0], o.y - spot[1]) < o.radius + self._held_radius + NEAR]
+                    z_near = max(g_z + 0.05, max(near + [support_z], default=0.0) + self.config.transfer_clearance +
+                                 self._grasp_offset)
+                    tilt = self._tilt
+                    for turn, tilt in [(t, a) for a in tilts for t in turns]:
+                        # the hand may turn: the object turns with it
+                        gx, gy, y_t = grasp_point(spot, turn)
+                        if not onto and not hand_clear((gx, gy), y_t, g_z, release, discs):
+                            why = "the hand would meet a neighbour"
+                            continue
+                        target = np.array([gx, gy, g_z])
+                        try:
+                            # straight across in one joint move to the top of the descent where nothing
+                            # (arm or carried object) meets an obstacle on the way — higher tops first
+                            # lift the dip of a joint move —, else rise first, then across
+                            found = False
+                            for z in sorted({z_near, z_near + 0.05, z_near + 0.10, max(safe, z_near)}):
+                                up = []
+                                try:
+                                    q_top = self._ik([gx, gy, z], y_t, np.array(self.config.comfort), tilt, self._roll)
+                                except _Unreachable:
+                                    continue
+                                for across in self._folds(q, q_top):
+                                    if self.checker.clear_path(across) and self._carried_clear(across, discs):
+                                        found = True
+                                        break
+                                if found:
+                                    break
+                            for extra in ((0.0, 0.05, 0.10) if not found else ()):
+                                z = max(safe, z_near) + extra
+                                up = self._line(here, [here[0], here[1], z], yaw, q, tilt=self._tilt, roll=self._roll) \
+                                    if z > here[2] + 1e-3 else []
+                                start = up[-1] if up else q
                                 q_top = self._ik([gx, gy, z], y_t, np.array(self.config.comfort), tilt, self._roll)
-                            except _Unreachable:
-                                continue
-                            for across in self._folds(q, q_top):
-                                if self.checker.clear_path(across) and self._carried_clear(across, discs):
+                                across = self._joint_path(start, q_top)
+                                if self.checker.clear_path(up + across) and self._carried_clear(across, discs):
                                     found = True
                                     break
-                            if found:
-                                break
-                        for extra in ((0.0, 0.05, 0.10) if not found else ()):
-                            z = max(safe, z_near) + extra
-                            up = self._line(here, [here[0], here[1], z], yaw, q, tilt=self._tilt, roll=self._roll) \
-                                if z > here[2] + 1e-3 else []
-                            start = up[-1] if up else q
-                            q_top = self._ik([gx, gy, z], y_t, np.array(self.config.comfort), tilt, self._roll)
-                            across = self._joint_path(start, q_top)
-                            if self.checker.clear_path(up + across) and self._carried_clear(across, discs):
-                                found = True
-                                break
-                        if not found:
-                            why = "every transfer height is blocked"
+                            if not found:
+                                why = "every transfer height is blocked"
+                                continue
+                            down = self._line([gx, gy, z], target, y_t, q_top, tilt=tilt, roll=self._roll)
+                        except _Unreachable as exc:
+                            why = f"unreachable: {exc}"
                             continue
-                        down = self._line([gx, gy, z], target, y_t, q_top, tilt=tilt, roll=self._roll)
-                    except _Unreachable as exc:
-                        why = f"unreachable: {exc}"
+                        break
+                    else:
                         continue
+                    plan = (spot, target, z, up, across, down, list(reversed(down[:-1])) + [q_top], tilt, turn)
                     break
-                else:
-                    continue
-                plan = (spot, target, z, up, across, down, list(reversed(down[:-1])) + [q_top], tilt, turn)
-                break
-            if plan is not None:
-                break
+                if plan is not None:
+                    break
+        except _OutOfBudget:
+            plan, why = None, f"the planning budget is spent ({budget} IK iterations)"
+        finally:
+            self._ik_limit = None
+        detail["planning"] = {"ik_iterations": self.ik_iterations,
+                              "seconds": round(time.perf_counter() - planning, 2)}
         if plan is None:
             reason = "unreachable" if why.startswith("unreachable") else "blocked"
             return self._result("place", False, reason, t0, {**detail, "why": why})

@@ -22,6 +22,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--tasks", default="present", choices=("present", "independent"),
                    help="task set: present (loop/tasks.py, default) or independent (loop/independent.py: "
                         "a person's tasks on random_scene tables, judged by the final state)")
+    p.add_argument("--conditions", default=None, metavar="C,D",
+                   help="the conditions to run, comma-separated (default: full,perception_only,paper_eq13,oracle)")
     p.add_argument("--out", default=None, help="directory for rows.csv, rows.json, summary.json and success.png")
     p.add_argument("--merge", nargs="+", metavar="DIR", default=None,
                    help="run nothing: merge the result folders of a run's chunks into --out (summary recomputed)")
@@ -31,7 +33,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     """Run the command on the parsed ``args``; returns the exit code."""
     from ..files import check_writable
-    from ..loop.bench import run_bench, summarise, write_results
+    from ..loop.bench import CONDITIONS, run_bench, summarise, write_results
 
     if args.out is not None:
         check_writable(args.out, kind="dir")
@@ -44,6 +46,14 @@ def run(args: argparse.Namespace) -> int:
         rows, summary = merge_results(args.merge)
         write_results(args.out, rows, summary)
         return _report(args, summary)
+    conditions = CONDITIONS
+    if args.conditions is not None:
+        from ..errors import SimulationError
+
+        conditions = tuple(c.strip() for c in args.conditions.split(",") if c.strip())
+        bad = [c for c in conditions if c not in CONDITIONS] or ([] if conditions else [args.conditions])
+        if bad:
+            raise SimulationError(f"conditions: {bad[0]!r} is not one of {', '.join(CONDITIONS)}")
     start = time.perf_counter()
 
     def progress(done: int, total: int) -> None:
@@ -52,7 +62,7 @@ def run(args: argparse.Namespace) -> int:
             sys.stderr.flush()
 
     rows = run_bench(args.tables, args.seed, args.workers, args.address, progress=progress, first=args.first,
-                     tasks=args.tasks)
+                     tasks=args.tasks, conditions=conditions)
     if sys.stderr.isatty():
         sys.stderr.write("\n")
     summary = summarise(rows, time.perf_counter() - start)
@@ -75,6 +85,8 @@ def _report(args: argparse.Namespace, summary: dict) -> int:
     print(f"{'condition':<16}{'success':>9}{'top-2':>9}{'top-1 wrong':>13}{'asked':>7}{'s/task':>8}  failures")
     for c in CONDITIONS:
         s = summary[c]
+        if not s["tasks"]:
+            continue  # a condition not run
         pct = lambda v: "-" if v is None else f"{100 * v:.1f}%"  # noqa: E731
         fails = ", ".join(f"{k} {v}" for k, v in s["failures"].items() if v)
         print(f"{c:<16}{pct(s['success']):>9}{pct(s['success_top2']):>9}{pct(s['success_top1_wrong']):>13}"

@@ -454,11 +454,13 @@ class ClosedLoop:
             return _refused("place", aid, "no place position")
         if self.robot._grasp is None:  # on the open fingers (a place's retreat lifted it): no grasp to place with
             return _refused("place", aid, "it hangs on the open fingers")
+        from ..action.recover import PLACE_BUDGET
+
         ref = anchors.get(step.get("reference"))
         if self._unparked:
             self._park()
         res = self.robot.place(tuple(float(v) for v in step["position"]), self._others(anchors, aid),
-                               relation=step.get("relation"), reference=ref)
+                               relation=step.get("relation"), reference=ref, budget=PLACE_BUDGET)
         self.t += float(res.seconds_simulated)
         self._released(aid, res, step["position"], anchors)
         self._unparked = True

@@ -13,7 +13,8 @@ import math
 from dataclasses import replace
 
 from ..action.place import Disc
-from ..action.recover import MAX_PICK_ATTEMPTS, place_alternatives, put_down_points
+from ..action.recover import (MAX_PICK_ATTEMPTS, PUT_DOWN_BUDGET, RECOVERY_BUDGET, TRY_BUDGET, place_alternatives,
+                              put_down_points)
 
 __all__ = ["retry_pick", "place_elsewhere", "put_down", "disturbed", "fingers_empty", "seen_at_spot", "MOVED_SEEN",
            "SEEN_AT"]
@@ -37,7 +38,11 @@ def disturbed(before: dict, scene, exclude) -> list[str]:
 
 def _brief(rec: dict) -> dict:
     return {k: rec.get(k) for k in ("executed", "reason", "seconds_simulated")} | \
-        {k: rec["detail"][k] for k in ("why", "spot", "grasp") if k in rec.get("detail", {})}
+        {k: rec["detail"][k] for k in ("why", "spot", "grasp", "planning") if k in rec.get("detail", {})}
+
+
+def _spent(res) -> int:
+    return int(res.detail.get("planning", {}).get("ik_iterations", 0))
 
 
 def retry_pick(loop, aid: str, anchors: dict, first: dict, record) -> dict:
@@ -83,7 +88,10 @@ def retry_pick(loop, aid: str, anchors: dict, first: dict, record) -> dict:
 
 def place_elsewhere(loop, aid: str, step: dict, anchors: dict, first: dict, record) -> dict:
     """A refused place (``blocked``, ``unreachable``) tried at other commanded points that keep
-    the relation (:func:`~reground_ppl.action.recover.place_alternatives`) until one is done."""
+    the relation (:func:`~reground_ppl.action.recover.place_alternatives`) until one is done —
+    each try's search within :data:`~reground_ppl.action.recover.TRY_BUDGET` IK iterations, all
+    of them within :data:`~reground_ppl.action.recover.RECOVERY_BUDGET` (``budget_spent`` on
+    the row when it ran out)."""
     ref = anchors.get(step.get("reference"))
     rdisc = Disc(float(ref.position[0]), float(ref.position[1]), 0.04) if ref is not None else None
     plan = place_alternatives(step["position"], step.get("relation"), rdisc)
@@ -91,11 +99,16 @@ def place_elsewhere(loop, aid: str, step: dict, anchors: dict, first: dict, reco
     last = first
     # the commanded point again with the hand's quarter turns, then the other points with all yaws
     points = [(tuple(step["position"]), "other yaws")] + list(zip(plan.points, plan.why))
+    left = RECOVERY_BUDGET
     for point, why in points:
         if not loop.robot.holding:
             break
+        if left <= 0:
+            last = dict(last, budget_spent=True)
+            break
         res = loop.robot.place(point, loop._others(anchors, aid), relation=step.get("relation"), reference=ref,
-                               any_yaw=True)
+                               any_yaw=True, budget=min(TRY_BUDGET, left))
+        left -= _spent(res)
         loop.t += float(res.seconds_simulated)
         loop._released(aid, res, point, anchors)
         last = record(res, aid)
@@ -109,21 +122,26 @@ def place_elsewhere(loop, aid: str, step: dict, anchors: dict, first: dict, reco
 
 def put_down(loop, aid: str, anchors: dict, why: str, record) -> dict:
     """Put the held ``aid`` down (not kept in the air): back where it was picked up, else at the
-    free spot nearest that (:func:`~reground_ppl.action.recover.put_down_points`). The row says
-    what was done and why (``put_down``: where; ``reason``: why it was not placed as told)."""
+    free spot nearest that (:func:`~reground_ppl.action.recover.put_down_points`), each point's
+    search within :data:`~reground_ppl.action.recover.TRY_BUDGET` IK iterations, all within
+    :data:`~reground_ppl.action.recover.PUT_DOWN_BUDGET`. The row says what was done and why
+    (``put_down``: where; ``reason``: why it was not placed as told)."""
     picked = loop._picked_from.get(aid) or anchors[aid].position
     plan = put_down_points(picked, here=loop.robot.gripper_position())
     tried = []
     if loop._unparked:
         loop._park()
+    left = PUT_DOWN_BUDGET
     for point, where in zip(plan.points, plan.why):
-        if not loop.robot.holding:
+        if not loop.robot.holding or left <= 0:
             break
-        res = loop.robot.place(point, loop._others(anchors, aid), any_yaw=True)
+        res = loop.robot.place(point, loop._others(anchors, aid), any_yaw=True, budget=min(TRY_BUDGET, left))
+        left -= _spent(res)
         loop.t += float(res.seconds_simulated)
         loop._unparked = True
         loop._released(aid, res, point, anchors)
-        tried.append({"where": where, "executed": bool(res.executed), "reason": res.reason})
+        tried.append({"where": where, "executed": bool(res.executed), "reason": res.reason,
+                      "planning": res.detail.get("planning")})
         if res.executed:
             rec = record(res, aid)
             rec.update({"action": "put_down", "reason": why, "put_down": where, "attempts": tried,
