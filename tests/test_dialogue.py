@@ -34,10 +34,11 @@ def grounder():
     return load_grounder()
 
 
-def _dialogue(grounder, scene, text):
+def _dialogue(grounder, scene, text, threshold=None):
     program = parse_instruction(text)
     lik = GroundingLikelihood(grounder, scene, program, held=scene.held)
-    run = lambda l: relabel(scene, program, l, grounder=grounder, instruction=text)  # noqa: E731
+    run = lambda l: relabel(scene, program, l, grounder=grounder, instruction=text,  # noqa: E731
+                            clarify_threshold=threshold)
     return Dialogue(run(lik), lik, run), lik
 
 
@@ -174,3 +175,56 @@ def test_cli_answer_without_question_is_unused_and_empty_is_an_error(tmp_path):
     assert doc["dialogue"] == [] and doc["unused_answers"] == ["the blue one"]
     proc = _cli(os.path.join(DATA, "perceived_seed5.json"), LEMONS, "--answer", " ")
     assert proc.returncode == 2 and proc.stderr.startswith("error: --answer 1: empty reply") and not proc.stdout
+
+
+def test_reply_ordinals_and_sides_are_the_vocabularys():
+    from reground_ppl.vocabulary import vocabulary
+
+    v = vocabulary()
+    for o in v.ordinals:
+        for spelling in (o.name, *o.aliases):
+            assert parse_reply(f"the {spelling} one").ordinal == o.rank, spelling
+    sides = {(0, 1, 0): "left", (0, -1, 0): "right", (-1, 0, 0): "front", (1, 0, 0): "back"}
+    for sup in v.superlatives:
+        side = "middle" if sup.kind == "middle" else sides.get(sup.direction) if sup.kind == "axis" else None
+        if side is None:
+            continue
+        for spelling in (sup.name, *sup.aliases):
+            r = parse_reply(f"the {spelling} one")
+            assert r.kind == "select" and r.side == side, spelling
+
+
+def _pair_scene():
+    """Two anchors that fit 'mug' by perception, the one perceived more a mug on the right: the
+    left one is meant (as a pair table of the dialogue benchmark, seed 29)."""
+    def a(aid, pos, labels, colour):
+        return {"id": aid, "position": list(pos), "labels": labels, "color": colour}
+    return parse_scene({"anchors": [
+        a("pot-1", (0.64, -0.27, 0.04), {"mug": 0.69, "pot": 0.31}, "green"),
+        a("mug-1", (0.65, 0.19, 0.04), {"pot": 0.54, "mug": 0.46}, "green"),
+        a("bowl-1", (0.60, -0.05, 0.03), {"bowl": 1.0}, "pink"),
+        a("lemon-1", (0.41, -0.05, 0.04), {"lemon": 1.0}, "yellow")]})
+
+
+def test_one_answer_is_not_withheld_by_the_uniqueness_rule(grounder):
+    # the anchor perceived as a mug (0.69) is relabelled away by the answer: that is what the
+    # answer says, so the referent shares are the full posterior's (brute force), not pinned
+    scene = _pair_scene()
+    d, lik = _dialogue(grounder, scene, "pick up the mug", threshold=0.9)  # a low stated risk asks
+    assert d.pending is not None and set(d.result.extra["options"]) == {"pot-1", "mug-1"}
+    r = d.reply("the one over on the left")
+    (e,) = d.exchanges
+    brute = _brute(lik, Candidates.from_scene(scene, 2), 0, e.likelihood)
+    for i, p in r.extra["referents"][0].items():
+        assert p == pytest.approx(brute[i], abs=1e-4)
+    assert e.posterior_after["mug-1"] > 0.95 and r.clarification is None
+    assert r.grounding["steps"][0]["target"] == "mug-1"
+
+
+@pytest.mark.parametrize("text", ["the fourth one", "the purple one"])
+def test_a_reply_that_fits_no_option_asks_again(grounder, text):
+    scene = _pair_scene()
+    d, _ = _dialogue(grounder, scene, "pick up the mug", threshold=0.9)
+    question = d.pending
+    r = d.reply(text)
+    assert r.clarification == f"{text!r} fits none of them. {question}" and not d.exchanges[0].understood

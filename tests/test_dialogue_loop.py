@@ -1,5 +1,6 @@
 """The closed loop hears the answer (issue 22): a question on two alike mugs, the reply "the left
-one" picks the left mug; a reply with no question pending is a ReplyError; ``run --answer``."""
+one" picks the left mug; a reply with no question pending is a ReplyError; a new instruction
+(one it cannot do yet too) drops the pending question; ``run --answer``."""
 
 from __future__ import annotations
 
@@ -37,6 +38,22 @@ def test_the_reply_settles_the_question_and_the_arm_acts(resources):
         (e,) = r.dialogue
         assert e["answer"] == "the left one" and e["posterior_after"][left] > 0.9
         json.dumps(r.to_json(), allow_nan=False)
+
+
+def test_a_new_instruction_drops_the_pending_question(resources):
+    loop = _loop(twin_mugs(), 3, resources)
+    with loop:
+        question = loop.tell("pick up the mug").clarification
+        assert question is not None and loop.question == question
+        with pytest.raises(ReplyError, match="empty reply"):
+            loop.tell(reply="  ")
+        assert loop.question == question  # a bad reply changes nothing
+        r = loop.tell("pick up the biggest mug")  # parsed, but past what the grounder executes
+        assert r.answer.startswith("I cannot do that yet") and r.actions == []
+        assert loop.question is None
+        with pytest.raises(ReplyError, match="no question is pending"):
+            loop.tell(reply="the left one")
+        assert loop.held is None
 
 
 @pytest.mark.parametrize("args, message", [

@@ -39,6 +39,19 @@ def test_fuzz_replies_parse():
     assert counts["error"] > 0 and counts["unknown"] > 0 and sum(counts.values()) == 300
 
 
+def test_fuzz_replies_with_no_question_pending():
+    from reground_ppl.loop.asking import Asking
+
+    @settings(max_examples=100, **SETTINGS)
+    @given(replies)
+    def check(text):
+        with pytest.raises(ReplyError) as info:
+            Asking().hear(text)
+        assert str(info.value) and "\n" not in str(info.value)
+
+    check()
+
+
 @pytest.fixture(scope="module")
 def dialogue_factory():
     import torch

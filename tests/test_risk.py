@@ -97,3 +97,39 @@ def test_cli_risk_sets_the_threshold():
     assert proc.returncode == 0, proc.stderr
     doc = json.loads(proc.stdout)
     assert doc["risk"] == {**threshold_for(0.05).to_json(), "default": False}
+
+
+def test_shipped_loop_calibration():
+    """The closed loop's calibration (models/risk_loop.json): verified, its clear class the
+    generator's, its tables apart from the test's, its default the fixed share's rule, its
+    coverage on the test tables within EPS plus 3 standard errors."""
+    from reground_ppl.reasoning.risk import loop_calibration, loop_threshold
+
+    loop, scenes = loop_calibration(), load_calibration()
+    assert loop.n["clear"] == scenes.n["clear"] and loop.wrong_shares["clear"] == scenes.wrong_shares["clear"]
+    assert loop.n["contested"] >= 200
+    (a, b), (c, d) = loop.doc["calibration"]["seeds"], loop.doc["test"]["seeds"]
+    assert b < c or d < a
+    assert loop_threshold().thresholds == {"clear": FLOOR, "contested": FLOOR}
+    check = [r for r in loop.doc["coverage_check"] if "eps" in r]
+    n = check[0]["scenes_contested"]
+    for r in check:
+        assert r["wrong_action_rate_contested"] <= r["eps"] + 3 * math.sqrt(r["eps"] * (1 - r["eps"]) / n), r
+    assert loop_threshold(0.01).for_class("contested") > threshold_for(0.01).for_class("contested")
+
+
+def test_cli_calibrate_loop(tmp_path, capsys):
+    from reground_ppl.cli import main
+
+    assert main(["calibrate", "--loop", "--tables", "10", "--table-seed", "5", "--test-tables", "10"]) == 2
+    assert capsys.readouterr().err.startswith("error: seeds: calibration tables 5…14 and test tables 0…9 overlap")
+    out = tmp_path / "cal"
+    assert main(["calibrate", "--loop", "--tables", "2", "--table-seed", "10000", "--test-tables", "1",
+                 "--out", str(out), "--json"]) == 0
+    raw = (out / "risk_loop.json").read_bytes()
+    assert (out / "risk_loop.sha256").read_text().split()[0] == hashlib.sha256(raw).hexdigest()
+    doc = json.loads(raw)
+    assert doc == json.loads(capsys.readouterr().out)
+    assert doc["calibration"]["tables"] + doc["calibration"]["not_qualified"] == 2
+    assert doc["classes"]["contested"]["n"] <= 2 and doc["test"]["seeds"] == [0, 0]
+    assert load_calibration(str(out / "risk_loop.json")).n["clear"] == load_calibration().n["clear"]

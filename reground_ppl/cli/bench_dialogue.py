@@ -16,7 +16,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     """The benchmark's options."""
     p.add_argument("--tables", type=int, default=60, help="table seeds to try (default 60; not all qualify)")
     p.add_argument("--first", type=int, default=0, help="the first table seed (default 0)")
-    p.add_argument("--risk", type=float, default=None, metavar="EPS", help="the stated risk (default: the calibration's)")
+    p.add_argument("--risk", type=float, default=None, metavar="EPS", help="the stated risk (default: the closed loop calibration's, models/risk_loop.json)")
     p.add_argument("--max-answers", type=int, default=2, help="replies the person gives at most (default 2)")
     p.add_argument("--out", default=None, help="directory for rows.json and summary.json")
     p.add_argument("--json", action="store_true", help="print the summary as one JSON document")
@@ -35,7 +35,7 @@ def run(args: argparse.Namespace) -> int:
     check_int("tables", args.tables, 1, 10_000)
     check_int("first", args.first, 0, 1 << 31)
     check_int("max answers", args.max_answers, 0, 2)
-    rule = risk_threshold(args.risk)
+    rule = risk_threshold(args.risk, loop=True)
     if args.out is not None:
         check_writable(args.out, kind="dir")
     rows, skipped = [], 0

@@ -5,6 +5,11 @@ Writes into ``--out`` (default: a fresh folder ``calibrate-risk-N``) ``risk.json
 ``models/risk.json`` ships), ``risk.sha256``, ``risk_test.csv`` (the test scenes' rows) and
 ``risk_curve.csv`` and ``risk_curve.png`` (wrong-action and question rates against EPS on the test
 seeds, beside the fixed 2/3 share), all together or none.
+
+``--loop`` calibrates the closed loop's contested class on its own perceived pair tables instead
+(:mod:`reground_ppl.loop.calibration`; ``--tables``/``--table-seed`` to calibrate, ``--test-tables``/
+``--test-table-seed`` to check): ``risk_loop.json`` (what ``models/risk_loop.json`` ships),
+``risk_loop.sha256``, ``risk_loop_test.csv``, ``risk_loop_curve.csv``, ``risk_loop_curve.png``.
 """
 
 from __future__ import annotations
@@ -23,53 +28,88 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--calibration-seed", type=int, default=200_000, metavar="S",
                    help="first calibration seed (default 200000)")
     p.add_argument("--test-seed", type=int, default=300_000, metavar="S", help="first test seed (default 300000)")
+    p.add_argument("--loop", action="store_true",
+                   help="calibrate the closed loop's contested class on perceived pair tables (models/risk_loop.json)")
+    p.add_argument("--tables", type=int, default=300, metavar="N", help="--loop: pair-table seeds to calibrate on (default 300)")
+    p.add_argument("--table-seed", type=int, default=10_000, metavar="S", help="--loop: the first of them (default 10000)")
+    p.add_argument("--test-tables", type=int, default=100, metavar="N",
+                   help="--loop: pair-table seeds to check the coverage on (default 100: the dialogue benchmark's)")
+    p.add_argument("--test-table-seed", type=int, default=0, metavar="S", help="--loop: the first of them (default 0)")
     p.add_argument("--out", default=None, metavar="DIR", help="output folder (default: a fresh calibrate-risk-N)")
     p.add_argument("--json", action="store_true", help="print the calibration document")
 
 
 def run(args: argparse.Namespace) -> int:
     """Calibrate, check the coverage, write the folder (all or nothing)."""
+    from ..errors import InferenceError
+    from ..files import check_writable
+    from ..reasoning.limits import MAX_SEED, check_int
+    from ..resources import fresh_dir
+
+    if args.loop:
+        check_int("tables", args.tables, 1, 100_000)
+        check_int("test tables", args.test_tables, 1, 100_000)
+        check_int("table seed", args.table_seed, 0, MAX_SEED)
+        check_int("test table seed", args.test_table_seed, 0, MAX_SEED)
+        a, b = (args.table_seed, args.tables), (args.test_table_seed, args.test_tables)
+        if a[0] < b[0] + b[1] and b[0] < a[0] + a[1]:
+            raise InferenceError(f"seeds: calibration tables {a[0]}…{a[0] + a[1] - 1} and test tables "
+                                 f"{b[0]}…{b[0] + b[1] - 1} overlap; the coverage test needs tables not used to "
+                                 "calibrate")
+    else:
+        check_int("per-kind", args.per_kind, 1, 100_000)
+        check_int("calibration seed", args.calibration_seed, 0, MAX_SEED)
+        check_int("test seed", args.test_seed, 0, MAX_SEED)
+        lo, hi = sorted((args.calibration_seed, args.test_seed))
+        if hi < lo + args.per_kind:
+            raise InferenceError(f"seeds: calibration and test seeds overlap ({args.per_kind} from each of "
+                                 f"{args.calibration_seed} and {args.test_seed}); the coverage test needs scenes "
+                                 "not used to calibrate")
+    out = args.out if args.out is not None else str(fresh_dir("calibrate-risk"))
+    check_writable(out, kind="dir")
+    if args.loop:
+        from ..loop.calibration import calibrate_loop
+
+        doc, test, rows = calibrate_loop(args.tables, args.table_seed, args.test_tables, args.test_table_seed,
+                                         progress=not args.json)
+    else:
+        from ..grounding.weights import load_grounder
+        from ..reasoning.risk import calibrate
+
+        doc, test, rows = calibrate(load_grounder(), args.per_kind, args.calibration_seed, args.test_seed,
+                                    progress=not args.json)
+    _write(out, "risk_loop" if args.loop else "risk", doc, test, rows, args.json)
+    return 0
+
+
+def _write(out: str, name: str, doc: dict, test: list[dict], rows: list[dict], as_json: bool) -> None:
+    """``NAME.json``, its checksum, the test rows, the curve (CSV and PNG) into ``out``, all or none."""
     import hashlib
     import json
 
-    from ..errors import InferenceError
-    from ..files import check_writable, output_dir
-    from ..reasoning.limits import MAX_SEED, check_int
-    from ..resources import fresh_dir
+    from ..files import output_dir
+    from ..reasoning.bench import write_csv
     from . import print_json
 
-    check_int("per-kind", args.per_kind, 1, 100_000)
-    check_int("calibration seed", args.calibration_seed, 0, MAX_SEED)
-    check_int("test seed", args.test_seed, 0, MAX_SEED)
-    lo, hi = sorted((args.calibration_seed, args.test_seed))
-    if hi < lo + args.per_kind:
-        raise InferenceError(f"seeds: calibration and test seeds overlap ({args.per_kind} from each of "
-                             f"{args.calibration_seed} and {args.test_seed}); the coverage test needs scenes not "
-                             "used to calibrate")
-    out = args.out if args.out is not None else str(fresh_dir("calibrate-risk"))
-    check_writable(out, kind="dir")
-    from ..grounding.weights import load_grounder
-    from ..reasoning.bench import write_csv
-    from ..reasoning.risk import calibrate
-
-    doc, test, rows = calibrate(load_grounder(), args.per_kind, args.calibration_seed, args.test_seed,
-                                progress=not args.json)
     raw = (json.dumps(doc, indent=1) + "\n").encode("utf-8")
     with output_dir(out) as tmp:
-        (tmp / "risk.json").write_bytes(raw)
-        (tmp / "risk.sha256").write_text(hashlib.sha256(raw).hexdigest() + "  risk.json\n", encoding="utf-8")
-        write_csv(test, str(tmp / "risk_test.csv"))
-        write_csv(rows, str(tmp / "risk_curve.csv"))
-        plot_curve(rows, str(tmp / "risk_curve.png"))
-    if args.json:
+        (tmp / f"{name}.json").write_bytes(raw)
+        (tmp / f"{name}.sha256").write_text(hashlib.sha256(raw).hexdigest() + f"  {name}.json\n", encoding="utf-8")
+        write_csv(test, str(tmp / f"{name}_test.csv"))
+        write_csv(rows, str(tmp / f"{name}_curve.csv"))
+        plot_curve(rows, str(tmp / f"{name}_curve.png"))
+    if as_json:
         print_json(doc)
     else:
-        for r in rows:
-            print(f"{r['rule']:<10} thresholds {r['threshold_clear']:.4f} / {r['threshold_contested']:.4f}  "
-                  f"wrong actions {r['wrong_action_rate']:.4f} ({r['wrong_actions']}/{r['scenes']}; contested "
-                  f"{r['wrong_actions_contested']}/{r['scenes_contested']})  questions {r['question_rate']:.4f}")
-        print(f"wrote {out}/ (risk.json, risk.sha256, risk_test.csv, risk_curve.csv)")
-    return 0
+        _print_rows(rows)
+        print(f"wrote {out}/ ({name}.json, {name}.sha256, {name}_test.csv, {name}_curve.csv)")
+
+
+def _print_rows(rows: list[dict]) -> None:
+    for r in rows:
+        print(f"{r['rule']:<10} thresholds {r['threshold_clear']:.4f} / {r['threshold_contested']:.4f}  "
+              f"wrong actions {r['wrong_action_rate']:.4f} ({r['wrong_actions']}/{r['scenes']}; contested "
+              f"{r['wrong_actions_contested']}/{r['scenes_contested']})  questions {r['question_rate']:.4f}")
 
 
 def plot_curve(rows: list[dict], path: str) -> None:

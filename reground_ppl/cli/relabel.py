@@ -58,11 +58,14 @@ def check_answers(answers) -> None:
             raise ReplyError(f"--answer {n}: {exc}") from None
 
 
-def risk_threshold(eps: float | None):
+def risk_threshold(eps: float | None, loop: bool = False):
     """The act/ask share for ``--risk`` (the default risk when not given), from the shipped
-    calibration; an EPS outside its range is an ``error:`` (exit 2)."""
-    from ..reasoning.risk import default_eps, threshold_for
+    calibration (``loop``: the closed loop's, ``models/risk_loop.json``); an EPS outside its range
+    is an ``error:`` (exit 2)."""
+    from ..reasoning.risk import default_eps, loop_threshold, threshold_for
 
+    if loop:
+        return loop_threshold(eps)
     return threshold_for(default_eps() if eps is None else eps)
 
 

@@ -53,7 +53,7 @@ def run(args: argparse.Namespace) -> int:
     check_request(args.objects, args.scene_seed)
     check_instructions(args.instructions)
     check_answers(args.answer)
-    threshold = risk_threshold(args.risk)
+    threshold = risk_threshold(args.risk, loop=True)  # calibrated on the loop's own tables
     if args.out is not None:
         check_writable(args.out, kind="dir")
     loop = build_loop(random_scene(args.scene_seed, args.objects), noise_seed=args.scene_seed, seed=args.scene_seed,

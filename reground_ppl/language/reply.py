@@ -4,7 +4,10 @@ A question offers two or three objects ("Do you mean the black pot or the white 
 ("Do you mean the mug next to the plate?"). The reply is read as *evidence about the options*, not
 as a new instruction, so the grammar is small: spaCy (the parser's pipeline,
 :func:`~.lexicon.nlp`) gives the tokens and lemmas, the vocabulary's phrase tables
-(:func:`~.lexicon.lexicon`, read-only) the words, and the phrases of this module the rest.
+(:func:`~.lexicon.lexicon`, read-only) the words — colours, sizes, shapes, nouns, prepositions,
+the ordinals and the sides (its superlatives of the table plane) — and the phrases of this module
+the rest: yes / no / neither, and the few ordinals and sides only a reply says ("the latter", "the
+nearer one").
 
 :class:`Reply` ``kind``:
 
@@ -44,18 +47,18 @@ _NO = ("no", "nope", "nah", "not that one", "not this one", "wrong", "incorrect"
 _NONE = ("neither", "neither one", "neither of them", "neither of those", "none", "none of them",
          "none of those", "none of these", "not any of them", "not any of those", "something else",
          "another one", "a different one", "some other one", "neither of the two")
-_ORDINALS = {"first": 1, "1st": 1, "former": 1, "second": 2, "2nd": 2, "third": 3, "3rd": 3,
-             "last": -1, "latter": -1, "final": -1, "number one": 1, "number two": 2, "number three": 3,
-             "option one": 1, "option two": 2, "option three": 3, "option 1": 1, "option 2": 2,
-             "option 3": 3, "number 1": 1, "number 2": 2, "number 3": 3}
+# Ordinals and sides are the vocabulary's (data/vocabulary.json: its ordinals, and its superlatives
+# of the table plane — leftmost … backmost, middle); these add only what a reply about the offered
+# options says and an instruction does not (the question's order, comparatives, the person's near/far)
+_REPLY_ORDINALS = {"former": 1, "latter": -1, "final": -1, "number one": 1, "number two": 2, "number three": 3,
+                   "option one": 1, "option two": 2, "option three": 3, "option 1": 1, "option 2": 2,
+                   "option 3": 3, "number 1": 1, "number 2": 2, "number 3": 3}
 # a side among the options: the table frame's axes (left +y, behind +x), as the questions use them
 SIDES = {"left": (0.0, 1.0), "right": (0.0, -1.0), "front": (-1.0, 0.0), "back": (1.0, 0.0), "middle": None}
-_SIDE_WORDS = {"left": "left", "leftmost": "left", "left hand": "left", "left most": "left",
-               "right": "right", "rightmost": "right", "right hand": "right", "right most": "right",
-               "front": "front", "frontmost": "front", "nearer": "front", "nearest": "front", "closer": "front",
-               "closest": "front", "back": "back", "rear": "back", "far": "back", "farther": "back",
-               "farthest": "back", "further": "back", "furthest": "back", "backmost": "back",
-               "middle": "middle", "centre": "middle", "center": "middle", "central": "middle"}
+_AXIS_SIDES = {(0, 1, 0): "left", (0, -1, 0): "right", (-1, 0, 0): "front", (1, 0, 0): "back"}
+_REPLY_SIDES = {"left hand": "left", "right hand": "right", "nearer": "front", "nearest": "front",
+                "closer": "front", "closest": "front", "far": "back", "farther": "back", "farthest": "back",
+                "further": "back", "furthest": "back"}
 _NEGATIONS = ("not", "n't", "never")
 _FILLER = ("the", "a", "an", "one", "ones", "i", "mean", "meant", "i mean", "i meant", "it", "is", "it 's",
            "'s", "please", "thanks", "thank you", "that", "this", "on", "at", "to", "in", "of", "side",
@@ -63,7 +66,7 @@ _FILLER = ("the", "a", "an", "one", "ones", "i", "mean", "meant", "i mean", "i m
            "but", "rather", "instead", "actually", "sorry", "there", "here", "is", "are", "pick", "from",
            "take", "grab", "get", "which", "who", "for", "me", "my", "your", "with", "color", "colour",
            "coloured", "colored", "very", "really", "quite", "more", "most", "end", "hand", "placed",
-           "located", "sitting", "standing", "lying", "obviously", "definitely", "just", "only", "so")
+           "located", "sitting", "standing", "lying", "obviously", "definitely", "just", "only", "so", "over")
 _PUNCT = set(",.;:!?()[]{}\"'-–—…")
 
 
@@ -119,9 +122,16 @@ def _tables(vocab: Vocabulary):
     def table(phrases):
         return {_toks(p): p for p in phrases}
 
-    return lex, {"yes": table(_YES), "no": table(_NO), "none": table(_NONE),
-                 "ordinal": {_toks(p): v for p, v in _ORDINALS.items()},
-                 "side": {_toks(p): v for p, v in _SIDE_WORDS.items()},
+    ordinals = {key: vocab.ordinal(name).rank for key, name in lex.ordinals.items()}
+    ordinals.update({_toks(p): v for p, v in _REPLY_ORDINALS.items()})
+    sides = {}
+    for key, name in lex.superlatives.items():
+        sup = vocab.superlative(name)
+        side = "middle" if sup.kind == "middle" else _AXIS_SIDES.get(sup.direction) if sup.kind == "axis" else None
+        if side is not None:
+            sides[key] = side
+    sides.update({_toks(p): v for p, v in _REPLY_SIDES.items()})
+    return lex, {"yes": table(_YES), "no": table(_NO), "none": table(_NONE), "ordinal": ordinals, "side": sides,
                  "filler": {_toks(p) for p in _FILLER}}
 
 

@@ -19,8 +19,8 @@ __all__ = ["Asking"]
 class Asking:
     """The pending question (if any) and the threshold the loop's answers use.
 
-    :param threshold: the act/ask share (default: the calibrated one for the default risk,
-        :mod:`reground_ppl.reasoning.risk`)."""
+    :param threshold: the act/ask share or a stated risk's rule (default: the closed loop's
+        calibration at its default risk, :func:`~reground_ppl.reasoning.risk.loop_threshold`)."""
 
     def __init__(self, threshold: float | None = None) -> None:
         self.threshold = threshold
@@ -41,9 +41,15 @@ class Asking:
         from ..reasoning.dialogue import Dialogue
         from ..reasoning.relabel import relabel
 
+        threshold = self.threshold
+        if threshold is None:  # the stated risk's default, calibrated on the loop's own tables
+            from ..reasoning.risk import loop_threshold
+
+            threshold = loop_threshold()
+
         def rerun(likelihood):
             return relabel(scene, program, likelihood, grounder=grounder, method=method, seed=seed,
-                           instruction=instruction, clarify_threshold=self.threshold)
+                           instruction=instruction, clarify_threshold=threshold)
 
         likelihood = GroundingLikelihood(grounder, scene, program, held=scene.held)
         result = rerun(likelihood)

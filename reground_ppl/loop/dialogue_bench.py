@@ -9,7 +9,7 @@ clean table (three fused frames: ≥ 0.92 on 14 of 16 pair objects of tables 0�
 makes it uncertain — and *calibrated*, as the risk's calibration scenes are — once, after the
 first perception (:func:`uncertain_pair`; the benchmark reads the truth here, as the oracle
 condition does, the loop never): the anchor of each pair object gets the belief
-``{A: p, B: 1 − p}`` over the pair's members, :math:`p \sim U(` :data:`PAIR_CONFIDENCE` :math:`)`,
+``{A: p, B: 1 − p}`` over the pair's members (its whole belief: no mass left on a third label), :math:`p \sim U(` :data:`PAIR_CONFIDENCE` :math:`)`,
 where A is the object's true category with probability :math:`p` (else the other member), seeded
 per table and object (:meth:`~reground_ppl.anchoring.system.AnchoringSystem.revise`, so later fusion
 and the loop's own revisions build on it). Among anchors given a label at probability :math:`p`, a
@@ -31,7 +31,7 @@ parser's tests (tests/test_dialogue.py).
 A rollout (:func:`rollout`) is judged on the simulator's final poses
 (:func:`~.tasks.satisfied`): ``success`` (the meant object held, nothing else lifted or knocked),
 ``answers`` (replies used), ``wrong_action`` (the arm was sent to pick an object other than the
-meant one, whether the grasp succeeded or not).
+meant one, whether the grasp succeeded or not), ``stage`` (:func:`stage`: where a failure began).
 """
 
 from __future__ import annotations
@@ -44,7 +44,7 @@ import numpy as np
 from .tasks import CONFUSABLE, Task, graspable, satisfied, scatter
 
 __all__ = ["UNCERTAIN", "PAIR_CONFIDENCE", "PHRASES", "Person", "pair_objects", "uncertain_pair", "pair_table",
-           "rollout", "summarise"]
+           "rollout", "summarise", "stage", "STAGES"]
 
 UNCERTAIN = (0.2, 0.8)  # perception's probability of the named noun on both fitting anchors
 PAIR_CONFIDENCE = (0.2, 0.8)  # perception's probability of the top label on each pair object's anchor
@@ -136,7 +136,11 @@ def uncertain_pair(loop, objects: list, table_seed: int) -> None:
         p = float(rng.uniform(*PAIR_CONFIDENCE))
         other = pair[1 - k]
         top, second = (obj.category, other) if rng.random() < p else (other, obj.category)
-        loop.anchoring.revise(match[obj.id], {top: p, second: 1.0 - p})
+        # the whole belief, not only the pair's share of it: perception's mass on a third label
+        # (a ball seen as an apple) would otherwise stay and uncalibrate the pair
+        belief = {c: 0.0 for c in loop.anchoring.categories}
+        belief.update({top: p, second: 1.0 - p})
+        loop.anchoring.revise(match[obj.id], belief)
 
 
 def pair_table(table_seed: int, frames: int = 3):
@@ -183,20 +187,41 @@ def rollout(table_seed: int, max_answers: int = 2, frames: int = 3, threshold=No
         poses = {i: loop.world.pose4(i) for i in loop.world.objects}
         picked = [a["anchor"] for a in report.actions if a["action"] == "pick"]  # commanded, done or not
         ok = satisfied(task, poses)
+        wrong = bool(picked and picked[0] != person.meant_anchor)
+        grasped = any(a["action"] == "pick" and a["executed"] for a in report.actions)
         return {"table_seed": table_seed, "instruction": task.instructions[0], "meant": person.meant_anchor,
                 "questions": questions, "answers": answers, "replies": replies, "success": ok,
                 "asked_unanswered": report.clarification is not None,
                 "outcome": (report.relabel or {}).get("outcome"),
-                "wrong_action": bool(picked and picked[0] != person.meant_anchor),
-                "acted": bool(picked), "grasped": any(a["action"] == "pick" and a["executed"] for a in report.actions), "seconds": round(time.perf_counter() - start, 2),
+                "wrong_action": wrong, "acted": bool(picked), "grasped": grasped,
+                "stage": stage(ok, wrong, answers, bool(picked), grasped),
+                "seconds": round(time.perf_counter() - start, 2),
                 # the first decision, to read what another threshold would have done: its share and the
                 # referent the step would act on without asking (the grounding under the MAP labels)
                 "first_share": first.get("referent_probability"), "first_outcome": first.get("outcome"),
                 "first_target": first_target}
 
 
+STAGES = ("wrong referent, not asked", "wrong referent after an answer", "not settled", "grasp failed",
+          "disturbed")
+
+
+def stage(success: bool, wrong: bool, answers: int, acted: bool, grasped: bool) -> str | None:
+    """The first stage that went wrong (:data:`STAGES`), ``None`` on success: the decision (the arm
+    sent to another object, with or without an answer), the dialogue (still asking, or "cannot
+    tell", after the replies), the grasp of the meant object, or something else moved."""
+    if success:
+        return None
+    if wrong:
+        return STAGES[1] if answers else STAGES[0]
+    if not acted:
+        return STAGES[2]
+    return STAGES[3] if not grasped else STAGES[4]
+
+
 def summarise(rows: list[dict]) -> dict:
-    """Success (all, with at most one answer), wrong actions, questions and answers over the rows."""
+    """Success (all, with at most one answer), wrong actions, questions and answers over the rows,
+    failures by stage."""
     n = len(rows)
     if not n:
         return {"tables": 0}
@@ -205,5 +230,7 @@ def summarise(rows: list[dict]) -> dict:
             "success_at_most_one_answer": len(ok1) / n,
             "wrong_actions": sum(r["wrong_action"] for r in rows), "wrong_action_rate": sum(r["wrong_action"] for r in rows) / n,
             "asked": sum(r["questions"] > 0 for r in rows) / n,
+            "questions_mean": sum(r["questions"] for r in rows) / n,
             "answers_mean": sum(r["answers"] for r in rows) / n,
+            "failed_by_stage": {s: sum(r.get("stage") == s for r in rows) for s in STAGES},
             "seconds_per_table": sum(r["seconds"] for r in rows) / n}

@@ -296,6 +296,9 @@ class ClosedLoop:
 
         start = time.perf_counter()
         program = parse_instruction(instruction)
+        # a new instruction replaces a question still pending (a reply now is refused, not read as
+        # an answer about the last instruction's options); a parse fault above leaves it pending
+        self.asking.drop()
         report = StepReport(instruction, program.layout())
         cannot = _cannot_yet(program)
         if cannot is not None:  # parsed, but past what the grounder executes: say so, move nothing
@@ -306,7 +309,6 @@ class ClosedLoop:
         if self.mode == "perception_only":
             from ..grounding.ground import ground
 
-            self.asking.drop()
             report.grounding = grounding = ground(self.grounder, scene, program, held=scene.held,
                                                   instruction=instruction)
             if not grounding.get("grounded"):

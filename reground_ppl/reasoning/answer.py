@@ -251,14 +251,15 @@ def decide(scene: Scene, program: Program, post: Posterior, likelihood: Any = No
        instruction, the posterior only redistributes the floor, and nothing is revised.
     3. **The uniqueness of "the"** — the MAP relabels an anchor *away* from a noun the instruction
        names although perception gave that noun at least :data:`KEEP_PRIOR`: that relabel serves
-       only to make "the N" unique, so it is withheld and the person is asked which one is meant.
+       only to make "the N" unique, so it is withheld and the person is asked which one is meant
+       (once a reply has said which one, nothing is withheld for that noun).
     4. **Clarification** — per expression, the posterior share of each anchor being its referent
        (:func:`referent_shares`); when the largest is below ``threshold``, the anchors with a share
        of at least ``min_share`` that do not contradict a said adjective are offered (one of them
        alone as a yes/no question).
 
     ``threshold``: a share, or a stated risk's :class:`~.risk.RiskRule` (its share for the scene's
-    class); default the rule calibrated for the default risk (:func:`~.risk.default_threshold`;
+    class; after a reply, the clear class's); default the rule calibrated for the default risk (:func:`~.risk.default_threshold`;
     ``reground relabel --risk EPS``), which replaced the fixed :data:`CLARIFY_THRESHOLD`.
 
     Without a likelihood that exposes referents (a rule-based one), 2–4 fall back to the label
@@ -268,7 +269,10 @@ def decide(scene: Scene, program: Program, post: Posterior, likelihood: Any = No
 
         threshold = default_threshold()
     if hasattr(threshold, "for_scene"):  # a stated risk's rule: the share calibrated for this class of scene
-        threshold = threshold.for_scene(scene, program)
+        # once the person has said which one is meant the step goes on as if the instruction had
+        # been clear: the clear class's share (the contested one is calibrated on unanswered steps)
+        answered_now = bool(getattr(likelihood, "answered", ()))
+        threshold = threshold.for_class("clear") if answered_now else threshold.for_scene(scene, program)
     if _nothing_held(scene, program):
         return Decision("nothing held", reason="nothing is held: 'it' names no object",
                         kept=tuple(a.id for a in scene.anchors))
@@ -290,17 +294,20 @@ def decide(scene: Scene, program: Program, post: Posterior, likelihood: Any = No
         return Decision("no referent", reason=f"no object fits {what} under any labelling (p = {map_lik:.3g})",
                         kept=tuple(ids), referents=refs, map_likelihood=map_lik)
     nouns = program_nouns(program)
+    # expressions a reply spoke about (reasoning/dialogue.py): the person said which one is meant,
+    # so "the N" need not be made unique — relabelling the other anchor away from the noun is what
+    # the answer implies, not withheld (pinning it would hide the answer from the referent shares) —
+    # and one option left is asked as a yes/no question
+    answered = getattr(likelihood, "answered", frozenset())
+    said = {likelihood.refs[k].noun for k in answered if k < len(likelihood.refs)}
     fixed = {}
     for j, a in enumerate(scene.anchors):
         before, after = a.top_label, cands.labels[j][int(post.map_index[j])]
-        if before != after and before in nouns and before in cands.labels[j] \
+        if before != after and before in nouns and before not in said and before in cands.labels[j] \
                 and a.labels.get(before, 0.0) >= KEEP_PRIOR:
             fixed[j] = cands.labels[j].index(before)
     refs = referent_shares(likelihood, post, program, seed, fixed)
     kept = tuple(ids[j] for j in fixed)
-    # expressions a reply spoke about (reasoning/dialogue.py): the person said which one is meant,
-    # so "the N" need not be made unique, and one option left is asked as a yes/no question
-    answered = getattr(likelihood, "answered", frozenset())
     for k, (ref, shares) in enumerate(zip(likelihood.refs, refs)):
         top = max(shares.values(), default=0.0)
         unique = k not in answered and fixed and ref.noun in {scene.anchors[j].top_label for j in fixed}

@@ -32,8 +32,10 @@ factor on labellings,
 and the posterior after the answer is the same inference as before it with this factor
 (:class:`AnsweredLikelihood` wraps the grounding likelihood; every reply so far is a factor). The
 referent shares after the answer are then :math:`\sum_c p(c \mid g, y, i)\, \pi_{r,c}(a)`; the
-decision rule is the one the instruction had (the stated risk or the fixed share), so the step
-proceeds as if the instruction had been clear, or asks again — with one option left a yes/no
+decision rule is the one the instruction had (the stated risk or the fixed share) — a stated
+risk's share for a *clear* scene, the person having said which one is meant (the contested share
+is calibrated on steps nobody answered) — so the step proceeds as if the instruction had been
+clear, or asks again — with one option left a yes/no
 question — at most :data:`MAX_QUESTIONS` questions in all, or says it cannot tell. Labels follow
 from the same posterior: an answer that picks the anchor whose top label is another category
 relabels it (the belief state keeps what the answer implied, :func:`~.answer.revise`).

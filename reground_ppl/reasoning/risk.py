@@ -42,9 +42,20 @@ price is that above the default risk the rule asks as the fixed share did.
 The calibration file (``models/risk.json``, checksum ``models/risk.sha256``, card ``models/risk.md``)
 holds :math:`n`, the :math:`w_j`, the calibration and test seeds of the independent evaluation
 generator (:mod:`.evalscenes`) and the coverage check on the test seeds; ``reground calibrate``
-rebuilds it (:func:`calibrate`). The guarantee is marginal over that generator's scenes; tables of
-another distribution (the closed loop's perceived ones) are measured, not guaranteed
-(docs/benchmarks/dialogue.md).
+rebuilds it (:func:`calibrate`). The guarantee is marginal over that generator's scenes.
+
+**The closed loop** has its own calibration (``models/risk_loop.json``, :func:`loop_calibration`,
+``reground calibrate --loop``; :mod:`reground_ppl.loop.calibration`): its contested class is
+calibrated on the loop's own perceived tables where two objects fit the named noun (seeds apart
+from the dialogue benchmark's), where a threshold calibrated on the generator's contested scenes
+acts wrongly more often than the risk stated; its clear class is the generator's. ``reground
+run``, :class:`~reground_ppl.loop.loop.ClosedLoop` and ``reground bench dialogue`` use it
+(:func:`loop_threshold`); ``reground relabel`` uses ``models/risk.json``. Each file's default risk
+is the smallest of :data:`EPS_GRID` whose thresholds do not exceed the fixed share (so by default
+each acts and asks as the fixed share did, now with a stated bound).
+
+After a reply the step is decided with the clear class's share: the person has said which one is
+meant (:func:`~.answer.decide`).
 """
 
 from __future__ import annotations
@@ -61,13 +72,15 @@ from ..errors import InferenceError, WeightsError
 
 __all__ = ["EPS_MAX", "FIXED_SHARE", "CONTESTED", "CLASSES", "scene_class", "RiskRule", "RiskCalibration",
            "load_calibration", "default_eps", "default_threshold", "threshold_for", "case_row", "calibration_rows",
-           "curve", "calibrate", "document", "FLOOR", "EPS_GRID"]
+           "curve", "calibrate", "document", "FLOOR", "EPS_GRID", "decision_row", "LOOP_FILE", "loop_calibration",
+           "loop_threshold", "loop_document"]
 
 EPS_MAX = 0.5  # a stated risk above one wrong action in two is no risk a person states
 FIXED_SHARE = 2 / 3  # the hand-set rule this replaces (answer.CLARIFY_THRESHOLD), for comparison
 CONTESTED = (0.2, 0.8)  # perception's probability of a named noun on each of two anchors: contested
 CLASSES = ("clear", "contested")
 FLOOR = FIXED_SHARE  # the stated risk never acts where the fixed share would ask (module docstring)
+LOOP_FILE = "risk_loop.json"  # the closed loop's calibration (module docstring, "The closed loop")
 
 
 def scene_class(scene, program) -> str:
@@ -158,10 +171,21 @@ def threshold_for(eps: float, calibration: RiskCalibration | None = None) -> Ris
     return (calibration or load_calibration()).rule(eps)
 
 
-def _path() -> Path:
+def _path(name: str = "risk.json") -> Path:
     from ..resources import models_dir
 
-    return models_dir() / "risk.json"
+    return models_dir() / name
+
+
+def loop_calibration() -> RiskCalibration:
+    """The closed loop's calibration (``models/risk_loop.json``, module docstring), verified."""
+    return load_calibration(str(_path(LOOP_FILE)))
+
+
+def loop_threshold(eps: float | None = None) -> RiskRule:
+    """The closed loop's act/ask rule for ``eps`` (default: its calibration's default risk)."""
+    cal = loop_calibration()
+    return cal.rule(cal.default_eps if eps is None else eps)
 
 
 @lru_cache(maxsize=4)
@@ -204,16 +228,16 @@ def _true_referent(case, noun: str) -> str | None:
     return fits[0] if fits else None
 
 
-def case_row(grounder, case, seed: int = 0) -> dict:
-    """One :class:`~.evalscenes.EvalCase` through :func:`~.relabel.relabel` at threshold 0 (so the
-    answer acts wherever it may): its top share ``s``, whether it ``acts`` at all (an answer with
+def decision_row(grounder, scene, instruction: str, truth: str | None, seed: int = 0) -> dict:
+    """One scene and instruction through :func:`~.relabel.relabel` at threshold 0 (so the answer
+    acts wherever it may): its class, top share ``s``, whether it ``acts`` at all (an answer with
     no referent, nothing held, or a question to keep "the N" unique does not, whatever the
-    threshold), the referent acted on and whether it is ``wrong``."""
+    threshold), the referent acted on and whether it is ``wrong`` (not ``truth``)."""
     from ..language import parse_instruction
     from .relabel import relabel
 
-    program = parse_instruction(case.instruction)
-    result = relabel(case.scene, program, grounder=grounder, seed=seed, instruction=case.instruction,
+    program = parse_instruction(instruction)
+    result = relabel(scene, program, grounder=grounder, seed=seed, instruction=instruction,
                      clarify_threshold=0.0)
     s = result.extra.get("referent_probability")
     steps = (result.grounding or {}).get("steps") or [{}]
@@ -221,12 +245,19 @@ def case_row(grounder, case, seed: int = 0) -> dict:
     acted = step.get("target") if step.get("action") == "pick" else step.get("reference")
     acts = result.clarification is None and result.extra.get("outcome") == "grounded" and acted is not None \
         and bool((result.grounding or {}).get("grounded"))
-    noun = next((r.noun for st in program.steps for r in st.refs()), "")
-    truth = _true_referent(case, noun)
-    return {"kind": case.kind, "base": case.base, "seed": case.seed, "class": scene_class(case.scene, program),
-            "s": float(s) if s is not None else 0.0,
+    return {"class": scene_class(scene, program), "s": float(s) if s is not None else 0.0,
             "acts": acts, "acted": acted, "truth": truth, "wrong": bool(acts and acted != truth),
             "forced_question": result.clarification is not None}
+
+
+def case_row(grounder, case, seed: int = 0) -> dict:
+    """One :class:`~.evalscenes.EvalCase` through :func:`decision_row` (the referent it means)."""
+    from ..language import parse_instruction
+
+    program = parse_instruction(case.instruction)
+    noun = next((r.noun for st in program.steps for r in st.refs()), "")
+    row = decision_row(grounder, case.scene, case.instruction, _true_referent(case, noun), seed)
+    return {"kind": case.kind, "base": case.base, "seed": case.seed, **row}
 
 
 def calibration_rows(grounder, kinds: Iterable[str], n_per_kind: int, seed: int, progress: bool = False) -> list[dict]:
@@ -285,6 +316,18 @@ def calibrate(grounder, n_per_kind: int = 150, calibration_seed: int = 200_000, 
             "grounder_sha256": sums.read_text(encoding="utf-8").split()[0] if sums.exists() else None}
     doc, rows = document(classes, test, meta)
     return doc, test, rows
+
+
+def loop_document(base: RiskCalibration, calibration: list[dict], test: list[dict], meta: dict) -> tuple[dict, list[dict]]:
+    """The closed loop's calibration document: the contested class calibrated on the loop's own
+    ``calibration`` rows (:func:`decision_row` of perceived tables), the clear class copied from
+    ``base`` (the generator's), the coverage check on the ``test`` rows (:func:`document`)."""
+    contested = [r for r in calibration if r["class"] == "contested"]
+    classes = {"clear": {"n": base.n["clear"], "wrong_shares": list(base.wrong_shares["clear"])},
+               "contested": {"n": len(contested),
+                             "wrong_shares": [round(r["s"], 12) for r in sorted(contested, key=lambda r: -r["s"])
+                                              if r["wrong"]]}}
+    return document(classes, test, meta)
 
 
 EPS_GRID = (0.002, 0.005, 0.01, 0.02, 0.03, 0.05, 0.075, 0.1, 0.15, 0.2, 0.3, 0.5)
