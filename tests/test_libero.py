@@ -102,7 +102,8 @@ def test_one_episode_end_to_end_by_the_environments_check():
     assert row["stage"] is None and row["steps"] <= 300 and row["success_step"] <= row["steps"]
     assert [a["action"] for a in row["actions"]] == ["pick", "place"]
     again = episode("libero_goal", 8, 0, "oracle")
-    assert {k: v for k, v in again.items() if k != "seconds"} == {k: v for k, v in row.items() if k != "seconds"}
+    timed = ("seconds", "decision_seconds")
+    assert {k: v for k, v in again.items() if k not in timed} == {k: v for k, v in row.items() if k not in timed}
 
 
 @pytest.mark.parametrize("argv,needle", [
@@ -121,3 +122,38 @@ def test_bad_requests_are_one_error_line(argv, needle, capsys):
     assert exc.value.code == 2
     out, err = capsys.readouterr()
     assert out == "" and err.startswith("error:") and needle in err and err.count("\n") == 1
+
+
+def test_waist_cut_splits_a_bowl_resting_in_a_ramekin_not_a_bottle():
+    """An outline that narrows to a third and widens again (a bowl's foot in a ramekin of its
+    colour) is cut at the waist; a bottle's neck (narrow above, wide below) and a plain box are not."""
+    from reground_ppl.perception.stacked import waist_cuts
+
+    def shape(widths):
+        img = np.full((len(widths), 40), -1, dtype=np.int32)
+        for r, w in enumerate(widths):
+            img[r, 20 - w // 2: 20 - w // 2 + w] = 0
+        return img
+
+    bowl_on_ramekin = shape([30] * 8 + [20, 8, 4, 20] + [24] * 8)
+    labels, n = waist_cuts(bowl_on_ramekin, 1)
+    assert n == 2 and (labels[:10] == 0).sum() == (bowl_on_ramekin[:10] == 0).sum() and (labels[11:] == 1).any()
+    assert set(np.unique(labels[11:])) <= {-1, 1}
+    for widths in ([6] * 6 + [10, 16] + [22] * 12, [20] * 20):  # a bottle, a box
+        labels, n = waist_cuts(shape(widths), 1)
+        assert n == 1 and (labels == shape(widths)).all()
+
+
+def test_transits_rise_over_what_stands_ahead_not_behind():
+    """The pass height: the hand's underside clears what stands within its reach of the path, the
+    held object what stands under its own path; what the motion leaves behind does not count."""
+    from reground_ppl.action.libero import CLEARANCE, HAND_BODY, pass_height
+
+    assert pass_height(None, (0, 0), (0.3, 0)) == 0.0
+    cabinet = np.array([[0.15, 0.10, 0.23]])  # beside the path, within the hand's reach
+    assert pass_height(cabinet, (0, 0), (0.3, 0)) == pytest.approx(0.23 + CLEARANCE - HAND_BODY[2])
+    assert pass_height(cabinet, (0, 0), (0.3, 0), hang=0.05, radius=0.04) == pytest.approx(0.23 + CLEARANCE - HAND_BODY[2])
+    bottle = np.array([[0.15, 0.0, 0.16]])  # under the held object's path
+    assert pass_height(bottle, (0, 0), (0.3, 0), hang=0.05, radius=0.04) == pytest.approx(0.16 + CLEARANCE + 0.05)
+    behind = np.array([[-0.05, 0.0, 0.3]])
+    assert pass_height(behind, (0, 0), (0.3, 0), hang=0.05, radius=0.04) == 0.0

@@ -16,13 +16,30 @@ yaw sets the fingers' closing axis.
 
 Grasps (from the anchor's position, its label and its percept's footprint extent):
 
-* **rim** for open vessels (bowl, ramekin, mug, basket, pot): the fingers straddle the wall at the
-  rim point nearest the robot, closing radially, 2 cm below the rim;
-* **top** for everything else: the fingers straddle the object's centre across its narrow side,
-  ``min(2.5 cm, h/2)`` below its top.
+* **rim** for open vessels (bowl, ramekin, mug, basket, pot): the fingers straddle the wall at a
+  rim point, closing radially, 2 cm below the rim;
+* **top** for everything else: the fingers straddle the object's centre across its narrow side
+  (or its long side, where that fits between them), ``min(2.5 cm, h/2)`` below its top;
+
+of the candidates, the first whose fingers and hand come down clear of what stands around
+(:func:`plan_grasp`, :func:`grasp_clearance`).
 
 A place lowers the held object's bottom to 1 cm above the target's top (``on``: the reference
-anchor's top; else the table) and opens. Success is not the arm's to say: the benchmark asks the
+anchor's top; else the table) and opens.
+
+**Transits** (to above a grasp, above a place, to the park) keep clear of what stands on the table,
+as the arm's last look saw it (its RGB-D points, the picked object's own left out): the hand rises
+first when anything within the hand's reach of the straight path (:data:`HAND_REACH` either side:
+the Panda's hand is 20 cm across its fingers) stands higher than the hand would pass,
+
+.. math:: z_{pass} = \max\Big(\max_{d(q,\,\text{path}) < r} q_z + c - u,\;
+          \max_{d(q,\,\text{path} + o) < r_o + c} q_z + c + b\Big),
+
+with ``c`` the clearance, ``u`` the hand's underside above its point, ``b`` how far the held
+object hangs below the hand, ``o`` its centre's offset from the hand and ``r_o`` its radius (the
+object must clear what is under its own path, the hand what is beside it).
+
+Success is not the arm's to say: the benchmark asks the
 environment's goal check.
 """
 
@@ -32,22 +49,31 @@ import math
 from dataclasses import dataclass
 from typing import Sequence
 
+import cv2
 import numpy as np
 
 from ..anchoring.scene import Anchor
 from ..frame import Workspace
 from ..perception.attributes import geometry
-from ..perception.libero import LIBERO_WORKSPACE
+from ..perception.libero import BASE_X, LIBERO_WORKSPACE
 from ..perception.stacked import segment_stacked
 from .robot import ActionResult
 
-__all__ = ["LiberoArm", "GraspPlan", "plan_grasp", "RIM_LABELS", "PARK"]
+__all__ = ["LiberoArm", "GraspPlan", "plan_grasp", "pass_height", "body_obstacle", "grasp_clearance", "RIM_LABELS", "HAND_BODY", "PARK", "HAND_REACH", "CLEARANCE", "APPROACH"]
 
 RIM_LABELS = frozenset({"bowl", "ramekin", "mug", "cup", "basket", "pot", "pan", "mixing_bowl"})
 PARK = (0.62, 0.0, 0.42)  # table frame: above the workspace's far half, above z = 0.3 (not perceived)
 POS_SCALE, ROT_SCALE = 0.05, 0.5  # OSC's output limits for ±1
-CARRY_SPEED = 0.3  # the held object's moves: at most 1.5 cm a step (30 cm/s)
+APPROACH = 0.08  # the hand comes down onto a grasp or a place from this high above it, and lifts as high (m)
+CARRY_SPEED = 0.5  # the held object's lift and descents: at most 2.5 cm a step (50 cm/s)
+INTEGRAL_GAIN = 0.2  # the servo's integral term, per step (its proportional gain is 1)
+TRANSIT_SPEED = 0.7  # the held object's moves between them: at most 3.5 cm a step
 FINGER_OPEN = 0.039  # finger joint when open (m); the two fingers together span twice that
+# the Panda hand's body around its site (m): half length along the fingers' axis, half width across,
+# its underside's height above the site (the fingers alone reach below)
+HAND_BODY = (0.11, 0.04, 0.031)
+HAND_REACH = 0.12  # how far the hand's body reaches either side of its path (m)
+CLEARANCE = 0.03  # what a transit keeps above what stands beside and under it (m)
 
 
 @dataclass(frozen=True)
@@ -62,33 +88,123 @@ class GraspPlan:
     bottom_below: float  # how far the object's bottom is below the grasp point
 
 
-def plan_grasp(anchor: Anchor, points: np.ndarray | None = None) -> GraspPlan:
+def plan_grasp(anchor: Anchor, points: np.ndarray | None = None, cloud: np.ndarray | None = None) -> GraspPlan:
     """The grasp for ``anchor`` (module docstring). ``points``: its percept's ``(N, 3)`` points
     (table ``x, y``, height above the table), when the arm's look found them: the top, the rim's
-    radius and the narrow axis come from them; without them a 6 cm object of the anchor's height."""
+    radius and the narrow axis come from them; without them a 6 cm object of the anchor's height.
+    ``cloud``: the rest of the look's points; of the candidate grasps (a rim's four sides, the
+    side facing the table's middle line first; a top grasp across the narrow side, or across the
+    long one where it fits the open fingers) the first whose fingers and hand come down clear of
+    them (:func:`grasp_clearance`) within 5 mm of the clearest."""
     c = np.asarray(anchor.position, dtype=float)
     have = points is not None and len(points) > 10
     top = float(np.percentile(points[:, 2], 98)) if have else max(2.0 * c[2], 0.02)
+    # its bottom: its lowest points (an object standing on a box or the cabinet is not on the table)
+    bottom = max(float(np.percentile(points[:, 2], 1)), 0.0) if have else 0.0
     xy = points[:, :2] if have else None
+    plans = []
     if anchor.top_label in RIM_LABELS:
         radius = 0.03
         if have:  # half the width across the view (the far side's depth is hidden, not its width)
             lo, hi = np.percentile(xy[:, 1], [2, 98])
             radius = 0.5 * float(hi - lo)
         radius = max(radius - 0.006, 0.01)  # the wall's middle, a little inside the outline
-        # the rim point on the side facing the table's middle line (y = 0), fingers closing along
-        # y (radially there): the yaw the hand starts with
+        z = max(top - 0.02, 0.01)
+        # the fingers close radially at the rim point: first the side facing the table's middle line
+        # (y = 0, the yaw the hand starts with), then the robot's side, the other side, the far side
         side = -1.0 if c[1] > 0 else 1.0
-        point = (c[0], c[1] + side * radius, max(top - 0.02, 0.01))
-        return GraspPlan("rim", point, -0.5 * math.pi, (0.0, -side * radius, c[2] - point[2]), top, point[2])
-    closing = -0.5 * math.pi
-    if have:
-        P = xy - xy.mean(0)
-        _, V = np.linalg.eigh(P.T @ P)
-        closing = math.atan2(V[1, 0], V[0, 0])  # the minor axis: fingers close across the narrow side
-        closing = (closing + math.pi) % math.pi - math.pi  # in [−π, 0): a gripper is symmetric under π
-    z = max(top - min(0.025, 0.5 * top), 0.01)
-    return GraspPlan("top", (c[0], c[1], z), closing, (0.0, 0.0, c[2] - z), top, z)
+        for u in ((0.0, side), (1.0, 0.0), (0.0, -side), (-1.0, 0.0)):
+            point = (c[0] + u[0] * radius, c[1] + u[1] * radius, z)
+            plans.append(GraspPlan("rim", point, math.atan2(u[1], u[0]), (-u[0] * radius, -u[1] * radius, c[2] - z),
+                                   top - bottom, z - bottom))
+    else:
+        closings, z = [-0.5 * math.pi], max(top - min(0.025, 0.5 * top), 0.01)
+        if have:
+            P = xy - xy.mean(0)
+            _, V = np.linalg.eigh(P.T @ P)
+            minor = math.atan2(V[1, 0], V[0, 0])  # the minor axis: fingers close across the narrow side
+            closings = [minor]
+            lo, hi = np.percentile(P @ V[:, 1], [2, 98])
+            if hi - lo < 2 * FINGER_OPEN - 0.01:  # the long side fits between the open fingers too
+                closings.append(minor + 0.5 * math.pi)
+        for closing in closings:
+            closing = (closing + math.pi) % math.pi - math.pi  # in [−π, 0): a gripper is symmetric under π
+            plans.append(GraspPlan("top", (c[0], c[1], z), closing, (0.0, 0.0, c[2] - z), top - bottom, z - bottom))
+    if cloud is None or len(plans) == 1:
+        return plans[0]
+    over = [grasp_clearance(cloud, p) for p in plans]
+    best = min(over)
+    return next(p for p, o in zip(plans, over) if o <= best + 0.005)
+
+
+def grasp_clearance(cloud: np.ndarray | None, plan: GraspPlan) -> float:
+    """How far what stands around ``plan``'s grasp rises into the open fingers' way (their pads
+    reach 1.2 cm below the grasp point, between :data:`FINGER_OPEN` and 6.6 cm either side of it)
+    or the hand's (:data:`HAND_BODY`) as the hand comes down; 0 when clear."""
+    if cloud is None or len(cloud) == 0:
+        return 0.0
+    d = cloud[:, :2] - np.asarray(plan.point[:2])
+    along = np.abs(d @ np.array([math.cos(plan.yaw), math.sin(plan.yaw)]))
+    across = np.abs(d @ np.array([-math.sin(plan.yaw), math.cos(plan.yaw)]))
+    z = plan.point[2]
+    over = 0.0
+    fingers = (along > FINGER_OPEN - 0.004) & (along < 0.07) & (across < 0.015)
+    if fingers.any():
+        over = max(over, float(cloud[fingers, 2].max()) - (z - 0.012))
+    body = (along < HAND_BODY[0]) & (across < HAND_BODY[1])
+    if body.any():
+        over = max(over, float(cloud[body, 2].max()) - (z + HAND_BODY[2] - 0.005))
+    return max(over, 0.0)
+
+
+def _segment_distance(xy: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Distances of points ``(N, 2)`` to the segment ``a``–``b``; ``inf`` for those behind ``a``
+    (what the motion leaves behind it stood beside the hand and the object before they moved)."""
+    ab = b - a
+    t = ((xy - a) @ ab) / max(float(ab @ ab), 1e-9)
+    d = np.linalg.norm(xy - (a + np.clip(t, 0.0, 1.0)[:, None] * ab), axis=1)
+    return np.where(t > 0.0, d, np.inf)
+
+
+def pass_height(cloud: np.ndarray | None, start, end, hang: float = 0.0, offset=(0.0, 0.0), radius: float = 0.0,
+                reach: float = HAND_REACH, clearance: float = CLEARANCE) -> float:
+    """The lowest height the hand may pass at from ``start`` to ``end`` (table ``x, y``) over the
+    points ``cloud`` ``(N, 3)`` (module docstring, "Transits"): its body (its underside
+    :data:`HAND_BODY` above the hand's point) clear of what stands within ``reach`` of its path,
+    the held object (centred ``offset`` from the hand, ``radius`` across, hanging ``hang`` below
+    it) clear of what stands under its own path; 0 when nothing is near."""
+    if cloud is None or len(cloud) == 0:
+        return 0.0
+    a, b = np.asarray(start, dtype=float)[:2], np.asarray(end, dtype=float)[:2]
+    xy, z = cloud[:, :2], cloud[:, 2]
+    need = 0.0
+    near = _segment_distance(xy, a, b) < reach
+    if near.any():
+        need = float(z[near].max()) + clearance - HAND_BODY[2]
+    if hang > 0.0:
+        off = np.asarray(offset, dtype=float)[:2]
+        under = _segment_distance(xy, a + off, b + off) < radius + clearance
+        if under.any():
+            need = max(need, float(z[under].max()) + clearance + hang)
+    return max(need, 0.0)
+
+
+def body_obstacle(cloud: np.ndarray | None, xy, yaw: float) -> float:
+    """The highest point under the hand's body (:data:`HAND_BODY`) with the hand at ``xy`` and its
+    fingers closing along ``yaw`` (table frame); 0 when nothing is there."""
+    if cloud is None or len(cloud) == 0:
+        return 0.0
+    d = cloud[:, :2] - np.asarray(xy, dtype=float)[:2]
+    along = d @ np.array([math.cos(yaw), math.sin(yaw)])
+    across = d @ np.array([-math.sin(yaw), math.cos(yaw)])
+    under = (np.abs(along) < HAND_BODY[0]) & (np.abs(across) < HAND_BODY[1])
+    return float(cloud[under, 2].max()) if under.any() else 0.0
+
+
+def _azimuth(p) -> float:
+    """A table-frame point's bearing about the robot's base (world frame: the table frame turned a
+    half turn, the base at ``x =`` :data:`~reground_ppl.perception.libero.BASE_X`)."""
+    return math.atan2(-float(p[1]), BASE_X - float(p[0]))
 
 
 def _axis_angle(R: np.ndarray) -> np.ndarray:
@@ -126,6 +242,7 @@ class LiberoArm:
         self.workspace = workspace
         self.looks = 0
         self._grasp: GraspPlan | None = None
+        self._cloud: np.ndarray | None = None  # the last look's points on the table (transits keep clear)
         self.moves: list[tuple] = []  # (target, steps, final error) of each servo: the episode's record
 
     # --- proprioception -------------------------------------------------------------------------
@@ -187,14 +304,49 @@ class LiberoArm:
         fresh RGB-D frame of the world's camera (as the pybullet arm looks before it grasps)."""
         frame = self.world.render()
         self.looks += 1
-        percepts, _, _ = segment_stacked(frame.rgb, frame.depth, frame.camera, self.workspace, seed=self.looks)
-        best, dist = None, limit
+        percepts, height, _ = segment_stacked(frame.rgb, frame.depth, frame.camera, self.workspace, seed=self.looks)
+        best, dist, mask = None, limit, None
         for pc in percepts:
             c = geometry(pc.points).position
             d = math.hypot(c[0] - anchor.position[0], c[1] - anchor.position[1])
             if d < dist:
-                best, dist = pc.points, d
+                best, dist, mask = pc.points, d, pc.mask
+        self._cloud = self._scene_points(frame, height, mask)
         return best
+
+    def _scene_points(self, frame, height: np.ndarray, skip: np.ndarray | None) -> np.ndarray:
+        """The frame's points on the table (``x, y`` and height above it), every 2nd pixel, the
+        ``skip`` pixels (the object about to be picked) left out."""
+        pts = frame.camera.backproject(frame.depth.astype(np.float64))
+        ws = self.workspace
+        keep = (height > 0.005) & (pts[..., 0] >= ws.x[0]) & (pts[..., 0] <= ws.x[1]) & \
+            (pts[..., 1] >= ws.y[0]) & (pts[..., 1] <= ws.y[1]) & (height < ws.z[1])
+        if skip is not None:
+            keep &= ~cv2.dilate(skip.astype(np.uint8), np.ones((5, 5), np.uint8)).astype(bool)
+        keep[1::2, :] = False
+        keep[:, 1::2] = False
+        out = pts[keep]
+        out[:, 2] = height[keep]
+        return out
+
+    def _transit(self, target, yaw: float, hang: float = 0.0, offset=(0.0, 0.0), radius: float = 0.0,
+                 **servo) -> bool:
+        """Servo to ``target`` (as :meth:`_go`), over what stands near the straight path: up to the
+        pass height first where it is higher than the hand and the target (module docstring)."""
+        target = np.asarray(target, dtype=float)
+        p, _ = self.hand()
+        z = pass_height(self._cloud, p, target, hang, offset, radius)
+        if z > min(p[2], target[2]) + 0.005:
+            z = max(z, target[2])
+            if z > p[2] + 0.005:  # up where the hand stands
+                servo_up = dict(servo, tol=max(servo.get("tol", 0.01), 0.03))
+                if not self._go((p[0], p[1], z), yaw, **servo_up):
+                    return False
+            if z > target[2] + 0.005:  # across at that height, then down
+                servo_over = dict(servo, tol=max(servo.get("tol", 0.01), 0.03))
+                if not self._go((target[0], target[1], z), yaw, **servo_over):
+                    return False
+        return self._go(target, yaw, **servo)
 
     def _go(self, target, yaw: float, tol: float = 0.01, allowance: int = 40, gain: float = 1.0,
             gripper: float | None = None, speed: float = 1.0, stall: float = 0.0) -> bool:
@@ -202,10 +354,18 @@ class LiberoArm:
         frame); True when reached."""
         target = np.asarray(target, dtype=float)
         # the fingers close along the hand's x; the table frame is the world turned half a turn, which
-        # the gripper's symmetry under a half turn absorbs: the closest of the two yaws to the hand's
-        _, R0 = self.hand()
+        # the gripper's symmetry under a half turn absorbs: of the yaws equal to ``yaw`` under a half
+        # turn, the nearest to the hand's that the wrist's last joint reaches: that joint turns the
+        # hand about its downward axis and the base joint about the world's z, so the hand's yaw
+        # is the base's angle minus the wrist's (plus a constant), and the base turns toward the target
+        p0, R0 = self.hand()
         now = math.atan2(R0[1, 0], R0[0, 0])
-        theta = yaw + math.pi * round((now - yaw) / math.pi)
+        q7 = float(self.world.env.sim.data.qpos[self._robot._ref_joint_pos_indexes[-1]])
+        lo, hi = self.world.env.sim.model._model.jnt_range[self._robot._ref_joint_indexes[-1]]
+        turn = _azimuth(target) - _azimuth(p0)  # the base joint's turn, about the robot's base
+        base = yaw + math.pi * round((now - yaw) / math.pi)
+        options = sorted((base + k * math.pi for k in (-1, 0, 1)), key=lambda t: abs(t - now))
+        theta = next((t for t in options if lo + 0.2 < q7 + turn - (t - now) < hi - 0.2), options[0])
         R_goal = _down(theta)
         g = self.world.gripper if gripper is None else gripper
         trail: list[np.ndarray] = []
@@ -217,6 +377,7 @@ class LiberoArm:
                                round(float(np.linalg.norm(target - self.hand()[0])), 4)))
 
     def _servo(self, target, R_goal, g, tol, allowance, gain, speed, stall, trail) -> bool:
+        integral = np.zeros(3)
         for _ in range(allowance):
             if self.steps_left <= 0:
                 return False
@@ -227,9 +388,13 @@ class LiberoArm:
             trail.append(p)
             if stall and len(trail) > 3 and np.linalg.norm(trail[-1] - trail[-4]) < 0.002:
                 return np.linalg.norm(err) < stall  # stopped by contact (a descent onto a support)
+            if len(trail) > 6 and np.linalg.norm(err) < 2 * tol and np.linalg.norm(trail[-1] - trail[-6]) < 0.003:
+                return True  # settled near enough: the rest of the allowance would buy millimetres
             d_world = np.array([-err[0], -err[1], err[2]])  # table → world directions
+            if np.linalg.norm(err) < 0.04:  # the integral takes out the controller's offset (a held weight, a far reach)
+                integral += d_world
             a = np.zeros(7)
-            v = gain * d_world / POS_SCALE
+            v = (gain * d_world + INTEGRAL_GAIN * integral) / POS_SCALE
             n = np.linalg.norm(v)
             a[:3] = v * (speed / n) if n > speed else v  # along the line, at most ``speed`` × 5 cm a step
             a[3:6] = np.clip(_axis_angle(R_goal @ R.T) / ROT_SCALE, -1.0, 1.0)
@@ -251,21 +416,21 @@ class LiberoArm:
 
     # --- the interface -----------------------------------------------------------------------------
     def pick(self, anchor: Anchor, others: Sequence[Anchor] = (), *, points: np.ndarray | None = None) -> ActionResult:
-        """Grasp ``anchor``'s object (module docstring) and lift it 12 cm."""
+        """Grasp ``anchor``'s object (module docstring) and lift it :data:`APPROACH` (8 cm)."""
         s0 = self.world.steps
         if points is None:
             points = self.look(anchor)
-        plan = plan_grasp(anchor, points)
+        plan = plan_grasp(anchor, points, self._cloud)
         x, y, z = plan.point
-        above = (x, y, z + 0.12)
-        ok = self._go(above, plan.yaw, tol=0.015, allowance=60, gripper=-1.0)
-        ok = ok and self._go((x, y, z), plan.yaw, tol=0.008, allowance=30, gain=0.6, gripper=-1.0, stall=0.015)
+        above = (x, y, z + APPROACH)
+        ok = self._transit(above, plan.yaw, tol=0.015, allowance=60, gripper=-1.0)
+        ok = ok and self._go((x, y, z), plan.yaw, tol=0.008, allowance=30, gain=0.8, gripper=-1.0, stall=0.015)
         if not ok:
             return self._result("pick", False, "unreachable" if self.steps_left > 0 else "step limit", s0,
                                 {"grasp": plan.kind})
         self._gripper(1.0, 10)
         self._grasp = plan
-        self._go((x, y, z + 0.12), plan.yaw, tol=0.015, allowance=30, gripper=1.0, speed=CARRY_SPEED)
+        self._go((x, y, z + APPROACH), plan.yaw, tol=0.015, allowance=30, gripper=1.0, speed=CARRY_SPEED)
         if not self.holding:
             self._grasp = None
             return self._result("pick", False, "missed", s0, {"grasp": plan.kind, "gap": self.finger_gap()})
@@ -286,24 +451,44 @@ class LiberoArm:
             support = 2.0 * float(reference.position[2])
             if relation in ("in", "inside"):
                 support *= 0.3  # into a basket: down to near its floor
-        # the hand goes where the object's centre lands at the target, its bottom 1 cm above the support
-        hx, hy = target[0] - plan.offset[0], target[1] - plan.offset[1]
-        hz = support + 0.01 + plan.bottom_below
+        hz = support + 0.01 + plan.bottom_below  # the held object's bottom 1 cm above the support
+        yaw, offset, hz = self._place_pose(plan, target, hz)
+        # the hand goes where the object's centre lands at the target
+        hx, hy = target[0] - offset[0], target[1] - offset[1]
+        # the held object's radius about its centre: a rim-held bowl's is its rim's; a top-held object's half width
+        radius = float(np.hypot(*plan.offset[:2])) + 0.01 if plan.kind == "rim" else 0.04
         # slowly (a rim-held bowl swings about the fingers' axis), then a pause for the swing to die down
-        ok = self._go((hx, hy, max(hz, 0.0) + 0.10), plan.yaw, tol=0.015, allowance=60, gripper=1.0, speed=CARRY_SPEED)
+        ok = self._transit((hx, hy, max(hz, 0.0) + APPROACH), yaw, plan.bottom_below, offset, radius, tol=0.015,
+                           allowance=60, gripper=1.0, speed=TRANSIT_SPEED)
         self._gripper(1.0, 4)
-        ok = ok and self._go((hx, hy, hz), plan.yaw, tol=0.01, allowance=30, gain=0.6, gripper=1.0, speed=CARRY_SPEED,
+        ok = ok and self._go((hx, hy, hz), yaw, tol=0.01, allowance=30, gain=1.0, gripper=1.0, speed=CARRY_SPEED,
                              stall=0.03)
         if getattr(self, "debug", None) is not None:
             self.debug(self, (hx, hy, hz))
         self._gripper(-1.0, 8)
         self._grasp = None
-        self._go((hx, hy, hz + 0.08), plan.yaw, tol=0.02, allowance=15, gripper=-1.0)
+        self._go((hx, hy, hz + 0.08), yaw, tol=0.02, allowance=15, gripper=-1.0)
         if not ok:
             return self._result("place", False, "unreachable" if self.steps_left > 0 else "step limit", s0,
                                 {"place_position": [round(v, 4) for v in (target[0], target[1])]})
         return self._result("place", True, None, s0,
                             {"place_position": [round(float(target[0]), 4), round(float(target[1]), 4), float(support)]})
+
+    def _place_pose(self, plan: GraspPlan, target: np.ndarray, hz: float) -> tuple[float, np.ndarray, float]:
+        """The hand's yaw at the place, the held object's offset turned with it, and the hand's
+        height: of the grasp's yaw and a quarter turn either way (the wrist turns the object about
+        the hand), the one whose hand body (:data:`HAND_BODY`) has least standing under it at the
+        place; where something still stands under it, the object is let go above it."""
+        best = None
+        for turn in (0.0, 0.5 * math.pi, -0.5 * math.pi):
+            c, s = math.cos(turn), math.sin(turn)
+            off = np.array([c * plan.offset[0] - s * plan.offset[1], s * plan.offset[0] + c * plan.offset[1], plan.offset[2]])
+            yaw = plan.yaw + turn
+            over = body_obstacle(self._cloud, target[:2] - off[:2], yaw) - (hz + HAND_BODY[2])
+            if best is None or over < best[0] - 0.01:  # a turn only where it clears a centimetre more
+                best = (over, yaw, off)
+        over, yaw, off = best
+        return yaw, off, hz + max(0.0, over + CLEARANCE / 3)
 
     def park(self) -> ActionResult:
         """Move the hand above the workspace's far half and above its top (out of perception's box).
@@ -312,5 +497,5 @@ class LiberoArm:
         s0 = self.world.steps
         if self._grasp is not None:
             return self._result("park", True, None, s0, {"held": True})
-        ok = self._go(PARK, -0.5 * math.pi, tol=0.03, allowance=40)
+        ok = self._transit(PARK, -0.5 * math.pi, tol=0.03, allowance=40)
         return self._result("park", ok, None if ok else "unreachable", s0, {})

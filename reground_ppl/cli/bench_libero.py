@@ -40,7 +40,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--conditions", type=_conditions, default=["full"], metavar="C,D",
                    help="full, perception_only, oracle (default full)")
     p.add_argument("--workers", type=int, default=1, help="episodes in parallel on Ray (1: serial, no Ray)")
-    p.add_argument("--out", default=None, metavar="DIR", help="directory for rows.json and summary.json")
+    p.add_argument("--out", default=None, metavar="DIR", help="directory for rows.json, summary.json and frames/ (a PNG per failed episode)")
     p.add_argument("--json", action="store_true", help="print the summary as one JSON document")
 
 
@@ -65,7 +65,9 @@ def run(args: argparse.Namespace) -> int:
             sys.stderr.write(f"\r{done}/{total} jobs")
             sys.stderr.flush()
 
-    rows = run_libero(args.suite, args.tasks, args.episodes, args.conditions, args.workers, progress=progress)
+    frames = os.path.abspath(os.path.join(args.out, "frames")) if args.out is not None else None
+    rows = run_libero(args.suite, args.tasks, args.episodes, args.conditions, args.workers, progress=progress,
+                      frames=frames)
     summary = summarise(args.suite, rows, time.perf_counter() - start)
     summary["workers"] = args.workers
     if args.out is not None:
@@ -87,7 +89,8 @@ def run(args: argparse.Namespace) -> int:
         if c in summary:
             s = summary[c]
             fails = ", ".join(f"{k} {v}" for k, v in s["failures"].items() if v)
-            print(f"  {c:<16}{100 * s['success']:6.1f}%  {s['seconds_per_episode']:.1f} s/episode  {fails or '-'}")
+            print(f"  {c:<16}{100 * s['success']:6.1f}%  {s['seconds_per_episode']:.1f} s/episode  "
+                  f"decision {s['decision_seconds']:.2f} s  {fails or '-'}")
     for t in summary["tasks"]:
         print(f"  task {t['task']}: " + ", ".join(f"{c} {100 * v:.0f}%" for c, v in t["success"].items())
               + f"  {t['language']}")

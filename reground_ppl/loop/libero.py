@@ -111,8 +111,10 @@ def _goal(world) -> tuple[str | None, str | None, str | None]:
     return None, None, None
 
 
-def episode(suite: str, task: int, init: int, condition: str = "oracle") -> dict:
-    """One episode of ``condition`` (module docstring): its row."""
+def episode(suite: str, task: int, init: int, condition: str = "oracle", frames: str | None = None) -> dict:
+    """One episode of ``condition`` (module docstring): its row. With ``frames`` (a folder), a
+    failed episode leaves there a PNG of the agentview frame it perceived beside its last one,
+    named in the row's ``frame``."""
     from ..action.libero import LiberoArm
     from ..perception.libero import LIBERO_WORKSPACE
     from ..perception.pipeline import Perceiver
@@ -128,7 +130,9 @@ def episode(suite: str, task: int, init: int, condition: str = "oracle") -> dict
     arm.park()
     perceiver = Perceiver(model, camera=world.camera, workspace=LIBERO_WORKSPACE, segmenter=segment_stacked)
     loop = ClosedLoop(world, arm, perceiver, grounder, frames=1, seed=init)
+    t_decide = time.perf_counter()
     loop.perceive()
+    t_perceived = time.perf_counter() - t_decide
     relation, obj, ref = _goal(world)
     match = truth_matching(loop)  # simulated object → anchor (judging; the oracle's labels)
     nouns = _vocabulary_nouns()
@@ -141,10 +145,12 @@ def episode(suite: str, task: int, init: int, condition: str = "oracle") -> dict
     row = {"suite": suite, "task": int(task), "init": int(init), "condition": condition,
            "language": world.task.language, "goal": [relation, obj, ref]}
     report, stage = None, None
+    t0_decide = time.perf_counter()
     try:
         report = loop.decide(world.task.language)
     except ParseError as err:
         stage, row["error"] = "parse", str(err)
+    decision = t_perceived + time.perf_counter() - t0_decide
     if report is not None:
         loop.execute(report, perceive=False)
         stage = _stage(report, match, obj, ref)
@@ -158,8 +164,25 @@ def episode(suite: str, task: int, init: int, condition: str = "oracle") -> dict
                     for a in (report.actions if report else [])],
         "steps": int(world.steps), "success_step": world.success_step, "max_steps": int(world.task.max_steps),
         "seconds": round(time.perf_counter() - t0, 2),
+        "decision_seconds": round(decision, 3),  # perceive → parse → posterior
     })
+    if frames is not None and not success:
+        row["frame"] = _failure_frame(frames, row, loop.last_frame.rgb, world.render().rgb)
     return row
+
+
+def _failure_frame(folder: str, row: dict, first, last) -> str:
+    """The perceived frame beside the last one, as ``<suite>-t<task>-i<init>-<condition>.png`` in ``folder``."""
+    import cv2
+    import numpy as np
+
+    os.makedirs(folder, exist_ok=True)
+    name = f"{row['suite']}-t{row['task']}-i{row['init']}-{row['condition']}.png"
+    image = np.concatenate([np.asarray(first, dtype=np.uint8), np.asarray(last, dtype=np.uint8)], axis=1)
+    tmp = os.path.join(folder, f".{name}.tmp.png")
+    cv2.imwrite(tmp, np.ascontiguousarray(image[..., ::-1]))
+    os.replace(tmp, os.path.join(folder, name))
+    return name
 
 
 def _oracle(scene, truth_cat: dict[str, str]):
@@ -191,9 +214,10 @@ def _stage(report, match: dict[str, str], obj: str | None, ref: str | None) -> s
     return None
 
 
-def task_rows(suite: str, task: int, inits: Iterable[int], conditions: Iterable[str]) -> list[dict]:
+def task_rows(suite: str, task: int, inits: Iterable[int], conditions: Iterable[str],
+              frames: str | None = None) -> list[dict]:
     """Every init state × condition of one task (one environment built for them all)."""
-    return [episode(suite, task, j, c) for j in inits for c in conditions]
+    return [episode(suite, task, j, c, frames) for j in inits for c in conditions]
 
 
 def check_request(suite: str, tasks: Iterable[int] | None, episodes: int) -> tuple[list[int], int]:
@@ -214,21 +238,24 @@ def check_request(suite: str, tasks: Iterable[int] | None, episodes: int) -> tup
     return tasks, int(episodes)
 
 
-def _remote_rows(suite: str, task: int, inits: list[int], conditions: tuple[str, ...]) -> list[dict]:
-    return task_rows(suite, task, inits, conditions)
+def _remote_rows(suite: str, task: int, inits: list[int], conditions: tuple[str, ...],
+                 frames: str | None = None) -> list[dict]:
+    return task_rows(suite, task, inits, conditions, frames)
 
 
 def run_libero(suite: str, tasks: Iterable[int] | None = None, episodes: int = 50,
-               conditions: Iterable[str] = ("full",), workers: int = 1, progress=None) -> list[dict]:
+               conditions: Iterable[str] = ("full",), workers: int = 1, progress=None,
+               frames: str | None = None) -> list[dict]:
     """Every (task, init < ``episodes``) × condition of ``suite``: the rows, in order. Serial, or on
-    Ray with ``workers`` processes (one task's episodes a job; identical rows either way)."""
+    Ray with ``workers`` processes (one task's episodes a job; identical rows either way). With
+    ``frames``, each failed episode's frames as a PNG there (:func:`episode`)."""
     tasks, episodes = check_request(suite, tasks, episodes)
     conditions = check_conditions(conditions)
     jobs = [(t, list(range(episodes))) for t in tasks]
     rows: list[dict] = []
     if workers <= 1:
         for k, (t, inits) in enumerate(jobs):
-            rows.extend(task_rows(suite, t, inits, conditions))
+            rows.extend(task_rows(suite, t, inits, conditions, frames))
             if progress:
                 progress(k + 1, len(jobs))
         return rows
@@ -240,7 +267,7 @@ def run_libero(suite: str, tasks: Iterable[int] | None = None, episodes: int = 5
         # a job per task and a slice of its init states, so that W workers share a short run
         size = max(1, -(-episodes * len(tasks) // (2 * int(workers) * len(tasks))))
         pieces = [(t, inits[i:i + size]) for t, inits in jobs for i in range(0, len(inits), size)]
-        refs = [remote.remote(suite, t, part, conditions) for t, part in pieces]
+        refs = [remote.remote(suite, t, part, conditions, frames) for t, part in pieces]
         for k, ref in enumerate(refs):
             rows.extend(ray.get(ref))
             if progress:
@@ -262,6 +289,7 @@ def summarise(suite: str, rows: list[dict], wall_seconds: float | None = None) -
         out[c] = {"success": round(sum(r["success"] for r in mine) / len(mine), 4), "episodes": len(mine),
                   "failures": failures,
                   "seconds_per_episode": round(sum(r["seconds"] for r in mine) / len(mine), 2),
+                  "decision_seconds": round(sum(r.get("decision_seconds", 0.0) for r in mine) / len(mine), 3),
                   "steps_per_success": round(sum(r["success_step"] for r in mine if r["success"]) /
                                              max(1, sum(r["success"] for r in mine)), 1)}
     for t in sorted({r["task"] for r in rows}):

@@ -10,6 +10,11 @@ on a ramekin, on the stove, at a plate's rim), from one RGB-D frame and the came
 * **colour edges** — 4-neighbours whose CIE L*a*b* colours differ by more than ``ΔE_cut``
   (a black bowl at a white plate's rim, where depth is continuous).
 
+A fragment is also cut at a **waist**: an image row where the fragment is narrower than a third
+of its widest rows both above and below it, with a fifth of its pixels or more on either side (a
+bowl's foot resting in a ramekin of its colour: depth and colour run on across the contact, the
+outline narrows to the foot and widens again).
+
 Fragments that touch in the image (within three pixels, across a cut) are then joined into objects
 when they are one object seen in two parts: **not stacked**, mean colours within ``ΔE_merge``
 (lightness weighted a quarter: shading darkens one surface unevenly, a black bowl's inside reads
@@ -37,7 +42,7 @@ from ..frame import DEFAULT_WORKSPACE, Workspace
 from .camera import Camera
 from .segment import Percept, Plane, _cuts, _groups, above_table, default_min_area, percepts_of
 
-__all__ = ["segment_stacked", "colour_cuts"]
+__all__ = ["segment_stacked", "colour_cuts", "waist_cuts"]
 
 # neighbour offsets within three pixels (one direction each): fragments separated by a cut band (the
 # depth and colour cuts of a rim together, slivers too small to be fragments) still touch
@@ -54,6 +59,35 @@ def colour_cuts(lab: np.ndarray, mask: np.ndarray, threshold: float) -> np.ndarr
         cut[a] |= edge
         cut[b] |= edge
     return cut
+
+
+def waist_cuts(labels: np.ndarray, n: int, ratio: float = 1.0 / 3.0, share: float = 0.2,
+               min_pixels: int = 60) -> tuple[np.ndarray, int]:
+    """Fragments ``0..n-1`` of ``labels`` (``-1`` none) cut at a waist (module docstring): the
+    pixels below the waist row get a new label; ``(labels, n)`` after the cuts."""
+    out = labels.copy()
+    w = labels.shape[1]
+    for idx in _groups(labels + 1, n + 1)[1:]:
+        if len(idx) < min_pixels:
+            continue
+        rows = idx // w
+        r0 = int(rows.min())
+        width = np.bincount(rows - r0).astype(float)
+        if len(width) < 5:
+            continue
+        below = np.cumsum(width)  # pixels in rows up to and including r
+        above_max = np.maximum.accumulate(width)
+        below_max = np.maximum.accumulate(width[::-1])[::-1]
+        cand = [(width[r], r) for r in range(1, len(width) - 1)
+                if width[r] <= ratio * min(above_max[r - 1], below_max[r + 1])
+                and below[r - 1] >= share * len(idx) and len(idx) - below[r] >= share * len(idx)]
+        if not cand:
+            continue
+        _, r = min(cand)
+        low = idx[rows - r0 > r]
+        out.ravel()[low] = n
+        n += 1
+    return out, n
 
 
 def _colour_distance(a: np.ndarray, b: np.ndarray) -> float:
@@ -107,6 +141,8 @@ def segment_stacked(rgb: np.ndarray, depth: np.ndarray, camera: Camera, workspac
     cut = _cuts(pts, depth, mask, tau0, tau1) | colour_cuts(lab, mask, colour_cut)
     n, labels = cv2.connectedComponents((mask & ~cut).astype(np.uint8), connectivity=4)
     labels = labels.astype(np.int32) - 1
+    labels, n = waist_cuts(labels, n - 1)
+    n += 1
     groups = _groups(labels + 1, n)[1:]
     n = len(groups)
     if n == 0:
