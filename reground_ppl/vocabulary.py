@@ -1,10 +1,10 @@
 """The vocabulary: nouns, adjectives, prepositions and verbs, loaded from ``data/vocabulary.json``.
 
 That data file is the single source of truth; nothing else lists words. Its order fixes the grid's
-channels: the 102 nouns first (the 101 categories of the anchoring system and the generic
-"object"), then the 26 adjectives (``C = 128``). Nouns marked ``"grid": false`` — the 26 objects and
-fixtures LIBERO's instructions name, and the table — have no channel yet (:attr:`Vocabulary.extra_nouns`):
-the parser reads them, the grounder says it cannot ground them. Descriptors (makers, materials),
+channels: the 129 nouns first (the 101 categories of the anchoring system, the 26 objects and
+fixtures LIBERO's instructions name, the table and the generic "object"), then the 26 adjectives
+(``C = 155``). A noun marked ``"grid": false`` would have no channel (:attr:`Vocabulary.extra_nouns`,
+empty in the packaged file): the parser reads it, the grounder says it cannot ground it. Descriptors (makers, materials),
 superlatives and ordinals only reach the parser. To add a word, add an entry (or
 an alias) to the file; the parser, the grid and the synthetic data pick it up, and the grounder's
 weights (keyed by :attr:`Vocabulary.digest`) must be retrained.

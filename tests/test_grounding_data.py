@@ -185,3 +185,28 @@ def test_missing_rate_zero_is_the_test_generator_and_training_leaves_some_out():
     objs = [o for s in c for o in s.world.objects]
     share = sum(o.shape is None for o in objs) / len(objs)
     assert 0.05 < share < 0.25
+
+
+def test_tie_rate_zero_is_the_test_generator_and_training_ties_vary_the_unsaid():
+    """``tie_rate = 0`` (test worlds): an ambiguous world's second referent is an exact copy. In
+    training (``tie_rate = 1``) it keeps what the expression says and draws the rest afresh, so the
+    tie's even split spans attributes nobody said (a big and a small "yellow lemon")."""
+    a = generate_batch(6, 60, 3, CONS, negative_rate=1.0)
+    b = generate_batch(6, 60, 3, CONS, negative_rate=1.0, tie_rate=0.0)
+    assert [s.world.objects for s in a] == [s.world.objects for s in b]
+    differ = ties = 0
+    for s in generate_batch(6, 200, 5, CONS, negative_rate=1.0, tie_rate=1.0):
+        if s.variant != "ambiguous":
+            continue
+        copy = s.world.objects[-1]  # the added second referent (a dropped noise object is never it)
+        first = [o for o in s.world.objects[:-1] if o.category == copy.category]
+        refs = [r for step in s.program.steps for ref in step.refs() for r in ref.walk()
+                if r.noun in (copy.category, "object")]
+        assert first and refs
+        said = {V.adjective(w).kind for r in refs for w in r.adjectives}
+        ties += 1
+        # what is said is kept for some referent of that noun; with nothing said about a kind, it varies
+        assert any(all(getattr(o, k) == getattr(copy, k) for k in ("size", "shape") if k in said)
+                   and ("colour" not in said or o.colour_word == copy.colour_word) for o in first)
+        differ += all(o.attributes() != copy.attributes() for o in first)
+    assert ties > 50 and differ / ties > 0.6

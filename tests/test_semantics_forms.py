@@ -122,7 +122,7 @@ def test_semantics_functions_directly():
     assert select("middle", 1, [(0, 1, 0), (0, 5, 0), (0, 9, 0)]) == {(0, 5, 0)}
 
 
-def test_the_grounder_says_what_it_cannot_do_yet():
+def test_the_grounder_says_what_it_cannot_do_yet(tmp_path):
     for text, said in [("pick up the bowl between the plate and the cup", "between"),
                        ("pick up the leftmost mug", "leftmost"),
                        ("open the top drawer of the cabinet", "open"),
@@ -133,7 +133,23 @@ def test_the_grounder_says_what_it_cannot_do_yet():
         with pytest.raises(ProgramError, match="cannot execute"):
             program_refs(program)
     assert unsupported(parse_instruction("pick up the red mug and put it in the bowl")) is None
-    assert "'ketchup' (no grid channel" in unsupported(parse_instruction("pick up the ketchup and put it in the basket"))
+    # LIBERO's nouns are on the grid; a vocabulary that marks one "grid": false (parse-only) gets the
+    # grounder's "no grid channel" answer for it
+    ketchup = parse_instruction("pick up the ketchup and put it in the basket")
+    assert unsupported(ketchup) is None
+    assert "'ketchup' (no grid channel" in unsupported(ketchup, _parse_only("ketchup", tmp_path))
+
+
+def _parse_only(noun: str, folder):
+    import json
+    from importlib import resources
+
+    from reground_ppl.vocabulary import load_vocabulary
+    doc = json.loads(resources.files("reground_ppl").joinpath("data/vocabulary.json").read_text())
+    next(n for n in doc["nouns"] if n["name"] == noun)["grid"] = False
+    path = folder / "vocabulary.json"
+    path.write_text(json.dumps(doc))
+    return load_vocabulary(str(path))
 
 
 def test_the_loop_answers_what_it_cannot_do_yet():

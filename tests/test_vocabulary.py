@@ -20,13 +20,13 @@ def _libero_nouns():
 
 
 def test_sizes_match_the_paper():
-    """The paper's 101 categories (+ the generic noun), 26 adjectives and 27 prepositions on the grid;
-    LIBERO's 26 objects and fixtures and the table (a place, not a label) without a channel yet."""
+    """The paper's 101 categories, LIBERO's 26 objects and fixtures, the table (a place, not a label)
+    and the generic noun, 26 adjectives and 27 prepositions, all on the grid: C = 129 + 26 = 155."""
     v = vocabulary()
-    assert (len(v.nouns), len(v.adjectives), len(v.prepositions)) == (102, 26, 27)
-    assert v.n_channels == 128
-    assert len(v.categories) == 101
-    assert len(v.extra_nouns) == 27 and [n.name for n in v.extra_nouns if n.place] == ["table"]
+    assert (len(v.nouns), len(v.adjectives), len(v.prepositions)) == (129, 26, 27)
+    assert v.n_channels == 155
+    assert len(v.categories) == 127
+    assert v.extra_nouns == () and [n.name for n in v.nouns if n.place] == ["table"] and "table" not in v.categories
     assert v.canonical_noun("ketchup") == "ketchup" and v.noun("basket").container
 
 
@@ -36,8 +36,8 @@ def test_nouns_are_the_anchoring_categories():
     if REF.exists():
         ref = [l.split()[1] for l in REF.read_text().splitlines() if l.strip() and not l.startswith("#")]
         libero = {n.name for n in _libero_nouns()}
-        assert {("spatula" if r == "spatual" else r) for r in ref} == set(v.categories)
-        assert len(libero) == 26 and not libero & set(ref) and libero < {n.name for n in v.extra_nouns}
+        assert {("spatula" if r == "spatual" else r) for r in ref} | libero == set(v.categories)
+        assert len(libero) == 26 and not libero & set(ref)
     assert "object" in names and v.canonical_noun("thing") == "object" and v.canonical_noun("item") == "object"
     assert v.canonical_noun("spatual") == "spatula"
 

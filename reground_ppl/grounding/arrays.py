@@ -52,7 +52,7 @@ def _sidecar(path: Path) -> Path:
 class GrounderArrays:
     """The grounder's parameters as float32 arrays (names as in :data:`PARAMS`) and its metadata.
 
-    ``noun_w`` ``(102, C)``, ``noun_b`` ``(102,)``, ``adj_w`` ``(26, C)``, ``adj_b`` ``(26,)``,
+    ``noun_w`` ``(129, C)``, ``noun_b`` ``(129,)``, ``adj_w`` ``(26, C)``, ``adj_b`` ``(26,)``,
     ``kernel`` ``(27, 2W+1, 2H+1, 2L+1)``, ``log_scale``, ``null_logit`` scalars, ``calibration``
     ``(2,)`` (Platt ``a, b``); ``vocab`` the vocabulary they were checked against; ``meta`` the
     torch file's metadata (grid, command, seed)."""

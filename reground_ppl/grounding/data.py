@@ -2,7 +2,7 @@
 
 A world holds at most 10 objects — a target, an auxiliary (reference) object where the scenario
 needs one, 2 distractors and unrelated noise objects — each with a category (one of the
-vocabulary's 101), a colour (a word, or sometimes a soft distribution such as ``{"white": 0.85,
+vocabulary's 127), a colour (a word, or sometimes a soft distribution such as ``{"white": 0.85,
 "gray": 0.15}``), a size (``big``/``small``; the grid sets the near-synonyms too) and a shape, in
 a grid cell. The scenarios, in increasing difficulty (§5.1):
 
@@ -621,8 +621,13 @@ def _refs_in_order(program: Program) -> list[tuple[int, int, Ref]]:
 
 
 def _negative(sample_world: World, program: Program, info: dict, variant: str, rng: random.Random,
-              pal: _Palette, vocab: Vocabulary) -> World:
-    """Turn a positive world into an absent / ambiguous one by editing one expression's referent."""
+              pal: _Palette, vocab: Vocabulary, tie_rate: float = 0.0) -> World:
+    """Turn a positive world into an absent / ambiguous one by editing one expression's referent.
+
+    The ambiguous world's second referent is a copy of the first in another column where the
+    expression holds; with probability ``tie_rate`` the attribute kinds the expression does not say
+    (colour, size, shape) are drawn afresh from the category's allowed values, so that the tie also
+    spans what the instruction leaves open ("the yellow lemon" with a big and a small one)."""
     world = World([Obj(o.category, o.colour if isinstance(o.colour, str) else dict(o.colour), o.size, o.shape, o.cell)
                    for o in sample_world.objects], sample_world.spec)
     nodes = _refs_in_order(program)
@@ -661,9 +666,16 @@ def _negative(sample_world: World, program: Program, info: dict, variant: str, r
     W, H, _ = world.spec.shape
     cols = [(i, j) for i in range(W) for j in range(H) if (i, j) not in b.columns]
     rng.shuffle(cols)
+    colour, size, shape = o.colour, o.size, o.shape
+    if tie_rate > 0 and rng.random() < tie_rate:
+        said = {vocab.adjective(a).kind for a in r.adjectives}
+        fresh = b.attrs(o.category)
+        colour = colour if "colour" in said else fresh[0]
+        size = size if "size" in said else fresh[1]
+        shape = shape if "shape" in said else fresh[2]
     for c in cols[:80]:
         if not r.relations or fits(c):
-            world.objects.append(Obj(o.category, o.colour, o.size, o.shape, (*c, o.cell[2] if r.relations else b.standing_z())))
+            world.objects.append(Obj(o.category, colour, size, shape, (*c, o.cell[2] if r.relations else b.standing_z())))
             break
     else:
         raise _Retry
@@ -691,7 +703,7 @@ def _palette(vocab: Vocabulary, spec: GridSpec, constraints: Constraints | None)
 
 def generate(scenario: int, rng: random.Random, constraints: Constraints | None = None, variant: str = "positive",
              action: str | None = None, spec: GridSpec | None = None, vocab: Vocabulary | None = None,
-             far_rate: float = 0.0, missing_rate: float = 0.0) -> Sample:
+             far_rate: float = 0.0, missing_rate: float = 0.0, tie_rate: float = 0.0) -> Sample:
     """One sample of ``scenario`` (1–6). ``constraints=None`` is the unconstrained (test) generator.
 
     :param variant: ``"positive"`` (every expression resolves to its one intended object),
@@ -707,6 +719,11 @@ def generate(scenario: int, rng: random.Random, constraints: Constraints | None 
         missing size or shape as evidence against the noun. Leaving out an unmentioned kind
         cannot change which objects the instruction refers to (the oracle reads only the said
         words), so the targets stay as they are. ``0`` (the test generator): never.
+    :param tie_rate: share of ambiguous variants whose second referent differs from the first in
+        the attribute kinds the expression does not mention (drawn afresh; the said ones are kept).
+        The tie's target is an even split either way, so these worlds teach the Detect modules that
+        an unsaid colour, size or shape is no evidence for one referent over the other; ``0`` (the
+        test generator): the second referent is an exact copy.
     """
     if scenario not in SCENARIOS:
         raise SimulationError(f"scenario must be one of 1–6, got {scenario!r}")
@@ -725,7 +742,7 @@ def generate(scenario: int, rng: random.Random, constraints: Constraints | None 
             if targets != expected:
                 continue  # an accidental second referent: draw again
             if variant != "positive":
-                world = _negative(world, program, info, variant, rng, pal, vocab)
+                world = _negative(world, program, info, variant, rng, pal, vocab, tie_rate)
                 targets = _targets(world, program, vocab)
                 if all(len(s) == 1 for tree in targets for s in tree):
                     continue

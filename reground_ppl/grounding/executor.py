@@ -139,7 +139,7 @@ def _indices(vocab: Vocabulary) -> tuple[dict[str, int], dict[str, int]]:
 
 
 class Grounder(nn.Module):
-    """The paper's module network: Detect banks for the 102 nouns and 26 adjectives, a Shift
+    """The paper's module network: Detect banks for the 129 nouns and 26 adjectives, a Shift
     bank for the 27 prepositions, one Locate; plus the likelihood's calibration (Platt scaling,
     ``p = σ(a·z + b)``, see :mod:`.likelihood`), stored with the weights.
 

@@ -1,6 +1,6 @@
 """The grid preprocessor (paper §2.2, "Preprocessor"): anchors → a ``(W, H, L, C)`` tensor.
 
-Each anchor becomes a multi-hot vector over the ``C = 128`` channels of the vocabulary (102 noun
+Each anchor becomes a multi-hot vector over the ``C = 155`` channels of the vocabulary (129 noun
 channels, then 26 adjective channels) placed in the cell its position falls in:
 
 * its category channel (the label chosen for it — the top label, or the one a label configuration

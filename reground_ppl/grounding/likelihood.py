@@ -29,7 +29,7 @@ on every empty cell, so only the ``M`` occupied cells matter; a Shift from a map
 .. math:: (K ⊗ a)(c_m) = a_0 \, Σ_{c'} K(c_m − c') + Σ_{m'} (a_{m'} − a_0) K(c_m − c_{m'}),
 
 a ``(B, M) × (M, M)`` product. Expressions without that zero fall back to exact per-configuration
-maps over all cells (never to a full 128-channel grid pass). :meth:`GroundingLikelihood.log_prob_plain`
+maps over all cells (never to a full 155-channel grid pass). :meth:`GroundingLikelihood.log_prob_plain`
 is the reference: one full grid and executor pass per configuration.
 """
 

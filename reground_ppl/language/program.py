@@ -397,7 +397,7 @@ def unsupported(program: Program, vocab: Vocabulary | None = None) -> str | None
                 return why
             for r in ref.walk():
                 if r.noun not in grid:
-                    return f"the noun {r.noun!r} (no grid channel: it is not trained for LIBERO's objects yet)"
+                    return f"the noun {r.noun!r} (no grid channel: the vocabulary marks it parse-only)"
     return None
 
 

@@ -31,7 +31,7 @@ Proposals (all put mass wherever the target does, so the estimator is consistent
     their prior (the likelihood barely depends on them).
 
 (c) :func:`vocabulary_proposal` — labels beyond the top-K: the target becomes the full-vocabulary
-    model (:meth:`Candidates.full_vocabulary`: every one of the 101 categories, the scene's
+    model (:meth:`Candidates.full_vocabulary`: every one of the 127 categories, the scene's
     remainder mass :math:`1 - \sum_\text{listed}` spread over the unlisted ones) and
     :math:`q_j = (1-\varepsilon_j)\,p_j^{\text{top-}K} + \varepsilon_j\,u_j` — the top-K prior
     mixed with :math:`u_j`, the target's own distribution beyond the top-K, at
