@@ -14,7 +14,7 @@ V = vocabulary()
 def test_shape_and_channels(showcase_path):
     s = load_scene(str(showcase_path))
     g = grid(s)
-    assert g.shape == (16, 16, 4, 128)
+    assert g.shape == (16, 16, 4, V.n_channels) and V.n_channels == 155  # 129 nouns + 26 adjectives
     pot = s.anchor("pot-1")
     i, j, k = DEFAULT_GRID.cell_of(pot.position)
     cell = g[i, j, k]

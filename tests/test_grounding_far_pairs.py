@@ -22,10 +22,12 @@ def distances(samples):
 
 
 def test_far_pairs_are_correct_and_spread():
-    far = generate_batch(3, 300, seed=11, action="pick", far_rate=1.0)
+    # 400 worlds: about a third hold a direction / distance relation (how many depends on the
+    # vocabulary's size, which moves the seeded draws)
+    far = generate_batch(3, 400, seed=11, action="pick", far_rate=1.0)
     assert all(s.grounded for s in far)  # every expression still resolves to its one object
     d_far = distances(far)
-    d_base = distances(generate_batch(3, 300, seed=11, action="pick"))
+    d_base = distances(generate_batch(3, 400, seed=11, action="pick"))
     assert len(d_far) > 100 and min(d_far) <= 2 and max(d_far) >= 12
     share = lambda d: sum(x >= 12 for x in d) / len(d)  # the rarely trained far offsets
     assert share(d_far) > 2 * share(d_base)

@@ -80,7 +80,7 @@ def test_fast_path_chunks_agree():
     scene = load_scene("examples/showcase.json")
     g = _random_grounder(4, -0.3)
     prog = Program((Pick(Ref.make("ball", [], [Relation("in front of", Ref.make("can"))])),))
-    configs = torch.randint(0, 102, (500, len(scene)), generator=torch.Generator().manual_seed(0))
+    configs = torch.randint(0, len(g.vocab.nouns), (500, len(scene)), generator=torch.Generator().manual_seed(0))
     a = GroundingLikelihood(g, scene, prog, dtype=torch.float64).log_prob(configs)
     b = GroundingLikelihood(g, scene, prog, dtype=torch.float64, chunk=37).log_prob(configs)
     torch.testing.assert_close(a, b, atol=1e-12, rtol=0)
@@ -90,7 +90,8 @@ def test_bad_configurations_and_programs():
     scene = load_scene("examples/showcase.json")
     g = _random_grounder(1, -0.3)
     lk = GroundingLikelihood(g, scene, Program((Pick(Ref.make("mug")),)))
-    for bad in (torch.zeros(3, 2, dtype=torch.long), torch.full((2, 6), 102), torch.full((1, 6), -1),
+    past_nouns = len(g.vocab.nouns)  # the first index that is not a noun channel
+    for bad in (torch.zeros(3, 2, dtype=torch.long), torch.full((2, 6), past_nouns), torch.full((1, 6), -1),
                 torch.zeros(2, 6)):
         with pytest.raises(GridError):
             lk.log_prob(bad)
