@@ -157,3 +157,36 @@ def test_transits_rise_over_what_stands_ahead_not_behind():
     assert pass_height(bottle, (0, 0), (0.3, 0), hang=0.05, radius=0.04) == pytest.approx(0.16 + CLEARANCE + 0.05)
     behind = np.array([[-0.05, 0.0, 0.3]])
     assert pass_height(behind, (0, 0), (0.3, 0), hang=0.05, radius=0.04) == 0.0
+
+
+def test_shipped_libero_classifier_sees_black_bowls(spatial8):
+    """The shipped LIBERO model (checksum verified at load) on libero_spatial task 8, init 0: each
+    black bowl percept's top category is bowl and its top colour black (the pybullet colour model
+    calls them gray), the plate white; the colours come from the LIBERO model, not the pybullet one."""
+    import os
+
+    from reground_ppl.action.libero import LiberoArm
+    from reground_ppl.loop.libero import LIBERO_MODEL
+    from reground_ppl.perception.classifier import default_model, load_classifier
+    from reground_ppl.perception.libero import LIBERO_WORKSPACE
+    from reground_ppl.perception.pipeline import Perceiver, truth_of
+    from reground_ppl.perception.stacked import segment_stacked
+    from reground_ppl.resources import models_dir
+
+    model = load_classifier(os.path.join(models_dir(), LIBERO_MODEL))
+    spatial8.reset(0)
+    LiberoArm(spatial8).park()
+    f = spatial8.render()
+    seen = {}
+    for name, m in (("libero", model), ("pybullet", default_model())):
+        perceiver = Perceiver(m, camera=f.camera, workspace=LIBERO_WORKSPACE, segmenter=segment_stacked)
+        for ob in perceiver.perceive(f.rgb, f.depth, seed=0):
+            k = truth_of(ob.mask, f.truth)
+            if k is None or f.objects[k].category not in ("bowl", "plate"):
+                continue
+            top = m.categories[int(np.argmax(ob.category))]
+            seen.setdefault(name, []).append((f.objects[k].category, top, max(ob.colour, key=ob.colour.get)))
+    bowls = [s for s in seen["libero"] if s[0] == "bowl"]
+    assert bowls and all(top == "bowl" and colour == "black" for _, top, colour in bowls), seen["libero"]
+    assert all(colour == "white" for cat, _, colour in seen["libero"] if cat == "plate"), seen["libero"]
+    assert not any(colour == "black" for cat, _, colour in seen["pybullet"] if cat == "bowl"), seen["pybullet"]

@@ -16,7 +16,10 @@ Training (:func:`train_libero_classifier`) fits the same network as the pybullet
 (:class:`~reground_ppl.perception.classifier.ClassifierNet`, :func:`~reground_ppl.perception.classifier.fit_network`) over LIBERO's categories
 (:data:`CATEGORIES`, the vocabulary's nouns), its temperature on a validation split, the colour
 model from the object names' colour words (the black bowl, the red mug, the white plate …)
-starting from and regularised toward the shipped colour model, and the nominal extents; the test
+starting from and regularised toward the shipped colour model (the regularisation's strength,
+one of :data:`COLOUR_STRENGTHS`, chosen by 4-fold cross-validation over the training scenes:
+LIBERO's "black" bowl renders a glossy mid-grey that the pybullet colour model calls gray or
+white), and the nominal extents; the test
 split (scenes of other seeds) gives top-1 / top-2 and the position error against MuJoCo's truth.
 """
 
@@ -34,7 +37,7 @@ from .libero import LIBERO_WORKSPACE, libero_category
 from .stacked import segment_stacked
 
 __all__ = ["OBJECTS", "CATEGORIES", "scene_bddl", "render_libero_dataset", "train_libero_classifier",
-           "NAME_COLOURS"]
+           "NAME_COLOURS", "COLOUR_STRENGTHS"]
 
 # the standard suites' movable objects (LIBERO asset names) and their category words
 OBJECTS = ("akita_black_bowl", "plate", "cookies", "glazed_rim_porcelain_ramekin", "cream_cheese", "wine_bottle",
@@ -47,6 +50,7 @@ CATEGORIES = tuple(sorted({libero_category(n) for n in OBJECTS + FIXTURES}))
 NAME_COLOURS = {"akita_black_bowl": "black", "plate": "white", "glazed_rim_porcelain_ramekin": "white",
                 "black_book": "black", "porcelain_mug": "white", "red_coffee_mug": "red", "white_yellow_mug": "white",
                 "milk": "white", "ketchup": "red", "wooden_cabinet": "brown", "flat_stove": "black"}
+COLOUR_STRENGTHS = (1e-2, 1e-3, 1e-4)
 _STACKS = ("cookies", "glazed_rim_porcelain_ramekin", "plate")
 
 
@@ -200,8 +204,8 @@ def _fit_colour_near(feats: np.ndarray, labels: np.ndarray, w0: np.ndarray, b0: 
 
 
 def train_libero_classifier(out_path: str | os.PathLike, seed: int = 0, train_scenes: int = 24,
-                            val_scenes: int = 4, test_scenes: int = 6, resets: int = 5, epochs: int = 30,
-                            threads: int = 2, cache: str | None = None, log=print) -> dict:
+                            val_scenes: int = 4, test_scenes: int = 12, resets: int = 5, epochs: int = 30,
+                            threads: int = 1, cache: str | None = None, log=print) -> dict:
     """Render, train, calibrate and save the LIBERO classifier (module docstring); the test metrics."""
     import torch
 
@@ -222,14 +226,26 @@ def train_libero_classifier(out_path: str | os.PathLike, seed: int = 0, train_sc
     T = _fit_temperature(_logits(net, va["crops"], va["geo"]), torch.from_numpy(va["category"]).long())
     base = default_model()
     known = tr["colour"] >= 0
-    cw, cb = _fit_colour_near(colour_features(tr["hist"][known]), tr["colour"][known], base.colour_weight, base.colour_bias)
+    feats, words, scenes = colour_features(tr["hist"][known]), tr["colour"][known], tr["scene"][known]
+    colour_cv = {}
+    for strength in COLOUR_STRENGTHS:  # 4-fold cross-validation over the training scenes
+        right = 0
+        for fold in range(4):
+            held = scenes % 4 == fold
+            w, b = _fit_colour_near(feats[~held], words[~held], base.colour_weight, base.colour_bias, strength)
+            right += int(((feats[held] @ w + b).argmax(1) == words[held]).sum())
+        colour_cv[strength] = right / max(1, len(words))
+        log(f"colour model, strength {strength:g}: cross-validated {colour_cv[strength]:.3f} ({len(words)} percepts)")
+    colour_strength = max(COLOUR_STRENGTHS, key=lambda k: (colour_cv[k], k))  # ties: the stronger pull
+    cw, cb = _fit_colour_near(feats, words, base.colour_weight, base.colour_bias, colour_strength)
     nominal = np.array([float(np.median(tr["extent"][tr["category"] == k])) if (tr["category"] == k).any() else 0.1
                         for k in range(len(CATEGORIES))])
     model = PerceptionModel(net, CATEGORIES, T, cw, cb, nominal)
     metrics = _evaluate(model, te)
     metrics.update({"seed": seed, "train_percepts": int(len(tr["category"])), "val_percepts": int(len(va["category"])),
                     "train_scenes": train_scenes, "val_scenes": val_scenes, "test_scenes": test_scenes,
-                    "resets": resets, "temperature": T, "epochs": epochs, "data_seconds": round(t_data, 1),
+                    "resets": resets, "temperature": T, "colour_strength": colour_strength,
+                    "colour_cross_validated_top1": {f"{k:g}": round(v, 4) for k, v in colour_cv.items()}, "epochs": epochs, "data_seconds": round(t_data, 1),
                     "train_seconds": round(t_train, 1), "threads": threads,
                     "parameters": int(sum(p.numel() for p in net.parameters()))})
     save_classifier(model, out_path, metrics)
@@ -255,6 +271,8 @@ def _evaluate(model, data: dict) -> dict:
                               for k, c in enumerate(model.categories)},
         "colour_top1": float((zc.argmax(1) == data["colour"][known]).mean()) if known.any() else None,
         "colour_n": int(known.sum()),
+        "colour_per_category_top1": {c: float((zc.argmax(1) == data["colour"][known])[y[known] == k].mean())
+                                     for k, c in enumerate(model.categories) if (y[known] == k).any()},
         "position_error_median_m": float(np.median(data["err"])),
         "position_error_p95_m": float(np.percentile(data["err"], 95)),
         "confusion": confusion.tolist(),
