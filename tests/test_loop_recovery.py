@@ -41,6 +41,21 @@ def test_alternatives_reach_out_to_the_relation_limit():
     assert place_alternatives((0.4, 0.1, 0.1), None, None).points == ()
 
 
+def test_another_spot_may_reach_past_the_workspace_edge_onto_the_table():
+    """A ball 12.5 cm from the workspace's front edge: "in front of" it leaves no spot 2 cm inside the
+    edge (its 5 cm footprint, the 2 cm gap); the other spots may reach 1.5 cm past it."""
+    from reground_ppl.action.place import free_spots
+    from reground_ppl.action.recover import RECOVERY_EDGE
+
+    ball = Disc(0.125, 0.18, 0.05)
+    spots = lambda edge: list(free_spots((0.06, 0.18), 0.031, [ball], WS, "in front of", ball, gap=0.02,  # noqa: E731
+                                         margin=edge))
+    assert spots(0.02) == []
+    found = spots(RECOVERY_EDGE)
+    assert found and all(x - 0.031 >= WS.x[0] + RECOVERY_EDGE - 1e-9 for x, _ in found)
+    assert all(satisfies(q, "in front of", ball, (0.06, 0.18)) for q in found)
+
+
 def test_put_down_goes_back_where_it_was_picked_first():
     plan = put_down_points((0.3, -0.1, 0.04), here=(0.7, 0.0, 0.3))
     assert plan.points[0] == (0.3, -0.1, 0.04) and plan.why[0] == "picked from"
@@ -132,36 +147,64 @@ def test_cli_rejects_an_unknown_task_set(capsys):
     assert err[-1].startswith("error:") and "--tasks" in err[-1]
 
 
+def test_cli_rejects_an_unknown_condition(capsys):
+    from reground_ppl.cli import main
+
+    for bad in ("full,mine", ","):
+        assert main(["bench", "loop", "--tables", "1", "--conditions", bad]) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert err[-1].startswith("error:") and "conditions" in err[-1]
+
+
 # --- physics ---------------------------------------------------------------------------------
 
 from tests.test_loop import _loop, resources  # noqa: E402,F401  (the module's fixture)
 
 
-def test_a_refused_place_puts_the_object_back_and_says_so(resources):
-    """Table 918 (issue 21): every spot left of the orange is refused (a 14 cm mug beside a bowl);
-    the mug went back where it was picked up instead of hanging in the air."""
+def test_a_refused_place_is_done_at_another_spot(resources):
+    """Table 918 (issue 21): no spot left of the orange 2 cm inside the workspace's front edge (a
+    14 cm mug beside a bowl); the other spots may reach past that edge onto the table top, and the
+    first of them, at the hand's other yaws, is done."""
+    from reground_ppl.action.place import Disc, satisfies
     from reground_ppl.perception.sim import random_scene
 
     loop = _loop(random_scene(918, 6), 918, resources)
     with loop:
         loop.tell("pick up the mug")
-        picked = loop._picked_from["mug-1"]
         r = loop.tell("put it left of the orange")
-        mug = loop.world.pose4("sim-4")
-    place, down = r.actions
-    assert place["action"] == "place" and not place["executed"] and place["reason"] == "blocked"
-    assert len(place["attempts"]) > 1 and place["attempts"][0]["try"] == "commanded"
+        mug, orange = loop.world.pose4("sim-4"), loop.world.pose4("sim-1")
+    (place,) = r.actions
+    assert place["action"] == "place" and place["executed"]
+    assert [a["try"] for a in place["attempts"]] == ["commanded", "other yaws"]
+    assert place["attempts"][0]["reason"] == "blocked" and place["sensed"]["seen_at_spot"]
+    assert r.held is None and not loop.robot.holding and abs(mug[2]) < 0.02
+    assert satisfies(mug[:2], "left of", Disc(orange[0], orange[1], 0.04), mug[:2], margin=0.0)
+
+
+def test_a_place_that_cannot_be_done_puts_the_object_back_within_its_budgets(resources):
+    """Independent table 69: a 26 cm bottle held by its neck cannot be set down in front of the
+    jar under the hanging base (every transfer height out of reach); each search stops at its
+    budget, and the bottle goes back where it was picked up, saying so (once half an hour of
+    planning, now ~30 s of IK at most)."""
+    from reground_ppl.action.recover import PLACE_BUDGET, PUT_DOWN_BUDGET, RECOVERY_BUDGET, TRY_BUDGET
+    from reground_ppl.loop.independent import independent_table
+
+    loop = _loop(independent_table(69), 69, resources)
+    with loop:
+        r = loop.tell("put the bottle in front of the jar")
+        bottle = loop.world.pose4("sim-4")
+        picked = loop._picked_from["bottle-1"]
+    pick, place, down = r.actions
+    assert pick["executed"] and not place["executed"] and place["reason"] == "blocked"
     assert down["action"] == "put_down" and down["executed"] and down["put_down"] == "picked from"
     assert "refused" in down["reason"] and down["said"].startswith("I put it down")
     assert r.held is None and loop.held is None and not loop.robot.holding
-    assert abs(mug[2]) < 0.02 and math.hypot(mug[0] - picked[0], mug[1] - picked[1]) < 0.04
-    # every search stayed within its planning budget (one IK, ≤ 13 restarts × 200 iterations, may overrun it)
-    from reground_ppl.action.recover import PLACE_BUDGET, RECOVERY_BUDGET, TRY_BUDGET
-
+    assert abs(bottle[2]) < 0.02 and math.hypot(bottle[0] - picked[0], bottle[1] - picked[1]) < 0.04
+    # every search stayed within its budget (one IK, ≤ 13 restarts × 200 iterations, may overrun it)
     spent = [a["planning"]["ik_iterations"] for a in place["attempts"]]
     assert spent[0] <= PLACE_BUDGET + 2600 and all(s <= TRY_BUDGET + 2600 for s in spent[1:])
-    assert sum(spent[1:]) <= RECOVERY_BUDGET + 2600
-    assert all(a["planning"]["ik_iterations"] <= TRY_BUDGET + 2600 for a in down["attempts"])
+    assert sum(spent[1:]) <= RECOVERY_BUDGET + 2600 and "planning budget" in place["attempts"][0]["why"]
+    assert sum(a["planning"]["ik_iterations"] for a in down["attempts"]) <= PUT_DOWN_BUDGET + 2600
 
 
 def test_a_question_while_holding_puts_the_object_down(resources):
@@ -227,6 +270,8 @@ def test_the_ik_answers_kept_are_the_solver_s_own(resources):
 
 
 def test_the_tight_grasp_is_only_a_last_resort():
+    from dataclasses import replace
+
     from reground_ppl.action.grasp import Footprint, plan_grasp
 
     can = Footprint(0.3, 0.1, 0.0, 0.072, 0.072, 0.11, front=0.26, front_width=0.07, round_=True, across=0.072)
@@ -236,10 +281,36 @@ def test_the_tight_grasp_is_only_a_last_resort():
     assert plan_grasp(can, "can", tight=0.005) == "too wide"  # 7.2 + 1.0 > 8
     duck = Footprint(0.3, 0.1, 0.0, 0.082, 0.082, 0.07, front=0.26, front_width=0.07, round_=True, across=0.07)
     assert plan_grasp(duck, "toy", tight=0.003).kind == "across"
+    # a duck turned along y: 9.6 cm "diameter" and across; its rectangle 9.6 × 5 cm is no disc —
+    # held across the rectangle's short side at its centre, as a last resort only
+    turned = Footprint(0.41, 0.0, 0.0, 0.096, 0.096, 0.09, front=0.37, front_width=0.06, round_=True, across=0.09,
+                       box=(0.395, -0.007, -1.2, 0.096, 0.05))
+    assert plan_grasp(turned, "toy") == "too wide"
+    g = plan_grasp(turned, "toy", tight=0.003)
+    assert g.kind == "body" and g.position[:2] == (0.395, -0.007) and g.width == 0.05
+    assert math.isclose(math.cos(2 * (g.yaw + 1.2)), 1.0, abs_tol=1e-9)  # along the rectangle (mod π)
+    disc = replace(turned, box=(0.395, -0.007, -1.2, 0.096, 0.09))  # a 9.6 × 9 cm "rectangle": a disc
+    assert plan_grasp(disc, "toy", tight=0.003) == "too wide"
     narrow = Footprint(0.3, 0.1, 0.4, 0.09, 0.05, 0.06, front=0.28, front_width=0.05)
     assert plan_grasp(narrow, "box", tight=0.003) == plan_grasp(narrow, "box")  # nothing changes where a grasp was
     pot = Footprint(0.3, 0.1, 0.0, 0.072, 0.072, 0.1, front=0.26, front_width=0.07, round_=True, across=0.072)
     assert plan_grasp(pot, "pot", tight=0.003).kind == "rim"  # vessels keep their measured rim grasp
+    # after a rim grasp closed on nothing, a retry holds the 7.2 cm pot by its body (3 mm a side)
+    assert plan_grasp(pot, "pot", tight=0.003, missed="rim").kind == "body"
+    assert plan_grasp(pot, "pot", missed="rim").kind == "rim"  # not without the last-resort clearance
+    bowl = replace(pot, long=0.17, short=0.17, across=0.17, height=0.06)
+    assert plan_grasp(bowl, "bowl", tight=0.003, missed="rim").kind == "rim"  # a wide one: its rim again
+
+
+def test_a_neck_grasp_opens_past_the_cap():
+    """A bottle's cap is up to 3.6 cm wide, its footprint centre up to 1 cm off: the fingers open
+    7 cm round the neck (at 5 cm one came down on the cap and pushed the bottle over)."""
+    from reground_ppl.action.grasp import NECK_OPENING, Footprint, plan_grasp
+
+    bottle = Footprint(0.24, 0.22, 0.0, 0.08, 0.08, 0.245, front=0.2, front_width=0.05, round_=True, across=0.08)
+    g = plan_grasp(bottle, "bottle", tight=0.003)
+    assert g.kind == "neck" and g.opening == NECK_OPENING == 0.07
+    assert 0.5 * g.opening - 0.018 - 0.010 >= 0.005  # past a 3.6 cm cap 1 cm off, 5 mm to spare
 
 
 def test_a_missed_grasp_is_retried_from_a_fresh_look(resources):

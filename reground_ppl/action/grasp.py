@@ -36,6 +36,11 @@ MIN_LEAN = 0.15  # a wall leaning less than this (rad) is held as a vertical one
 # on their side); at 0.5 two of 17 rims are missed (the leaning finger shoves the bowl 6–10 cm);
 # at 0.3 all 17 grasped, 15 placed ≤ 2.5 cm off, two 6–7 cm
 LEAN_SHARE = 0.3
+# how far the fingers open round a bottle's neck: its cap is 3–3.6 cm wide and a tall bottle's
+# footprint centre up to 1 cm off (seen from the side); at 5 cm a finger came down on the cap
+# (independent tables 29, 88, 97: missed, the bottle pushed over) — at 7 cm 1.7 cm a side are left
+NECK_OPENING = 0.07
+ELONGATED_BOX = 1.15  # a round footprint's rectangle this many times as long as wide is no disc
 PALM_DEPTH = 0.035  # the deepest grasp below an object's top (m): the palm 4.7 cm above the grasp frame
 
 
@@ -60,6 +65,9 @@ class Footprint:
     # direction (rad) from that centre of what sticks out of it (a mug's handle), None if nothing
     rim: tuple[float, float, float] | None = None
     handle: float | None = None
+    # a round footprint's minimum-area rectangle (centre x, y, long side's direction, long, short):
+    # an elongated body with a round shape word (the toy duck, 10 × 7 cm) is held across its width
+    box: tuple[float, float, float, float, float] | None = None
 
     @property
     def radius(self) -> float:
@@ -83,6 +91,8 @@ class Footprint:
                if getattr(self, k) is not None}
         if self.rim is not None:
             doc["rim"] = [round(float(v), 4) for v in self.rim]
+        if self.box is not None:
+            doc["box"] = [round(float(v), 4) for v in self.box]
         return doc
 
 
@@ -201,7 +211,7 @@ def footprint_of(points: np.ndarray, round_: bool = False, lying: bool = False,
             extra.update(rim=rim[0], handle=rim[1])
         d = max(float(hi[1] - lo[1]), long)
         return Footprint(max(float(cx), float(lo[0]) + 0.5 * d), ym, 0.0, d, d, max(top, 0.005), **extra,
-                         across=float(hi[1] - lo[1]), round_=True)
+                         across=float(hi[1] - lo[1]), round_=True, box=(float(cx), float(cy), theta, long, short))
     if lying and top > short:
         ux, uy = -math.sin(theta), math.cos(theta)  # the short side's direction
         if ux * (cx - eye[0]) + uy * (cy - eye[1]) < 0:
@@ -300,12 +310,14 @@ def _wrap_yaw(yaw: float, prefer: float = 0.0) -> float:
 
 def plan_grasp(fp: Footprint, label: str, opening: float = 0.08, clearance: float = 0.008,
                towards: tuple[float, float] = (0.0, 0.0), prefer_yaw: float = 0.0,
-               lean_share: float = LEAN_SHARE, tight: float | None = None) -> Grasp | str:
+               lean_share: float = LEAN_SHARE, tight: float | None = None, missed: str | None = None) -> Grasp | str:
     """The grasp for a footprint and the anchor's label, or the reason there is none (``too wide``).
 
     ``towards`` is the arm's base (a rim grasp takes the rim side nearest it). ``tight``: a smaller
     clearance a side for a body grasp where every other grasp is refused (not for vessels and
-    bottles, whose rim and neck grasps are measured)."""
+    bottles, whose rim and neck grasps are measured). ``missed``: the kind of a grasp that closed
+    on nothing before — after a ``rim`` one a vessel whose body fits with ``tight`` a side is
+    held by its body (a retry then tries another grasp, not the same one again)."""
     # the palm (the fingers' root) sits 4.7 cm above the grasp point: deeper than 3.5 cm below the
     # top it would land on a tall object's top (a bottle's cap) and knock it over
     z_body = float(np.clip(max(min(fp.height - 0.03, 0.5 * fp.height), fp.height - PALM_DEPTH), 0.015, 0.25))
@@ -316,9 +328,11 @@ def plan_grasp(fp: Footprint, label: str, opening: float = 0.08, clearance: floa
     if body_width + 2 * clearance <= opening:
         return Grasp((fp.x, fp.y, z_body), _wrap_yaw(fp.theta, prefer_yaw), fp.short,
                      min(opening, fp.short + 0.03), "body")
+    if missed == "rim" and tight is not None and label in VESSELS and body_width + 2 * tight <= opening:
+        return Grasp((fp.x, fp.y, z_body), _wrap_yaw(fp.theta, prefer_yaw), fp.short, opening, "body")
     if label in NECKED:
         z = max(0.015, 0.86 * fp.height)
-        return Grasp((fp.x, fp.y, z), _wrap_yaw(fp.theta, prefer_yaw), 0.03, 0.05, "neck")
+        return Grasp((fp.x, fp.y, z), _wrap_yaw(fp.theta, prefer_yaw), 0.03, NECK_OPENING, "neck")
     if label == "mug" and fp.rim is not None:
         return mug_rim_grasps(fp, prefer_yaw)[0]
     if label in VESSELS and fp.front is not None:
@@ -349,4 +363,9 @@ def plan_grasp(fp: Footprint, label: str, opening: float = 0.08, clearance: floa
             return Grasp((fp.x, fp.y, z_body), _wrap_yaw(fp.theta, prefer_yaw), fp.short, opening, "body")
         if 0.0 < fp.across and fp.across + 2 * tight <= opening:
             return Grasp((fp.x, fp.y, z_body), _wrap_yaw(0.0, prefer_yaw), fp.across, opening, "across")
+        if fp.box is not None and fp.box[3] > ELONGATED_BOX * fp.box[4] and fp.box[4] + 2 * tight <= opening:
+            # a "round" footprint that is no disc (a duck: its diameter is its length): across the
+            # rectangle's short side, at the rectangle's centre
+            bx, by, btheta, _, bshort = fp.box
+            return Grasp((bx, by, z_body), _wrap_yaw(btheta, prefer_yaw), bshort, opening, "body")
     return "too wide"

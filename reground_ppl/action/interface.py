@@ -32,15 +32,17 @@ class Manipulator(Protocol):
         """The held object's estimated centre (table frame) from the arm's own kinematics."""
         ...
 
-    def pick(self, anchor: "Anchor", others: Sequence["Anchor"] = ()) -> "ActionResult":
-        """Pick up the object anchored by ``anchor``; ``others`` are obstacles."""
+    def pick(self, anchor: "Anchor", others: Sequence["Anchor"] = (), *, missed: str | None = None) -> "ActionResult":
+        """Pick up the object anchored by ``anchor``; ``others`` are obstacles; ``missed``: the
+        kind of a grasp of it that missed before (a retry may grasp it otherwise)."""
         ...
 
     def place(self, position, others: Sequence["Anchor"] = (), *, relation: str | None = None,
               reference: "Anchor | None" = None, any_yaw: bool = False,
-              budget: int | None = None) -> "ActionResult":
+              budget: int | None = None, edge: float | None = None) -> "ActionResult":
         """Put the held object down at (the nearest free spot to) ``position``; ``any_yaw``: the hand
-        may turn a quarter turn too; ``budget``: the most IK iterations its spot search may spend."""
+        may turn a quarter turn too; ``budget``: the most IK iterations its spot search may spend;
+        ``edge``: how far the object keeps inside the workspace's edge (``None``: the arm's own)."""
         ...
 
     def park(self) -> "ActionResult":

@@ -415,8 +415,10 @@ class LiberoArm:
         return ActionResult(action, ok, reason, None, (self.world.steps - s0) / 20.0, detail)
 
     # --- the interface -----------------------------------------------------------------------------
-    def pick(self, anchor: Anchor, others: Sequence[Anchor] = (), *, points: np.ndarray | None = None) -> ActionResult:
-        """Grasp ``anchor``'s object (module docstring) and lift it :data:`APPROACH` (8 cm)."""
+    def pick(self, anchor: Anchor, others: Sequence[Anchor] = (), *, points: np.ndarray | None = None,
+             missed: str | None = None) -> ActionResult:
+        """Grasp ``anchor``'s object (module docstring) and lift it :data:`APPROACH` (8 cm) (``missed``,
+        the kind of a grasp that missed before, changes nothing: this arm plans its grasps itself)."""
         s0 = self.world.steps
         if points is None:
             points = self.look(anchor)
@@ -437,9 +439,10 @@ class LiberoArm:
         return self._result("pick", True, None, s0, {"grasp": plan.kind, "gap": round(self.finger_gap(), 4)})
 
     def place(self, position, others: Sequence[Anchor] = (), *, relation: str | None = None,
-              reference: Anchor | None = None, any_yaw: bool = False, budget: int | None = None) -> ActionResult:
+              reference: Anchor | None = None, any_yaw: bool = False, budget: int | None = None,
+              edge: float | None = None) -> ActionResult:
         """Lower the held object at ``position`` (``on`` a reference: onto its top) and let go (no spot
-        search: ``any_yaw`` and the planning ``budget`` have nothing to bound)."""
+        search: ``any_yaw``, the planning ``budget`` and the ``edge`` margin have nothing to bound)."""
         s0 = self.world.steps
         plan = self._grasp
         if plan is None or not self.holding:

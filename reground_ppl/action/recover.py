@@ -25,7 +25,7 @@ from ..frame import DEFAULT_WORKSPACE, Workspace
 from .place import DIRECTION_BAND, RELATION_MARGIN, Disc, satisfies
 
 __all__ = ["PlacePlan", "place_alternatives", "put_down_points", "MAX_PICK_ATTEMPTS", "MAX_ALTERNATIVES",
-           "MAX_PUT_DOWN", "PLACE_BUDGET", "TRY_BUDGET", "RECOVERY_BUDGET", "PUT_DOWN_BUDGET"]
+           "MAX_PUT_DOWN", "PLACE_BUDGET", "TRY_BUDGET", "RECOVERY_BUDGET", "PUT_DOWN_BUDGET", "RECOVERY_EDGE"]
 
 MAX_PICK_ATTEMPTS = 3  # a missed grasp is looked at again and retried, at most this many tries in all
 MAX_ALTERNATIVES = 8  # other commanded points tried for a refused place
@@ -39,6 +39,10 @@ PLACE_BUDGET = 100_000  # the commanded place
 TRY_BUDGET = 20_000  # one other spot (or one put-down point)
 RECOVERY_BUDGET = 80_000  # all the other spots of one place together
 PUT_DOWN_BUDGET = 80_000  # all the put-down points together
+# the other spots may put the object's footprint this far (m) past the workspace's edge: the table
+# top goes on 5 cm in front of it and 10 cm each side (a reference at the front edge leaves no
+# spot in front of it 2 cm inside, as a place keeps first)
+RECOVERY_EDGE = -0.015
 EDGE = 0.06  # m: alternative points keep this far inside the workspace (the place keeps the object's radius)
 
 

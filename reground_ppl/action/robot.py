@@ -49,6 +49,7 @@ COMFORT_HANGING = (0.0, -1.4, 0.0, -0.5, 0.0, 2.2, 0.785)
 # hanging base straight down runs out of reach (a ~6 cm disc at table height), 0.1 rad covers it
 TILTS = (0.0, 0.1, -0.1, 0.2, -0.2)
 PLACE_GAP = 0.02  # between the placed object's footprint and the others' (m)
+EDGE_MARGIN = 0.02  # between the placed object's footprint and the workspace's edge (m)
 # where the hand, pointing down, waits with an object out of the camera's view (the view's top
 # edge passes 0.33 m above the table's far side, x = 0.75)
 CARRY = np.array([0.75, 0.0, 0.58])
@@ -434,11 +435,12 @@ class Robot:
         return pos
 
     def pick(self, anchor: Anchor, others: list[Anchor] = (), *, footprint: Footprint | None = None,
-             lean_share: float = LEAN_SHARE) -> ActionResult:
+             lean_share: float = LEAN_SHARE, missed: str | None = None) -> ActionResult:
         """Pick up the object anchored by ``anchor`` (its position, its percept's footprint); see the module.
 
         A rim grasp on a sloping wall that closes on nothing is tried once more with the fingers
-        upright (``lean_share = 0``), from a fresh look."""
+        upright (``lean_share = 0``), from a fresh look. ``missed``: the kind of a grasp of it that
+        closed on nothing before (:func:`~.grasp.plan_grasp`: after a rim, the body where it fits)."""
         self._check_anchor(anchor, "anchor")
         others = [a for a in others if a.id != anchor.id]
         for a in others:
@@ -459,7 +461,7 @@ class Robot:
         bx, by = self.config.base_position[:2]
         grasp = plan_grasp(footprint, label, self.config.opening, towards=(bx, by),
                            prefer_yaw=self.config.park[6] - math.pi / 4, lean_share=lean_share,
-                           tight=self.config.tight_clearance)
+                           tight=self.config.tight_clearance, missed=missed)
         detail = {"footprint": footprint.to_json()}
         if isinstance(grasp, str):
             return self._result("pick", False, grasp, t0, detail)
@@ -470,67 +472,73 @@ class Robot:
             grasp = next((r for fingers in (True, False) for r in rims
                           if hand_clear(r.position[:2], r.yaw, r.position[2], r.opening, obstacles, fingers=fingers)),
                          grasp)
-        detail["grasp"] = grasp.to_json()
-        # the object itself is in the way to the pre-grasp (a joint move from the park swept the
-        # hand through table 199's pot, 13 cm tall, below its top); only the descent, checked with
-        # the hand and fingers left out, reaches it
-        self.checker.set_obstacles(obstacles + [Obstacle(footprint.x, footprint.y, footprint.extent,
-                                                         footprint.height + 0.005)])
-        self._seen = obstacles
-        g = np.array(grasp.position)
-        # lifted until the object's bottom clears its neighbours' tops (the transfer to the place
-        # spot rises further where it must): a low lift stays in reach under the hanging base
-        near = [o.height for o in obstacles
-                if math.hypot(o.x - footprint.x, o.y - footprint.y) < o.radius + footprint.radius + NEAR]
-        low_z = float(g[2] + max(self.config.pregrasp, footprint.height - g[2] + 0.03))
-        lift_z = max(low_z, float(g[2] + max(near, default=0.0) + self.config.transfer_clearance))
-        # a parallel gripper grasps the same at yaw and yaw + π, and a round body at any yaw: try
-        # the alternatives in turn until one is reachable and clear; leaning only where straight
-        # down is out of reach
-        yaws = [grasp.yaw, grasp.yaw + math.pi]
-        if grasp.kind == "body" and footprint.long == footprint.short:
-            yaws += [grasp.yaw + a for a in (math.pi / 4, math.pi / 2, -math.pi / 4, 3 * math.pi / 4)]
-        # yaws where the hand and the open fingers clear the neighbours first (at a tall one's
-        # side the descending hand knocks it over), the others after: a grasp is not given up for it
-        yaws.sort(key=lambda a: not hand_clear(g[:2], a, float(g[2]), grasp.opening, obstacles))
-        plan, reason, why = None, "unreachable", ""
-        # the top of the vertical line (the constrained end under a hanging arm): high enough to
-        # clear the neighbours, else just above the object (the transfer then rises clear)
-        for tilt, pre_z in [(t, z) for z in sorted({lift_z, low_z}, reverse=True) for t in TILTS]:
-            for yaw in yaws:
-                yaw = float((yaw + math.pi) % (2 * math.pi) - math.pi)
-                pre = np.array([g[0], g[1], pre_z])
-                try:
-                    # solve the top first and descend from it: descent and lift are one line, one branch
-                    q_pre = self._ik(pre, yaw, np.array(self.config.comfort), tilt, grasp.roll(yaw))
-                    down = self._line(pre, g, yaw, q_pre, tilt=tilt, roll=grasp.roll(yaw))
-                except _Unreachable as exc:
-                    why = str(exc)
-                    continue
-                if not (self.checker.clear_path(down, fingers_ok=True) and
-                        self.checker.clear_path(list(reversed(down[:-1]))[len(down) // 2:] + [q_pre], fingers_ok=True)):
-                    reason, why = "blocked", "the approach collides"
-                    continue
-                approach = self._approach(pre, yaw, q_pre, tilt, grasp.roll(yaw), obstacles)
-                if approach is None:
-                    reason, why = "blocked", "the approach collides"
-                    continue
-                across, line, q_pre = approach
-                if line:  # the descent starts where the line from above ended
+        # a vessel's rim where the front one is blocked: round its rim circle (a wide bowl under the
+        # hanging base: the forearm, reaching its front, met the bowl's own cylinder)
+        candidates = [grasp] + _other_rims(footprint, label, grasp, self.config.park[6] - math.pi / 4)
+        for grasp in candidates:
+            detail["grasp"] = grasp.to_json()
+            # the object itself is in the way to the pre-grasp (a joint move from the park swept the
+            # hand through table 199's pot, 13 cm tall, below its top); only the descent, checked with
+            # the hand and fingers left out, reaches it
+            self.checker.set_obstacles(obstacles + [Obstacle(footprint.x, footprint.y, footprint.extent,
+                                                             footprint.height + 0.005)])
+            self._seen = obstacles
+            g = np.array(grasp.position)
+            # lifted until the object's bottom clears its neighbours' tops (the transfer to the place
+            # spot rises further where it must): a low lift stays in reach under the hanging base
+            near = [o.height for o in obstacles
+                    if math.hypot(o.x - footprint.x, o.y - footprint.y) < o.radius + footprint.radius + NEAR]
+            low_z = float(g[2] + max(self.config.pregrasp, footprint.height - g[2] + 0.03))
+            lift_z = max(low_z, float(g[2] + max(near, default=0.0) + self.config.transfer_clearance))
+            # a parallel gripper grasps the same at yaw and yaw + π, and a round body at any yaw: try
+            # the alternatives in turn until one is reachable and clear; leaning only where straight
+            # down is out of reach
+            yaws = [grasp.yaw, grasp.yaw + math.pi]
+            if grasp.kind == "body" and footprint.long == footprint.short:
+                yaws += [grasp.yaw + a for a in (math.pi / 4, math.pi / 2, -math.pi / 4, 3 * math.pi / 4)]
+            # yaws where the hand and the open fingers clear the neighbours first (at a tall one's
+            # side the descending hand knocks it over), the others after: a grasp is not given up for it
+            yaws.sort(key=lambda a: not hand_clear(g[:2], a, float(g[2]), grasp.opening, obstacles))
+            plan, reason, why = None, "unreachable", ""
+            # the top of the vertical line (the constrained end under a hanging arm): high enough to
+            # clear the neighbours, else just above the object (the transfer then rises clear)
+            for tilt, pre_z in [(t, z) for z in sorted({lift_z, low_z}, reverse=True) for t in TILTS]:
+                for yaw in yaws:
+                    yaw = float((yaw + math.pi) % (2 * math.pi) - math.pi)
+                    pre = np.array([g[0], g[1], pre_z])
                     try:
+                        # solve the top first and descend from it: descent and lift are one line, one branch
+                        q_pre = self._ik(pre, yaw, np.array(self.config.comfort), tilt, grasp.roll(yaw))
                         down = self._line(pre, g, yaw, q_pre, tilt=tilt, roll=grasp.roll(yaw))
                     except _Unreachable as exc:
                         why = str(exc)
                         continue
-                    # another branch than the one checked above: checked again (table 117: its elbow,
-                    # lower, met a 25 cm bottle's top 14 cm off and knocked it over) — for contact
-                    # (table 106: the only descent to a ball passes 1–9 mm from a bottle's neck)
-                    if not self.checker.clear_path(down, fingers_ok=True, margin=0.0):
+                    if not (self.checker.clear_path(down, fingers_ok=True) and
+                            self.checker.clear_path(list(reversed(down[:-1]))[len(down) // 2:] + [q_pre], fingers_ok=True)):
                         reason, why = "blocked", "the approach collides"
                         continue
-                up = list(reversed(down[:-1])) + [q_pre]
-                plan = (yaw, tilt, q_pre, down, up, pre, across, line)
-                break
+                    approach = self._approach(pre, yaw, q_pre, tilt, grasp.roll(yaw), obstacles)
+                    if approach is None:
+                        reason, why = "blocked", "the approach collides"
+                        continue
+                    across, line, q_pre = approach
+                    if line:  # the descent starts where the line from above ended
+                        try:
+                            down = self._line(pre, g, yaw, q_pre, tilt=tilt, roll=grasp.roll(yaw))
+                        except _Unreachable as exc:
+                            why = str(exc)
+                            continue
+                        # another branch than the one checked above: checked again (table 117: its elbow,
+                        # lower, met a 25 cm bottle's top 14 cm off and knocked it over) — for contact
+                        # (table 106: the only descent to a ball passes 1–9 mm from a bottle's neck)
+                        if not self.checker.clear_path(down, fingers_ok=True, margin=0.0):
+                            reason, why = "blocked", "the approach collides"
+                            continue
+                    up = list(reversed(down[:-1])) + [q_pre]
+                    plan = (yaw, tilt, q_pre, down, up, pre, across, line)
+                    break
+                if plan is not None:
+                    break
             if plan is not None:
                 break
         self.checker.set_obstacles(obstacles)
@@ -583,14 +591,17 @@ class Robot:
         return self._result("pick", True, None, t0, detail)
 
     def place(self, position, others: list[Anchor] = (), *, relation: str | None = None,
-              reference: Anchor | None = None, any_yaw: bool = False, budget: int | None = None) -> ActionResult:
+              reference: Anchor | None = None, any_yaw: bool = False, budget: int | None = None,
+              edge: float = EDGE_MARGIN) -> ActionResult:
         """Put the held object down at (the nearest free spot to) ``position``; release, retreat.
 
         ``any_yaw``: the hand may turn a quarter turn either way too (the object turns with it) —
         a retry's other hand yaws, for an object whose turn about the vertical no one minds.
         ``budget``: the most IK iterations the spot search may spend (``None``: unbounded); spent,
         the place is refused (``blocked``). ``detail["planning"]`` records what it spent (IK
-        iterations and seconds)."""
+        iterations and seconds). ``edge``: how far (m) the object's footprint keeps inside the
+        workspace's edge (negative: past it, onto the table top beyond, 5 cm in front and 10 cm
+        each side)."""
         pos = _finite_point(position, "place position")
         if not self.config.workspace.contains(pos.tolist()):
             raise ActionError(f"place position {pos.round(4).tolist()} is outside the workspace")
@@ -687,7 +698,8 @@ class Robot:
             for discs in models:
                 n_spot = 0
                 for spot in free_spots(pos[:2], self._held_extent, discs, self.config.workspace, relation,
-                                       ref, gap=PLACE_GAP, support=ref if onto else None, hand=hand):
+                                       ref, gap=PLACE_GAP, margin=edge, support=ref if onto else None,
+                                       hand=hand):
                     if spin and not onto and not any(hand_clear(gp[:2], gp[2], g_z, release, discs)
                                                      for gp in (grasp_point(spot, t) for t in turns)):
                         continue
@@ -957,6 +969,21 @@ class Robot:
         if oid is not None:
             detail = {**detail, "object": oid}
         return ActionResult(action, ok, reason, pose, self.world.time - t0, detail)
+
+
+def _other_rims(fp: Footprint, label: str, grasp: Grasp, prefer_yaw: float) -> list[Grasp]:
+    """A bowl's or pot's rim grasps round its rim circle after the front one (``grasp``), with the
+    front one's lean and depth: 30° steps either way (:func:`~.grasp.mug_rim_grasps`'s points)."""
+    if grasp.kind != "rim" or label not in ("bowl", "pot") or fp.rim is None:
+        return []
+    cx, cy, r = fp.rim
+    out = []
+    for g in mug_rim_grasps(replace(fp, handle=None), prefer_yaw)[1:]:
+        ux, uy = -g.inward[0], -g.inward[1]  # outwards, from the centre to the rim point
+        z = grasp.position[2]
+        inset = 0.0025 + (fp.height - z) * math.tan(grasp.lean)
+        out.append(replace(g, position=(cx + (r - inset) * ux, cy + (r - inset) * uy, z), lean=grasp.lean))
+    return out
 
 
 def _same(anchor: Anchor, held_at: np.ndarray) -> bool:

@@ -13,8 +13,8 @@ import math
 from dataclasses import replace
 
 from ..action.place import Disc
-from ..action.recover import (MAX_PICK_ATTEMPTS, PUT_DOWN_BUDGET, RECOVERY_BUDGET, TRY_BUDGET, place_alternatives,
-                              put_down_points)
+from ..action.recover import (MAX_PICK_ATTEMPTS, PUT_DOWN_BUDGET, RECOVERY_BUDGET, RECOVERY_EDGE, TRY_BUDGET,
+                              place_alternatives, put_down_points)
 
 __all__ = ["retry_pick", "place_elsewhere", "put_down", "disturbed", "fingers_empty", "seen_at_spot", "MOVED_SEEN",
            "SEEN_AT"]
@@ -74,7 +74,7 @@ def retry_pick(loop, aid: str, anchors: dict, first: dict, record) -> dict:
         anchor = replace(anchors[aid], position=fresh[aid].position)
         others = [replace(a, position=fresh[i].position) if i in fresh else a
                   for i, a in anchors.items() if i != aid and i != loop.held]
-        res = loop.robot.pick(anchor, others)
+        res = loop.robot.pick(anchor, others, missed=(last.get("detail", {}).get("grasp") or {}).get("kind"))
         loop.t += float(res.seconds_simulated)
         loop._unparked = True
         if loop.robot.holding:
@@ -91,7 +91,8 @@ def place_elsewhere(loop, aid: str, step: dict, anchors: dict, first: dict, reco
     the relation (:func:`~reground_ppl.action.recover.place_alternatives`) until one is done —
     each try's search within :data:`~reground_ppl.action.recover.TRY_BUDGET` IK iterations, all
     of them within :data:`~reground_ppl.action.recover.RECOVERY_BUDGET` (``budget_spent`` on
-    the row when it ran out)."""
+    the row when it ran out), the object's footprint allowed up to
+    :data:`~reground_ppl.action.recover.RECOVERY_EDGE` past the workspace's edge."""
     ref = anchors.get(step.get("reference"))
     rdisc = Disc(float(ref.position[0]), float(ref.position[1]), 0.04) if ref is not None else None
     plan = place_alternatives(step["position"], step.get("relation"), rdisc)
@@ -107,7 +108,7 @@ def place_elsewhere(loop, aid: str, step: dict, anchors: dict, first: dict, reco
             last = dict(last, budget_spent=True)
             break
         res = loop.robot.place(point, loop._others(anchors, aid), relation=step.get("relation"), reference=ref,
-                               any_yaw=True, budget=min(TRY_BUDGET, left))
+                               any_yaw=True, budget=min(TRY_BUDGET, left), edge=RECOVERY_EDGE)
         left -= _spent(res)
         loop.t += float(res.seconds_simulated)
         loop._released(aid, res, point, anchors)
