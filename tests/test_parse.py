@@ -179,6 +179,11 @@ def _spellings(entries):
     return [(s, e.name) for e in entries for s in (e.name.replace("_", " "), *e.aliases)]
 
 
+# nouns of objects: the table has a grid channel too but is a place, not an object ("on the table" is
+# its surface, never "the table" as a referent; its forms: tests/test_parse_forms.py)
+OBJECT_NOUNS = [n for n in V.nouns if not n.place]
+
+
 PICK_VERBS = [v for v in V.verbs_of("pick")]
 PLACE_VERBS = [v for v in V.verbs_of("place")]
 
@@ -207,7 +212,7 @@ def test_every_preposition_spelling(spelling, name):
         P(Place(IT, name, R("mug", (name, R("pot")))))
 
 
-@pytest.mark.parametrize("spelling,name", _spellings(V.nouns))
+@pytest.mark.parametrize("spelling,name", _spellings(OBJECT_NOUNS))
 def test_every_noun_spelling(spelling, name):
     assert parse_instruction(f"pick up the {spelling}") == P(Pick(R(name)))
     assert parse_instruction(f"pick up the big {spelling} left of the {spelling}") == \
@@ -284,7 +289,7 @@ def test_length_limit_is_exact():
 
 
 # --- random instructions from templates ---------------------------------------------------------
-NOUN_SPELLINGS = _spellings(V.nouns)
+NOUN_SPELLINGS = _spellings(OBJECT_NOUNS)
 ADJ_SPELLINGS = _spellings(V.adjectives)
 PREP_SPELLINGS = _spellings(V.prepositions)
 
