@@ -29,6 +29,7 @@ __all__ = [
     "examples_dir",
     "grounder_weights",
     "classifier_weights",
+    "forms_weights",
     "matcher_weights",
     "showcase_example",
     "lookup_note",
@@ -63,6 +64,12 @@ def examples_dir() -> Path:
 def grounder_weights() -> Path:
     """The neural-module grounder, ``grounder.pt`` (checksum ``grounder.sha256``)."""
     return models_dir() / "grounder.pt"
+
+
+def forms_weights() -> Path:
+    """The modules of the forms past the paper's grammar, ``forms.safetensors`` (checksum
+    ``forms.sha256``)."""
+    return models_dir() / "forms.safetensors"
 
 
 def classifier_weights() -> Path:

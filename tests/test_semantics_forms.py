@@ -123,16 +123,16 @@ def test_semantics_functions_directly():
 
 
 def test_the_grounder_says_what_it_cannot_do_yet(tmp_path):
-    for text, said in [("pick up the bowl between the plate and the cup", "between"),
-                       ("pick up the leftmost mug", "leftmost"),
-                       ("open the top drawer of the cabinet", "open"),
-                       ("pick up the bowl that is not next to the plate", "not next to"),
+    for text, said in [("open the top drawer of the cabinet", "open"),
+                       ("pick up the top drawer of the cabinet", "a part"),
                        ("put both moka pots on the stove", "count")]:
         program = parse_instruction(text)
         assert said in unsupported(program)
         with pytest.raises(ProgramError, match="cannot execute"):
             program_refs(program)
-    assert unsupported(parse_instruction("pick up the red mug and put it in the bowl")) is None
+    for text in ("pick up the bowl between the plate and the cup", "pick up the leftmost mug",
+                 "pick up the bowl that is not next to the plate", "pick up the red mug and put it in the bowl"):
+        assert unsupported(parse_instruction(text)) is None  # the forms' modules execute them
     # LIBERO's nouns are on the grid; a vocabulary that marks one "grid": false (parse-only) gets the
     # grounder's "no grid channel" answer for it
     ketchup = parse_instruction("pick up the ketchup and put it in the basket")

@@ -24,6 +24,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--no-parser", action="store_true", help="skip the accuracy through the spaCy parser")
     p.add_argument("--calibration", action="store_true",
                    help="also report the likelihood's ECE / AUROC on held-out positive, absent and ambiguous worlds")
+    p.add_argument("--forms", action="store_true",
+                   help="also evaluate the form scenarios (between, not, ordinal, distance, size, middle, place)")
+    p.add_argument("--only-forms", action="store_true", help="evaluate the form scenarios only (implies --forms)")
     p.add_argument("--json", action="store_true", help="print one JSON document")
 
 
@@ -38,18 +41,32 @@ def _progress_bar(total: int, samples: int):
 
 def run(args: argparse.Namespace) -> int:
     """Run the command on the parsed ``args``; returns the exit code."""
-    from ..grounding.evaluate import calibration_report, evaluate
+    from ..grounding.evaluate import calibration_report, evaluate, evaluate_forms, forms_calibration_report
     from ..grounding.weights import load_grounder
 
     grounder = load_grounder(args.weights)
-    bar = _progress_bar(len(args.scenarios) + bool(args.calibration), args.samples)
+    from ..grounding.forms_data import FORM_SCENARIOS
+
+    args.forms = args.forms or args.only_forms
+    base = () if args.only_forms else args.scenarios
+    n_forms = len(FORM_SCENARIOS) if args.forms else 0
+    bar = _progress_bar(len(base) + n_forms + bool(args.calibration) * ((not args.only_forms) + bool(args.forms)),
+                        args.samples)
     try:
-        doc = evaluate(grounder, args.scenarios, args.samples, args.seed, parser=not args.no_parser,
+        doc = evaluate(grounder, base, args.samples, args.seed, parser=not args.no_parser,
                        progress=lambda done, total: bar.update(1))
+        if args.forms:
+            doc["forms"] = evaluate_forms(grounder, None, args.samples, args.seed, parser=not args.no_parser,
+                                          progress=lambda done, total: bar.update(1))
         if args.calibration:
             bar.set_description("calibration")
-            doc["calibration"] = calibration_report(grounder, samples=2 * args.samples, seed=args.seed + 1)
-            bar.update(1)
+            if not args.only_forms:
+                doc["calibration"] = calibration_report(grounder, samples=2 * args.samples, seed=args.seed + 1)
+                bar.update(1)
+            if args.forms:
+                doc["forms"]["calibration"] = forms_calibration_report(grounder, samples=2 * args.samples,
+                                                                       seed=args.seed + 1)
+                bar.update(1)
     finally:
         bar.close()
     if args.json:
@@ -60,7 +77,15 @@ def run(args: argparse.Namespace) -> int:
         if "parser_accuracy" in r:
             line += f"; through the parser {r['parser_accuracy']:.4f} (parsed exactly {r['parse_exact']:.4f})"
         print(line)
+    for s, r in doc.get("forms", {}).get("scenarios", {}).items():
+        line = f"form {s}: accuracy {r['accuracy']:.4f} on {r['samples']} worlds"
+        if "parser_accuracy" in r:
+            line += f"; through the parser {r['parser_accuracy']:.4f} (parsed exactly {r['parse_exact']:.4f})"
+        print(line)
     if "calibration" in doc:
         c = doc["calibration"]
         print(f"likelihood: ECE {c['ece']:.4f}, AUROC {c['auroc']:.4f} on {c['samples']} held-out worlds")
+    if "calibration" in doc.get("forms", {}):
+        c = doc["forms"]["calibration"]
+        print(f"likelihood, forms: ECE {c['ece']:.4f}, AUROC {c['auroc']:.4f} on {c['samples']} held-out worlds")
     return 0

@@ -156,7 +156,10 @@ def run(args: argparse.Namespace) -> int:
     from ..reasoning.fast import fast_applicable
 
     result, backend = None, "torch"
-    if fast_applicable(scene, args.top_k, args.budget, args.method):
+    from ..grounding.form_words import uses_forms  # torch-free (the forms' modules run in torch only)
+
+    if fast_applicable(scene, args.top_k, args.budget, args.method) and not any(
+            uses_forms(r) for step in program.steps for r in step.refs()):
         from ..grounding.array_likelihood import ArrayLikelihood
         from ..grounding.arrays import load_arrays
         from ..reasoning.fast import relabel_fast

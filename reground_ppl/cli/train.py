@@ -21,6 +21,7 @@ MODELS = {  # --model → its file name; by default written into a fresh folder 
     "classifier": "classifier.safetensors",
     "matcher": "matcher.json",
     "libero-classifier": "libero_classifier.safetensors",
+    "forms": "forms.safetensors",
 }
 
 __all__ = ["HELP", "add_arguments", "run", "scenario_range"]
@@ -61,8 +62,9 @@ def _positive(text: str) -> int:
 def add_arguments(p: argparse.ArgumentParser) -> None:
     """Add the command's options to the sub-command parser ``p``."""
     p.add_argument("--model", choices=sorted(MODELS), default="grounder",
-                   help="what to train: the grounder (default), the object classifier, the anchoring matcher or the "
-                        "LIBERO classifier (renders of generated LIBERO scenes)")
+                   help="what to train: the grounder (default), the object classifier, the anchoring matcher, the "
+                        "LIBERO classifier (renders of generated LIBERO scenes) or the forms' modules (between, not, "
+                        "superlatives, places of the table; on the frozen base grounder)")
     p.add_argument("--scenarios", type=scenario_range, default=(1, 2, 3, 4, 5, 6), metavar="RANGE",
                    help="curriculum scenarios, in order (default 1-6)")
     p.add_argument("--out", default=None, metavar="PATH",
@@ -74,6 +76,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="cap every scenario at N steps (smoke runs; default: the curriculum's caps)")
     p.add_argument("--results", default=None, metavar="DIR",
                    help="where the learning curve PNG and the training record go (default: beside --out)")
+    p.add_argument("--weights", default=None, metavar="PATH",
+                   help="--model forms: the base grounder the forms' modules are trained on (default: the shipped one)")
     p.add_argument("--quiet", action="store_true",
                    help="no progress bar: one log line per evaluation on stderr (also the default when stderr "
                         "is not a terminal)")
@@ -98,6 +102,8 @@ def run(args: argparse.Namespace) -> int:
         check_writable(out.parent, kind="dir")
     if args.results:
         check_writable(args.results, kind="dir", option="--results")
+    if args.model == "forms":
+        return _train_forms(args, out)
     if args.model != "grounder":
         return _train_perception(args, out)
     results = Path(args.results) if args.results else out.parent
@@ -142,6 +148,40 @@ def _canonical_command(args: argparse.Namespace) -> str:
     if args.max_steps is not None:
         parts.append(f"--max-steps {args.max_steps}")
     return " ".join(parts)
+
+
+def _train_forms(args: argparse.Namespace, out: Path) -> int:
+    """The modules of between, not, the superlatives and the places of the table, on top of the
+    frozen base grounder (``--weights``, default the shipped one)."""
+    from ..grounding.forms_train import FormsConfig, train_forms
+    from ..grounding.forms_weights import save_forms
+    from ..grounding.weights import load_grounder, sha256_of
+    from ..resources import grounder_weights
+
+    base = Path(args.weights) if getattr(args, "weights", None) else grounder_weights()
+    grounder = load_grounder(base)
+    config = FormsConfig(seed=args.seed)
+    if args.max_steps is not None:
+        config.max_steps = args.max_steps
+        config.min_steps = min(config.min_steps, args.max_steps)
+        config.calibration_samples = min(config.calibration_samples, 20 * args.max_steps)
+    bar = not args.quiet and sys.stderr.isatty()
+    t0 = time.perf_counter()
+    forms, record = train_forms(grounder, config, log=lambda m: print(m, file=sys.stderr))
+    command = f"reground train --model forms --seed {args.seed}" + (
+        f" --max-steps {args.max_steps}" if args.max_steps is not None else "")
+    meta = {"seed": args.seed, "command": command, "steps": record["steps"],
+            "base_grounder_sha256": sha256_of(base.read_bytes())}
+    digest = save_forms(forms, out, meta)
+    del bar
+    results = Path(args.results) if args.results else out.parent
+    results.mkdir(parents=True, exist_ok=True)
+    record["train_seconds"] = round(time.perf_counter() - t0, 1)
+    tmp = results / f".{out.stem}-record.json.tmp"
+    tmp.write_text(json.dumps(record, indent=1) + "\n")
+    os.replace(tmp, results / f"{out.stem}-record.json")
+    print(f"wrote {out} (sha256 {digest[:16]}…) in {record['train_seconds']} s")
+    return 0
 
 
 def _train_perception(args: argparse.Namespace, out: Path) -> int:

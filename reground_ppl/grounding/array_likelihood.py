@@ -24,10 +24,11 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..anchoring.scene import Scene
-from ..errors import GridError
+from ..errors import GridError, ProgramError
 from ..frame import GridSpec
 from ..language.program import Program, Ref, program_refs
 from .arrays import GrounderArrays
+from .form_words import uses_forms
 from .encoding import anchor_cells, attribute_values
 
 __all__ = ["ArrayLikelihood", "LOG_FLOOR", "log_q_dense", "resolution_feature", "calibrated_log_prob", "softplus"]
@@ -117,6 +118,9 @@ class ArrayLikelihood:
         self.chunk = int(chunk)
         self.spec = GridSpec(arrays.shape, scene.workspace)
         self.refs = program_refs(program)
+        if any(uses_forms(r) for r in self.refs):
+            raise ProgramError("the numpy likelihood does not execute between, not, superlatives or places of the "
+                               "table: use GroundingLikelihood (torch)")
         self.n_nouns = len(self.vocab.nouns)
         cells, self.collisions = anchor_cells(scene, self.spec)
         self.cells = np.asarray(cells, dtype=np.int64)

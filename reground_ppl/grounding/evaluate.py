@@ -26,7 +26,8 @@ from .executor import Grounder
 from .likelihood import calibrated_log_prob
 from .train import calibration_features, predictions
 
-__all__ = ["evaluate", "calibration_report", "expected_calibration_error", "auroc"]
+__all__ = ["evaluate", "evaluate_forms", "calibration_report", "forms_calibration_report", "expected_calibration_error",
+           "auroc"]
 
 
 def _correct(trees) -> list[bool]:
@@ -58,6 +59,64 @@ def evaluate(grounder: Grounder, scenarios=(1, 2, 3, 4, 5, 6), samples: int = 20
         if progress:
             progress(n + 1, len(scenarios))
     return out
+
+
+def evaluate_forms(grounder: Grounder, scenarios=None, samples: int = 2000, seed: int = 7, parser: bool = True,
+                   progress: Callable[[int, int], None] | None = None) -> dict:
+    """Per form scenario (:data:`~.forms_data.FORM_SCENARIOS`), the accuracy on ``samples`` fresh
+    unconstrained worlds with the ground-truth program and through the parser (each program
+    rendered by :func:`~.forms_data.render_form` and parsed back)."""
+    from .forms_data import FORM_SCENARIOS, generate_form_batch, render_form
+
+    scenarios = tuple(scenarios or FORM_SCENARIOS)
+    builder = GridBuilder(grounder.spec, grounder.vocab)
+    parse = None
+    if parser:
+        from ..language import parse_instruction as parse
+    out: dict = {"scenarios": {}, "split": "unconstrained", "seed": seed}
+    for n, name in enumerate(scenarios):
+        data = generate_form_batch(name, samples, seed * 1000 + 100 + n, None)
+        preds = predictions(grounder, data, builder)
+        doc = {"accuracy": _mean(all(_correct(t)) for t in preds), "samples": samples}
+        if parse is not None:
+            rng = random.Random(seed * 1000 + 600 + n)
+            parsed, exact = [], 0
+            for smp in data:
+                try:
+                    prog = parse(render_form(smp.program, rng))
+                except RegroundError:
+                    parsed.append(None)
+                    continue
+                exact += prog == smp.program
+                parsed.append(Sample(smp.scenario, smp.kind, smp.variant, smp.world, prog, smp.targets))
+            live = [k for k, p in enumerate(parsed) if p is not None]
+            ok = [False] * len(data)
+            for k, t in zip(live, predictions(grounder, [parsed[k] for k in live], builder) if live else []):
+                ok[k] = all(_correct(t))
+            doc.update(parser_accuracy=_mean(ok), parse_exact=round(exact / max(len(data), 1), 6))
+        out["scenarios"][name] = doc
+        if progress:
+            progress(n + 1, len(scenarios))
+    return out
+
+
+def forms_calibration_report(grounder: Grounder, samples: int = 4000, seed: int = 11) -> dict:
+    """ECE and AUROC of ``p(g | c, i)`` on held-out unconstrained form worlds (every scenario in
+    turn; half positive, half absent — a target changed to another category)."""
+    from .forms_data import FORM_SCENARIOS, generate_form_batch
+
+    builder = GridBuilder(grounder.spec, grounder.vocab)
+    per = max(samples // len(FORM_SCENARIOS), 1)
+    data = [s for k, name in enumerate(FORM_SCENARIOS) for s in generate_form_batch(name, per, seed * 1000 + k, None, 0.5)]
+    z, y = calibration_features(grounder, data, builder)
+    p = calibrated_log_prob(z, _forms_calibration(grounder)).exp()
+    return {"samples": len(data), "seed": seed, "split": "unconstrained", "ece": round(expected_calibration_error(p, y), 6),
+            "auroc": round(auroc(p, y), 6), "grounded_rate": round(float(y.mean()), 6)}
+
+
+def _forms_calibration(grounder: Grounder) -> torch.Tensor:
+    """The Platt scaling a program with forms is read with (the forms' own)."""
+    return grounder.forms.calibration
 
 
 def _is_reference(sample: Sample) -> list[bool]:

@@ -33,6 +33,7 @@ from ..errors import ProgramError
 from ..frame import GridSpec
 from ..language.program import Program, Ref, program_refs
 from ..vocabulary import Vocabulary, vocabulary
+from .forms import Forms, is_place, place_index, selector_kind, uses_forms
 from .modules import Detect, Locate, Shift
 
 __all__ = ["RefBatch", "SparseGrids", "structure", "batch_refs", "Grounder", "program_refs"]
@@ -40,11 +41,20 @@ __all__ = ["RefBatch", "SparseGrids", "structure", "batch_refs", "Grounder", "pr
 
 @dataclass(frozen=True)
 class RefBatch:
-    """``B`` referring expressions of one structure, as word indices."""
+    """``B`` referring expressions of one structure, as word indices.
+
+    The forms past the paper's grammar (:mod:`.forms`) add: per relation its ``kind`` (``shift``,
+    ``between`` or ``place`` — a relation to a place of the table —, prefixed ``not-`` when
+    negated) and, for ``between``, the ``second`` object; ``place``: the region index when the
+    expression names a place of the table; ``selector``: ``(kind, word, rank, reference)``."""
 
     noun: torch.Tensor  # (B,) noun index
     adjectives: torch.Tensor  # (B, A) adjective index, -1 = none
     relations: tuple[tuple[torch.Tensor, "RefBatch"], ...]  # ((B,) preposition index, nested)
+    kinds: tuple[str, ...] = ()  # per relation; () = all "shift"
+    seconds: tuple["RefBatch | None", ...] = ()
+    place: torch.Tensor | None = None  # (B,) region index (forms.PLACE_WORDS, WHOLE_TABLE)
+    selector: tuple | None = None  # (kind, (B,) superlative index, (B,) rank, RefBatch | None)
 
     @property
     def size(self) -> int:
@@ -53,8 +63,14 @@ class RefBatch:
 
     def expand(self, B: int) -> "RefBatch":
         """A batch of one expression repeated ``B`` times (no copy)."""
+        sel = None
+        if self.selector is not None:
+            kind, word, rank, ref = self.selector
+            sel = (kind, word.expand(B), rank.expand(B), None if ref is None else ref.expand(B))
         return RefBatch(self.noun.expand(B), self.adjectives.expand(B, -1),
-                        tuple((p.expand(B), r.expand(B)) for p, r in self.relations))
+                        tuple((p.expand(B), r.expand(B)) for p, r in self.relations), self.kinds,
+                        tuple(None if r is None else r.expand(B) for r in self.seconds),
+                        None if self.place is None else self.place.expand(B), sel)
 
 
 @dataclass(frozen=True)
@@ -92,9 +108,27 @@ class SparseGrids:
         return out[:, :-1].reshape(B, *self.shape, C)
 
 
+def _relation_kind(rel) -> str:
+    base = "between" if rel.second is not None else "place" if is_place(rel.object) else "shift"
+    return f"not-{base}" if rel.negated else base
+
+
 def structure(ref: Ref) -> tuple:
-    """The shape of a relation tree: refs with equal structure batch together."""
-    return tuple(structure(r.object) for r in ref.relations)
+    """The shape of a relation tree: refs with equal structure batch together (a form past the
+    paper's grammar is part of the shape: its kind, a selector's kind, a place)."""
+    if is_place(ref):
+        return ("place",)
+    out = []
+    for r in ref.relations:
+        kind = _relation_kind(r)
+        if kind == "shift":
+            out.append(structure(r.object))
+        else:
+            out.append((kind, structure(r.object), None if r.second is None else structure(r.second)))
+    if ref.selector is not None:
+        sref = ref.selector.reference
+        out.append(("select", selector_kind(ref.selector.word), None if sref is None else structure(sref)))
+    return tuple(out)
 
 
 def batch_refs(refs: Sequence[Ref], vocab: Vocabulary | None = None) -> RefBatch:
@@ -106,6 +140,13 @@ def batch_refs(refs: Sequence[Ref], vocab: Vocabulary | None = None) -> RefBatch
     if any(structure(r) != shape for r in refs):
         raise ProgramError("expressions of different structure cannot share a batch")
     nouns, adjs = _indices(vocab)
+    if shape == ("place",):
+        try:
+            place = torch.tensor([place_index(r) for r in refs], dtype=torch.long)
+        except ValueError:
+            raise ProgramError("program: that superlative names no place of the table") from None
+        return RefBatch(torch.zeros(len(refs), dtype=torch.long), torch.full((len(refs), 0), -1, dtype=torch.long),
+                        (), place=place)
     try:
         noun = torch.tensor([nouns[r.noun] for r in refs], dtype=torch.long)
     except KeyError as exc:
@@ -118,14 +159,30 @@ def batch_refs(refs: Sequence[Ref], vocab: Vocabulary | None = None) -> RefBatch
                 raise ProgramError(f"program: unknown adjective {a!r}")
             adj[n, k] = adjs[a]
     preps = {p: i for i, p in enumerate(vocab.preposition_names)}
-    relations = []
-    for k in range(len(shape)):
-        try:
-            p = torch.tensor([preps[r.relations[k].preposition] for r in refs], dtype=torch.long)
-        except KeyError as exc:
-            raise ProgramError(f"program: unknown preposition {exc.args[0]!r}") from None
+    relations, kinds, seconds = [], [], []
+    for k in range(len(refs[0].relations)):
+        kind = _relation_kind(refs[0].relations[k])
+        if kind.endswith("between"):
+            p = torch.zeros(len(refs), dtype=torch.long)
+        else:
+            try:
+                p = torch.tensor([preps[r.relations[k].preposition] for r in refs], dtype=torch.long)
+            except KeyError as exc:
+                raise ProgramError(f"program: unknown preposition {exc.args[0]!r}") from None
         relations.append((p, batch_refs([r.relations[k].object for r in refs], vocab)))
-    return RefBatch(noun, adj, tuple(relations))
+        kinds.append(kind)
+        seconds.append(batch_refs([r.relations[k].second for r in refs], vocab) if kind.endswith("between") else None)
+    selector = None
+    if refs[0].selector is not None:
+        sups = {w: i for i, w in enumerate(vocab.superlative_names)}
+        sref = [r.selector.reference for r in refs]
+        selector = (selector_kind(refs[0].selector.word, vocab),
+                    torch.tensor([sups[r.selector.word] for r in refs], dtype=torch.long),
+                    torch.tensor([r.selector.rank for r in refs], dtype=torch.long),
+                    None if sref[0] is None else batch_refs(sref, vocab))
+    plain = all(k == "shift" for k in kinds)
+    return RefBatch(noun, adj, tuple(relations), () if plain else tuple(kinds), () if plain else tuple(seconds),
+                    None, selector)
 
 
 _INDEX_CACHE: dict[str, tuple[dict[str, int], dict[str, int]]] = {}
@@ -172,11 +229,44 @@ class Grounder(nn.Module):
         d = bank(x, words)
         return d.reshape(d.shape[0], -1), torch.relu(bank.bias[words])
 
+    @property
+    def forms(self) -> Forms:
+        """The trained modules of the forms past the paper's grammar (:mod:`.forms`): those set with
+        :meth:`use_forms`, else the shipped ``models/forms.safetensors``, loaded on first use
+        (:func:`~.forms_weights.load_forms`). Not a submodule: the base weights stay what they are."""
+        f = self.__dict__.get("_forms")
+        if f is None:
+            from .forms_weights import load_forms
+
+            f = load_forms(vocab=self.vocab, shape=self.shape)
+            object.__setattr__(self, "_forms", f)
+        return f
+
+    def calibration_for(self, program: Program) -> torch.Tensor:
+        """The Platt scaling ``(a, b)`` the likelihood reads ``program`` with: the forms' own
+        (fitted on the form scenarios) when it uses a form past the paper's grammar, else the
+        grounder's."""
+        if any(uses_forms(r) for step in program.steps for r in step.refs()):
+            return self.forms.calibration
+        return self.calibration
+
+    def use_forms(self, forms: Forms | None) -> "Grounder":
+        """Execute the forms with ``forms`` (None: the shipped weights, on next use). Returns self."""
+        object.__setattr__(self, "_forms", forms)
+        return self
+
+    def _word_map(self, bank, x, word: int, B: int) -> torch.Tensor:
+        """A single Detect word's flat map ``(B, n)`` (``Detect[object]``, ``Detect[big]``)."""
+        return self._detect(bank, x, torch.full((B,), word, dtype=torch.long))[0]
+
     def attend(self, ref: RefBatch, x) -> tuple[torch.Tensor, list[torch.Tensor], bool]:
         """The flat attention map ``(B, W·H·L)`` of an expression, its nested Locate logits, and
         whether the map is constant off the occupied cells (what the sparse Shift needs).
 
         ``x``: dense grids ``(B, W, H, L, C)`` or :class:`SparseGrids` (the same numbers)."""
+        B = ref.size
+        if ref.place is not None:  # a place of the table: a learned region
+            return self.forms.place(ref.place), [], False
         a, bg = self._detect(self.nouns, x, ref.noun)
         for k in range(ref.adjectives.shape[1]):
             col = ref.adjectives[:, k]
@@ -186,11 +276,21 @@ class Grounder(nn.Module):
             bg = bg * torch.where(on, dbg, torch.ones_like(dbg))
         nested: list[torch.Tensor] = []
         B = a.shape[0]
-        for prep, sub in ref.relations:
+        for n, (prep, sub) in enumerate(ref.relations):
+            kind = ref.kinds[n] if ref.kinds else "shift"
+            negated = kind.startswith("not-")
+            base = kind[4:] if negated else kind
             p, sub_nested, sub_const = self.attend(sub, x)
             sub_logits = [self.locate(p)] + sub_nested
-            if isinstance(x, SparseGrids) and sub_const:
-                if bool((bg == 0).all()):
+            if base == "between":
+                p2, nested2, _ = self.attend(ref.seconds[n], x)
+                sub_logits += [self.locate(p2)] + nested2
+                s = self.forms.between(p, p2, float(self.locate.scale))
+            elif base == "place":
+                objects = self._word_map(self.nouns, x, self.vocab.noun_names.index("object"), B)
+                s = self.forms.on_place(p, objects)
+            elif isinstance(x, SparseGrids) and sub_const:
+                if bool((bg == 0).all()) and not negated:
                     # this map is 0 off the occupied cells whatever the Shift says there
                     occ = self.shifts.sparse(p, x.cells, x.empty, prep, occupied_only=True)
                     s = occ.new_zeros(B, x.n_cells + 1).scatter(1, x.cells, occ)[:, :-1]
@@ -198,9 +298,19 @@ class Grounder(nn.Module):
                     s = self.shifts.sparse(p, x.cells, x.empty, prep)
             else:
                 s = self.shifts(p.reshape(B, *self.shape), prep, self.impl).reshape(B, -1)
+            if negated:
+                s = self.forms.negate(s, base)
             a = a * s
             nested.extend(sub_logits)
-        const = not ref.relations or bool((bg == 0).all())
+        if ref.selector is not None:
+            kind, word, rank, sref = ref.selector
+            pref = None
+            if sref is not None:
+                pref, sub_nested, _ = self.attend(sref, x)
+                nested.extend([self.locate(pref)] + sub_nested)
+            big = self._word_map(self.adjectives, x, self.vocab.adjective_names.index("big"), B) if kind == "size" else None
+            a = self.forms.select(a, kind, word, rank, pref, big, float(self.locate.scale))
+        const = bool((bg == 0).all()) or (not ref.relations and ref.selector is None)
         return a, nested, const
 
     def _resolve(self, ref: RefBatch, x) -> tuple[list[torch.Tensor], bool]:

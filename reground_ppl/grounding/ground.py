@@ -23,7 +23,8 @@ import torch
 from ..anchoring.scene import Scene
 from ..errors import GridError
 from ..language.program import Program, Ref
-from .executor import Grounder
+from .executor import Grounder, program_refs
+from .forms import place_index, scored
 from .grid import attribute_vector, encode_scene, grids, label_indices
 from .likelihood import calibrated_log_prob, log_q_dense, resolution_feature
 from .steps import assemble
@@ -65,11 +66,19 @@ def ground(grounder: Grounder, scene: Scene, program: Program, labels: Sequence[
             best = int(p[:-1].argmax())
             nodes.append((best, float(p[best]), float(p[-1])))
         answers.append(nodes)
-        all_log_q.extend(float(log_q_dense(lg)[0]) for lg in tree)
+    counted = [ok for r in program_refs(program) for ok in scored(r, vocab)]
+    for lg, ok in zip([lg for tree in trees for lg in tree], counted):
+        all_log_q.append(float(log_q_dense(lg)[0]) if ok else 0.0)  # a place of the table: no factor
     log_q = torch.tensor([all_log_q], dtype=torch.float32)
-    log_lik = float(calibrated_log_prob(resolution_feature(log_q), grounder.calibration)[0])
+    log_lik = float(calibrated_log_prob(resolution_feature(log_q), grounder.calibration_for(program))[0])
+    def region_of(ref: Ref) -> list[tuple[int, int]]:
+        W, H, L = grounder.shape
+        with torch.no_grad():
+            r = grounder.forms.place(torch.tensor([place_index(ref)]))[0].view(W, H, L)[:, :, 0]
+        return [(int(i), int(j)) for i, j in torch.nonzero(r > 0.5).tolist()]
+
     return assemble(scene, program, answers, cells, lambda i, ref: _own_score(grounder, scene.anchor(i), label_of[i], ref),
-                    log_lik, label_of, held, enc.spec, vocab, instruction)
+                    log_lik, label_of, held, enc.spec, vocab, instruction, region_of)
 
 
 def _own_score(grounder: Grounder, anchor, label: str, ref: Ref) -> float:

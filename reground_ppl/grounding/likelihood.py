@@ -45,7 +45,8 @@ import torch.nn.functional as F
 from ..anchoring.scene import Scene
 from ..errors import GridError
 from ..language.program import Program, Ref
-from .executor import Grounder, program_refs
+from .executor import Grounder, _relation_kind, program_refs
+from .forms import is_place, place_index, scored, selector_kind
 from .grid import encode_scene, grids
 from .modules import shift_conv
 
@@ -121,6 +122,7 @@ class GroundingLikelihood:
         self.plain_chunk = int(plain_chunk)
         self.enc = encode_scene(scene, grounder.spec, grounder.vocab)
         self.refs = program_refs(program)
+        self.counted = [ok for r in self.refs for ok in scored(r, grounder.vocab)]  # places: no factor
         self.n_nouns = len(grounder.vocab.nouns)
         self._compile()
 
@@ -189,7 +191,7 @@ class GroundingLikelihood:
         with torch.no_grad():
             self.scale = math.exp(float(g.locate.log_scale))
             self.null = float(g.locate.null_logit)
-            self.calibration = g.calibration.detach().to(dt).clone()
+            self.calibration = g.calibration_for(self.program).detach().to(dt).clone()
             self._plan = [self._compile_ref(r) for r in self.refs]
 
     def _detect(self, bank: str, word: int):
@@ -219,14 +221,41 @@ class GroundingLikelihood:
 
     def _compile_ref(self, ref: Ref) -> dict:
         v = self.grounder.vocab
+        if is_place(ref, v):  # a place of the table: a learned region (forms.py), not a referent
+            return {"place": place_index(ref), "forms": True}
         words = [self._detect("nouns", v.noun_names.index(ref.noun))]
         words += [self._detect("adjectives", v.adjective_names.index(a)) for a in ref.adjectives]
-        relations = [(v.preposition_names.index(r.preposition), self._compile_ref(r.object)) for r in ref.relations]
-        for p, _ in relations:
-            self._shift(p)
+        relations, forms = [], []
+        for r in ref.relations:
+            kind = _relation_kind(r)
+            if kind.endswith("between"):
+                forms.append((kind, self._compile_ref(r.object), self._compile_ref(r.second)))
+                continue
+            p = v.preposition_names.index(r.preposition)
+            if kind == "shift":
+                relations.append((p, self._compile_ref(r.object)))
+            else:
+                forms.append((kind, self._compile_ref(r.object), p))
+            if not kind.endswith("place"):
+                self._shift(p)
+        selector = None
+        if ref.selector is not None:
+            sref = ref.selector.reference
+            selector = (selector_kind(ref.selector.word, v), v.superlative_names.index(ref.selector.word),
+                        ref.selector.rank, None if sref is None else self._compile_ref(sref))
         bg = 1.0
         for key in words:
             bg *= self._detect_cache[key][2]
+        if forms or selector is not None:
+            # the forms' modules act on whole maps: this expression is evaluated densely; its
+            # relations keep their order (walk order of the nested Locates)
+            order = []
+            for r in ref.relations:
+                kind = _relation_kind(r)
+                order.append(relations.pop(0) + ("shift",) if kind == "shift" else forms.pop(0))
+            return {"words": words, "order": order, "selector": selector, "bg": bg, "forms": True,
+                    "object": self._detect("nouns", v.noun_names.index("object")),
+                    "big": self._detect("adjectives", v.adjective_names.index("big"))}
         # sparse: the map is exactly 0 on empty cells (some relu(b) = 0), or constant (no relations)
         sparse = bg == 0.0 or not relations
         return {"words": words, "relations": relations, "bg": bg, "sparse": sparse}
@@ -258,8 +287,9 @@ class GroundingLikelihood:
             for s in range(0, configs.shape[0], self.plain_chunk):
                 x = grids(self.enc, configs[s:s + self.plain_chunk]).to(self.dtype)
                 logits = [lg for tree in g.execute(self.program, x) for lg in tree]
-                log_q = torch.stack([log_q_dense(lg) for lg in logits], dim=1)
-                out.append(calibrated_log_prob(resolution_feature(log_q), g.calibration))
+                log_q = torch.stack([log_q_dense(lg) if ok else torch.zeros(lg.shape[0], dtype=lg.dtype)
+                                     for lg, ok in zip(logits, self.counted)], dim=1)
+                out.append(calibrated_log_prob(resolution_feature(log_q), g.calibration_for(self.program)))
         return torch.cat(out) if out else torch.zeros(0, dtype=self.dtype)
 
     def log_q(self, configs: torch.LongTensor) -> torch.Tensor:
@@ -353,6 +383,8 @@ class GroundingLikelihood:
 
     def _eval_ref(self, plan: dict, ctx: dict, log_qs: list) -> _Sparse | _Dense:
         """Evaluate an expression tree; append ``log q`` of each expression (walk order)."""
+        if plan.get("forms"):
+            return self._eval_forms(plan, ctx, log_qs)
         B = ctx["B"]
         occ = None
         for key in plan["words"]:
@@ -379,6 +411,68 @@ class GroundingLikelihood:
             out = _Dense(full)
         log_qs[slot] = self._log_q(out)
         if "maps" in ctx:  # referent_probabilities: keep this expression's map (walk order)
+            ctx["maps"][slot] = out
+        return out
+
+    def _dense(self, m: _Sparse | _Dense) -> torch.Tensor:
+        """A map over every cell ``(B, n_cells)``."""
+        if isinstance(m, _Dense):
+            return m.full
+        full = m.bg.unsqueeze(1).expand(-1, self.n_cells).clone()
+        full[:, self.occupied] = m.occ
+        return full
+
+    def _dense_word(self, key, ctx) -> torch.Tensor:
+        """One Detect word's map over every cell (``relu(b)`` off the occupied ones)."""
+        return self._dense(_Sparse(self._detect_occ(key, ctx), torch.full((ctx["B"],), self._detect_cache[key][2],
+                                                                          dtype=self.dtype)))
+
+    def _eval_forms(self, plan: dict, ctx: dict, log_qs: list) -> _Dense:
+        """An expression with a form past the paper's grammar (:mod:`.forms`), over every cell —
+        the executor's arithmetic on the same maps."""
+        B = ctx["B"]
+        forms = self.grounder.forms
+        slot = len(log_qs)
+        log_qs.append(None)
+        if "place" in plan:
+            out = _Dense(forms.place(torch.full((B,), plan["place"], dtype=torch.long)).to(self.dtype))
+            log_qs[slot] = torch.zeros(B, dtype=self.dtype)  # a region, not a referent: no factor
+            if "maps" in ctx:
+                ctx["maps"][slot] = out
+            return out
+        occ = None
+        for key in plan["words"]:
+            d = self._detect_occ(key, ctx)
+            occ = d if occ is None else occ * d
+        full = self._dense(_Sparse(occ, torch.full((B,), plan["bg"], dtype=self.dtype)))
+        scale = self.scale
+        for entry in plan["order"]:
+            if entry[-1] == "shift":
+                prep, sub_plan, _ = entry
+                s = self._shift_full(prep, self._as_input(self._eval_ref(sub_plan, ctx, log_qs)))
+            else:
+                kind, sub_plan, extra = entry
+                negated = kind.startswith("not-")
+                base = kind[4:] if negated else kind
+                sub = self._dense(self._eval_ref(sub_plan, ctx, log_qs))
+                if base == "between":
+                    s = forms.between(sub, self._dense(self._eval_ref(extra, ctx, log_qs)), scale)
+                elif base == "place":
+                    s = forms.on_place(sub, self._dense_word(plan["object"], ctx))
+                else:
+                    s = self._shift_full(extra, ("dense", sub))
+                if negated:
+                    s = forms.negate(s, base)
+            full = full * s.to(self.dtype)
+        if plan["selector"] is not None:
+            kind, word, rank, sub_plan = plan["selector"]
+            pref = None if sub_plan is None else self._dense(self._eval_ref(sub_plan, ctx, log_qs))
+            big = self._dense_word(plan["big"], ctx) if kind == "size" else None
+            full = forms.select(full, kind, torch.full((B,), word, dtype=torch.long),
+                                torch.full((B,), rank, dtype=torch.long), pref, big, scale).to(self.dtype)
+        out = _Dense(full)
+        log_qs[slot] = self._log_q(out)
+        if "maps" in ctx:
             ctx["maps"][slot] = out
         return out
 

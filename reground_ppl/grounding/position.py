@@ -32,7 +32,7 @@ from ..frame import GridSpec
 from ..vocabulary import Vocabulary, vocabulary
 from .semantics import holds
 
-__all__ = ["Placement", "place_position", "CLEARANCE"]
+__all__ = ["Placement", "place_position", "place_in_region", "CLEARANCE"]
 
 CLEARANCE = 0.06  # metres between centres, horizontally
 _DEFAULT_HEIGHT = 0.04  # resting centre height of an unknown object
@@ -146,3 +146,29 @@ def place_position(scene: Scene, obj: str | None, relation: str, reference: str,
 
 def _round(p) -> tuple[float, float, float]:
     return tuple(round(float(v), 4) for v in p)  # type: ignore[return-value]
+
+
+def place_in_region(scene: Scene, obj: str | None, columns, spec: GridSpec | None = None,
+                    clearance: float = CLEARANCE) -> Placement:
+    """Where to put anchor ``obj`` on a place of the table given as grid ``columns`` ``(i, j)`` (the
+    trained region map's, :meth:`~.forms.Forms.place`): the free column centre nearest the region's
+    centroid, on the table at the object's resting height; ``fits=False`` (and the least crowded
+    column) when none is free, or the table's centre when the region is empty."""
+    ws = scene.workspace
+    spec = GridSpec((spec or GridSpec()).shape, ws)
+    moved = scene.anchor(obj) if obj is not None else None
+    z = ws.z[0] + _resting_height(moved, scene)
+    blockers = [a.position for a in scene.anchors if a.id != obj]
+    pts = [(ws.x[0] + (i + 0.5) * spec.cell_size[0], ws.y[0] + (j + 0.5) * spec.cell_size[1], z) for i, j in columns]
+    if not pts:
+        return Placement(_round(((ws.x[0] + ws.x[1]) / 2, (ws.y[0] + ws.y[1]) / 2, z)), False)
+    cx = sum(p[0] for p in pts) / len(pts)
+    cy = sum(p[1] for p in pts) / len(pts)
+
+    def crowd(p) -> float:
+        return min((math.hypot(p[0] - q[0], p[1] - q[1]) for q in blockers), default=math.inf)
+
+    free = [p for p in pts if crowd(p) >= clearance]
+    if free:
+        return Placement(_round(min(free, key=lambda p: math.hypot(p[0] - cx, p[1] - cy))), True)
+    return Placement(_round(max(pts, key=crowd)), False)

@@ -18,7 +18,8 @@ from ..anchoring.scene import Scene
 from ..frame import GridSpec
 from ..language.program import IT, Pick, Program, Ref, program_refs
 from ..vocabulary import Vocabulary
-from .position import place_position
+from .form_words import is_place
+from .position import place_in_region, place_position
 
 __all__ = ["NodeAnswer", "assemble"]
 
@@ -27,8 +28,14 @@ NodeAnswer = tuple[int, float, float]  # (best cell, its probability, the null c
 
 def assemble(scene: Scene, program: Program, trees: Sequence[Sequence[NodeAnswer]], cells: Sequence[int],
              own_score: Callable[[str, Ref], float], log_likelihood: float, labels: dict[str, str],
-             held: str | None, spec: GridSpec, vocab: Vocabulary, instruction: str | None = None) -> dict:
-    """The ``ground --json`` document (CONTRACT.md) from per-node Locate answers (module docs)."""
+             held: str | None, spec: GridSpec, vocab: Vocabulary, instruction: str | None = None,
+             region_of: Callable[[Ref], Sequence[tuple[int, int]]] | None = None) -> dict:
+    """The ``ground --json`` document (CONTRACT.md) from per-node Locate answers (module docs).
+
+    A place of the table (:func:`~.forms.is_place`) is a region, not a referent: its node neither
+    resolves nor counts in the probability; as a place step's reference, ``region_of`` gives its
+    ``(i, j)`` grid columns (the trained region map, :meth:`~.forms.Forms.place`) and the object goes
+    to :func:`~.position.place_in_region` (``"reference": "table"``)."""
 
     def anchor_at(cell: int, ref: Ref) -> str | None:
         ids = [a.id for a, c in zip(scene.anchors, cells) if c == cell]
@@ -40,6 +47,10 @@ def assemble(scene: Scene, program: Program, trees: Sequence[Sequence[NodeAnswer
     for tree, ref in zip(trees, program_refs(program)):
         prob, resolved, target = 1.0, True, None
         for k, ((best, p_best, p_null), node) in enumerate(zip(tree, ref.walk())):
+            if is_place(node, vocab):
+                if k == 0:
+                    target = "table"
+                continue
             prob *= p_best
             has = p_best > p_null
             resolved = resolved and has
@@ -65,7 +76,11 @@ def assemble(scene: Scene, program: Program, trees: Sequence[Sequence[NodeAnswer
         ref_id, rprob, ok_ref = next(r)
         doc = {"action": "place", "object": obj, "reference": ref_id, "relation": step.relation,
                "position": None, "probability": round(prob * rprob, 6)}
-        if ref_id is not None:
+        if ref_id == "table":  # a place of the table
+            placement = place_in_region(scene, obj, region_of(step.reference) if region_of else (), spec)
+            doc["position"] = list(placement.position)
+            doc["fits"] = placement.fits
+        elif ref_id is not None:
             placement = place_position(scene, obj, step.relation, ref_id, spec, vocab)
             doc["position"] = list(placement.position)
             doc["fits"] = placement.fits

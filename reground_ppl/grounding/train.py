@@ -40,6 +40,7 @@ import torch.nn.functional as F
 from ..vocabulary import vocabulary
 from .data import Constraints, GridBuilder, Sample, generate_batch
 from .executor import Grounder, batch_refs, structure
+from .forms import scored
 from .likelihood import log_q_dense, resolution_feature
 from .semantics import region
 
@@ -153,7 +154,10 @@ def batch_loss(grounder: Grounder, x: torch.Tensor, groups: list[dict]) -> torch
     total, n = 0.0, 0
     for g in groups:
         logits = tree_logits(grounder, x, g)
+        counted = scored(g["refs"][0], grounder.vocab)  # a place of the table is a region, not a referent
         for node, lg in enumerate(logits):
+            if not counted[node]:
+                continue
             t = _target_dist([tg[node] for tg in g["targets"]], lg.shape[1])
             total = total + -(t * F.log_softmax(lg, dim=1)).sum()
         n += len(g["refs"])
@@ -172,7 +176,9 @@ def predictions(grounder: Grounder, samples: list[Sample], builder: GridBuilder,
         for g in groups:
             logits = tree_logits(grounder, x, g)
             pred = logits[0][:, :-1].argmax(dim=1)
-            log_q = torch.stack([log_q_dense(lg) for lg in logits], dim=1)
+            counted = scored(g["refs"][0], grounder.vocab)
+            log_q = torch.stack([log_q_dense(lg) if ok else torch.zeros(lg.shape[0])
+                                 for lg, ok in zip(logits, counted)], dim=1)
             for k, (row, tree) in enumerate(zip(g["rows"], g["trees"])):
                 out[start + row][tree] = (int(pred[k]), g["targets"][k][0], log_q[k])
     return out

@@ -23,8 +23,10 @@ Forms past the paper's grammar (their grid semantics: ``docs/guide/grammar.md``)
 * a part of a whole (``part_of``: "the top drawer of the cabinet") and a count ("both moka pots");
 * an :class:`Operate` step: the other verbs LIBERO uses (open, close, turn on / off, push).
 
-The grounder executes the paper's forms; :func:`unsupported` names the first of the others a
-program uses, so that grounding says what it cannot do instead of guessing.
+The grounder executes the paper's forms and, with the trained modules of
+``grounding/forms.py``, ``between``, negation, superlatives, ordinals and the places of the table;
+:func:`unsupported` names the first of the others a program uses (parts, counts, the other verbs,
+nouns without a grid channel), so that grounding says what it cannot do instead of guessing.
 """
 
 from __future__ import annotations
@@ -382,22 +384,51 @@ class Program:
         return cls(tuple(out)).validate(vocab)
 
 
+_PLACE_WORDS = ("leftmost", "rightmost", "frontmost", "backmost", "middle")  # grounding/forms.py's regions
+
+
+def _not_executable(ref: Ref, vocab: Vocabulary, place_ok: bool) -> str | None:
+    """The first part of ``ref`` the grounder cannot execute; ``place_ok``: the table (or a place of
+    it) may stand here — as a relation's object or a place step's destination."""
+    places = {n.name for n in vocab.all_nouns if n.place}
+    if ref.noun in places:
+        if not place_ok:
+            return "the table as a referent (it is a place: say 'on the table center', 'to the left side of the table')"
+        if ref.relations or ref.adjectives or ref.part_of is not None or ref.count is not None:
+            return "a place of the table with modifiers"
+        if ref.selector is not None and (ref.selector.word not in _PLACE_WORDS or ref.selector.rank != 1):
+            return f"the place of the table {ref.selector.word!r}"
+        return None
+    if ref.part_of is not None:
+        return f"a part ({ref.noun!r} of {ref.part_of.noun!r})"
+    if ref.count is not None:
+        return f"a count ({ref.count} × {ref.noun!r})"
+    if ref.noun not in set(vocab.noun_names):
+        return f"the noun {ref.noun!r} (no grid channel: the vocabulary marks it parse-only)"
+    for rel in ref.relations:
+        for k, o in enumerate(rel.objects()):
+            why = _not_executable(o, vocab, place_ok=rel.second is None)
+            if why is not None:
+                return why
+    if ref.selector is not None and ref.selector.reference is not None:
+        return _not_executable(ref.selector.reference, vocab, place_ok=False)
+    return None
+
+
 def unsupported(program: Program, vocab: Vocabulary | None = None) -> str | None:
-    """What of ``program`` the grounder cannot execute yet (the forms past the paper's
-    grammar, the actions other than pick and place, a noun without a grid channel), as a phrase
-    for a message; None if all."""
+    """What of ``program`` the grounder cannot execute yet (the actions other than pick and place,
+    a part of a whole, a count, a noun without a grid channel, the table as a pick's object), as a
+    phrase for a message; None if all. ``between``, negation, superlatives, ordinals and the places
+    of the table execute (``grounding/forms.py``)."""
     vocab = vocab or vocabulary()
-    grid = set(vocab.noun_names)
     for step in program.steps:
         if isinstance(step, Operate):
             return f"the action {step.action!r}"
         for ref in step.refs():
-            why = ref.beyond_paper()
+            dest = isinstance(step, Place) and ref is step.reference
+            why = _not_executable(ref, vocab, place_ok=dest)
             if why is not None:
                 return why
-            for r in ref.walk():
-                if r.noun not in grid:
-                    return f"the noun {r.noun!r} (no grid channel: the vocabulary marks it parse-only)"
     return None
 
 
@@ -407,8 +438,9 @@ def program_refs(program: Program) -> list[Ref]:
     :raises ProgramError: for a program the grounder cannot execute (:func:`unsupported`)."""
     why = unsupported(program)
     if why is not None:
-        raise ProgramError(f"the grounder cannot execute {why} yet: it grounds pick and place with nouns, adjectives "
-                           f"and the vocabulary's spatial relations")
+        raise ProgramError(f"the grounder cannot execute {why} yet: it grounds pick and place with nouns, adjectives, "
+                           f"the vocabulary's spatial relations, between, not, superlatives, ordinals and the places "
+                           f"of the table")
     out: list[Ref] = []
     for step in program.steps:
         out.extend(step.refs())

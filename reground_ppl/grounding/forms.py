@@ -1,0 +1,237 @@
+r"""Trained modules for the forms past the paper's grammar: ``between``, a relation's negation,
+superlatives and ordinals, and the places of the table.
+
+They act on the base modules' attention maps (``(B, n)`` flat maps over the ``n = W·H·L`` cells,
+:mod:`.modules`), never on the grid's channels, so they compose with whatever base grounder
+(Detect / Shift / Locate) is loaded; their weights live in their own file
+(``models/forms.safetensors``, :mod:`.forms_weights`). Each is a small network trained on the grid
+semantics of :mod:`.semantics` (``reground train --model forms``, :mod:`.forms_train`); none
+computes a form's rule itself.
+
+* :meth:`Forms.between` — ``Between(a_A, a_B)``. Both references are definite descriptions, so
+  each is summarised by its expected cell under a sharpened Locate softmax,
+  :math:`μ_X = Σ_c \mathrm{softmax}(κ α a_X)_c \, c` (a reference that does not resolve already
+  fails through its own Locate in the likelihood). An MLP scores every cell ``t`` from its offsets
+  ``(t − μ_A, t − μ_B)``; the two orders are averaged, since "between A and B" is "between B and A".
+* :meth:`Forms.negate` — ``Not(s)`` of a relation map ``s`` (a Shift of the reference's
+  *attention map*, so every cell of the reference's set counts, or a Between): a pointwise MLP of
+  ``s`` and ``s / max s`` ending in a sigmoid — 1 where the relation holds with no reference cell,
+  0 where it holds. It multiplies the expression's map like any relation
+  (``And(Detect[n], Not(Shift[p](A_r)))``).
+* :meth:`Forms.select` — ``Select[w, rank](a, key)``: a soft rank. The candidates are the cells
+  where ``a`` is high; each cell gets a scalar key ``k`` and the soft count
+  of candidates ahead of it, :math:`h(t) = Σ_{c ≠ t} ã_c σ(k_c − k_t)` — each distinct key
+  counted once, as ties share a rank (:meth:`Forms._counts`) — (over the ``K`` strongest
+  candidate cells, ``ã = relu(tanh(γ (a − θ)))``: exactly 0 off the candidates); a learned gate ``g = σ(β (τ − |h − (rank − 1)|))`` keeps the cell whose count matches the
+  rank, and the output is ``a · g`` (so Locate reads it as it reads a Detect map). Ties give equal
+  counts and equal outputs: Locate splits its mass, which is the likelihood's "no unique referent".
+  The key is learned per superlative: a direction ``u_w·c`` over the cell coordinates (axes; and
+  closest / farthest without a reference, the person standing at the front edge), a learned
+  metric ``κ_w Σ_d m_d (c_d − μ_d)^2`` around the reference's expected cell (closest / farthest to
+  X), or ``κ_w`` times the base grounder's ``Detect[big]`` map (biggest / smallest). "Middle" has two
+  learned directions; an MLP reads the counts ahead and behind along each and the candidates'
+  spread along each (the median along the row's longer axis).
+* :meth:`Forms.place` — a place of the table (``the table center``, ``the left side of the
+  table`` …, and the whole table): a learned region map per place word over the ``W × H`` columns,
+  any layer. A relation to a place (``on the table center``, ``from the left side``) is
+  :meth:`Forms.on_place`: the region times a learned "rests on the table" map, a sigmoid of a small
+  learned convolution of the occupancy (the base grounder's ``Detect[object]`` map) — an object
+  stacked on another rests on that object, not on the table.
+
+A place of the table is a region, not a referent: its Locate contributes no factor to the
+likelihood (:func:`scored`).
+"""
+
+from __future__ import annotations
+
+import math
+
+import torch
+import torch.nn.functional as F
+from torch import nn
+
+from ..vocabulary import Vocabulary, vocabulary
+from .form_words import PLACE_WORDS, TOP_K, WHOLE_TABLE, is_place, place_index, scored, selector_kind, uses_forms  # noqa: F401
+
+__all__ = ["Forms", "MLP", "PLACE_WORDS", "WHOLE_TABLE", "TOP_K", "scored", "is_place", "uses_forms",
+           "place_index", "selector_kind"]
+
+class MLP(nn.Module):
+    """A small perceptron ``d_in → hidden → … → 1`` with SiLU units, applied to the last axis."""
+
+    def __init__(self, d_in: int, hidden: int, layers: int = 2, generator: torch.Generator | None = None):
+        super().__init__()
+        dims = [d_in] + [hidden] * layers + [1]
+        self.weights = nn.ParameterList()
+        self.biases = nn.ParameterList()
+        for a, b in zip(dims[:-1], dims[1:]):
+            self.weights.append(nn.Parameter(torch.randn(a, b, generator=generator) / math.sqrt(a)))
+            self.biases.append(nn.Parameter(torch.zeros(b)))
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        """``(..., d_in) → (...)``: the network's output before any squashing."""
+        n = len(self.weights)
+        for k, (w, b) in enumerate(zip(self.weights, self.biases)):
+            x = x @ w.to(x.dtype) + b.to(x.dtype)
+            if k < n - 1:
+                x = F.silu(x)
+        return x.squeeze(-1)
+
+
+class Forms(nn.Module):
+    """The trained modules of the forms past the paper's grammar (see the module docstring).
+
+    :param vocab: the vocabulary (its superlatives index the Select parameters).
+    :param shape: the grid shape ``(W, H, L)``.
+    :param seed: seeds the initial weights.
+    """
+
+    def __init__(self, vocab: Vocabulary | None = None, shape: tuple[int, int, int] = (16, 16, 4), seed: int = 0):
+        super().__init__()
+        self.vocab = vocab or vocabulary()
+        self.shape = tuple(shape)
+        W, H, L = self.shape
+        g = torch.Generator().manual_seed(seed)
+        S = len(self.vocab.superlatives)
+        # between
+        self.between_net = MLP(6, 32, 2, g)
+        self.between_sharp = nn.Parameter(torch.tensor(math.log(2.0)))
+        # negation: of a Shift, of a Between, of a place
+        self.not_shift = MLP(2, 16, 2, g)
+        self.not_between = MLP(2, 16, 2, g)
+        self.not_place = MLP(2, 16, 2, g)
+        # select: candidates, keys, gates
+        self.cand = nn.Parameter(torch.tensor([math.log(10.0), 0.5]))  # log γ, θ
+        self.directions = nn.Parameter(0.3 * torch.randn(S, 3, generator=g))
+        self.metric = nn.Parameter(torch.zeros(S, 3))  # log m_d
+        self.key_scale = nn.Parameter(0.3 * torch.randn(S, generator=g))
+        self.rank_gate = nn.Parameter(torch.tensor([math.log(4.0), 0.5]))  # log β, τ
+        self.middle_dirs = nn.Parameter(0.3 * torch.randn(2, 3, generator=g))
+        self.middle_gate = MLP(6, 32, 2, g)
+        # places
+        self.regions = nn.Parameter(0.01 * torch.randn(len(PLACE_WORDS) + 1, W, H, generator=g))
+        self.occupancy = nn.Parameter(torch.tensor([math.log(10.0), 0.5]))  # log γ, θ
+        self.rest_kernel = nn.Parameter(0.01 * torch.randn(3, 3, 3, generator=g))
+        self.rest_bias = nn.Parameter(torch.tensor(2.0))
+        # the likelihood's Platt scaling for programs with these forms (fitted after training)
+        self.register_buffer("calibration", torch.tensor([1.0, 0.0]))
+        xyz = torch.stack(torch.meshgrid(torch.arange(W), torch.arange(H), torch.arange(L), indexing="ij"), -1)
+        self.register_buffer("coords", xyz.reshape(-1, 3).float(), persistent=False)
+        self.register_buffer("scale_ref", torch.tensor([W, H, L], dtype=torch.float32) / 4.0, persistent=False)
+
+    def _coords(self, dtype) -> torch.Tensor:
+        return self.coords.to(dtype)
+
+    # --- between ----------------------------------------------------------------------------------
+    def expected_cell(self, a: torch.Tensor, locate_scale: float) -> torch.Tensor:
+        """``(B, n)`` attention map → ``(B, 3)`` expected cell under a sharpened Locate softmax."""
+        w = torch.softmax(a * (locate_scale * self.between_sharp.exp().to(a.dtype)), dim=1)
+        return w @ self._coords(a.dtype)
+
+    def between(self, a_first: torch.Tensor, a_second: torch.Tensor, locate_scale: float) -> torch.Tensor:
+        """``Between(A, B)``: ``(B, n)`` maps of the two references → ``(B, n)`` in ``[0, 1]``."""
+        c = self._coords(a_first.dtype)
+        s = self.scale_ref.to(a_first.dtype)
+        da = (c.unsqueeze(0) - self.expected_cell(a_first, locate_scale).unsqueeze(1)) / s
+        db = (c.unsqueeze(0) - self.expected_cell(a_second, locate_scale).unsqueeze(1)) / s
+        both = self.between_net(torch.cat([da, db], -1)) + self.between_net(torch.cat([db, da], -1))
+        return torch.sigmoid(0.5 * both)
+
+    # --- negation -----------------------------------------------------------------------------------
+    def negate(self, s: torch.Tensor, kind: str = "shift") -> torch.Tensor:
+        """``Not(s)`` for a relation map ``s`` ``(B, n)`` (``kind``: shift, between or place) → ``[0, 1]``."""
+        net = {"shift": self.not_shift, "between": self.not_between, "place": self.not_place}[kind]
+        top = s.max(dim=1, keepdim=True).values
+        feats = torch.stack([s, s / (top + 1e-3)], -1)
+        return torch.sigmoid(net(feats))
+
+    # --- select ---------------------------------------------------------------------------------------
+    def candidates(self, a: torch.Tensor) -> torch.Tensor:
+        """``ã = relu(tanh(γ (a − θ)))``: how much each cell is a candidate of the selection —
+        exactly 0 below ``θ``, so the many weak cells never add up to a count."""
+        gamma, theta = self.cand[0].exp().to(a.dtype), self.cand[1].to(a.dtype)
+        return torch.relu(torch.tanh(gamma * (a - theta)))
+
+    def keys(self, word: torch.Tensor, kind: str, a: torch.Tensor, reference: torch.Tensor | None = None,
+             big: torch.Tensor | None = None, locate_scale: float = 1.0) -> torch.Tensor:
+        """Per cell the learned key of the superlative ``word`` ``(B,)``: ``(B, n)``."""
+        c = self._coords(a.dtype)
+        if kind == "size":
+            return self.key_scale[word].to(a.dtype).unsqueeze(1) * 10.0 * big
+        if kind == "distance" and reference is not None:
+            mu = self.expected_cell(reference, locate_scale)  # (B, 3)
+            m = self.metric[word].exp().to(a.dtype)  # (B, 3)
+            d2 = (((c.unsqueeze(0) - mu.unsqueeze(1)) ** 2) * m.unsqueeze(1)).sum(-1)
+            return self.key_scale[word].to(a.dtype).unsqueeze(1) * 10.0 * d2
+        return torch.einsum("nd,bd->bn", c, 10.0 * self.directions[word].to(a.dtype))
+
+    @staticmethod
+    def _counts(cand: torch.Tensor, key: torch.Tensor, distinct: bool = False,
+                k: int = TOP_K) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """Soft counts of the candidates ahead of (larger key) and behind every cell, and the
+        candidates' key spread (weighted variance), over the ``k`` strongest candidate cells.
+
+        ``distinct``: count distinct keys, as a rank does (ties share a rank): each candidate
+        weighs ``1 / m_c`` with ``m_c = Σ_c' ã_c' s(k_c − k_c')`` and the soft equality
+        ``s(x) = 4 σ(x) σ(−x)``; the cell's own tie group (which ``σ(0)`` would count half) is
+        taken out, ``½ Σ_c ã_c s(k_c − k_t) / m_c``."""
+        k = min(k, cand.shape[1])
+        top, idx = cand.topk(k, dim=1)  # (B, k)
+        kk = key.gather(1, idx)  # (B, k)
+        if distinct:
+            pair = kk.unsqueeze(2) - kk.unsqueeze(1)
+            mult = (top.unsqueeze(1) * 4.0 * torch.sigmoid(pair) * torch.sigmoid(-pair)).sum(-1)  # (B, k)
+            weight = top / mult.clamp(min=1.0)  # a lone candidate weighs its own ã, a tie of two ½ each
+        else:
+            weight = top
+        diff = kk.unsqueeze(1) - key.unsqueeze(2)  # (B, n, k): k_c − k_t
+        ahead = (weight.unsqueeze(1) * torch.sigmoid(diff)).sum(-1)
+        behind = (weight.unsqueeze(1) * torch.sigmoid(-diff)).sum(-1)
+        if distinct:
+            own = 0.5 * (weight.unsqueeze(1) * 4.0 * torch.sigmoid(diff) * torch.sigmoid(-diff)).sum(-1)
+        else:
+            own = torch.zeros_like(cand).scatter(1, idx, 0.5 * top)  # a candidate's σ(0) with itself
+        tot = top.sum(1, keepdim=True) + 1e-6
+        mean = (top * kk).sum(1, keepdim=True) / tot
+        var = (top * (kk - mean) ** 2).sum(1) / tot.squeeze(1)
+        return ahead - own, behind - own, var
+
+    def select(self, a: torch.Tensor, kind: str, word: torch.Tensor, rank: torch.Tensor,
+               reference: torch.Tensor | None = None, big: torch.Tensor | None = None,
+               locate_scale: float = 1.0) -> torch.Tensor:
+        """``Select[word, rank](a)``: ``(B, n)`` candidate map → ``(B, n)``, ``a`` times a learned gate."""
+        cand = self.candidates(a)
+        if kind == "middle":
+            feats = []
+            spreads = []
+            for u in self.middle_dirs:
+                key = self._coords(a.dtype) @ (10.0 * u.to(a.dtype))
+                ahead, behind, var = self._counts(cand, key.unsqueeze(0).expand_as(a))
+                feats += [ahead - behind, ahead + behind]
+                spreads.append(var)
+            spread = (spreads[0] - spreads[1]) / (spreads[0] + spreads[1] + 1e-3)
+            feats += [spread.unsqueeze(1).expand_as(a), (cand.sum(1, keepdim=True) / 10.0).expand_as(a)]
+            gate = torch.sigmoid(self.middle_gate(torch.stack(feats, -1)))
+            return a * gate
+        key = self.keys(word, kind, a, reference, big, locate_scale)
+        ahead, _, _ = self._counts(cand, key, distinct=True)
+        d = ahead - (rank.to(a.dtype) - 1.0).unsqueeze(1)
+        beta, tau = self.rank_gate[0].exp().to(a.dtype), self.rank_gate[1].to(a.dtype)
+        return a * torch.sigmoid(beta * (tau - d.abs()))
+
+    # --- places -----------------------------------------------------------------------------------------
+    def place(self, index: torch.Tensor) -> torch.Tensor:
+        """The learned region of each place index ``(B,)``: ``(B, n)`` in ``[0, 1]``, any layer."""
+        W, H, L = self.shape
+        r = torch.sigmoid(self.regions[index])  # (B, W, H)
+        return r.unsqueeze(-1).expand(-1, W, H, L).reshape(index.shape[0], -1)
+
+    def on_place(self, region: torch.Tensor, objects: torch.Tensor) -> torch.Tensor:
+        """The cells of ``region`` ``(B, n)`` where an object rests on the table: the region times
+        ``σ(b + K ⊗ occupancy)`` with ``occupancy = σ(γ (Detect[object] − θ))`` ``(B, n)``."""
+        W, H, L = self.shape
+        gamma, theta = self.occupancy[0].exp().to(objects.dtype), self.occupancy[1].to(objects.dtype)
+        occ = torch.sigmoid(gamma * (objects - theta)).reshape(-1, 1, W, H, L)
+        k = self.rest_kernel.to(objects.dtype).view(1, 1, 3, 3, 3)
+        below = F.conv3d(occ, k, padding=1).reshape(objects.shape[0], -1)
+        return region * torch.sigmoid(self.rest_bias.to(objects.dtype) + 10.0 * below)

@@ -1,0 +1,110 @@
+"""Saving and loading the :class:`~.forms.Forms` modules: ``models/forms.safetensors``.
+
+A safetensors file (plain tensors, no pickled code) with its metadata (format, the vocabulary's
+digest, the grid shape, the seed and the command that reproduces it) and a sidecar
+``forms.sha256``: a file whose checksum does not match is refused, as is one trained for another
+vocabulary or grid shape (:class:`~reground_ppl.errors.WeightsError`, one line naming the fault).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from functools import lru_cache
+from pathlib import Path
+from typing import Any
+
+import torch
+
+from ..errors import WeightsError
+from ..files import atomic_write
+from ..resources import forms_weights
+from ..vocabulary import Vocabulary, vocabulary
+from .forms import Forms
+from .weights import checksum_path, sha256_of
+
+__all__ = ["FORMS_FORMAT", "save_forms", "load_forms"]
+
+FORMS_FORMAT = "reground-forms/1"
+MAX_BYTES = 20 << 20
+
+
+def save_forms(forms: Forms, path: str | os.PathLike, meta: dict[str, Any] | None = None) -> str:
+    """Write the modules and their checksum (each atomically). Returns the sha256."""
+    from safetensors.torch import save
+
+    tensors = {k: v.detach().float().contiguous().clone() for k, v in forms.state_dict().items()}
+    info = {"format": FORMS_FORMAT, "vocabulary": forms.vocab.digest, "shape": list(forms.shape), **(meta or {})}
+    data = save(tensors, metadata={"meta": json.dumps(info, sort_keys=True)})
+    digest = sha256_of(data)
+    path = Path(path)
+    atomic_write(path, data)
+    atomic_write(checksum_path(path), f"{digest}  {path.name}\n".encode())
+    load_forms.cache_clear()
+    return digest
+
+
+def load_forms(path: str | os.PathLike | None = None, vocab: Vocabulary | None = None,
+               shape: tuple[int, int, int] = (16, 16, 4), verify: bool = True) -> Forms:
+    """Load the modules (default: the shipped ``models/forms.safetensors``), checked against this
+    build; :class:`WeightsError` on a missing, altered or foreign file. Cached per (path, mtime)."""
+    path = Path(path) if path is not None else forms_weights()
+    try:
+        mtime = path.stat().st_mtime_ns
+    except OSError as exc:
+        raise WeightsError(f"forms weights {str(path)!r}: {exc.strerror or exc} (train them with "
+                           "`reground train --model forms`)") from None
+    return _load(str(path.resolve()), mtime, vocab or vocabulary(), tuple(shape), verify)
+
+
+@lru_cache(maxsize=4)
+def _load(path: str, mtime: int, vocab: Vocabulary, shape: tuple[int, int, int], verify: bool) -> Forms:
+    from safetensors import SafetensorError
+    from safetensors.torch import load
+
+    p = Path(path)
+    try:
+        if p.stat().st_size > MAX_BYTES:
+            raise WeightsError(f"forms weights {path!r}: over the limit of {MAX_BYTES >> 20} MiB")
+        data = p.read_bytes()
+    except OSError as exc:
+        raise WeightsError(f"forms weights {path!r}: {exc.strerror or exc}") from None
+    if verify:
+        side = checksum_path(p)
+        try:
+            words = side.read_bytes().decode("ascii", "replace").split()
+        except OSError as exc:
+            raise WeightsError(f"forms weights {path!r}: no checksum file {str(side)!r} ({exc.strerror or exc})") from None
+        if not words or sha256_of(data) != words[0].lower():
+            raise WeightsError(f"forms weights {path!r}: sha256 does not match {str(side)!r} (corrupt or altered)")
+    try:
+        tensors = load(data)
+        header_len = int.from_bytes(data[:8], "little")
+        header = json.loads(data[8:8 + header_len])
+        meta = json.loads(header.get("__metadata__", {}).get("meta", "{}"))
+    except (SafetensorError, ValueError, KeyError, TypeError):
+        raise WeightsError(f"forms weights {path!r}: not a readable safetensors file") from None
+    if meta.get("format") != FORMS_FORMAT:
+        raise WeightsError(f"forms weights {path!r}: format {meta.get('format')!r}, expected {FORMS_FORMAT!r}")
+    if meta.get("vocabulary") != vocab.digest:
+        raise WeightsError(f"forms weights {path!r} were trained for vocabulary {meta.get('vocabulary')!r}, this "
+                           f"build has {vocab.digest!r}: retrain with `reground train --model forms`")
+    if tuple(meta.get("shape", ())) != tuple(shape):
+        raise WeightsError(f"forms weights {path!r} were trained for a {tuple(meta.get('shape', ()))} grid, "
+                           f"this build uses {tuple(shape)}")
+    forms = Forms(vocab, shape)
+    state = forms.state_dict()
+    for k in state:
+        t = tensors.get(k)
+        if t is None or tuple(t.shape) != tuple(state[k].shape) or not bool(torch.isfinite(t).all()):
+            raise WeightsError(f"forms weights {path!r}: tensor {k!r} missing, of the wrong shape or not finite")
+        state[k] = t.float()
+    forms.load_state_dict(state)
+    forms.eval()
+    for prm in forms.parameters():
+        prm.requires_grad_(False)
+    forms.meta = meta  # type: ignore[attr-defined]
+    return forms
+
+
+load_forms.cache_clear = _load.cache_clear  # type: ignore[attr-defined]
