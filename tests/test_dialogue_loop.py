@@ -48,7 +48,7 @@ def test_a_new_instruction_drops_the_pending_question(resources):
         with pytest.raises(ReplyError, match="empty reply"):
             loop.tell(reply="  ")
         assert loop.question == question  # a bad reply changes nothing
-        r = loop.tell("pick up the biggest mug")  # parsed, but past what the grounder executes
+        r = loop.tell("push the mug")  # parsed, but past what the grounder executes
         assert r.answer.startswith("I cannot do that yet") and r.actions == []
         assert loop.question is None
         with pytest.raises(ReplyError, match="no question is pending"):
