@@ -8,9 +8,12 @@ import pytest
 from reground_ppl.cli import main
 
 
-@pytest.fixture(scope="module")
+@pytest.fixture
 def spatial8():
-    """libero_spatial task 8 ("… the black bowl next to the plate …"), the loop's cached world."""
+    """libero_spatial task 8 ("… the black bowl next to the plate …"), the loop's cached world.
+
+    Fetched for each test: the cache keeps one environment at a time, so an episode of another
+    task in between closes this one and the next test gets it built again."""
     from reground_ppl.loop.libero import _world
 
     return _world("libero_spatial", 8)
