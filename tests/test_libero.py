@@ -193,3 +193,22 @@ def test_shipped_libero_classifier_sees_black_bowls(spatial8):
     assert bowls and all(top == "bowl" and colour == "black" for _, top, colour in bowls), seen["libero"]
     assert all(colour == "white" for cat, _, colour in seen["libero"] if cat == "plate"), seen["libero"]
     assert not any(colour == "black" for cat, _, colour in seen["pybullet"] if cat == "bowl"), seen["pybullet"]
+
+
+def test_a_goal_region_is_judged_by_its_object():
+    """libero_object's goals name a region (``basket_1_contain_region``): a failure is booked to the
+    stage that went wrong once the basket is perceived, not to perception."""
+    from types import SimpleNamespace
+
+    from reground_ppl.loop.libero import _region_owner, _stage
+
+    match = {"alphabet_soup_1": "can-1", "basket_1": "basket-1", "basket_10": "basket-2"}
+    assert _region_owner("basket_1_contain_region", match) == "basket_1"
+    assert _region_owner("basket_10_contain_region", match) == "basket_10"
+    assert _region_owner("plate_1", match) == "plate_1"
+    assert _region_owner("wooden_cabinet_1_top_region", match) == "wooden_cabinet_1_top_region"
+    report = SimpleNamespace(clarification=None, answer=None,
+                             grounding={"steps": [{"action": "pick", "target": "can-1"}]},
+                             actions=[{"action": "pick", "executed": True}, {"action": "place", "executed": False}])
+    assert _stage(report, match, "alphabet_soup_1", "basket_1_contain_region") == "place"
+    assert _stage(report, match, "alphabet_soup_1", "wooden_cabinet_1_top_region") == "perception"

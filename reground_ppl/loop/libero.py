@@ -196,8 +196,19 @@ def _oracle(scene, truth_cat: dict[str, str]):
     return replace(scene, anchors=keep)
 
 
+def _region_owner(name: str | None, objects) -> str | None:
+    """The object a BDDL region belongs to: ``basket_1_contain_region`` → ``basket_1`` when
+    ``basket_1`` is among ``objects`` (the longest such prefix); otherwise ``name`` itself."""
+    if name is None or name in objects:
+        return name
+    owners = [o for o in objects if name.startswith(o + "_")]
+    return max(owners, key=len) if owners else name
+
+
 def _stage(report, match: dict[str, str], obj: str | None, ref: str | None) -> str | None:
-    """The first stage that went wrong (None: every command carried out)."""
+    """The first stage that went wrong (None: every command carried out). A goal's reference may
+    be a region of an object (``basket_1_contain_region``): it is judged by that object."""
+    ref = _region_owner(ref, match)
     if obj is not None and obj not in match or ref is not None and ref not in match:
         return "perception"
     if report.clarification is not None:
