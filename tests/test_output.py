@@ -31,7 +31,7 @@ def test_eval_shows_progress_on_a_terminal_and_not_in_a_pipe(monkeypatch, capsys
     from reground_ppl.cli import eval as cli_eval
 
     args = argparse.Namespace(scenarios=(1, 2), samples=8, seed=7, weights=None, no_parser=True,
-                              calibration=False, json=True)
+                              calibration=False, json=True, forms=False, only_forms=False)
     term = _Terminal()
     monkeypatch.setattr("sys.stderr", term)
     assert cli_eval.run(args) == 0
