@@ -37,9 +37,10 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import Iterator
 
-from .errors import OutputError
+from .errors import OutputError, WeightsError
 
-__all__ = ["atomic_path", "atomic_write", "check_writable", "output_dir", "output_files", "sha256_file"]
+__all__ = ["atomic_path", "atomic_write", "check_writable", "output_dir", "output_files", "sha256_file", "sha256_line",
+           "read_verified"]
 
 
 def _nearest_existing(path: Path) -> Path:
@@ -219,3 +220,51 @@ def sha256_file(path: str | os.PathLike) -> str:
             h.update(block)
     return h.hexdigest()
 
+
+def sha256_line(path: str | os.PathLike) -> str | None:
+    """The digest of a checksum file (``<64 hex digits>  <name>``, as ``sha256sum`` writes it), lower
+    case, or ``None`` when the file is missing, unreadable or not such a line."""
+    try:
+        words = Path(path).read_bytes().decode("ascii").split()
+    except (OSError, UnicodeDecodeError):
+        return None
+    if not words or len(words[0]) != 64 or any(c not in "0123456789abcdef" for c in words[0].lower()):
+        return None
+    return words[0].lower()
+
+
+def read_verified(path: str | os.PathLike, *, what: str, limit: int, verify: bool = True,
+                  sidecar: str | os.PathLike | None = None, hint: str = "") -> bytes:
+    """The bytes of a shipped file (weights, a calibration), whole, bounded and checked.
+
+    The size is checked *before* reading (``limit`` bytes bounds what loading may hold), then, when
+    ``verify``, the sha256 of the bytes against the checksum file ``sidecar`` (default: the file with
+    the suffix ``.sha256``). Every loader of a shipped file reads through here, so they refuse
+    alike and say alike what is wrong.
+
+    :param what: the kind of file, for the message (``"weights file"``, ``"forms weights"`` …).
+    :param hint: appended to the message of a missing file (how to make it).
+    :raises WeightsError: missing or unreadable, over ``limit``, no readable checksum file, or a
+        checksum that does not match (corrupt or altered).
+    """
+    p = Path(path)
+    shown = str(p)
+    try:
+        size = p.stat().st_size
+        if size > limit:
+            raise WeightsError(f"{what} {shown!r}: {size:,} bytes, over the limit of {limit >> 20} MiB")
+        data = p.read_bytes()
+    except OSError as exc:
+        raise WeightsError(f"{what} {shown!r}: {exc.strerror or exc}{hint}") from None
+    if verify:
+        side = Path(sidecar) if sidecar is not None else p.with_suffix(".sha256")
+        try:
+            side.stat()
+        except OSError as exc:
+            raise WeightsError(f"{what} {shown!r}: no checksum file {str(side)!r} ({exc.strerror or exc})") from None
+        want = sha256_line(side)
+        if want is None:
+            raise WeightsError(f"checksum file {str(side)!r}: not a sha256 line (expected '<64 hex digits>  {p.name}')")
+        if hashlib.sha256(data).hexdigest() != want:
+            raise WeightsError(f"{what} {shown!r}: sha256 does not match {str(side)!r} (corrupt or altered)")
+    return data

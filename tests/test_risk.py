@@ -58,8 +58,13 @@ def test_shipped_calibration_is_verified(tmp_path):
     bad = tmp_path / "risk.json"
     shutil.copy(models_dir() / "risk.sha256", tmp_path / "risk.sha256")
     bad.write_bytes((models_dir() / "risk.json").read_bytes().replace(b'"n": ', b'"n": 1'))
-    with pytest.raises(WeightsError, match="checksum"):
+    with pytest.raises(WeightsError, match="sha256 does not match"):
         load_calibration(str(bad))
+    (tmp_path / "risk.sha256").unlink()
+    with pytest.raises(WeightsError, match="no checksum file"):
+        load_calibration(str(bad))
+    with pytest.raises(WeightsError, match="reground calibrate writes it"):
+        load_calibration(str(tmp_path / "missing.json"))
 
 
 def test_coverage_on_the_test_seeds():

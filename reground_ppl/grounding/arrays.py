@@ -26,7 +26,7 @@ from typing import Any
 import numpy as np
 
 from ..errors import WeightsError
-from ..files import atomic_write
+from ..files import atomic_write, read_verified, sha256_line
 from ..vocabulary import Vocabulary, vocabulary
 
 __all__ = ["ARRAYS_FORMAT", "PARAMS", "GrounderArrays", "arrays_path", "save_arrays", "load_arrays"]
@@ -95,16 +95,6 @@ def save_arrays(tensors: dict[str, np.ndarray], meta: dict[str, Any], source_sha
     return path
 
 
-def _sha_line(path: Path) -> str | None:
-    try:
-        words = path.read_bytes().decode("ascii").split()
-    except (OSError, UnicodeDecodeError):
-        return None
-    if not words or len(words[0]) != 64 or any(c not in "0123456789abcdef" for c in words[0].lower()):
-        return None
-    return words[0].lower()
-
-
 def load_arrays(weights: str | os.PathLike, vocab: Vocabulary | None = None, shape: tuple[int, int, int] = (16, 16, 4),
                 strict: bool = False) -> GrounderArrays | None:
     """The arrays exported beside ``weights`` (a ``.pt``), checked, or ``None`` when there are none
@@ -131,20 +121,13 @@ def load_arrays(weights: str | os.PathLike, vocab: Vocabulary | None = None, sha
         pt_sha = hashlib.sha256(weights.read_bytes()).hexdigest()
     except OSError as exc:
         return missing(f"{str(weights)!r}: {exc.strerror or exc}")
-    if _sha_line(weights.with_suffix(".sha256")) != pt_sha:
+    if sha256_line(weights.with_suffix(".sha256")) != pt_sha:
         return missing(f"{str(weights)!r} does not match its checksum file")
     try:
-        size = path.stat().st_size
-        if size > MAX_ARRAYS_BYTES:
-            raise WeightsError(f"weights arrays {shown!r}: {size:,} bytes, over the limit of {MAX_ARRAYS_BYTES >> 20} MiB")
-        data = path.read_bytes()
-    except OSError as exc:
+        path.stat()
+    except OSError as exc:  # no arrays beside the weights: the torch path serves
         return missing(exc.strerror or str(exc))
-    want = _sha_line(_sidecar(path))
-    if want is None:
-        raise WeightsError(f"weights arrays {shown!r}: no readable checksum file {str(_sidecar(path))!r}")
-    if hashlib.sha256(data).hexdigest() != want:
-        raise WeightsError(f"weights arrays {shown!r}: sha256 does not match {str(_sidecar(path))!r} (corrupt or altered)")
+    data = read_verified(path, what="weights arrays", limit=MAX_ARRAYS_BYTES, sidecar=_sidecar(path))
     from safetensors import SafetensorError
     from safetensors.numpy import load
 

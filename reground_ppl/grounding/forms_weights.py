@@ -17,7 +17,7 @@ from typing import Any
 import torch
 
 from ..errors import WeightsError
-from ..files import atomic_write
+from ..files import atomic_write, read_verified
 from ..resources import forms_weights
 from ..vocabulary import Vocabulary, vocabulary
 from .forms import Forms
@@ -62,21 +62,7 @@ def _load(path: str, mtime: int, vocab: Vocabulary, shape: tuple[int, int, int],
     from safetensors import SafetensorError
     from safetensors.torch import load
 
-    p = Path(path)
-    try:
-        if p.stat().st_size > MAX_BYTES:
-            raise WeightsError(f"forms weights {path!r}: over the limit of {MAX_BYTES >> 20} MiB")
-        data = p.read_bytes()
-    except OSError as exc:
-        raise WeightsError(f"forms weights {path!r}: {exc.strerror or exc}") from None
-    if verify:
-        side = checksum_path(p)
-        try:
-            words = side.read_bytes().decode("ascii", "replace").split()
-        except OSError as exc:
-            raise WeightsError(f"forms weights {path!r}: no checksum file {str(side)!r} ({exc.strerror or exc})") from None
-        if not words or sha256_of(data) != words[0].lower():
-            raise WeightsError(f"forms weights {path!r}: sha256 does not match {str(side)!r} (corrupt or altered)")
+    data = read_verified(path, what="forms weights", limit=MAX_BYTES, verify=verify, sidecar=checksum_path(Path(path)))
     try:
         tensors = load(data)
         header_len = int.from_bytes(data[:8], "little")

@@ -25,7 +25,7 @@ from typing import Any
 
 import torch
 
-from ..files import atomic_write
+from ..files import atomic_write, read_verified
 from .arrays import PARAMS, save_arrays
 from ..errors import WeightsError
 from ..frame import GridSpec, Workspace
@@ -94,25 +94,7 @@ _BAD_FILE = (pickle.UnpicklingError, RuntimeError, EOFError, ValueError, Unicode
 
 def _read(path: Path, verify: bool) -> dict[str, Any]:
     shown = str(path)
-    try:
-        size = path.stat().st_size
-        if size > MAX_WEIGHTS_BYTES:
-            raise WeightsError(f"weights file {shown!r}: {size:,} bytes, over the limit of {MAX_WEIGHTS_BYTES >> 20} MiB")
-        data = path.read_bytes()
-    except OSError as exc:
-        raise WeightsError(f"weights file {shown!r}: {exc.strerror or exc}") from None
-    if verify:
-        side = checksum_path(path)
-        try:
-            words = side.read_bytes().decode("ascii").split()
-        except OSError as exc:
-            raise WeightsError(f"weights file {shown!r}: no checksum file {str(side)!r} ({exc.strerror or exc})") from None
-        except UnicodeDecodeError:
-            raise WeightsError(f"checksum file {str(side)!r}: not a sha256 line (not ASCII text)") from None
-        if not words or len(words[0]) != 64 or any(c not in "0123456789abcdef" for c in words[0].lower()):
-            raise WeightsError(f"checksum file {str(side)!r}: expected '<64 hex digits>  {path.name}'")
-        if sha256_of(data) != words[0].lower():
-            raise WeightsError(f"weights file {shown!r}: sha256 does not match {str(side)!r} (corrupt or altered)")
+    data = read_verified(path, what="weights file", limit=MAX_WEIGHTS_BYTES, verify=verify, sidecar=checksum_path(path))
     if not data.startswith(_ZIP_MAGIC):
         raise WeightsError(f"weights file {shown!r}: not a torch weights archive (a bare pickle or another format "
                            "is refused unread)")

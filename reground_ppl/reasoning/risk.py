@@ -60,7 +60,6 @@ meant (:func:`~.answer.decide`).
 
 from __future__ import annotations
 
-import hashlib
 import json
 import math
 from dataclasses import dataclass
@@ -69,6 +68,7 @@ from pathlib import Path
 from typing import Any, Iterable
 
 from ..errors import InferenceError, WeightsError
+from ..files import read_verified
 
 __all__ = ["EPS_MAX", "FIXED_SHARE", "CONTESTED", "CLASSES", "scene_class", "RiskRule", "RiskCalibration",
            "load_calibration", "default_eps", "default_threshold", "threshold_for", "case_row", "calibration_rows",
@@ -81,6 +81,7 @@ CONTESTED = (0.2, 0.8)  # perception's probability of a named noun on each of tw
 CLASSES = ("clear", "contested")
 FLOOR = FIXED_SHARE  # the stated risk never acts where the fixed share would ask (module docstring)
 LOOP_FILE = "risk_loop.json"  # the closed loop's calibration (module docstring, "The closed loop")
+MAX_CALIBRATION_BYTES = 16 << 20  # the shipped files are a few kB; this bounds what loading may hold
 
 
 def scene_class(scene, program) -> str:
@@ -194,17 +195,7 @@ def load_calibration(path: str | None = None) -> RiskCalibration:
 
     :raises WeightsError: missing, altered (checksum) or malformed."""
     p = Path(path) if path else _path()
-    try:
-        raw = p.read_bytes()
-    except OSError as exc:
-        raise WeightsError(f"risk calibration {str(p)!r}: {exc.strerror or exc} (reground calibrate writes it)") from None
-    sums = p.with_suffix(".sha256")
-    try:
-        want = sums.read_text(encoding="utf-8").split()[0]
-    except (OSError, IndexError):
-        raise WeightsError(f"risk calibration {str(p)!r}: its checksum file {sums.name} is missing") from None
-    if hashlib.sha256(raw).hexdigest() != want:
-        raise WeightsError(f"risk calibration {str(p)!r}: checksum does not match {sums.name}")
+    raw = read_verified(p, what="risk calibration", limit=MAX_CALIBRATION_BYTES, hint=" (reground calibrate writes it)")
     try:
         doc = json.loads(raw.decode("utf-8"))
         classes = doc["classes"]
