@@ -230,17 +230,9 @@ def _contradicts(anchor, ref) -> bool:
     return False
 
 
-def _shares_of(likelihood) -> Callable:
-    """The referent shares of the likelihood's backend (numpy twin or torch)."""
-    if getattr(likelihood, "backend", "torch") == "numpy":
-        from .fast import referent_shares
-    else:
-        from .relabel import referent_shares
-    return referent_shares
-
-
 def decide(scene: Scene, program: Program, post: Posterior, likelihood: Any = None,
-           threshold: float | None = None, min_share: float = CLARIFY_MIN_SHARE, seed: int = 0) -> Decision:
+           threshold: float | None = None, min_share: float = CLARIFY_MIN_SHARE, seed: int = 0,
+           shares: Callable | None = None) -> Decision:
     r"""The answer the posterior supports.
 
     1. **Nothing held** — a step says "it" and the robot holds nothing: nothing is revised.
@@ -262,6 +254,8 @@ def decide(scene: Scene, program: Program, post: Posterior, likelihood: Any = No
     class; after a reply, the clear class's); default the rule calibrated for the default risk (:func:`~.risk.default_threshold`;
     ``reground relabel --risk EPS``), which replaced the fixed :data:`CLARIFY_THRESHOLD`.
 
+    ``shares``: the referent shares of the likelihood's backend (:func:`~.fast.referent_shares` or
+    :func:`~.relabel.referent_shares`), passed by the backend so that this module needs neither.
     Without a likelihood that exposes referents (a rule-based one), 2–4 fall back to the label
     pattern rule of :func:`clarification`."""
     if threshold is None:
@@ -280,7 +274,9 @@ def decide(scene: Scene, program: Program, post: Posterior, likelihood: Any = No
     if likelihood is None:
         q = clarification(scene, post, program, CLARIFY_THRESHOLD if threshold is None else threshold, min_share)
         return Decision("ambiguous" if q else "grounded", q)
-    referent_shares = _shares_of(likelihood)
+    if shares is None:
+        raise TypeError("decide: with a likelihood, pass its backend's referent_shares as shares=")
+    referent_shares = shares
     map_nouns = cands.to_nouns(post.map_index[None])  # (1, N), a torch or numpy row alike
     map_lik = math.exp(float(likelihood.log_prob(map_nouns)[0]))
     ids = [a.id for a in scene.anchors]
@@ -388,7 +384,8 @@ def _by_order(anchors: list, base: list[str]) -> list[str]:
 
 
 def clarification(scene: Scene, post: Posterior, program: Program, threshold: float = CLARIFY_THRESHOLD,
-                  min_share: float = CLARIFY_MIN_SHARE, likelihood: Any = None) -> str | None:
+                  min_share: float = CLARIFY_MIN_SHARE, likelihood: Any = None,
+                  shares: Callable | None = None) -> str | None:
     """A question when the instruction's referent stays ambiguous, else ``None``.
 
     With ``likelihood`` (one that exposes referents, e.g. ``GroundingLikelihood``) this is
@@ -396,7 +393,7 @@ def clarification(scene: Scene, post: Posterior, program: Program, threshold: fl
     referent pattern is below ``threshold``, the anchors carrying a named noun with posterior at
     least ``min_share`` are offered."""
     if likelihood is not None and hasattr(likelihood, "referent_probabilities"):
-        return decide(scene, program, post, likelihood, threshold, min_share).question
+        return decide(scene, program, post, likelihood, threshold, min_share, shares=shares).question
     rho = post.referent_probability
     if rho is None or rho >= threshold:
         return None
@@ -470,13 +467,14 @@ def _act(scene: Scene, result: RelabelResult) -> Scene:
 def finish(scene: Scene, program: Program, cands: Any, post: Posterior, likelihood: Any, method: str, top_k: int,
            start: float, ground_fn: Callable[[list[str]], dict] | None, instruction: str | None,
            clarify_threshold: float | None,
-           seed: int) -> RelabelResult:
+           seed: int, shares: Callable | None = None) -> RelabelResult:
     """Everything after inference, for both backends: the revisions, the decision (withheld
     relabels, the question), the grounding under the answer's labels and the result.
-    ``start``: when inference began (``seconds`` runs to the end of the decision)."""
+    ``start``: when inference began (``seconds`` runs to the end of the decision); ``shares``: the
+    backend's referent shares (:func:`decide`)."""
     anchors = _revisions(scene, cands, post)
     decision = decide(scene, program, post, likelihood if hasattr(likelihood, "referent_probabilities") else None,
-                      clarify_threshold, seed=seed) if method != "paper" else None
+                      clarify_threshold, seed=seed, shares=shares) if method != "paper" else None
     if decision is not None:
         kept = set(decision.kept)
         anchors = [replace(a, after=a.before) if a.id in kept else a for a in anchors]

@@ -39,7 +39,7 @@ from .exact import exact_posterior, pyro_posterior
 from .importance import PROPOSALS, importance_posterior, make_proposal, program_nouns
 from .model import Candidates
 from .paper import eq13, uniform_prior_posterior
-from .relabel import clarification
+from .relabel import clarification, referent_shares
 
 __all__ = ["Case", "random_scene", "make_case", "exact_scaling", "importance_study", "relabel_benchmark",
            "independent_case", "independent_benchmark", "independent_summary",
@@ -358,7 +358,7 @@ def relabel_benchmark(grounder, n_scenes: int = 1000, seed: int = 0, samples: in
         nouns = program_nouns(case.program)
         before = [a.top_label for a in case.scene.anchors]
         bayes = exact_posterior(cands, lik.log_prob, nouns=nouns)
-        asked = clarification(case.scene, bayes, case.program, likelihood=lik) is not None
+        asked = clarification(case.scene, bayes, case.program, likelihood=lik, shares=referent_shares) is not None
         decisions = {
             "bayes (joint MAP)": bayes.map_labels,
             # what BeliefState commits: no revision when it asks the person instead

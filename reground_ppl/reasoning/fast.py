@@ -209,4 +209,5 @@ def relabel_fast(scene: Scene, program: Program, arrays, *, top_k: int = 2, budg
     start = time.perf_counter()
     post = exact_posterior_arrays(cands, likelihood, budget, nouns=program_nouns(program))
     return finish(scene, program, cands, post, likelihood, "exact", top_k, start,
-                  lambda labels: ground_arrays(likelihood, labels), instruction, clarify_threshold, seed)
+                  lambda labels: ground_arrays(likelihood, labels), instruction, clarify_threshold, seed,
+                  shares=referent_shares)

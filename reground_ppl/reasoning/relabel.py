@@ -107,7 +107,7 @@ def relabel(scene: Scene, program: Program, likelihood: Any = None, *, grounder:
                                     target_error=TARGET_ERROR if auto and target_error is None else target_error)
     ground = (lambda labels: ground_fn(scene, program, labels)) if ground_fn is not None else None
     return finish(scene, program, cands, post, likelihood, method, top_k, start, ground, instruction,
-                  clarify_threshold, seed)
+                  clarify_threshold, seed, shares=referent_shares)
 
 
 def _validate(method, top_k, samples, seed, budget, proposal) -> None:
