@@ -57,6 +57,9 @@ def _dialogue(grounder, scene, text, threshold=None):
     ("nope", "no", "kind", "no"),
     ("neither of them", "none", "kind", "none"),
     ("none", "none", "kind", "none"),
+    ("not one of these", "none", "kind", "none"),
+    ("no, not either", "none", "kind", "none"),
+    ("near, please", "select", "side", "front"),
     ("hmm xyz", "unknown", "unknown_words", ("xyz",)),
 ])
 def test_reply_parse(text, kind, field, value):
@@ -177,6 +180,17 @@ def test_cli_answer_without_question_is_unused_and_empty_is_an_error(tmp_path):
     assert proc.returncode == 2 and proc.stderr.startswith("error: --answer 1: empty reply") and not proc.stdout
 
 
+def test_cli_answer_that_fits_no_option_asks_again():
+    """A reply that matches none of the offered ("the purple one": both lemons are yellow) is said
+    so, the question is asked again, nothing is grounded, and the exchange is in the JSON."""
+    proc = _cli(os.path.join(DATA, "perceived_seed5.json"), LEMONS, "--answer", "the purple one", "--json")
+    assert proc.returncode == 0, proc.stderr
+    doc = json.loads(proc.stdout)
+    (e,) = doc["dialogue"]
+    assert not e["understood"] and doc["clarification"] == f"'the purple one' fits none of them. {e['question']}"
+    assert e["posterior_after"] == e["posterior_before"]
+
+
 def test_reply_ordinals_and_sides_are_the_vocabularys():
     from reground_ppl.vocabulary import vocabulary
 
@@ -228,3 +242,42 @@ def test_a_reply_that_fits_no_option_asks_again(grounder, text):
     question = d.pending
     r = d.reply(text)
     assert r.clarification == f"{text!r} fits none of them. {question}" and not d.exchanges[0].understood
+
+
+def _can_cup_scene(colours):
+    """Two anchors that both may be the can (perception unsure of the labels and of one colour)."""
+    return parse_scene({"anchors": [
+        {"id": "cup-1", "position": [0.55, 0.10, 0.05], "labels": {"can": 0.79, "cup": 0.21}, "color": colours[0]},
+        {"id": "can-1", "position": [0.30, 0.10, 0.05], "labels": {"cup": 0.70, "can": 0.30}, "color": colours[1]},
+        {"id": "toy-1", "position": [0.50, -0.20, 0.04], "labels": {"toy": 1.0}, "color": "blue"},
+        {"id": "book-1", "position": [0.25, -0.10, 0.02], "labels": {"book": 1.0}, "color": "yellow"}]})
+
+
+def test_a_colour_the_question_gave_one_option_is_read_as_that_option(grounder):
+    """"Do you mean the black can or the white cup?" — "that white one": the person re-uses the
+    question's word, so the white cup is meant although perception gives the black can's colour as
+    white at 0.15 (the prior share 0.89 for the black can); by perception alone the reply would
+    leave the black can ahead (0.15 × 0.89 > 0.74 × 0.11)."""
+    scene = _can_cup_scene([{"black": 0.35, "gray": 0.15, "white": 0.15, "brown": 0.2, "red": 0.15},
+                         {"white": 0.74, "gray": 0.09, "blue": 0.17}])
+    from reground_ppl.reasoning.risk import RiskRule
+
+    d, _ = _dialogue(grounder, scene, "pick up the can", threshold=RiskRule(0.01, {"clear": 2 / 3, "contested": 0.95}))
+    assert d.pending == "Do you mean the black can or the white cup?"
+    r = d.reply("that white one")
+    assert r.clarification is None and r.grounding["steps"][0]["target"] == "can-1"
+    c = compatibility(scene, parse_reply("white"), ["cup-1", "can-1"], "can")
+    assert c["cup-1"] > 0.15 * c["can-1"]  # without the question: perception's colours only
+
+
+def test_a_colour_the_question_did_not_use_is_read_by_perception(grounder):
+    """A word the question gave no option (or every option) is read by perception's colours."""
+    from reground_ppl.reasoning.answer import describe
+
+    scene = _can_cup_scene([{"black": 0.6, "white": 0.4}, {"white": 0.55, "gray": 0.45}])
+    names = describe(scene, ["cup-1", "can-1"])
+    plain = compatibility(scene, parse_reply("the gray one"), ["cup-1", "can-1"], "can")
+    assert compatibility(scene, parse_reply("the gray one"), ["cup-1", "can-1"], "can", names) == plain
+    both = ["the white can", "the white cup"]
+    assert compatibility(scene, parse_reply("white"), ["cup-1", "can-1"], "can", both) == \
+        compatibility(scene, parse_reply("white"), ["cup-1", "can-1"], "can")

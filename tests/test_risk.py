@@ -16,7 +16,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from reground_ppl.errors import InferenceError, WeightsError
-from reground_ppl.reasoning.risk import (EPS_MAX, FLOOR, RiskCalibration, curve, load_calibration, threshold_for)
+from reground_ppl.reasoning.risk import (DELTA, EPS_MAX, FLOOR, RiskCalibration, allowed_wrong, binomial_cdf, curve,
+                                         load_calibration, threshold_for, upper_bound)
 from reground_ppl.resources import models_dir
 
 DATA = os.path.join(os.path.dirname(__file__), "data")
@@ -39,6 +40,46 @@ def test_threshold_is_the_smallest_with_the_bound(n, data):
                                                          "contested": ()}, {})
     assert cal.threshold(eps, "clear") == _brute(n, wrong, eps)
     assert cal.threshold(eps, "contested") == -math.inf
+
+
+def _brute_ucb(n: int, wrong: list[float], eps: float, delta: float) -> float:
+    """The smallest t (over -inf and the wrong shares) whose Clopper–Pearson upper bound of the
+    wrong-action rate, from #{w > t} of n at level delta, is within eps (scipy's binomial)."""
+    from scipy.stats import binom
+
+    for t in [-math.inf] + sorted(set(wrong)):
+        if binom.cdf(sum(w > t for w in wrong), n, eps) <= delta * (1 + 1e-9):
+            return t
+    raise AssertionError("no threshold")
+
+
+@settings(max_examples=200, deadline=None, derandomize=True, database=None)
+@given(st.integers(1, 600), st.data())
+def test_risk_controlling_threshold_is_the_smallest_with_the_bound(n, data):
+    """With δ in the file (the shipped method), the threshold is the smallest whose binomial upper
+    confidence bound at level δ is within EPS; EPS below 1 − δ^(1/n) is refused."""
+    wrong = data.draw(st.lists(st.floats(0.0, 1.0), max_size=n))
+    delta = data.draw(st.sampled_from([0.05, DELTA, 0.2]))
+    cal = RiskCalibration({"clear": n, "contested": n}, {"clear": tuple(sorted(wrong, reverse=True)),
+                                                         "contested": ()}, {"delta": delta})
+    lo = 1 - delta ** (1 / n)
+    assert cal.eps_range[0] == pytest.approx(lo, rel=1e-9)
+    if lo > EPS_MAX:
+        return
+    eps = data.draw(st.floats(cal.eps_range[0], EPS_MAX))
+    assert cal.threshold(eps, "clear") == _brute_ucb(n, wrong, eps, delta)
+    with pytest.raises(InferenceError, match="outside the calibrated range"):
+        cal.threshold(lo * (1 - 1e-6), "clear")
+
+
+def test_binomial_helpers_match_scipy():
+    from scipy.stats import beta, binom
+
+    for k, n, p in ((0, 74, 0.01), (3, 297, 0.02), (40, 490, 0.1), (250, 561, 0.45)):
+        assert binomial_cdf(k, n, p) == pytest.approx(binom.cdf(k, n, p), rel=1e-9)
+        assert upper_bound(k, n) == pytest.approx(beta.ppf(0.95, k + 1, n - k), rel=1e-9)
+    assert upper_bound(5, 5) == 1.0 and binomial_cdf(-1, 5, 0.5) == 0.0
+    assert allowed_wrong(297, 0.01) == 0 and allowed_wrong(223, 0.01) == -1  # (0.99)^223 = 0.106 > δ
 
 
 def test_eps_outside_the_range_is_refused():

@@ -1,5 +1,5 @@
 """``reground calibrate`` — the dialogue's act/ask threshold calibrated to a stated risk
-(conformal risk control on the independent evaluation generator; :mod:`reground_ppl.reasoning.risk`).
+(a risk-controlling threshold on the independent evaluation generator; :mod:`reground_ppl.reasoning.risk`).
 
 Writes into ``--out`` (default: a fresh folder ``calibrate-risk-N``) ``risk.json`` (what
 ``models/risk.json`` ships), ``risk.sha256``, ``risk_test.csv`` (the test scenes' rows) and
@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import argparse
 
-HELP = "calibrate the act/ask threshold to a stated risk of acting on a wrong referent (conformal)"
+HELP = "calibrate the act/ask threshold to a stated risk of acting on a wrong referent (binomial bound)"
 
 __all__ = ["HELP", "add_arguments", "run", "plot_curve"]
 
@@ -30,7 +30,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--test-seed", type=int, default=300_000, metavar="S", help="first test seed (default 300000)")
     p.add_argument("--loop", action="store_true",
                    help="calibrate the closed loop's contested class on perceived pair tables (models/risk_loop.json)")
-    p.add_argument("--tables", type=int, default=300, metavar="N", help="--loop: pair-table seeds to calibrate on (default 300)")
+    p.add_argument("--tables", type=int, default=350, metavar="N", help="--loop: pair-table seeds to calibrate on (default 350)")
     p.add_argument("--table-seed", type=int, default=10_000, metavar="S", help="--loop: the first of them (default 10000)")
     p.add_argument("--test-tables", type=int, default=100, metavar="N",
                    help="--loop: pair-table seeds to check the coverage on (default 100: the dialogue benchmark's)")

@@ -46,7 +46,9 @@ _YES = ("yes", "yeah", "yep", "yup", "ya", "aye", "correct", "exactly", "indeed"
 _NO = ("no", "nope", "nah", "not that one", "not this one", "wrong", "incorrect", "no way", "negative")
 _NONE = ("neither", "neither one", "neither of them", "neither of those", "none", "none of them",
          "none of those", "none of these", "not any of them", "not any of those", "something else",
-         "another one", "a different one", "some other one", "neither of the two")
+         "another one", "a different one", "some other one", "neither of the two", "not one of them",
+         "not one of those", "not one of these", "not either of them", "not either of those", "not either one",
+         "not either")
 # Ordinals and sides are the vocabulary's (data/vocabulary.json: its ordinals, and its superlatives
 # of the table plane — leftmost … backmost, middle); these add only what a reply about the offered
 # options says and an instruction does not (the question's order, comparatives, the person's near/far)
@@ -56,7 +58,7 @@ _REPLY_ORDINALS = {"former": 1, "latter": -1, "final": -1, "number one": 1, "num
 # a side among the options: the table frame's axes (left +y, behind +x), as the questions use them
 SIDES = {"left": (0.0, 1.0), "right": (0.0, -1.0), "front": (-1.0, 0.0), "back": (1.0, 0.0), "middle": None}
 _AXIS_SIDES = {(0, 1, 0): "left", (0, -1, 0): "right", (-1, 0, 0): "front", (1, 0, 0): "back"}
-_REPLY_SIDES = {"left hand": "left", "right hand": "right", "nearer": "front", "nearest": "front",
+_REPLY_SIDES = {"left hand": "left", "right hand": "right", "near": "front", "nearer": "front", "nearest": "front",
                 "closer": "front", "closest": "front", "far": "back", "farther": "back", "farthest": "back",
                 "further": "back", "furthest": "back"}
 _NEGATIONS = ("not", "n't", "never")

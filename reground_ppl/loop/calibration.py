@@ -8,9 +8,10 @@ threshold calibrated on the generator acts there more often wrongly than the ris
 loop's contested class is calibrated on tables of its own kind: perceived pair tables
 (:func:`~.dialogue_bench.pair_table`) of seeds apart from the benchmark's, each the first decision
 of "pick up the N" at threshold 0 (:func:`~reground_ppl.reasoning.risk.decision_row`; wrong: the
-referent is not the anchor matched to the meant object). Split conformal risk control on them
-(the same estimator, Angelopoulos et al. 2022, Thm 1) bounds the rate of acting on a wrong referent
-on fresh tables of that distribution by EPS; the clear class keeps the generator's calibration
+referent is not the anchor matched to the meant object). The same risk-controlling threshold on
+them (:mod:`reground_ppl.reasoning.risk`: a binomial upper confidence bound at level δ) bounds the
+rate of acting on a wrong referent on fresh tables of that distribution by EPS, with probability
+at least 1 − δ over the calibration tables; the clear class keeps the generator's calibration
 (the loop's tables give no clear class here). The coverage is checked on the benchmark's own
 tables (seeds 0–99 by default), which calibration never sees.
 """
@@ -50,7 +51,7 @@ def table_rows(first: int, n: int, progress: bool = False) -> tuple[list[dict], 
     return rows, skipped
 
 
-def calibrate_loop(tables: int = 300, first: int = 10_000, test_tables: int = 100, test_first: int = 0,
+def calibrate_loop(tables: int = 350, first: int = 10_000, test_tables: int = 100, test_first: int = 0,
                    progress: bool = False) -> tuple[dict[str, Any], list[dict], list[dict]]:
     """Calibrate the loop's contested class on ``tables`` pair-table seeds from ``first``, check
     the coverage on ``test_tables`` from ``test_first``; the document (``models/risk_loop.json``),

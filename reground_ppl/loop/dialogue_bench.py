@@ -49,13 +49,22 @@ __all__ = ["UNCERTAIN", "PAIR_CONFIDENCE", "PHRASES", "Person", "pair_objects", 
 UNCERTAIN = (0.2, 0.8)  # perception's probability of the named noun on both fitting anchors
 PAIR_CONFIDENCE = (0.2, 0.8)  # perception's probability of the top label on each pair object's anchor
 PHRASES = {  # the simulated person's ways of saying it (not the parser tests' phrasings)
-    "colour": ("it's the {c} one", "{c}", "I want the {c} one", "the {c} one, please", "that {c} one"),
+    "colour": ("it's the {c} one", "{c}", "I want the {c} one", "the {c} one, please", "that {c} one",
+               "the {c} one I think", "umm, {c}", "the one that's {c}", "go with the {c} one", "{c} one",
+               "I'd like the {c} one", "it is the {c} one"),
     "side": ("the one over on the {s}", "the {s} one", "on the {s}", "the one more to the {s}",
-             "it's the one at the {s}"),
-    "ordinal": ("the {o} one you said", "{o}", "your {o} one", "the {o}"),
-    "none": ("none of those", "neither one", "it's neither", "no, neither of them"),
-    "yes": ("yes, that's it", "yep", "yes please", "exactly"),
-    "no": ("no, not that one", "nope", "no"),
+             "it's the one at the {s}", "the one on the {s} side", "it's to the {s}", "the one towards the {s}",
+             "{s} one please"),
+    # the person stands at the table's front edge: front is near them, back is far
+    "side front": ("the one closer to me", "the near one", "the one in front", "the one nearest me"),
+    "side back": ("the one further away", "the far one", "the one at the back", "the one further from me"),
+    "ordinal": ("the {o} one you said", "{o}", "your {o} one", "the {o}", "the {o} you mentioned",
+                "the {o} option", "{o} one please", "I'd say the {o}"),
+    "none": ("none of those", "neither one", "it's neither", "no, neither of them", "neither of those two",
+             "it's not one of those", "not either of them", "no, it's a different one"),
+    "yes": ("yes, that's it", "yep", "yes please", "exactly", "yeah, that one", "that's the one", "correct",
+            "sure, that one"),
+    "no": ("no, not that one", "nope", "no", "no, that's not it", "nah", "no, wrong one"),
 }
 ORDINAL_WORDS = ("first", "second", "third")
 
@@ -93,10 +102,10 @@ class Person:
             return say("colour", c=self.meant_colour)
         for axis, (plus, minus) in ((1, ("left", "right")), (0, ("back", "front"))):
             gaps = [me.position[axis] - o.position[axis] for o in others]
-            if all(g > 0.05 for g in gaps):
-                return say("side", s=plus)
-            if all(g < -0.05 for g in gaps):
-                return say("side", s=minus)
+            for side, fits in ((plus, all(g > 0.05 for g in gaps)), (minus, all(g < -0.05 for g in gaps))):
+                if fits:  # front / back in the person's own words on every second turn of the bank
+                    own = PHRASES.get(f"side {side}")
+                    return own[self.k // 2 % len(own)] if own and self.k % 2 else say("side", s=side)
         return say("ordinal", o=ORDINAL_WORDS[options.index(self.meant_anchor)])
 
 

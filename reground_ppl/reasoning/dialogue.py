@@ -12,7 +12,18 @@ distribution gives the word (and its near-synonyms) — the same reading as
 :func:`~.answer._contradicts`; a noun, the option's label; a neighbour ("the one left of the
 bowl"), the relation's fit to the option's offset from the landmark; a side ("the left one"), the
 option's rank along that axis; an ordinal, the option at that place in the question; "yes" / "no"
-to a single offer, that option / :math:`\varnothing`; "neither", :math:`\varnothing`. A person can
+to a single offer, that option / :math:`\varnothing`; "neither", :math:`\varnothing`.
+
+**The question's words.** The person answers the question as it was put: a colour, size or shape
+word that the question's descriptions (:func:`~.answer.describe`) gave to some of the options but
+not all ("Do you mean the black can or the white cup?" — "the white one") is read mostly as those
+options, whatever perception's own doubt about the colour (the person re-uses the robot's words):
+for such a word :math:`w`,
+
+.. math:: c_w(h) = \beta\, \mathbb{1}[w \text{ describes } h \text{ in the question}] + (1 - \beta)\, P(w \mid h),
+
+:math:`\beta` = :data:`ECHO`, :math:`P(w \mid h)` perception's attribute distribution. A word the
+question did not use, or gave every option, is read by perception alone. A person can
 be misunderstood (a slip, a word misheard, a reply the grammar misreads): with probability
 :math:`\mu` (:data:`MISUNDERSTANDING`) the parsed reply carries no information about :math:`h`,
 
@@ -56,11 +67,12 @@ from ..anchoring.scene import Anchor, Scene
 from ..errors import ReplyError
 from ..language.reply import SIDES, Reply, parse_reply
 from ..vocabulary import vocabulary
-from .answer import MATERIAL, RelabelResult
+from .answer import MATERIAL, RelabelResult, describe
 
-__all__ = ["MISUNDERSTANDING", "MAX_QUESTIONS", "MATCH_MIN", "NONE", "AnswerEvidence", "AnsweredLikelihood",
+__all__ = ["ECHO", "MISUNDERSTANDING", "MAX_QUESTIONS", "MATCH_MIN", "NONE", "AnswerEvidence", "AnsweredLikelihood",
            "Exchange", "Dialogue", "compatibility", "reply_likelihood", "referent_matrix"]
 
+ECHO = 0.8  # β: the weight of the question's own words in reading a reply's colour / size / shape word
 MISUNDERSTANDING = 0.01  # μ: the chance a parsed reply says nothing about the referent (a slip, a mishearing)
 MAX_QUESTIONS = 3  # the first question and two more; then the step says it cannot tell
 MATCH_MIN = 0.2  # a reply whose best fit c_y(h) is below this matches no option
@@ -102,10 +114,28 @@ def _relative(values: dict[str, float]) -> dict[str, float]:
     return {k: (v / top if top > 0 else 0.0) for k, v in values.items()}
 
 
-def compatibility(scene: Scene, reply: Reply, options: Sequence[str], noun: str | None = None) -> dict[str, float]:
+def described_words(descriptions: Sequence[str]) -> list[frozenset[str]]:
+    """The adjectives (canonical, with their near-synonyms) each of the question's descriptions
+    ("the black can", "the small white cup next to the plate") gives its option."""
+    v = vocabulary()
+    out = []
+    for text in descriptions:
+        words: set[str] = set()
+        for tok in text.lower().replace(",", " ").split():
+            adj = v.canonical_adjective(tok)
+            if adj is not None:
+                words.update(v.group_of(adj))
+        out.append(frozenset(words))
+    return out
+
+
+def compatibility(scene: Scene, reply: Reply, options: Sequence[str], noun: str | None = None,
+                  descriptions: Sequence[str] | None = None) -> dict[str, float]:
     r""":math:`c_y(h)` for every option and for :data:`NONE` (module docstring). ``noun`` is the
-    expression's noun (saying it again tells the options nothing)."""
+    expression's noun (saying it again tells the options nothing); ``descriptions``: how the
+    question named the options, in their order (the question's words, module docstring)."""
     opts = [scene.anchor(i) for i in options]
+    said = described_words(descriptions) if descriptions is not None and len(descriptions) == len(opts) else None
     if reply.kind == "none" or (reply.kind == "no" and len(opts) > 1):
         return {**{a.id: 0.0 for a in opts}, NONE: 1.0}
     if reply.kind == "yes":
@@ -116,8 +146,11 @@ def compatibility(scene: Scene, reply: Reply, options: Sequence[str], noun: str 
         return {**{a.id: 0.0 for a in opts}, NONE: 0.0}
     c = {a.id: 1.0 for a in opts}
     for word in reply.adjectives:
-        for a in opts:
-            c[a.id] *= _adjective_fit(a, word)
+        echo = [float(word in w) for w in said] if said is not None else []
+        tells = 0.0 < sum(echo) < len(opts)  # the question gave the word to some options, not all
+        for j, a in enumerate(opts):
+            fit = _adjective_fit(a, word)
+            c[a.id] *= ECHO * echo[j] + (1.0 - ECHO) * fit if tells else fit
     if reply.noun is not None and reply.noun != noun:
         named = [a for a in opts if a.top_label == reply.noun]
         fit = {a.id: (1.0 if a.top_label == reply.noun else (0.0 if named else a.labels.get(reply.noun, 0.0)))
@@ -371,7 +404,7 @@ class Dialogue:
             raise ReplyError("the pending question lists no options")
         scene = self.result.scene
         noun = self._noun(k)
-        c = compatibility(scene, reply, options, noun)
+        c = compatibility(scene, reply, options, noun, describe(scene, options))
         before = _shares(self.result, k, options)
         informative = len(set(round(v, 9) for v in c.values())) > 1
         understood = reply.kind != "unknown" and max(c.values()) >= MATCH_MIN and informative

@@ -1,5 +1,5 @@
 r"""Asking with a stated risk: the act/ask threshold calibrated so that acting on a wrong referent
-happens at most at the rate the user sets (conformal risk control; KnowNo, Ren et al., CoRL 2023).
+happens at most at the rate the user sets (risk-controlling calibration; KnowNo, Ren et al., CoRL 2023).
 
 The answer acts when it is sure of the referent: the smallest top referent share over the
 instruction's expressions, :math:`s = \min_r \max_a P(\text{ref}_r = a \mid g, i)`
@@ -8,22 +8,34 @@ Acting on scene :math:`i` with threshold :math:`t` costs the loss
 
 .. math:: L_i(t) = \mathbb{1}[\text{the answer acts on scene } i,\ s_i > t,\ \text{its referent is wrong}],
 
-non-increasing in :math:`t` and bounded by 1. **Conformal risk control** (Angelopoulos, Bates,
-Fisch, Lei, Schuster, 2022, Theorem 1) on :math:`n` calibration scenes exchangeable with the new
-one: with
+non-increasing in :math:`t` and bounded by 1; its risk :math:`R(t) = \mathbb{E}[L(t)]` is the rate
+of wrong actions on fresh scenes. On :math:`n` calibration scenes exchangeable with the fresh ones,
+:math:`k(t) = n \hat R_n(t)` of them are wrong actions at threshold :math:`t`.
 
-.. math:: \hat t(\varepsilon) = \inf\Big\{ t : \frac{n}{n+1} \hat R_n(t) + \frac{1}{n+1} \le \varepsilon \Big\},
-          \qquad \hat R_n(t) = \frac1n \sum_{i=1}^n L_i(t),
+**A risk-controlling threshold** (Bates, Angelopoulos, Lei, Malik, Jordan 2021, "Distribution-free,
+risk-controlling prediction sets", with the exact binomial bound of a 0/1 loss): the upper
+confidence bound :math:`R^+(t) = \sup\{R : P(\mathrm{Bin}(n, R) \le k(t)) \ge \delta\}` and
 
-:math:`\mathbb{E}[L_{n+1}(\hat t)] \le \varepsilon`: the rate of wrong actions on fresh scenes is at
-most :math:`\varepsilon`, and no smaller threshold (fewer questions) has that bound on the
-calibration set. The losses only change at the top shares of the calibration scenes the answer got
-wrong, :math:`w_1 \ge w_2 \ge \dots \ge w_W`, so with :math:`K = \lfloor \varepsilon (n + 1) \rfloor - 1`
-wrong actions allowed, :math:`\hat t = w_{K+1}` (act iff :math:`s > w_{K+1}`), or :math:`-\infty`
-when :math:`K \ge W`. The bound needs :math:`K \ge 0`: :math:`\varepsilon \ge 1/(n+1)`, the
-calibrated range's lower end (:data:`EPS_MAX` its upper one).
+.. math:: \hat t(\varepsilon) = \inf\{ t : R^+(t') \le \varepsilon \ \forall t' \ge t \}
+          \quad\Longrightarrow\quad P\big(R(\hat t) \le \varepsilon\big) \ge 1 - \delta
 
-**Per class** (Mondrian conformal risk control: the same bound within each class of scenes, by
+over the draw of the calibration scenes (:data:`DELTA`): with probability at least :math:`1 - \delta`
+the rate of wrong actions on fresh scenes is at most :math:`\varepsilon` — a bound on the rate
+itself, not only on its expectation. :math:`R^+(t) \le \varepsilon` exactly when
+:math:`F_{n,\varepsilon}(k(t)) \le \delta` (:math:`F` the binomial distribution function), so with
+the top shares of the calibration scenes the answer got wrong, :math:`w_1 \ge w_2 \ge \dots \ge w_W`,
+and :math:`K = \max\{k : F_{n,\varepsilon}(k) \le \delta\}` wrong actions allowed,
+:math:`\hat t = w_{K+1}` (act iff :math:`s > w_{K+1}`), or :math:`-\infty` when :math:`K \ge W`.
+The bound needs :math:`K \ge 0`, :math:`(1 - \varepsilon)^n \le \delta`:
+:math:`\varepsilon \ge 1 - \delta^{1/n}`, the calibrated range's lower end (:data:`EPS_MAX` its upper one).
+
+A calibration file without ``delta`` holds **conformal risk control** (Angelopoulos, Bates, Fisch,
+Lei, Schuster 2022, Thm 1): :math:`\hat t = \inf\{t : \frac{n}{n+1}\hat R_n(t) + \frac{1}{n+1} \le \varepsilon\}`,
+:math:`K = \lfloor \varepsilon (n + 1) \rfloor - 1`, range from :math:`1/(n+1)`; its bound
+:math:`\mathbb{E}[L_{n+1}(\hat t)] \le \varepsilon` holds in expectation over calibration and test
+draws only, so a measured rate lies above :math:`\varepsilon` about as often as below it.
+
+**Per class** (Mondrian, as in conformal prediction: the same bound within each class of scenes, by
 calibrating on that class alone; Vovk, Gammerman, Shafer 2005, §4.5): a scene is *contested*
 (:func:`scene_class`) when two or more anchors fit a named noun by perception, each with a
 probability in :data:`CONTESTED` — both labels uncertain — and *clear* otherwise. The class is read
@@ -73,7 +85,8 @@ from ..files import read_verified
 __all__ = ["EPS_MAX", "FIXED_SHARE", "CONTESTED", "CLASSES", "scene_class", "RiskRule", "RiskCalibration",
            "load_calibration", "default_eps", "default_threshold", "threshold_for", "case_row", "calibration_rows",
            "curve", "calibrate", "document", "FLOOR", "EPS_GRID", "decision_row", "LOOP_FILE", "loop_calibration",
-           "loop_threshold", "loop_document"]
+           "loop_threshold", "loop_document", "DELTA", "allowed_wrong", "binomial_cdf",
+           "upper_bound"]
 
 EPS_MAX = 0.5  # a stated risk above one wrong action in two is no risk a person states
 FIXED_SHARE = 2 / 3  # the hand-set rule this replaces (answer.CLARIFY_THRESHOLD), for comparison
@@ -82,6 +95,55 @@ CLASSES = ("clear", "contested")
 FLOOR = FIXED_SHARE  # the stated risk never acts where the fixed share would ask (module docstring)
 LOOP_FILE = "risk_loop.json"  # the closed loop's calibration (module docstring, "The closed loop")
 MAX_CALIBRATION_BYTES = 16 << 20  # the shipped files are a few kB; this bounds what loading may hold
+DELTA = 0.1  # δ: the calibration's chance of a threshold whose true wrong-action rate exceeds EPS
+
+
+def binomial_cdf(k: int, n: int, p: float) -> float:
+    r""":math:`P(\mathrm{Bin}(n, p) \le k)`, summed in log space (exact to float rounding for the
+    :math:`n` of a calibration)."""
+    if k < 0:
+        return 0.0
+    if k >= n or p <= 0.0:
+        return 1.0
+    if p >= 1.0:
+        return 0.0
+    lp, lq = math.log(p), math.log1p(-p)
+    terms = [math.lgamma(n + 1) - math.lgamma(j + 1) - math.lgamma(n - j + 1) + j * lp + (n - j) * lq
+             for j in range(k + 1)]
+    top = max(terms)
+    return min(1.0, math.exp(top) * sum(math.exp(t - top) for t in terms))
+
+
+def upper_bound(k: int, n: int, confidence: float = 0.95) -> float:
+    r"""The one-sided Clopper–Pearson upper confidence bound of a rate from ``k`` events in ``n``
+    trials: the :math:`R` with :math:`P(\mathrm{Bin}(n, R) \le k) = 1 - \text{confidence}` (1 when
+    :math:`k = n`), by bisection."""
+    if k >= n:
+        return 1.0
+    lo, hi = k / n, 1.0
+    for _ in range(100):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if binomial_cdf(k, n, mid) > 1.0 - confidence else (lo, mid)
+    return hi
+
+
+def allowed_wrong(n: int, eps: float, delta: float | None = DELTA) -> int:
+    r""":math:`K`: how many wrong actions above the threshold ``n`` calibration scenes allow
+    (module docstring): :math:`\max\{k : F_{n,\varepsilon}(k) \le \delta\}` (−1 when none), or with
+    ``delta=None`` conformal risk control's :math:`\lfloor \varepsilon (n + 1) \rfloor - 1`."""
+    if delta is None:
+        return math.floor(eps * (n + 1) + 1e-9) - 1
+    if eps >= 1.0:
+        return n
+    lp, lq, base = math.log(eps), math.log1p(-eps), math.lgamma(n + 1)
+    cdf, k = 0.0, -1
+    while k + 1 <= n:  # F(k + 1) = F(k) + P(Bin = k + 1), the terms in log space
+        j = k + 1
+        cdf += math.exp(base - math.lgamma(j + 1) - math.lgamma(n - j + 1) + j * lp + (n - j) * lq)
+        if cdf > delta * (1 + 1e-12):
+            break
+        k = j
+    return k
 
 
 def scene_class(scene, program) -> str:
@@ -125,9 +187,20 @@ class RiskCalibration:
     doc: dict
 
     @property
+    def delta(self) -> float | None:
+        """δ of the risk-controlling bound, ``None`` for conformal risk control (module docstring)."""
+        d = self.doc.get("delta")
+        return None if d is None else float(d)
+
+    @property
     def eps_range(self) -> tuple[float, float]:
-        """The calibrated range of EPS: from ``1 / (n + 1)`` of the smaller class to :data:`EPS_MAX`."""
-        return 1.0 / (min(self.n.values()) + 1), EPS_MAX
+        """The calibrated range of EPS: from :math:`1 - \\delta^{1/n}` (``1 / (n + 1)`` without δ) of the
+        smaller class to :data:`EPS_MAX`."""
+        n = min(self.n.values())
+        d = self.delta
+        # with δ: nudged up past the rounding of the root, so that the lower end itself allows K = 0
+        lo = 1.0 / (n + 1) if d is None else -math.expm1(math.log(d) / n) * (1 + 1e-12)
+        return lo, EPS_MAX
 
     @property
     def default_eps(self) -> float:
@@ -146,7 +219,9 @@ class RiskCalibration:
                                  f"({min(self.n.values())} calibration scenes in the smallest class; "
                                  "reground calibrate rebuilds it)")
         n, wrong = self.n[cls], self.wrong_shares[cls]
-        k = math.floor(eps * (n + 1) + 1e-9) - 1
+        k = allowed_wrong(n, eps, self.delta)
+        if k < 0:  # pragma: no cover - the range's lower end is the smaller class's
+            raise InferenceError(f"risk: {eps!r} allows no wrong action on the {n} scenes of class {cls}")
         return -math.inf if k >= len(wrong) else float(wrong[k])
 
     def rule(self, eps: float) -> RiskRule:
@@ -262,8 +337,8 @@ def calibration_rows(grounder, kinds: Iterable[str], n_per_kind: int, seed: int,
 
 
 def curve(rows: list[dict], rules: dict) -> list[dict]:
-    """Per rule (name → a :class:`RiskRule` or a fixed ``>=`` share): the wrong-action rate and the
-    question rate on ``rows`` (a question: the answer may act but its share is below the threshold,
+    """Per rule (name → a :class:`RiskRule` or a fixed ``>=`` share): the wrong-action rate (and its
+    one-sided 95 % Clopper–Pearson upper bound, :func:`upper_bound`) and the question rate on ``rows`` (a question: the answer may act but its share is below the threshold,
     or it asks to keep "the N" unique), over all rows and per class."""
     out = []
     for name, rule in rules.items():
@@ -280,7 +355,8 @@ def curve(rows: list[dict], rules: dict) -> list[dict]:
             if group is not None:
                 row[f"threshold{tag}"] = thr(group)
             row.update({f"scenes{tag}": n, f"wrong_actions{tag}": wrong,
-                        f"wrong_action_rate{tag}": wrong / n if n else None, f"questions{tag}": asked,
+                        f"wrong_action_rate{tag}": wrong / n if n else None,
+                        f"wrong_action_upper95{tag}": upper_bound(wrong, n) if n else None, f"questions{tag}": asked,
                         f"question_rate{tag}": asked / n if n else None})
         out.append(row)
     return out
@@ -324,15 +400,16 @@ def loop_document(base: RiskCalibration, calibration: list[dict], test: list[dic
 EPS_GRID = (0.002, 0.005, 0.01, 0.02, 0.03, 0.05, 0.075, 0.1, 0.15, 0.2, 0.3, 0.5)
 
 
-def document(classes: dict, test: list[dict], meta: dict) -> tuple[dict, list[dict]]:
+def document(classes: dict, test: list[dict], meta: dict, delta: float = DELTA) -> tuple[dict, list[dict]]:
     """The calibration document from the per-class calibration (``n``, ``wrong_shares``) and the
-    test rows: the default risk, the coverage check (the curve on the test rows, beside the fixed
+    test rows, at level ``delta`` (:data:`DELTA`): the default risk, the coverage check (the curve on the test rows, beside the fixed
     share) — a pure function of its inputs, so the shipped file is rebuilt bit for bit."""
     doc: dict[str, Any] = {
-        "method": "conformal risk control (Angelopoulos et al. 2022, Thm 1) per class of scene (Mondrian) on the "
-                  "loss 1[act, s > t, wrong referent]; act iff the smallest top referent share s exceeds t(eps) "
-                  "and is at least the fixed share's floor",
-        "n": sum(v["n"] for v in classes.values()), "classes": classes, "contested": list(CONTESTED),
+        "method": "risk-controlling threshold (Bates et al. 2021, exact binomial upper confidence bound at level "
+                  "delta: P(wrong-action rate on fresh scenes <= eps) >= 1 - delta) per class of scene (Mondrian) "
+                  "on the loss 1[act, s > t, wrong referent]; act iff the smallest top referent share s exceeds "
+                  "t(eps) and is at least the fixed share's floor",
+        "delta": delta, "n": sum(v["n"] for v in classes.values()), "classes": classes, "contested": list(CONTESTED),
         "eps_max": EPS_MAX, "floor": FLOOR, **meta}
     table = RiskCalibration({c: v["n"] for c, v in classes.items()},
                             {c: tuple(v["wrong_shares"]) for c, v in classes.items()}, doc)
