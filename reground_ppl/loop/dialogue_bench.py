@@ -230,14 +230,19 @@ def stage(success: bool, wrong: bool, answers: int, acted: bool, grasped: bool) 
 
 def summarise(rows: list[dict]) -> dict:
     """Success (all, with at most one answer), wrong actions, questions and answers over the rows,
-    failures by stage."""
+    failures by stage; the one-sided 95 % Clopper–Pearson bounds of success with at most one
+    answer (lower) and of the wrong-action rate (upper)."""
+    from ..reasoning.risk import upper_bound
+
     n = len(rows)
     if not n:
         return {"tables": 0}
     ok1 = [r for r in rows if r["success"] and r["answers"] <= 1]
+    wrong = sum(r["wrong_action"] for r in rows)
     return {"tables": n, "success": sum(r["success"] for r in rows) / n,
             "success_at_most_one_answer": len(ok1) / n,
-            "wrong_actions": sum(r["wrong_action"] for r in rows), "wrong_action_rate": sum(r["wrong_action"] for r in rows) / n,
+            "success_at_most_one_answer_lower95": 1.0 - upper_bound(n - len(ok1), n),
+            "wrong_actions": wrong, "wrong_action_rate": wrong / n, "wrong_action_upper95": upper_bound(wrong, n),
             "asked": sum(r["questions"] > 0 for r in rows) / n,
             "questions_mean": sum(r["questions"] for r in rows) / n,
             "answers_mean": sum(r["answers"] for r in rows) / n,
