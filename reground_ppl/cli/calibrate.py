@@ -133,7 +133,8 @@ def plot_curve(rows: list[dict], path: str) -> None:
             a.axhline(fixed[key.replace("rate", "rate_contested")], color="tab:red", lw=1, ls=":",
                       label="fixed 2/3 share, contested")
     for a, title in zip(ax, ("wrong-action rate", "question rate")):
-        a.set_xscale("log")
+        if eps:  # a calibration too small for any EPS of the grid has only the fixed share to show
+            a.set_xscale("log")
         a.set_xlabel("stated risk EPS")
         a.set_title(title)
         a.legend(fontsize=7)
