@@ -30,7 +30,7 @@ from reground_ppl.grounding.data import GridBuilder, Obj, World, resolve
 from reground_ppl.grounding.forms import Forms
 from reground_ppl.grounding.grid import grids
 from reground_ppl.grounding.likelihood import log_q_dense
-from reground_ppl.grounding.forms_data import FORM_SCENARIOS, generate_form_batch, render_form
+from reground_ppl.grounding.forms_data import FORM_SCENARIOS, generate_form_batch, render_form, runnable_scenarios
 from reground_ppl.language.parse import parse_instruction
 from reground_ppl.language.program import program_refs, unsupported
 
@@ -71,6 +71,8 @@ def test_fast_likelihood_equals_the_plain_reference(name, which, request, untrai
     from reground_ppl.grounding.likelihood import GroundingLikelihood
 
     g = untrained if which == "untrained" else request.getfixturevalue("grounder")
+    if name not in runnable_scenarios(g.forms):
+        pytest.skip("the shipped forms weights predate the part module (tests/test_grounding_parts.py trains one)")
     for k, smp in enumerate(generate_form_batch(name, 3, 40 + FORM_SCENARIOS.index(name), None, 0.3)):
         scene = smp.world.to_scene(seed=k)
         lik = GroundingLikelihood(g, scene, smp.program, dtype=torch.float64)
@@ -111,6 +113,9 @@ def test_sparse_and_dense_grids_give_the_same_locates(untrained):
 @pytest.mark.parametrize("name", FORM_SCENARIOS)
 def test_accuracy_on_fresh_unconstrained_worlds(name, grounder):
     from reground_ppl.grounding.train import accuracy
+
+    if name not in runnable_scenarios(grounder.forms):
+        pytest.skip("the shipped forms weights predate the part module (tests/test_grounding_parts.py trains one)")
 
     data = generate_form_batch(name, 150, 991 + FORM_SCENARIOS.index(name), None)
     assert accuracy(grounder, data, GridBuilder()) >= 0.95  # 2,000 worlds each: docs/benchmarks/language.md
@@ -275,5 +280,6 @@ def test_tampered_forms_weights_are_refused(tmp_path):
 def test_eval_reports_every_form_scenario(grounder, capsys):
     assert main(["eval", "--only-forms", "--samples", "4", "--no-parser", "--json"]) == 0
     doc = json.loads(capsys.readouterr().out)
-    assert doc["scenarios"] == {} and set(doc["forms"]["scenarios"]) == set(FORM_SCENARIOS)
+    assert doc["scenarios"] == {} and set(doc["forms"]["scenarios"]) == set(runnable_scenarios(grounder.forms))
+    assert set(doc["forms"]["scenarios"]) | set(doc["forms"].get("not_run", {})) == set(FORM_SCENARIOS)
     assert all(r["samples"] == 4 and 0.0 <= r["accuracy"] <= 1.0 for r in doc["forms"]["scenarios"].values())

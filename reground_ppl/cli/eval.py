@@ -45,11 +45,11 @@ def run(args: argparse.Namespace) -> int:
     from ..grounding.weights import load_grounder
 
     grounder = load_grounder(args.weights)
-    from ..grounding.forms_data import FORM_SCENARIOS
+    from ..grounding.forms_data import runnable_scenarios
 
     args.forms = args.forms or args.only_forms
     base = () if args.only_forms else args.scenarios
-    n_forms = len(FORM_SCENARIOS) if args.forms else 0
+    n_forms = len(runnable_scenarios(grounder.forms)) if args.forms else 0
     bar = _progress_bar(len(base) + n_forms + bool(args.calibration) * ((not args.only_forms) + bool(args.forms)),
                         args.samples)
     try:

@@ -51,7 +51,7 @@ from ..frame import GridSpec
 from ..language.program import IT, Pick, Place, Program, Ref, Relation
 from ..vocabulary import Vocabulary, vocabulary
 from .grid import unknown_attribute
-from .semantics import between, holds, part_of, select, table_place
+from .semantics import between, holds, part_region, select, table_place
 
 __all__ = ["Obj", "World", "Sample", "Constraints", "generate", "generate_batch", "resolve", "render",
            "SCENARIOS", "SIZES", "MAX_OBJECTS", "N_DISTRACTORS", "GridBuilder"]
@@ -168,6 +168,13 @@ def resolve(world: World, ref: Ref, vocab: Vocabulary | None = None, _table=None
             out[slot] = frozenset(spec.flat_index((i, j, k)) for i in range(W) for j in range(H) for k in range(L)
                                   if r.selector is None or table_place(r.selector.word, (i, j, k), spec.shape, vocab))
             return out[slot]
+        if r.part_of is not None:  # a part of a whole: a region of the whole's cells, not an anchor
+            W, H, L = spec.shape
+            word = None if r.selector is None else r.selector.word
+            wholes = [spec.unflat(c) for c in walk(r.part_of)]
+            out[slot] = frozenset(spec.flat_index((i, j, k)) for i in range(W) for j in range(H) for k in range(L)
+                                  if any(part_region(word, (i - w[0], j - w[1], k - w[2])) for w in wholes))
+            return out[slot]
         cand = [c for c, (cats, words) in table.items()
                 if (r.noun in generic or r.noun in cats) and all(a in words for a in r.adjectives)]
         for rel in r.relations:
@@ -178,14 +185,14 @@ def resolve(world: World, ref: Ref, vocab: Vocabulary | None = None, _table=None
             elif rel.object.noun in places:  # on the table (resting on it, not on another object) / a place of it
                 region = {spec.unflat(c) for c in walk(rel.object)}
                 test = lambda t: t in region and (t[2] == 0 or (t[0], t[1], t[2] - 1) not in occupied)  # noqa: E731
+            elif rel.object.part_of is not None and vocab.preposition(rel.preposition).kind in ("support", "containment"):
+                region = {spec.unflat(c) for c in walk(rel.object)}  # in / on a part: within its cells
+                test = lambda t: t in region  # noqa: E731
             else:
                 prep = vocab.preposition(rel.preposition)
                 subc = [spec.unflat(c) for c in walk(rel.object)]
                 test = lambda t: any(holds(prep, (t[0] - s[0], t[1] - s[1], t[2] - s[2])) for s in subc)  # noqa: E731
             cand = [c for c in cand if test(spec.unflat(c)) != rel.negated]
-        if r.part_of is not None:
-            wholes = [spec.unflat(c) for c in walk(r.part_of)]
-            cand = [c for c in cand if any(part_of(spec.unflat(c), w) for w in wholes)]
         if r.selector is not None:
             ref_cell = None
             if r.selector.reference is not None:

@@ -66,15 +66,19 @@ def evaluate_forms(grounder: Grounder, scenarios=None, samples: int = 2000, seed
     """Per form scenario (:data:`~.forms_data.FORM_SCENARIOS`), the accuracy on ``samples`` fresh
     unconstrained worlds with the ground-truth program and through the parser (each program
     rendered by :func:`~.forms_data.render_form` and parsed back)."""
-    from .forms_data import FORM_SCENARIOS, generate_form_batch, render_form
+    from .forms_data import FORM_SCENARIOS, generate_form_batch, render_form, runnable_scenarios
 
-    scenarios = tuple(scenarios or FORM_SCENARIOS)
+    scenarios = tuple(scenarios or runnable_scenarios(grounder.forms))
     builder = GridBuilder(grounder.spec, grounder.vocab)
     parse = None
     if parser:
         from ..language import parse_instruction as parse
     out: dict = {"scenarios": {}, "split": "unconstrained", "seed": seed}
-    for n, name in enumerate(scenarios):
+    missing = [n for n in FORM_SCENARIOS if n not in runnable_scenarios(grounder.forms)]
+    if missing:
+        out["not_run"] = {n: "the forms weights predate this scenario's module" for n in missing}
+    for name in scenarios:
+        n = FORM_SCENARIOS.index(name)  # each scenario's seeds stay what they are whichever are run
         data = generate_form_batch(name, samples, seed * 1000 + 100 + n, None)
         preds = predictions(grounder, data, builder)
         doc = {"accuracy": _mean(all(_correct(t)) for t in preds), "samples": samples}
@@ -96,18 +100,20 @@ def evaluate_forms(grounder: Grounder, scenarios=None, samples: int = 2000, seed
             doc.update(parser_accuracy=_mean(ok), parse_exact=round(exact / max(len(data), 1), 6))
         out["scenarios"][name] = doc
         if progress:
-            progress(n + 1, len(scenarios))
+            progress(len(out["scenarios"]), len(scenarios))
     return out
 
 
 def forms_calibration_report(grounder: Grounder, samples: int = 4000, seed: int = 11) -> dict:
     """ECE and AUROC of ``p(g | c, i)`` on held-out unconstrained form worlds (every scenario in
     turn; half positive, half absent — a target changed to another category)."""
-    from .forms_data import FORM_SCENARIOS, generate_form_batch
+    from .forms_data import FORM_SCENARIOS, generate_form_batch, runnable_scenarios
 
     builder = GridBuilder(grounder.spec, grounder.vocab)
     per = max(samples // len(FORM_SCENARIOS), 1)
-    data = [s for k, name in enumerate(FORM_SCENARIOS) for s in generate_form_batch(name, per, seed * 1000 + k, None, 0.5)]
+    run = runnable_scenarios(grounder.forms)
+    data = [s for k, name in enumerate(FORM_SCENARIOS) if name in run
+            for s in generate_form_batch(name, per, seed * 1000 + k, None, 0.5)]
     z, y = calibration_features(grounder, data, builder)
     p = calibrated_log_prob(z, _forms_calibration(grounder)).exp()
     return {"samples": len(data), "seed": seed, "split": "unconstrained", "ece": round(expected_calibration_error(p, y), 6),

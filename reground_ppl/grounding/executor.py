@@ -33,7 +33,7 @@ from ..errors import ProgramError
 from ..frame import GridSpec
 from ..language.program import Program, Ref, program_refs
 from ..vocabulary import Vocabulary, vocabulary
-from .forms import Forms, is_place, place_index, selector_kind, uses_forms
+from .forms import Forms, is_part, is_place, part_index, place_index, selector_kind, uses_forms
 from .modules import Detect, Locate, Shift
 
 __all__ = ["RefBatch", "SparseGrids", "structure", "batch_refs", "Grounder", "program_refs"]
@@ -45,8 +45,10 @@ class RefBatch:
 
     The forms past the paper's grammar (:mod:`.forms`) add: per relation its ``kind`` (``shift``,
     ``between`` or ``place`` — a relation to a place of the table —, prefixed ``not-`` when
-    negated) and, for ``between``, the ``second`` object; ``place``: the region index when the
-    expression names a place of the table; ``selector``: ``(kind, word, rank, reference)``."""
+    negated; ``part`` — a relation of support or containment to a part of a whole) and, for
+    ``between``, the ``second`` object; ``place``: the region index when the expression names a
+    place of the table; ``selector``: ``(kind, word, rank, reference)``; ``part``: ``((B,) part
+    index, the whole)`` when the expression names a part of a whole."""
 
     noun: torch.Tensor  # (B,) noun index
     adjectives: torch.Tensor  # (B, A) adjective index, -1 = none
@@ -55,6 +57,7 @@ class RefBatch:
     seconds: tuple["RefBatch | None", ...] = ()
     place: torch.Tensor | None = None  # (B,) region index (forms.PLACE_WORDS, WHOLE_TABLE)
     selector: tuple | None = None  # (kind, (B,) superlative index, (B,) rank, RefBatch | None)
+    part: tuple | None = None  # ((B,) part index (forms.PART_WORDS), RefBatch of the whole)
 
     @property
     def size(self) -> int:
@@ -67,10 +70,11 @@ class RefBatch:
         if self.selector is not None:
             kind, word, rank, ref = self.selector
             sel = (kind, word.expand(B), rank.expand(B), None if ref is None else ref.expand(B))
+        part = None if self.part is None else (self.part[0].expand(B), self.part[1].expand(B))
         return RefBatch(self.noun.expand(B), self.adjectives.expand(B, -1),
                         tuple((p.expand(B), r.expand(B)) for p, r in self.relations), self.kinds,
                         tuple(None if r is None else r.expand(B) for r in self.seconds),
-                        None if self.place is None else self.place.expand(B), sel)
+                        None if self.place is None else self.place.expand(B), sel, part)
 
 
 @dataclass(frozen=True)
@@ -108,8 +112,18 @@ class SparseGrids:
         return out[:, :-1].reshape(B, *self.shape, C)
 
 
-def _relation_kind(rel) -> str:
-    base = "between" if rel.second is not None else "place" if is_place(rel.object) else "shift"
+_HOLDS_IN_PART = ("support", "containment")  # "in / on the top drawer": within the part's cells
+
+
+def _relation_kind(rel, vocab: Vocabulary | None = None) -> str:
+    if rel.second is not None:
+        base = "between"
+    elif is_place(rel.object):
+        base = "place"
+    elif is_part(rel.object) and (vocab or vocabulary()).preposition(rel.preposition).kind in _HOLDS_IN_PART:
+        base = "part"
+    else:
+        base = "shift"
     return f"not-{base}" if rel.negated else base
 
 
@@ -118,6 +132,8 @@ def structure(ref: Ref) -> tuple:
     paper's grammar is part of the shape: its kind, a selector's kind, a place)."""
     if is_place(ref):
         return ("place",)
+    if is_part(ref):
+        return ("part", structure(ref.part_of))
     out = []
     for r in ref.relations:
         kind = _relation_kind(r)
@@ -147,6 +163,13 @@ def batch_refs(refs: Sequence[Ref], vocab: Vocabulary | None = None) -> RefBatch
             raise ProgramError("program: that superlative names no place of the table") from None
         return RefBatch(torch.zeros(len(refs), dtype=torch.long), torch.full((len(refs), 0), -1, dtype=torch.long),
                         (), place=place)
+    if shape and shape[0] == "part":
+        try:
+            index = torch.tensor([part_index(r) for r in refs], dtype=torch.long)
+        except ValueError as exc:
+            raise ProgramError(f"program: {exc}") from None
+        return RefBatch(torch.zeros(len(refs), dtype=torch.long), torch.full((len(refs), 0), -1, dtype=torch.long),
+                        (), part=(index, batch_refs([r.part_of for r in refs], vocab)))
     try:
         noun = torch.tensor([nouns[r.noun] for r in refs], dtype=torch.long)
     except KeyError as exc:
@@ -161,7 +184,7 @@ def batch_refs(refs: Sequence[Ref], vocab: Vocabulary | None = None) -> RefBatch
     preps = {p: i for i, p in enumerate(vocab.preposition_names)}
     relations, kinds, seconds = [], [], []
     for k in range(len(refs[0].relations)):
-        kind = _relation_kind(refs[0].relations[k])
+        kind = _relation_kind(refs[0].relations[k], vocab)
         if kind.endswith("between"):
             p = torch.zeros(len(refs), dtype=torch.long)
         else:
@@ -267,6 +290,14 @@ class Grounder(nn.Module):
         B = ref.size
         if ref.place is not None:  # a place of the table: a learned region
             return self.forms.place(ref.place), [], False
+        if ref.part is not None:  # a part of a whole: a learned region of the whole's map
+            index, whole = ref.part
+            forms = self.forms
+            if not getattr(forms, "has_parts", True):
+                raise ProgramError("the forms weights have no trained part module (they predate it): retrain them "
+                                   "with `reground train --model forms`")
+            w, w_nested, _ = self.attend(whole, x)
+            return forms.part(w, index), [self.locate(w)] + w_nested, False
         a, bg = self._detect(self.nouns, x, ref.noun)
         for k in range(ref.adjectives.shape[1]):
             col = ref.adjectives[:, k]
@@ -289,6 +320,8 @@ class Grounder(nn.Module):
             elif base == "place":
                 objects = self._word_map(self.nouns, x, self.vocab.noun_names.index("object"), B)
                 s = self.forms.on_place(p, objects)
+            elif base == "part":
+                s = p  # in / on a part: within its cells
             elif isinstance(x, SparseGrids) and sub_const:
                 if bool((bg == 0).all()) and not negated:
                     # this map is 0 off the occupied cells whatever the Shift says there

@@ -6,11 +6,14 @@ from __future__ import annotations
 from ..language.program import Ref
 from ..vocabulary import Vocabulary, vocabulary
 
-__all__ = ["PLACE_WORDS", "WHOLE_TABLE", "TOP_K", "scored", "is_place", "uses_forms", "place_index", "selector_kind"]
+__all__ = ["PLACE_WORDS", "WHOLE_TABLE", "TOP_K", "PART_WORDS", "scored", "is_place", "is_part", "uses_forms",
+           "place_index", "part_index", "selector_kind"]
 
 PLACE_WORDS = ("leftmost", "rightmost", "frontmost", "backmost", "middle")  # the places a selector names
 WHOLE_TABLE = len(PLACE_WORDS)  # the region index of the table itself
 TOP_K = 16  # candidate cells a Select compares (a synthetic world holds ≤ 10 objects)
+# the selectors of a part of a whole (semantics.part_region); index 0: a part without a selector
+PART_WORDS = (None, "topmost", "bottommost", "middle", "leftmost", "rightmost", "frontmost", "backmost")
 
 
 def is_place(ref: Ref, vocab: Vocabulary | None = None) -> bool:
@@ -20,6 +23,21 @@ def is_place(ref: Ref, vocab: Vocabulary | None = None) -> bool:
         return vocab.noun(ref.noun).place
     except Exception:  # an unknown noun is the validator's business
         return False
+
+
+def is_part(ref: Ref) -> bool:
+    """Whether ``ref`` names a part of a whole ("the top drawer of the cabinet"): a region of the
+    whole's cells (:func:`~.semantics.part_region`), not an anchor."""
+    return ref.part_of is not None
+
+
+def part_index(ref: Ref) -> int:
+    """The part module's index of a part expression (:data:`PART_WORDS`); ValueError for a selector
+    that names no part."""
+    word = None if ref.selector is None else ref.selector.word
+    if word not in PART_WORDS or (ref.selector is not None and ref.selector.rank != 1):
+        raise ValueError(f"{word!r} names no part of a whole")
+    return PART_WORDS.index(word)
 
 
 def place_index(ref: Ref) -> int:
@@ -36,15 +54,15 @@ def selector_kind(word: str, vocab: Vocabulary | None = None) -> str:
 
 def scored(ref: Ref, vocab: Vocabulary | None = None) -> list[bool]:
     """Per node of ``ref`` (walk order): does its Locate count in the likelihood? A place of the
-    table is a region, not a referent, and does not."""
+    table and a part of a whole are regions, not referents, and do not (the whole does)."""
     vocab = vocab or vocabulary()
-    return [not is_place(r, vocab) for r in ref.walk()]
+    return [not is_place(r, vocab) and not is_part(r) for r in ref.walk()]
 
 
 def uses_forms(ref: Ref) -> bool:
     """Whether ``ref`` (or a nested expression) needs the :class:`Forms` modules."""
     for r in ref.walk():
-        if r.selector is not None or is_place(r):
+        if r.selector is not None or is_place(r) or is_part(r):
             return True
         for rel in r.relations:
             if rel.negated or rel.second is not None or is_place(rel.object):

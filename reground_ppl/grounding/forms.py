@@ -38,8 +38,15 @@ computes a form's rule itself.
   learned convolution of the occupancy (the base grounder's ``Detect[object]`` map) — an object
   stacked on another rests on that object, not on the table.
 
-A place of the table is a region, not a referent: its Locate contributes no factor to the
-likelihood (:func:`scored`).
+* :meth:`Forms.part` — a part of a whole ("the top drawer of the cabinet", "the back compartment
+  of the caddy"): a region of the whole's attention map, ``σ(b_w + K_w ⊗ a_W)`` with a learned
+  kernel ``K_w`` over the offsets ``|dx|, |dy| ≤ 1``, ``|dz| < L`` per part selector ``w``
+  (:data:`PART_WORDS`: top, bottom, middle, back, front, left, right, or none), trained on
+  :func:`~.semantics.part_region`. A relation of support or containment to a part ("the bowl in the
+  top layer of the cabinet") is the part's map itself; the others shift it like any map.
+
+A place of the table and a part are regions, not referents: their Locates contribute no factor
+to the likelihood (:func:`scored`); a part's whole is a referent and does.
 """
 
 from __future__ import annotations
@@ -51,10 +58,15 @@ import torch.nn.functional as F
 from torch import nn
 
 from ..vocabulary import Vocabulary, vocabulary
-from .form_words import PLACE_WORDS, TOP_K, WHOLE_TABLE, is_place, place_index, scored, selector_kind, uses_forms  # noqa: F401
+from .form_words import (PART_WORDS, PLACE_WORDS, TOP_K, WHOLE_TABLE, is_part, is_place, part_index,  # noqa: F401
+                         place_index, scored, selector_kind, uses_forms)
 
-__all__ = ["Forms", "MLP", "PLACE_WORDS", "WHOLE_TABLE", "TOP_K", "scored", "is_place", "uses_forms",
-           "place_index", "selector_kind"]
+__all__ = ["Forms", "MLP", "PLACE_WORDS", "WHOLE_TABLE", "TOP_K", "PART_WORDS", "PART_TENSORS", "scored", "is_place",
+           "is_part", "uses_forms", "place_index", "part_index", "selector_kind"]
+
+# The part module's tensors: a weights file written before it existed lacks them, and loads with
+# ``has_parts = False`` (grounding a part then says so).
+PART_TENSORS = ("part_kernels", "part_bias")
 
 class MLP(nn.Module):
     """A small perceptron ``d_in → hidden → … → 1`` with SiLU units, applied to the last axis."""
@@ -113,6 +125,10 @@ class Forms(nn.Module):
         self.occupancy = nn.Parameter(torch.tensor([math.log(10.0), 0.5]))  # log γ, θ
         self.rest_kernel = nn.Parameter(0.01 * torch.randn(3, 3, 3, generator=g))
         self.rest_bias = nn.Parameter(torch.tensor(2.0))
+        # parts of a whole: a kernel over offsets (|dx|, |dy| ≤ 1, |dz| < L) per part selector
+        self.part_kernels = nn.Parameter(0.01 * torch.randn(len(PART_WORDS), 3, 3, 2 * L - 1, generator=g))
+        self.part_bias = nn.Parameter(torch.full((len(PART_WORDS),), -2.0))
+        self.has_parts = True
         # the likelihood's Platt scaling for programs with these forms (fitted after training)
         self.register_buffer("calibration", torch.tensor([1.0, 0.0]))
         xyz = torch.stack(torch.meshgrid(torch.arange(W), torch.arange(H), torch.arange(L), indexing="ij"), -1)
@@ -139,8 +155,10 @@ class Forms(nn.Module):
 
     # --- negation -----------------------------------------------------------------------------------
     def negate(self, s: torch.Tensor, kind: str = "shift") -> torch.Tensor:
-        """``Not(s)`` for a relation map ``s`` ``(B, n)`` (``kind``: shift, between or place) → ``[0, 1]``."""
-        net = {"shift": self.not_shift, "between": self.not_between, "place": self.not_place}[kind]
+        """``Not(s)`` for a relation map ``s`` ``(B, n)`` (``kind``: shift, between, place or part — a
+        region map, negated as a place's) → ``[0, 1]``."""
+        net = {"shift": self.not_shift, "between": self.not_between, "place": self.not_place,
+               "part": self.not_place}[kind]
         top = s.max(dim=1, keepdim=True).values
         feats = torch.stack([s, s / (top + 1e-3)], -1)
         return torch.sigmoid(net(feats))
@@ -235,3 +253,15 @@ class Forms(nn.Module):
         k = self.rest_kernel.to(objects.dtype).view(1, 1, 3, 3, 3)
         below = F.conv3d(occ, k, padding=1).reshape(objects.shape[0], -1)
         return region * torch.sigmoid(self.rest_bias.to(objects.dtype) + 10.0 * below)
+
+    # --- parts of a whole ---------------------------------------------------------------------------------
+    def part(self, whole: torch.Tensor, index: torch.Tensor) -> torch.Tensor:
+        """The part ``index`` ``(B,)`` (:data:`PART_WORDS`) of the whole whose attention map is
+        ``whole`` ``(B, n)``: ``σ(b_w + K_w ⊗ a)`` ``(B, n)`` in ``[0, 1]``, the kernel indexed by the
+        offset ``d = t − w`` from a whole's cell ``w`` to a part's cell ``t`` (:mod:`.modules`' Shift
+        convention)."""
+        W, H, L = self.shape
+        B = whole.shape[0]
+        k = self.part_kernels[index].to(whole.dtype).flip(1, 2, 3).unsqueeze(1)  # conv3d correlates
+        y = F.conv3d(whole.reshape(1, B, W, H, L), k, padding=(1, 1, L - 1), groups=B).reshape(B, -1)
+        return torch.sigmoid(self.part_bias[index].to(whole.dtype).unsqueeze(1) + 10.0 * y)

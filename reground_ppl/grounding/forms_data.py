@@ -18,6 +18,10 @@ scenario        the target is
 ``middle``      the middle one of a row of 3 or 5 along one table axis
 ``place``       the one on a place of the table (center, a side, front, back) or, of a stack,
                 the one resting on the table
+``part``        the one in (or on, or not in) a part of a whole: "the mug in the top drawer of
+                the cabinet", "the book in the back compartment of the caddy" — the others in
+                another part of the same whole or elsewhere; the whole at any layer, edge
+                columns included (a part's cells off the grid are no cells)
 ==============  ===========================================================================
 
 Variants: ``"positive"``, and ``"absent"`` (the target's category is changed to one the program
@@ -33,11 +37,19 @@ from ..frame import GridSpec
 from ..language.program import Pick, Program, Ref, Relation, Selector, BETWEEN
 from ..vocabulary import Vocabulary, vocabulary
 from .data import MAX_OBJECTS, Constraints, Obj, Sample, World, _Builder, _palette, _Retry, _targets
-from .semantics import between, holds, table_place
+from .semantics import PART_WORDS, between, holds, part_region, table_place
 
-__all__ = ["FORM_SCENARIOS", "generate_form", "generate_form_batch", "render_form"]
+__all__ = ["FORM_SCENARIOS", "runnable_scenarios", "generate_form", "generate_form_batch", "render_form"]
 
-FORM_SCENARIOS = ("between", "not", "ordinal", "distance", "size", "middle", "place")
+FORM_SCENARIOS = ("between", "not", "ordinal", "distance", "size", "middle", "place", "part")
+
+
+def runnable_scenarios(forms) -> tuple[str, ...]:
+    """The scenarios a :class:`~.forms.Forms` instance can run: all, but ``part`` for weights that
+    predate the part module (``has_parts`` false)."""
+    return tuple(n for n in FORM_SCENARIOS if n != "part" or getattr(forms, "has_parts", True))
+
+
 _AXES = ("leftmost", "rightmost", "frontmost", "backmost")
 _PLACES = ("leftmost", "rightmost", "frontmost", "backmost", "middle", None)
 _PLAIN_KINDS = ("direction", "adjacent", "proximity", "distance")
@@ -176,7 +188,53 @@ def _build(name: str, rng: random.Random, b: _Builder, vocab: Vocabulary) -> Ref
             _noise(b, rng, cats, {T}, 3)
         table = Ref("table", (), (), None if word is None else Selector(word, 1))
         return Ref.make(T, (), (Relation("on", table),), vocab)
+    if name == "part":
+        return _build_part(rng, b, vocab, T, tat)
     raise SimulationError(f"unknown form scenario {name!r}; one of {', '.join(FORM_SCENARIOS)}")
+
+
+_PART_NOUNS = {None: ("drawer", "compartment"), "topmost": ("drawer", "shelf"), "bottommost": ("drawer", "shelf"),
+               "middle": ("drawer", "shelf"), "leftmost": ("compartment",), "rightmost": ("compartment",),
+               "frontmost": ("compartment",), "backmost": ("compartment",)}
+
+
+def _build_part(rng: random.Random, b: _Builder, vocab: Vocabulary, T: str, tat: tuple) -> Ref:
+    """The ``part`` scenario: a whole, its part (:func:`~.semantics.part_region`), the target in it
+    (or, negated, out of it) and 1–2 same-category objects on the other side."""
+    cats = b.pal.categories
+    Wc = rng.choice([c for c in cats if c != T])
+    word = rng.choice(PART_WORDS)
+    lo, hi = {"topmost": (0, b.L - 2), "bottommost": (1, b.L - 1)}.get(word, (0, b.L - 1))
+    wz = rng.randint(lo, hi)
+    cw = b.column(Wc)
+    b.add(Wc, b.attrs(Wc), (*cw, wz))
+    whole = (*cw, wz)
+    foot = [(cw[0] + dx, cw[1] + dy, k) for dx in (-1, 0, 1) for dy in (-1, 0, 1) for k in range(b.L)
+            if 0 <= cw[0] + dx < b.W and 0 <= cw[1] + dy < b.H and (cw[0] + dx, cw[1] + dy, k) != whole]
+    inside = [c for c in foot if part_region(word, (c[0] - cw[0], c[1] - cw[1], c[2] - wz))]
+    other = [c for c in foot if c not in inside]
+    negated = rng.random() < 0.15
+    want, away = (other, inside) if negated else (inside, other)
+    want = [c for c in want if b.allowed_column(T, c[:2])]
+    if not want:
+        raise _Retry
+    used = {rng.choice(want)}
+    b.add(T, tat, next(iter(used)))
+    for _ in range(rng.randint(1, 2)):
+        if rng.random() < 0.6:  # in another part of the same whole
+            opts = [c for c in away if c not in used and b.allowed_column(T, c[:2])]
+            if not opts:
+                continue
+            c = rng.choice(opts)
+        else:  # elsewhere on the table
+            col = b.column(T, lambda c: max(abs(c[0] - cw[0]), abs(c[1] - cw[1])) > 1)
+            c = (*col, 0)
+        used.add(c)
+        b.add(T, _same(b, T, tat, rng), c)
+    _noise(b, rng, cats, {T, Wc}, 2)
+    prep = rng.choice(("in", "in", "inside", "on"))
+    part = Ref(rng.choice(_PART_NOUNS[word]), (), (), None if word is None else Selector(word, 1), Ref.make(Wc))
+    return Ref.make(T, (), (Relation(prep, part, negated),), vocab)
 
 
 def generate_form(name: str, rng: random.Random, constraints: Constraints | None = None, variant: str = "positive",
@@ -233,6 +291,10 @@ _PLACE_TEXT = {"leftmost": ("on the left side of the table", "from the left side
                None: ("on the table",)}
 
 
+_PART_SIDE = {"topmost": "top", "bottommost": "bottom", "middle": "middle", "leftmost": "left", "rightmost": "right",
+              "frontmost": "front", "backmost": "back"}
+
+
 def _noun(name: str) -> str:
     return name.replace("_", " ")
 
@@ -257,6 +319,13 @@ def _text(ref: Ref, rng: random.Random) -> str:
     rel = ref.relations[0]
     clause = "that is " if rng.random() < 0.3 else ""
     neg = "not " if rel.negated else ""
+    if rel.object.part_of is not None:
+        part = rel.object
+        side = "" if part.selector is None else _PART_SIDE[part.selector.word] + " "
+        whole = _noun(part.part_of.noun)
+        said = f"the {side}{part.noun} of the {whole}" if rng.random() < 0.8 or not side or " " in whole \
+            else f"the {whole}'s {side}{part.noun}"
+        return f"the {n} {clause}{neg}{rel.preposition} {said}"
     if rel.second is not None:
         return f"the {n} {clause}{neg}between the {_noun(rel.object.noun)} and the {_noun(rel.second.noun)}"
     if rel.object.noun == "table":

@@ -6,7 +6,8 @@ ranks are slow to find end to end (:func:`pretrain_select`). Then each step draw
 a share ``negative_rate`` absent), and the loss is the cross-entropy of every Locate of every
 expression tree against the oracle's answer (as :func:`~.train.batch_loss`: the one cell, the null
 class, or an even split over tied cells), plus the binary cross-entropy of each place's region map
-against :func:`~.semantics.table_place` over the table's columns. Adam with a cosine decay of
+against :func:`~.semantics.table_place` over the table's columns and of each part's kernel (a whole
+of attention 1 seen through it, :func:`part_loss`) against :func:`~.semantics.part_region`. Adam with a cosine decay of
 the learning rate; every ``eval_every`` steps
 the accuracy on fresh *unconstrained* worlds of each scenario is recorded, and training stops when
 every scenario's moving accuracy reaches ``target`` (after ``min_steps``) or at ``max_steps``.
@@ -27,12 +28,13 @@ import torch.nn.functional as F
 
 from .data import GridBuilder
 from .executor import Grounder
-from .forms import PLACE_WORDS, Forms
+from .forms import PART_WORDS, PLACE_WORDS, Forms
 from .forms_data import FORM_SCENARIOS, generate_form_batch
-from .semantics import select, table_place
+from .semantics import part_region, select, table_place
 from .train import accuracy, batch_loss, calibration_features, collate, fit_platt
 
-__all__ = ["FormsConfig", "train_forms", "region_targets", "pretrain_select"]
+__all__ = ["FormsConfig", "train_forms", "region_targets", "part_targets", "part_loss", "pretrain_parts",
+           "pretrain_select"]
 
 
 @dataclass
@@ -51,6 +53,7 @@ class FormsConfig:
     negative_rate: float = 0.15
     calibration_samples: int = 300  # per scenario
     pretrain_steps: int = 600  # Select on candidate maps, before the end-to-end steps
+    part_pretrain_steps: int = 300  # the part kernels on their regions (a fraction of a second)
     threads: int = 1
 
 
@@ -64,6 +67,42 @@ def region_targets(shape: tuple[int, int, int], vocab=None) -> torch.Tensor:
             for j in range(H):
                 out[k, i, j] = float(table_place(w, (i, j, 0), shape, vocab))
     return out
+
+
+def part_targets(layers: int) -> torch.Tensor:
+    """``(len(PART_WORDS), 3, 3, 2L − 1)``: 1 at the offsets ``d`` (index ``d + (1, 1, L − 1)``) that
+    lie in each part of a whole (:func:`~.semantics.part_region`)."""
+    out = torch.zeros(len(PART_WORDS), 3, 3, 2 * layers - 1)
+    for k, w in enumerate(PART_WORDS):
+        for dx in (-1, 0, 1):
+            for dy in (-1, 0, 1):
+                for dz in range(-layers + 1, layers):
+                    out[k, dx + 1, dy + 1, dz + layers - 1] = float(part_region(w, (dx, dy, dz)))
+    return out
+
+
+def part_loss(forms: Forms, targets: torch.Tensor) -> torch.Tensor:
+    """The part module's region loss: the binary cross-entropy of a whole of attention 1 seen
+    through each part's kernel, ``σ(b_w + 10 K_w[d])``, against ``targets`` (:func:`part_targets`),
+    plus that of the offsets outside the kernel (``σ(b_w)``, never a part)."""
+    logits = forms.part_bias.view(-1, 1, 1, 1) + 10.0 * forms.part_kernels
+    inside = F.binary_cross_entropy_with_logits(logits, targets)
+    outside = F.binary_cross_entropy_with_logits(forms.part_bias, torch.zeros_like(forms.part_bias))
+    return inside + outside
+
+
+def pretrain_parts(forms: Forms, steps: int, lr: float = 5e-2) -> list[float]:
+    """Fit the part kernels to :func:`part_loss` alone (the end-to-end steps keep the term)."""
+    targets = part_targets(forms.shape[2])
+    opt = torch.optim.Adam([forms.part_kernels, forms.part_bias], lr=lr)
+    losses = []
+    for _ in range(steps):
+        loss = part_loss(forms, targets)
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+        losses.append(float(loss.detach()))
+    return losses
 
 
 def _select_batch(rng: random.Random, B: int, shape, vocab, words) -> tuple:
@@ -149,7 +188,11 @@ def train_forms(grounder: Grounder, config: FormsConfig, log: Callable[[str], No
     constraints = getattr(grounder, "constraints", None)
     builder = GridBuilder(grounder.spec, grounder.vocab)
     regions = region_targets(grounder.shape, grounder.vocab)
+    parts = part_targets(grounder.shape[2])
     t0 = time.perf_counter()
+    pre_parts = pretrain_parts(forms, config.part_pretrain_steps)
+    if log and pre_parts:
+        log(f"part pre-training: {len(pre_parts)} steps, loss {pre_parts[0]:.3f} -> {pre_parts[-1]:.4f}")
     pre = pretrain_select(forms, config.pretrain_steps, config.seed, float(grounder.locate.scale),
                           float(grounder.locate.null_logit))
     if log and pre:
@@ -163,6 +206,7 @@ def train_forms(grounder: Grounder, config: FormsConfig, log: Callable[[str], No
     history: dict[str, list[float]] = {s: [] for s in FORM_SCENARIOS}
     record["pretrain_select"] = {"steps": len(pre), "first_loss": pre[0] if pre else None,
                                  "final_loss": sum(pre[-20:]) / len(pre[-20:]) if pre else None}
+    record["pretrain_parts"] = {"steps": len(pre_parts), "final_loss": pre_parts[-1] if pre_parts else None}
     step = 0
     for step in range(1, config.max_steps + 1):
         forms.train()
@@ -171,7 +215,8 @@ def train_forms(grounder: Grounder, config: FormsConfig, log: Callable[[str], No
             data = generate_form_batch(name, config.batch, seeds.getrandbits(62), constraints, config.negative_rate)
             x, groups = collate(data, builder)
             loss = loss + batch_loss(grounder, x, groups)
-        loss = loss / len(FORM_SCENARIOS) + F.binary_cross_entropy_with_logits(forms.regions, regions)
+        loss = loss / len(FORM_SCENARIOS) + F.binary_cross_entropy_with_logits(forms.regions, regions) \
+            + part_loss(forms, parts)
         opt.zero_grad()
         loss.backward()
         opt.step()

@@ -4,6 +4,8 @@ A safetensors file (plain tensors, no pickled code) with its metadata (format, t
 digest, the grid shape, the seed and the command that reproduces it) and a sidecar
 ``forms.sha256``: a file whose checksum does not match is refused, as is one trained for another
 vocabulary or grid shape (:class:`~reground_ppl.errors.WeightsError`, one line naming the fault).
+A file written before the part module existed (no ``part_kernels`` / ``part_bias``) loads with
+``has_parts = False``: the other forms run, and grounding a part says that these weights lack it.
 """
 
 from __future__ import annotations
@@ -20,7 +22,7 @@ from ..errors import WeightsError
 from ..files import atomic_write, read_verified
 from ..resources import forms_weights
 from ..vocabulary import Vocabulary, vocabulary
-from .forms import Forms
+from .forms import PART_TENSORS, Forms
 from .weights import checksum_path, sha256_of
 
 __all__ = ["FORMS_FORMAT", "save_forms", "load_forms"]
@@ -80,8 +82,11 @@ def _load(path: str, mtime: int, vocab: Vocabulary, shape: tuple[int, int, int],
                            f"this build uses {tuple(shape)}")
     forms = Forms(vocab, shape)
     state = forms.state_dict()
+    forms.has_parts = all(k in tensors for k in PART_TENSORS)
     for k in state:
         t = tensors.get(k)
+        if t is None and k in PART_TENSORS and not forms.has_parts:
+            continue  # a file from before the part module: parts are not grounded with it
         if t is None or tuple(t.shape) != tuple(state[k].shape) or not bool(torch.isfinite(t).all()):
             raise WeightsError(f"forms weights {path!r}: tensor {k!r} missing, of the wrong shape or not finite")
         state[k] = t.float()

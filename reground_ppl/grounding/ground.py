@@ -4,7 +4,8 @@
 anchor's top label) and returns CONTRACT.md's ``ground --json`` document: for a *pick* the target
 anchor and its probability; for a *place* the object ("it": the object picked in an earlier step,
 else ``held``, else the scene's held anchor), the reference anchor, the relation and the
-placement position (:mod:`.position`).
+placement position (:mod:`.position`); in a part of a whole ("in the back compartment of the
+caddy"), the reference is the whole and ``"part"`` says which part.
 
 An expression *has a referent* when its Locate puts more mass on its best cell than on the null
 class; ``"grounded"`` is false when some expression (nested ones included) has none, or when
@@ -24,7 +25,7 @@ from ..anchoring.scene import Scene
 from ..errors import GridError
 from ..language.program import Program, Ref
 from .executor import Grounder, program_refs
-from .forms import place_index, scored
+from .forms import is_part, place_index, scored
 from .grid import attribute_vector, encode_scene, grids, label_indices
 from .likelihood import calibrated_log_prob, log_q_dense, resolution_feature
 from .steps import assemble
@@ -58,7 +59,18 @@ def ground(grounder: Grounder, scene: Scene, program: Program, labels: Sequence[
         x = grids(enc, cfg.unsqueeze(0))
         trees = grounder.execute(program, x)
     cells = [int(c) for c in enc.cells]
-    answers, all_log_q = [], []
+    answers, all_log_q, part_cells = [], [], []
+    coords = None
+    for tree, ref in zip(trees, program_refs(program)):
+        if is_part(ref):  # where the part is: the expected cell of its Locate (the trained map)
+            if coords is None:
+                W, H, L = grounder.shape
+                coords = torch.stack(torch.meshgrid(torch.arange(W), torch.arange(H), torch.arange(L), indexing="ij"),
+                                     -1).reshape(-1, 3).float()
+            w = torch.softmax(tree[0][0, :-1], dim=0)
+            part_cells.append(tuple(float(v) for v in w @ coords))
+        else:
+            part_cells.append(None)
     for tree in trees:
         nodes = []
         for lg in tree:
@@ -78,7 +90,7 @@ def ground(grounder: Grounder, scene: Scene, program: Program, labels: Sequence[
         return [(int(i), int(j)) for i, j in torch.nonzero(r > 0.5).tolist()]
 
     return assemble(scene, program, answers, cells, lambda i, ref: _own_score(grounder, scene.anchor(i), label_of[i], ref),
-                    log_lik, label_of, held, enc.spec, vocab, instruction, region_of)
+                    log_lik, label_of, held, enc.spec, vocab, instruction, region_of, part_cells)
 
 
 def _own_score(grounder: Grounder, anchor, label: str, ref: Ref) -> float:

@@ -43,10 +43,10 @@ import torch
 import torch.nn.functional as F
 
 from ..anchoring.scene import Scene
-from ..errors import GridError
+from ..errors import GridError, ProgramError
 from ..language.program import Program, Ref
 from .executor import Grounder, _relation_kind, program_refs
-from .forms import is_place, place_index, scored, selector_kind
+from .forms import is_part, is_place, part_index, place_index, scored, selector_kind
 from .grid import encode_scene, grids
 from .modules import shift_conv
 
@@ -223,11 +223,17 @@ class GroundingLikelihood:
         v = self.grounder.vocab
         if is_place(ref, v):  # a place of the table: a learned region (forms.py), not a referent
             return {"place": place_index(ref), "forms": True}
+        if is_part(ref):  # a part of a whole: a learned region of the whole's map (forms.py)
+            try:
+                index = part_index(ref)
+            except ValueError as exc:
+                raise ProgramError(f"program: {exc}") from None
+            return {"part": index, "whole": self._compile_ref(ref.part_of), "forms": True}
         words = [self._detect("nouns", v.noun_names.index(ref.noun))]
         words += [self._detect("adjectives", v.adjective_names.index(a)) for a in ref.adjectives]
         relations, forms = [], []
         for r in ref.relations:
-            kind = _relation_kind(r)
+            kind = _relation_kind(r, v)
             if kind.endswith("between"):
                 forms.append((kind, self._compile_ref(r.object), self._compile_ref(r.second)))
                 continue
@@ -236,7 +242,7 @@ class GroundingLikelihood:
                 relations.append((p, self._compile_ref(r.object)))
             else:
                 forms.append((kind, self._compile_ref(r.object), p))
-            if not kind.endswith("place"):
+            if not kind.endswith(("place", "part")):
                 self._shift(p)
         selector = None
         if ref.selector is not None:
@@ -251,7 +257,7 @@ class GroundingLikelihood:
             # relations keep their order (walk order of the nested Locates)
             order = []
             for r in ref.relations:
-                kind = _relation_kind(r)
+                kind = _relation_kind(r, v)
                 order.append(relations.pop(0) + ("shift",) if kind == "shift" else forms.pop(0))
             return {"words": words, "order": order, "selector": selector, "bg": bg, "forms": True,
                     "object": self._detect("nouns", v.noun_names.index("object")),
@@ -440,6 +446,16 @@ class GroundingLikelihood:
             if "maps" in ctx:
                 ctx["maps"][slot] = out
             return out
+        if "part" in plan:
+            if not getattr(forms, "has_parts", True):
+                raise ProgramError("the forms weights have no trained part module (they predate it): retrain them "
+                                   "with `reground train --model forms`")
+            whole = self._dense(self._eval_ref(plan["whole"], ctx, log_qs))
+            out = _Dense(forms.part(whole, torch.full((B,), plan["part"], dtype=torch.long)).to(self.dtype))
+            log_qs[slot] = torch.zeros(B, dtype=self.dtype)  # a region, not a referent: no factor
+            if "maps" in ctx:
+                ctx["maps"][slot] = out
+            return out
         occ = None
         for key in plan["words"]:
             d = self._detect_occ(key, ctx)
@@ -459,6 +475,8 @@ class GroundingLikelihood:
                     s = forms.between(sub, self._dense(self._eval_ref(extra, ctx, log_qs)), scale)
                 elif base == "place":
                     s = forms.on_place(sub, self._dense_word(plan["object"], ctx))
+                elif base == "part":
+                    s = sub  # in / on a part: within its cells
                 else:
                     s = self._shift_full(extra, ("dense", sub))
                 if negated:

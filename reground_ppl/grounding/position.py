@@ -12,7 +12,9 @@ vocabulary and the grid meaning of :mod:`.semantics`:
 * ``distance``: the free spot of a 5 cm lattice that is farthest from the reference;
 * ``support`` and ``vertical`` upward: on top of the reference (its top taken as twice its centre
   height above the table); ``vertical`` downward: at the reference's footprint on the table;
-* ``containment``: at the reference's centre.
+* ``containment``: at the reference's centre;
+* in / on a part of a whole (:func:`place_in_part`): the whole's centre moved by the part's offset
+  on the grid ("the back compartment": toward +x).
 
 A spot is *free* when no other anchor's centre lies within ``clearance`` (horizontally) and it is
 inside the workspace; the moved object itself never blocks, nor does the reference for the
@@ -32,7 +34,7 @@ from ..frame import GridSpec
 from ..vocabulary import Vocabulary, vocabulary
 from .semantics import holds
 
-__all__ = ["Placement", "place_position", "place_in_region", "CLEARANCE"]
+__all__ = ["Placement", "place_position", "place_in_region", "place_in_part", "CLEARANCE"]
 
 CLEARANCE = 0.06  # metres between centres, horizontally
 _DEFAULT_HEIGHT = 0.04  # resting centre height of an unknown object
@@ -172,3 +174,28 @@ def place_in_region(scene: Scene, obj: str | None, columns, spec: GridSpec | Non
     if free:
         return Placement(_round(min(free, key=lambda p: math.hypot(p[0] - cx, p[1] - cy))), True)
     return Placement(_round(max(pts, key=crowd)), False)
+
+
+_VERTICAL_PARTS = ("topmost", "bottommost", "middle")
+
+
+def place_in_part(scene: Scene, obj: str | None, whole: str, part_cell, word: str | None,
+                  spec: GridSpec | None = None, clearance: float = CLEARANCE) -> Placement:
+    """Where to put anchor ``obj`` in (or on) a part of the anchor ``whole``: ``part_cell`` is the
+    part's expected grid cell (the trained part map's Locate, :meth:`~.forms.Forms.part`), ``word``
+    its selector. The spot is the whole's centre moved by the part's offset from the whole's cell,
+    in cells times the cell size — horizontally always, vertically only for the top / bottom /
+    middle parts (a drawer's height; a compartment keeps the whole's centre height). ``fits`` is
+    false when another anchor's centre (not the whole's) lies within ``clearance`` of it."""
+    ws = scene.workspace
+    spec = GridSpec((spec or GridSpec()).shape, ws)
+    w = scene.anchor(whole)
+    wc = spec.cell_of(w.position)
+    size = spec.cell_size
+    off = [(float(part_cell[a]) - wc[a]) * size[a] for a in range(3)]
+    if word not in _VERTICAL_PARTS:
+        off[2] = 0.0
+    p = tuple(min(max(w.position[a] + off[a], ws.lo[a]), ws.hi[a]) for a in range(3))
+    blockers = [a.position for a in scene.anchors if a.id not in (obj, whole)]
+    free = all(math.hypot(p[0] - q[0], p[1] - q[1]) >= clearance for q in blockers)
+    return Placement(_round(p), free)

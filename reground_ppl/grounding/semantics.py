@@ -24,8 +24,9 @@ containment     ``dx = dy = 0`` and ``dz ∈ {−1, 0}`` (in, inside: within the
 kernel ``(2W+1, 2H+1, 2L+1)`` (offset ``d`` at index ``d + (W, H, L)``).
 
 **Forms past the paper's grammar** (``docs/guide/grammar.md``). They are the ground truth of
-the synthetic data's oracle (:func:`~.data.resolve`); the grounder does not execute them yet
-(:func:`~reground_ppl.language.program.unsupported`). On a set ``S`` of candidate cells:
+the synthetic data's oracle (:func:`~.data.resolve`), which the trained modules of :mod:`.forms`
+learn; a count has no module yet (:func:`~reground_ppl.language.program.unsupported`). On a set
+``S`` of candidate cells:
 
 ==================  ============================================================================
 form                its cells
@@ -46,8 +47,15 @@ biggest, smallest   the cells of ``S`` whose size word is big (small) when the o
 places of the       :func:`table_place`: the table's thirds — left side ``j ≥ ⌈2H/3⌉``, right
 table               side ``j < ⌊H/3⌋``, front ``i < ⌊W/3⌋``, back ``i ≥ ⌈2W/3⌉``, center
                     both middle thirds; any layer
-part of W           :func:`part_of`: within the whole's footprint, ``max(|dx|, |dy|) ≤ 1``, any
-                    ``dz`` (a cabinet's drawers, a caddy's compartments)
+part of W           :func:`part_region`: a part is a region of its whole, never an anchor (the
+                    perception sees a cabinet, not its drawers). With ``d = t − w`` from the
+                    whole's cell ``w``, inside its footprint ``max(|dx|, |dy|) ≤ 1``: the top
+                    part ``dz ≥ 1``, the bottom ``dz ≤ −1``, the middle ``dz = 0``; the back
+                    ``dx = +1``, the front ``dx = −1``, the left ``dy = +1``, the right
+                    ``dy = −1`` (each ``|dz| ≤ 1``); a part without a selector, the footprint at
+                    ``|dz| ≤ 1``. A relation of support or containment to a part ("in the top
+                    drawer of the cabinet", "on the bottom shelf") holds in the part's cells;
+                    the other relations hold from any of them
 both N              exactly two cells in ``S``
 ==================  ============================================================================
 """
@@ -62,11 +70,14 @@ from ..vocabulary import Preposition, Vocabulary, vocabulary
 if TYPE_CHECKING:
     import torch
 
-__all__ = ["holds", "region", "between", "select", "table_place", "part_of", "ADJACENT", "NEAR", "FAR"]
+__all__ = ["holds", "region", "between", "select", "table_place", "part_of", "part_region", "PART_WORDS", "ADJACENT",
+           "NEAR", "FAR"]
 
 ADJACENT = 2  # cells (5 cm each on the default grid)
 NEAR = 4
 FAR = 6
+# The selectors a part takes ("the top drawer", "the back compartment"); None: the part without one.
+PART_WORDS = (None, "topmost", "bottommost", "middle", "leftmost", "rightmost", "frontmost", "backmost")
 
 
 def holds(prep: Preposition, d: tuple[int, int, int]) -> bool:
@@ -148,6 +159,29 @@ def between(t: Cell, a: Cell, b: Cell) -> bool:
 def part_of(t: Cell, whole: Cell) -> bool:
     """Whether a part at ``t`` belongs to the whole at ``whole``: inside its footprint, any height."""
     return max(abs(t[0] - whole[0]), abs(t[1] - whole[1])) <= 1
+
+
+def part_region(word: str | None, d: Cell) -> bool:
+    """Whether the cell at offset ``d`` from its whole's cell lies in the part that the selector
+    ``word`` names (:data:`PART_WORDS`; see the module's table): "the top drawer" is
+    ``part_region("topmost", d)``."""
+    dx, dy, dz = d
+    if max(abs(dx), abs(dy)) > 1:
+        return False
+    if word == "topmost":
+        return dz >= 1
+    if word == "bottommost":
+        return dz <= -1
+    if word == "middle":
+        return dz == 0
+    if abs(dz) > 1:
+        return False
+    if word is None:
+        return True
+    side = {"backmost": dx == 1, "frontmost": dx == -1, "leftmost": dy == 1, "rightmost": dy == -1}
+    if word not in side:
+        raise ValueError(f"{word!r} names no part of a whole; one of {', '.join(w for w in PART_WORDS if w)}")
+    return side[word]
 
 
 def table_place(word: str, t: Cell, shape: tuple[int, int, int], vocab: Vocabulary | None = None) -> bool:

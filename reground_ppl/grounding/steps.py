@@ -18,8 +18,8 @@ from ..anchoring.scene import Scene
 from ..frame import GridSpec
 from ..language.program import IT, Pick, Program, Ref, program_refs
 from ..vocabulary import Vocabulary
-from .form_words import is_place
-from .position import place_in_region, place_position
+from .form_words import is_part, is_place
+from .position import place_in_part, place_in_region, place_position
 
 __all__ = ["NodeAnswer", "assemble"]
 
@@ -29,13 +29,17 @@ NodeAnswer = tuple[int, float, float]  # (best cell, its probability, the null c
 def assemble(scene: Scene, program: Program, trees: Sequence[Sequence[NodeAnswer]], cells: Sequence[int],
              own_score: Callable[[str, Ref], float], log_likelihood: float, labels: dict[str, str],
              held: str | None, spec: GridSpec, vocab: Vocabulary, instruction: str | None = None,
-             region_of: Callable[[Ref], Sequence[tuple[int, int]]] | None = None) -> dict:
+             region_of: Callable[[Ref], Sequence[tuple[int, int]]] | None = None,
+             part_cells: Sequence[tuple[float, float, float] | None] | None = None) -> dict:
     """The ``ground --json`` document (CONTRACT.md) from per-node Locate answers (module docs).
 
     A place of the table (:func:`~.forms.is_place`) is a region, not a referent: its node neither
     resolves nor counts in the probability; as a place step's reference, ``region_of`` gives its
     ``(i, j)`` grid columns (the trained region map, :meth:`~.forms.Forms.place`) and the object goes
-    to :func:`~.position.place_in_region` (``"reference": "table"``)."""
+    to :func:`~.position.place_in_region` (``"reference": "table"``). A part of a whole is a region
+    too: its whole is the referent (``"reference"`` its anchor, ``"part"`` which part), and in / on
+    it the object goes to :func:`~.position.place_in_part` at ``part_cells[t]`` — per top-level
+    expression ``t``, the expected cell of the part's Locate (None where it is no part)."""
 
     def anchor_at(cell: int, ref: Ref) -> str | None:
         ids = [a.id for a, c in zip(scene.anchors, cells) if c == cell]
@@ -46,24 +50,29 @@ def assemble(scene: Scene, program: Program, trees: Sequence[Sequence[NodeAnswer
     results = []  # per top-level expression: (anchor id or None, probability, all resolved)
     for tree, ref in zip(trees, program_refs(program)):
         prob, resolved, target = 1.0, True, None
+        top = 1 if is_part(ref) else 0  # a part's referent is its whole, the next node
         for k, ((best, p_best, p_null), node) in enumerate(zip(tree, ref.walk())):
             if is_place(node, vocab):
                 if k == 0:
                     target = "table"
                 continue
+            if is_part(node):
+                continue  # a region, not a referent
             prob *= p_best
             has = p_best > p_null
             resolved = resolved and has
-            if k == 0:
+            if k == top:
                 target = anchor_at(best, node) if has else None
         results.append((target, prob, resolved))
 
     steps, grounded = [], True
     it = held if held is not None else scene.held
     r = iter(results)
+    cells_of = iter(part_cells if part_cells is not None else [None] * len(results))
     for step in program.steps:
         if isinstance(step, Pick):
             target, prob, ok = next(r)
+            next(cells_of)
             steps.append({"action": "pick", "target": target, "probability": round(prob, 6)})
             grounded &= ok and target is not None
             if target is not None:
@@ -73,10 +82,20 @@ def assemble(scene: Scene, program: Program, trees: Sequence[Sequence[NodeAnswer
             obj, prob, ok_obj = it, 1.0, it is not None
         else:
             obj, prob, ok_obj = next(r)
+            next(cells_of)
         ref_id, rprob, ok_ref = next(r)
+        part_cell = next(cells_of)
         doc = {"action": "place", "object": obj, "reference": ref_id, "relation": step.relation,
                "position": None, "probability": round(prob * rprob, 6)}
-        if ref_id == "table":  # a place of the table
+        if is_part(step.reference):
+            sel = step.reference.selector
+            doc["part"] = {"noun": step.reference.noun, "selector": None if sel is None else sel.word}
+        if ref_id is not None and part_cell is not None and vocab.preposition(step.relation).kind in (
+                "support", "containment"):  # in / on a part of the whole
+            placement = place_in_part(scene, obj, ref_id, part_cell, doc["part"]["selector"], spec)
+            doc["position"] = list(placement.position)
+            doc["fits"] = placement.fits
+        elif ref_id == "table":  # a place of the table
             placement = place_in_region(scene, obj, region_of(step.reference) if region_of else (), spec)
             doc["position"] = list(placement.position)
             doc["fits"] = placement.fits

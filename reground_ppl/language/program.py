@@ -20,13 +20,15 @@ Forms past the paper's grammar (their grid semantics: ``docs/guide/grammar.md``)
   the table");
 * a relation's negation ("the bowl that is not next to the plate") and ``between`` with two
   objects ("between the plate and the ramekin");
-* a part of a whole (``part_of``: "the top drawer of the cabinet") and a count ("both moka pots");
+* a part of a whole (``part_of``: "the top drawer of the cabinet": a region of the whole, its
+  selector saying which) and a count ("both moka pots");
 * an :class:`Operate` step: the other verbs LIBERO uses (open, close, turn on / off, push).
 
 The grounder executes the paper's forms and, with the trained modules of
-``grounding/forms.py``, ``between``, negation, superlatives, ordinals and the places of the table;
-:func:`unsupported` names the first of the others a program uses (parts, counts, the other verbs,
-nouns without a grid channel), so that grounding says what it cannot do instead of guessing.
+``grounding/forms.py``, ``between``, negation, superlatives, ordinals, the places of the table and
+the parts of a whole; :func:`unsupported` names the first of the others a program uses (counts,
+the other verbs, nouns without a grid channel, a part as the object to move), so that grounding
+says what it cannot do instead of guessing.
 """
 
 from __future__ import annotations
@@ -385,11 +387,14 @@ class Program:
 
 
 _PLACE_WORDS = ("leftmost", "rightmost", "frontmost", "backmost", "middle")  # grounding/forms.py's regions
+_PART_WORDS = ("topmost", "bottommost", "middle", "leftmost", "rightmost", "frontmost", "backmost")  # its parts
 
 
-def _not_executable(ref: Ref, vocab: Vocabulary, place_ok: bool) -> str | None:
+def _not_executable(ref: Ref, vocab: Vocabulary, place_ok: bool, part_ok: bool | None = None) -> str | None:
     """The first part of ``ref`` the grounder cannot execute; ``place_ok``: the table (or a place of
-    it) may stand here — as a relation's object or a place step's destination."""
+    it) may stand here — as a relation's object or a place step's destination; ``part_ok`` (default
+    ``place_ok``): so may a part of a whole (a region too)."""
+    part_ok = place_ok if part_ok is None else part_ok
     places = {n.name for n in vocab.all_nouns if n.place}
     if ref.noun in places:
         if not place_ok:
@@ -400,26 +405,36 @@ def _not_executable(ref: Ref, vocab: Vocabulary, place_ok: bool) -> str | None:
             return f"the place of the table {ref.selector.word!r}"
         return None
     if ref.part_of is not None:
-        return f"a part ({ref.noun!r} of {ref.part_of.noun!r})"
+        said = f"{ref.noun!r} of {ref.part_of.noun!r}"
+        if not part_ok:
+            return (f"a part ({said}) as the object to move: a part is a region of its whole, not an object "
+                    f"(say what is in it: 'the bowl in the top drawer of the cabinet')")
+        if ref.adjectives or ref.relations or ref.count is not None:
+            return f"a part with modifiers ({said})"
+        if ref.selector is not None and (ref.selector.word not in _PART_WORDS or ref.selector.rank != 1):
+            return (f"the part {ref.selector.word!r}{'' if ref.selector.rank == 1 else f' #{ref.selector.rank}'} "
+                    f"({said}): a part is the whole's top, bottom, middle, back, front, left or right")
+        return _not_executable(ref.part_of, vocab, place_ok=False)
     if ref.count is not None:
         return f"a count ({ref.count} × {ref.noun!r})"
     if ref.noun not in set(vocab.noun_names):
         return f"the noun {ref.noun!r} (no grid channel: the vocabulary marks it parse-only)"
     for rel in ref.relations:
         for k, o in enumerate(rel.objects()):
-            why = _not_executable(o, vocab, place_ok=rel.second is None)
+            why = _not_executable(o, vocab, place_ok=rel.second is None, part_ok=True)
             if why is not None:
                 return why
     if ref.selector is not None and ref.selector.reference is not None:
-        return _not_executable(ref.selector.reference, vocab, place_ok=False)
+        return _not_executable(ref.selector.reference, vocab, place_ok=False, part_ok=True)
     return None
 
 
 def unsupported(program: Program, vocab: Vocabulary | None = None) -> str | None:
     """What of ``program`` the grounder cannot execute yet (the actions other than pick and place,
-    a part of a whole, a count, a noun without a grid channel, the table as a pick's object), as a
-    phrase for a message; None if all. ``between``, negation, superlatives, ordinals and the places
-    of the table execute (``grounding/forms.py``)."""
+    a count, a noun without a grid channel, the table or a part of a whole as the object to move,
+    a part with modifiers), as a phrase for a message; None if all. ``between``, negation,
+    superlatives, ordinals, the places of the table and the parts of a whole ("in the top drawer of
+    the cabinet", as a relation's object or a destination) execute (``grounding/forms.py``)."""
     vocab = vocab or vocabulary()
     for step in program.steps:
         if isinstance(step, Operate):
@@ -439,8 +454,8 @@ def program_refs(program: Program) -> list[Ref]:
     why = unsupported(program)
     if why is not None:
         raise ProgramError(f"the grounder cannot execute {why} yet: it grounds pick and place with nouns, adjectives, "
-                           f"the vocabulary's spatial relations, between, not, superlatives, ordinals and the places "
-                           f"of the table")
+                           f"the vocabulary's spatial relations, between, not, superlatives, ordinals, the places "
+                           f"of the table and the parts of a whole")
     out: list[Ref] = []
     for step in program.steps:
         out.extend(step.refs())
