@@ -1,10 +1,45 @@
 """The error catalogue: every fault a user can cause, in one place.
 
-Each class is a :class:`RegroundError`; the CLI turns any of them into one ``error: …`` line on
-stderr and exit code 2 (CONTRACT.md). Anything else escaping is a bug (exit 1).
+Each exception class is a :class:`RegroundError`; the CLI turns any of them into one ``error: …``
+line on stderr and exit code 2 (CONTRACT.md). Anything else escaping is a bug (exit 1).
+
+The messages are catalogued as in spaCy: :class:`Errors` holds one ``str.format`` template per
+fault, under a code, and a module raises ::
+
+    raise SceneError(Errors.S004.format(where=where, got=_show(value)))
+
+never an inline f-string. A code is a family letter and three digits. The letter says which
+exception carries the message (:data:`FAMILIES`):
+
+======  =========================  ========================================================================
+letter  exception                  faults
+======  =========================  ========================================================================
+``S``   :class:`SceneError`        the scene document (CONTRACT.md "Scene"): fields, ids, numbers, the file
+======  =========================  ========================================================================
+
+A template's fields are its named placeholders (``{where}``, ``{count:,}``, ``{path!r}``: a
+conversion or format spec is part of the template, so a caller passes the raw value). Every
+template is used through ``.format(...)`` with exactly its fields as keywords — also one without
+fields (``Errors.S017.format()``), so braces are escaped alike everywhere (``{{`` shows ``{``).
+
+The code is not shown: the user sees the filled-in template and nothing else, so CONTRACT.md's
+one-line rule and the messages the tests match stay as they are. It is for the source: searching
+for ``S004`` finds the template and every place that raises it. Programming faults (a wrong
+argument from code, not from a user) stay plain ``ValueError`` / ``TypeError`` and are not
+catalogued.
+
+To add a message: add the next free code of its family at the end of the family's block, with
+the template as its value, and raise it as above. ``tests/test_errors_catalogue.py`` checks that
+every code is well formed and defined once, no two templates are the same text, every template
+formats with its fields, every code is raised somewhere with exactly those fields and by its
+family's exception, and that the catalogued modules pass no inline message to an exception. A
+new family is a new letter in :data:`FAMILIES` and a row in the table above.
 """
 
 from __future__ import annotations
+
+import re
+import string
 
 __all__ = [
     "RegroundError",
@@ -20,6 +55,11 @@ __all__ = [
     "PlotError",
     "OutputError",
     "ReplyError",
+    "Errors",
+    "FAMILIES",
+    "CODE",
+    "catalogue",
+    "fields",
 ]
 
 
@@ -76,3 +116,73 @@ class ActionError(RegroundError):
 class ReplyError(RegroundError):
     """A reply to a clarifying question that is no reply: empty, over-long, not text, or given
     when no question is pending."""
+
+
+#: A code's family letter → the exception that carries its messages.
+FAMILIES: dict[str, type[RegroundError]] = {
+    "S": SceneError,
+}
+
+#: What a code looks like: a family letter and three digits.
+CODE = re.compile(r"^[A-Z][0-9]{3}$")
+
+
+class Errors:
+    """The message templates, one class attribute per code (module docs: what a code means, how to
+    add one). ``Errors.S004.format(where=…, got=…)`` is the message."""
+
+    # --- S: the scene document (anchoring/scene.py) ---------------------------------------------
+    S001 = "anchors: duplicate id {id!r}"
+    S002 = "held: {held!r} names no anchor"
+    S003 = "no anchor {id!r} in the scene"
+    S004 = "{where}: expected a non-empty string, got {got}"
+    S005 = "{where}: {length} characters long; the limit is {limit}"
+    S006 = "{where}: U+{code:04X} at position {index} is a lone surrogate (not text)"
+    S007 = ("{where}: character U+{code:04X} at position {index} is not allowed in an id "
+            "(control, separator, bidirectional, unassigned or private-use)")
+    S008 = "{where}: expected a number, got {got}"
+    S009 = "{where}: {got} is too large for a number"
+    S010 = "{where}: must be finite, got {value!r}"
+    S011 = "{where}: expected a non-empty object of {what} → probability, got {got}"
+    S012 = "{where}: unknown {what} {got} (not in the vocabulary)"
+    S013 = "{where}: {what} {got} listed twice"
+    S014 = "{where}: probability {p} outside [0, 1]"
+    S015 = "{where}: probabilities sum to {total:.6g} > 1"
+    S016 = "{where}: unknown {kind} word {got}"
+    S017 = "scene: expected a JSON object with an 'anchors' list"
+    S018 = "{where}: unknown field {got}"
+    S019 = "workspace: expected {{'x': [lo, hi], 'y': [lo, hi], 'z': [lo, hi]}}"
+    S020 = "{where}: expected [lo, hi], got {got}"
+    S021 = "{where}: lo {lo} must be below hi {hi}"
+    S022 = "{where}: [{lo}, {hi}] must lie within ±{limit:g} m and span at least 1 µm"
+    S023 = "{where}: missing field {field!r}"
+    S024 = "{where}: expected a list, got {got}"
+    S025 = "{where}: {count:,} anchors; the limit is {limit:,}"
+    S026 = "{where}: expected an object, got {got}"
+    S027 = "{where}: expected [x, y, z], got {got}"
+    S028 = "{where}: {position} is outside the workspace"
+    S029 = "held: expected an anchor id (a string), got {got}"
+    S030 = "{source}: {reason}"
+    S031 = "{source}: larger than the limit of {limit_mib} MiB"
+    S032 = "{source} is not UTF-8: byte 0x{byte:02x} at offset {offset}"
+    S033 = "{source} is not JSON: {reason} (line {line}, column {column})"
+    S034 = "{source}: a number of over 4,300 digits (too long to read)"
+    S035 = "{source}: nested too deeply; a scene has at most {limit} levels"
+    S036 = "{source}: nested more than {limit} levels deep; a scene has at most {limit}"
+    S037 = "{name} is not a valid number (JSON has no NaN or Infinity)"
+
+
+def catalogue() -> dict[str, str]:
+    """Every code of :class:`Errors` and its template, in the order they are defined."""
+    return {name: value for name, value in vars(Errors).items() if CODE.match(name)}
+
+
+def fields(template: str) -> tuple[str, ...]:
+    """The named fields of a template, each once, in order of first appearance.
+
+    ``fields(Errors.S015)`` is ``("where", "total")``."""
+    out: list[str] = []
+    for _, name, _, _ in string.Formatter().parse(template):
+        if name is not None and name not in out:
+            out.append(name)
+    return tuple(out)

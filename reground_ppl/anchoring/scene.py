@@ -27,7 +27,7 @@ import unicodedata
 from dataclasses import dataclass, field, replace
 from typing import Any, Mapping
 
-from ..errors import SceneError
+from ..errors import Errors, SceneError
 from ..files import atomic_write
 from ..frame import DEFAULT_WORKSPACE, Workspace
 from ..vocabulary import Vocabulary, vocabulary
@@ -117,9 +117,9 @@ class Scene:
         ids = [a.id for a in self.anchors]
         if len(set(ids)) != len(ids):
             dup = next(i for i in ids if ids.count(i) > 1)
-            raise SceneError(f"anchors: duplicate id {dup!r}")
+            raise SceneError(Errors.S001.format(id=dup))
         if self.held is not None and self.held not in ids:
-            raise SceneError(f"held: {self.held!r} names no anchor")
+            raise SceneError(Errors.S002.format(held=self.held))
 
     @property
     def ids(self) -> tuple[str, ...]:
@@ -134,7 +134,7 @@ class Scene:
         for a in self.anchors:
             if a.id == anchor_id:
                 return a
-        raise SceneError(f"no anchor {anchor_id!r} in the scene")
+        raise SceneError(Errors.S003.format(id=anchor_id))
 
     def index(self, anchor_id: str) -> int:
         """The position of anchor ``anchor_id`` in :attr:`anchors`."""
@@ -176,46 +176,45 @@ def _show(value: Any) -> str:
 def check_id(value: Any, where: str) -> str:
     """An anchor id that survives saving, reading back and printing exactly (module docs)."""
     if not isinstance(value, str) or not value.strip():
-        raise SceneError(f"{where}: expected a non-empty string, got {_show(value)}")
+        raise SceneError(Errors.S004.format(where=where, got=_show(value)))
     if len(value) > MAX_ID_LENGTH:
-        raise SceneError(f"{where}: {len(value)} characters long; the limit is {MAX_ID_LENGTH}")
+        raise SceneError(Errors.S005.format(where=where, length=len(value), limit=MAX_ID_LENGTH))
     for i, ch in enumerate(value):
         cat = unicodedata.category(ch)
         if cat == "Cs":
-            raise SceneError(f"{where}: U+{ord(ch):04X} at position {i} is a lone surrogate (not text)")
+            raise SceneError(Errors.S006.format(where=where, code=ord(ch), index=i))
         if cat in ("Cc", "Cn", "Co", "Zl", "Zp") or ch in _BIDI:
-            raise SceneError(f"{where}: character U+{ord(ch):04X} at position {i} is not allowed in an id "
-                             f"(control, separator, bidirectional, unassigned or private-use)")
+            raise SceneError(Errors.S007.format(where=where, code=ord(ch), index=i))
     return value
 
 
 def _number(value: Any, where: str) -> float:
     if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise SceneError(f"{where}: expected a number, got {_show(value)}")
+        raise SceneError(Errors.S008.format(where=where, got=_show(value)))
     if isinstance(value, int) and value.bit_length() > 1023:  # float() would overflow
-        raise SceneError(f"{where}: {_show(value)} is too large for a number")
+        raise SceneError(Errors.S009.format(where=where, got=_show(value)))
     if not math.isfinite(value):
-        raise SceneError(f"{where}: must be finite, got {value!r}")
+        raise SceneError(Errors.S010.format(where=where, value=value))
     return float(value)
 
 
 def _probabilities(value: Any, where: str, canon, what: str) -> dict[str, float]:
     if not isinstance(value, dict) or not value:
-        raise SceneError(f"{where}: expected a non-empty object of {what} → probability, got {_show(value)}")
+        raise SceneError(Errors.S011.format(where=where, what=what, got=_show(value)))
     out: dict[str, float] = {}
     for word, p in value.items():
         name = canon(word) if isinstance(word, str) else None
         if name is None:
-            raise SceneError(f"{where}: unknown {what} {_show(word)} (not in the vocabulary)")
+            raise SceneError(Errors.S012.format(where=where, what=what, got=_show(word)))
         if name in out:
-            raise SceneError(f"{where}: {what} {_show(word)} listed twice")
+            raise SceneError(Errors.S013.format(where=where, what=what, got=_show(word)))
         q = _number(p, f"{where}.{name}")
         if not 0.0 <= q <= 1.0:
-            raise SceneError(f"{where}.{name}: probability {q} outside [0, 1]")
+            raise SceneError(Errors.S014.format(where=f"{where}.{name}", p=q))
         out[name] = q
     total = sum(out.values())
     if total > 1.0 + PROB_TOL:
-        raise SceneError(f"{where}: probabilities sum to {total:.6g} > 1")
+        raise SceneError(Errors.S015.format(where=where, total=total))
     return out
 
 
@@ -231,7 +230,7 @@ def _attribute(value: Any, where: str, kind: str, vocab: Vocabulary) -> Attribut
     if isinstance(value, str):
         name = canon(value)
         if name is None:
-            raise SceneError(f"{where}: unknown {kind} word {_show(value)}")
+            raise SceneError(Errors.S016.format(where=where, kind=kind, got=_show(value)))
         return name
     return _probabilities(value, where, canon, f"{kind} word")
 
@@ -240,59 +239,59 @@ def parse_scene(doc: Any, vocab: Vocabulary | None = None) -> Scene:
     """Validate a decoded scene document (CONTRACT.md) and build a :class:`Scene`."""
     vocab = vocab or vocabulary()
     if not isinstance(doc, dict):
-        raise SceneError("scene: expected a JSON object with an 'anchors' list")
+        raise SceneError(Errors.S017.format())
     # "truth" is what `reground perceive --with-truth` adds for evaluation: read past, not kept
     unknown = set(doc) - {"workspace", "held", "anchors", "truth"}
     if unknown:
-        raise SceneError(f"scene: unknown field {_show(sorted(unknown, key=repr)[0])}")
+        raise SceneError(Errors.S018.format(where="scene", got=_show(sorted(unknown, key=repr)[0])))
     workspace = DEFAULT_WORKSPACE
     if "workspace" in doc:
         ws = doc["workspace"]
         if not isinstance(ws, dict) or set(ws) != {"x", "y", "z"}:
-            raise SceneError("workspace: expected {'x': [lo, hi], 'y': [lo, hi], 'z': [lo, hi]}")
+            raise SceneError(Errors.S019.format())
         bounds = {}
         for axis in "xyz":
             pair = ws[axis]
             if not isinstance(pair, list) or len(pair) != 2:
-                raise SceneError(f"workspace.{axis}: expected [lo, hi], got {_show(pair)}")
+                raise SceneError(Errors.S020.format(where=f"workspace.{axis}", got=_show(pair)))
             lo, hi = (_number(v, f"workspace.{axis}") for v in pair)
             if not lo < hi:
-                raise SceneError(f"workspace.{axis}: lo {lo} must be below hi {hi}")
+                raise SceneError(Errors.S021.format(where=f"workspace.{axis}", lo=lo, hi=hi))
             if max(abs(lo), abs(hi)) > MAX_COORD or hi - lo < 1e-6:
-                raise SceneError(f"workspace.{axis}: [{lo}, {hi}] must lie within ±{MAX_COORD:g} m and span at least 1 µm")
+                raise SceneError(Errors.S022.format(where=f"workspace.{axis}", lo=lo, hi=hi, limit=MAX_COORD))
             bounds[axis] = (lo, hi)
         workspace = Workspace(**bounds)
     if "anchors" not in doc:
-        raise SceneError("scene: missing field 'anchors'")
+        raise SceneError(Errors.S023.format(where="scene", field="anchors"))
     if not isinstance(doc["anchors"], list):
-        raise SceneError(f"anchors: expected a list, got {_show(doc['anchors'])}")
+        raise SceneError(Errors.S024.format(where="anchors", got=_show(doc['anchors'])))
     if len(doc["anchors"]) > MAX_ANCHORS:
-        raise SceneError(f"anchors: {len(doc['anchors']):,} anchors; the limit is {MAX_ANCHORS:,}")
+        raise SceneError(Errors.S025.format(where="anchors", count=len(doc['anchors']), limit=MAX_ANCHORS))
     anchors = []
     for n, a in enumerate(doc["anchors"]):
         where = f"anchors[{n}]"
         if not isinstance(a, dict):
-            raise SceneError(f"{where}: expected an object, got {_show(a)}")
+            raise SceneError(Errors.S026.format(where=where, got=_show(a)))
         extra = set(a) - {"id", "position", "labels", *ATTRIBUTES}
         if extra:
-            raise SceneError(f"{where}: unknown field {_show(sorted(extra, key=repr)[0])}")
+            raise SceneError(Errors.S018.format(where=where, got=_show(sorted(extra, key=repr)[0])))
         for key in ("id", "position", "labels"):
             if key not in a:
-                raise SceneError(f"{where}: missing field {key!r}")
+                raise SceneError(Errors.S023.format(where=where, field=key))
         check_id(a["id"], f"{where}.id")
         where = f"anchor {a['id']!r}"
         pos = a["position"]
         if not isinstance(pos, list) or len(pos) != 3:
-            raise SceneError(f"{where}.position: expected [x, y, z], got {_show(pos)}")
+            raise SceneError(Errors.S027.format(where=f"{where}.position", got=_show(pos)))
         position = tuple(_number(v, f"{where}.position") for v in pos)
         if not workspace.contains(position):
-            raise SceneError(f"{where}.position: {list(position)} is outside the workspace")
+            raise SceneError(Errors.S028.format(where=f"{where}.position", position=list(position)))
         labels = _probabilities(a["labels"], f"{where}.labels", vocab_category(vocab), "category")
         attrs = {key: _attribute(a.get(key), f"{where}.{key}", kind, vocab) for key, kind in ATTRIBUTES.items()}
         anchors.append(Anchor(a["id"], position, labels, **attrs))  # type: ignore[arg-type]
     held = doc.get("held")
     if held is not None and not isinstance(held, str):
-        raise SceneError(f"held: expected an anchor id (a string), got {_show(held)}")
+        raise SceneError(Errors.S029.format(got=_show(held)))
     return Scene(tuple(anchors), workspace, held, workspace_given="workspace" in doc)
 
 
@@ -321,31 +320,31 @@ def load_scene(source: str, vocab: Vocabulary | None = None) -> Scene:
             with open(source, "rb") as f:
                 raw = f.read(MAX_SCENE_BYTES + 1)
     except OSError as exc:
-        raise SceneError(f"{shown}: {exc.strerror or exc}") from None
+        raise SceneError(Errors.S030.format(source=shown, reason=exc.strerror or exc)) from None
     except ValueError as exc:  # e.g. a path holding a NUL character
-        raise SceneError(f"{shown}: {exc}") from None
+        raise SceneError(Errors.S030.format(source=shown, reason=exc)) from None
     if len(raw) > MAX_SCENE_BYTES:
-        raise SceneError(f"{shown}: larger than the limit of {MAX_SCENE_BYTES >> 20} MiB")
+        raise SceneError(Errors.S031.format(source=shown, limit_mib=MAX_SCENE_BYTES >> 20))
     try:
         text = raw.decode("utf-8") if isinstance(raw, bytes) else raw
     except UnicodeDecodeError as exc:
-        raise SceneError(f"{shown} is not UTF-8: byte 0x{raw[exc.start]:02x} at offset {exc.start}") from None
+        raise SceneError(Errors.S032.format(source=shown, byte=raw[exc.start], offset=exc.start)) from None
     try:
         doc = json.loads(text, parse_constant=_reject_constant)
     except json.JSONDecodeError as exc:
-        raise SceneError(f"{shown} is not JSON: {exc.msg} (line {exc.lineno}, column {exc.colno})") from None
+        raise SceneError(Errors.S033.format(source=shown, reason=exc.msg, line=exc.lineno, column=exc.colno)) from None
     except SceneError as exc:
-        raise SceneError(f"{shown}: {exc}") from None
+        raise SceneError(Errors.S030.format(source=shown, reason=exc)) from None
     except ValueError as exc:  # an integer over Python's 4,300-digit conversion limit
-        raise SceneError(f"{shown}: a number of over 4,300 digits (too long to read)") from None
+        raise SceneError(Errors.S034.format(source=shown)) from None
     except RecursionError:  # JSON's decoder recurses per bracket: thousands deep exhaust the stack
-        raise SceneError(f"{shown}: nested too deeply; a scene has at most {MAX_DEPTH} levels") from None
+        raise SceneError(Errors.S035.format(source=shown, limit=MAX_DEPTH)) from None
     if _depth(doc) > MAX_DEPTH:
-        raise SceneError(f"{shown}: nested more than {MAX_DEPTH} levels deep; a scene has at most {MAX_DEPTH}")
+        raise SceneError(Errors.S036.format(source=shown, limit=MAX_DEPTH))
     try:
         return parse_scene(doc, vocab)
     except SceneError as exc:
-        raise SceneError(f"{shown}: {exc}") from None
+        raise SceneError(Errors.S030.format(source=shown, reason=exc)) from None
 
 
 def _depth(doc: Any) -> int:
@@ -362,7 +361,7 @@ def _depth(doc: Any) -> int:
 
 
 def _reject_constant(name: str):
-    raise SceneError(f"{name} is not a valid number (JSON has no NaN or Infinity)")
+    raise SceneError(Errors.S037.format(name=name))
 
 
 def save_scene(scene: Scene, path: str) -> None:
