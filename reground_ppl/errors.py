@@ -15,6 +15,11 @@ exception carries the message (:data:`FAMILIES`):
 letter  exception                  faults
 ======  =========================  ========================================================================
 ``S``   :class:`SceneError`        the scene document (CONTRACT.md "Scene"): fields, ids, numbers, the file
+``F``   :class:`OutputError`       outputs: ``--out`` and the files written
+``W``   :class:`WeightsError`      shipped files: weights, their arrays and checksums, calibrations, cards
+``V``   :class:`VocabularyError`   the vocabulary: unknown words, a malformed vocabulary file
+``G``   :class:`GridError`         the grid and the table frame: an impossible workspace
+``I``   :class:`InferenceError`    inference requests: a risk outside the calibrated range
 ======  =========================  ========================================================================
 
 A template's fields are its named placeholders (``{where}``, ``{count:,}``, ``{path!r}``: a
@@ -84,7 +89,8 @@ class ProgramError(RegroundError):
 
 
 class GridError(RegroundError):
-    """A scene the grid preprocessor cannot encode (outside the grid, unknown attribute)."""
+    """A scene the grid preprocessor cannot encode (outside the grid, unknown attribute), or a
+    workspace that is no box (bounds not finite, ``lo`` not below ``hi``)."""
 
 
 class WeightsError(RegroundError):
@@ -121,6 +127,11 @@ class ReplyError(RegroundError):
 #: A code's family letter → the exception that carries its messages.
 FAMILIES: dict[str, type[RegroundError]] = {
     "S": SceneError,
+    "F": OutputError,
+    "W": WeightsError,
+    "V": VocabularyError,
+    "G": GridError,
+    "I": InferenceError,
 }
 
 #: What a code looks like: a family letter and three digits.
@@ -170,6 +181,83 @@ class Errors:
     S035 = "{source}: nested too deeply; a scene has at most {limit} levels"
     S036 = "{source}: nested more than {limit} levels deep; a scene has at most {limit}"
     S037 = "{name} is not a valid number (JSON has no NaN or Infinity)"
+
+    # --- F: outputs (files.py) ---------------------------------------------------------------
+    F001 = "{option} {path!r}: cannot write in {directory!r}: {reason}"
+    F002 = "{option}: empty path"
+    F003 = "{option} {path!r}: contains a NUL character"
+    F004 = "{option} {path!r}: not a valid file name"
+    F005 = "{option} {path!r}: is a directory (a file name is expected)"
+    F006 = "{option} {path!r}: exists and is not a directory"
+    F007 = "{option} {path!r}: {reason}"
+    F008 = "{option} {path!r}: {base!r} is not a directory"
+    F009 = "{option} {path!r}: {name!r} exists there as a directory"
+
+    # --- W: shipped files (files.read_verified, grounding/weights.py, arrays.py, forms_weights.py,
+    # reasoning/risk.py, perception/classifier.py); {what} names the kind of file -------------------
+    W001 = "{what} {path!r}: {size:,} bytes, over the limit of {limit_mib} MiB"
+    W002 = "{what} {path!r}: {reason}{hint}"
+    W003 = "{what} {path!r}: no checksum file {checksum!r} ({reason})"
+    W004 = "checksum file {checksum!r}: not a sha256 line (expected '<64 hex digits>  {name}')"
+    W005 = "{what} {path!r}: sha256 does not match {checksum!r} (corrupt or altered)"
+    W006 = ("weights file {path!r}: not a torch weights archive (a bare pickle or another format "
+            "is refused unread)")
+    W007 = "weights file {path!r} cannot be read ({kind}: {detail})"
+    W008 = "weights file {path!r}: not a grounder weights file"
+    W009 = "weights file {path!r}: unreadable metadata"
+    W010 = "weights file {path!r}: metadata is not an object with a 'grid' object"
+    W011 = "{what} {path!r}: format {found!r}, expected {expected!r}"
+    W012 = ("{what} {path!r} was trained for vocabulary {theirs!r}, this build has {ours!r}: "
+            "retrain with `{command}`")
+    W013 = ("{what} {path!r} were trained for vocabulary {theirs!r}, this build has {ours!r}: "
+            "retrain with `{command}`")
+    W014 = "{what} {path!r} was trained for a {theirs} grid, this build uses {ours}"
+    W015 = "{what} {path!r} were trained for a {theirs} grid, this build uses {ours}"
+    W016 = "weights file {path!r}: metadata 'grid.workspace' is not three [lo, hi] pairs"
+    W017 = "{what} {path!r}: tensor {key!r} missing, of the wrong shape or not finite"
+    W018 = "weights file {path!r}: the training constraints are incomplete or malformed"
+    W019 = "weights arrays {path!r}: {weights!r} is over the size limit"
+    W020 = "weights arrays {path!r}: {weights!r}: {reason}"
+    W021 = "weights arrays {path!r}: {weights!r} does not match its checksum file"
+    W022 = "weights arrays {path!r}: not a readable safetensors file with reground metadata"
+    W023 = "weights arrays {path!r}: exported from another weights file than {weights!r} (re-run `reground train`)"
+    W024 = "forms weights {path!r}: not a readable safetensors file"
+    W025 = "risk calibration {path!r}: malformed ({kind})"
+    W026 = "risk calibration {path!r}: class {cls}: {wrong} wrong of {n} scenes"
+    W027 = ("classifier weights: {path!r} is missing (retrain with `reground train --model classifier "
+            "--out {name}`, or set {env} to a folder holding {name} and {card})")
+    W028 = "classifier card {path!r} is not valid JSON: {detail}"
+    W029 = "classifier card {path!r}: no 'sha256' string"
+    W030 = "classifier weights {path!r}: sha256 {actual}… does not match the recorded {expected}…"
+    W031 = "classifier weights {path!r} are not a readable safetensors file: {detail}"
+    W032 = "classifier weights {path!r}: metadata or tensor missing or malformed ({kind}: {detail})"
+    W033 = "classifier weights {path!r}: categories are not names"
+    W034 = "classifier weights name category {category!r}, not in the vocabulary"
+    W035 = "classifier weights were trained for other colour words or histogram bins"
+    W036 = "classifier weights {path!r} were trained on {crop}-pixel crops, not {expected}"
+    W037 = "classifier weights {path!r} do not fit the network: {detail}"
+
+    # --- V: the vocabulary (vocabulary.py) ----------------------------------------------------
+    V001 = "unknown noun {name!r}: not in the vocabulary"
+    V002 = "unknown adjective {name!r}: not in the vocabulary"
+    V003 = "unknown category {name!r}: not a noun of the vocabulary"
+    V004 = "unknown {kind} {name!r}"
+    V005 = "vocabulary: {kind} spelling {spelling!r} maps to both {first!r} and {second!r}"
+    V006 = "malformed ({kind}: {detail})"
+    V007 = "every name, alias and verb must be a non-empty string"
+    V008 = "vocabulary: a {kind} is listed twice"
+    V009 = "vocabulary: {kind} {name!r} has unknown kind {value!r}"
+    V010 = "vocabulary file {path!r}: {reason}"
+    V011 = "vocabulary file {path!r} is not UTF-8 (byte offset {offset})"
+    V012 = "vocabulary file {path!r} is not JSON: {detail}"
+
+    # --- G: the grid and the table frame (frame.py) -------------------------------------------
+    G001 = "workspace.{axis} must be two finite numbers lo < hi, got {bounds}"
+
+    # --- I: inference requests (reasoning/risk.py) ---------------------------------------------
+    I001 = ("risk: {eps!r} is outside the calibrated range [{lo:.4g}, {hi:g}] ({n} calibration scenes "
+            "in the smallest class; reground calibrate rebuilds it)")
+    I002 = "risk: {eps!r} allows no wrong action on the {n} scenes of class {cls}"
 
 
 def catalogue() -> dict[str, str]:

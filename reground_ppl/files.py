@@ -37,7 +37,7 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import Iterator
 
-from .errors import OutputError, WeightsError
+from .errors import Errors, OutputError, WeightsError
 
 __all__ = ["atomic_path", "atomic_write", "check_writable", "output_dir", "output_files", "sha256_file", "sha256_line",
            "read_verified"]
@@ -57,7 +57,8 @@ def _probe(directory: Path, shown: str, option: str = "--out") -> None:
     try:
         fd, tmp = tempfile.mkstemp(dir=directory, prefix=".reground-probe-")
     except OSError as exc:
-        raise OutputError(f"{option} {shown!r}: cannot write in {str(directory)!r}: {exc.strerror or exc}") from None
+        raise OutputError(Errors.F001.format(option=option, path=shown, directory=str(directory),
+                                              reason=exc.strerror or exc)) from None
     os.close(fd)
     os.unlink(tmp)
 
@@ -77,35 +78,35 @@ def check_writable(path: str | os.PathLike, kind: str = "file", option: str = "-
         raise ValueError(f"kind must be 'file' or 'dir', got {kind!r}")
     shown = os.fspath(path)
     if not shown:
-        raise OutputError(f"{option}: empty path")
+        raise OutputError(Errors.F002.format(option=option))
     if "\x00" in shown:
-        raise OutputError(f"{option} {shown!r}: contains a NUL character")
+        raise OutputError(Errors.F003.format(option=option, path=shown))
     try:
         shown.encode("utf-8", "surrogateescape")
         os.fsencode(shown)
     except UnicodeError:
-        raise OutputError(f"{option} {shown!r}: not a valid file name") from None
+        raise OutputError(Errors.F004.format(option=option, path=shown)) from None
     target = Path(shown)
     try:
         if target.exists():
             if kind == "file" and target.is_dir():
-                raise OutputError(f"{option} {shown!r}: is a directory (a file name is expected)")
+                raise OutputError(Errors.F005.format(option=option, path=shown))
             if kind == "dir" and not target.is_dir():
-                raise OutputError(f"{option} {shown!r}: exists and is not a directory")
+                raise OutputError(Errors.F006.format(option=option, path=shown))
             _probe(target if kind == "dir" else target.parent, shown, option)
             if kind == "file":
                 try:  # opening for append changes nothing but proves the file itself is writable
                     with open(target, "ab"):
                         pass
                 except OSError as exc:
-                    raise OutputError(f"{option} {shown!r}: {exc.strerror or exc}") from None
+                    raise OutputError(Errors.F007.format(option=option, path=shown, reason=exc.strerror or exc)) from None
             return target
         base = _nearest_existing(target.parent if target.parent != target else target)
         if not base.is_dir():
-            raise OutputError(f"{option} {shown!r}: {str(base)!r} is not a directory")
+            raise OutputError(Errors.F008.format(option=option, path=shown, base=str(base)))
         _probe(base, shown, option)
     except OSError as exc:  # e.g. a path component too long, a loop of links
-        raise OutputError(f"{option} {shown!r}: {exc.strerror or exc}") from None
+        raise OutputError(Errors.F007.format(option=option, path=shown, reason=exc.strerror or exc)) from None
     return target
 
 
@@ -195,7 +196,7 @@ def output_dir(path: str | os.PathLike) -> Iterator[Path]:
             for item in sorted(tmp.iterdir()):
                 dest = target / item.name
                 if dest.is_dir() and not item.is_dir():
-                    raise OutputError(f"--out {str(target)!r}: {item.name!r} exists there as a directory")
+                    raise OutputError(Errors.F009.format(option="--out", path=str(target), name=item.name))
                 if dest.is_dir():
                     shutil.rmtree(dest)
                 os.replace(item, dest)
@@ -252,19 +253,20 @@ def read_verified(path: str | os.PathLike, *, what: str, limit: int, verify: boo
     try:
         size = p.stat().st_size
         if size > limit:
-            raise WeightsError(f"{what} {shown!r}: {size:,} bytes, over the limit of {limit >> 20} MiB")
+            raise WeightsError(Errors.W001.format(what=what, path=shown, size=size, limit_mib=limit >> 20))
         data = p.read_bytes()
     except OSError as exc:
-        raise WeightsError(f"{what} {shown!r}: {exc.strerror or exc}{hint}") from None
+        raise WeightsError(Errors.W002.format(what=what, path=shown, reason=exc.strerror or exc, hint=hint)) from None
     if verify:
         side = Path(sidecar) if sidecar is not None else p.with_suffix(".sha256")
         try:
             side.stat()
         except OSError as exc:
-            raise WeightsError(f"{what} {shown!r}: no checksum file {str(side)!r} ({exc.strerror or exc})") from None
+            raise WeightsError(Errors.W003.format(what=what, path=shown, checksum=str(side),
+                                                reason=exc.strerror or exc)) from None
         want = sha256_line(side)
         if want is None:
-            raise WeightsError(f"checksum file {str(side)!r}: not a sha256 line (expected '<64 hex digits>  {p.name}')")
+            raise WeightsError(Errors.W004.format(checksum=str(side), name=p.name))
         if hashlib.sha256(data).hexdigest() != want:
-            raise WeightsError(f"{what} {shown!r}: sha256 does not match {str(side)!r} (corrupt or altered)")
+            raise WeightsError(Errors.W005.format(what=what, path=shown, checksum=str(side)))
     return data

@@ -12,6 +12,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
+from .errors import Errors, GridError
+
 __all__ = ["Workspace", "GridSpec", "DEFAULT_WORKSPACE", "DEFAULT_GRID"]
 
 AXES = ("x", "y", "z")
@@ -29,7 +31,7 @@ class Workspace:
         for name in AXES:
             lo, hi = getattr(self, name)
             if not (math.isfinite(lo) and math.isfinite(hi)) or not lo < hi:
-                raise ValueError(f"workspace.{name} must be two finite numbers lo < hi, got {[lo, hi]}")
+                raise GridError(Errors.G001.format(axis=name, bounds=[lo, hi]))
 
     @property
     def lo(self) -> tuple[float, float, float]:

@@ -18,7 +18,7 @@ from dataclasses import dataclass, replace
 from functools import lru_cache
 from importlib import resources
 
-from .errors import VocabularyError
+from .errors import Errors, VocabularyError
 
 __all__ = ["Noun", "Adjective", "Preposition", "Descriptor", "Superlative", "Ordinal", "Vocabulary", "load_vocabulary", "vocabulary"]
 
@@ -143,7 +143,7 @@ class Vocabulary:
         for n in self.all_nouns:
             if n.name == name:
                 return n
-        raise VocabularyError(f"unknown noun {name!r}: not in the vocabulary")
+        raise VocabularyError(Errors.V001.format(name=name))
 
     @property
     def n_channels(self) -> int:
@@ -159,7 +159,7 @@ class Vocabulary:
         try:
             return len(self.nouns) + self.adjective_names.index(name)
         except ValueError:
-            raise VocabularyError(f"unknown adjective {name!r}: not in the vocabulary") from None
+            raise VocabularyError(Errors.V002.format(name=name)) from None
 
     def verbs_of(self, action: str) -> tuple[str, ...]:
         """The verbs of ``action`` (``pick`` or ``place``)."""
@@ -171,21 +171,21 @@ class Vocabulary:
         try:
             return self.noun_names.index(name)
         except ValueError:
-            raise VocabularyError(f"unknown category {name!r}: not a noun of the vocabulary") from None
+            raise VocabularyError(Errors.V003.format(name=name)) from None
 
     def adjective(self, name: str) -> Adjective:
         """The adjective entry ``name``."""
         for a in self.adjectives:
             if a.name == name:
                 return a
-        raise VocabularyError(f"unknown adjective {name!r}")
+        raise VocabularyError(Errors.V004.format(kind="adjective", name=name))
 
     def preposition(self, name: str) -> Preposition:
         """The preposition entry ``name``."""
         for p in self.prepositions:
             if p.name == name:
                 return p
-        raise VocabularyError(f"unknown preposition {name!r}")
+        raise VocabularyError(Errors.V004.format(kind="preposition", name=name))
 
     def words_of_kind(self, kind: str) -> tuple[str, ...]:
         """The adjectives of one ``kind`` (``colour``, ``size`` or ``shape``)."""
@@ -245,14 +245,14 @@ class Vocabulary:
         for s in self.superlatives:
             if s.name == name:
                 return s
-        raise VocabularyError(f"unknown superlative {name!r}")
+        raise VocabularyError(Errors.V004.format(kind="superlative", name=name))
 
     def ordinal(self, name: str) -> Ordinal:
         """The entry of a canonical ordinal."""
         for o in self.ordinals:
             if o.name == name:
                 return o
-        raise VocabularyError(f"unknown ordinal {name!r}")
+        raise VocabularyError(Errors.V004.format(kind="ordinal", name=name))
 
 
 def _norm(text: str) -> str:
@@ -270,7 +270,7 @@ def _lookup(v: Vocabulary) -> dict[str, dict[str, str]]:
             for spelling in (e.name, *e.aliases):
                 key = _norm(spelling)
                 if key in table and table[key] != e.name:
-                    raise VocabularyError(f"vocabulary: {kind} spelling {spelling!r} maps to both {table[key]!r} and {e.name!r}")
+                    raise VocabularyError(Errors.V005.format(kind=kind, spelling=spelling, first=table[key], second=e.name))
                 table[key] = e.name
     return out
 
@@ -298,25 +298,25 @@ def _parse(doc: dict, digest: str) -> Vocabulary:
         )
         verbs = tuple((k, tuple(v)) for k, v in doc["verbs"].items())
     except (KeyError, TypeError, ValueError, AttributeError) as exc:
-        raise VocabularyError(f"malformed ({type(exc).__name__}: {str(exc)[:60]})") from None
+        raise VocabularyError(Errors.V006.format(kind=type(exc).__name__, detail=str(exc)[:60])) from None
     words = [w for e in (*nouns, *extra_nouns, *adjectives, *prepositions, *descriptors, *superlatives, *ordinals)
              for w in (e.name, *e.aliases)]
     words += [k for k, _ in verbs] + [w for _, v in verbs for w in v]
     if not all(isinstance(w, str) and w.strip() for w in words):
-        raise VocabularyError("every name, alias and verb must be a non-empty string")
+        raise VocabularyError(Errors.V007.format())
     for kind, names in (("noun", [n.name for n in (*nouns, *extra_nouns)]), ("adjective", [a.name for a in adjectives]),
                         ("preposition", [p.name for p in prepositions])):
         if len(set(names)) != len(names):
-            raise VocabularyError(f"vocabulary: a {kind} is listed twice")
+            raise VocabularyError(Errors.V008.format(kind=kind))
     for a in adjectives:
         if a.kind not in ADJECTIVE_KINDS:
-            raise VocabularyError(f"vocabulary: adjective {a.name!r} has unknown kind {a.kind!r}")
+            raise VocabularyError(Errors.V009.format(kind="adjective", name=a.name, value=a.kind))
     for e in superlatives:
         if e.kind not in SUPERLATIVE_KINDS:
-            raise VocabularyError(f"vocabulary: superlative {e.name!r} has unknown kind {e.kind!r}")
+            raise VocabularyError(Errors.V009.format(kind="superlative", name=e.name, value=e.kind))
     for p in prepositions:
         if p.kind not in PREPOSITION_KINDS:
-            raise VocabularyError(f"vocabulary: preposition {p.name!r} has unknown kind {p.kind!r}")
+            raise VocabularyError(Errors.V009.format(kind="preposition", name=p.name, value=p.kind))
     v = Vocabulary(nouns, adjectives, prepositions, verbs, digest, descriptors, extra_nouns, superlatives, ordinals)
     _lookup(v)  # fail early on clashing aliases
     return v
@@ -333,15 +333,15 @@ def load_vocabulary(path: str | None = None) -> Vocabulary:
                 raw = f.read()
         doc = json.loads(raw.decode("utf-8"))
     except OSError as exc:
-        raise VocabularyError(f"vocabulary file {shown!r}: {exc.strerror or exc}") from None
+        raise VocabularyError(Errors.V010.format(path=shown, reason=exc.strerror or exc)) from None
     except UnicodeDecodeError as exc:
-        raise VocabularyError(f"vocabulary file {shown!r} is not UTF-8 (byte offset {exc.start})") from None
+        raise VocabularyError(Errors.V011.format(path=shown, offset=exc.start)) from None
     except (ValueError, RecursionError) as exc:  # JSONDecodeError is a ValueError
-        raise VocabularyError(f"vocabulary file {shown!r} is not JSON: {str(exc)[:80]}") from None
+        raise VocabularyError(Errors.V012.format(path=shown, detail=str(exc)[:80])) from None
     try:
         vocab = _parse(doc, "")
     except VocabularyError as exc:
-        raise VocabularyError(f"vocabulary file {shown!r}: {exc}") from None
+        raise VocabularyError(Errors.V010.format(path=shown, reason=exc)) from None
     return replace(vocab, digest=_digest(vocab))
 
 

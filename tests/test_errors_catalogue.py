@@ -21,7 +21,8 @@ from reground_ppl.errors import CODE, FAMILIES, Errors, RegroundError, catalogue
 PKG = Path(__file__).resolve().parents[1] / "reground_ppl"
 SOURCES = sorted(PKG.rglob("*.py"))
 # the modules whose messages all come from the catalogue
-CATALOGUED = ["anchoring/scene.py"]
+CATALOGUED = ["anchoring/scene.py", "files.py", "frame.py", "vocabulary.py", "grounding/weights.py", "grounding/arrays.py",
+              "grounding/forms_weights.py", "reasoning/risk.py", "perception/classifier.py"]
 EXCEPTIONS = {name for name in errors.__all__
               if isinstance(getattr(errors, name), type) and issubclass(getattr(errors, name), RegroundError)}
 

@@ -25,7 +25,7 @@ from typing import Any
 
 import numpy as np
 
-from ..errors import WeightsError
+from ..errors import Errors, WeightsError
 from ..files import atomic_write, read_verified, sha256_line
 from ..vocabulary import Vocabulary, vocabulary
 
@@ -108,25 +108,25 @@ def load_arrays(weights: str | os.PathLike, vocab: Vocabulary | None = None, sha
     path = arrays_path(weights)
     shown = str(path)
 
-    def missing(why: str):
+    def missing(message: str):  # a catalogued message, raised only when strict
         if strict:
-            raise WeightsError(f"weights arrays {shown!r}: {why}")
+            raise WeightsError(message)
         return None
 
     # the arrays stand for the weights file only while it is the very file they were exported from,
     # and only while it checks against its own sidecar (else the torch loader says what is wrong)
     try:
         if weights.stat().st_size > MAX_ARRAYS_BYTES:
-            return missing(f"{str(weights)!r} is over the size limit")
+            return missing(Errors.W019.format(path=shown, weights=str(weights)))
         pt_sha = hashlib.sha256(weights.read_bytes()).hexdigest()
     except OSError as exc:
-        return missing(f"{str(weights)!r}: {exc.strerror or exc}")
+        return missing(Errors.W020.format(path=shown, weights=str(weights), reason=exc.strerror or exc))
     if sha256_line(weights.with_suffix(".sha256")) != pt_sha:
-        return missing(f"{str(weights)!r} does not match its checksum file")
+        return missing(Errors.W021.format(path=shown, weights=str(weights)))
     try:
         path.stat()
     except OSError as exc:  # no arrays beside the weights: the torch path serves
-        return missing(exc.strerror or str(exc))
+        return missing(Errors.W002.format(what="weights arrays", path=shown, reason=exc.strerror or str(exc), hint=""))
     data = read_verified(path, what="weights arrays", limit=MAX_ARRAYS_BYTES, sidecar=_sidecar(path))
     from safetensors import SafetensorError
     from safetensors.numpy import load
@@ -137,21 +137,21 @@ def load_arrays(weights: str | os.PathLike, vocab: Vocabulary | None = None, sha
         header = json.loads(data[8:8 + header_len])
         info = json.loads(header.get("__metadata__", {}).get("reground", ""))
     except (SafetensorError, ValueError, TypeError, AttributeError, RecursionError):
-        raise WeightsError(f"weights arrays {shown!r}: not a readable safetensors file with reground metadata") from None
+        raise WeightsError(Errors.W022.format(path=shown)) from None
     if not isinstance(info, dict) or info.get("format") != ARRAYS_FORMAT or not isinstance(info.get("meta"), dict):
-        raise WeightsError(f"weights arrays {shown!r}: format {info.get('format') if isinstance(info, dict) else None!r}, "
-                           f"expected {ARRAYS_FORMAT!r}")
+        raise WeightsError(Errors.W011.format(what="weights arrays", path=shown, expected=ARRAYS_FORMAT,
+                                                found=info.get('format') if isinstance(info, dict) else None))
     if info.get("source_sha256") != pt_sha:
-        return missing(f"exported from another weights file than {str(weights)!r} (re-run `reground train`)")
+        return missing(Errors.W023.format(path=shown, weights=str(weights)))
     vocab = vocab or vocabulary()
     meta = info["meta"]
     if meta.get("vocabulary") != vocab.digest:
-        raise WeightsError(f"weights arrays {shown!r} were trained for vocabulary {meta.get('vocabulary')!r}, "
-                           f"this build has {vocab.digest!r}: retrain with `reground train`")
+        raise WeightsError(Errors.W013.format(what="weights arrays", path=shown, theirs=meta.get('vocabulary'),
+                                                ours=vocab.digest, command="reground train"))
     grid = meta.get("grid") if isinstance(meta.get("grid"), dict) else {}
     if tuple(grid.get("shape", ())) != tuple(shape):
-        raise WeightsError(f"weights arrays {shown!r} were trained for a {tuple(grid.get('shape', ()))} grid, "
-                           f"this build uses {tuple(shape)}")
+        raise WeightsError(Errors.W015.format(what="weights arrays", path=shown, theirs=tuple(grid.get('shape', ())),
+                                                ours=tuple(shape)))
     W, H, L = shape
     C = vocab.n_channels
     want_shapes = {"nouns.weight": (len(vocab.nouns), C), "nouns.bias": (len(vocab.nouns),),
@@ -161,7 +161,7 @@ def load_arrays(weights: str | os.PathLike, vocab: Vocabulary | None = None, sha
     for k, s in want_shapes.items():
         t = doc.get(k)
         if t is None or t.shape != s or t.dtype != np.float32 or not np.isfinite(t).all():
-            raise WeightsError(f"weights arrays {shown!r}: tensor {k!r} missing, of the wrong shape or not finite")
+            raise WeightsError(Errors.W017.format(what="weights arrays", path=shown, key=k))
     return GrounderArrays(doc["nouns.weight"], doc["nouns.bias"], doc["adjectives.weight"], doc["adjectives.bias"],
                           doc["shifts.kernel"], doc["locate.log_scale"], doc["locate.null_logit"], doc["calibration"],
                           vocab, meta, pt_sha)

@@ -18,7 +18,7 @@ from typing import Any
 
 import torch
 
-from ..errors import WeightsError
+from ..errors import Errors, WeightsError
 from ..files import atomic_write, read_verified
 from ..resources import forms_weights
 from ..vocabulary import Vocabulary, vocabulary
@@ -54,8 +54,8 @@ def load_forms(path: str | os.PathLike | None = None, vocab: Vocabulary | None =
     try:
         mtime = path.stat().st_mtime_ns
     except OSError as exc:
-        raise WeightsError(f"forms weights {str(path)!r}: {exc.strerror or exc} (train them with "
-                           "`reground train --model forms`)") from None
+        raise WeightsError(Errors.W002.format(what="forms weights", path=str(path), reason=exc.strerror or exc,
+                                                hint=" (train them with `reground train --model forms`)")) from None
     return _load(str(path.resolve()), mtime, vocab or vocabulary(), tuple(shape), verify)
 
 
@@ -71,15 +71,15 @@ def _load(path: str, mtime: int, vocab: Vocabulary, shape: tuple[int, int, int],
         header = json.loads(data[8:8 + header_len])
         meta = json.loads(header.get("__metadata__", {}).get("meta", "{}"))
     except (SafetensorError, ValueError, KeyError, TypeError):
-        raise WeightsError(f"forms weights {path!r}: not a readable safetensors file") from None
+        raise WeightsError(Errors.W024.format(path=path)) from None
     if meta.get("format") != FORMS_FORMAT:
-        raise WeightsError(f"forms weights {path!r}: format {meta.get('format')!r}, expected {FORMS_FORMAT!r}")
+        raise WeightsError(Errors.W011.format(what="forms weights", path=path, found=meta.get('format'), expected=FORMS_FORMAT))
     if meta.get("vocabulary") != vocab.digest:
-        raise WeightsError(f"forms weights {path!r} were trained for vocabulary {meta.get('vocabulary')!r}, this "
-                           f"build has {vocab.digest!r}: retrain with `reground train --model forms`")
+        raise WeightsError(Errors.W013.format(what="forms weights", path=path, theirs=meta.get('vocabulary'),
+                                                ours=vocab.digest, command="reground train --model forms"))
     if tuple(meta.get("shape", ())) != tuple(shape):
-        raise WeightsError(f"forms weights {path!r} were trained for a {tuple(meta.get('shape', ()))} grid, "
-                           f"this build uses {tuple(shape)}")
+        raise WeightsError(Errors.W015.format(what="forms weights", path=path, theirs=tuple(meta.get('shape', ())),
+                                                ours=tuple(shape)))
     forms = Forms(vocab, shape)
     state = forms.state_dict()
     forms.has_parts = all(k in tensors for k in PART_TENSORS)
@@ -88,7 +88,7 @@ def _load(path: str, mtime: int, vocab: Vocabulary, shape: tuple[int, int, int],
         if t is None and k in PART_TENSORS and not forms.has_parts:
             continue  # a file from before the part module: parts are not grounded with it
         if t is None or tuple(t.shape) != tuple(state[k].shape) or not bool(torch.isfinite(t).all()):
-            raise WeightsError(f"forms weights {path!r}: tensor {k!r} missing, of the wrong shape or not finite")
+            raise WeightsError(Errors.W017.format(what="forms weights", path=path, key=k))
         state[k] = t.float()
     forms.load_state_dict(state)
     forms.eval()

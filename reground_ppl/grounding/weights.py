@@ -27,7 +27,7 @@ import torch
 
 from ..files import atomic_write, read_verified
 from .arrays import PARAMS, save_arrays
-from ..errors import WeightsError
+from ..errors import Errors, WeightsError
 from ..frame import GridSpec, Workspace
 from ..resources import grounder_weights
 from ..vocabulary import Vocabulary, vocabulary
@@ -96,17 +96,16 @@ def _read(path: Path, verify: bool) -> dict[str, Any]:
     shown = str(path)
     data = read_verified(path, what="weights file", limit=MAX_WEIGHTS_BYTES, verify=verify, sidecar=checksum_path(path))
     if not data.startswith(_ZIP_MAGIC):
-        raise WeightsError(f"weights file {shown!r}: not a torch weights archive (a bare pickle or another format "
-                           "is refused unread)")
+        raise WeightsError(Errors.W006.format(path=shown))
     try:
         with warnings.catch_warnings():  # one `error:` line, not a torch warning before it
             warnings.simplefilter("ignore")
             doc = torch.load(io.BytesIO(data), weights_only=True, map_location="cpu")
     except _BAD_FILE as exc:
         first = (str(exc).strip().splitlines() or [type(exc).__name__])[0][:120]
-        raise WeightsError(f"weights file {shown!r} cannot be read ({type(exc).__name__}: {first})") from None
+        raise WeightsError(Errors.W007.format(path=shown, kind=type(exc).__name__, detail=first)) from None
     if not isinstance(doc, dict) or "meta" not in doc:
-        raise WeightsError(f"weights file {shown!r}: not a grounder weights file")
+        raise WeightsError(Errors.W008.format(path=shown))
     return doc
 
 
@@ -121,7 +120,8 @@ def load_grounder(path: str | os.PathLike | None = None, vocab: Vocabulary | Non
     try:
         mtime = path.stat().st_mtime_ns
     except OSError as exc:
-        raise WeightsError(f"weights file {str(path)!r}: {exc.strerror or exc}") from None
+        raise WeightsError(Errors.W002.format(what="weights file", path=str(path), reason=exc.strerror or exc,
+                                                hint="")) from None
     vocab = vocab or vocabulary()
     spec = spec or GridSpec()
     return _load(str(path.resolve()), mtime, vocab, spec, verify)
@@ -133,29 +133,29 @@ def _load(path: str, mtime: int, vocab: Vocabulary, spec: GridSpec, verify: bool
     try:
         meta = json.loads(doc["meta"])
     except (TypeError, ValueError, RecursionError):
-        raise WeightsError(f"weights file {path!r}: unreadable metadata") from None
+        raise WeightsError(Errors.W009.format(path=path)) from None
     if not isinstance(meta, dict) or not isinstance(meta.get("grid", {}), dict):
-        raise WeightsError(f"weights file {path!r}: metadata is not an object with a 'grid' object")
+        raise WeightsError(Errors.W010.format(path=path))
     if meta.get("format") != FORMAT:
-        raise WeightsError(f"weights file {path!r}: format {meta.get('format')!r}, expected {FORMAT!r}")
+        raise WeightsError(Errors.W011.format(what="weights file", path=path, found=meta.get('format'), expected=FORMAT))
     if meta.get("vocabulary") != vocab.digest:
-        raise WeightsError(f"weights file {path!r} was trained for vocabulary {meta.get('vocabulary')!r}, "
-                           f"this build has {vocab.digest!r}: retrain with `reground train`")
+        raise WeightsError(Errors.W012.format(what="weights file", path=path, theirs=meta.get('vocabulary'),
+                                                ours=vocab.digest, command="reground train"))
     shape = tuple(meta.get("grid", {}).get("shape", ()))
     if shape != tuple(spec.shape):
-        raise WeightsError(f"weights file {path!r} was trained for a {shape} grid, this build uses {tuple(spec.shape)}")
+        raise WeightsError(Errors.W014.format(what="weights file", path=path, theirs=shape, ours=tuple(spec.shape)))
     ws = meta["grid"].get("workspace", {})
     try:
         workspace = Workspace(**{k: tuple(float(x) for x in v) for k, v in ws.items()}) if ws else spec.workspace
     except (TypeError, ValueError, AttributeError):
-        raise WeightsError(f"weights file {path!r}: metadata 'grid.workspace' is not three [lo, hi] pairs") from None
+        raise WeightsError(Errors.W016.format(path=path)) from None
     g = Grounder(vocab, GridSpec(spec.shape, workspace))
     state = g.state_dict()
     for k in _PARAMS:
         t = doc.get(k)
         if not isinstance(t, torch.Tensor) or tuple(t.shape) != tuple(state[k].shape) \
                 or not (t.is_floating_point() and bool(torch.isfinite(t).all())):
-            raise WeightsError(f"weights file {path!r}: tensor {k!r} missing, of the wrong shape or not finite")
+            raise WeightsError(Errors.W017.format(what="weights file", path=path, key=k))
         state[k] = t.float()
     g.load_state_dict(state)
     g.eval()
@@ -167,7 +167,7 @@ def _load(path: str, mtime: int, vocab: Vocabulary, spec: GridSpec, verify: bool
         try:
             g.constraints = Constraints.from_tensors(doc, int(meta.get("constraints_seed")))  # type: ignore[attr-defined]
         except (KeyError, TypeError, ValueError, AttributeError):
-            raise WeightsError(f"weights file {path!r}: the training constraints are incomplete or malformed") from None
+            raise WeightsError(Errors.W018.format(path=path)) from None
     else:
         g.constraints = None  # type: ignore[attr-defined]
     return g

@@ -36,7 +36,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from ..errors import WeightsError
+from ..errors import Errors, WeightsError
 from ..files import atomic_path, sha256_file
 from ..resources import MODELS_ENV, classifier_weights, fresh_dir
 from ..vocabulary import vocabulary
@@ -431,22 +431,21 @@ def load_classifier(path: str | os.PathLike = DEFAULT_PATH) -> PerceptionModel:
     card_path = path.with_suffix(".json")
     if not path.exists() or not card_path.exists():
         missing = path if not path.exists() else card_path
-        raise WeightsError(f"classifier weights: {str(missing)!r} is missing (retrain with `reground train "
-                           f"--model classifier --out {path.name}`, or set {MODELS_ENV} to a folder holding "
-                           f"{path.name} and {card_path.name})")
+        raise WeightsError(Errors.W027.format(path=str(missing), name=path.name, env=MODELS_ENV, card=card_path.name))
     try:
         with open(card_path, "rb") as f:
             card = json.loads(f.read().decode("utf-8"))
     except OSError as exc:
-        raise WeightsError(f"classifier card {str(card_path)!r}: {exc.strerror or exc}") from None
+        raise WeightsError(Errors.W002.format(what="classifier card", path=str(card_path), reason=exc.strerror or exc,
+                                                hint="")) from None
     except (UnicodeDecodeError, ValueError, RecursionError) as exc:  # JSONDecodeError is a ValueError
-        raise WeightsError(f"classifier card {str(card_path)!r} is not valid JSON: {str(exc)[:80]}") from None
+        raise WeightsError(Errors.W028.format(path=str(card_path), detail=str(exc)[:80])) from None
     expected = card.get("sha256") if isinstance(card, dict) else None
     if not isinstance(expected, str):
-        raise WeightsError(f"classifier card {str(card_path)!r}: no 'sha256' string")
+        raise WeightsError(Errors.W029.format(path=str(card_path)))
     actual = sha256_file(path)
     if actual != expected:
-        raise WeightsError(f"classifier weights {str(path)!r}: sha256 {actual[:12]}… does not match the recorded {str(expected)[:12]}…")
+        raise WeightsError(Errors.W030.format(path=str(path), actual=actual[:12], expected=str(expected)[:12]))
     try:
         with safe_open(str(path), framework="pt") as f:
             meta = f.metadata() or {}
@@ -459,24 +458,23 @@ def load_classifier(path: str | os.PathLike = DEFAULT_PATH) -> PerceptionModel:
         colour = (tensors["colour.weight"].double().numpy(), tensors["colour.bias"].double().numpy(),
                   tensors["nominal_extent"].double().numpy())
     except SafetensorError as exc:
-        raise WeightsError(f"classifier weights {str(path)!r} are not a readable safetensors file: {str(exc)[:80]}") from None
+        raise WeightsError(Errors.W031.format(path=str(path), detail=str(exc)[:80])) from None
     except (KeyError, TypeError, ValueError, RecursionError) as exc:
-        raise WeightsError(f"classifier weights {str(path)!r}: metadata or tensor missing or malformed "
-                           f"({type(exc).__name__}: {str(exc)[:60]})") from None
+        raise WeightsError(Errors.W032.format(path=str(path), kind=type(exc).__name__, detail=str(exc)[:60])) from None
     if not all(isinstance(c, str) for c in categories):
-        raise WeightsError(f"classifier weights {str(path)!r}: categories are not names")
+        raise WeightsError(Errors.W033.format(path=str(path)))
     unknown = [c for c in categories if c not in vocabulary().categories]
     if unknown:
-        raise WeightsError(f"classifier weights name category {unknown[0]!r}, not in the vocabulary")
+        raise WeightsError(Errors.W034.format(category=unknown[0]))
     if colour_words != COLOUR_WORDS or hist_bins != HIST_BINS:
-        raise WeightsError("classifier weights were trained for other colour words or histogram bins")
+        raise WeightsError(Errors.W035.format())
     if crop_px != CROP:
-        raise WeightsError(f"classifier weights {str(path)!r} were trained on {crop_px}-pixel crops, not {CROP}")
+        raise WeightsError(Errors.W036.format(path=str(path), crop=crop_px, expected=CROP))
     net = ClassifierNet(len(categories), width=width)
     try:
         net.load_state_dict({k[4:]: v for k, v in tensors.items() if k.startswith("net.")})
     except RuntimeError as exc:
-        raise WeightsError(f"classifier weights {str(path)!r} do not fit the network: {str(exc).splitlines()[0]}") from None
+        raise WeightsError(Errors.W037.format(path=str(path), detail=str(exc).splitlines()[0])) from None
     net.eval()
     return PerceptionModel(net, categories, temperature, *colour, actual)
 

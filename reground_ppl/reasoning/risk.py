@@ -79,7 +79,7 @@ from functools import lru_cache
 from pathlib import Path
 from typing import Any, Iterable
 
-from ..errors import InferenceError, WeightsError
+from ..errors import Errors, InferenceError, WeightsError
 from ..files import read_verified
 
 __all__ = ["EPS_MAX", "FIXED_SHARE", "CONTESTED", "CLASSES", "scene_class", "RiskRule", "RiskCalibration",
@@ -215,13 +215,11 @@ class RiskCalibration:
         :raises InferenceError: ``eps`` outside the calibrated range."""
         lo, hi = self.eps_range
         if isinstance(eps, bool) or not isinstance(eps, (int, float)) or not math.isfinite(eps) or not lo <= eps <= hi:
-            raise InferenceError(f"risk: {eps!r} is outside the calibrated range [{lo:.4g}, {hi:g}] "
-                                 f"({min(self.n.values())} calibration scenes in the smallest class; "
-                                 "reground calibrate rebuilds it)")
+            raise InferenceError(Errors.I001.format(eps=eps, lo=lo, hi=hi, n=min(self.n.values())))
         n, wrong = self.n[cls], self.wrong_shares[cls]
         k = allowed_wrong(n, eps, self.delta)
         if k < 0:  # pragma: no cover - the range's lower end is the smaller class's
-            raise InferenceError(f"risk: {eps!r} allows no wrong action on the {n} scenes of class {cls}")
+            raise InferenceError(Errors.I002.format(eps=eps, n=n, cls=cls))
         return -math.inf if k >= len(wrong) else float(wrong[k])
 
     def rule(self, eps: float) -> RiskRule:
@@ -277,10 +275,10 @@ def load_calibration(path: str | None = None) -> RiskCalibration:
         n = {c: int(classes[c]["n"]) for c in CLASSES}
         wrong = {c: tuple(sorted((float(w) for w in classes[c]["wrong_shares"]), reverse=True)) for c in CLASSES}
     except (ValueError, KeyError, TypeError, UnicodeDecodeError, AttributeError) as exc:
-        raise WeightsError(f"risk calibration {str(p)!r}: malformed ({type(exc).__name__})") from None
+        raise WeightsError(Errors.W025.format(path=str(p), kind=type(exc).__name__)) from None
     for c in CLASSES:
         if n[c] < 1 or len(wrong[c]) > n[c]:
-            raise WeightsError(f"risk calibration {str(p)!r}: class {c}: {len(wrong[c])} wrong of {n[c]} scenes")
+            raise WeightsError(Errors.W026.format(path=str(p), cls=c, wrong=len(wrong[c]), n=n[c]))
     return RiskCalibration(n, wrong, doc)
 
 
