@@ -15,7 +15,8 @@ from pathlib import Path
 
 from hypothesis import strategies as st
 
-from reground_ppl.language.lexicon import DETERMINERS, REL_PRONOUNS, SEPARATORS, TRAILERS, WRAPPERS
+from reground_ppl.language.lexicon import (BETWEEN_WORDS, DETERMINERS, NOT_WORDS, REL_PRONOUNS, SEPARATORS,
+                                           SOURCE_WORDS, TO_WORDS, TRAILERS, WRAPPERS)
 from reground_ppl.vocabulary import vocabulary
 
 CORPUS = json.loads((Path(__file__).parent / "data" / "fuzz_corpus.json").read_text(encoding="utf-8"))
@@ -26,13 +27,18 @@ ADJECTIVES = sorted(V.adjective_phrases())
 PREPOSITIONS = sorted(V.preposition_phrases())
 VERBS = sorted({p for _, phrases in V.verbs for p in phrases})
 FUNCTION = sorted({*WRAPPERS, *TRAILERS, *SEPARATORS, *DETERMINERS, *REL_PRONOUNS, "it", "that is", "one"})
+# the forms past the paper's grammar: superlatives, ordinals, makers and materials, between, not,
+# sources, parts ("of", "'s"), counts, places of the table
+FORM_WORDS = sorted({*V.superlative_phrases(), *V.ordinal_phrases(), *V.descriptor_phrases(), *BETWEEN_WORDS,
+                     *NOT_WORDS, *SOURCE_WORDS, *TO_WORDS, "of", "'s", "both", "side", "table", "table center",
+                     "drawer", "compartment", "layer", "from the left", "of the cabinet", "of the table"})
 JUNK = ["", " ", "\t", "\n", "'", "\"", "-", "--", "...", "!?", "(", ")", "0", "42", "1e309", "é", "ß", "İ",
         "ﬁ", "\u200b", "\u202e", "\u2028", "\x00", "\x1b[31m", "\ud83d", "\udcff", "😀", "🏳️‍🌈", "中文", "мяч",
         "a" * 80, "the" * 30, "%s", "{}", "\\", "/", "&&", ";rm -rf", "NaN"]
 
 any_char = st.characters(categories=["L", "M", "N", "P", "S", "Z", "C"])  # "C" includes Cs: lone surrogates
 word = st.one_of(st.sampled_from(NOUNS), st.sampled_from(ADJECTIVES), st.sampled_from(PREPOSITIONS),
-                 st.sampled_from(VERBS), st.sampled_from(FUNCTION), st.sampled_from(JUNK),
+                 st.sampled_from(VERBS), st.sampled_from(FUNCTION), st.sampled_from(FORM_WORDS), st.sampled_from(JUNK),
                  st.text(any_char, max_size=8))
 
 
@@ -61,10 +67,36 @@ def template(draw) -> str:
         draw(st.sampled_from(["", ".", "!", "?", " please", " then", ","]))
 
 
+@st.composite
+def form_template(draw) -> str:
+    """An instruction with the new forms — between (one reference or two), not, a superlative or
+    ordinal, a part of a whole, a source, a place of the table — then perturbed like :func:`template`."""
+    noun = lambda: draw(st.sampled_from(NOUNS))  # noqa: E731
+    head = f"the {draw(st.sampled_from(['', *V.superlative_phrases(), *V.ordinal_phrases()]))} {noun()}"
+    mods = [
+        f"between the {noun()}" + draw(st.sampled_from(["", f" and the {noun()}", " and"])),
+        f"{draw(st.sampled_from(['not ', 'that is not ', '']))}{draw(st.sampled_from(PREPOSITIONS))} the {noun()}",
+        f"{draw(st.sampled_from(['in', 'from', 'on', 'inside', 'next to']))} the "
+        f"{draw(st.sampled_from(['top', 'bottom', 'middle', 'back', 'front', 'left', 'right', 'second', '']))} "
+        f"{draw(st.sampled_from(['drawer', 'compartment', 'layer', 'shelf', 'door']))} of the {noun()}",
+        f"from the {draw(st.sampled_from(['left', 'right', 'front', 'back']))}",
+        f"{draw(st.sampled_from(['on', 'at', 'from']))} the {draw(st.sampled_from(['left side of the', 'front of the', 'middle of the', '']))} table",
+        f"closest to the {noun()}",
+    ]
+    words = (f"{draw(st.sampled_from(VERBS))} {head} " + " ".join(draw(st.lists(st.sampled_from(mods), max_size=2)))
+             + draw(st.sampled_from(["", f" and put it on the {noun()}", " and put it in the back compartment of the caddy"]))).split()
+    for _ in range(draw(st.integers(0, 2))):
+        if words:
+            i = draw(st.integers(0, len(words) - 1))
+            words[i] = draw(word) if draw(st.booleans()) else ""
+    return " ".join(w for w in words if w)
+
+
 instructions = st.one_of(
     st.text(any_char, max_size=60),
     st.lists(word, max_size=14).map(" ".join),
     template(),
+    form_template(),
     st.sampled_from(CORPUS["instructions"]),
     st.text(any_char, min_size=495, max_size=505),  # around the length limit
 )

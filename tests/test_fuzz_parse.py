@@ -13,7 +13,7 @@ from collections import Counter
 import pytest
 from hypothesis import HealthCheck, given, settings
 
-from _fuzz import CORPUS, instructions
+from _fuzz import CORPUS, form_template, instructions
 from reground_ppl.cli import main
 from reground_ppl.errors import ParseError, RegroundError
 from reground_ppl.language.parse import parse_instruction
@@ -92,3 +92,41 @@ def test_fuzz_instructions_through_the_cli(capsys, monkeypatch, tmp_path):
 
     check()
     assert sum(codes.values()) >= 30
+
+
+def test_fuzz_forms_through_ground(capsys, monkeypatch, tmp_path):
+    """Instructions with the new forms (:func:`_fuzz.form_template`) through `reground ground` on a
+    scene with a cabinet, a caddy and two mugs: exit 0 and one JSON document (grounded or not), or
+    one `error:` line and exit 2 — never a traceback (the executor's forms included)."""
+    from reground_ppl.errors import WeightsError
+    from reground_ppl.grounding.weights import load_grounder
+
+    try:
+        load_grounder()
+    except WeightsError as exc:
+        pytest.skip(f"no shipped grounder weights: {exc}")
+    monkeypatch.setenv("REGROUND_CACHE_DIR", str(tmp_path))
+    scene = tmp_path / "scene.json"
+    scene.write_text(json.dumps({"anchors": [
+        {"id": "cabinet-1", "position": [0.45, 0.0, 0.11], "labels": {"cabinet": 1.0}},
+        {"id": "caddy-1", "position": [0.2, -0.25, 0.04], "labels": {"caddy": 1.0}},
+        {"id": "mug-1", "position": [0.3, 0.2, 0.04], "labels": {"mug": 0.7, "cup": 0.3}},
+        {"id": "mug-2", "position": [0.6, -0.2, 0.04], "labels": {"mug": 1.0}, "color": "red"}]}))
+    codes: Counter = Counter()
+
+    @settings(max_examples=40, deadline=None, derandomize=True, database=None,
+              suppress_health_check=[HealthCheck.too_slow, HealthCheck.filter_too_much])
+    @given(form_template())
+    def check(text):
+        capsys.readouterr()
+        code = main(["ground", str(scene), "--json", "--", text])
+        out, err = capsys.readouterr()
+        assert code in (0, 2), (code, text, err)
+        if code == 0:
+            assert isinstance(json.loads(out)["grounded"], bool) and err == ""
+        else:
+            assert out == "" and err.startswith("error: ") and err.count("\n") == 1, (text, err)
+        codes[code] += 1
+
+    check()
+    assert sum(codes.values()) >= 40 and codes[0] >= 1, codes

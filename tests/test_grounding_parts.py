@@ -238,3 +238,18 @@ def test_forms_training_includes_the_part_module(grounder):
     assert record["steps"] == 2 and "part" in record["curve"][-1]["accuracy"]
     assert forms.has_parts and float(part_loss(forms, part_targets(forms.shape[2]))) < 0.1
     assert record["pretrain_parts"]["steps"] == 150
+
+
+def test_relabelling_through_a_part(grounder):
+    """"put it in the back compartment of the caddy" with a box-or-caddy anchor: the part's whole is
+    a referent, so the anchor is relabelled caddy and the book goes behind its centre."""
+    from reground_ppl.reasoning.relabel import relabel
+
+    scene = Scene((Anchor("box-1", (0.225, -0.225, 0.04), {"box": 0.6, "caddy": 0.4}),
+                   Anchor("book-1", (0.5, 0.2, 0.03), {"book": 1.0}), Anchor("box-2", (0.6, 0.0, 0.04), {"box": 1.0})))
+    result = relabel(scene, parse_instruction("pick up the book and put it in the back compartment of the caddy"),
+                     grounder=grounder)
+    doc = result.to_json()
+    assert doc["map_configuration"]["box-1"] == "caddy"
+    step = doc["grounding"]["steps"][1]
+    assert step["reference"] == "box-1" and step["part"]["selector"] == "backmost" and step["position"][0] > 0.25

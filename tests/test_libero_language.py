@@ -135,3 +135,24 @@ def test_libero_forms_parse_as_meant():
     assert isinstance(p.steps[0], Operate) and (p.steps[0].relation, p.steps[0].reference.noun) == ("in front of", "stove")
     p = parse_instruction("place white mug on plate and chocolate pudding to right")
     assert isinstance(p.steps[1], Place) and (p.steps[1].relation, p.steps[1].reference.noun) == ("right of", "plate")
+
+
+@needs_libero
+def test_every_instruction_executes_but_the_other_verbs_and_counts():
+    """What the grounder cannot run is only what has no module: the verbs past pick and place
+    (open, close, turn on / off, push) and a count ("both moka pots"); the parts of a whole ("in the
+    top drawer of the cabinet", "in the back compartment of the caddy"), between, negation, the
+    selectors and the places of the table execute (docs/benchmarks/language.md has the counts)."""
+    from reground_ppl.language.program import unsupported
+
+    faults, executes, total = [], 0, 0
+    for suite in SUITES + PARAPHRASES:
+        for name, language, _ in _tasks(suite):
+            total += 1
+            why = unsupported(parse_instruction(language))
+            if why is None:
+                executes += 1
+            elif not why.startswith(("the action ", "a count ")):
+                faults.append(f"{name}: {language!r}: {why}")
+    assert not faults, "\n".join(faults)
+    assert total == 170 and executes >= 136  # 103 / 130 and 33 / 40 when measured

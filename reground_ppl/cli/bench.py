@@ -15,9 +15,10 @@ import importlib.util
 __all__ = ["HELP", "BENCHMARKS", "add_arguments", "run"]
 
 HELP = ("benchmarks of the acting system: 'bench action' (the arm), 'bench loop' (the closed loop), "
-        "'bench libero' (LIBERO), 'bench dialogue' (answers), 'bench soak' (long sessions)")
+        "'bench libero' (LIBERO), 'bench dialogue' (answers), 'bench soak' (long sessions), "
+        "'bench forms' (the new forms on independent scenes)")
 
-BENCHMARKS = ("action", "loop", "libero", "dialogue", "soak")
+BENCHMARKS = ("action", "loop", "libero", "dialogue", "soak", "forms")
 
 
 def _available() -> list[str]:

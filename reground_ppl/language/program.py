@@ -141,7 +141,12 @@ class Ref:
         return out
 
     def layout(self) -> str:
-        """The expression's module layout, e.g. ``And(Detect[mug], Detect[black])``."""
+        """The expression's module layout, e.g. ``And(Detect[mug], Detect[black])``; a part of a
+        whole is ``Part[drawer, topmost](Locate?(Detect[cabinet]))`` (a region of the whole)."""
+        if self.part_of is not None and not (self.adjectives or self.relations or self.count is not None):
+            side = "" if self.selector is None else f", {self.selector.word}" + (
+                "" if self.selector.rank == 1 else f"#{self.selector.rank}")
+            return f"Part[{self.noun}{side}](Locate?({self.part_of.layout()}))"
         parts = [f"Detect[{self.noun}]"] + [f"Detect[{a}]" for a in self.adjectives]
         parts += [r.layout() for r in self.relations]
         if self.part_of is not None:

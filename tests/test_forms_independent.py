@@ -1,0 +1,125 @@
+"""The independent test scenes for the new forms (``grounding/forms_independent.py``, ``reground
+bench forms``) and the command line's answers to bad or unanswerable instructions with the forms:
+one ``error:`` line and exit 2 for a fault of the instruction, exit 0 and an answer (no referent,
+or a question) for an instruction that describes nothing in the scene — never a traceback."""
+
+from __future__ import annotations
+
+import inspect
+import json
+
+import pytest
+
+from reground_ppl.anchoring.scene import parse_scene
+from reground_ppl.cli import main
+from reground_ppl.errors import WeightsError
+from reground_ppl.grounding import forms_independent
+from reground_ppl.grounding.forms_independent import FORMS, independent_scenes
+from reground_ppl.language.parse import parse_instruction
+
+
+@pytest.mark.parametrize("form", FORMS)
+def test_every_case_is_a_valid_scene_with_its_answer(form):
+    cases = independent_scenes(form, 12, 3)
+    assert len(cases) == 12 and cases == independent_scenes(form, 12, 3)  # seeded
+    for case in cases:
+        scene = parse_scene(case.scene)
+        assert case.expected in scene.ids
+        program = parse_instruction(case.instruction)
+        assert program.steps[0].action == "pick"
+        assert program.steps[0].object.noun == case.expected.rsplit("-", 1)[0]
+
+
+def test_the_generator_does_not_use_the_training_worlds():
+    src = inspect.getsource(forms_independent)
+    assert "forms_data" not in src.split('"""', 2)[2] and "_Builder" not in src
+
+
+def test_layouts_cover_edges_spacings_and_stacks():
+    rows = independent_scenes("ordinal", 60, 0)
+    xs = [a["position"][0] for c in rows for a in c.scene["anchors"]]
+    ys = [a["position"][1] for c in rows for a in c.scene["anchors"]]
+    assert min(xs) < 0.05 and max(xs) > 0.75 and min(ys) < -0.35 and max(ys) > 0.35  # the table's edges
+    notes = {c.note for c in rows}
+    assert {"row along x 0.05 m", "row along y 0.30 m"} <= notes  # 5 cm and 30 cm spacings
+    stacks = independent_scenes("stack", 10, 0)
+    assert all(any(a["position"][2] > 0.075 for a in c.scene["anchors"]) for c in stacks)  # two high
+
+
+def _grounder():
+    from reground_ppl.grounding.weights import load_grounder
+
+    try:
+        g = load_grounder()
+        g.forms  # noqa: B018
+    except WeightsError as exc:
+        pytest.skip(f"no shipped weights: {exc}")
+    return g
+
+
+def test_bench_forms_reports_each_form(capsys):
+    _grounder()
+    assert main(["bench", "forms", "--scenes", "3", "--forms", "between,middle,part", "--json"]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    assert set(doc["forms"]) | set(doc.get("not_run", {})) == {"between", "middle", "part"}
+    assert all(r["scenes"] == 3 and 0.0 <= r["accuracy"] <= 1.0 for r in doc["forms"].values())
+    assert doc["forms_weights_sha256"] and len(doc["forms_weights_sha256"]) == 64
+
+
+def test_bench_forms_bad_arguments(capsys):
+    assert main(["bench", "forms", "--forms", "between,sideways"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("error: --forms: unknown form 'sideways'")
+
+
+# --- bad and unanswerable instructions through the command line ----------------------------------
+
+
+def _scene(tmp_path, *anchors) -> str:
+    path = tmp_path / "scene.json"
+    path.write_text(json.dumps({"anchors": [{"id": i, "position": p, "labels": {i.rsplit("-", 1)[0]: 1.0}}
+                                            for i, p in anchors]}))
+    return str(path)
+
+
+TWO_MUGS = (("mug-1", [0.30, 0.10, 0.04]), ("mug-2", [0.30, -0.10, 0.04]), ("plate-1", [0.60, 0.0, 0.01]))
+
+
+@pytest.mark.parametrize("command", ["ground", "relabel"])
+@pytest.mark.parametrize("text, fault", [
+    ("pick up the mug between the plate", "'between' needs two objects"),
+    ("pick up the second mug", "say where to count from"),
+    ("pick up the mug between", "'between' has no objects"),
+    ("pick up the top drawer of the plate", "as the object to move"),
+])
+def test_a_fault_of_the_instruction_is_one_error_line(tmp_path, capsys, command, text, fault):
+    _grounder()
+    assert main([command, _scene(tmp_path, *TWO_MUGS), text]) == 2
+    out, err = capsys.readouterr()
+    lines = err.strip().splitlines()
+    assert out == "" and len(lines) == 1 and lines[0].startswith("error: ") and fault in lines[0], err
+    assert "Traceback" not in err
+
+
+@pytest.mark.parametrize("text", ["pick up the third mug from the left", "pick up the middle mug",
+                                  "pick up the mug in the top drawer of the cabinet"])
+def test_an_instruction_that_describes_nothing_is_an_answer(tmp_path, capsys, text):
+    if "drawer" in text and not getattr(_grounder().forms, "has_parts", True):
+        pytest.skip("the shipped forms weights predate the part module")
+    scene = _scene(tmp_path, *TWO_MUGS)
+    assert main(["ground", scene, text, "--json"]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    assert doc["grounded"] is False or doc["log_likelihood"] < -0.7, doc
+    assert main(["relabel", scene, text, "--json"]) == 0
+    rel = json.loads(capsys.readouterr().out)
+    assert rel["clarification"] is not None or rel["grounding"]["grounded"] is False or \
+        rel["grounding"]["log_likelihood"] < -0.7, rel
+
+
+def test_not_on_the_table_when_every_bowl_is(tmp_path, capsys):
+    _grounder()
+    scene = _scene(tmp_path, ("bowl-1", [0.30, 0.10, 0.03]), ("bowl-2", [0.30, -0.15, 0.03]),
+                   ("plate-1", [0.60, 0.0, 0.01]))
+    assert main(["relabel", scene, "pick up the bowl not on the table", "--json"]) == 0
+    rel = json.loads(capsys.readouterr().out)
+    assert rel["clarification"] is not None or rel["grounding"]["log_likelihood"] < -0.7, rel
