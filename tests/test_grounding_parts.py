@@ -250,6 +250,20 @@ def test_relabelling_through_a_part(grounder):
     result = relabel(scene, parse_instruction("pick up the book and put it in the back compartment of the caddy"),
                      grounder=grounder)
     doc = result.to_json()
-    assert doc["map_configuration"]["box-1"] == "caddy"
+    assert doc["map_configuration"]["box-1"] == "caddy" and doc["clarification"] is None
+    assert max(doc["referents"][1], key=doc["referents"][1].get) == "box-1"  # the part's referent: its whole
     step = doc["grounding"]["steps"][1]
     assert step["reference"] == "box-1" and step["part"]["selector"] == "backmost" and step["position"][0] > 0.25
+
+
+def test_a_region_destination_asks_no_question(grounder):
+    """A place of the table is no anchor: "put it on the left side of the table" with things there
+    is grounded, not answered with "do you mean the box or the book?"."""
+    from reground_ppl.reasoning.relabel import relabel
+
+    scene = Scene((Anchor("box-1", (0.225, 0.3, 0.04), {"box": 0.6, "caddy": 0.4}),
+                   Anchor("book-1", (0.5, 0.2, 0.03), {"book": 1.0}), Anchor("box-2", (0.6, 0.35, 0.04), {"box": 1.0})))
+    doc = relabel(scene, parse_instruction("pick up the book and put it on the left side of the table"),
+                  grounder=grounder).to_json()
+    assert doc["clarification"] is None and doc["outcome"] == "grounded", doc["reason"]
+    assert doc["grounding"]["steps"][1]["reference"] == "table"

@@ -26,7 +26,7 @@ import numpy as np
 from ..anchoring.scene import Scene
 from ..errors import GridError, ProgramError
 from ..frame import GridSpec
-from ..language.program import Program, Ref, program_refs
+from ..language.program import Program, Ref, program_refs, referent_slots
 from .arrays import GrounderArrays
 from .form_words import uses_forms
 from .encoding import anchor_cells, attribute_values
@@ -136,12 +136,9 @@ class ArrayLikelihood:
 
     @property
     def top_slots(self) -> list[int]:
-        """The position of each step's top-level expression in :attr:`expressions`."""
-        slots, at = [], 0
-        for r in self.refs:
-            slots.append(at)
-            at += sum(1 for _ in r.walk())
-        return slots
+        """The position of each step's top-level expression in :attr:`expressions` — of its
+        referent (for a part of a whole, its whole)."""
+        return referent_slots(self.refs)
 
     @property
     def n_anchors(self) -> int:

@@ -44,7 +44,7 @@ import torch.nn.functional as F
 
 from ..anchoring.scene import Scene
 from ..errors import GridError, ProgramError
-from ..language.program import Program, Ref
+from ..language.program import Program, Ref, referent_slots
 from .executor import Grounder, _relation_kind, program_refs
 from .forms import is_part, is_place, part_index, place_index, scored, selector_kind
 from .grid import encode_scene, grids
@@ -135,12 +135,9 @@ class GroundingLikelihood:
 
     @property
     def top_slots(self) -> list[int]:
-        """The walk-order position of each top-level expression of :attr:`refs`."""
-        slots, at = [], 0
-        for r in self.refs:
-            slots.append(at)
-            at += sum(1 for _ in r.walk())
-        return slots
+        """The walk-order position of each top-level expression of :attr:`refs` — of its referent:
+        for a part of a whole ("the back compartment of the caddy") its whole's."""
+        return referent_slots(self.refs)
 
     @property
     def n_anchors(self) -> int:

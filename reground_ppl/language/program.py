@@ -40,7 +40,7 @@ from ..errors import ProgramError
 from ..vocabulary import Vocabulary, vocabulary
 
 __all__ = ["IT", "Ref", "Relation", "Selector", "Pick", "Place", "Operate", "Step", "Program", "program_refs",
-           "unsupported", "OPERATE_ACTIONS", "BETWEEN"]
+           "unsupported", "referent", "referent_slots", "is_region", "OPERATE_ACTIONS", "BETWEEN"]
 
 IT = "it"  # the held / last picked object
 OPERATE_ACTIONS = ("open", "close", "turn_on", "turn_off", "push")
@@ -450,6 +450,36 @@ def unsupported(program: Program, vocab: Vocabulary | None = None) -> str | None
             if why is not None:
                 return why
     return None
+
+
+def referent(ref: Ref) -> Ref:
+    """The expression whose Locate names ``ref``'s anchor: ``ref`` itself, or for a part of a whole
+    ("the top drawer of the cabinet", a region of it) the whole."""
+    while ref.part_of is not None:
+        ref = ref.part_of
+    return ref
+
+
+def referent_slots(refs) -> list[int]:
+    """Per top-level expression of ``refs``, the walk-order position (over all their nodes, one
+    expression after the other) of the node that names its anchor (:func:`referent`)."""
+    slots, at = [], 0
+    for r in refs:
+        nodes = list(r.walk())
+        who = referent(r)
+        slots.append(at + next(k for k, n in enumerate(nodes) if n is who))
+        at += len(nodes)
+    return slots
+
+
+def is_region(ref: Ref, vocab: Vocabulary | None = None) -> bool:
+    """Whether ``ref`` names a place of the table ("the left side of the table"): a region that no
+    anchor is, so no question can ask which anchor it means."""
+    vocab = vocab or vocabulary()
+    try:
+        return vocab.noun(ref.noun).place
+    except Exception:  # noqa: BLE001 - an unknown noun is the validator's business
+        return False
 
 
 def program_refs(program: Program) -> list[Ref]:

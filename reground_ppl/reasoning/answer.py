@@ -24,7 +24,7 @@ from dataclasses import dataclass, field, replace
 from typing import Any, Callable
 
 from ..anchoring.scene import Scene
-from ..language.program import Program
+from ..language.program import Program, is_region, referent
 from ..vocabulary import vocabulary
 from .result import Posterior
 
@@ -305,6 +305,9 @@ def decide(scene: Scene, program: Program, post: Posterior, likelihood: Any = No
     refs = referent_shares(likelihood, post, program, seed, fixed)
     kept = tuple(ids[j] for j in fixed)
     for k, (ref, shares) in enumerate(zip(likelihood.refs, refs)):
+        if is_region(ref):
+            continue  # a place of the table: a region, no anchor to ask about
+        ref = referent(ref)  # a part of a whole: which whole is meant
         top = max(shares.values(), default=0.0)
         unique = k not in answered and fixed and ref.noun in {scene.anchors[j].top_label for j in fixed}
         if top >= threshold and not unique:

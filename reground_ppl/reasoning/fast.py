@@ -34,7 +34,7 @@ import numpy as np
 
 from ..anchoring.scene import Scene
 from ..errors import InferenceError
-from ..language.program import Program
+from ..language.program import Program, referent
 from ..vocabulary import Vocabulary, vocabulary
 from .answer import MATERIAL, REFERENT_ENUM, RelabelResult, finish, program_nouns
 from .limits import DEFAULT_BUDGET, MAX_BUDGET, MAX_SEED, check_int
@@ -166,7 +166,7 @@ def referent_shares(likelihood, post: Posterior, program: Program, seed: int = 0
     in_cell = onehot.sum(axis=0)
     out = []
     for ref, pi in zip(likelihood.refs, (pis[k] for k in likelihood.top_slots)):
-        carries = (configs == likelihood.vocab.noun_names.index(ref.noun)).astype(np.float64)  # (B, N)
+        carries = (configs == likelihood.vocab.noun_names.index(referent(ref).noun)).astype(np.float64)  # (B, N)
         per_cell = (carries @ onehot)[:, cell]
         frac = np.where(per_cell > 0, carries / np.maximum(per_cell, 1.0), 1.0 / in_cell[cell])
         share = (w[:, None] * pi[:, cell] * frac).sum(axis=0)

@@ -45,7 +45,7 @@ import torch
 
 from ..anchoring.scene import Scene
 from ..errors import InferenceError
-from ..language.program import Program
+from ..language.program import Program, referent
 from .answer import (CLARIFY_MIN_SHARE, CLARIFY_THRESHOLD, KEEP_PRIOR, MATERIAL, NO_REFERENT_P,  # noqa: F401
                      REFERENT_ENUM, REFERENT_SAMPLES, REPORT_MIN, AnchorRevision, Decision, GroundFn, RelabelResult,
                      _act, _contradicts, _nothing_held, _revisions, clarification, decide, describe, finish,
@@ -212,7 +212,7 @@ def referent_shares(likelihood, post: Posterior, program: Program, seed: int = 0
     out = []
     # one answer per top-level expression: the list holds nested expressions too (walk order)
     for ref, pi in zip(likelihood.refs, (pis[k] for k in likelihood.top_slots)):
-        carries = (configs == _named_noun_index(likelihood, ref.noun)).double()  # (B, N)
+        carries = (configs == _named_noun_index(likelihood, referent(ref).noun)).double()  # (B, N): a part's whole
         per_cell = torch.zeros(pi.shape, dtype=torch.float64).index_add_(1, cell, carries)
         in_cell = torch.zeros(pi.shape[1], dtype=torch.float64).index_add_(0, cell, torch.ones(len(ids), dtype=torch.float64))
         frac = torch.where(per_cell[:, cell] > 0, carries / per_cell[:, cell].clamp(min=1),
