@@ -267,3 +267,14 @@ def test_a_region_destination_asks_no_question(grounder):
                   grounder=grounder).to_json()
     assert doc["clarification"] is None and doc["outcome"] == "grounded", doc["reason"]
     assert doc["grounding"]["steps"][1]["reference"] == "table"
+
+
+def test_the_loop_says_so_when_the_weights_lack_the_part_module(grounder):
+    from reground_ppl.loop.loop import _cannot_yet
+
+    program = parse_instruction("pick up the book and put it in the back compartment of the caddy")
+    assert _cannot_yet(program, grounder) is None
+    old = copy.copy(grounder).use_forms(Forms(grounder.vocab, grounder.shape))
+    old.forms.has_parts = False
+    assert "predate the part module" in _cannot_yet(program, old)
+    assert _cannot_yet(parse_instruction("pick up the leftmost book"), old) is None

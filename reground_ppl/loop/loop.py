@@ -117,12 +117,23 @@ def anchor_rows(scene: Scene) -> list[dict]:
     return rows
 
 
-def _cannot_yet(program) -> str | None:
-    """The answer to a program the grounder cannot execute yet (an open / turn on step, a
-    superlative, between …), else None."""
+def _cannot_yet(program, grounder=None) -> str | None:
+    """The answer to a program the grounder cannot execute yet (an open / turn on step, a count,
+    a part as the object to move …; a part of a whole with forms weights that predate the part
+    module), else None."""
     from ..language.program import unsupported
 
     why = unsupported(program)
+    if why is None and grounder is not None and any(r.part_of is not None for step in program.steps
+                                                    for ref in step.refs() for r in ref.walk()):
+        from ..errors import RegroundError
+
+        try:
+            has_parts = getattr(getattr(grounder, "forms", None), "has_parts", True)
+        except RegroundError:  # no forms weights at all: grounding says so itself
+            has_parts = True
+        if not has_parts:
+            why = "a part of a whole with these forms weights (they predate the part module)"
     return None if why is None else f"I cannot do that yet: the grounder does not execute {why}."
 
 
@@ -300,7 +311,7 @@ class ClosedLoop:
         # an answer about the last instruction's options); a parse fault above leaves it pending
         self.asking.drop()
         report = StepReport(instruction, program.layout())
-        cannot = _cannot_yet(program)
+        cannot = _cannot_yet(program, self.grounder)
         if cannot is not None:  # parsed, but past what the grounder executes: say so, move nothing
             report.answer = cannot
             report.wall_seconds = time.perf_counter() - start
