@@ -339,3 +339,46 @@ def test_a_missed_grasp_is_retried_from_a_fresh_look(resources):
     (pick,) = r.actions
     assert [a["reason"] for a in pick["attempts"]] == ["missed", None]
     assert pick["executed"] and r.held == "can-1" and z > 0.02 and r.disturbed == []
+
+
+def test_a_park_holding_a_pot_at_the_far_corner_rises_clear_first(resources):
+    """Independent table 91: a rim-held pot lifted at the workspace's far right corner, where every
+    vertical line up passes a singularity and every joint move up turns the wrist more than the
+    vertical line's stand-in allows; the park rises by a joint move that is checked clear (unchecked,
+    the fold from the lift swept the hanging pot through a box 7 cm)."""
+    from reground_ppl.loop.independent import independent_table
+
+    loop = _loop(independent_table(91), 91, resources)
+    with loop:
+        start = {i: loop.world.pose4(i) for i in loop.world.objects}
+        parks = []
+        park = loop.robot.park
+
+        def logged():
+            res = park()
+            parks.append(res.detail)
+            return res
+
+        loop.robot.park = logged
+        r = loop.tell("grab the pot")
+        end = {i: loop.world.pose4(i) for i in loop.world.objects}
+    assert r.actions[0]["executed"] and r.held is not None
+    assert parks and parks[-1]["checked_clear"]
+    moved = [i for i in start if i != "sim-5" and math.dist(start[i][:3], end[i][:3]) > 0.02]
+    assert moved == [] and r.to_json()["disturbed"] == []
+
+
+def test_a_transfer_keeps_clear_of_a_block_that_slid_in_the_fingers(resources):
+    """Independent table 85: the gray block, grasped 2 cm off its true centre, slides ~3 cm down in
+    the fingers on the lift; the transfer is planned first for the object hanging SLIP lower, so the
+    joint move across passes over the mug instead of pushing it 4 cm."""
+    from reground_ppl.loop.independent import independent_table
+
+    loop = _loop(independent_table(85), 85, resources)
+    with loop:
+        start = {i: loop.world.pose4(i) for i in loop.world.objects}
+        r = loop.tell("set the gray block in front of the mug")
+        end = {i: loop.world.pose4(i) for i in loop.world.objects}
+    assert [a["executed"] for a in r.actions] == [True, True] and r.held is None
+    moved = [i for i in start if i != "sim-8" and math.dist(start[i][:3], end[i][:3]) > 0.02]
+    assert moved == [] and r.to_json()["disturbed"] == []

@@ -61,6 +61,10 @@ MAX_JOINT_RISE = 2.0
 # check: at 0.35 table 92's mug (hanging ~35°) no longer sweeps the pot, the arm bench's rim/neck
 # placements stay as they were (at 0.6 trial 220's bowl, carried higher, swung and landed 4.5 cm off)
 HANG_TILT = 0.35
+# how far (m) a held object may have slid down in the fingers since the grasp: a transfer keeps it
+# clear so first (independent table 85: a block grasped 2 cm off its centre slid 2.9 cm on the lift,
+# and the joint move across, clear by 3.5 cm for the object as grasped, pushed a mug 4 cm)
+SLIP = 0.03
 # a footprint this many times as long as wide is planned around as its rectangle, else as a disc
 ELONGATED = 1.15
 # how far (m) the open hand steps back along the closing axis from a placed object one finger still
@@ -330,10 +334,10 @@ class Robot:
                     return path, line, line[-1]
         return None
 
-    def _carried_clear(self, path, obstacles: list[Obstacle], margin: float = 0.01) -> bool:
+    def _carried_clear(self, path, obstacles: list[Obstacle], margin: float = 0.01, slip: float = 0.0) -> bool:
         """Whether the held object (an upright cylinder of its footprint's radius and height, hanging
-        from the grasp point by forward kinematics) keeps ``margin`` from the obstacles and stays
-        above the table along ``path``."""
+        from the grasp point by forward kinematics, ``slip`` lower) keeps ``margin`` from the
+        obstacles and stays above the table along ``path``."""
         if self._grasp is None:
             return True
         ox, oy = self._grasp_xy_offset
@@ -353,7 +357,7 @@ class Robot:
             bottom = t[2] - self._grasp_offset
             if bottom < 0.0:
                 return False
-            bottom -= drop
+            bottom -= drop + slip
             for o in obstacles:
                 height = float(o.h if hasattr(o, "h") else o.height)
                 if bottom < height + margin and distance_to(o, cx, cy) < r + margin:
@@ -722,15 +726,18 @@ class Robot:
                             # straight across in one joint move to the top of the descent where nothing
                             # (arm or carried object) meets an obstacle on the way — higher tops first
                             # lift the dip of a joint move —, else rise first, then across
+                            # a body-held object first where, had it slid SLIP down in the fingers,
+                            # it would still keep clear
                             found = False
-                            for z in sorted({z_near, z_near + 0.05, z_near + 0.10, max(safe, z_near)}):
+                            for slip, z in [(s_, z_) for s_ in ((SLIP, 0.0) if grasp.kind == "body" else (0.0,))
+                                            for z_ in sorted({z_near, z_near + 0.05, z_near + 0.10, max(safe, z_near)})]:
                                 up = []
                                 try:
                                     q_top = self._ik([gx, gy, z], y_t, np.array(self.config.comfort), tilt, self._roll)
                                 except _Unreachable:
                                     continue
                                 for across in self._folds(q, q_top):
-                                    if self.checker.clear_path(across) and self._carried_clear(across, discs):
+                                    if self.checker.clear_path(across) and self._carried_clear(across, discs, slip=slip):
                                         found = True
                                         break
                                 if found:
@@ -861,16 +868,21 @@ class Robot:
         lower = [float(here[2]) + d for d in (0.15, 0.10, 0.05) if float(here[2]) + d < 0.3]
         heights = sorted({max(float(here[2]), 0.3), 0.38})
         jointed = False
-        for z, joint_rise in [(h, False) for h in heights] + [(h, True) for h in heights + lower]:
-            if joint_rise and choice is not None:  # a straight rise was in reach: as before
-                break
+        # holding, where no rise above keeps clear (the wrist at a far corner: every vertical line
+        # there passes a singularity, the joint moves up turn it more than MAX_JOINT_RISE), a joint
+        # move up of any size that keeps clear: the unchecked fold from down there swept a
+        # rim-held pot through a box (independent table 91)
+        wide = [(h, "wide") for h in heights + lower] if self.holding else []
+        for z, joint_rise in [(h, False) for h in heights] + [(h, True) for h in heights + lower] + wide:
+            if joint_rise is True and choice is not None:  # a straight rise was in reach: as before
+                continue
             try:
                 if not joint_rise:
                     rise = self._line(here, [here[0], here[1], z], yaw, q, tilt=self._tilt, roll=self._roll) \
                         if z > here[2] + 1e-3 else []
                 else:
                     q_up = self._ik([here[0], here[1], z], yaw, q, self._tilt, self._roll)
-                    if float(np.max(np.abs(q_up - q))) > MAX_JOINT_RISE:
+                    if joint_rise is True and float(np.max(np.abs(q_up - q))) > MAX_JOINT_RISE:
                         continue
                     rise = self._joint_path(q, q_up)
                     if not (self.checker.clear_path(rise) and self._carried_clear(rise, self._seen)):
