@@ -14,7 +14,7 @@ from reground_ppl.anchoring.scene import parse_scene
 from reground_ppl.cli import main
 from reground_ppl.errors import WeightsError
 from reground_ppl.grounding import forms_independent
-from reground_ppl.grounding.forms_independent import FORMS, independent_scenes
+from reground_ppl.grounding.forms_independent import FORMS, NONE, independent_scenes
 from reground_ppl.language.parse import parse_instruction
 
 
@@ -24,9 +24,12 @@ def test_every_case_is_a_valid_scene_with_its_answer(form):
     assert len(cases) == 12 and cases == independent_scenes(form, 12, 3)  # seeded
     for case in cases:
         scene = parse_scene(case.scene)
-        assert case.expected in scene.ids
         program = parse_instruction(case.instruction)
         assert program.steps[0].action == "pick"
+        if form == "none":
+            assert case.expected == NONE
+            continue
+        assert case.expected in scene.ids
         assert program.steps[0].object.noun == case.expected.rsplit("-", 1)[0]
 
 

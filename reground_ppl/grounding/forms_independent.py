@@ -28,6 +28,10 @@ form            the layout
                 box, the one on the table
 ``part``        a cabinet (its centre 11 cm up) with one object in a drawer and one in another
                 or beside it; a caddy with objects in two compartments
+``none``        an instruction that describes nothing: the third of two, the middle of two, "not
+                on the table" when every one is, between two things 5 cm apart, an empty drawer —
+                right when the grounding has no referent or ``p(g) < 1/2`` (relabelling asks or
+                refuses rather than acts)
 ==============  ===========================================================================
 
 Every scene also has 0–3 other things on it (:data:`CLUTTER`: categories no instruction names).
@@ -49,9 +53,10 @@ from ..frame import GridSpec
 from ..vocabulary import Vocabulary, vocabulary
 from .semantics import between, holds, part_region, select, table_place
 
-__all__ = ["FORMS", "Case", "independent_scenes", "run_independent"]
+__all__ = ["FORMS", "NONE", "CLUTTER", "Case", "independent_scenes", "run_independent"]
 
-FORMS = ("between", "not", "ordinal", "middle", "distance", "size", "place", "stack", "part")
+FORMS = ("between", "not", "ordinal", "middle", "distance", "size", "place", "stack", "part", "none")
+NONE = "none"  # the expected answer of a "none" case: no referent
 # things a person puts on a table (all in the vocabulary); references are drawn from the same list
 THINGS = ("mug", "bowl", "cup", "apple", "can", "ball", "plate", "bottle", "book", "box", "banana", "ramekin")
 Z_TABLE = 0.03  # an object's centre height on the table (layer 0 of 7.5 cm)
@@ -61,7 +66,8 @@ SPEC = GridSpec()
 
 @dataclass(frozen=True)
 class Case:
-    """One scene document (CONTRACT.md), an instruction and the id of the anchor it means."""
+    """One scene document (CONTRACT.md), an instruction and the id of the anchor it means
+    (:data:`NONE` when it describes nothing)."""
 
     form: str
     scene: dict
@@ -303,6 +309,8 @@ def _case(form: str, rng: random.Random, vocab: Vocabulary) -> Case:
         text = rng.choice((f"pick up the {T} in the {side} {noun} of the {whole}",
                            f"take the {T} from the {side} {noun} of the {whole}"))
         picked = {c for c in L.cells_of(T).values() if part_region(word, tuple(p - q for p, q in zip(c, wc)))}
+    elif form == "none":
+        return _no_referent(L, T, R, spacing, vocab)
     else:
         raise ValueError(f"unknown form {form!r}; one of {', '.join(FORMS)}")
     if _unique(picked, L.cells_of(T)) != target:
@@ -324,6 +332,43 @@ def _with_clutter(case: Case, rng: random.Random) -> Case:
         except _Again:
             break
     return Case(case.form, L.doc(), case.instruction, case.expected, case.note)
+
+
+def _no_referent(L: _Layout, T: str, R: str, spacing: float, vocab: Vocabulary) -> Case:
+    """An instruction that describes nothing here (the expected answer is none): the third of
+    two, the middle of two, "not on the table" when every one is, between two things 5 cm apart,
+    in an empty drawer."""
+    rng = L.rng
+    kind = rng.choice(("third of two", "middle of two", "not on the table", "between touching", "empty drawer"))
+    if kind in ("third of two", "middle of two", "not on the table"):
+        for _ in range(2):
+            L.add(T, *L.spot())
+        cells = list(L.cells_of(T).values())
+        if kind == "third of two":
+            word = rng.choice(("leftmost", "rightmost", "frontmost", "backmost"))
+            text = f"pick up the third {T} from the {_SIDE[word]}"
+            picked = select(word, 3, cells, vocab)
+        elif kind == "middle of two":
+            text, picked = f"pick up the middle {T}", select("middle", 1, cells, vocab)
+        else:
+            text, picked = f"pick up the {T} that is not on the table", {c for c in cells if c[2] > 0}
+    elif kind == "between touching":
+        A = rng.choice([t for t in THINGS if t not in (T, R)])
+        ax, ay = L.spot(lambda x, y: x < 0.7, 0.1)
+        a, b = L.add(R, ax, ay), L.add(A, *L.cell_centre(ax + 0.05, ay))
+        L.add(T, *L.spot(gap=0.1))
+        text = f"pick up the {T} between the {R} and the {A}"
+        picked = {c for c in L.cells_of(T).values() if between(c, L.cell(a), L.cell(b))}
+    else:
+        wx, wy = L.spot(lambda x, y: 0.1 < x < 0.7 and -0.3 < y < 0.3, 0.12)
+        w = L.add("cabinet", wx, wy, 0.11)
+        L.add(T, wx, wy, 0.03)  # in the bottom drawer; the top one holds nothing
+        text = f"pick up the {T} in the top drawer of the cabinet"
+        picked = {c for c in L.cells_of(T).values()
+                  if part_region("topmost", tuple(p - q for p, q in zip(c, L.cell(w))))}
+    if len(picked) == 1:
+        raise _Again
+    return Case("none", L.doc(), text, NONE, kind)
 
 
 def independent_scenes(form: str, n: int, seed: int, vocab: Vocabulary | None = None) -> list[Case]:
@@ -358,18 +403,23 @@ def run_independent(grounder, forms=FORMS, n: int = 50, seed: int = 0,
     from .ground import ground
 
     out: dict = {"forms": {}, "seed": seed, "scenes_per_form": n}
-    if "part" in forms and not getattr(grounder.forms, "has_parts", True):
+    has_parts = getattr(grounder.forms, "has_parts", True)
+    if "part" in forms and not has_parts:
         out["not_run"] = {"part": "the forms weights predate the part module"}
         forms = tuple(f for f in forms if f != "part")
     t0 = time.perf_counter()
     for k, form in enumerate(forms):
         cases = independent_scenes(form, n, seed, grounder.vocab)
+        if not has_parts:  # "none" cases in an empty drawer need the part module
+            cases = [c for c in cases if c.note != "empty drawer"]
         ok, failures = 0, []
         for case in cases:
             scene: Scene = parse_scene(case.scene, grounder.vocab)
             try:
                 doc = ground(grounder, scene, parse_instruction(case.instruction))
                 got = doc["steps"][0].get("target")
+                if case.expected == NONE and (not doc["grounded"] or doc["log_likelihood"] < math.log(0.5)):
+                    got = NONE
             except RegroundError as exc:
                 got = f"error: {exc}"
             if got == case.expected:
