@@ -127,7 +127,11 @@ def test_relation_semantics_follow_kind_and_direction():
     assert holds(front, (-3, 0, 0)) and not holds(front, (3, 0, 0))
     assert holds(near, (2, -3, 0)) and not holds(near, (0, 0, 0)) and not holds(near, (5, 0, 0))
     assert holds(far, (0, 9, 0)) and not holds(far, (3, 3, 0))
-    assert holds(on, (0, 0, 1)) and holds(on, (0, 0, 0)) and not holds(on, (1, 0, 1))
+    assert holds(on, (0, 0, 1)) and holds(on, (0, 0, 0)) and not holds(on, (2, 0, 1))
+    # resting off the reference's centre: a neighbouring column one layer up, never level beside it
+    assert holds(on, (1, 0, 1)) and holds(on, (-1, 1, 1)) and not holds(on, (1, 0, 0)) and not holds(on, (1, 1, 2))
+    nxt = V.preposition("next to")  # LIBERO's "next to": centres 12–13 cm apart, 2–3 cells
+    assert holds(nxt, (3, 0, 0)) and holds(nxt, (2, -3, 1)) and not holds(nxt, (4, 0, 0)) and not holds(nxt, (0, 0, 0))
     assert holds(under, (0, 0, -2)) and not holds(under, (0, 0, 1))
     assert holds(inside, (0, 0, -1)) and not holds(inside, (0, 0, 1))
     # synonyms mean the same; the kernel-shaped map agrees with holds()

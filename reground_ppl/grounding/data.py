@@ -63,6 +63,7 @@ SIZES = ("big", "small")  # an anchor's size; the grid also sets the group ("lar
 COLUMNAR = ("support", "vertical", "containment")
 SOFT_COLOUR_RATE = 0.15  # share of objects whose colour is a distribution
 TALL_RATE = 0.05  # share of free-standing objects whose centre lies in the second layer
+OFF_CENTRE_RATE = 0.4  # share of "on" pairs one layer up whose target rests in a neighbouring column
 SPREAD = ("direction", "distance")  # relation kinds whose region reaches across the table
 
 
@@ -480,6 +481,13 @@ def _build(kind: int, rng: random.Random, pal: _Palette, spec: GridSpec, vocab: 
             rz = rng.choice((0, 0, 1))
             dz = rng.choice((1, 1, 0))
             r_cell, t_cell = (*col, rz), (*col, rz + dz)
+            if dz == 1 and rng.random() < OFF_CENTRE_RATE:  # resting off the reference's centre
+                tcols = b.pal.allowed(T)[4]
+                beside = [(col[0] + dx, col[1] + dy) for dx in (-1, 0, 1) for dy in (-1, 0, 1)
+                          if (dx or dy) and (col[0] + dx, col[1] + dy) in tcols
+                          and (col[0] + dx, col[1] + dy) not in b.columns]
+                if beside:
+                    t_cell = (*rng.choice(beside), rz + 1)
         elif kindp == "vertical" and uz > 0:
             rz = rng.choice((0, 0, 1))
             tz = rng.randint(rz + 1, b.L - 1)

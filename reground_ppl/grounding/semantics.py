@@ -10,11 +10,13 @@ kind            holds when
 direction       one axis ``u`` (left, right, front, behind): ``s = d·u ≥ 1`` and the other
                 horizontal offset ``|d⊥| ≤ s`` (a 90° wedge); two axes (front left, …):
                 ``dx·ux ≥ 1`` and ``dy·uy ≥ 1`` (a quadrant). Any ``dz``.
-adjacent        ``1 ≤ max(|dx|, |dy|) ≤ 2`` and ``|dz| ≤ 1`` (next to, beside, by, against)
+adjacent        ``1 ≤ max(|dx|, |dy|) ≤ 3`` and ``|dz| ≤ 1`` (next to, beside, by, against: centres
+                up to ~15–20 cm apart on 5 cm cells — two objects a hand's width apart)
 proximity       ``1 ≤ max(|dx|, |dy|) ≤ 4`` and ``|dz| ≤ 1`` (near, close to, around)
 distance        ``max(|dx|, |dy|) ≥ 6`` (far from, away from)
-support         ``dx = dy = 0`` and ``dz ∈ {0, 1}`` (on, on top of: resting on it; the same cell
-                when the reference is flat)
+support         ``dx = dy = 0`` and ``dz ∈ {0, 1}``, or ``max(|dx|, |dy|) = 1`` and ``dz = 1`` (on, on
+                top of: resting on it — the same cell when the reference is flat, the cell above
+                or a neighbour of it when the object rests off the reference's centre)
 vertical        ``dx = dy = 0`` and ``dz·uz ≥ 1`` (above/over ``uz = +1``; under/below ``uz = −1``)
 containment     ``dx = dy = 0`` and ``dz ∈ {−1, 0}`` (in, inside: within the container's cell or
                 the one below its centre)
@@ -73,7 +75,7 @@ if TYPE_CHECKING:
 __all__ = ["holds", "region", "between", "select", "table_place", "part_of", "part_region", "PART_WORDS", "ADJACENT",
            "NEAR", "FAR"]
 
-ADJACENT = 2  # cells (5 cm each on the default grid)
+ADJACENT = 3  # cells (5 cm each on the default grid)
 NEAR = 4
 FAR = 6
 # The selectors a part takes ("the top drawer", "the back compartment"); None: the part without one.
@@ -101,7 +103,7 @@ def holds(prep: Preposition, d: tuple[int, int, int]) -> bool:
     if kind == "distance":
         return cheb >= FAR
     if kind == "support":
-        return cheb == 0 and dz in (0, 1)
+        return (cheb == 0 and dz in (0, 1)) or (cheb == 1 and dz == 1)
     if kind == "vertical":
         return cheb == 0 and dz * uz >= 1
     if kind == "containment":
