@@ -314,8 +314,13 @@ class Sample:
 
     @property
     def grounded(self) -> bool:
-        """Every expression resolves to exactly one cell."""
-        return all(len(s) == 1 for tree in self.targets for s in tree)
+        """Every expression resolves to exactly one cell — every referent: a place of the table
+        ("on the left side of the table") is a region, not a referent, and its many cells count
+        for nothing (:func:`~.form_words.scored`, as in the likelihood)."""
+        from .form_words import scored
+
+        flags = [scored(ref) for step in self.program.steps for ref in step.refs()]
+        return all(len(s) == 1 for tree, fl in zip(self.targets, flags) for s, ok in zip(tree, fl) if ok)
 
 
 class _Retry(Exception):

@@ -115,14 +115,10 @@ def forms_calibration_report(grounder: Grounder, samples: int = 4000, seed: int 
     data = [s for k, name in enumerate(FORM_SCENARIOS) if name in run
             for s in generate_form_batch(name, per, seed * 1000 + k, None, 0.5)]
     z, y = calibration_features(grounder, data, builder)
-    p = calibrated_log_prob(z, _forms_calibration(grounder)).exp()
+    cal = torch.stack([grounder.calibration_for(s.program) for s in data]).to(z.dtype)  # (N, 2): each its family's
+    p = calibrated_log_prob(z, cal.T).exp()
     return {"samples": len(data), "seed": seed, "split": "unconstrained", "ece": round(expected_calibration_error(p, y), 6),
             "auroc": round(auroc(p, y), 6), "grounded_rate": round(float(y.mean()), 6)}
-
-
-def _forms_calibration(grounder: Grounder) -> torch.Tensor:
-    """The Platt scaling a program with forms is read with (the forms' own)."""
-    return grounder.forms.calibration
 
 
 def _is_reference(sample: Sample) -> list[bool]:

@@ -266,11 +266,12 @@ class Grounder(nn.Module):
         return f
 
     def calibration_for(self, program: Program) -> torch.Tensor:
-        """The Platt scaling ``(a, b)`` the likelihood reads ``program`` with: the forms' own
-        (fitted on the form scenarios) when it uses a form past the paper's grammar, else the
-        grounder's."""
-        if any(uses_forms(r) for step in program.steps for r in step.refs()):
-            return self.forms.calibration
+        """The Platt scaling ``(a, b)`` the likelihood reads ``program`` with: the forms' own for the
+        program's family of forms (fitted on the form scenarios, :meth:`~.forms.Forms.calibration_of`)
+        when it uses a form past the paper's grammar, else the grounder's."""
+        refs = [r for step in program.steps for r in step.refs()]
+        if any(uses_forms(r) for r in refs):
+            return self.forms.calibration_of(refs)
         return self.calibration
 
     def use_forms(self, forms: Forms | None) -> "Grounder":

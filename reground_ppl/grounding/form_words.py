@@ -6,14 +6,15 @@ from __future__ import annotations
 from ..language.program import Ref
 from ..vocabulary import Vocabulary, vocabulary
 
-__all__ = ["PLACE_WORDS", "WHOLE_TABLE", "TOP_K", "PART_WORDS", "scored", "is_place", "is_part", "uses_forms",
-           "place_index", "part_index", "selector_kind"]
+__all__ = ["PLACE_WORDS", "WHOLE_TABLE", "TOP_K", "PART_WORDS", "FAMILIES", "scored", "is_place", "is_part",
+           "uses_forms", "place_index", "part_index", "selector_kind", "family"]
 
 PLACE_WORDS = ("leftmost", "rightmost", "frontmost", "backmost", "middle")  # the places a selector names
 WHOLE_TABLE = len(PLACE_WORDS)  # the region index of the table itself
 TOP_K = 16  # candidate cells a Select compares (a synthetic world holds ≤ 10 objects)
 # the selectors of a part of a whole (semantics.part_region); index 0: a part without a selector
 PART_WORDS = (None, "topmost", "bottommost", "middle", "leftmost", "rightmost", "frontmost", "backmost")
+FAMILIES = ("not", "between", "select", "place", "part")  # each has its own Platt scaling of the likelihood
 
 
 def is_place(ref: Ref, vocab: Vocabulary | None = None) -> bool:
@@ -68,3 +69,27 @@ def uses_forms(ref: Ref) -> bool:
             if rel.negated or rel.second is not None or is_place(rel.object):
                 return True
     return False
+
+
+def family(refs, vocab: Vocabulary | None = None) -> int | None:
+    """The index in :data:`FAMILIES` of the forms that the expressions ``refs`` use — the first of
+    *not*, *between*, *select* (superlatives, ordinals, middle), *place*, *part* that any of them
+    needs (a negation of a between is read as a negation) — or ``None`` when none needs a form."""
+    vocab = vocab or vocabulary()
+    found = set()
+    for ref in refs:
+        for r in ref.walk():
+            if r.selector is not None and not is_place(r, vocab) and not is_part(r):
+                found.add("select")
+            if is_place(r, vocab):
+                found.add("place")
+            if is_part(r):
+                found.add("part")
+            for rel in r.relations:
+                if rel.negated:
+                    found.add("not")
+                if rel.second is not None:
+                    found.add("between")
+                if is_place(rel.object, vocab):
+                    found.add("place")
+    return next((k for k, f in enumerate(FAMILIES) if f in found), None)

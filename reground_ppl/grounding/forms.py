@@ -11,8 +11,11 @@ computes a form's rule itself.
 * :meth:`Forms.between` — ``Between(a_A, a_B)``. Both references are definite descriptions, so
   each is summarised by its expected cell under a sharpened Locate softmax,
   :math:`μ_X = Σ_c \mathrm{softmax}(κ α a_X)_c \, c` (a reference that does not resolve already
-  fails through its own Locate in the likelihood). An MLP scores every cell ``t`` from its offsets
-  ``(t − μ_A, t − μ_B)``; the two orders are averaged, since "between A and B" is "between B and A".
+  fails through its own Locate in the likelihood). An MLP scores every cell ``t`` from its
+  coordinates in the references' frame — the position along ``v = μ_B − μ_A`` as a fraction of
+  its length, the distance across it, the length, and the heights above the two — and so learns
+  where between is (how far along, how far across, how high); the two orders are averaged, since
+  "between A and B" is "between B and A".
 * :meth:`Forms.negate` — ``Not(s)`` of a relation map ``s`` (a Shift of the reference's
   *attention map*, so every cell of the reference's set counts, or a Between): a pointwise MLP of
   ``s`` and ``s / max s`` ending in a sigmoid — 1 where the relation holds with no reference cell,
@@ -25,7 +28,9 @@ computes a form's rule itself.
   candidate cells, ``ã = relu(tanh(γ (a − θ)))``: exactly 0 off the candidates); a learned gate ``g = σ(β (τ − |h − (rank − 1)|))`` keeps the cell whose count matches the
   rank, and the output is ``a · g`` (so Locate reads it as it reads a Detect map). Ties give equal
   counts and equal outputs: Locate splits its mass, which is the likelihood's "no unique referent".
-  The key is learned per superlative: a direction ``u_w·c`` over the cell coordinates (axes; and
+  Biggest / smallest also need a candidate *behind* the cell (the soft count of distinct keys
+  below it, gated like the rank, ``σ(β_s (h_behind − τ_s))``): a lone bowl, or bowls all of one
+  size, have no biggest one. The key is learned per superlative: a direction ``u_w·c`` over the cell coordinates (axes; and
   closest / farthest without a reference, the person standing at the front edge), a learned
   metric ``κ_w Σ_d m_d (c_d − μ_d)^2`` around the reference's expected cell (closest / farthest to
   X), or ``κ_w`` times the base grounder's ``Detect[big]`` map (biggest / smallest). "Middle" has two
@@ -58,11 +63,11 @@ import torch.nn.functional as F
 from torch import nn
 
 from ..vocabulary import Vocabulary, vocabulary
-from .form_words import (PART_WORDS, PLACE_WORDS, TOP_K, WHOLE_TABLE, is_part, is_place, part_index,  # noqa: F401
-                         place_index, scored, selector_kind, uses_forms)
+from .form_words import (FAMILIES, PART_WORDS, PLACE_WORDS, TOP_K, WHOLE_TABLE, family, is_part, is_place,  # noqa: F401
+                         part_index, place_index, scored, selector_kind, uses_forms)
 
-__all__ = ["Forms", "MLP", "PLACE_WORDS", "WHOLE_TABLE", "TOP_K", "PART_WORDS", "PART_TENSORS", "scored", "is_place",
-           "is_part", "uses_forms", "place_index", "part_index", "selector_kind"]
+__all__ = ["Forms", "MLP", "PLACE_WORDS", "WHOLE_TABLE", "TOP_K", "PART_WORDS", "PART_TENSORS", "FAMILIES", "scored",
+           "is_place", "is_part", "uses_forms", "place_index", "part_index", "selector_kind", "family"]
 
 # The part module's tensors: a weights file written before it existed lacks them, and loads with
 # ``has_parts = False`` (grounding a part then says so).
@@ -106,7 +111,7 @@ class Forms(nn.Module):
         g = torch.Generator().manual_seed(seed)
         S = len(self.vocab.superlatives)
         # between
-        self.between_net = MLP(6, 32, 2, g)
+        self.between_net = MLP(5, 64, 2, g)
         self.between_sharp = nn.Parameter(torch.tensor(math.log(2.0)))
         # negation: of a Shift, of a Between, of a place
         self.not_shift = MLP(2, 16, 2, g)
@@ -118,6 +123,7 @@ class Forms(nn.Module):
         self.metric = nn.Parameter(torch.zeros(S, 3))  # log m_d
         self.key_scale = nn.Parameter(0.3 * torch.randn(S, generator=g))
         self.rank_gate = nn.Parameter(torch.tensor([math.log(4.0), 0.5]))  # log β, τ
+        self.size_gate = nn.Parameter(torch.tensor([math.log(4.0), 0.5]))  # log β_s, τ_s: some candidate behind
         self.middle_dirs = nn.Parameter(0.3 * torch.randn(2, 3, generator=g))
         self.middle_gate = MLP(6, 32, 2, g)
         # places
@@ -129,11 +135,17 @@ class Forms(nn.Module):
         self.part_kernels = nn.Parameter(0.01 * torch.randn(len(PART_WORDS), 3, 3, 2 * L - 1, generator=g))
         self.part_bias = nn.Parameter(torch.full((len(PART_WORDS),), -2.0))
         self.has_parts = True
-        # the likelihood's Platt scaling for programs with these forms (fitted after training)
-        self.register_buffer("calibration", torch.tensor([1.0, 0.0]))
+        # the likelihood's Platt scaling ``(a, b)`` per family of forms (:data:`FAMILIES`; fitted after training)
+        self.register_buffer("calibration", torch.tensor([[1.0, 0.0]] * len(FAMILIES)))
         xyz = torch.stack(torch.meshgrid(torch.arange(W), torch.arange(H), torch.arange(L), indexing="ij"), -1)
         self.register_buffer("coords", xyz.reshape(-1, 3).float(), persistent=False)
         self.register_buffer("scale_ref", torch.tensor([W, H, L], dtype=torch.float32) / 4.0, persistent=False)
+
+    def calibration_of(self, refs) -> torch.Tensor:
+        """The Platt scaling ``(a, b)`` for a program whose expressions are ``refs``: its family's
+        (:func:`~.form_words.family`; the first family's when it uses no form)."""
+        k = family(refs, self.vocab)
+        return self.calibration[0 if k is None else k]
 
     def _coords(self, dtype) -> torch.Tensor:
         return self.coords.to(dtype)
@@ -146,12 +158,29 @@ class Forms(nn.Module):
 
     def between(self, a_first: torch.Tensor, a_second: torch.Tensor, locate_scale: float) -> torch.Tensor:
         """``Between(A, B)``: ``(B, n)`` maps of the two references → ``(B, n)`` in ``[0, 1]``."""
-        c = self._coords(a_first.dtype)
-        s = self.scale_ref.to(a_first.dtype)
-        da = (c.unsqueeze(0) - self.expected_cell(a_first, locate_scale).unsqueeze(1)) / s
-        db = (c.unsqueeze(0) - self.expected_cell(a_second, locate_scale).unsqueeze(1)) / s
-        both = self.between_net(torch.cat([da, db], -1)) + self.between_net(torch.cat([db, da], -1))
+        c = self._coords(a_first.dtype).unsqueeze(0)
+        return self.between_at(c, self.expected_cell(a_first, locate_scale), self.expected_cell(a_second, locate_scale))
+
+    def between_at(self, cells: torch.Tensor, mu_first: torch.Tensor, mu_second: torch.Tensor) -> torch.Tensor:
+        """The Between network at ``cells`` ``(B or 1, m, 3)`` for references at ``mu_*`` ``(B, 3)``:
+        ``(B, m)`` in ``[0, 1]``, both orders averaged."""
+        both = self.between_net(self._frame(cells, mu_first, mu_second)) \
+            + self.between_net(self._frame(cells, mu_second, mu_first))
         return torch.sigmoid(0.5 * both)
+
+    @staticmethod
+    def _frame(cells: torch.Tensor, mu_a: torch.Tensor, mu_b: torch.Tensor) -> torch.Tensor:
+        r"""Each cell in the references' frame: ``(λ, e, ℓ/8, z − z_a, z − z_b)`` with ``v`` the
+        horizontal vector from A to B, ``ℓ = ‖v‖`` (cells), ``λ = (t − a)·v / ℓ²`` the position along
+        it and ``e = |(t − a) × v| / ℓ`` the distance across it (cells)."""
+        w = cells - mu_a.unsqueeze(1)  # (B, m, 3)
+        v = (mu_b - mu_a)[:, :2].unsqueeze(1)  # (B, 1, 2)
+        l2 = (v ** 2).sum(-1) + 1e-4
+        lam = (w[..., :2] * v).sum(-1) / l2
+        across = (w[..., 0] * v[..., 1] - w[..., 1] * v[..., 0]).abs() / l2.sqrt()
+        length = l2.sqrt().expand_as(lam) / 8.0
+        dz_b = cells[..., 2] - mu_b[:, 2].unsqueeze(1)
+        return torch.stack([lam, across, length, w[..., 2], dz_b], -1)
 
     # --- negation -----------------------------------------------------------------------------------
     def negate(self, s: torch.Tensor, kind: str = "shift") -> torch.Tensor:
@@ -232,10 +261,14 @@ class Forms(nn.Module):
             gate = torch.sigmoid(self.middle_gate(torch.stack(feats, -1)))
             return a * gate
         key = self.keys(word, kind, a, reference, big, locate_scale)
-        ahead, _, _ = self._counts(cand, key, distinct=True)
+        ahead, behind, _ = self._counts(cand, key, distinct=True)
         d = ahead - (rank.to(a.dtype) - 1.0).unsqueeze(1)
         beta, tau = self.rank_gate[0].exp().to(a.dtype), self.rank_gate[1].to(a.dtype)
-        return a * torch.sigmoid(beta * (tau - d.abs()))
+        out = a * torch.sigmoid(beta * (tau - d.abs()))
+        if kind == "size":  # big (small) *when the others are not*: some candidate has a smaller key
+            beta_s, tau_s = self.size_gate[0].exp().to(a.dtype), self.size_gate[1].to(a.dtype)
+            out = out * torch.sigmoid(beta_s * (behind - tau_s))
+        return out
 
     # --- places -----------------------------------------------------------------------------------------
     def place(self, index: torch.Tensor) -> torch.Tensor:

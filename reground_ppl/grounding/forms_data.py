@@ -11,7 +11,8 @@ columns) and test worlds do not.
 scenario        the target is
 ==============  ===========================================================================
 ``between``     the one of 2–3 same-category objects between two references (2–8 cells apart)
-``not``         the one for which a relation does *not* hold ("not next to", "not between")
+``not``         the one for which a relation does *not* hold ("not next to", "not between",
+                "not on the table": the one stacked on another object)
 ``ordinal``     the ``rank``-th along an axis among 2–5 (leftmost … backmost; rows or scattered)
 ``distance``    the closest / farthest (``rank``-th) to a reference, or to the person (front edge)
 ``size``        the biggest / smallest: the one big (small) object among small (big) ones
@@ -53,6 +54,7 @@ def runnable_scenarios(forms) -> tuple[str, ...]:
 _AXES = ("leftmost", "rightmost", "frontmost", "backmost")
 _PLACES = ("leftmost", "rightmost", "frontmost", "backmost", "middle", None)
 _PLAIN_KINDS = ("direction", "adjacent", "proximity", "distance")
+NOT_PLACE_RATE = 0.15  # "not" worlds whose relation is "on the table" (the target stacked on another object)
 
 
 def _noise(b: _Builder, rng: random.Random, cats: list[str], taken: set[str], most: int) -> None:
@@ -94,6 +96,15 @@ def _build(name: str, rng: random.Random, b: _Builder, vocab: Vocabulary) -> Ref
             b.add(T, _same(b, T, tat, rng), (*col, 0))
         _noise(b, rng, cats, {T, A, B}, 3)
         return Ref.make(T, (), (rel,), vocab)
+    if name == "not" and rng.random() < NOT_PLACE_RATE:  # "the T not on the table": the one on something
+        S = rng.choice([c for c in cats if c != T])
+        col = b.column(S, lambda c: b.allowed_column(T, c))
+        b.add(S, b.attrs(S), (*col, 0))
+        b.add(T, tat, (*col, 1))
+        for _ in range(rng.randint(1, 2)):
+            b.add(T, _same(b, T, tat, rng), (*b.column(T), 0))
+        _noise(b, rng, cats, {T, S}, 3)
+        return Ref.make(T, (), (Relation("on", Ref("table"), True),), vocab)
     if name == "not":
         R = rng.choice([c for c in cats if c != T])
         prep = vocab.preposition(rng.choice([p.name for p in vocab.prepositions if p.kind in _PLAIN_KINDS]))
@@ -330,6 +341,8 @@ def _text(ref: Ref, rng: random.Random) -> str:
         return f"the {n} {clause}{neg}between the {_noun(rel.object.noun)} and the {_noun(rel.second.noun)}"
     if rel.object.noun == "table":
         word = None if rel.object.selector is None else rel.object.selector.word
+        if rel.negated:
+            return f"the {n} {clause}not on the table"
         return f"the {n} {rng.choice(_PLACE_TEXT[word])}"
     return f"the {n} {clause}{neg}{rel.preposition} the {_noun(rel.object.noun)}"
 

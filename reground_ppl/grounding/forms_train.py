@@ -2,7 +2,8 @@
 
 The base grounder (Detect / Shift / Locate and its calibration) is loaded and frozen; only the
 forms' parameters learn. First the Select module is pre-trained on candidate maps — the soft
-ranks are slow to find end to end (:func:`pretrain_select`). Then each step draws a batch from every form scenario (constrained worlds,
+ranks are slow to find end to end (:func:`pretrain_select`) — and the Between module on reference
+pairs (:func:`pretrain_between`: the sharp edges of the segment's band). Then each step draws a batch from every form scenario (constrained worlds,
 a share ``negative_rate`` absent), and the loss is the cross-entropy of every Locate of every
 expression tree against the oracle's answer (as :func:`~.train.batch_loss`: the one cell, the null
 class, or an even split over tied cells), plus the binary cross-entropy of each place's region map
@@ -11,8 +12,9 @@ of attention 1 seen through it, :func:`part_loss`) against :func:`~.semantics.pa
 the learning rate; every ``eval_every`` steps
 the accuracy on fresh *unconstrained* worlds of each scenario is recorded, and training stops when
 every scenario's moving accuracy reaches ``target`` (after ``min_steps``) or at ``max_steps``.
-Last, the likelihood's Platt scaling for programs with forms is fitted on fresh constrained form
-worlds, half of them absent (:func:`~.train.fit_platt`).
+Last, the likelihood's Platt scaling for programs with forms is fitted per family of forms (not,
+between, select, place: their resolutions differ in scale) on fresh constrained form worlds, half
+of them absent (:func:`~.train.fit_platt`).
 """
 
 from __future__ import annotations
@@ -28,13 +30,15 @@ import torch.nn.functional as F
 
 from .data import GridBuilder
 from .executor import Grounder
-from .forms import PART_WORDS, PLACE_WORDS, Forms
+from .forms import FAMILIES, PART_WORDS, PLACE_WORDS, Forms, family
 from .forms_data import FORM_SCENARIOS, generate_form_batch
-from .semantics import part_region, select, table_place
+from .semantics import between, part_region, select, table_place
 from .train import accuracy, batch_loss, calibration_features, collate, fit_platt
 
 __all__ = ["FormsConfig", "train_forms", "region_targets", "part_targets", "part_loss", "pretrain_parts",
-           "pretrain_select"]
+           "pretrain_select", "pretrain_between"]
+
+NO_SIZE_RATE = 0.25  # Select pre-training: size maps whose candidates are all of one size (the answer: none)
 
 
 @dataclass
@@ -54,6 +58,7 @@ class FormsConfig:
     calibration_samples: int = 300  # per scenario
     pretrain_steps: int = 600  # Select on candidate maps, before the end-to-end steps
     part_pretrain_steps: int = 300  # the part kernels on their regions (a fraction of a second)
+    pretrain_between_steps: int = 1500  # Between on reference pairs, before the end-to-end steps
     threads: int = 1
 
 
@@ -105,10 +110,32 @@ def pretrain_parts(forms: Forms, steps: int, lr: float = 5e-2) -> list[float]:
     return losses
 
 
+def _row(rng: random.Random, W: int, H: int) -> set | None:
+    """3 or 5 cells in a row along one table axis, 1–6 (for 5: 1–3) cells apart, each 0 or ±1
+    cell off the row's line (:func:`~.forms_data.generate_form`'s middle worlds); None when it does
+    not fit."""
+    k = rng.choice((3, 5))
+    along = rng.randint(0, 1)
+    step = rng.randint(1, 6 if k <= 3 else 3)
+    jitter = 0 if rng.random() < 0.6 else 1
+    n_along, n_across = (W, H) if along == 0 else (H, W)
+    if step * (k - 1) >= n_along:
+        return None
+    start = rng.randint(0, n_along - 1 - step * (k - 1))
+    across = rng.randint(jitter, n_across - 1 - jitter)
+    out = set()
+    for i in range(k):
+        off = rng.randint(-jitter, jitter)
+        out.add((start + i * step, across + off, 0) if along == 0 else (across + off, start + i * step, 0))
+    return out
+
+
 def _select_batch(rng: random.Random, B: int, shape, vocab, words) -> tuple:
     """Candidate maps for :func:`pretrain_select`: 2–5 candidates (amplitude 0.9–1.4, as Detect
     gives a match) and weak cells (≤ 0.35), a superlative, a rank, a reference map, a ``big`` map;
-    the target is :func:`~.semantics.select`'s one cell (drawn again until there is one)."""
+    the target is :func:`~.semantics.select`'s one cell (drawn again until there is one) — or, for
+    a share :data:`NO_SIZE_RATE` of the size maps, whose candidates are all of one size, the null
+    class."""
     W, H, L = shape
     n = W * H * L
     flat = lambda c: (c[0] * H + c[1]) * L + c[2]  # noqa: E731 - GridSpec.flat_index
@@ -120,6 +147,11 @@ def _select_batch(rng: random.Random, B: int, shape, vocab, words) -> tuple:
             kind = vocab.superlative(w).kind
             k = rng.randint(2, 5) if kind != "size" else rng.randint(2, 3)
             cells: set = set()
+            if kind == "middle":  # a row of 3 or 5 along one axis, as the middle scenario's
+                cells = _row(rng, W, H)
+                if cells is None:
+                    continue
+                k = len(cells)
             while len(cells) < k:
                 z = rng.choice((0, 0, 0, 1)) if w in ("topmost", "bottommost") else 0
                 cells.add((rng.randrange(W), rng.randrange(H), z))
@@ -128,8 +160,12 @@ def _select_batch(rng: random.Random, B: int, shape, vocab, words) -> tuple:
             if rc in cells:
                 continue
             bigs = set(rng.sample(sorted(cells), rng.randint(1, k - 1))) if kind == "size" else set()
+            nothing = kind == "size" and rng.random() < NO_SIZE_RATE  # one size only: no biggest / smallest
+            if nothing:
+                cells = set(rng.sample(sorted(cells), rng.randint(1, k)))
+                bigs = set(cells) if rng.random() < 0.5 else set()
             picked = select(w, r, cells, vocab, rc, bigs)
-            if len(picked) == 1:
+            if len(picked) == 1 or (nothing and not picked):
                 break
         for c in cells:
             a[b, flat(c)] = rng.uniform(0.9, 1.4)
@@ -142,7 +178,7 @@ def _select_batch(rng: random.Random, B: int, shape, vocab, words) -> tuple:
         rank.append(r)
         kinds.append(kind)
         has_ref.append(rc is not None)
-        tgt[b, flat(next(iter(picked)))] = 1.0
+        tgt[b, flat(next(iter(picked))) if picked else n] = 1.0  # the last column: the null class
     return a, ref, big, torch.tensor(word), torch.tensor(rank), kinds, has_ref, tgt
 
 
@@ -152,8 +188,9 @@ def pretrain_select(forms: Forms, steps: int, seed: int, locate_scale: float, nu
     smallest) on candidate maps (:func:`_select_batch`), read through a Locate with the base
     grounder's scale and null logit; returns the loss per step. The end-to-end training follows."""
     rng = random.Random(seed)
-    words = [w for w in forms.vocab.superlative_names if forms.vocab.superlative(w).kind != "middle"]
-    params = [forms.cand, forms.directions, forms.metric, forms.key_scale, forms.rank_gate]
+    words = list(forms.vocab.superlative_names)
+    params = [forms.cand, forms.directions, forms.metric, forms.key_scale, forms.rank_gate, forms.size_gate,
+              forms.middle_dirs, *forms.middle_gate.parameters()]
     opt = torch.optim.Adam(params, lr=lr)
     losses = []
     for _ in range(steps):
@@ -173,6 +210,53 @@ def pretrain_select(forms: Forms, steps: int, seed: int, locate_scale: float, nu
         opt.zero_grad()
         loss.backward()
         opt.step()
+        losses.append(float(loss.detach()))
+    return losses
+
+
+def _between_batch(rng: random.Random, B: int, shape, m: int = 48) -> tuple[torch.Tensor, ...]:
+    """Reference pairs for :func:`pretrain_between`: two cells on the table 1–8 cells apart
+    (Chebyshev) and ``m`` cells where the loss is read — three quarters in the pair's bounding box
+    grown by 2 cells (layers 0–1), the rest anywhere — with :func:`~.semantics.between`'s answer:
+    ``(B, 3)``, ``(B, 3)``, ``(B, m, 3)``, ``(B, m)``."""
+    W, H, L = shape
+    refs_a, refs_b, cells, labels = [], [], [], []
+    for _ in range(B):
+        while True:
+            a = (rng.randrange(W), rng.randrange(H), 0)
+            b = (rng.randrange(W), rng.randrange(H), 0)
+            if 1 <= max(abs(a[0] - b[0]), abs(a[1] - b[1])) <= 8:
+                break
+        lo = [max(min(a[d], b[d]) - 2, 0) for d in (0, 1)]
+        hi = [min(max(a[d], b[d]) + 2, n - 1) for d, n in ((0, W), (1, H))]
+        ts = [(rng.randint(lo[0], hi[0]), rng.randint(lo[1], hi[1]), rng.choice((0, 0, 1))) for _ in range(3 * m // 4)]
+        ts += [(rng.randrange(W), rng.randrange(H), rng.randrange(L)) for _ in range(m - len(ts))]
+        refs_a.append(a)
+        refs_b.append(b)
+        cells.append(ts)
+        labels.append([float(between(t, a, b)) for t in ts])
+    return (torch.tensor(refs_a, dtype=torch.float32), torch.tensor(refs_b, dtype=torch.float32),
+            torch.tensor(cells, dtype=torch.float32), torch.tensor(labels))
+
+
+def pretrain_between(forms: Forms, steps: int, seed: int, batch: int = 64, lr: float = 5e-3) -> list[float]:
+    """Pre-train the Between network (:meth:`~.forms.Forms.between_at`) on reference pairs
+    (:func:`_between_batch`): the binary cross-entropy of its answer against
+    :func:`~.semantics.between` on cells around the pair (the sharp edges of the segment's band are
+    slow to find end to end); returns the loss per step."""
+    rng = random.Random(seed + 1)
+    params = list(forms.between_net.parameters())
+    opt = torch.optim.Adam(params, lr=lr)
+    sched = torch.optim.lr_scheduler.LambdaLR(opt, lambda k: 0.5 * (1.0 + math.cos(math.pi * min(k, steps) / max(steps, 1))))
+    losses = []
+    for _ in range(steps):
+        a, b, cells, y = _between_batch(rng, batch, forms.shape)
+        p = forms.between_at(cells, a, b).clamp(1e-6, 1 - 1e-6)
+        loss = F.binary_cross_entropy(p, y)
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+        sched.step()
         losses.append(float(loss.detach()))
     return losses
 
@@ -197,6 +281,9 @@ def train_forms(grounder: Grounder, config: FormsConfig, log: Callable[[str], No
                           float(grounder.locate.null_logit))
     if log and pre:
         log(f"select pre-training: {len(pre)} steps, loss {pre[0]:.3f} -> {sum(pre[-20:]) / len(pre[-20:]):.4f}")
+    pre_b = pretrain_between(forms, config.pretrain_between_steps, config.seed)
+    if log and pre_b:
+        log(f"between pre-training: {len(pre_b)} steps, loss {pre_b[0]:.3f} -> {sum(pre_b[-20:]) / len(pre_b[-20:]):.4f}")
     opt = torch.optim.Adam(forms.parameters(), lr=config.lr)
     # cosine decay to 0 over max_steps: the sharp cell boundaries of between / middle settle late
     sched = torch.optim.lr_scheduler.LambdaLR(opt, lambda k: 0.5 * (1.0 + math.cos(math.pi * min(k, config.max_steps)
@@ -207,6 +294,8 @@ def train_forms(grounder: Grounder, config: FormsConfig, log: Callable[[str], No
     record["pretrain_select"] = {"steps": len(pre), "first_loss": pre[0] if pre else None,
                                  "final_loss": sum(pre[-20:]) / len(pre[-20:]) if pre else None}
     record["pretrain_parts"] = {"steps": len(pre_parts), "final_loss": pre_parts[-1] if pre_parts else None}
+    record["pretrain_between"] = {"steps": len(pre_b), "first_loss": pre_b[0] if pre_b else None,
+                                  "final_loss": sum(pre_b[-20:]) / len(pre_b[-20:]) if pre_b else None}
     step = 0
     for step in range(1, config.max_steps + 1):
         forms.train()
@@ -238,13 +327,17 @@ def train_forms(grounder: Grounder, config: FormsConfig, log: Callable[[str], No
     forms.eval()
     for p in forms.parameters():
         p.requires_grad_(False)
-    # Platt scaling of programs with forms, on fresh constrained worlds: half positive, half absent
+    # Platt scaling of programs with forms, per family, on fresh constrained worlds: half positive, half absent
     cal = [s for name in FORM_SCENARIOS
            for s in generate_form_batch(name, config.calibration_samples, seeds.getrandbits(62), constraints, 0.5)]
     z, y = calibration_features(grounder, cal, builder)
-    a, b = fit_platt(z, y)
-    forms.calibration.copy_(torch.tensor([a, b]))
-    record["calibration"] = {"a": a, "b": b, "samples": len(cal)}
+    fam = torch.tensor([family([r for st in s.program.steps for r in st.refs()], grounder.vocab) for s in cal])
+    record["calibration"] = {}
+    for k, name in enumerate(FAMILIES):
+        rows = fam == k
+        a, b = fit_platt(z[rows], y[rows]) if bool(rows.any()) else (1.0, 0.0)
+        forms.calibration[k].copy_(torch.tensor([a, b]))
+        record["calibration"][name] = {"a": a, "b": b, "samples": int(rows.sum())}
     record["steps"] = step
     record["seconds"] = round(time.perf_counter() - t0, 1)
     return forms, record

@@ -7,8 +7,10 @@ vocabulary and the grid meaning of :mod:`.semantics`:
 
 * ``direction``: along the direction's unit vector from the reference, at increasing distance
   (10 cm, 15 cm, …), trying small lateral offsets too — the first spot that is free;
-* ``adjacent`` / ``proximity``: the free spot on a ring around the reference (8–10 cm / 12–20 cm)
-  nearest the direction of the workspace centre;
+* ``adjacent`` / ``proximity``: the free spot on a ring around the reference nearest the direction
+  of the workspace centre — rings of 8 cm and every 2 cm out to a cell less than the relation's
+  reach (:data:`~.semantics.ADJACENT` cells: 8–14 cm; :data:`~.semantics.NEAR`: 12–20 cm), the
+  nearest ring first;
 * ``distance``: the free spot of a 5 cm lattice that is farthest from the reference;
 * ``support`` and ``vertical`` upward: on top of the reference (its top taken as twice its centre
   height above the table); ``vertical`` downward: at the reference's footprint on the table;
@@ -32,7 +34,7 @@ from ..anchoring.scene import Anchor, Scene
 from ..errors import ProgramError
 from ..frame import GridSpec
 from ..vocabulary import Vocabulary, vocabulary
-from .semantics import holds
+from .semantics import ADJACENT, holds
 
 __all__ = ["Placement", "place_position", "place_in_region", "place_in_part", "CLEARANCE"]
 
@@ -116,7 +118,11 @@ def place_position(scene: Scene, obj: str | None, relation: str, reference: str,
             s += 0.05
         return choose(cands)
     if prep.kind in ("adjacent", "proximity"):
-        radii = (0.08, 0.10) if prep.kind == "adjacent" else (0.12, 0.16, 0.20)
+        if prep.kind == "adjacent":  # a centre closer than ADJACENT cells along each axis is next to it
+            reach = ADJACENT * min(spec.cell_size[:2])
+            radii = tuple(round(0.08 + 0.02 * k, 2) for k in range(8) if 0.08 + 0.02 * k <= reach - 0.01 + 1e-9)
+        else:
+            radii = (0.12, 0.16, 0.20)
         cx, cy = (ws.x[0] + ws.x[1]) / 2, (ws.y[0] + ws.y[1]) / 2
         toward = math.atan2(cy - ry, cx - rx)
         cands = []

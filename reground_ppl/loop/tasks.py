@@ -52,7 +52,7 @@ OFF_TABLE = -0.02  # … this far below the table top, it fell off the table
 PLACE_DISTANCE = 0.10
 GRASP_CLEARANCE = 0.008  # per finger, as the arm's grasp planner (reground_ppl.action.grasp.plan_grasp)
 REFERENCE_MARGIN = 0.015  # m: a relational pick's relation holds (a rival's fails) under shifts this large
-# (with 5 cm cells "next to" — 1–2 cells apart — rarely survives it: 1 of 64 relational picks on tables 0–299)
+# (a "next to" pair — 1–3 cells apart — survives it only away from the band's two edges)
 
 
 @dataclass(frozen=True)
