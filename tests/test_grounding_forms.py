@@ -217,6 +217,27 @@ def test_between_needs_two_references(capsys, tmp_path):
     assert err.startswith("error: 'between' needs two objects") and "Traceback" not in err
 
 
+def test_not_on_the_table_when_every_bowl_is(capsys, tmp_path):
+    """Every bowl rests on the table: "the bowl not on the table" has no referent — said so, naming
+    the bowl (a place of the table is a region, not the missing referent), exit 0, no traceback;
+    "the bowl on the table" fits both bowls, so the robot asks which."""
+    scene = tmp_path / "bowls.json"
+    bowl = {"labels": {"bowl": 0.95}, "size": "small", "shape": "round"}
+    scene.write_text(json.dumps({"anchors": [
+        {"id": "bowl-1", "position": [0.30, 0.10, 0.03], "color": "black", **bowl},
+        {"id": "bowl-2", "position": [0.50, -0.20, 0.03], "color": "white", **bowl},
+        {"id": "plate-1", "position": [0.45, 0.20, 0.01], "labels": {"plate": 0.95}, "color": "white"}]}))
+    assert main(["relabel", str(scene), "pick up the bowl not on the table"]) == 0
+    out, err = capsys.readouterr()
+    assert "no object fits 'the bowl'" in out and "would do nothing" in out and "Traceback" not in out + err
+    assert main(["ground", str(scene), "pick up the bowl not on the table", "--json"]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    assert doc["grounded"] is False and doc["steps"][0]["target"] is None
+    assert main(["relabel", str(scene), "pick up the bowl on the table"]) == 0
+    out = capsys.readouterr().out
+    assert "Do you mean" in out and "bowl-1" in out and "bowl-2" in out
+
+
 def test_what_still_cannot_execute():
     for text, said in [("open the top drawer of the cabinet", "open"), ("put both moka pots on the stove", "count"),
                        ("pick up the table", "the table as a referent")]:

@@ -1,5 +1,6 @@
 """What keeps the trained modules indifferent to what does not decide the answer: the Shift kernels'
-invariance term (against a brute-force sum; it moves only entries inside a relation's region), and
+invariance term (against a brute-force sum; it moves only entries inside a relation's region), the
+Detect filters' invariance term (against a brute-force sum; it leaves a filter's own word alone), and
 the shipped weights on ties — two referents equally good by the grid semantics — whose Locate
 should split them instead of choosing."""
 
@@ -8,7 +9,7 @@ import torch
 from hypothesis import given, settings, strategies as st
 
 from reground_ppl.grounding.semantics import holds, region
-from reground_ppl.grounding.train import kernel_invariance, relation_regions
+from reground_ppl.grounding.train import filter_groups, filter_invariance, kernel_invariance, relation_regions
 from reground_ppl.vocabulary import vocabulary
 
 V = vocabulary()
@@ -53,6 +54,66 @@ def test_invariance_moves_only_the_entries_inside_the_region():
         mean = lambda t: (t * R).sum(dim=(1, 2, 3)) / R.sum(dim=(1, 2, 3)).clamp(min=1)  # noqa: E731
         assert float(kernel_invariance(step, R)) < float(kernel_invariance(k, R))
         assert torch.allclose(mean(step), mean(k), atol=1e-6)
+
+
+def _filter_brute(nouns, adjectives):
+    """Σ over noun filters and adjective kinds, and over adjective filters and the noun channels and
+    the other kinds, of the squared deviations from the group's mean — one channel at a time."""
+    kinds = {}
+    for a in V.adjectives:
+        kinds.setdefault(a.kind, []).append(V.adjective_channel(a.name))
+    noun_channels = list(range(len(V.nouns)))
+    total = 0.0
+
+    def dev(w, chans):
+        vals = [float(w[c]) for c in chans]
+        m = sum(vals) / len(vals)
+        return sum((v - m) ** 2 for v in vals)
+
+    for w in nouns:
+        total += sum(dev(w, chans) for chans in kinds.values())
+    for a, w in zip(V.adjectives, adjectives):
+        total += dev(w, noun_channels) + sum(dev(w, chans) for kind, chans in kinds.items() if kind != a.kind)
+    return total
+
+
+@settings(max_examples=10, deadline=None)
+@given(st.integers(0, 2 ** 31 - 1))
+def test_filter_invariance_is_the_spread_over_unread_channels(seed):
+    g = torch.Generator().manual_seed(seed)
+    C = V.n_channels
+    nouns = torch.rand(len(V.nouns), C, generator=g, dtype=torch.float64)
+    adjectives = torch.rand(len(V.adjectives), C, generator=g, dtype=torch.float64)
+    masks, held = filter_groups(V)
+    got = float(filter_invariance(nouns, adjectives, masks.double(), held.double()))
+    assert got == pytest.approx(_filter_brute(nouns, adjectives), rel=1e-9)
+
+
+def test_filter_invariance_leaves_a_filters_own_word_alone():
+    masks, held = filter_groups(V)
+    g = torch.Generator().manual_seed(0)
+    nouns = torch.rand(len(V.nouns), V.n_channels, generator=g).requires_grad_()
+    adjectives = torch.rand(len(V.adjectives), V.n_channels, generator=g).requires_grad_()
+    filter_invariance(nouns, adjectives, masks, held).backward()
+    assert float(nouns.grad[:, :len(V.nouns)].abs().max()) == 0.0  # a noun's noun channels: the data's
+    big = V.adjective_names.index("big")
+    sizes = [V.adjective_channel(a) for a in V.words_of_kind("size")]
+    assert float(adjectives.grad[big, sizes].abs().max()) == 0.0  # "big" on the size channels: the data's
+    assert float(adjectives.grad[big, :len(V.nouns)].abs().max()) > 0  # but not on the nouns
+
+
+def test_shipped_noun_filters_weigh_sizes_alike():
+    """"the yellow lemon" with a big and a small lemon is an even tie: the shipped noun filters weigh
+    the values of each adjective kind alike (before the filter invariance term: spread 15.9 in all,
+    the lemon's "big" 0.0125 against "little" 0.0351)."""
+    from reground_ppl.grounding.weights import load_grounder
+
+    g = load_grounder()
+    masks, held = filter_groups(V)
+    assert float(filter_invariance(g.nouns.weight, g.adjectives.weight, masks, held)) < 0.5
+    w = g.nouns.weight[V.noun_index("lemon")]
+    sizes = [float(w[V.adjective_channel(a)]) for a in V.words_of_kind("size")]
+    assert max(sizes) - min(sizes) < 0.01
 
 
 def _tie_shares(grounder, samples):

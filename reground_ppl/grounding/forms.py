@@ -124,7 +124,8 @@ class Forms(nn.Module):
         self.key_scale = nn.Parameter(0.3 * torch.randn(S, generator=g))
         self.rank_gate = nn.Parameter(torch.tensor([math.log(4.0), 0.5]))  # log β, τ
         self.size_gate = nn.Parameter(torch.tensor([math.log(4.0), 0.5]))  # log β_s, τ_s: some candidate behind
-        self.middle_dirs = nn.Parameter(0.3 * torch.randn(2, 3, generator=g))
+        # the two directions start at the table's axes (a row lies along one) plus noise; both are learned
+        self.middle_dirs = nn.Parameter(0.3 * torch.eye(3)[:2] + 0.03 * torch.randn(2, 3, generator=g))
         self.middle_gate = MLP(6, 32, 2, g)
         # places
         self.regions = nn.Parameter(0.01 * torch.randn(len(PLACE_WORDS) + 1, W, H, generator=g))

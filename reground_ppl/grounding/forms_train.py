@@ -39,6 +39,8 @@ __all__ = ["FormsConfig", "train_forms", "region_targets", "part_targets", "part
            "pretrain_select", "pretrain_between"]
 
 NO_SIZE_RATE = 0.25  # Select pre-training: size maps whose candidates are all of one size (the answer: none)
+TIE_RATE = 0.4  # Select pre-training: axis maps with two candidates level along the axis (a tie: no unique referent)
+MIDDLE_SHARE = 0.3  # Select pre-training: the share of rows for "the middle" (its gate is an MLP, the others two numbers)
 
 
 @dataclass
@@ -135,7 +137,8 @@ def _select_batch(rng: random.Random, B: int, shape, vocab, words) -> tuple:
     gives a match) and weak cells (≤ 0.35), a superlative, a rank, a reference map, a ``big`` map;
     the target is :func:`~.semantics.select`'s one cell (drawn again until there is one) — or, for
     a share :data:`NO_SIZE_RATE` of the size maps, whose candidates are all of one size, the null
-    class."""
+    class; and a share :data:`TIE_RATE` of the axis maps holds two alike candidates level along the
+    axis, an even split when they tie at the asked rank (ties share a rank: no unique referent)."""
     W, H, L = shape
     n = W * H * L
     flat = lambda c: (c[0] * H + c[1]) * L + c[2]  # noqa: E731 - GridSpec.flat_index
@@ -143,7 +146,7 @@ def _select_batch(rng: random.Random, B: int, shape, vocab, words) -> tuple:
     word, rank, kinds, tgt, has_ref = [], [], [], torch.zeros(B, n + 1), []
     for b in range(B):
         while True:
-            w = rng.choice(words)
+            w = "middle" if "middle" in words and rng.random() < MIDDLE_SHARE else rng.choice(words)
             kind = vocab.superlative(w).kind
             k = rng.randint(2, 5) if kind != "size" else rng.randint(2, 3)
             cells: set = set()
@@ -164,11 +167,26 @@ def _select_batch(rng: random.Random, B: int, shape, vocab, words) -> tuple:
             if nothing:
                 cells = set(rng.sample(sorted(cells), rng.randint(1, k)))
                 bigs = set(cells) if rng.random() < 0.5 else set()
+            twin = None
+            if kind == "axis" and rng.random() < TIE_RATE:  # a candidate level with another along the axis
+                axis = max(range(3), key=lambda d: abs(vocab.superlative(w).direction[d]))
+                c0 = rng.choice(sorted(cells))
+                across = rng.choice([d for d in (0, 1) if d != axis])
+                twin = tuple(rng.randrange((W, H)[across]) if d == across else c0[d] for d in range(3))
+                if twin in cells:
+                    continue
+                cells.add(twin)
             picked = select(w, r, cells, vocab, rc, bigs)
-            if len(picked) == 1 or (nothing and not picked):
+            if len(picked) == 1 or (nothing and not picked) or (twin is not None and len(picked) == 2):
                 break
+        level = {}  # a tie's two candidates look alike: the same amplitude
+        if twin is not None:
+            level[twin] = next(c for c in cells if c != twin and c[axis] == twin[axis])
+        amp = {}
+        for c in sorted(cells, key=lambda c: c in level):
+            amp[c] = amp[level[c]] if c in level else rng.uniform(0.9, 1.4)
         for c in cells:
-            a[b, flat(c)] = rng.uniform(0.9, 1.4)
+            a[b, flat(c)] = amp[c]
             big[b, flat(c)] = rng.uniform(0.8, 1.2) if c in bigs else rng.uniform(0.0, 0.2)
         for _ in range(rng.randint(0, 3)):
             a[b, rng.randrange(n)] += rng.uniform(0.0, 0.35)
@@ -178,7 +196,10 @@ def _select_batch(rng: random.Random, B: int, shape, vocab, words) -> tuple:
         rank.append(r)
         kinds.append(kind)
         has_ref.append(rc is not None)
-        tgt[b, flat(next(iter(picked))) if picked else n] = 1.0  # the last column: the null class
+        for c in picked:  # one cell; two tied ones share evenly; none: the last column, the null class
+            tgt[b, flat(c)] = 1.0 / len(picked)
+        if not picked:
+            tgt[b, n] = 1.0
     return a, ref, big, torch.tensor(word), torch.tensor(rank), kinds, has_ref, tgt
 
 

@@ -45,7 +45,7 @@ from .likelihood import log_q_dense, resolution_feature
 from .semantics import region
 
 __all__ = ["TrainConfig", "train", "collate", "tree_logits", "batch_loss", "accuracy", "predictions", "fit_platt",
-           "calibration_features", "relation_regions", "kernel_invariance"]
+           "calibration_features", "relation_regions", "kernel_invariance", "filter_groups", "filter_invariance"]
 
 
 @dataclass
@@ -79,6 +79,9 @@ class TrainConfig:
     # weight of the Shift kernels' invariance term (:func:`kernel_invariance`): a relation holds or not
     # anywhere in its region, so no offset inside it is better evidence than another
     invariance: float = 1.0
+    # weight of the Detect filters' invariance term (:func:`filter_invariance`): a noun says nothing of
+    # its colour, size or shape, an adjective nothing of the noun or of the other kinds of adjective
+    filter_invariance: float = 1.0
     calibration_samples: int = 3000
     calibration_loss: str = "brier"  # Platt's fit (fit_platt): the Brier score, or "log" (logistic regression)
     threads: int = 1  # 1 beats 2 on shared cores: OpenMP threads spin when the other core is busy
@@ -135,6 +138,47 @@ def kernel_invariance(kernel: torch.Tensor, regions: torch.Tensor) -> torch.Tens
     mean = (kernel * regions).sum(dim=(1, 2, 3)) / n
     dev = (kernel - mean.view(-1, 1, 1, 1)) * regions
     return (dev * dev).sum()
+
+
+def filter_groups(vocab) -> tuple[torch.Tensor, torch.Tensor]:
+    """The channel groups a Detect filter must weigh alike: ``(G, C)`` masks — every noun channel,
+    then the channels of each adjective kind (colour, size, shape) — and ``(n_adjectives, G)``: which
+    of them an adjective's filter is held to (all but its own kind's). A noun's filter is held to
+    the adjective kinds (:func:`filter_invariance`)."""
+    C, n = vocab.n_channels, len(vocab.nouns)
+    kinds = sorted({a.kind for a in vocab.adjectives})
+    masks = torch.zeros(1 + len(kinds), C)
+    masks[0, :n] = 1.0
+    for g, kind in enumerate(kinds, start=1):
+        for a in vocab.words_of_kind(kind):
+            masks[g, vocab.adjective_channel(a)] = 1.0
+    held = torch.ones(len(vocab.adjectives), len(masks))
+    for i, a in enumerate(vocab.adjectives):
+        held[i, 1 + kinds.index(a.kind)] = 0.0
+    return masks, held
+
+
+def filter_invariance(nouns: torch.Tensor, adjectives: torch.Tensor, masks: torch.Tensor,
+                      held: torch.Tensor) -> torch.Tensor:
+    r"""The Detect filters' spread over channels whose values the oracle never reads,
+
+    .. math:: \sum_{n} \sum_{k} \sum_{c \in G_k} (w_n[c] - \bar w_{n,k})^2
+              + \sum_{a} \sum_{g \ne \kappa(a)} \sum_{c \in G_g} (w_a[c] - \bar w_{a,g})^2,
+
+    for noun filters ``w_n`` over each adjective kind's channels ``G_k`` (colour, size, shape) and
+    adjective filters ``w_a`` over the noun channels and the other kinds' (``masks``, ``held``:
+    :func:`filter_groups`). "The lemon" is a lemon whatever its size, so a big and a small one
+    are an even tie; the ties of the data teach that only statistically, and a filter that weighs
+    "big" 0.04 above "small" already turns a tie into 0.6 / 0.4 through the Locate's scale."""
+    def spread(w: torch.Tensor, use: torch.Tensor) -> torch.Tensor:  # w (F, C), use (F, G)
+        n = masks.sum(1).clamp(min=1)  # (G,)
+        mean = w @ masks.T / n  # (F, G)
+        dev2 = (w * w) @ masks.T - n * mean * mean  # Σ_c∈G (w − mean)²
+        return (dev2 * use).sum()
+
+    noun_use = torch.ones(nouns.shape[0], masks.shape[0], dtype=nouns.dtype)
+    noun_use[:, 0] = 0.0
+    return spread(nouns, noun_use) + spread(adjectives, held.to(adjectives.dtype))
 
 
 def _target_dist(sets: list[frozenset[int]], n_classes: int) -> torch.Tensor:
@@ -250,6 +294,7 @@ def train(config: TrainConfig, progress: bool = True, log: Callable[[str], None]
     constraints = Constraints.draw(config.seed)
     builder = GridBuilder(grounder.spec, vocab)
     regions = relation_regions(vocab, grounder.spec.shape)
+    masks, held = filter_groups(vocab)
     opt = torch.optim.Adam(grounder.parameters(), lr=config.lr, betas=config.betas)
     seeds = random.Random(config.seed)
     record: dict = {"config": {k: (list(v) if isinstance(v, tuple) else v) for k, v in asdict(config).items()},
@@ -273,8 +318,13 @@ def train(config: TrainConfig, progress: bool = True, log: Callable[[str], None]
             x, groups = collate(samples, builder)
             loss = batch_loss(grounder, x, groups)
             opt.zero_grad()
-            (loss + config.invariance * kernel_invariance(grounder.shifts.kernel, regions)
-             if config.invariance else loss).backward()
+            total = loss
+            if config.invariance:
+                total = total + config.invariance * kernel_invariance(grounder.shifts.kernel, regions)
+            if config.filter_invariance:
+                total = total + config.filter_invariance * filter_invariance(
+                    grounder.nouns.weight, grounder.adjectives.weight, masks, held)
+            total.backward()
             opt.step()
             bar.update(1)
             if step % config.eval_every == 0:

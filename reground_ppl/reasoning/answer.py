@@ -281,11 +281,14 @@ def decide(scene: Scene, program: Program, post: Posterior, likelihood: Any = No
     map_lik = math.exp(float(likelihood.log_prob(map_nouns)[0]))
     ids = [a.id for a in scene.anchors]
     mass = [float(m) for m in likelihood.occupied_mass(map_nouns)[0]] if likelihood.refs else []
-    if map_lik < NO_REFERENT_P and any(m < 0.5 for m in mass):  # low, and not because of two fits
+    # a place of the table or a part of a whole is a region, not a referent: its mass says nothing
+    counted = getattr(likelihood, "counted", None) or [True] * len(mass)
+    empty = [k for k, m in enumerate(mass) if m < 0.5 and counted[k]]
+    if map_lik < NO_REFERENT_P and empty:  # low, and not because of two fits
         refs = referent_shares(likelihood, post, program, seed)
         # mass columns are in walk order (nested after their parent): name the innermost failure,
         # the cause ("the ball in front of the spoon" fails because there is no spoon)
-        missing = likelihood.expressions[max(k for k, m in enumerate(mass) if m < 0.5)].noun
+        missing = likelihood.expressions[max(empty)].noun
         what = f"'the {missing.replace('_', ' ')}'" if missing else "the instruction"
         return Decision("no referent", reason=f"no object fits {what} under any labelling (p = {map_lik:.3g})",
                         kept=tuple(ids), referents=refs, map_likelihood=map_lik)
