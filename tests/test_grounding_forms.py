@@ -188,17 +188,13 @@ def test_hand_written_scenes(w, text, grounder):
     assert cell == SPEC.unflat(next(iter(expect))), doc
 
 
-NOT_TRAINED = pytest.mark.xfail(strict=True, reason="known limit (docs/benchmarks/language.md): references 5 cm "
-                                 "apart (nothing between them) are not in the training worlds")
-
-
 @pytest.mark.parametrize("w,text", [
     (world(("mug", (5, 3, 0)), ("mug", (5, 8, 0))), "pick up the third mug from the left"),  # two mugs
     (world(("mug", (5, 3, 0)), ("mug", (5, 8, 0))), "pick up the middle mug"),
     (EDGE, "grab the can closest to you"),  # a tie: two cans in the front row
     (NEXT, "pick up the bowl not on the table"),  # every bowl is on the table
-    pytest.param(world(("plate", (6, 4, 0)), ("cup", (6, 5, 0)), ("bowl", (7, 4, 0)), ("bowl", (12, 9, 0))),
-                 "pick up the bowl between the plate and the cup", marks=NOT_TRAINED),  # 5 cm apart: nothing between
+    (world(("plate", (6, 4, 0)), ("cup", (6, 5, 0)), ("bowl", (7, 4, 0)), ("bowl", (12, 9, 0))),
+     "pick up the bowl between the plate and the cup"),  # 5 cm apart: nothing between
 ], ids=["third-of-two", "middle-of-two", "tie", "not-on-the-table", "nothing-between"])
 def test_no_referent_is_said_not_guessed(w, text, grounder):
     """No referent, or two: the likelihood stays below one half, so relabelling asks rather than acts."""

@@ -104,16 +104,17 @@ def test_filter_invariance_leaves_a_filters_own_word_alone():
 
 def test_shipped_noun_filters_weigh_sizes_alike():
     """"the yellow lemon" with a big and a small lemon is an even tie: the shipped noun filters weigh
-    the values of each adjective kind alike (before the filter invariance term: spread 15.9 in all,
-    the lemon's "big" 0.0125 against "little" 0.0351)."""
+    the values of each adjective kind alike — spread 0.0016 in all, the lemon's four size entries
+    0.0113–0.0114, the widest range of a noun over one kind 0.016 (weights trained without the filter
+    invariance term: spread 15.0, the lemon's "big" 0.021 against "small" −0.004)."""
     from reground_ppl.grounding.weights import load_grounder
 
     g = load_grounder()
     masks, held = filter_groups(V)
-    assert float(filter_invariance(g.nouns.weight, g.adjectives.weight, masks, held)) < 0.5
+    assert float(filter_invariance(g.nouns.weight, g.adjectives.weight, masks, held)) < 0.05
     w = g.nouns.weight[V.noun_index("lemon")]
     sizes = [float(w[V.adjective_channel(a)]) for a in V.words_of_kind("size")]
-    assert max(sizes) - min(sizes) < 0.01
+    assert max(sizes) - min(sizes) < 0.002
 
 
 def _tie_shares(grounder, samples):
