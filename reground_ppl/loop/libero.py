@@ -75,15 +75,20 @@ def check_conditions(conditions: Iterable[str]) -> tuple[str, ...]:
 
 
 def _resources():
-    """The grounder and the perception model, loaded once per process."""
+    """The grounder (with the forms' modules), the parser and the perception model, loaded once
+    per process, before any episode's decision is timed."""
     if "grounder" not in _CACHE:
         import torch
 
         from ..grounding.weights import load_grounder
+        from ..language import parse_instruction
         from ..perception.classifier import default_model
 
         torch.set_num_threads(1)
-        _CACHE["grounder"] = load_grounder()
+        grounder = load_grounder()
+        grounder.forms  # noqa: B018 (loaded on first use otherwise: inside the first decision)
+        parse_instruction("pick up the bowl between the plate and the mug and place it on the plate")
+        _CACHE["grounder"] = grounder
         _CACHE["fallback"] = default_model()
     return _CACHE["grounder"], _libero_model() or _CACHE["fallback"]
 
@@ -119,7 +124,6 @@ def episode(suite: str, task: int, init: int, condition: str = "oracle", frames:
     from ..perception.libero import LIBERO_WORKSPACE
     from ..perception.pipeline import Perceiver
     from ..perception.stacked import segment_stacked
-    from .bench import truth_matching
     from .loop import ClosedLoop
 
     t0 = time.perf_counter()
@@ -132,9 +136,10 @@ def episode(suite: str, task: int, init: int, condition: str = "oracle", frames:
     loop = ClosedLoop(world, arm, perceiver, grounder, frames=1, seed=init)
     t_decide = time.perf_counter()
     loop.perceive()
-    t_perceived = time.perf_counter() - t_decide
+    # the judge's segmentation render (truth masks) is not the robot's: out of the decision's time
+    t_perceived = time.perf_counter() - t_decide - world.truth_seconds
     relation, obj, ref = _goal(world)
-    match = truth_matching(loop)  # simulated object → anchor (judging; the oracle's labels)
+    match = _matching(loop)  # simulated object → anchor (judging; the oracle's labels)
     nouns = _vocabulary_nouns()
     category = {o.id: o.category for o in loop.last_frame.objects}
     truth_cat = {aid: category[sid] for sid, aid in match.items() if category[sid] in nouns}
@@ -169,6 +174,25 @@ def episode(suite: str, task: int, init: int, condition: str = "oracle", frames:
     if frames is not None and not success:
         row["frame"] = _failure_frame(frames, row, loop.last_frame.rgb, world.render().rgb)
     return row
+
+
+def _matching(loop) -> dict[str, str]:
+    """Judging only: each simulated object → the anchor whose percept holds most of its pixels in
+    the last frame (of the percepts it is the main object of: a stove seen in three parts is
+    matched to the largest, not to the first)."""
+    from ..perception.pipeline import truth_of
+
+    frame, step = loop.last_frame, loop.last_step
+    best: dict[str, tuple[int, str]] = {}
+    for o, aid in zip(loop.last_observations, step.assignment if step else []):
+        i = truth_of(o.mask, frame.truth)
+        if i is None or aid not in loop.anchoring.anchors:
+            continue
+        n = int((frame.truth[o.mask] == i).sum())
+        sid = frame.objects[i].id
+        if n > best.get(sid, (0, ""))[0]:
+            best[sid] = (n, aid)
+    return {sid: aid for sid, (_, aid) in best.items()}
 
 
 def _failure_frame(folder: str, row: dict, first, last) -> str:

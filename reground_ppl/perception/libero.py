@@ -31,6 +31,7 @@ segmentation render and :meth:`LiberoWorld.truth` are for judging and labelling 
 from __future__ import annotations
 
 import os
+import time
 from dataclasses import dataclass
 from functools import lru_cache
 
@@ -179,6 +180,7 @@ class LiberoWorld:
         self.steps = 0
         self.gripper = -1.0  # the last gripper command (−1 open, +1 closed): held while idle
         self.init = -1
+        self.truth_seconds = 0.0  # the last render's time spent on the truth (judging, labels), not on the frame
         if init:
             self.reset(0)
 
@@ -259,11 +261,13 @@ class LiberoWorld:
         return n / (1.0 - np.asarray(buffer, dtype=np.float64) * (1.0 - n / f))
 
     def render(self) -> Frame:
-        """The agentview RGB-D frame (and, with ``truth_masks``, the object index at each pixel)."""
+        """The agentview RGB-D frame (and, with ``truth_masks``, the object index at each pixel;
+        the seconds spent on the truth are :attr:`truth_seconds`)."""
         r = self.resolution
         rgb, buf = self.env.sim.render(r, r, camera_name=self.camera_name, depth=True)
         rgb = np.ascontiguousarray(rgb[::-1])
         depth = self.metric_depth(buf[::-1]).astype(np.float32)
+        t0 = time.perf_counter()
         objects = self.truth()
         truth = np.full((r, r), -1, dtype=np.int32)
         if self.truth_masks:
@@ -273,6 +277,7 @@ class LiberoWorld:
             ok = (seg[..., 0] == 5) & (geom >= 0)  # mjOBJ_GEOM
             bodies = np.where(ok, self.env.sim.model._model.geom_bodyid[np.clip(geom, 0, None)], -1)
             truth = np.where(bodies >= 0, body_of[np.clip(bodies, 0, None)], -1).astype(np.int32)
+        self.truth_seconds = time.perf_counter() - t0
         return Frame(rgb, depth, self.camera, truth, objects)
 
     # --- the simulator's truth (judging only) ----------------------------------------------------

@@ -18,15 +18,19 @@ outline narrows to the foot and widens again).
 Fragments that touch in the image (within three pixels, across a cut) are then joined into objects
 when they are one object seen in two parts: **not stacked**, mean colours within ``ΔE_merge``
 (lightness weighted a quarter: shading darkens one surface unevenly, a black bowl's inside reads
-darker than its lit outside) and not side by side — together their footprint's box on the table
-is at most ``grow`` times the larger one's. Each test is made on the groups joined so far, so
-no chain of fragments links two objects (a bowl's inside, seen beyond its rim, adds little to
-the rim's footprint; a ramekin beside the bowl doubles it).
+darker than its lit outside) and **not side by side** on the table. Side by side: neither
+footprint lies mostly (half its points or more) within 2 cm of the other's smallest enclosing
+circle, and the circle around both has more than ``grow`` times the larger one's radius (a
+fragment too small to widen a circle must lie within). A bowl's outer wall lies on its rim's
+circle, and its inside, seen beyond its rim, widens the rim's circle little; a ramekin beside
+the bowl lies outside the bowl's circle and widens it by half or more. Each test is made on the groups
+joined so far, so no chain of fragments links two objects.
 
 Stacked: fragment ``a`` stands on fragment ``b`` when ``a`` is the higher one and its low points
-lie at or above ``b``'s top,
+lie at or above ``b``'s top where ``a`` stands (``b``'s points within 1 cm of ``a``'s circle: a
+bowl on a stove's burner, not on its back panel),
 
-.. math:: h_{5\%}(a) \ge h_{95\%}(b) - \delta \quad\text{and}\quad h_{95\%}(a) > h_{95\%}(b) + \delta,
+.. math:: h_{5\%}(a) \ge h_{95\%}(b \mid a) - \delta \quad\text{and}\quad h_{95\%}(a) > h_{95\%}(b) + \delta,
 
 (a bowl's outside wall starts where the box's lid is and rises above it; a bowl's far rim is as
 high as its near one). Fragments smaller than the minimum area join the
@@ -96,10 +100,36 @@ def _colour_distance(a: np.ndarray, b: np.ndarray) -> float:
     return float(np.sqrt((d[0] / 4.0) ** 2 + d[1] ** 2 + d[2] ** 2))
 
 
-def _diagonal(xy: np.ndarray) -> float:
-    """The diagonal of a footprint's box on the table (2–98 % of its points)."""
-    lo, hi = np.percentile(xy[:: max(1, len(xy) // 400)], [2, 98], axis=0)
-    return float(np.hypot(*(hi - lo)))
+def _top_under(xy_upper: np.ndarray, xy_lower: np.ndarray, h_lower: np.ndarray, margin: float = 0.01) -> float:
+    """The lower group's top where the upper one stands: the 95th height percentile of its points
+    within ``margin`` of the upper's smallest enclosing circle (a bowl on a stove's burner, not
+    on its knobs' back panel); of all its points where fewer than ten are there."""
+    c, r = _enclosing(xy_upper)
+    near = np.hypot(*(xy_lower - c).T) <= r + margin
+    return float(np.percentile(h_lower[near] if near.sum() >= 10 else h_lower, 95))
+
+
+def _enclosing(xy: np.ndarray) -> tuple[np.ndarray, float]:
+    """The smallest circle around a footprint (every 400th of its points at most)."""
+    sub = np.ascontiguousarray(xy[:: max(1, len(xy) // 400)], dtype=np.float32).reshape(-1, 1, 2)
+    (cx, cy), r = cv2.minEnclosingCircle(sub)
+    return np.array([cx, cy]), float(r)
+
+
+def _side_by_side(xy_a: np.ndarray, xy_b: np.ndarray, grow: float, small: int, inside: float = 0.5,
+                  margin: float = 0.02) -> bool:
+    """Whether two groups' footprints on the table lie side by side (module docstring): neither
+    lies mostly (``inside`` of its points) within ``margin`` of the other's smallest enclosing
+    circle, and the circle around both is more than ``grow`` times the larger of their own (a
+    group of fewer than ``small`` pixels, too few to widen a circle, must lie within)."""
+    (ca, ra), (cb, rb) = _enclosing(xy_a), _enclosing(xy_b)
+    for xy, c, r in ((xy_b, ca, ra), (xy_a, cb, rb)):
+        o = xy[:: max(1, len(xy) // 400)]
+        if np.mean(np.hypot(*(o - c).T) <= r + margin) >= inside:
+            return False
+    if min(len(xy_a), len(xy_b)) < small:
+        return True
+    return _enclosing(np.concatenate([xy_a, xy_b]))[1] > grow * max(ra, rb)
 
 
 def _shift(labels: np.ndarray, dy: int, dx: int) -> tuple[np.ndarray, np.ndarray]:
@@ -122,7 +152,7 @@ def _borders(labels: np.ndarray, n: int) -> np.ndarray:
 
 def segment_stacked(rgb: np.ndarray, depth: np.ndarray, camera: Camera, workspace: Workspace = DEFAULT_WORKSPACE,
                     seed: int = 0, min_area: int | None = None, tau0: float = 0.006, tau1: float = 0.008,
-                    colour_cut: float = 28.0, colour_merge: float = 8.0, stack_gap: float = 0.012, grow: float = 1.6,
+                    colour_cut: float = 28.0, colour_merge: float = 10.0, stack_gap: float = 0.012, grow: float = 1.35,
                     exclude: np.ndarray | None = None) -> tuple[list[Percept], np.ndarray, Plane]:
     """Percepts of one RGB-D frame: ``(percepts, height map (H, W), table plane)`` (module docstring).
 
@@ -160,25 +190,25 @@ def segment_stacked(rgb: np.ndarray, depth: np.ndarray, camera: Camera, workspac
     owner = list(range(n))  # the group each fragment belongs to now
 
     def stats(r: int):
-        """A group's (pixels, mean colour, low and high heights, footprint diagonal): merges are
-        judged on the groups joined so far, so that no chain of fragments links two objects."""
+        """A group's (pixels, mean colour, low and high heights): merges are judged on the groups
+        joined so far, so that no chain of fragments links two objects."""
         idx = np.concatenate([groups[k] for k in members[r]])
         w = size[members[r]].astype(float)
         return idx, (colour[members[r]] * w[:, None]).sum(0) / w.sum(), np.percentile(flat_h[idx], 5), \
-            np.percentile(flat_h[idx], 95), _diagonal(flat_xy[idx])
+            np.percentile(flat_h[idx], 95)
 
     for _, i, j in sorted(pairs, reverse=True):
         ri, rj = owner[i], owner[j]
         if ri == rj:
             continue
-        (ia, ca, la, ha, da), (ib, cb, lb, hb, db) = stats(ri), stats(rj)
-        (lu, hu), hl = ((la, ha), hb) if ha > hb else ((lb, hb), ha)
-        if lu >= hl - stack_gap and hu > hl + stack_gap:
+        (ia, ca, la, ha), (ib, cb, lb, hb) = stats(ri), stats(rj)
+        (iu, lu, hu), il = ((ia, la, ha), ib) if ha > hb else ((ib, lb, hb), ia)
+        if lu >= _top_under(flat_xy[iu], flat_xy[il], flat_h[il]) - stack_gap and hu > min(ha, hb) + stack_gap:
             continue  # one stands on the other
         if _colour_distance(ca, cb) > colour_merge:
             continue  # other colours
-        if _diagonal(flat_xy[np.concatenate([ia, ib])]) > grow * max(da, db):
-            continue  # side by side: together they cover much more of the table than either
+        if _side_by_side(flat_xy[ia], flat_xy[ib], grow, min_area):
+            continue  # side by side on the table
         for k in members[rj]:
             owner[k] = ri
         members[ri] += members.pop(rj)
