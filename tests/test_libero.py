@@ -62,10 +62,9 @@ def test_camera_from_the_model_backprojects_onto_the_objects(spatial8):
 
 def test_perceived_positions_against_mujoco(spatial8):
     """Segmentation of the agentview RGB-D alone (the render's mask only judges) against MuJoCo's box
-    centres on the table, init states 0-2, 15 movable objects. Measured (the target is every object
-    within 1.5 cm, not met yet): 13 found as one percept (2 merged with a neighbour), 11 of them
-    within 1.5 cm (median 4.8 mm), two bowls 2.7 and 3.2 cm off (their near wall cut from their
-    inside). The assertions hold that level."""
+    centres on the table, init states 0-2, 15 movable objects (in init 0 a bowl stands beside the
+    ramekin, one colour, touching it in the image). Measured: all 15 found as one percept, all
+    within 1.5 cm (median 4.8 mm, at most 6.3 mm)."""
     from reground_ppl.action.libero import LiberoArm
     from reground_ppl.perception.attributes import geometry
     from reground_ppl.perception.libero import LIBERO_WORKSPACE
@@ -88,9 +87,9 @@ def test_perceived_positions_against_mujoco(spatial8):
             p = geometry(own[0].points).position
             errors.append(float(np.hypot(p[0] - o.position[0], p[1] - o.position[1])))
     errors = np.asarray(errors)
-    assert missed <= 2
+    assert missed == 0
     assert np.median(errors) < 0.006
-    assert np.mean(errors < 0.015) >= 0.8, errors.round(3).tolist()
+    assert np.all(errors < 0.015), errors.round(3).tolist()
 
 
 def test_one_episode_end_to_end_by_the_environments_check():
@@ -212,3 +211,56 @@ def test_a_goal_region_is_judged_by_its_object():
                              actions=[{"action": "pick", "executed": True}, {"action": "place", "executed": False}])
     assert _stage(report, match, "alphabet_soup_1", "basket_1_contain_region") == "place"
     assert _stage(report, match, "alphabet_soup_1", "wooden_cabinet_1_top_region") == "perception"
+
+
+def _disc(c, r, n=400, seed=0):
+    """``n`` points spread over a disc of radius ``r`` about ``c`` (table x, y)."""
+    rng = np.random.default_rng(seed)
+    a, u = rng.uniform(0, 2 * np.pi, n), np.sqrt(rng.uniform(0, 1, n))
+    return np.stack([c[0] + r * u * np.cos(a), c[1] + r * u * np.sin(a)], axis=1)
+
+
+def test_side_by_side_footprints_are_not_joined_one_objects_parts_are():
+    """Two fragments of one colour touching in the image: a bowl (r 6 cm) and the ramekin 2 cm beyond
+    its rim are side by side; a bowl's inside and its near wall (an arc on the rim's circle), or its
+    far part and its near rim seen from low (a bowl on the cabinet), are one object; a few pixels
+    beyond the rim are not enough to widen the bowl's circle and stay apart."""
+    from reground_ppl.perception.stacked import _side_by_side
+
+    bowl, ramekin = _disc((0.30, 0.0), 0.06), _disc((0.30 + 0.06 + 0.02 + 0.045, 0.0), 0.045, seed=1)
+    assert _side_by_side(bowl, ramekin, 1.35, 32) and _side_by_side(ramekin, bowl, 1.35, 32)
+    t = np.linspace(0.8 * np.pi, 1.2 * np.pi, 60)  # the near wall: an arc on the near side (low x)
+    wall = np.stack([0.30 + 0.062 * np.cos(t), 0.062 * np.sin(t)], axis=1)
+    assert not _side_by_side(_disc((0.30, 0.0), 0.055), wall, 1.35, 32)  # the rim and the inside within it
+    far = _disc((0.33, 0.0), 0.04)  # a bowl seen from low: its far inside, and its near rim 5 cm before
+    rim = np.stack([0.28 + 0.02 * np.cos(t - np.pi), 0.05 * np.sin(np.linspace(-1.2, 1.2, 60))], axis=1)
+    assert not _side_by_side(far, rim, 1.35, 32)
+    speck = np.array([[0.385, 0.0]] * 9)  # 9 pixels 2.5 cm beyond a rim
+    assert _side_by_side(bowl, speck, 1.35, 32)
+
+
+def test_a_bowl_on_the_stove_stands_on_its_burner_not_its_back_panel():
+    """The stacking test reads the lower fragment's top under the upper one: the stove's burner
+    (2.5 cm) under the bowl, not its back panel (5.5 cm) beside it."""
+    from reground_ppl.perception.stacked import _top_under
+
+    bowl = _disc((0.50, 0.13), 0.05)
+    burner = _disc((0.50, 0.13), 0.09, seed=2)
+    panel = _disc((0.66, 0.15), 0.04, seed=3)
+    stove = np.concatenate([burner, panel])
+    h = np.concatenate([np.full(len(burner), 0.025), np.full(len(panel), 0.055)])
+    assert _top_under(bowl, stove, h) == pytest.approx(0.025)
+    assert _top_under(_disc((0.9, 0.9), 0.02), stove, h) == pytest.approx(np.percentile(h, 95))
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("suite,task", [("libero_spatial", 0), ("libero_object", 7)])
+def test_episodes_that_perception_and_the_wrist_decide(suite, task):
+    """Init state 0, ``oracle``, judged by the environment: libero_spatial task 0 ("the black bowl
+    between the plate and the ramekin", the bowl touching the ramekin in the image: one percept
+    each) and libero_object task 7 (the milk carried to the basket: the wrist's last joint near its
+    limit, no half-turn flip of the held carton on the way down)."""
+    from reground_ppl.loop.libero import episode
+
+    row = episode(suite, task, 0, "oracle")
+    assert row["success"] and row["stage"] is None, row

@@ -348,6 +348,29 @@ class LiberoArm:
                     return False
         return self._go(target, yaw, **servo)
 
+    def _wrist_yaw(self, target, yaw: float) -> tuple[float, float]:
+        """The hand's yaw (world frame) for fingers closing along ``yaw`` (table frame) at
+        ``target``, and the wrist's last joint's margin to its limits there (rad; negative: past a
+        limit). Of the yaws equal under a half turn (the gripper's symmetry), the nearest to the
+        hand's while its wrist stays inside its limits, else the nearest that keeps 0.2 rad from
+        them, else the one farthest inside them: that
+        joint turns the hand about its downward axis and the base joint about the world's z, so the
+        hand's yaw is the base's angle minus the wrist's (plus a constant), and the base turns
+        toward the target. A wrist driven against its limit leaves the controller's rotation
+        unmet, and the operational-space controller then swings the whole arm."""
+        p0, R0 = self.hand()
+        now = math.atan2(R0[1, 0], R0[0, 0])
+        q7 = float(self.world.env.sim.data.qpos[self._robot._ref_joint_pos_indexes[-1]])
+        lo, hi = self.world.env.sim.model._model.jnt_range[self._robot._ref_joint_indexes[-1]]
+        turn = _azimuth(target) - _azimuth(p0)  # the base joint's turn, about the robot's base
+        base = yaw + math.pi * round((now - yaw) / math.pi)
+        options = sorted((base + k * math.pi for k in (-1, 0, 1)), key=lambda t: abs(t - now))
+        margins = [min(q7 + turn - (t - now) - lo, hi - (q7 + turn - (t - now))) for t in options]
+        # the nearest while it stays inside the limits (a half-turn flip of a held object on the way
+        # down swings it off its place), else the nearest with 0.2 rad to spare, else the most inside
+        k = 0 if margins[0] > 0.05 else next((i for i, m in enumerate(margins) if m > 0.2), int(np.argmax(margins)))
+        return options[k], float(margins[k])
+
     def _go(self, target, yaw: float, tol: float = 0.01, allowance: int = 40, gain: float = 1.0,
             gripper: float | None = None, speed: float = 1.0, stall: float = 0.0) -> bool:
         """Servo the hand to ``target`` (table frame), its fingers closing along ``yaw`` (table
@@ -358,14 +381,7 @@ class LiberoArm:
         # turn, the nearest to the hand's that the wrist's last joint reaches: that joint turns the
         # hand about its downward axis and the base joint about the world's z, so the hand's yaw
         # is the base's angle minus the wrist's (plus a constant), and the base turns toward the target
-        p0, R0 = self.hand()
-        now = math.atan2(R0[1, 0], R0[0, 0])
-        q7 = float(self.world.env.sim.data.qpos[self._robot._ref_joint_pos_indexes[-1]])
-        lo, hi = self.world.env.sim.model._model.jnt_range[self._robot._ref_joint_indexes[-1]]
-        turn = _azimuth(target) - _azimuth(p0)  # the base joint's turn, about the robot's base
-        base = yaw + math.pi * round((now - yaw) / math.pi)
-        options = sorted((base + k * math.pi for k in (-1, 0, 1)), key=lambda t: abs(t - now))
-        theta = next((t for t in options if lo + 0.2 < q7 + turn - (t - now) < hi - 0.2), options[0])
+        theta, _ = self._wrist_yaw(target, yaw)
         R_goal = _down(theta)
         g = self.world.gripper if gripper is None else gripper
         trail: list[np.ndarray] = []
@@ -480,17 +496,20 @@ class LiberoArm:
     def _place_pose(self, plan: GraspPlan, target: np.ndarray, hz: float) -> tuple[float, np.ndarray, float]:
         """The hand's yaw at the place, the held object's offset turned with it, and the hand's
         height: of the grasp's yaw and a quarter turn either way (the wrist turns the object about
-        the hand), the one whose hand body (:data:`HAND_BODY`) has least standing under it at the
-        place; where something still stands under it, the object is let go above it."""
+        the hand), those the wrist reaches at the place (:meth:`_wrist_yaw`) first, then the one
+        whose hand body (:data:`HAND_BODY`) has least standing under it at the place; where
+        something still stands under it, the object is let go above it."""
         best = None
         for turn in (0.0, 0.5 * math.pi, -0.5 * math.pi):
             c, s = math.cos(turn), math.sin(turn)
             off = np.array([c * plan.offset[0] - s * plan.offset[1], s * plan.offset[0] + c * plan.offset[1], plan.offset[2]])
             yaw = plan.yaw + turn
             over = body_obstacle(self._cloud, target[:2] - off[:2], yaw) - (hz + HAND_BODY[2])
-            if best is None or over < best[0] - 0.01:  # a turn only where it clears a centimetre more
-                best = (over, yaw, off)
-        over, yaw, off = best
+            wrist = self._wrist_yaw((target[0] - off[0], target[1] - off[1], hz), yaw)[1] > 0.2
+            # a turn where the wrist reaches it, and only where it clears a centimetre more
+            if best is None or (wrist, -over) > (best[3], -best[0] + 0.01):
+                best = (over, yaw, off, wrist)
+        over, yaw, off, _ = best
         return yaw, off, hz + max(0.0, over + CLEARANCE / 3)
 
     def park(self) -> ActionResult:

@@ -15,7 +15,8 @@ what is left is the parse's, the grounder's and the arm's share). ``full`` and `
 need the LIBERO classifier (``models/libero_classifier.safetensors``); without it they are refused.
 
 A failure is put down to the first stage that went wrong (:data:`STAGES`): the parse; perception
-(an object the goal names not perceived); a question asked; no referent; a wrong referent (the
+(an object the goal names not perceived); a question asked; no referent (also when a module the
+program needs cannot run: the row's ``error`` says which); a wrong referent (the
 pick names another anchor than the one matched to the goal's object); the grasp; the place; the
 goal not reached after every command was carried out. The truth (the segmentation render, the
 goal's object names) is read here only, to judge and for the oracle, never by the loop.
@@ -31,7 +32,7 @@ import os
 import time
 from typing import Iterable
 
-from ..errors import ParseError, SimulationError
+from ..errors import ParseError, ProgramError, SimulationError
 
 __all__ = ["CONDITIONS", "STAGES", "episode", "task_rows", "check_conditions", "check_request", "run_libero",
            "summarise", "LIBERO_MODEL"]
@@ -155,6 +156,8 @@ def episode(suite: str, task: int, init: int, condition: str = "oracle", frames:
         report = loop.decide(world.task.language)
     except ParseError as err:
         stage, row["error"] = "parse", str(err)
+    except ProgramError as err:  # parsed, but a module it needs cannot run: no referent, said why
+        stage, row["error"] = "no_referent", str(err)
     decision = t_perceived + time.perf_counter() - t0_decide
     if report is not None:
         loop.execute(report, perceive=False)
