@@ -102,3 +102,28 @@ def test_the_way_to_the_pre_grasp_keeps_clear_of_the_object_itself():
     res, holding, lifted, _ = _pick(199, "sim-4", ())
     assert res.executed and holding and res.detail["grasp"]["kind"] == "rim", res.to_json()
     assert lifted > 0.05
+
+
+def test_a_big_mug_whose_anchor_is_far_from_its_points_centre_is_picked():
+    # dialogue table 44: a big mug's anchor 1.9 cm behind the mug (as fused perception put it) and
+    # the look's points centred 4 cm in front of it (its near wall and handle): 6.2 cm apart, over
+    # the 6 cm that matches an anchor to its percept, so every try "missed"; the anchor lies among
+    # the mug's points, which alone pass within 2 cm of it
+    from reground_ppl.loop.dialogue_bench import pair_objects
+
+    objs = {o.id: o for o in pair_objects(44)}
+    mug = objs["sim-1"]
+    assert mug.category == "mug"
+    with World() as w:
+        for o in objs.values():
+            w.add(o)
+        w.settle()
+        robot = Robot(w, replace(ArmConfig(), park=arm_config().park), seed=44)
+        x, y = w.pose4(mug.id)[:2]
+        anchor = Anchor("mug-1", (x + 0.019, y, 0.5 * mug.height), {"mug": 1.0}, shape=CATALOGUE["mug"].shape)
+        assert robot._match([anchor], robot.look())[0] is None  # by the points' centre: no percept
+        others = [_anchor(o, w) for i, o in objs.items() if i != mug.id]
+        res = robot.pick(anchor, others)
+        holding, lifted = robot.holding, w.pose4(mug.id)[2]
+        robot.close()
+    assert res.executed and holding and lifted > 0.05, res.to_json()

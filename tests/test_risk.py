@@ -95,6 +95,7 @@ def test_eps_outside_the_range_is_refused():
 def test_shipped_calibration_is_verified(tmp_path):
     cal = load_calibration()
     assert sum(cal.n.values()) >= 1000 and cal.eps_range[0] < 0.01
+    assert cal.delta == DELTA  # the risk-controlling bound, not only in expectation
     assert cal.doc["calibration"]["seeds"][1] < cal.doc["test"]["seeds"][0]  # distinct seeds
     bad = tmp_path / "risk.json"
     shutil.copy(models_dir() / "risk.sha256", tmp_path / "risk.sha256")
@@ -153,7 +154,7 @@ def test_shipped_loop_calibration():
 
     loop, scenes = loop_calibration(), load_calibration()
     assert loop.n["clear"] == scenes.n["clear"] and loop.wrong_shares["clear"] == scenes.wrong_shares["clear"]
-    assert loop.n["contested"] >= 200
+    assert loop.n["contested"] >= 300 and loop.delta == DELTA and loop.eps_range[0] < 0.01
     (a, b), (c, d) = loop.doc["calibration"]["seeds"], loop.doc["test"]["seeds"]
     assert b < c or d < a
     assert loop_threshold().thresholds == {"clear": FLOOR, "contested": FLOOR}

@@ -229,6 +229,17 @@ class Robot:
                        if k >= 0 and d[k] <= limit else None)
         return out
 
+    def _match_by_points(self, anchor, percepts: list, reach: float = 0.02) -> Footprint | None:
+        """The footprint of the one percept whose points pass within ``reach`` of the anchor's
+        position, when no other does (:meth:`_match` measures to the points' centre, which the
+        camera's view of a big mug's near wall and handle pulls 4 cm towards it: dialogue table 44
+        missed a mug whose anchor lay 6.2 cm from that centre and inside its points)."""
+        near = [k for k, P in enumerate(percepts)
+                if float(np.min(np.hypot(P[:, 0] - anchor.position[0], P[:, 1] - anchor.position[1]))) <= reach]
+        if len(near) != 1:
+            return None
+        return footprint_of(percepts[near[0]], is_round(anchor), is_lying(anchor), tuple(self.world.camera.eye[:2]))
+
     # --- planning -----------------------------------------------------------------------------
     def _ik(self, position, yaw: float, q0: np.ndarray, tilt: float = 0.0, roll: float = 0.0) -> np.ndarray:
         if self._ik_limit is not None and self.ik_iterations >= self._ik_limit:
@@ -459,6 +470,8 @@ class Robot:
         if footprint is None:  # hidden behind another object: look closer
             footprints = self.look(full=True)
             footprint = self._match([anchor], footprints)[0]
+        if footprint is None:  # a big object's visible points centre far from its anchor: its points
+            footprint = self._match_by_points(anchor, footprints)
         if footprint is None:
             return self._result("pick", False, "missed", t0, {"why": "no percept within 6 cm of the anchor"})
         label = anchor.top_label

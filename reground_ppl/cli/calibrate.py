@@ -30,10 +30,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--test-seed", type=int, default=300_000, metavar="S", help="first test seed (default 300000)")
     p.add_argument("--loop", action="store_true",
                    help="calibrate the closed loop's contested class on perceived pair tables (models/risk_loop.json)")
-    p.add_argument("--tables", type=int, default=350, metavar="N", help="--loop: pair-table seeds to calibrate on (default 350)")
+    p.add_argument("--tables", type=int, default=400, metavar="N", help="--loop: pair-table seeds to calibrate on (default 400)")
     p.add_argument("--table-seed", type=int, default=10_000, metavar="S", help="--loop: the first of them (default 10000)")
-    p.add_argument("--test-tables", type=int, default=100, metavar="N",
-                   help="--loop: pair-table seeds to check the coverage on (default 100: the dialogue benchmark's)")
+    p.add_argument("--test-tables", type=int, default=400, metavar="N",
+                   help="--loop: pair-table seeds to check the coverage on (default 400: the dialogue benchmark's)")
     p.add_argument("--test-table-seed", type=int, default=0, metavar="S", help="--loop: the first of them (default 0)")
     p.add_argument("--out", default=None, metavar="DIR", help="output folder (default: a fresh calibrate-risk-N)")
     p.add_argument("--json", action="store_true", help="print the calibration document")

@@ -51,7 +51,7 @@ def table_rows(first: int, n: int, progress: bool = False) -> tuple[list[dict], 
     return rows, skipped
 
 
-def calibrate_loop(tables: int = 350, first: int = 10_000, test_tables: int = 100, test_first: int = 0,
+def calibrate_loop(tables: int = 400, first: int = 10_000, test_tables: int = 400, test_first: int = 0,
                    progress: bool = False) -> tuple[dict[str, Any], list[dict], list[dict]]:
     """Calibrate the loop's contested class on ``tables`` pair-table seeds from ``first``, check
     the coverage on ``test_tables`` from ``test_first``; the document (``models/risk_loop.json``),
