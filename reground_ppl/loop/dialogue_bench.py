@@ -23,7 +23,8 @@ The task: "pick up the :math:`N`". Tables that do not qualify are skipped (and c
 **The person** (:class:`Person`) knows which object is meant (the truth) and answers the robot's
 question about the offered anchors: "neither" when the meant object is none of them (by the
 truth matching of the last frame), yes / no to a single offer, else what tells the meant object
-apart from the other options — its true colour when the options' perceived colours differ, else a
+apart from the other options — its true colour when the options' perceived colours differ and no
+other option is truly of that colour, else a
 side (the table frame's left/right, front/back, by the anchors' positions), else its place in the
 question. The phrasings (:data:`PHRASES`) were written for this benchmark, apart from the reply
 parser's tests (tests/test_dialogue.py).
@@ -76,6 +77,7 @@ class Person:
     meant_anchor: str | None  # the anchor matched to the meant object (None: not perceived)
     meant_colour: str
     k: int = 0
+    true_colours: dict | None = None  # anchor → the true colour of the object matched to it
 
     def reply(self, loop, options: list[str]) -> str:
         """The reply to a question offering ``options`` (anchor ids, in the question's order)."""
@@ -98,7 +100,11 @@ class Person:
 
         others = [anchors[i] for i in options if i != self.meant_anchor]
         me = anchors[self.meant_anchor]
-        if colour(me) is not None and all(colour(o) not in (None, colour(me)) for o in others):
+        truth = self.true_colours or {}
+        # a colour tells the meant one apart when the question named the options' colours apart and
+        # the person sees no other option in that colour (a blue cup and a blue can: not "the blue one")
+        if colour(me) is not None and all(colour(o) not in (None, colour(me)) for o in others) \
+                and all(truth.get(i) != self.meant_colour for i in options if i != self.meant_anchor):
             return say("colour", c=self.meant_colour)
         for axis, (plus, minus) in ((1, ("left", "right")), (0, ("back", "front"))):
             gaps = [me.position[axis] - o.position[axis] for o in others]
@@ -168,7 +174,8 @@ def pair_table(table_seed: int, frames: int = 3):
             meant = [o for o in objects if o.category == noun]
             if len(fitting) >= 2 and len(meant) == 1 and match.get(meant[0].id) in fitting and graspable(meant[0]):
                 task = Task(table_seed, "pick", (f"pick up the {noun.replace('_', ' ')}",), meant[0].id)
-                return loop, task, Person(match[meant[0].id], meant[0].color, k=table_seed)
+                colours = {match[o.id]: o.color for o in objects if o.id in match}
+                return loop, task, Person(match[meant[0].id], meant[0].color, k=table_seed, true_colours=colours)
     return loop, None, None
 
 
