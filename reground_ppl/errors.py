@@ -19,7 +19,8 @@ letter  exception                  faults
 ``W``   :class:`WeightsError`      shipped files: weights, their arrays and checksums, calibrations, cards
 ``V``   :class:`VocabularyError`   the vocabulary: unknown words, a malformed vocabulary file
 ``G``   :class:`GridError`         the grid and the table frame: an impossible workspace
-``I``   :class:`InferenceError`    inference requests: a risk outside the calibrated range
+``I``   :class:`InferenceError`    inference requests: sizes, budgets, proposals, priors, a risk outside the calibration
+``P``   :class:`PlotError`         plots (``viz``): no rows, a missing column, a project file not found
 ======  =========================  ========================================================================
 
 A template's fields are its named placeholders (``{where}``, ``{count:,}``, ``{path!r}``: a
@@ -132,6 +133,7 @@ FAMILIES: dict[str, type[RegroundError]] = {
     "V": VocabularyError,
     "G": GridError,
     "I": InferenceError,
+    "P": PlotError,
 }
 
 #: What a code looks like: a family letter and three digits.
@@ -254,10 +256,48 @@ class Errors:
     # --- G: the grid and the table frame (frame.py) -------------------------------------------
     G001 = "workspace.{axis} must be two finite numbers lo < hi, got {bounds}"
 
-    # --- I: inference requests (reasoning/risk.py) ---------------------------------------------
+    # --- I: inference requests (reasoning/risk.py, model.py, importance.py, limits.py; viz/queries.py)
     I001 = ("risk: {eps!r} is outside the calibrated range [{lo:.4g}, {hi:g}] ({n} calibration scenes "
             "in the smallest class; reground calibrate rebuilds it)")
     I002 = "risk: {eps!r} allows no wrong action on the {n} scenes of class {cls}"
+    I003 = "top-k: expected an integer >= 1, got {k!r}"
+    I004 = "candidates: ids, labels and priors must have one entry per anchor"
+    I005 = "candidates: anchor {id!r} needs one prior per candidate label"
+    I006 = "candidates: anchor {id!r} prior must be probabilities summing to 1"
+    I007 = "likelihood returned shape {shape} for {n} configurations"
+    I008 = "likelihood returned NaN or +inf"
+    I009 = "instruction proposal: weight must be in [0, 1) and temperature > 0"
+    I010 = "vocabulary proposal: epsilon and weight must be in [0, 1)"
+    I011 = "proposal: expected one of {choices}, got {name!r}"
+    I012 = "target error: expected a number in (0, 0.5), got {value!r}"
+    I013 = "chunk must be an integer >= 1, got {value!r}"
+    I014 = ("importance sampling: all {drawn} samples have zero weight; the instruction has no support "
+            "under the proposal")
+    I015 = "{name}: expected an integer in [{low:,}, {high:,}], got {value!r}"
+    I016 = "{name}: {shown} is outside [{low:,}, {high:,}] (the limit)"
+    I017 = "{name}: expected a non-negative integer, got {value!r}"
+    I018 = "what-if: {label!r} is not one of {id!r}'s top-{k} labels {labels}"
+    I019 = "prior: expected a probability in [0, 1], got {p!r}"
+    I020 = "prior sweep: {id!r} must list {label!r} and another label, has {labels}"
+
+    # --- P: plots (viz/) ----------------------------------------------------------------------
+    P001 = "{what}: no rows for method {method!r}"
+    P002 = "key name {name!r}: expected a non-empty name without '::' or a newline"
+    P003 = "project path {path!r}: expected a relative path inside the project"
+    P004 = "project file {path!r} not found under {root!r} (run from a source checkout)"
+    P005 = "results file {path!r} cannot be read: {reason}"
+    P006 = "{what}: no rows to plot"
+    P007 = "{what}: column {column!r} is missing"
+    P008 = "image: expected an (H, W) or (H, W, 3) array, got {got}"
+    P009 = "overlay: {masks} masks for {ids} anchor ids"
+    P010 = "{what}: no {items}"
+    P011 = "frame strip: n must be >= 1, got {n}"
+    P012 = "error vs samples: no positive finite errors"
+    P013 = "notebook key {name!r} printed twice"
+    P014 = "role {role!r}: expected one of {choices}"
+    P015 = "labels: {name!r} names no anchor"
+    P016 = "labels: expected {n} labels (one per anchor), got {got}"
+    P017 = "locate map: cells of shape {cells}, the grid is {grid}"
 
 
 def catalogue() -> dict[str, str]:

@@ -22,7 +22,9 @@ PKG = Path(__file__).resolve().parents[1] / "reground_ppl"
 SOURCES = sorted(PKG.rglob("*.py"))
 # the modules whose messages all come from the catalogue
 CATALOGUED = ["anchoring/scene.py", "files.py", "frame.py", "vocabulary.py", "grounding/weights.py", "grounding/arrays.py",
-              "grounding/forms_weights.py", "reasoning/risk.py", "perception/classifier.py"]
+              "grounding/forms_weights.py", "reasoning/risk.py", "perception/classifier.py",
+              "reasoning/model.py", "reasoning/importance.py", "reasoning/limits.py", "viz/benchmark.py", "viz/common.py",
+              "viz/frames.py", "viz/inference.py", "viz/notebook.py", "viz/posterior.py", "viz/queries.py", "viz/table.py"]
 EXCEPTIONS = {name for name in errors.__all__
               if isinstance(getattr(errors, name), type) and issubclass(getattr(errors, name), RegroundError)}
 

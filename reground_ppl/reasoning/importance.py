@@ -81,7 +81,7 @@ from pyro.infer.importance import vectorized_importance_weights
 from pyro.ops.stats import fit_generalized_pareto
 
 from ..anchoring.scene import Scene
-from ..errors import InferenceError
+from ..errors import Errors, InferenceError
 from ..language.program import Program
 from .limits import (DEFAULT_SAMPLES, MAX_SAMPLES, MAX_SEED, PROPOSALS, TARGET_MAX_SAMPLES, check_int,
                      progress_bar, threads)
@@ -163,7 +163,7 @@ def instruction_proposal(target: Candidates, nouns: set[str], weight: float = 0.
     :param weight: :math:`\alpha \in [0, 1)`, the mass moved to the candidates of one named noun.
     :param temperature: :math:`T \ge 1` flattens the prior part of the anchors that get a boost."""
     if not 0.0 <= weight < 1.0 or temperature <= 0:
-        raise InferenceError("instruction proposal: weight must be in [0, 1) and temperature > 0")
+        raise InferenceError(Errors.I009.format())
     prior = target.prior
     base = prior.clone()
     if temperature != 1.0:
@@ -179,7 +179,7 @@ def vocabulary_proposal(scene: Scene, k: int, nouns: set[str] = frozenset(), eps
     """Proposal (c), over the full vocabulary (see the module docs): the top-K prior mixed with the
     target's own distribution beyond the top-K, then the named nouns raised as in (b)."""
     if not 0.0 <= epsilon < 1.0 or not 0.0 <= weight < 1.0:
-        raise InferenceError("vocabulary proposal: epsilon and weight must be in [0, 1)")
+        raise InferenceError(Errors.I010.format())
     target = Candidates.full_vocabulary(scene)
     top = Candidates.from_scene(scene, k)
     prior = target.prior
@@ -202,7 +202,7 @@ def make_proposal(name: str, scene: Scene, program: Program | None, k: int, cand
                   **options) -> Proposal:
     """The proposal called ``name`` (one of :data:`PROPOSALS`) for ``scene`` at top-``k``."""
     if name not in PROPOSALS:
-        raise InferenceError(f"proposal: expected one of {', '.join(PROPOSALS)}, got {name!r}")
+        raise InferenceError(Errors.I011.format(choices=', '.join(PROPOSALS), name=name))
     if name == "vocabulary":
         return vocabulary_proposal(scene, k, program_nouns(program) if program is not None else set(), **options)
     cands = cands if cands is not None else Candidates.from_scene(scene, k)
@@ -331,7 +331,7 @@ def check_target_error(target_error: float | None) -> float | None:
         return None
     if isinstance(target_error, bool) or not isinstance(target_error, (int, float)) \
             or not math.isfinite(target_error) or not 0.0 < target_error < 0.5:
-        raise InferenceError(f"target error: expected a number in (0, 0.5), got {target_error!r}")
+        raise InferenceError(Errors.I012.format(value=target_error))
     return float(target_error)
 
 
@@ -360,7 +360,7 @@ def importance_posterior(proposal: Proposal, loglik: LogLikelihood, samples: int
     samples = check_int("samples", samples, 1, MAX_SAMPLES)
     seed = check_int("seed", seed, 0, MAX_SEED)
     if isinstance(chunk, bool) or not isinstance(chunk, int) or chunk < 1:
-        raise InferenceError(f"chunk must be an integer >= 1, got {chunk!r}")
+        raise InferenceError(Errors.I013.format(value=chunk))
     with threads(n_threads):
         return _importance(proposal, loglik, samples, seed, chunk, nouns, target_error, progress)
 
@@ -409,8 +409,7 @@ def _importance(proposal, loglik, samples, seed, chunk, nouns, target_error, pro
         if bar is not None:
             bar.close()
     if acc.log_total == -math.inf:
-        raise InferenceError(f"importance sampling: all {drawn} samples have zero weight; "
-                             "the instruction has no support under the proposal")
+        raise InferenceError(Errors.I014.format(drawn=drawn))
     log_z = acc.log_total - math.log(drawn)
     ess = mom.ess()
     k_hat = pareto_k_of_tail(mom.top, drawn)

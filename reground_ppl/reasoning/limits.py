@@ -24,7 +24,7 @@ import sys
 from contextlib import contextmanager
 from typing import Iterator
 
-from ..errors import InferenceError
+from ..errors import Errors, InferenceError
 
 __all__ = ["METHODS", "PROPOSALS", "DEFAULT_BUDGET", "MAX_BUDGET", "DEFAULT_SAMPLES", "MAX_SAMPLES",
            "MAX_SEED", "TARGET_ERROR", "TARGET_MAX_SAMPLES", "THREADS_ENV", "PROGRESS_MIN", "check_int", "threads", "progress_bar"]
@@ -49,10 +49,10 @@ PROGRESS_MIN = 1 << 20  # configurations or samples from which a progress bar is
 def check_int(name: str, value: object, low: int, high: int) -> int:
     """``value`` as an integer in ``[low, high]``, else :class:`InferenceError` naming both limits."""
     if isinstance(value, bool) or not isinstance(value, int):
-        raise InferenceError(f"{name}: expected an integer in [{low:,}, {high:,}], got {value!r}")
+        raise InferenceError(Errors.I015.format(name=name, low=low, high=high, value=value))
     if not low <= value <= high:
         shown = f"{value:,}" if value.bit_length() < 200 else "an integer of over 60 digits"
-        raise InferenceError(f"{name}: {shown} is outside [{low:,}, {high:,}] (the limit)")
+        raise InferenceError(Errors.I016.format(name=name, shown=shown, low=low, high=high))
     return value
 
 
@@ -69,7 +69,7 @@ def threads(n: int | None = None) -> Iterator[int]:
         try:
             n = int(raw) if raw else 1
         except ValueError:
-            raise InferenceError(f"{THREADS_ENV}: expected a non-negative integer, got {raw!r}") from None
+            raise InferenceError(Errors.I017.format(name=THREADS_ENV, value=raw)) from None
     n = check_int("threads", n, 0, 1024)
     before = torch.get_num_threads()
     if n == 0 or n == before:

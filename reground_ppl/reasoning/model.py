@@ -61,7 +61,7 @@ import pyro.distributions as dist
 import torch
 
 from ..anchoring.scene import Scene
-from ..errors import InferenceError
+from ..errors import Errors, InferenceError
 from ..vocabulary import Vocabulary, vocabulary
 from .result import CandidateShape
 
@@ -101,7 +101,7 @@ class Candidates(CandidateShape):
     def from_scene(cls, scene: Scene, k: int = DEFAULT_TOP_K, vocab: Vocabulary | None = None) -> "Candidates":
         """Top-``k`` labels of every anchor, prior renormalised over them (:meth:`Anchor.prior`)."""
         if isinstance(k, bool) or not isinstance(k, int) or k < 1:
-            raise InferenceError(f"top-k: expected an integer >= 1, got {k!r}")
+            raise InferenceError(Errors.I003.format(k=k))
         vocab = vocab or vocabulary()
         labels, priors, listed = [], [], []
         for a in scene.anchors:
@@ -143,16 +143,16 @@ class Candidates(CandidateShape):
         n = len(ids)
         listed = priors if listed is None else listed
         if not (len(labels) == len(priors) == len(listed) == n):
-            raise InferenceError("candidates: ids, labels and priors must have one entry per anchor")
+            raise InferenceError(Errors.I004.format())
         k_max = max((len(row) for row in labels), default=1)
         nouns = torch.zeros(n, k_max, dtype=torch.long)
         log_prior = torch.full((n, k_max), -math.inf, dtype=torch.float64)
         log_listed = torch.full((n, k_max), -math.inf, dtype=torch.float64)
         for j, (names, p, q) in enumerate(zip(labels, priors, listed)):
             if not names or len(names) != len(p) or len(names) != len(q):
-                raise InferenceError(f"candidates: anchor {ids[j]!r} needs one prior per candidate label")
+                raise InferenceError(Errors.I005.format(id=ids[j]))
             if any(not (0.0 <= x <= 1.0 + 1e-6) for x in p) or abs(sum(p) - 1.0) > 1e-6:
-                raise InferenceError(f"candidates: anchor {ids[j]!r} prior must be probabilities summing to 1")
+                raise InferenceError(Errors.I006.format(id=ids[j]))
             idx = [vocab.noun_index(name) for name in names]
             nouns[j, : len(idx)] = torch.tensor(idx)
             nouns[j, len(idx):] = idx[0]  # padding: a valid noun, never enumerated
@@ -221,9 +221,9 @@ def chunked(loglik: LogLikelihood, chunk: int = DEFAULT_CHUNK) -> LogLikelihood:
 def _checked(loglik: LogLikelihood, configs: torch.Tensor) -> torch.Tensor:
     out = torch.as_tensor(loglik(configs)).to(torch.float64)
     if out.shape != (configs.shape[0],):
-        raise InferenceError(f"likelihood returned shape {tuple(out.shape)} for {configs.shape[0]} configurations")
+        raise InferenceError(Errors.I007.format(shape=tuple(out.shape), n=configs.shape[0]))
     if torch.isnan(out).any() or (out == math.inf).any():
-        raise InferenceError("likelihood returned NaN or +inf")
+        raise InferenceError(Errors.I008.format())
     return out
 
 

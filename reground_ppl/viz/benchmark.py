@@ -14,7 +14,7 @@ from typing import Sequence
 
 import numpy as np
 
-from ..errors import PlotError
+from ..errors import Errors, PlotError
 from .common import new_axes, require_columns
 
 __all__ = ["plot_benchmark", "plot_by_kind", "plot_by_distance", "summarise"]
@@ -70,7 +70,7 @@ def _per_method(rows: list[dict], column: str, methods: Sequence[str] | None, wh
     got = {m: {r[column]: r["correct_pct"] for r in rows if r["method"] == m} for m in methods}
     missing = [m for m in methods if not got[m]]
     if missing:
-        raise PlotError(f"{what}: no rows for method {missing[0]!r}")
+        raise PlotError(Errors.P001.format(what=what, method=missing[0]))
     return methods, cats, got
 
 

@@ -13,7 +13,7 @@ import os
 from pathlib import Path
 from typing import Any, Iterable, Mapping
 
-from ..errors import PlotError
+from ..errors import Errors, PlotError
 from ..resources import examples_dir
 
 __all__ = ["setup", "key", "KEY_PREFIX", "KEY_SEP", "colour_of", "new_axes", "project_path", "read_results",
@@ -50,7 +50,7 @@ def key(name: str, value: Any, digits: int = 4) -> None:
     Only deterministic figures are keys: never a time. (Returns nothing, so that a cell ending in
     a key shows no ``Out[…]``.)"""
     if not name.strip() or KEY_SEP.strip() in name or "\n" in name:
-        raise PlotError(f"key name {name!r}: expected a non-empty name without '::' or a newline")
+        raise PlotError(Errors.P002.format(name=name))
     if isinstance(value, float):
         text = "nan" if math.isnan(value) else f"{value:.{digits}g}"
     else:
@@ -84,13 +84,13 @@ def project_path(relative: str) -> Path:
     package itself, so a notebook runs from any working directory. Raises :class:`PlotError` when
     it is not there (an installed wheel has no ``examples/``)."""
     if not relative or os.path.isabs(relative) or ".." in Path(relative).parts:
-        raise PlotError(f"project path {relative!r}: expected a relative path inside the project")
+        raise PlotError(Errors.P003.format(path=relative))
     root = Path(__file__).resolve().parents[2]
     parts = Path(relative).parts
     # examples ship inside the installed package too (reground_ppl.resources)
     path = examples_dir().joinpath(*parts[1:]) if parts[0] == "examples" else root / relative
     if not path.exists():
-        raise PlotError(f"project file {relative!r} not found under {str(root)!r} (run from a source checkout)")
+        raise PlotError(Errors.P004.format(path=relative, root=str(root)))
     return path
 
 
@@ -115,7 +115,7 @@ def read_results(name: str, columns: Iterable[str] = ()) -> list[dict[str, Any]]
         with open(path, newline="", encoding="utf-8") as f:
             rows = [{k: _number(v) for k, v in r.items()} for r in csv.DictReader(f)]
     except (OSError, UnicodeDecodeError, csv.Error) as exc:
-        raise PlotError(f"results file {str(path)!r} cannot be read: {exc}") from None
+        raise PlotError(Errors.P005.format(path=str(path), reason=exc)) from None
     require_columns(rows, columns, str(path))
     return rows
 
@@ -124,7 +124,7 @@ def require_columns(rows: list[Mapping[str, Any]], columns: Iterable[str], what:
     """:class:`PlotError` unless ``rows`` is non-empty and every row has every column."""
     columns = list(columns)
     if not rows:
-        raise PlotError(f"{what}: no rows to plot")
+        raise PlotError(Errors.P006.format(what=what))
     for c in columns:
         if any(c not in r for r in rows):
-            raise PlotError(f"{what}: column {c!r} is missing")
+            raise PlotError(Errors.P007.format(what=what, column=c))

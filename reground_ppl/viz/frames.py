@@ -10,7 +10,7 @@ from typing import Mapping, Sequence
 import numpy as np
 
 from ..anchoring.scene import Scene
-from ..errors import PlotError
+from ..errors import Errors, PlotError
 from ..perception.draw import overlay, segmentation_image
 from .common import new_axes
 
@@ -21,7 +21,7 @@ __all__ = ["show_image", "anchor_overlay", "segmentation", "plot_label_distribut
 def show_image(image: np.ndarray, ax=None, *, title: str):
     """An image with pixel axes (column, row) and a title."""
     if not isinstance(image, np.ndarray) or image.ndim not in (2, 3) or image.size == 0:
-        raise PlotError(f"image: expected an (H, W) or (H, W, 3) array, got {getattr(image, 'shape', type(image))}")
+        raise PlotError(Errors.P008.format(got=getattr(image, 'shape', type(image))))
     fig, ax = new_axes(ax, (5.0, 3.9))
     ax.imshow(image)
     ax.set_xlabel("image column (px)")
@@ -44,7 +44,7 @@ def anchor_overlay(rgb: np.ndarray, masks: Sequence[np.ndarray], ids: Sequence[s
                    labels: Mapping[str, Mapping[str, float]]) -> np.ndarray:
     """The frame with each percept's mask tinted and captioned with its anchor id and labels."""
     if len(masks) != len(ids):
-        raise PlotError(f"overlay: {len(masks)} masks for {len(ids)} anchor ids")
+        raise PlotError(Errors.P009.format(masks=len(masks), ids=len(ids)))
     return overlay(rgb, list(masks), captions_of(ids, labels))
 
 
@@ -61,7 +61,7 @@ def plot_label_distributions(scene: Scene, ax=None, *, title: str = "", labels: 
     dists = labels if labels is not None else {a.id: a.labels for a in scene.anchors}
     ids = [a.id for a in scene.anchors if a.id in dists]
     if not ids:
-        raise PlotError("label distributions: no anchors")
+        raise PlotError(Errors.P010.format(what="label distributions", items="anchors"))
     fig, ax = new_axes(ax, (6.0, 0.45 * len(ids) + 1.0))
     cmap = plt.get_cmap("tab20")
     rank_colour = {0: cmap(0), 1: cmap(2), 2: cmap(4)}
@@ -92,9 +92,9 @@ def plot_frame_strip(frames: Sequence[np.ndarray], *, title: str, n: int = 6, se
     import matplotlib.pyplot as plt
 
     if not frames:
-        raise PlotError("frame strip: no frames")
+        raise PlotError(Errors.P010.format(what="frame strip", items="frames"))
     if n < 1:
-        raise PlotError(f"frame strip: n must be >= 1, got {n}")
+        raise PlotError(Errors.P011.format(n=n))
     m = min(n, len(frames))
     picks = sorted({round(k * (len(frames) - 1) / max(m - 1, 1)) for k in range(m)})
     fig, axes = plt.subplots(1, len(picks), figsize=(2.4 * len(picks), 2.3), squeeze=False)

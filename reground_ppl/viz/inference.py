@@ -17,7 +17,7 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from ..errors import PlotError
+from ..errors import Errors, PlotError
 from .common import new_axes, require_columns
 
 __all__ = ["plot_error_vs_samples", "plot_time_vs_anchors", "plot_diagnostics", "reference_rate",
@@ -43,7 +43,7 @@ def reference_rate(samples: Sequence[float], errors: Sequence[float]) -> float:
     """The constant :math:`c` of the :math:`c / \\sqrt{S}` line through the points' geometric mean."""
     pts = [(s, e) for s, e in zip(samples, errors) if s > 0 and e > 0 and math.isfinite(e)]
     if not pts:
-        raise PlotError("error vs samples: no positive finite errors")
+        raise PlotError(Errors.P012.format())
     return math.exp(float(np.mean([math.log(e) + 0.5 * math.log(s) for s, e in pts])))
 
 

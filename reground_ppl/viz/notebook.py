@@ -11,7 +11,7 @@ import re
 import time
 from pathlib import Path
 
-from ..errors import PlotError
+from ..errors import Errors, PlotError
 from .common import KEY_PREFIX, KEY_SEP, project_path
 
 __all__ = ["notebooks", "execute", "figures", "keys", "errors", "stream_text"]
@@ -68,7 +68,7 @@ def keys(nb) -> dict[str, str]:
     for m in _KEY.finditer(stream_text(nb)):
         name = m.group("name").strip()
         if name in out:
-            raise PlotError(f"notebook key {name!r} printed twice")
+            raise PlotError(Errors.P013.format(name=name))
         out[name] = m.group("value").strip()
     return out
 

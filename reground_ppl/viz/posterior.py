@@ -13,7 +13,7 @@ from typing import Any, Mapping, Sequence
 
 import numpy as np
 
-from ..errors import PlotError
+from ..errors import Errors, PlotError
 from .common import new_axes, require_columns
 
 __all__ = ["plot_prior_posterior", "plot_methods", "plot_prior_sweep", "plot_what_if"]
@@ -52,7 +52,7 @@ def plot_prior_posterior(result, ax=None, *, title: str | None = None, anchors: 
         revisions = [a for a in result.anchors if anchors is None or a.id in anchors]
         instruction, method = result.instruction, result.method
     if not revisions:
-        raise PlotError("prior/posterior bars: no anchors to draw")
+        raise PlotError(Errors.P010.format(what="prior/posterior bars", items="anchors to draw"))
     groups, prior, post = [], [], []
     for a in revisions:
         for label in a.posterior:
@@ -70,7 +70,7 @@ def plot_methods(marginals: Mapping[str, Mapping[str, float]], ax=None, *, title
                  ylabel: str = "p(label | g, i)"):
     """One anchor's label probabilities by each method: ``{method: {label: p}}``, grouped by label."""
     if not marginals:
-        raise PlotError("method comparison: no methods")
+        raise PlotError(Errors.P010.format(what="method comparison", items="methods"))
     labels = list(dict.fromkeys(lb for m in marginals.values() for lb in m))
     fig, ax = new_axes(ax, (5.0, 3.0))
     _bars(ax, labels, {m: [v.get(lb, 0.0) for lb in labels] for m, v in marginals.items()}, ylabel)
@@ -83,7 +83,7 @@ def plot_prior_sweep(sweeps: Mapping[str, list[dict[str, Any]]], ax=None, *, lab
     """Posterior against prior of one label, one line per instruction (rows of
     :func:`~.queries.prior_sweep`), with the diagonal (an instruction that says nothing)."""
     if not sweeps:
-        raise PlotError("prior sweep: no instructions")
+        raise PlotError(Errors.P010.format(what="prior sweep", items="instructions"))
     fig, ax = new_axes(ax, (5.0, 3.6))
     for name, rows in sweeps.items():
         require_columns(rows, ("prior", "posterior"), f"sweep {name!r}")
@@ -103,7 +103,7 @@ def plot_what_if(before: Mapping[str, Mapping[str, float]], after: Mapping[str, 
     """Every anchor's most changed label before and after a what-if condition (``{id: {label: p}}``)."""
     ids = [i for i in before if i in after]
     if not ids:
-        raise PlotError("what-if: no common anchors")
+        raise PlotError(Errors.P010.format(what="what-if", items="common anchors"))
     groups, b, a = [], [], []
     for i in ids:
         lab = max(before[i], key=lambda n: abs(after[i].get(n, 0.0) - before[i][n]))

@@ -22,7 +22,7 @@ from typing import Any, Iterable, Mapping, Sequence
 import torch
 
 from ..anchoring.scene import Scene
-from ..errors import InferenceError
+from ..errors import Errors, InferenceError
 from ..language.program import Program
 from ..reasoning.exact import exact_posterior
 from ..reasoning.importance import importance_posterior, make_proposal
@@ -53,8 +53,7 @@ def what_if(scene: Scene, program: Program, given: Mapping[str, str], *, grounde
     for anchor_id, label in given.items():
         j = scene.index(anchor_id)
         if label not in cands.labels[j]:
-            raise InferenceError(f"what-if: {label!r} is not one of {anchor_id!r}'s top-{top_k} labels "
-                                 f"{list(cands.labels[j])}")
+            raise InferenceError(Errors.I018.format(label=label, id=anchor_id, k=top_k, labels=list(cands.labels[j])))
         data[site_name(anchor_id)] = torch.tensor(cands.labels[j].index(label))
     if likelihood is None:
         from ..grounding.weights import load_grounder
@@ -80,11 +79,11 @@ def with_prior(scene: Scene, anchor_id: str, label: str, p: float) -> Scene:
     """``scene`` with ``anchor_id``'s probability of ``label`` set to ``p``; its other listed labels
     keep their ratios and share ``1 − p`` (the anchor must list ``label`` and one other)."""
     if not (isinstance(p, (int, float)) and 0.0 <= p <= 1.0):
-        raise InferenceError(f"prior: expected a probability in [0, 1], got {p!r}")
+        raise InferenceError(Errors.I019.format(p=p))
     a = scene.anchor(anchor_id)
     others = {n: v for n, v in a.labels.items() if n != label}
     if label not in a.labels or not others:
-        raise InferenceError(f"prior sweep: {anchor_id!r} must list {label!r} and another label, has {list(a.labels)}")
+        raise InferenceError(Errors.I020.format(id=anchor_id, label=label, labels=list(a.labels)))
     rest = sum(others.values())
     new = {label: float(p)}
     new.update({n: (1.0 - p) * (v / rest if rest > 0 else 1.0 / len(others)) for n, v in others.items()})

@@ -19,7 +19,7 @@ from typing import Mapping, Sequence
 import numpy as np
 
 from ..anchoring.scene import Scene
-from ..errors import PlotError
+from ..errors import Errors, PlotError
 from ..frame import GridSpec
 from ..language.program import Pick, Program, Ref
 from .common import anchor_colour, new_axes
@@ -82,7 +82,7 @@ def draw_scene(scene: Scene, ax=None, *, title: str | None = None, labels: Mappi
                         bbox={"boxstyle": "round,pad=0.15", "fc": "white", "ec": "none", "alpha": 0.75})
     for role in dict.fromkeys((roles or {}).values()):
         if role not in _ROLE_STYLE:
-            raise PlotError(f"role {role!r}: expected one of {', '.join(_ROLE_STYLE)}")
+            raise PlotError(Errors.P014.format(role=role, choices=', '.join(_ROLE_STYLE)))
         colour, marker = _ROLE_STYLE[role]
         ids = [i for i, r in roles.items() if r == role]
         pts = [scene.anchor(i).position for i in ids]
@@ -144,12 +144,12 @@ def locate_maps(grounder, scene: Scene, program: Program, labels: Sequence[str] 
     if isinstance(labels, Mapping):
         unknown = set(labels) - set(scene.ids)
         if unknown:
-            raise PlotError(f"labels: {sorted(unknown)[0]!r} names no anchor")
+            raise PlotError(Errors.P015.format(name=sorted(unknown)[0]))
         names = [labels.get(a.id, a.top_label) for a in scene.anchors]
     else:
         names = list(labels) if labels is not None else [a.top_label for a in scene.anchors]
         if len(names) != len(scene):
-            raise PlotError(f"labels: expected {len(scene)} labels (one per anchor), got {len(names)}")
+            raise PlotError(Errors.P016.format(n=len(scene), got=len(names)))
     program.validate(grounder.vocab)
     enc = encode_scene(scene, grounder.spec, grounder.vocab)
     cfg = label_indices(scene, names, grounder.vocab)
@@ -182,7 +182,7 @@ def draw_locate(scene: Scene, locate: LocateMap, ax=None, *, title: str | None =
     fig, ax = new_axes(ax, (5.0, 5.0))
     spec = spec or GridSpec(GridSpec().shape, scene.workspace)
     if locate.cells.shape != tuple(spec.shape):
-        raise PlotError(f"locate map: cells of shape {locate.cells.shape}, the grid is {spec.shape}")
+        raise PlotError(Errors.P017.format(cells=locate.cells.shape, grid=spec.shape))
     ws = spec.workspace
     im = ax.imshow(locate.table, origin="lower", extent=(ws.y[0], ws.y[1], ws.x[0], ws.x[1]), cmap="viridis",
                    vmin=0.0, vmax=vmax if vmax is not None else max(locate.best, 1e-9), interpolation="nearest",
