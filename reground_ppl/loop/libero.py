@@ -102,7 +102,9 @@ def _world(suite: str, task: int):
     if key not in _CACHE:
         for k in [k for k in _CACHE if k.startswith("world:")]:
             _CACHE.pop(k).close()  # one environment at a time (each holds ~0.5 GB)
-        _CACHE[key] = LiberoWorld(load_task(suite, task), truth_masks=True)
+        world = LiberoWorld(load_task(suite, task), truth_masks=True)
+        world.render()  # the renderer's first frame costs ~1 s more than the next: not any episode's decision
+        _CACHE[key] = world
     return _CACHE[key]
 
 

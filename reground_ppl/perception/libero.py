@@ -186,11 +186,20 @@ class LiberoWorld:
 
     # --- life cycle ---------------------------------------------------------------------------
     def reset(self, init: int) -> None:
-        """Start from the task's ``init``-th fixed init state (LIBERO's protocol)."""
+        """Start from the task's ``init``-th fixed init state (LIBERO's protocol); the fixtures'
+        placement, which the environment's reset samples, is drawn with seed ``init``."""
         n = len(self.task.init_states)
         if not 0 <= int(init) < n:
             raise SimulationError(f"init state {init} is outside 0..{n - 1} of {self.task.suite} task {self.task.index}")
-        self.env.reset()
+        # the reset places the fixtures (the cabinet, the stove) anew, ±2 cm, drawing from numpy's
+        # global random state (the init states hold only what moves): drawn from the init state's
+        # index, so that an episode is the same whatever ran before it in the process
+        state = np.random.get_state()
+        np.random.seed(int(init))
+        try:
+            self.env.reset()
+        finally:
+            np.random.set_state(state)
         self.env.set_init_state(self.task.init_states[int(init)])
         self.init = int(init)
         self._start()
