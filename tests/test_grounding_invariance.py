@@ -138,15 +138,16 @@ def _tie_shares(grounder, samples):
 def test_shipped_weights_split_ties():
     """Held-out unconstrained ties (seed 8): two referents equally good by the grid semantics, either
     exact copies at two offsets or differing in what the expression leaves unsaid. An even split is
-    0.5; the answer acts on a share of 2/3. Mean larger share: the shipped weights 0.540 (exact copies)
-    / 0.657 (unsaid attributes differ); weights trained without the Shift invariance term and with
-    exact-copy ties only (the 102-noun vocabulary's) 0.574 / 0.708."""
+    0.5; the answer acts on a share of 2/3. Mean larger share: the shipped weights 0.544 (exact copies)
+    / 0.545 (unsaid attributes differ); without the Detect filter invariance term 0.540 / 0.657;
+    without the Shift invariance term too and with exact-copy ties only (the 102-noun vocabulary's
+    weights) 0.574 / 0.708."""
     from reground_ppl.grounding.data import generate_batch
     from reground_ppl.grounding.weights import load_grounder
 
     torch.set_num_threads(1)
     g = load_grounder()
-    for tie_rate, bound in ((0.0, 0.56), (1.0, 0.68)):
+    for tie_rate, bound in ((0.0, 0.56), (1.0, 0.57)):
         data = [s for s in generate_batch(6, 400, 8, None, negative_rate=1.0, tie_rate=tie_rate) if s.variant == "ambiguous"]
         shares = _tie_shares(g, data)
         assert len(shares) > 150 and float(shares.mean()) < bound, (tie_rate, float(shares.mean()))
