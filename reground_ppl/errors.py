@@ -21,6 +21,10 @@ letter  exception                  faults
 ``G``   :class:`GridError`         the grid and the table frame: an impossible workspace
 ``I``   :class:`InferenceError`    inference requests: sizes, budgets, proposals, priors, a risk outside the calibration
 ``P``   :class:`PlotError`         plots (``viz``): no rows, a missing column, a project file not found
+``M``   :class:`SimulationError`   simulation requests: objects, scene seeds, frames, ``--out`` of a perception run
+``L``   :class:`ParseError`        instructions: an empty one
+``R``   :class:`ReplyError`        replies to a question (``--answer``)
+``E``   :class:`RegroundError`     the environment: variables such as ``REGROUND_THREADS``
 ======  =========================  ========================================================================
 
 A template's fields are its named placeholders (``{where}``, ``{count:,}``, ``{path!r}``: a
@@ -134,6 +138,10 @@ FAMILIES: dict[str, type[RegroundError]] = {
     "G": GridError,
     "I": InferenceError,
     "P": PlotError,
+    "M": SimulationError,
+    "L": ParseError,
+    "R": ReplyError,
+    "E": RegroundError,
 }
 
 #: What a code looks like: a family letter and three digits.
@@ -194,6 +202,7 @@ class Errors:
     F007 = "{option} {path!r}: {reason}"
     F008 = "{option} {path!r}: {base!r} is not a directory"
     F009 = "{option} {path!r}: {name!r} exists there as a directory"
+    F010 = "standard output: {reason}"
 
     # --- W: shipped files (files.read_verified, grounding/weights.py, arrays.py, forms_weights.py,
     # reasoning/risk.py, perception/classifier.py); {what} names the kind of file -------------------
@@ -256,7 +265,8 @@ class Errors:
     # --- G: the grid and the table frame (frame.py) -------------------------------------------
     G001 = "workspace.{axis} must be two finite numbers lo < hi, got {bounds}"
 
-    # --- I: inference requests (reasoning/risk.py, model.py, importance.py, limits.py; viz/queries.py)
+    # --- I: inference requests (reasoning/risk.py, model.py, importance.py, limits.py, exact.py, paper.py,
+    # brute.py; viz/queries.py; cli/relabel.py)
     I001 = ("risk: {eps!r} is outside the calibrated range [{lo:.4g}, {hi:g}] ({n} calibration scenes "
             "in the smallest class; reground calibrate rebuilds it)")
     I002 = "risk: {eps!r} allows no wrong action on the {n} scenes of class {cls}"
@@ -279,6 +289,13 @@ class Errors:
     I018 = "what-if: {label!r} is not one of {id!r}'s top-{k} labels {labels}"
     I019 = "prior: expected a probability in [0, 1], got {p!r}"
     I020 = "prior sweep: {id!r} must list {label!r} and another label, has {labels}"
+    I021 = "the instruction has zero likelihood under every label configuration"
+    I022 = ("exact inference: {n:.3g} label configurations exceed the budget of {budget:,} "
+            "({anchors} anchors, top-{k}); use --method importance (or auto)")
+    I023 = ("Pyro enumeration: {enumerated} enumerated anchors exceed its einsum limit of "
+            "{limit}; use the fast exact path or --method importance")
+    I024 = "method: expected one of {choices}, got {name!r}"
+    I025 = "--target-error applies to importance sampling, not --method {method}"
 
     # --- P: plots (viz/) ----------------------------------------------------------------------
     P001 = "{what}: no rows for method {method!r}"
@@ -298,6 +315,24 @@ class Errors:
     P015 = "labels: {name!r} names no anchor"
     P016 = "labels: expected {n} labels (one per anchor), got {got}"
     P017 = "locate map: cells of shape {cells}, the grid is {grid}"
+
+    # --- M: simulation requests (perception/requests.py, cli/perceive.py) ---------------------
+    M001 = "objects: expected an integer, got {got!r}"
+    M002 = "objects: {n} is outside 1..{max}"
+    M003 = "scene-seed: expected an integer in 0..{max}, got {got!r}"
+    M004 = "frames: {n} is outside 1..{max}"
+    M005 = "out: {path!r} exists and is not a directory"
+    M006 = "out: the parent directory of {path!r} does not exist"
+
+    # --- L: instructions (cli/ground.py) ------------------------------------------------------
+    L001 = "instruction: empty"
+
+    # --- R: replies (cli/relabel.py) ----------------------------------------------------------
+    R001 = "--answer {n}: {reason}"
+
+    # --- E: the environment (cli/__init__.py) -------------------------------------------------
+    E001 = "{name}: expected a positive integer, got {raw!r}"
+    E002 = "{name}: expected an integer in [1, 1024], got {n}"
 
 
 def catalogue() -> dict[str, str]:

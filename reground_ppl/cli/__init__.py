@@ -36,7 +36,7 @@ import signal
 import sys
 from typing import Any, Sequence
 
-from ..errors import OutputError, RegroundError
+from ..errors import Errors, OutputError, RegroundError
 
 __all__ = ["main", "COMMANDS", "print_json", "build_parser", "THREADS_ENV"]
 
@@ -120,9 +120,9 @@ def _threads_from_env() -> int:
     try:
         n = int(raw)
     except ValueError:
-        raise RegroundError(f"{THREADS_ENV}: expected a positive integer, got {raw!r}") from None
+        raise RegroundError(Errors.E001.format(name=THREADS_ENV, raw=raw)) from None
     if not 1 <= n <= 1024:
-        raise RegroundError(f"{THREADS_ENV}: expected an integer in [1, 1024], got {n}")
+        raise RegroundError(Errors.E002.format(name=THREADS_ENV, n=n))
     return n
 
 
@@ -140,7 +140,7 @@ class _Stdout:
         except BrokenPipeError:
             raise
         except OSError as exc:
-            raise OutputError(f"standard output: {exc.strerror or exc}") from None
+            raise OutputError(Errors.F010.format(reason=exc.strerror or exc)) from None
 
     def write(self, text: str) -> int:
         return self._guard(self._stream.write, text)

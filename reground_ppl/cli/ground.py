@@ -6,7 +6,7 @@ from __future__ import annotations
 import argparse
 
 from ..anchoring.scene import load_scene
-from ..errors import ParseError
+from ..errors import Errors, ParseError
 from . import print_json
 
 HELP = "ground an instruction in a scene under its most likely labelling"
@@ -29,7 +29,7 @@ def run(args: argparse.Namespace) -> int:
     if args.held is not None:
         scene = scene.with_held(args.held)
     if not args.instruction.strip():
-        raise ParseError("instruction: empty")
+        raise ParseError(Errors.L001.format())
     from ..grounding.ground import ground
     from ..grounding.grid import encode_scene
     from ..grounding.weights import load_grounder

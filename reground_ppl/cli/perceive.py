@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import os
 
-from ..errors import SimulationError
+from ..errors import Errors, SimulationError
 
 __all__ = ["HELP", "MAX_FRAMES", "add_arguments", "perceive_scene", "run"]
 
@@ -30,13 +30,13 @@ def _validate(args: argparse.Namespace) -> None:
 
     check_request(args.objects, args.scene_seed)
     if not 1 <= args.frames <= MAX_FRAMES:
-        raise SimulationError(f"frames: {args.frames} is outside 1..{MAX_FRAMES}")
+        raise SimulationError(Errors.M004.format(n=args.frames, max=MAX_FRAMES))
     if args.out is not None:
         if os.path.exists(args.out) and not os.path.isdir(args.out):
-            raise SimulationError(f"out: {args.out!r} exists and is not a directory")
+            raise SimulationError(Errors.M005.format(path=args.out))
         parent = os.path.dirname(os.path.abspath(args.out))
         if not os.path.isdir(parent):
-            raise SimulationError(f"out: the parent directory of {args.out!r} does not exist")
+            raise SimulationError(Errors.M006.format(path=args.out))
         from ..files import check_writable
 
         check_writable(args.out, kind="dir")  # before any work: a probe file, not os.access

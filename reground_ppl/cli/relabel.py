@@ -48,14 +48,14 @@ def add_risk_argument(p: argparse.ArgumentParser) -> None:
 
 def check_answers(answers) -> None:
     """Every ``--answer`` is a reply (not empty, not over-long, text), before any work."""
-    from ..errors import ReplyError
+    from ..errors import Errors, ReplyError
     from ..language.reply import check_reply
 
     for n, text in enumerate(answers, 1):
         try:
             check_reply(text)
         except ReplyError as exc:
-            raise ReplyError(f"--answer {n}: {exc}") from None
+            raise ReplyError(Errors.R001.format(n=n, reason=exc)) from None
 
 
 def risk_threshold(eps: float | None, loop: bool = False):
@@ -106,25 +106,25 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     """Run the command on the parsed ``args``; returns the exit code."""
     t0 = time.perf_counter()
-    from ..errors import InferenceError
+    from ..errors import Errors, InferenceError, ParseError
     from ..files import check_writable
 
     # 1. the options, against their limits; the output path — before any file is read
     if args.method not in METHODS:
-        raise InferenceError(f"method: expected one of {', '.join(METHODS)}, got {args.method!r}")
+        raise InferenceError(Errors.I024.format(choices=", ".join(METHODS), name=args.method))
     if args.proposal not in PROPOSALS:
-        raise InferenceError(f"proposal: expected one of {', '.join(PROPOSALS)}, got {args.proposal!r}")
+        raise InferenceError(Errors.I011.format(choices=", ".join(PROPOSALS), name=args.proposal))
     check_int("top-k", args.top_k, 1, 1 << 16)
     if args.samples is not None:
         check_int("samples", args.samples, 1, MAX_SAMPLES)
     check_int("budget", args.budget, 1, MAX_BUDGET)
     check_int("seed", args.seed, 0, MAX_SEED)
     if args.target_error is not None and not 0.0 < args.target_error < 0.5:
-        raise InferenceError(f"target error: expected a number in (0, 0.5), got {args.target_error!r}")
+        raise InferenceError(Errors.I012.format(value=args.target_error))
     if args.target_error is not None and args.method not in ("auto", "importance"):
-        raise InferenceError(f"--target-error applies to importance sampling, not --method {args.method}")
+        raise InferenceError(Errors.I025.format(method=args.method))
     if not args.instruction.strip():
-        raise InferenceError("instruction: empty")
+        raise ParseError(Errors.L001.format())
     check_answers(args.answer)
     threshold = risk_threshold(args.risk)
     if args.out:

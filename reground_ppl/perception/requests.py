@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from ..errors import SimulationError
+from ..errors import Errors, SimulationError
 
 __all__ = ["MAX_OBJECTS", "MAX_SEED", "check_request"]
 
@@ -19,8 +19,8 @@ def _is_int(value) -> bool:
 def check_request(n_objects, seed) -> None:
     """Refuse absurd requests with a :class:`SimulationError` naming the parameter."""
     if not _is_int(n_objects):
-        raise SimulationError(f"objects: expected an integer, got {n_objects!r}")
+        raise SimulationError(Errors.M001.format(got=n_objects))
     if not 1 <= n_objects <= MAX_OBJECTS:
-        raise SimulationError(f"objects: {n_objects} is outside 1..{MAX_OBJECTS}")
+        raise SimulationError(Errors.M002.format(n=n_objects, max=MAX_OBJECTS))
     if not _is_int(seed) or not 0 <= seed <= MAX_SEED:
-        raise SimulationError(f"scene-seed: expected an integer in 0..{MAX_SEED}, got {seed!r}")
+        raise SimulationError(Errors.M003.format(max=MAX_SEED, got=seed))

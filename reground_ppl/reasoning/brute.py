@@ -13,7 +13,7 @@ import math
 
 import torch
 
-from ..errors import InferenceError
+from ..errors import Errors, InferenceError
 from .model import Candidates, LogLikelihood
 from .posterior import Posterior
 
@@ -34,7 +34,7 @@ def brute_log_joints(cands: Candidates, plain: LogLikelihood) -> tuple[list[tupl
 def _normalise(values: list[float]) -> tuple[list[float], float]:
     top = max(values)
     if top == -math.inf:
-        raise InferenceError("the instruction has zero likelihood under every label configuration")
+        raise InferenceError(Errors.I021.format())
     w = [math.exp(v - top) for v in values]
     z = math.fsum(w)
     return [x / z for x in w], top + math.log(z)

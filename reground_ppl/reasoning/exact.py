@@ -36,7 +36,7 @@ import pyro
 import torch
 from pyro.infer import TraceEnum_ELBO, infer_discrete
 
-from ..errors import InferenceError
+from ..errors import Errors, InferenceError
 from .limits import DEFAULT_BUDGET, MAX_BUDGET, check_int, progress_bar, threads
 from .model import DEFAULT_CHUNK, Candidates, LogLikelihood, chunked, label_model, site_name
 from .posterior import Posterior, ReferentPattern, WeightedSum
@@ -51,10 +51,7 @@ def check_budget(cands: Candidates, budget: int) -> int:
     check_int("budget", budget, 1, MAX_BUDGET)
     n = cands.n_configurations
     if n > budget:
-        raise InferenceError(
-            f"exact inference: {n:.3g} label configurations exceed the budget of {budget:,} "
-            f"({cands.n_anchors} anchors, top-{cands.k_max}); use --method importance (or auto)"
-        )
+        raise InferenceError(Errors.I022.format(n=n, budget=budget, anchors=cands.n_anchors, k=cands.k_max))
     return n
 
 
@@ -74,7 +71,7 @@ def exact_posterior(cands: Candidates, loglik: LogLikelihood, budget: int = DEFA
     """
     total = check_budget(cands, budget)
     if isinstance(chunk, bool) or not isinstance(chunk, int) or chunk < 1:
-        raise InferenceError(f"chunk must be an integer >= 1, got {chunk!r}")
+        raise InferenceError(Errors.I013.format(value=chunk))
     ll = chunked(loglik, chunk)
     acc = WeightedSum(cands, ReferentPattern(cands, nouns) if nouns else None)
     bar = progress_bar(total, progress, "configurations")
@@ -91,7 +88,7 @@ def exact_posterior(cands: Candidates, loglik: LogLikelihood, budget: int = DEFA
             bar.close()
     log_z = acc.log_total
     if log_z == -math.inf:
-        raise InferenceError("the instruction has zero likelihood under every label configuration")
+        raise InferenceError(Errors.I021.format())
     return Posterior(cands, acc.marginals(), acc.best_index, acc.best_score, log_z, "exact", configurations=total,
                      referent_probability=acc.pattern_probability(acc.best_index))
 
@@ -124,10 +121,7 @@ def pyro_posterior(cands: Candidates, loglik: LogLikelihood, budget: int = DEFAU
     """
     enumerated = sum(1 for k in cands.sizes if k > 1)
     if enumerated > PYRO_MAX_SITES:
-        raise InferenceError(
-            f"Pyro enumeration: {enumerated} enumerated anchors exceed its einsum limit of "
-            f"{PYRO_MAX_SITES}; use the fast exact path or --method importance"
-        )
+        raise InferenceError(Errors.I023.format(enumerated=enumerated, limit=PYRO_MAX_SITES))
     total = check_budget(cands, budget)
     memo = _Memo(loglik)
     model = label_model(cands, memo, parallel=True, chunk=chunk)
@@ -152,6 +146,6 @@ def pyro_posterior(cands: Candidates, loglik: LogLikelihood, budget: int = DEFAU
         else:
             log_z, map_index, log_joint = math.nan, torch.zeros(cands.n_anchors, dtype=torch.long), math.nan
     if map_and_evidence and log_z == -math.inf:
-        raise InferenceError("the instruction has zero likelihood under every label configuration")
+        raise InferenceError(Errors.I021.format())
     return Posterior(cands, marginals, map_index, log_joint, log_z, "pyro", configurations=total,
                      extra={"likelihood_calls": memo.calls})

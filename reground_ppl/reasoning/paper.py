@@ -35,7 +35,7 @@ import math
 
 import torch
 
-from ..errors import InferenceError
+from ..errors import Errors, InferenceError
 from .exact import DEFAULT_BUDGET, check_budget
 from .model import DEFAULT_CHUNK, Candidates, LogLikelihood, chunked
 from .posterior import Posterior, WeightedSum
@@ -63,7 +63,7 @@ def eq13(cands: Candidates, loglik: LogLikelihood, budget: int = DEFAULT_BUDGET,
         weighted.add(idx, g + raw)
         bayes.add(idx, g + cands.log_prior_of(idx))
     if uniform.log_total == -math.inf:
-        raise InferenceError("the instruction has zero likelihood under every label configuration")
+        raise InferenceError(Errors.I021.format())
     log_e = weighted.log_per() - math.log(total) - uniform.log_total
     raw = torch.exp(log_e)
     norm = raw / raw.sum(1, keepdim=True).clamp_min(1e-300)
@@ -86,7 +86,7 @@ def uniform_prior_posterior(cands: Candidates, loglik: LogLikelihood, budget: in
         idx = cands.decode(torch.arange(start, min(total, start + chunk), dtype=torch.long))
         acc.add(idx, ll(cands.to_nouns(idx)))
     if acc.log_total == -math.inf:
-        raise InferenceError("the instruction has zero likelihood under every label configuration")
+        raise InferenceError(Errors.I021.format())
     marg = acc.marginals() * support
     return Posterior(cands, marg, acc.best_index, acc.best_score, acc.log_total - math.log(total), "uniform",
                      configurations=total)
