@@ -25,6 +25,7 @@ letter  exception                  faults
 ``L``   :class:`ParseError`        instructions: an empty one
 ``R``   :class:`ReplyError`        replies to a question (``--answer``)
 ``E``   :class:`RegroundError`     the environment: variables such as ``REGROUND_THREADS``
+``A``   :class:`ActionError`       action requests: trials and seeds of the arm's benchmark
 ======  =========================  ========================================================================
 
 A template's fields are its named placeholders (``{where}``, ``{count:,}``, ``{path!r}``: a
@@ -142,6 +143,7 @@ FAMILIES: dict[str, type[RegroundError]] = {
     "L": ParseError,
     "R": ReplyError,
     "E": RegroundError,
+    "A": ActionError,
 }
 
 #: What a code looks like: a family letter and three digits.
@@ -333,6 +335,10 @@ class Errors:
     # --- E: the environment (cli/__init__.py) -------------------------------------------------
     E001 = "{name}: expected a positive integer, got {raw!r}"
     E002 = "{name}: expected an integer in [1, 1024], got {n}"
+
+    # --- A: action requests (cli/bench_action.py) ---------------------------------------------
+    A001 = "trials: {n} is outside 1..{max}"
+    A002 = "seed: {seed} must be non-negative"
 
 
 def catalogue() -> dict[str, str]:

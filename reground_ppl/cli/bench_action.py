@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from ..errors import ActionError
+from ..errors import ActionError, Errors
 
 __all__ = ["HELP", "add_arguments", "run"]
 
@@ -23,9 +23,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     """Run the command on the parsed ``args``; returns the exit code."""
     if not 1 <= args.trials <= 100000:
-        raise ActionError(f"trials: {args.trials} is outside 1..100000")
+        raise ActionError(Errors.A001.format(n=args.trials, max=100000))
     if args.seed < 0:
-        raise ActionError(f"seed: {args.seed} must be non-negative")
+        raise ActionError(Errors.A002.format(seed=args.seed))
     from ..action.bench import action_bench
     from . import print_json
 

@@ -44,7 +44,7 @@ from typing import Any, Callable
 import torch
 
 from ..anchoring.scene import Scene
-from ..errors import InferenceError
+from ..errors import Errors, InferenceError
 from ..language.program import Program, referent
 from .answer import (CLARIFY_MIN_SHARE, CLARIFY_THRESHOLD, KEEP_PRIOR, MATERIAL, NO_REFERENT_P,  # noqa: F401
                      REFERENT_ENUM, REFERENT_SAMPLES, REPORT_MIN, AnchorRevision, Decision, GroundFn, RelabelResult,
@@ -112,16 +112,16 @@ def relabel(scene: Scene, program: Program, likelihood: Any = None, *, grounder:
 
 def _validate(method, top_k, samples, seed, budget, proposal) -> None:
     if method not in METHODS:
-        raise InferenceError(f"method: expected one of {', '.join(METHODS)}, got {method!r}")
+        raise InferenceError(Errors.I024.format(choices=", ".join(METHODS), name=method))
     if isinstance(top_k, bool) or not isinstance(top_k, int) or top_k < 1:
-        raise InferenceError(f"top-k: expected an integer >= 1, got {top_k!r}")
+        raise InferenceError(Errors.I003.format(k=top_k))
     # the limits (reasoning/limits.py), refused before any work
     if samples is not None:
         check_int("samples", samples, 1, MAX_SAMPLES)
     check_int("budget", budget, 1, MAX_BUDGET)
     check_int("seed", seed, 0, MAX_SEED)
     if proposal not in PROPOSALS:
-        raise InferenceError(f"proposal: expected one of {', '.join(PROPOSALS)}, got {proposal!r}")
+        raise InferenceError(Errors.I011.format(choices=", ".join(PROPOSALS), name=proposal))
 
 
 # --- the grounder, imported late (reasoning sits above grounding; tests may run without weights) --
