@@ -60,7 +60,8 @@ def test_soak_ten_tables_of_a_hundred_instructions():
 
 @pytest.mark.parametrize("argv", [
     ["--tables", "0"], ["--tables", "5000"], ["--instructions", "0"], ["--objects", "1"],
-    ["--objects", "11"], ["--workers", "0"], ["--tables", "two"],
+    ["--objects", "11"], ["--workers", "0"], ["--tables", "two"], ["--first", "-1"],
+    ["--tables", "2", "--first", "999"], ["--merge", "nowhere"],
 ])
 def test_bench_soak_bad_inputs_exit_2(argv, capsys):
     try:
@@ -91,3 +92,42 @@ def test_bench_soak_json(tmp_path, capsys):
     assert doc["tables"] == 1 and doc["instructions"] == 2
     assert json.loads((out / "summary.json").read_text())["object_steps"] == doc["object_steps"]
     assert len(json.loads((out / "rows.json").read_text())) == 1
+
+
+@pytest.fixture(scope="module")
+def chunks(tmp_path_factory):
+    """Two chunks of one run (seed 3, one instruction a table): tables 3000 and 3001."""
+    root = tmp_path_factory.mktemp("soak-chunks")
+    for k in (0, 1):
+        assert main(["bench", "soak", "--tables", "1", "--first", str(k), "--instructions", "1", "--seed", "3",
+                     "--out", str(root / f"chunk-{k}")]) == 0
+    return root
+
+
+def test_bench_soak_chunks_merge(chunks, capsys):
+    capsys.readouterr()
+    parts = [json.loads((chunks / f"chunk-{k}" / "rows.json").read_text()) for k in (0, 1)]
+    assert [p[0]["table_seed"] for p in parts] == [3000, 3001]
+    assert main(["bench", "soak", "--merge", str(chunks / "chunk-1"), str(chunks / "chunk-0"),
+                 "--out", str(chunks / "all"), "--json"]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    assert doc["tables"] == 2 and doc["object_steps"] == sum(p[0]["object_steps"] for p in parts)
+    assert [t["table_seed"] for t in doc["per_table"]] == [3000, 3001]
+    assert doc["per_table"][0]["object_steps"] == parts[0][0]["object_steps"]
+    assert len(doc["chunks"]) == 2 and doc["instructions_per_table"] == 1
+    assert json.loads((chunks / "all" / "rows.json").read_text()) == parts[0] + parts[1]
+
+
+def test_bench_soak_merge_refuses_overlaps_and_other_runs(chunks, tmp_path, capsys):
+    c0 = str(chunks / "chunk-0")
+    assert main(["bench", "soak", "--merge", c0, c0, "--out", str(tmp_path / "a")]) == 2
+    assert "table 3000 is in two chunks" in capsys.readouterr().err
+    other = tmp_path / "other"
+    other.mkdir()
+    (other / "rows.json").write_text((chunks / "chunk-1" / "rows.json").read_text())
+    info = json.loads((chunks / "chunk-1" / "summary.json").read_text())
+    (other / "summary.json").write_text(json.dumps(dict(info, instructions_per_table=100)))
+    assert main(["bench", "soak", "--merge", c0, str(other), "--out", str(tmp_path / "b")]) == 2
+    assert "differ in instructions_per_table" in capsys.readouterr().err
+    assert main(["bench", "soak", "--merge", c0]) == 2  # no --out
+    assert capsys.readouterr().err.startswith("error:")

@@ -37,6 +37,8 @@ GRASP_FRAME = "panda_grasptarget"  # between the finger pads
 COMFORT = np.array([0.0, -0.3, 0.0, -2.2, 0.0, 2.0, 0.785])
 POS_TOL = 1e-3
 ROT_TOL = 0.01
+_EYE6 = np.eye(6)
+_EYE7 = np.eye(ARM_DOF)
 
 
 @dataclass(frozen=True)
@@ -150,17 +152,25 @@ class ArmKinematics:
 
     # --- inverse kinematics ---------------------------------------------------------------------
     def _solve(self, target_local: pin.SE3, q: np.ndarray, iterations: int, damping: float, pull: float):
+        # the textbook step of the module docstring; the arithmetic is numpy's own (``‖x‖`` is
+        # ``√(x·x)``, as ``np.linalg.norm`` computes it) without its per-call overhead: this loop
+        # runs a few hundred thousand times in a long session
         model, data, fid = self.model, self.data, self.grasp_id
         qf = self.full_q(q)
         err = np.zeros(6)
         best, since = np.inf, 0
+        lower, upper = self.lower, self.upper
+        at_lower, at_upper = lower + 1e-9, upper - 1e-9
+        damped = damping**2 * _EYE6
         for it in range(1, iterations + 1):
             pin.forwardKinematics(model, data, qf)
             pin.updateFramePlacement(model, data, fid)
             fMd = data.oMf[fid].actInv(target_local)
             err = pin.log6(fMd).vector
-            e = float(np.linalg.norm(err[:3]) + 0.1 * np.linalg.norm(err[3:]))
-            if np.linalg.norm(err[:3]) < 1e-4 and np.linalg.norm(err[3:]) < 1e-3:
+            e_pos, e_rot = err[:3], err[3:]
+            n_pos, n_rot = math.sqrt(e_pos.dot(e_pos)), math.sqrt(e_rot.dot(e_rot))
+            e = n_pos + 0.1 * n_rot
+            if n_pos < 1e-4 and n_rot < 1e-3:
                 return qf[:ARM_DOF], err, it
             # a run that stops improving is stuck at a limit or a local minimum: restart instead
             if e < 0.9 * best:
@@ -175,19 +185,19 @@ class ArmKinematics:
             free = np.ones(ARM_DOF, dtype=bool)
             for _ in range(2):  # active set: a joint at its limit that the step pushes outwards is frozen
                 Jf = Je * free
-                JJt = Jf @ Jf.T + damping**2 * np.eye(6)
+                JJt = Jf @ Jf.T + damped
                 dq = Jf.T @ np.linalg.solve(JJt, err)
                 if pull:  # null-space pull towards the comfortable posture
-                    Jpinv = Jf.T @ np.linalg.solve(JJt, np.eye(6))
-                    dq += ((np.eye(ARM_DOF) - Jpinv @ Jf) @ (pull * (self.comfort - q))) * free
-                stuck = ((q <= self.lower + 1e-9) & (dq < 0)) | ((q >= self.upper - 1e-9) & (dq > 0))
+                    Jpinv = Jf.T @ np.linalg.solve(JJt, _EYE6)
+                    dq += ((_EYE7 - Jpinv @ Jf) @ (pull * (self.comfort - q))) * free
+                stuck = ((q <= at_lower) & (dq < 0)) | ((q >= at_upper) & (dq > 0))
                 if not (stuck & free).any():
                     break
                 free &= ~stuck
-            step = np.linalg.norm(dq)
+            step = math.sqrt(dq.dot(dq))
             if step > 0.5:  # trust region: long steps overshoot on SE(3)
                 dq *= 0.5 / step
-            qf[:ARM_DOF] = np.clip(qf[:ARM_DOF] + dq, self.lower, self.upper)
+            qf[:ARM_DOF] = np.minimum(np.maximum(qf[:ARM_DOF] + dq, lower), upper)
         return qf[:ARM_DOF], err, iterations
 
     def _library_seeds(self, target: pin.SE3, k: int = 2) -> list[np.ndarray]:

@@ -32,8 +32,9 @@ object's true centre and lists the true category among its top two labels. Figur
   (which loads spaCy, the reasoning and the planner) and at the end (MB); ``rss_mb_growth_max`` is
   the largest growth from the first instruction to the end; and seconds per instruction.
 
-``reground bench soak [--tables 10] [--instructions 100] [--seed 0] [--objects 8] [--workers 1]
-[--json]``.
+``reground bench soak [--tables 10] [--first 0] [--instructions 100] [--seed 0] [--objects 8]
+[--workers 1] [--out DIR] [--json]``; a long run goes in chunks (``--tables 1 --first K``, one
+folder each) that ``--merge`` joins (:func:`merge_soak`).
 """
 
 from __future__ import annotations
@@ -46,7 +47,8 @@ import numpy as np
 from ..errors import SimulationError
 from .tasks import LIFTED, OFF_TABLE, PLACE_RELATIONS
 
-__all__ = ["soak_instruction", "soak_table", "run_soak", "summarise_soak", "SoakTally", "RADIUS", "check_soak_args"]
+__all__ = ["soak_instruction", "soak_table", "run_soak", "summarise_soak", "merge_soak", "SoakTally", "RADIUS",
+           "check_soak_args", "table_figures"]
 
 RADIUS = 0.03  # m: an anchor this close to its object's true centre is where the object is
 
@@ -111,6 +113,7 @@ class SoakTally:
     executed: int = 0
     seconds: float = 0.0
     first_unanchored: list = field(default_factory=list)  # (table, instruction k, category, reason)
+    first_switches: list = field(default_factory=list)  # (table, instruction k, category, anchor before, after)
 
     def add(self, other: "SoakTally") -> None:
         """Add ``other``'s counts into this tally, field by field (sessions summed into a run)."""
@@ -183,6 +186,8 @@ def soak_table(table_seed: int, instructions: int, objects: int = 8, radius: flo
                     lost.add(oid)
                 if before is not None and now is not None and now != before and before in alive:
                     ty.id_switches += 1
+                    if len(ty.first_switches) < 10:
+                        ty.first_switches.append((table_seed, k + 1, t.category, before, now))
                 assoc[oid] = now
                 ty.object_steps += 1
                 good = False
@@ -227,10 +232,12 @@ def soak_table(table_seed: int, instructions: int, objects: int = 8, radius: flo
     return row
 
 
-def check_soak_args(tables: int, instructions: int, objects: int, workers: int) -> None:
+def check_soak_args(tables: int, instructions: int, objects: int, workers: int, first: int = 0) -> None:
     """Bad sizes → :class:`SimulationError` (the CLI's ``error:`` line, exit 2)."""
     if not 1 <= int(tables) <= 1000:
         raise SimulationError(f"tables: {tables} is outside 1..1000")
+    if not 0 <= int(first) <= 999 or int(first) + int(tables) > 1000:
+        raise SimulationError(f"first: {first} is outside 0..{1000 - int(tables)} (a run seed has tables 0..999)")
     if not 1 <= int(instructions) <= 10000:
         raise SimulationError(f"instructions: {instructions} is outside 1..10000")
     if not 2 <= int(objects) <= 10:
@@ -247,13 +254,20 @@ def _worker(args) -> dict:
 
 
 def run_soak(tables: int = 10, instructions: int = 100, seed: int = 0, objects: int = 8, workers: int = 1,
-             progress=None) -> list[dict]:
-    """Rows of :func:`soak_table` for tables ``seed·1000 + k``, ``k < tables`` (``workers``
-    processes; each row depends only on its table seed, so the rows do not depend on ``workers``)."""
-    check_soak_args(tables, instructions, objects, workers)
-    jobs = [(int(seed) * 1000 + k, int(instructions), int(objects)) for k in range(int(tables))]
+             progress=None, first: int = 0, done=None) -> list[dict]:
+    """Rows of :func:`soak_table` for tables ``seed·1000 + k``, ``first ≤ k < first + tables``
+    (``workers`` processes; each row depends only on its table seed, so the rows do not depend on
+    ``workers`` or on how a run is cut into chunks). ``done(row)`` is called as each table
+    finishes (with one worker): a long run keeps the tables it finished."""
+    check_soak_args(tables, instructions, objects, workers, first)
+    jobs = [(int(seed) * 1000 + k, int(instructions), int(objects)) for k in range(int(first), int(first) + int(tables))]
     if workers == 1:
-        return [soak_table(*job, progress=progress) for job in jobs]
+        rows = []
+        for job in jobs:
+            rows.append(soak_table(*job, progress=progress))
+            if done is not None:
+                done(rows[-1])
+        return rows
     import multiprocessing as mp
 
     with mp.get_context("spawn").Pool(int(workers)) as pool:
@@ -264,7 +278,7 @@ def summarise_soak(rows: list[dict], wall_seconds: float | None = None) -> dict:
     """The figures over all sessions (module docstring)."""
     total = SoakTally()
     for r in rows:
-        total.add(SoakTally(**{k: r[k] for k in SoakTally.__dataclass_fields__}))
+        total.add(SoakTally(**{k: r[k] for k in SoakTally.__dataclass_fields__ if k in r}))
     steps = max(total.object_steps, 1)
     return {
         "tables": len(rows), "instructions": total.instructions, "executed": total.executed,
@@ -279,6 +293,59 @@ def summarise_soak(rows: list[dict], wall_seconds: float | None = None) -> dict:
                                  default=None),
         "worst_table": min(rows, key=lambda r: r["anchored"] / max(r["object_steps"], 1))["table_seed"] if rows else None,
         "first_unanchored": [list(x) for x in total.first_unanchored[:10]],
+        "first_switches": [list(x) for x in total.first_switches[:10]],
         "wall_seconds": None if wall_seconds is None else round(wall_seconds, 1),
         "radius_m": RADIUS,
+        "per_table": [table_figures(r) for r in rows],
     }
+
+
+def merge_soak(dirs: list[str]) -> tuple[list[dict], dict]:
+    """The rows and summary of one run from the result folders of its chunks (``rows.json`` and
+    ``summary.json`` each): rows in table order, wall seconds summed, each chunk listed. Chunks
+    must share the run seed, the instructions and the objects, and must not overlap."""
+    import json
+    import os
+
+    rows: list[dict] = []
+    chunks = []
+    for d in dirs:
+        try:
+            with open(os.path.join(d, "rows.json"), encoding="utf-8") as f:
+                part = json.load(f)
+            with open(os.path.join(d, "summary.json"), encoding="utf-8") as f:
+                info = json.load(f)
+        except (OSError, ValueError) as exc:
+            raise SimulationError(f"merge: {d}: not a bench soak result folder ({exc.__class__.__name__})") from None
+        fields = {"table_seed", "object_steps", "anchored", "instructions", "seconds", "lost_for_good", "id_switches",
+                  "retired_present", "rss_mb_start", "rss_mb_end"}
+        if not isinstance(part, list) or not isinstance(info, dict) or \
+                any(not isinstance(r, dict) or fields - set(r) for r in part):
+            raise SimulationError(f"merge: {d}/rows.json: not a list of soak rows")
+        chunks.append({"dir": os.path.basename(os.path.normpath(d)), "seed": info.get("seed"),
+                       "first": info.get("first", 0), "tables": info.get("tables"),
+                       "instructions_per_table": info.get("instructions_per_table"), "objects": info.get("objects"),
+                       "wall_seconds": info.get("wall_seconds")})
+        rows.extend(part)
+    for key in ("seed", "instructions_per_table", "objects"):
+        if len({str(c[key]) for c in chunks}) > 1:
+            raise SimulationError(f"merge: the chunks differ in {key} ({sorted({str(c[key]) for c in chunks})})")
+    seeds = [r["table_seed"] for r in rows]
+    twice = sorted({t for t in seeds if seeds.count(t) > 1})
+    if twice:
+        raise SimulationError(f"merge: table {twice[0]} is in two chunks")
+    rows.sort(key=lambda r: r["table_seed"])
+    summary = summarise_soak(rows, sum(float(c["wall_seconds"] or 0.0) for c in chunks))
+    summary.update({k: chunks[0][k] for k in ("seed", "instructions_per_table", "objects")} if chunks else {})
+    summary["chunks"] = chunks
+    return rows, summary
+
+
+def table_figures(row: dict) -> dict:
+    """One session's figures (a row of the per-table table): anchored share, lost for good, ID
+    switches, memory after the first instruction and at the end, seconds per instruction."""
+    return {"table_seed": row["table_seed"], "instructions": row["instructions"], "object_steps": row["object_steps"],
+            "anchored": row["anchored"] / max(row["object_steps"], 1), "lost_for_good": row["lost_for_good"],
+            "id_switches": row["id_switches"], "retired_present": row["retired_present"],
+            "rss_mb_start": row.get("rss_mb_after_first", row["rss_mb_start"]), "rss_mb_end": row["rss_mb_end"],
+            "seconds_per_instruction": row["seconds"] / max(row["instructions"], 1)}
