@@ -47,7 +47,7 @@ from .loop import replay_beliefs
 from .tasks import OFF_TABLE, Task, bench_table, knocked, make_task, satisfied, visible_ids
 
 __all__ = ["CONDITIONS", "TASK_SETS", "STAGES", "rollout", "run_bench", "summarise", "write_results", "table_seeds",
-           "truth_matching", "merge_results"]
+           "truth_matching", "merge_results", "read_chunk"]
 
 CONDITIONS = ("full", "perception_only", "paper_eq13", "oracle")
 TASK_SETS = ("present", "independent")  # loop/tasks.py's tasks, or loop/independent.py's
@@ -529,6 +529,19 @@ def write_results(out: str, rows: list[dict], summary: dict) -> list[str]:
     return [os.path.join(out, n) for n in ("rows.csv", "rows.json", "summary.json", "success.png")]
 
 
+def read_chunk(d: str, what: str) -> tuple[object, object]:
+    """A chunk's result folder ``d``: its ``rows.json`` and ``summary.json`` as read; a folder
+    without them, or not JSON, is a :class:`SimulationError` naming it (``what``: the command)."""
+    try:
+        with open(os.path.join(d, "rows.json"), encoding="utf-8") as f:
+            part = json.load(f)
+        with open(os.path.join(d, "summary.json"), encoding="utf-8") as f:
+            info = json.load(f)
+    except (OSError, ValueError) as exc:
+        raise SimulationError(f"merge: {d}: not a {what} result folder ({exc.__class__.__name__})") from None
+    return part, info
+
+
 def merge_results(dirs: list[str]) -> tuple[list[dict], dict]:
     """The rows and summary of one run from the result folders of its chunks (``--first``): rows
     in table order, the wall seconds summed, each chunk's tables and seconds listed. Chunks must
@@ -536,13 +549,7 @@ def merge_results(dirs: list[str]) -> tuple[list[dict], dict]:
     rows: list[dict] = []
     chunks = []
     for d in dirs:
-        try:
-            with open(os.path.join(d, "rows.json"), encoding="utf-8") as f:
-                part = json.load(f)
-            with open(os.path.join(d, "summary.json"), encoding="utf-8") as f:
-                info = json.load(f)
-        except (OSError, ValueError) as exc:
-            raise SimulationError(f"merge: {d}: not a bench loop result folder ({exc.__class__.__name__})") from None
+        part, info = read_chunk(d, "bench loop")
         if not isinstance(part, list) or any(not isinstance(r, dict) or set(COLUMNS) - set(r) for r in part):
             raise SimulationError(f"merge: {d}/rows.json: not a list of benchmark rows")
         chunks.append({"dir": os.path.basename(os.path.normpath(d)), "seed": info.get("seed"),

@@ -304,19 +304,14 @@ def merge_soak(dirs: list[str]) -> tuple[list[dict], dict]:
     """The rows and summary of one run from the result folders of its chunks (``rows.json`` and
     ``summary.json`` each): rows in table order, wall seconds summed, each chunk listed. Chunks
     must share the run seed, the instructions and the objects, and must not overlap."""
-    import json
     import os
+
+    from .bench import read_chunk
 
     rows: list[dict] = []
     chunks = []
     for d in dirs:
-        try:
-            with open(os.path.join(d, "rows.json"), encoding="utf-8") as f:
-                part = json.load(f)
-            with open(os.path.join(d, "summary.json"), encoding="utf-8") as f:
-                info = json.load(f)
-        except (OSError, ValueError) as exc:
-            raise SimulationError(f"merge: {d}: not a bench soak result folder ({exc.__class__.__name__})") from None
+        part, info = read_chunk(d, "bench soak")
         fields = {"table_seed", "object_steps", "anchored", "instructions", "seconds", "lost_for_good", "id_switches",
                   "retired_present", "rss_mb_start", "rss_mb_end"}
         if not isinstance(part, list) or not isinstance(info, dict) or \
