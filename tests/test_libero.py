@@ -264,3 +264,83 @@ def test_episodes_that_perception_and_the_wrist_decide(suite, task):
 
     row = episode(suite, task, 0, "oracle")
     assert row["success"] and row["stage"] is None, row
+
+
+def _stack_scene():
+    """A synthetic frame's labels and points: a cabinet (0: a 22 cm top over a 30 cm square, its
+    front face below), a bowl on its top (1), a bowl beside it on the table (2) and a 1 cm flat
+    sliver cut off the table bowl's foot (3)."""
+    labels = np.full((60, 60), -1, dtype=np.int32)
+    labels[20:50, 0:30] = 0
+    labels[8:20, 5:20] = 1
+    labels[20:50, 35:55] = 2
+    labels[50:53, 35:55] = 3
+    xy = np.zeros((60 * 60, 2))
+    h = np.zeros(60 * 60)
+    rng = np.random.default_rng(0)
+    for k, (c, r, lo, hi) in enumerate([((0.15, 0.15), 0.15, 0.0, 0.22), ((0.15, 0.15), 0.05, 0.225, 0.28),
+                                        ((0.15, -0.15), 0.06, 0.01, 0.07), ((0.15, -0.15), 0.06, 0.0, 0.01)]):
+        idx = np.flatnonzero(labels.ravel() == k)
+        xy[idx] = _disc(c, r, len(idx), seed=k)
+        h[idx] = rng.uniform(lo, hi, len(idx))
+        if k == 0:
+            top = idx[: len(idx) // 2]
+            h[top] = 0.22  # the cabinet's top, all over its square
+    return labels, xy, h
+
+
+def test_a_bowl_on_the_cabinet_rests_on_its_top_a_sliver_supports_nothing():
+    """``supports``: the bowl on the cabinet stands on it and rests at its top (22 cm); the bowl
+    on the table has no support (its flat sliver is too small and too low to bear it) and rests on
+    the table; the cabinet rests on the table."""
+    from reground_ppl.perception.stacked import supports
+
+    labels, xy, h = _stack_scene()
+    out = supports(labels, 4, xy, h)
+    assert out[1][0] == 0 and out[1][1] == pytest.approx(0.22, abs=1e-6)
+    assert out[0] == (-1, 0.0) and out[2] == (-1, 0.0)
+
+
+def test_stacked_objects_stand_a_grid_layer_above_their_support():
+    """An object on a support is placed in the middle of the grid layer above its support's
+    position (7.5 cm layers: the cabinet's centre 11.3 cm in layer 1, the bowl on it in layer 2,
+    a cup on that bowl in layer 3), whatever its metric centre; without a layer, or on the
+    table, positions are the geometry's centres; the geometry's centre of a stacked object is
+    half-way between its base and its top."""
+    from types import SimpleNamespace
+
+    from reground_ppl.perception.attributes import geometry
+    from reground_ppl.perception.libero import LIBERO_WORKSPACE
+    from reground_ppl.perception.pipeline import stacked_positions
+
+    percepts = [SimpleNamespace(support=s) for s in (-1, 0, 1, -1)]
+    geoms = [SimpleNamespace(position=p) for p in ((0.2, 0.2, 0.113), (0.21, 0.25, 0.255), (0.2, 0.25, 0.29),
+                                                    (0.4, -0.2, 0.02))]
+    z = [p[2] for p in stacked_positions(percepts, geoms, LIBERO_WORKSPACE, 0.075)]
+    assert z == pytest.approx([0.113, 0.1875, 0.2625, 0.02])
+    assert [tuple(p) for p in stacked_positions(percepts, geoms, LIBERO_WORKSPACE, None)] == [g.position for g in geoms]
+    pts = np.column_stack([_disc((0.2, 0.25), 0.05), np.linspace(0.23, 0.28, 400)])
+    g = geometry(pts, base=0.226)
+    assert g.position[2] == pytest.approx(0.5 * (0.226 + np.percentile(pts[:, 2], 98)))
+    assert g.height == pytest.approx(np.percentile(pts[:, 2], 98) - 0.226)
+    assert geometry(pts).position[2] == pytest.approx(0.5 * np.percentile(pts[:, 2], 98))
+
+
+def test_the_bowl_a_layer_above_the_cabinet_is_the_one_on_it(tmp_path, capsys):
+    """The grounder reads "on" as the cell above the reference's (or a neighbour of it): with the
+    stacked bowl a layer above the cabinet (libero_spatial task 9, init 0, as perceived), "the
+    black bowl on the wooden cabinet" is that bowl, not the one on the stove."""
+    import json
+
+    ws = {"x": [0.0, 0.8], "y": [-0.4, 0.4], "z": [0.0, 0.3]}
+    anchors = [("bowl-1", (0.21, 0.266, 0.1875), "bowl"), ("bowl-2", (0.501, 0.137, 0.1125), "bowl"),
+               ("cabinet-1", (0.197, 0.234, 0.113), "cabinet"), ("plate-1", (0.206, -0.216, 0.009), "plate"),
+               ("ramekin-1", (0.45, -0.207, 0.021), "ramekin"), ("stove-1", (0.511, 0.107, 0.015), "stove")]
+    doc = {"workspace": ws, "anchors": [{"id": i, "position": list(p), "labels": {c: 1.0},
+                                         **({"color": "black"} if c == "bowl" else {})} for i, p, c in anchors]}
+    path = tmp_path / "scene.json"
+    path.write_text(json.dumps(doc))
+    assert main(["ground", str(path), "pick up the black bowl on the wooden cabinet and place it on the plate",
+                 "--json"]) == 0
+    steps = json.loads(capsys.readouterr().out)["steps"]
+    assert steps[0]["target"] == "bowl-1" and steps[1]["reference"] == "plate-1"

@@ -101,6 +101,7 @@ def plan_grasp(anchor: Anchor, points: np.ndarray | None = None, cloud: np.ndarr
     top = float(np.percentile(points[:, 2], 98)) if have else max(2.0 * c[2], 0.02)
     # its bottom: its lowest points (an object standing on a box or the cabinet is not on the table)
     bottom = max(float(np.percentile(points[:, 2], 1)), 0.0) if have else 0.0
+    cz = 0.5 * (top + bottom) if have else float(c[2])  # its centre's height (a stacked anchor's is the grid's)
     xy = points[:, :2] if have else None
     plans = []
     if anchor.top_label in RIM_LABELS:
@@ -115,7 +116,7 @@ def plan_grasp(anchor: Anchor, points: np.ndarray | None = None, cloud: np.ndarr
         side = -1.0 if c[1] > 0 else 1.0
         for u in ((0.0, side), (1.0, 0.0), (0.0, -side), (-1.0, 0.0)):
             point = (c[0] + u[0] * radius, c[1] + u[1] * radius, z)
-            plans.append(GraspPlan("rim", point, math.atan2(u[1], u[0]), (-u[0] * radius, -u[1] * radius, c[2] - z),
+            plans.append(GraspPlan("rim", point, math.atan2(u[1], u[0]), (-u[0] * radius, -u[1] * radius, cz - z),
                                    top - bottom, z - bottom))
     else:
         closings, z = [-0.5 * math.pi], max(top - min(0.025, 0.5 * top), 0.01)
@@ -129,7 +130,7 @@ def plan_grasp(anchor: Anchor, points: np.ndarray | None = None, cloud: np.ndarr
                 closings.append(minor + 0.5 * math.pi)
         for closing in closings:
             closing = (closing + math.pi) % math.pi - math.pi  # in [−π, 0): a gripper is symmetric under π
-            plans.append(GraspPlan("top", (c[0], c[1], z), closing, (0.0, 0.0, c[2] - z), top - bottom, z - bottom))
+            plans.append(GraspPlan("top", (c[0], c[1], z), closing, (0.0, 0.0, cz - z), top - bottom, z - bottom))
     if cloud is None or len(plans) == 1:
         return plans[0]
     over = [grasp_clearance(cloud, p) for p in plans]

@@ -135,7 +135,10 @@ def episode(suite: str, task: int, init: int, condition: str = "oracle", frames:
     grounder, model = _resources()
     arm = LiberoArm(world)
     arm.park()
-    perceiver = Perceiver(model, camera=world.camera, workspace=LIBERO_WORKSPACE, segmenter=segment_stacked)
+    # a stacked object one grid layer above its support: the grid's "on" (Perceiver's stack_layer)
+    layer = (LIBERO_WORKSPACE.z[1] - LIBERO_WORKSPACE.z[0]) / grounder.shape[2]
+    perceiver = Perceiver(model, camera=world.camera, workspace=LIBERO_WORKSPACE, segmenter=segment_stacked,
+                          stack_layer=layer)
     loop = ClosedLoop(world, arm, perceiver, grounder, frames=1, seed=init)
     t_decide = time.perf_counter()
     loop.perceive()

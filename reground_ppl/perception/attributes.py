@@ -87,19 +87,22 @@ class Observation:
     bbox: tuple[int, int, int, int] | None = None
 
 
-def geometry(points: np.ndarray) -> Geometry:
-    """Position and extent from a percept's points (column 2: height above the table)."""
+def geometry(points: np.ndarray, base: float = 0.0) -> Geometry:
+    """Position and extent from a percept's points (column 2: height above the table). ``base``:
+    the height the object rests at (0 on the table; a stacked object's support top): its centre
+    is half-way between its base and its top, its height the difference."""
     lo = np.percentile(points, 2, axis=0)
     hi = np.percentile(points, 98, axis=0)
     wy = float(hi[1] - lo[1])
     xc = max(0.5 * (lo[0] + hi[0]), lo[0] + 0.5 * wy)
     yc = 0.5 * (lo[1] + hi[1])
-    h = float(max(hi[2], 0.0))
+    base = float(min(max(base, 0.0), max(hi[2], 0.0)))
+    h = float(max(hi[2], 0.0)) - base
     xy = points[:, :2].astype(np.float32)
     if len(xy) > 2000:
         xy = xy[:: len(xy) // 2000]
     (_, _), (a, b), _ = cv2.minAreaRect(np.ascontiguousarray(xy).reshape(-1, 1, 2))
-    return Geometry((float(xc), float(yc), 0.5 * h), h, float(max(a, b)), float(min(a, b)), wy)
+    return Geometry((float(xc), float(yc), base + 0.5 * h), h, float(max(a, b)), float(min(a, b)), wy)
 
 
 def hsv_histogram(rgb: np.ndarray) -> np.ndarray:

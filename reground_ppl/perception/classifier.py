@@ -67,7 +67,8 @@ DEFAULT_PATH = classifier_weights()  # lookup and override: reground_ppl/resourc
 
 
 def crop(rgb: np.ndarray, height: np.ndarray, percept: Percept, size: int = CROP) -> np.ndarray:
-    """``(4, size, size)`` uint8: the percept's square box (15 % margin), RGB and height, masked."""
+    """``(4, size, size)`` uint8: the percept's square box (15 % margin), RGB and height above the
+    percept's base (:attr:`~.segment.Percept.base`: a stacked object's own height), masked."""
     x0, y0, x1, y1 = percept.bbox
     cx, cy = 0.5 * (x0 + x1), 0.5 * (y0 + y1)
     half = 0.5 * max(x1 - x0, y1 - y0) * 1.15 + 1
@@ -78,7 +79,7 @@ def crop(rgb: np.ndarray, height: np.ndarray, percept: Percept, size: int = CROP
     ca0, cb0, ca1, cb1 = max(a0, 0), max(b0, 0), min(a1, W), min(b1, H)
     m = percept.mask[cb0:cb1, ca0:ca1, None]
     win = np.concatenate([rgb[cb0:cb1, ca0:ca1].astype(np.float32),
-                          np.clip(height[cb0:cb1, ca0:ca1] / HEIGHT_SCALE * 255.0, 0, 255)[..., None]], axis=-1)
+                          np.clip((height[cb0:cb1, ca0:ca1] - percept.base) / HEIGHT_SCALE * 255.0, 0, 255)[..., None]], axis=-1)
     win = np.where(m, win, 0.0).astype(np.float32)
     patch = np.zeros((b1 - b0, a1 - a0, 4), dtype=np.float32)
     patch[cb0 - b0: cb1 - b0, ca0 - a0: ca1 - a0] = win

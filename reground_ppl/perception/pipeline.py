@@ -38,7 +38,7 @@ from .camera import DEFAULT_CAMERA, Camera
 from .classifier import PerceptionModel, crop, default_model
 from .segment import segment
 
-__all__ = ["Perceiver", "Percepts", "View", "perceive_sequence", "truth_of"]
+__all__ = ["Perceiver", "Percepts", "View", "perceive_sequence", "truth_of", "stacked_positions"]
 
 
 @dataclass(frozen=True)
@@ -98,12 +98,24 @@ class Percepts(list):
 class Perceiver:
     """The perception pipeline: the classifier (default the shipped one), the camera model and the workspace
     percepts are kept in. ``segmenter`` has :func:`~reground_ppl.perception.segment.segment`'s signature (LIBERO's
-    stacked scenes: :func:`~reground_ppl.perception.stacked.segment_stacked`)."""
+    stacked scenes: :func:`~reground_ppl.perception.stacked.segment_stacked`).
+
+    ``stack_layer`` (metres; ``None``: off): the grounding grid's layer height. An object the
+    segmenter saw standing on another (:attr:`~.segment.Percept.support`) is then placed in the
+    middle of the grid layer above its support's,
+
+    .. math:: z = z_0 + \\left(\\left\\lfloor \\frac{z_s - z_0}{L} \\right\\rfloor + 1.5\\right) L,
+
+    which is how the grid reads "on" (the cell above the reference's, or a neighbour of it): a bowl
+    on the 23 cm cabinet has its centre two layers above the cabinet's, a bowl resting off-centre
+    on a 4 cm ramekin in the ramekin's layer. Its metric centre stays in the observation's
+    :class:`~.attributes.Geometry`."""
 
     model: PerceptionModel | None = None
     camera: Camera = DEFAULT_CAMERA
     workspace: Workspace = DEFAULT_WORKSPACE
     segmenter: Callable = segment
+    stack_layer: float | None = None
 
     def __post_init__(self) -> None:
         if self.model is None:
@@ -118,15 +130,16 @@ class Perceiver:
         view = View(self.camera, np.asarray(depth))
         if not percepts:
             return Percepts((), view)
-        geoms = [geometry(pc.points) for pc in percepts]
+        geoms = [geometry(pc.points, pc.base) for pc in percepts]
+        positions = stacked_positions(percepts, geoms, self.workspace, self.stack_layer)
         crops = np.stack([crop(rgb, height, pc) for pc in percepts])
         probs = model.predict(crops, np.stack([g.features() for g in geoms]))
         shapes = model.shapes
         out = []
-        for pc, g, p in zip(percepts, geoms, probs):
+        for pc, g, p, position in zip(percepts, geoms, probs, positions):
             hist = hsv_histogram(pc.rgb)
             out.append(Observation(
-                position=np.asarray(g.position),
+                position=position,
                 category=p,
                 colour_hist=hist,
                 colour=colour_distribution(hist, model.colour_weight, model.colour_bias),
@@ -139,6 +152,33 @@ class Perceiver:
                 bbox=pc.bbox,
             ))
         return Percepts(out, view)
+
+
+def stacked_positions(percepts, geoms, workspace: Workspace, layer: float | None) -> list[np.ndarray]:
+    """The observations' positions (:class:`Perceiver`'s ``stack_layer``): each geometry's centre,
+    a stacked object's height set in the middle of the layer above its support's position (its
+    support's own support first)."""
+    out: list[np.ndarray | None] = [np.asarray(g.position, dtype=float) for g in geoms]
+    if not layer:
+        return out
+    z0, z1 = workspace.z
+    done: set[int] = set()
+
+    def resolve(k: int, seen: frozenset) -> np.ndarray:
+        s = percepts[k].support
+        if k in done or s < 0 or s >= len(percepts) or s in seen:
+            done.add(k)
+            return out[k]
+        zs = resolve(s, seen | {k})[2]
+        p = out[k].copy()
+        p[2] = min(z0 + (np.floor((zs - z0) / layer) + 1.5) * layer, z1 - 1e-6)
+        out[k] = p
+        done.add(k)
+        return p
+
+    for k in range(len(percepts)):
+        resolve(k, frozenset())
+    return out
 
 
 def truth_of(observation_mask: np.ndarray, truth: np.ndarray, purity: float = 0.5) -> int | None:

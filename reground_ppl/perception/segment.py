@@ -53,6 +53,8 @@ class Percept:
     pixels: np.ndarray  # (N, 2) (row, col)
     bbox: tuple[int, int, int, int]  # x0, y0, x1, y1 (exclusive)
     rgb: np.ndarray  # (N, 3) uint8
+    base: float = 0.0  # the height it rests at: 0 on the table; a stacked object's support top
+    support: int = -1  # the index of the percept it stands on (−1: the table, or not seen)
 
     @property
     def area(self) -> int:

@@ -46,7 +46,7 @@ from ..frame import DEFAULT_WORKSPACE, Workspace
 from .camera import Camera
 from .segment import Percept, Plane, _cuts, _groups, above_table, default_min_area, percepts_of
 
-__all__ = ["segment_stacked", "colour_cuts", "waist_cuts"]
+__all__ = ["segment_stacked", "colour_cuts", "waist_cuts", "supports"]
 
 # neighbour offsets within three pixels (one direction each): fragments separated by a cut band (the
 # depth and colour cuts of a rim together, slivers too small to be fragments) still touch
@@ -232,4 +232,44 @@ def segment_stacked(rgb: np.ndarray, depth: np.ndarray, camera: Camera, workspac
     for i, g in enumerate(groups):
         keep[g] = owner[i]
     labels = keep.reshape(labels.shape)
-    return percepts_of(labels, len(objects), pts, height, rgb), np.where(valid, height, 0.0).astype(np.float32), plane
+    percepts = percepts_of(labels, len(objects), pts, height, rgb)
+    for pc, (support, base) in zip(percepts, supports(labels, len(objects), flat_xy, flat_h, stack_gap)):
+        pc.support, pc.base = support, base
+    return percepts, np.where(valid, height, 0.0).astype(np.float32), plane
+
+
+def supports(labels: np.ndarray, n: int, xy: np.ndarray, h: np.ndarray, stack_gap: float = 0.012,
+             hidden: float = 0.1, raised: float = 0.025, margin: float = 0.01) -> list[tuple[int, float]]:
+    """For each object ``0..n-1`` of ``labels``: ``(support, base)`` — the object it stands on
+    (−1: none) and the height it rests at.
+
+    Among the objects it borders in the image, ``b`` is ``a``'s support when the stacking test of
+    the module docstring holds on ``b``'s points under ``a`` (ten or more of them within
+    ``margin`` of ``a``'s smallest enclosing circle), their top is above ``raised`` and ``b`` is
+    at least half ``a``'s size in the image (a bowl on a ramekin, on the stove's burner, on the
+    cabinet; not a flat sliver of the same object cut off by a colour edge, nor a 2 cm cookie box,
+    which the grid reads as the table); of several, the one with the highest top, and ``a``'s base
+    is that top. On no support, the base is ``a``'s lowest points (5th height percentile) where
+    they lie above ``hidden`` (a bowl in a drawer whose front hides its foot), else the table (0)."""
+    groups = _groups(labels.ravel() + 1, n + 1)[1:]
+    border = _borders(labels, n)
+    low = [float(np.percentile(h[g], 5)) for g in groups]
+    high = [float(np.percentile(h[g], 95)) for g in groups]
+    out = []
+    for k, g in enumerate(groups):
+        c, r = _enclosing(xy[g])
+        best, top_best = -1, -np.inf
+        for j in np.flatnonzero(border[k] > 0):
+            if high[k] <= high[j] + stack_gap:
+                continue
+            under = groups[j][np.hypot(*(xy[groups[j]] - c).T) <= r + margin]
+            if len(under) < 10:
+                continue
+            top = float(np.percentile(h[under], 95))
+            if low[k] >= top - stack_gap and top > top_best:
+                best, top_best = int(j), top
+        if best >= 0 and top_best > raised and len(groups[best]) >= 0.5 * len(g):
+            out.append((best, top_best))
+        else:
+            out.append((-1, low[k] if low[k] > hidden else 0.0))
+    return out
