@@ -1,6 +1,7 @@
 """``reground bench dialogue``: the closed loop on tables where two objects fit the named category,
 a simulated person answering the robot's questions from the simulator's truth
-(:mod:`reground_ppl.loop.dialogue_bench`)."""
+(:mod:`reground_ppl.loop.dialogue_bench`). Several rules (``--risk`` repeated, ``--fixed-share``)
+are measured on the same tables (:func:`~reground_ppl.loop.dialogue_bench.rollouts`)."""
 
 from __future__ import annotations
 
@@ -16,42 +17,52 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     """The benchmark's options."""
     p.add_argument("--tables", type=int, default=60, help="table seeds to try (default 60; not all qualify)")
     p.add_argument("--first", type=int, default=0, help="the first table seed (default 0)")
-    p.add_argument("--risk", type=float, default=None, metavar="EPS", help="the stated risk (default: the closed loop calibration's, models/risk_loop.json)")
+    p.add_argument("--risk", type=float, action="append", default=None, metavar="EPS",
+                   help="a stated risk; repeat to measure several on the same tables (default: the closed loop "
+                        "calibration's, models/risk_loop.json)")
+    p.add_argument("--fixed-share", action="store_true", help="measure the fixed 2/3 share too")
     p.add_argument("--max-answers", type=int, default=2, help="replies the person gives at most (default 2)")
     p.add_argument("--out", default=None, help="directory for rows.json and summary.json")
     p.add_argument("--json", action="store_true", help="print the summary as one JSON document")
 
 
 def run(args: argparse.Namespace) -> int:
-    """Run the tables, print (and with ``--out`` write) the rows' summary."""
+    """Run the tables, print (and with ``--out`` write) each rule's summary."""
     import sys
 
     from ..files import check_writable, output_dir
-    from ..loop.dialogue_bench import rollout, summarise
+    from ..loop.dialogue_bench import rollouts, summarise
     from ..reasoning.limits import check_int
+    from ..reasoning.risk import FIXED_SHARE
     from . import print_json
     from .relabel import risk_threshold
 
     check_int("tables", args.tables, 1, 10_000)
     check_int("first", args.first, 0, 1 << 31)
     check_int("max answers", args.max_answers, 0, 2)
-    rule = risk_threshold(args.risk, loop=True)
+    eps = args.risk or ([] if args.fixed_share else [None])  # None: the calibration's default risk
+    rules = {"risk default" if e is None else f"risk {e:g}": risk_threshold(e, loop=True) for e in eps}
+    if args.fixed_share:
+        rules["fixed 2/3"] = FIXED_SHARE
     if args.out is not None:
         check_writable(args.out, kind="dir")
-    rows, skipped = [], 0
+    tables, skipped = [], 0
     for seed in range(args.first, args.first + args.tables):
-        row = rollout(seed, args.max_answers, threshold=rule)
-        if row is None:
+        table = rollouts(seed, rules, args.max_answers)
+        if table is None:
             skipped += 1
         else:
-            rows.append(row)
+            tables.append({"table_seed": seed, **table})
         if sys.stderr.isatty():
-            sys.stderr.write(f"\r{seed - args.first + 1}/{args.tables} tables, {len(rows)} qualified")
-    summary = {**summarise(rows), "skipped": skipped, "risk": rule.to_json(),
-               "first": args.first, "tried": args.tables}
+            sys.stderr.write(f"\r{seed - args.first + 1}/{args.tables} tables, {len(tables)} qualified")
+    summary = {"rules": {name: {**summarise([t["branches"][t["rules"][name]] for t in tables]),
+                                "risk": rule.to_json() if hasattr(rule, "to_json") else {"share": rule}}
+                         for name, rule in rules.items()},
+               "skipped": skipped, "first": args.first, "tried": args.tables,
+               "rollouts": sum(len(t["branches"]) for t in tables)}
     if args.out is not None:
         with output_dir(args.out) as tmp:
-            (tmp / "rows.json").write_text(json.dumps(rows, indent=1) + "\n", encoding="utf-8")
+            (tmp / "rows.json").write_text(json.dumps(tables, indent=1) + "\n", encoding="utf-8")
             (tmp / "summary.json").write_text(json.dumps(summary, indent=1) + "\n", encoding="utf-8")
     if args.json:
         print_json(summary)

@@ -9,7 +9,9 @@ seeds, beside the fixed 2/3 share), all together or none.
 ``--loop`` calibrates the closed loop's contested class on its own perceived pair tables instead
 (:mod:`reground_ppl.loop.calibration`; ``--tables``/``--table-seed`` to calibrate, ``--test-tables``/
 ``--test-table-seed`` to check): ``risk_loop.json`` (what ``models/risk_loop.json`` ships),
-``risk_loop.sha256``, ``risk_loop_test.csv``, ``risk_loop_curve.csv``, ``risk_loop_curve.png``.
+``risk_loop.sha256``, ``risk_loop_test.csv``, ``risk_loop_curve.csv``, ``risk_loop_curve.png`` and
+``risk_loop_scores.csv`` (other act/ask scores calibrated and checked on the same tables,
+:func:`~reground_ppl.loop.calibration.compare_scores`).
 """
 
 from __future__ import annotations
@@ -70,20 +72,23 @@ def run(args: argparse.Namespace) -> int:
     if args.loop:
         from ..loop.calibration import calibrate_loop
 
-        doc, test, rows = calibrate_loop(args.tables, args.table_seed, args.test_tables, args.test_table_seed,
-                                         progress=not args.json)
+        doc, test, rows, scores = calibrate_loop(args.tables, args.table_seed, args.test_tables, args.test_table_seed,
+                                                 progress=not args.json)
     else:
         from ..grounding.weights import load_grounder
         from ..reasoning.risk import calibrate
 
         doc, test, rows = calibrate(load_grounder(), args.per_kind, args.calibration_seed, args.test_seed,
                                     progress=not args.json)
-    _write(out, "risk_loop" if args.loop else "risk", doc, test, rows, args.json)
+        scores = None
+    _write(out, "risk_loop" if args.loop else "risk", doc, test, rows, args.json, scores)
     return 0
 
 
-def _write(out: str, name: str, doc: dict, test: list[dict], rows: list[dict], as_json: bool) -> None:
-    """``NAME.json``, its checksum, the test rows, the curve (CSV and PNG) into ``out``, all or none."""
+def _write(out: str, name: str, doc: dict, test: list[dict], rows: list[dict], as_json: bool,
+           scores: list[dict] | None = None) -> None:
+    """``NAME.json``, its checksum, the test rows, the curve (CSV and PNG) and, for the loop, the
+    scores compared (``NAME_scores.csv``) into ``out``, all or none."""
     import hashlib
     import json
 
@@ -98,11 +103,17 @@ def _write(out: str, name: str, doc: dict, test: list[dict], rows: list[dict], a
         write_csv(test, str(tmp / f"{name}_test.csv"))
         write_csv(rows, str(tmp / f"{name}_curve.csv"))
         plot_curve(rows, str(tmp / f"{name}_curve.png"))
+        if scores is not None:
+            write_csv(scores, str(tmp / f"{name}_scores.csv"))
     if as_json:
         print_json(doc)
     else:
         _print_rows(rows)
-        print(f"wrote {out}/ ({name}.json, {name}.sha256, {name}_test.csv, {name}_curve.csv)")
+        for r in scores or ():
+            print(f"score {r['score']:<15} EPS {r['eps']:<5g} wrong actions {r['wrong_actions']}/{r['tables']}  "
+                  f"questions {r['question_rate']:.4f}  (fewest in hindsight {r['hindsight_questions']:.4f})")
+        print(f"wrote {out}/ ({name}.json, {name}.sha256, {name}_test.csv, {name}_curve.csv"
+              + (f", {name}_scores.csv)" if scores is not None else ")"))
 
 
 def _print_rows(rows: list[dict]) -> None:

@@ -45,7 +45,7 @@ import numpy as np
 from .tasks import CONFUSABLE, Task, graspable, satisfied, scatter
 
 __all__ = ["UNCERTAIN", "PAIR_CONFIDENCE", "PHRASES", "Person", "pair_objects", "uncertain_pair", "pair_table",
-           "rollout", "summarise", "stage", "STAGES"]
+           "rollout", "summarise", "stage", "STAGES", "BRANCHES", "branch_rule", "rule_share", "rollouts"]
 
 UNCERTAIN = (0.2, 0.8)  # perception's probability of the named noun on both fitting anchors
 PAIR_CONFIDENCE = (0.2, 0.8)  # perception's probability of the top label on each pair object's anchor
@@ -216,6 +216,49 @@ def rollout(table_seed: int, max_answers: int = 2, frames: int = 3, threshold=No
                 # referent the step would act on without asking (the grounding under the MAP labels)
                 "first_share": first.get("referent_probability"), "first_outcome": first.get("outcome"),
                 "first_target": first_target}
+
+
+BRANCHES = ("act", "ask")  # the first decision of a table acts, or asks
+
+
+def branch_rule(branch: str):
+    """The rule that sends the first decision down ``branch`` whatever its share: contested steps
+    act at share 0 (``"act"``) or always ask (``"ask"``); after a reply the clear class's share, the
+    floor, decides — as under every calibrated rule and the fixed 2/3 share."""
+    import math
+
+    from ..reasoning.risk import FLOOR, RiskRule
+
+    return RiskRule(math.nan, {"clear": FLOOR, "contested": 0.0 if branch == "act" else math.inf})
+
+
+def rule_share(rule, cls: str = "contested") -> float:
+    """The ``>=`` share of ``rule`` (a :class:`~reground_ppl.reasoning.risk.RiskRule` or a share) for ``cls``."""
+    return rule.for_class(cls) if hasattr(rule, "for_class") else float(rule)
+
+
+def rollouts(table_seed: int, rules: dict, max_answers: int = 2, frames: int = 3) -> dict | None:
+    r"""One qualifying table under each of ``rules`` (name → rule), or ``None`` when it does not qualify.
+
+    Under any rule the first decision either acts or asks, and what follows depends on that alone:
+    acting executes the same grounding, and after a question every rule decides at the clear
+    class's share (:data:`~reground_ppl.reasoning.risk.FLOOR`). So the table's first decision is
+    taken once at share 0 (:func:`~.calibration.table_row`: its share :math:`s`, whether it can act
+    at all), each branch a rule takes is rolled out once (:func:`rollout` under
+    :func:`branch_rule`), and a rule acts iff the decision can act and :math:`s \ge` its share.
+    Returns ``{"decision": …, "branches": {branch: row}, "rules": {name: branch}}``."""
+    from .calibration import table_row
+
+    decision = table_row(table_seed, frames)
+    if decision is None:
+        return None
+    chosen = {name: "act" if decision["acts"] and decision["s"] >= rule_share(rule, decision["class"]) else "ask"
+              for name, rule in rules.items()}
+    if not decision["acts"]:  # a question to keep "the N" unique, or no referent: no share decides
+        chosen = dict.fromkeys(rules, "act")
+    branches = {b: rollout(table_seed, max_answers, frames, threshold=branch_rule(b)) for b in BRANCHES
+                if b in chosen.values()}
+    return {"decision": decision, "branches": branches, "rules": chosen}
 
 
 STAGES = ("wrong referent, not asked", "wrong referent after an answer", "not settled", "grasp failed",
