@@ -60,6 +60,9 @@ def _dialogue(grounder, scene, text, threshold=None):
     ("not one of these", "none", "kind", "none"),
     ("no, not either", "none", "kind", "none"),
     ("near, please", "select", "side", "front"),
+    ("the near mug", "select", "side", "front"),
+    ("the near mug", "select", "relation", None),
+    ("the one near the mug", "select", "relation", ("near", "mug", ())),
     ("hmm xyz", "unknown", "unknown_words", ("xyz",)),
 ])
 def test_reply_parse(text, kind, field, value):

@@ -10,7 +10,7 @@ import json
 
 HELP = "closed loop with a simulated person who answers: success with at most one answer, wrong actions"
 
-__all__ = ["HELP", "add_arguments", "run"]
+__all__ = ["HELP", "add_arguments", "run", "summarise_rules", "plot_rules"]
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -31,7 +31,7 @@ def run(args: argparse.Namespace) -> int:
     import sys
 
     from ..files import check_writable, output_dir
-    from ..loop.dialogue_bench import rollouts, summarise
+    from ..loop.dialogue_bench import rollouts
     from ..reasoning.limits import check_int
     from ..reasoning.risk import FIXED_SHARE
     from . import print_json
@@ -55,17 +55,63 @@ def run(args: argparse.Namespace) -> int:
             tables.append({"table_seed": seed, **table})
         if sys.stderr.isatty():
             sys.stderr.write(f"\r{seed - args.first + 1}/{args.tables} tables, {len(tables)} qualified")
-    summary = {"rules": {name: {**summarise([t["branches"][t["rules"][name]] for t in tables]),
-                                "risk": rule.to_json() if hasattr(rule, "to_json") else {"share": rule}}
-                         for name, rule in rules.items()},
-               "skipped": skipped, "first": args.first, "tried": args.tables,
-               "rollouts": sum(len(t["branches"]) for t in tables)}
+    summary = {**summarise_rules(tables, rules), "skipped": skipped, "first": args.first, "tried": args.tables}
     if args.out is not None:
         with output_dir(args.out) as tmp:
             (tmp / "rows.json").write_text(json.dumps(tables, indent=1) + "\n", encoding="utf-8")
             (tmp / "summary.json").write_text(json.dumps(summary, indent=1) + "\n", encoding="utf-8")
+            plot_rules(summary, str(tmp / "dialogue.png"))
     if args.json:
         print_json(summary)
     else:
         print(json.dumps(summary, indent=1))
     return 0
+
+
+def summarise_rules(tables: list[dict], rules: dict) -> dict:
+    """Each rule's summary (:func:`~reground_ppl.loop.dialogue_bench.summarise`) over the rows of
+    the branch it takes on each table, its shares, and how many rollouts were run."""
+    from ..loop.dialogue_bench import summarise
+
+    return {"rules": {name: {**summarise([t["branches"][t["rules"][name]] for t in tables]),
+                             "risk": rule.to_json() if hasattr(rule, "to_json") else {"share": rule}}
+                      for name, rule in rules.items()},
+            "rollouts": sum(len(t["branches"]) for t in tables)}
+
+
+def plot_rules(summary: dict, path: str) -> None:
+    """Per rule: success with at most one answer, wrong actions and questions (tables asked at
+    least once), with the one-sided 95 % Clopper–Pearson bounds of the first two."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    names = list(summary["rules"])
+    rows = [summary["rules"][k] for k in names]
+    fig, ax = plt.subplots(1, 3, figsize=(11, 3.6))
+    x = range(len(names))
+    panels = (("success_at_most_one_answer", "success_at_most_one_answer_lower95", "success with <= 1 answer", 0.98),
+              ("wrong_action_rate", "wrong_action_upper95", "wrong actions", None),
+              ("asked", None, "tables asked", None))
+    for a, (key, bound, title, target) in zip(ax, panels):
+        vals = [r.get(key, 0.0) for r in rows]
+        a.bar(x, vals, color="tab:blue")
+        if bound is not None:
+            lo = [max(0.0, v - r[bound]) if r[bound] <= v else 0.0 for v, r in zip(vals, rows)]
+            hi = [max(0.0, r[bound] - v) if r[bound] >= v else 0.0 for v, r in zip(vals, rows)]
+            a.errorbar(x, vals, yerr=[lo, hi], fmt="none", ecolor="k", capsize=4, label="one-sided 95 % bound")
+        if target is not None:
+            a.axhline(target, color="tab:red", lw=1, ls="--", label="target")
+        if key == "wrong_action_rate":
+            for i, r in enumerate(rows):
+                eps = (r.get("risk") or {}).get("eps")
+                if isinstance(eps, float):
+                    a.plot([i - 0.4, i + 0.4], [eps, eps], color="tab:red", lw=1.5, ls="--",
+                           label="EPS" if i == 0 else None)
+        a.set_xticks(list(x), names, fontsize=8)
+        a.set_title(f"{title} ({rows[0]['tables'] if rows else 0} tables)", fontsize=9)
+        a.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)

@@ -14,7 +14,8 @@ nearer one").
 * ``"select"`` — a description of one option: colour, size or shape words ("the blue one", "the
   big one"), a noun ("the mug"), a neighbour through a preposition of the vocabulary ("the one
   left of the bowl", "the one next to the plate"), a side among the options ("the left one", "the
-  one on the right", "the rightmost", "the one in the middle"), an ordinal over the options in the
+  one on the right", "the rightmost", "the one in the middle", "the near mug" — a side word
+  between an article and a noun is the side, not a preposition), an ordinal over the options in the
   order the question named them ("the second", "the first one", "the last one", "the latter").
   ``negated`` when it says which it is *not* ("not the red one").
 * ``"yes"`` / ``"no"`` — to a single offer ("yes", "yeah, that one", "no", "nope").
@@ -62,6 +63,7 @@ _REPLY_SIDES = {"left hand": "left", "right hand": "right", "near": "front", "ne
                 "closer": "front", "closest": "front", "far": "back", "farther": "back", "farthest": "back",
                 "further": "back", "furthest": "back"}
 _NEGATIONS = ("not", "n't", "never")
+_ARTICLES = ("the", "a", "an", "that", "this")
 _FILLER = ("the", "a", "an", "one", "ones", "i", "mean", "meant", "i mean", "i meant", "it", "is", "it 's",
            "'s", "please", "thanks", "thank you", "that", "this", "on", "at", "to", "in", "of", "side",
            "object", "thing", "item", "you", "was", "want", "do", "oh", "um", "uh", "well", "hmm", "and",
@@ -166,9 +168,13 @@ def parse_reply(text: str, vocab: Vocabulary | None = None) -> Reply:
     while i < len(words):
         # a neighbour: PREPOSITION [the] ADJ* NOUN ("left of the bowl", "next to the red cup")
         prep, n = _match(lex.prepositions, words, lemmas, i)
-        if prep is not None:
+        # "the near mug": a side of the options said before a noun, not "near the mug" — a
+        # preposition that is also a reply's side, after an article and with none after it
+        side_word = n == 1 and (words[i],) in t["side"] and i > 0 and words[i - 1] in _ARTICLES \
+            and i + 1 < len(words) and words[i + 1] not in _ARTICLES
+        if prep is not None and not side_word:
             j = i + n
-            while j < len(words) and words[j] in ("the", "a", "an", "that", "this"):
+            while j < len(words) and words[j] in _ARTICLES:
                 j += 1
             adjs = []
             while True:
