@@ -221,7 +221,8 @@ def finite_json(doc) -> bool:
 # --- replies to a clarifying question -------------------------------------------------------------
 
 REPLY_WORDS = ["yes", "no", "neither", "none", "of", "them", "the", "one", "first", "second", "third", "last",
-               "left", "right", "front", "back", "middle", "not", "that", "i", "mean", "leftmost", "latter"]
+               "left", "right", "front", "back", "middle", "not", "that", "i", "mean", "leftmost", "latter",
+               "near", "nearer", "closer", "far", "farther", "further", "former", "option", "number"]  # reply-only words
 REPLY_WORDS += sorted(V.ordinal_phrases()) + sorted(V.superlative_phrases())  # the vocabulary's, as replies read them
 reply_word = st.one_of(st.sampled_from(REPLY_WORDS), st.sampled_from(sorted(V.words_of_kind("colour"))),
                        st.sampled_from(NOUNS), st.sampled_from(PREPOSITIONS), st.sampled_from(JUNK),

@@ -96,7 +96,7 @@ def plot_rules(summary: dict, path: str) -> None:
               ("asked", None, "tables asked", None))
     for a, (key, bound, title, target) in zip(ax, panels):
         vals = [r.get(key, 0.0) for r in rows]
-        a.bar(x, vals, color="tab:blue")
+        a.bar_label(a.bar(x, vals, color="tab:blue"), fmt="%.3f", fontsize=7, label_type="center", color="w")
         if bound is not None:
             lo = [max(0.0, v - r[bound]) if r[bound] <= v else 0.0 for v, r in zip(vals, rows)]
             hi = [max(0.0, r[bound] - v) if r[bound] >= v else 0.0 for v, r in zip(vals, rows)]
@@ -111,7 +111,8 @@ def plot_rules(summary: dict, path: str) -> None:
                            label="EPS" if i == 0 else None)
         a.set_xticks(list(x), names, fontsize=8)
         a.set_title(f"{title} ({rows[0]['tables'] if rows else 0} tables)", fontsize=9)
-        a.legend(fontsize=7)
+        if a.get_legend_handles_labels()[0]:
+            a.legend(fontsize=7)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)

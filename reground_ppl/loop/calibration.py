@@ -1,7 +1,7 @@
 r"""The act/ask decision calibrated on the closed loop's own tables (``reground calibrate --loop``).
 
-The stated risk's calibration (:mod:`reground_ppl.reasoning.risk`) holds in expectation over the
-scenes it was calibrated on. The independent evaluation generator's contested scenes mix pairs
+The stated risk's calibration (:mod:`reground_ppl.reasoning.risk`) holds for fresh scenes of the
+kind it was calibrated on. The independent evaluation generator's contested scenes mix pairs
 with ties and lures that the referent share gets right; on the loop's perceived tables where two
 objects fit the named category (:mod:`.dialogue_bench`) every contested step is such a pair, and a
 threshold calibrated on the generator acts there more often wrongly than the risk stated. So the
@@ -14,7 +14,25 @@ them (:mod:`reground_ppl.reasoning.risk`: a binomial upper confidence bound at l
 rate of acting on a wrong referent on fresh tables of that distribution by EPS, with probability
 at least 1 − δ over the calibration tables; the clear class keeps the generator's calibration
 (the loop's tables give no clear class here). The coverage is checked on the benchmark's own
-tables (seeds 0–99 by default), which calibration never sees.
+tables (seeds 0–399 by default), which calibration never sees.
+
+**Which score.** The rule thresholds the referent share :math:`s`. On a pair table perception's
+probabilities of the named noun :math:`N` are calibrated (:mod:`.dialogue_bench`: among anchors
+given :math:`N` at probability :math:`p`, a share :math:`p` are one), and exactly one of the two
+anchors is an :math:`N`; so the probability that the chosen anchor :math:`c` is the meant one,
+given all that perception says, is the two-anchor Bayes rule
+
+.. math:: P(c \text{ is the } N \mid \text{perception}) = \frac{p_c (1 - p_o)}{p_c (1 - p_o) + p_o (1 - p_c)}
+
+(:func:`pair_posterior`), and the share equals it (the grounder's "the :math:`N`" presupposes one
+referent). Among rules that act on a set of tables, acting where this probability is highest
+gives the fewest questions for a given rate of wrong actions (Neyman–Pearson), so no other function of perception's
+evidence — the chosen anchor's probability, the margin over its rival, which label is each
+anchor's first — orders the tables better: a table where both labels are wrong at 0.78 reads
+exactly as one where both are right with the two anchors swapped, and the share's 0.93 is the
+rate at which such a reading is right. :func:`compare_scores` calibrates other scores
+(:data:`SCORES`) by the same bound on the same tables, so that this can be measured
+(``reground calibrate --loop`` writes it to ``risk_loop_scores.csv``).
 """
 
 from __future__ import annotations
