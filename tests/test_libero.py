@@ -306,7 +306,8 @@ def test_stacked_objects_stand_a_grid_layer_above_their_support():
     position (7.5 cm layers: the cabinet's centre 11.3 cm in layer 1, the bowl on it in layer 2,
     a cup on that bowl in layer 3), whatever its metric centre; without a layer, or on the
     table, positions are the geometry's centres; the geometry's centre of a stacked object is
-    half-way between its base and its top."""
+    half-way between its base and its top, and of one whose near part is hidden half its width
+    before its far edge."""
     from types import SimpleNamespace
 
     from reground_ppl.perception.attributes import geometry
@@ -324,6 +325,10 @@ def test_stacked_objects_stand_a_grid_layer_above_their_support():
     assert g.position[2] == pytest.approx(0.5 * (0.226 + np.percentile(pts[:, 2], 98)))
     assert g.height == pytest.approx(np.percentile(pts[:, 2], 98) - 0.226)
     assert geometry(pts).position[2] == pytest.approx(0.5 * np.percentile(pts[:, 2], 98))
+    far = pts[pts[:, 0] > 0.22]  # a bowl in a drawer: its near part hidden behind the drawer's front
+    lo, hi = np.percentile(far, 2, axis=0), np.percentile(far, 98, axis=0)
+    assert geometry(far, hidden=True).position[0] == pytest.approx(hi[0] - 0.5 * (hi[1] - lo[1]))
+    assert abs(geometry(far, hidden=True).position[0] - 0.2) < abs(geometry(far).position[0] - 0.2)
 
 
 def test_the_bowl_a_layer_above_the_cabinet_is_the_one_on_it(tmp_path, capsys):

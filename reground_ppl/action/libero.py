@@ -308,7 +308,7 @@ class LiberoArm:
         percepts, height, _ = segment_stacked(frame.rgb, frame.depth, frame.camera, self.workspace, seed=self.looks)
         best, dist, mask = None, limit, None
         for pc in percepts:
-            c = geometry(pc.points).position
+            c = geometry(pc.points, pc.base, pc.hidden).position
             d = math.hypot(c[0] - anchor.position[0], c[1] - anchor.position[1])
             if d < dist:
                 best, dist, mask = pc.points, d, pc.mask

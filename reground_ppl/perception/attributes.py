@@ -87,14 +87,16 @@ class Observation:
     bbox: tuple[int, int, int, int] | None = None
 
 
-def geometry(points: np.ndarray, base: float = 0.0) -> Geometry:
+def geometry(points: np.ndarray, base: float = 0.0, hidden: bool = False) -> Geometry:
     """Position and extent from a percept's points (column 2: height above the table). ``base``:
     the height the object rests at (0 on the table; a stacked object's support top): its centre
-    is half-way between its base and its top, its height the difference."""
+    is half-way between its base and its top, its height the difference. ``hidden``: its near
+    part is hidden (a bowl in a drawer, behind the drawer's front): its centre is half its width
+    across the view before its far edge."""
     lo = np.percentile(points, 2, axis=0)
     hi = np.percentile(points, 98, axis=0)
     wy = float(hi[1] - lo[1])
-    xc = max(0.5 * (lo[0] + hi[0]), lo[0] + 0.5 * wy)
+    xc = max(0.5 * (lo[0] + hi[0]), lo[0] + 0.5 * wy) if not hidden else hi[0] - 0.5 * wy
     yc = 0.5 * (lo[1] + hi[1])
     base = float(min(max(base, 0.0), max(hi[2], 0.0)))
     h = float(max(hi[2], 0.0)) - base

@@ -130,7 +130,7 @@ class Perceiver:
         view = View(self.camera, np.asarray(depth))
         if not percepts:
             return Percepts((), view)
-        geoms = [geometry(pc.points, pc.base) for pc in percepts]
+        geoms = [geometry(pc.points, pc.base, pc.hidden) for pc in percepts]
         positions = stacked_positions(percepts, geoms, self.workspace, self.stack_layer)
         crops = np.stack([crop(rgb, height, pc) for pc in percepts])
         probs = model.predict(crops, np.stack([g.features() for g in geoms]))

@@ -55,6 +55,7 @@ class Percept:
     rgb: np.ndarray  # (N, 3) uint8
     base: float = 0.0  # the height it rests at: 0 on the table; a stacked object's support top
     support: int = -1  # the index of the percept it stands on (−1: the table, or not seen)
+    hidden: bool = False  # its near, lower part hidden by what stands in front (a bowl in a drawer)
 
     @property
     def area(self) -> int:

@@ -235,6 +235,7 @@ def segment_stacked(rgb: np.ndarray, depth: np.ndarray, camera: Camera, workspac
     percepts = percepts_of(labels, len(objects), pts, height, rgb)
     for pc, (support, base) in zip(percepts, supports(labels, len(objects), flat_xy, flat_h, stack_gap)):
         pc.support, pc.base = support, base
+        pc.hidden = support < 0 and base > 0.0  # resting on nothing seen: its foot hidden in front
     return percepts, np.where(valid, height, 0.0).astype(np.float32), plane
 
 
