@@ -63,3 +63,35 @@ def test_a_pick_whose_joint_move_would_sweep_tall_neighbours_comes_from_above():
     assert res.executed and holding and res.detail["approach"] == "from above", res.to_json()
     assert max(moved) <= 0.005
 
+
+
+def test_a_ball_wider_than_the_open_hand_is_not_wedged_between_the_fingers():
+    """Soak table 0: an 8.7 cm ball seen in part (7.3 cm across) gets the tight last-resort grasp
+    with the hand open 8 cm. Pressed on down, the fingers wedged it between them, it came up with
+    the hand and stayed there with the fingers open. The descent now stops where the open fingers
+    are pushed apart and backs up; the ball stays on the table, the fingers touch nothing."""
+    from reground_ppl.perception.pipeline import DEFAULT_CAMERA
+    from reground_ppl.perception.sim import random_scene
+
+    objs = random_scene(0, 8)
+    with World(DEFAULT_CAMERA, noise_seed=0) as w:
+        for o in objs:
+            w.add(o)
+        w.settle()
+        robot = Robot(w, arm_config(), seed=0)
+        try:
+            def anchor(o, aid):
+                x, y, z, _ = w.pose4(o.id)
+                return Anchor(aid, (x, y, max(z, 0.04)), {o.category: 1.0}, shape=CATALOGUE[o.category].shape)
+
+            (ball,) = [o for o in objs if o.id == "sim-2"]
+            assert 2 * ball.geometry.radius > robot.config.opening  # wider than the open hand
+            res = robot.pick(anchor(ball, "ball-1"), [anchor(o, f"{o.category}-{k}") for k, o in enumerate(objs)
+                                                      if o is not ball])
+            pose = w.pose4("sim-2")
+            assert not res.executed and res.reason in ("missed", "too wide") and res.detail["stopped_descent"]
+            assert res.detail["grasp"]["kind"] == "across"
+            assert not robot.holding and not robot._touching() and pose[2] < 0.01
+            assert math.hypot(pose[0] - ball.x, pose[1] - ball.y) < 0.02
+        finally:
+            robot.close()

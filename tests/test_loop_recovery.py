@@ -393,3 +393,27 @@ def test_a_transfer_keeps_clear_of_a_block_that_slid_in_the_fingers(resources):
     assert [a["executed"] for a in r.actions] == [True, True] and r.held is None
     moved = [i for i in start if i != "sim-8" and math.dist(start[i][:3], end[i][:3]) > 0.02]
     assert moved == [] and r.to_json()["disturbed"] == []
+
+
+def test_a_ball_the_open_hand_cannot_hold_is_not_left_on_the_fingers(resources):
+    """Soak table 0, its first two instructions: the 8.7 cm ball was wedged between the open
+    fingers, the place then reported it "still in the fingers", ``held`` stayed ``ball-1`` with
+    the hand open and every later instruction was refused. Now each try's descent stops where the
+    fingers meet it, the ball stays on the table, nothing is held, and the next instructions are
+    done."""
+    from reground_ppl.perception.sim import random_scene
+
+    loop = _loop(random_scene(0, 8), 0, resources)
+    with loop:
+        start = loop.world.pose4("sim-2")
+        r = loop.tell("pick up the ball")
+        ball = loop.world.pose4("sim-2")
+        (pick,) = r.actions
+        assert not pick["executed"] and pick["reason"] in ("missed", "too wide")
+        assert all(a["reason"] in ("missed", "too wide") for a in pick.get("attempts", [pick]))
+        assert r.held is None and loop.held is None and not loop.robot.holding and not loop.robot._touching()
+        assert ball[2] < 0.01 and math.hypot(ball[0] - start[0], ball[1] - start[1]) < 0.03
+        r = loop.tell("put it right of the magenta mug")
+        assert r.answer == "I am not holding anything." and r.actions == []
+        r = loop.tell("pick up the pot")
+        assert r.actions[-1]["executed"] and r.held is not None and loop.robot.holding

@@ -103,8 +103,12 @@ class Arm:
             if callback is not None and self.steps % (PHYSICS_HZ // 10) == 0:
                 callback()
 
-    def follow(self, world, path: list[np.ndarray], duration: float, callback=None, settle: float = 0.15) -> None:
-        """Follow joint waypoints under a minimum-jerk time scaling over ``duration`` seconds."""
+    def follow(self, world, path: list[np.ndarray], duration: float, callback=None, settle: float = 0.15,
+               stop: Callable[[], bool] | None = None) -> bool:
+        """Follow joint waypoints under a minimum-jerk time scaling over ``duration`` seconds.
+
+        ``stop``: a guard read after every set-point (a sense, it moves nothing); when it answers
+        true the arm holds where it is and the move ends there. Returns whether it stopped so."""
         Q = np.asarray(path, dtype=float)
         seg = np.linalg.norm(np.diff(Q, axis=0), axis=1) if len(Q) > 1 else np.zeros(0)
         cum = np.concatenate([[0.0], np.cumsum(seg)])
@@ -122,6 +126,11 @@ class Arm:
             self._command()
             self._run(world, CONTROL_EVERY, callback)
             self.joint_log.append(self.joints())
+            if stop is not None and stop():
+                self.q_cmd = np.clip(self.joints(), self.lower, self.upper)
+                self._command()
+                self._run(world, CONTROL_EVERY, callback)
+                return True
         # up to ``settle`` s for the joints to catch up with the last set-point: no longer than
         # they need (every simulated step is the benchmarks' and the loop's time)
         for _ in range(int(settle * PHYSICS_HZ) // CONTROL_EVERY):
@@ -131,6 +140,7 @@ class Arm:
                 break
             self._run(world, CONTROL_EVERY, callback)
         self.joint_log.append(self.joints())
+        return False
 
     def gripper(self, world, width: float, force: float, seconds: float, callback=None,
                 least: float = 0.1) -> None:

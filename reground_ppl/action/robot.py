@@ -70,6 +70,8 @@ ELONGATED = 1.15
 # how far (m) the open hand steps back along the closing axis from a placed object one finger still
 # touches, before it rises (:meth:`Robot._step_off`)
 STEP_OFF = 0.012
+# the fingers held apart this far (m) past the hand's opening: an object pressing between them
+FORCED_OPEN = 0.0005
 NECK_START = 0.72  # a bottle's collision cylinder narrows above this share of its height …
 NECK_SHARE = 0.5  # … to this share of its body's radius
 
@@ -310,9 +312,14 @@ class Robot:
         """A straight line in joint space, sampled for the collision check."""
         return [a + (b - a) * k / n for k in range(1, n + 1)]
 
-    def _go(self, path, length: float, slow: float = 1.0) -> None:
-        self.arm.follow(self.world, [self.arm.joints()] + list(path), slow * self._duration(path, length),
-                        self.frame_callback)
+    def _go(self, path, length: float, slow: float = 1.0, stop: Callable[[], bool] | None = None) -> bool:
+        return self.arm.follow(self.world, [self.arm.joints()] + list(path), slow * self._duration(path, length),
+                               self.frame_callback, stop=stop)
+
+    def _forced_open(self) -> bool:
+        """Touch through the finger joints: the fingers held apart wider than the hand opens
+        (:data:`FORCED_OPEN` past it) — only an object pressing on them from between does that."""
+        return self.arm.finger_width() > self.config.opening + FORCED_OPEN
 
     def _move_to(self, position, yaw: float) -> None:
         """A joint move to the pose (used between segments high above the table)."""
@@ -575,7 +582,8 @@ class Robot:
         if line:  # down from high above to the pre-grasp
             self._go(line, float(np.linalg.norm(self.kin.fk(across[-1]).translation - pre)))
         self.arm.gripper(self.world, grasp.opening, 40.0, 0.2, self.frame_callback, least=0.0)
-        self._go(down, float(np.linalg.norm(pre - g)))
+        if self._go(down, float(np.linalg.norm(pre - g)), stop=self._forced_open):
+            return self._back_off(down, q_pre, pre, t0, detail)
         force = self.config.hanging_force if grasp.kind in ("rim", "neck") else self.config.finger_force
         self.arm.gripper(self.world, 0.0, force, 0.6, self.frame_callback, least=0.15)
         self._grasp = grasp
@@ -606,6 +614,24 @@ class Robot:
                 return again
             return self._result("pick", False, "missed", t0, detail, obj=self._nearest_truth(anchor))
         return self._result("pick", True, None, t0, detail)
+
+    def _back_off(self, down: list[np.ndarray], q_pre: np.ndarray, pre: np.ndarray, t0: float,
+                  detail: dict) -> ActionResult:
+        """The descent stopped with the open fingers pushed apart (:meth:`_forced_open`): a finger
+        came down on the object's side or top (a percept seen in part measured it narrower, or off
+        its centre). Pressed on down, the fingers wedge a wide object between them, and it stays
+        there with the hand open (soak table 0: an 8.7 cm ball measured 7.3 cm across), or push a
+        narrower one aside. Back up the checked descent to the pre-grasp, fingers open: ``too
+        wide`` where both fingers met it, else ``missed`` (the loop looks again and retries)."""
+        q = self.arm.joints()
+        k = int(np.argmin([float(np.max(np.abs(w - q))) for w in down]))
+        width, both = round(self.arm.finger_width(), 4), len(self._touching_fingers()) == 2
+        up = list(reversed(down[:k])) + [q_pre]
+        self._go(up, float(np.linalg.norm(self.kin.fk(q).translation - pre)))
+        why = "both open fingers met its sides on the way down: wider than the open hand" if both else \
+            "a finger met it on the way down: it is wider than the open hand there, or off the grasp"
+        return self._result("pick", False, "too wide" if both else "missed", t0,
+                            {**detail, "finger_width": width, "why": why, "stopped_descent": True})
 
     def place(self, position, others: list[Anchor] = (), *, relation: str | None = None,
               reference: Anchor | None = None, any_yaw: bool = False, budget: int | None = None,
@@ -842,7 +868,27 @@ class Robot:
         self.checker.set_obstacles(self._seen)
         self._go(retreat, z - g_z)
         self.world.settle(1.0, callback=self.frame_callback)
+        if self._touching():
+            return self._close_again(grasp, obstacles, t0, detail, held)
         return self._result("place", True, None, t0, detail, obj=held)
+
+    def _close_again(self, grasp: Grasp, obstacles: list[Obstacle], t0: float, detail: dict,
+                     held: str | None) -> ActionResult:
+        """After a place's retreat a finger still touches the object: it came up on the open
+        fingers (hanging on one, or pressed between them). The fingers close on it again: held, it
+        is held as it was grasped (``still in the fingers``: the caller puts it down elsewhere);
+        closing on nothing, it fell off them (``slipped``)."""
+        force = self.config.hanging_force if grasp.kind in ("rim", "neck") else self.config.finger_force
+        self.arm.gripper(self.world, 0.0, force, 0.6, self.frame_callback, least=0.15)
+        detail = {**detail, "closed_again": True, "finger_width": round(self.arm.finger_width(), 4)}
+        if self.holding:
+            self._grasp = grasp
+            self._seen = obstacles
+            self.checker.set_obstacles(obstacles)
+            return self._result("place", False, "still in the fingers", t0, detail, obj=held)
+        self.arm.gripper(self.world, self.config.opening, 40.0, 0.3, self.frame_callback)
+        self.world.settle(1.0, callback=self.frame_callback)
+        return self._result("place", False, "slipped", t0, detail, obj=held)
 
     def park(self) -> ActionResult:
         """Fold the arm (with whatever it holds) up out of the camera's view: rise, then joint

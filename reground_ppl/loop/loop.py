@@ -432,7 +432,8 @@ class ClosedLoop:
                     break
             records.append(self._place(obj, step, anchors))
             if self.held == obj and self.robot.holding:  # not placed: never left holding it in the air
-                why = f"the place {step.get('relation') or ''} was refused ({records[-1].get('reason')})"
+                why = "it came up on the open fingers" if records[-1].get("reason") == "still in the fingers" else \
+                    f"the place {step.get('relation') or ''} was refused ({records[-1].get('reason')})"
                 records.append(put_down(self, obj, anchors, why, _record))
 
     def _others(self, anchors: dict[str, Anchor], *exclude: str) -> list[Anchor]:
