@@ -160,3 +160,51 @@ def test_misses_must_be_positive():
 
     with pytest.raises(SceneError):
         AnchoringSystem(CATS, match=HAND, misses=0)
+
+
+# --- re-acquiring an object seen far from its emptied place ----------------------------------------
+
+
+def _tracked(cam=DEFAULT_CAMERA) -> AnchoringSystem:
+    s = AnchoringSystem(CATS, match=HAND, timeout=2.0)
+    for k in range(5):
+        s.step(Percepts(_scene_obs(0.2 * k), View(cam, _table_depth(cam))), 0.2 * k)
+    return s
+
+
+def test_an_object_seen_far_from_its_emptied_place_keeps_its_anchor():
+    cam = DEFAULT_CAMERA
+    s = _tracked(cam)
+    t = 1.0  # from one frame to the next the arm pushed the mug 20 cm: outside its gate and the matcher's reach
+    r = s.step(Percepts(_scene_obs(t, mug_pos=(0.30, -0.10, 0.05)), View(cam, _table_depth(cam))), t)
+    assert r.assignment == ["mug-1", "ball-1"] and r.acquired == [] and r.relocated == ["mug-1"]
+    mug = s.anchors["mug-1"]
+    assert np.allclose(mug.position, (0.30, -0.10, 0.05), atol=1e-6) and mug.n_obs == 6
+    assert np.allclose(np.sqrt(np.diag(mug.tracker.kf.P))[[0, 2, 4]], 0.01)  # a fresh filter: motion unknown
+    r = s.step(Percepts(_scene_obs(t + 0.2, mug_pos=(0.30, -0.10, 0.05)), View(cam, _table_depth(cam))), t + 0.2)
+    assert r.assignment == ["mug-1", "ball-1"] and r.relocated == []  # then tracked as before
+
+
+def test_a_look_alike_does_not_take_an_anchor_whose_place_is_not_seen_empty():
+    cam = DEFAULT_CAMERA
+    s = _tracked(cam)
+    mug = s.anchors["mug-1"]
+    u, v = np.rint(cam.project(np.array([mug.position]))[0]).astype(int)
+    hidden = _table_depth(cam)
+    hidden[max(v - 40, 0): v + 40, max(u - 40, 0): u + 40] = 0.3  # something in front of the mug's place
+    t = 1.0
+    r = s.step(Percepts(_scene_obs(t, mug_pos=(0.30, -0.10, 0.05)), View(cam, hidden)), t)
+    assert r.acquired == ["mug-2"] and r.relocated == [] and "mug-1" in s.anchors
+    assert np.allclose(s.anchors["mug-1"].position, (0.3, 0.1, 0.05), atol=0.01)
+
+
+def test_an_object_of_another_colour_is_a_new_anchor_and_no_view_is_no_evidence():
+    cam = DEFAULT_CAMERA
+    s = _tracked(cam)
+    green = _scene_obs(1.0, mug_pos=(0.30, -0.10, 0.05))
+    green[0].colour_hist = np.roll(green[0].colour_hist, 100)  # the same shape, another colour
+    r = s.step(Percepts(green, View(cam, _table_depth(cam))), 1.0)
+    assert r.acquired == ["mug-2"] and r.relocated == []
+    s = _tracked(cam)
+    r = s.step(_scene_obs(1.0, mug_pos=(0.30, -0.10, 0.05)), 1.0)  # a plain list: no view to tell the place empty
+    assert r.acquired == ["mug-2"] and r.relocated == []

@@ -19,6 +19,16 @@ by another object, covered by a neighbour's percept, or under the person's hand 
 an arm action that takes seconds between two frames is not either. Observations without a view
 (a plain list) count every unmatched frame as a miss.
 
+**Re-acquiring an object seen elsewhere.** An object can reappear far beyond its anchor's gate:
+a lemon that rolled off its place, a mug the arm pushed, an object set down where the release left
+it. A percept that no anchor matched is first offered to the anchors not matched in this frame
+whose place the frame shows empty (the camera sees the table where they stood): when its colour,
+category and size agree with one of them (thresholds ``relocate_*``; within ``relocate_reach`` on
+the table), that anchor is **relocated** — re-acquired there, its filter started again at the
+percept, its fused labels and revisions kept — instead of a new anchor being acquired beside a
+phantom left at the empty place. A place hidden or occupied is no evidence, so a look-alike
+elsewhere never takes an anchor whose object may still stand there.
+
 **Category fusion.** The perceptual category distribution is the running mean of the classifier's
 outputs over re-observations, ``p̄_n = (1/n) Σ_k p_k`` (as in the authors' system). A product of the
 outputs would treat successive frames of one view as independent evidence and grow
@@ -41,11 +51,21 @@ from dataclasses import dataclass, field
 from typing import Mapping
 
 import numpy as np
+from scipy.optimize import linear_sum_assignment
 
 from ..errors import SceneError
 from ..frame import DEFAULT_WORKSPACE, Workspace
 from ..perception.attributes import COLOUR_WORDS, Observation, top_words
-from .matching import FEATURES, MatchFunction, assign, load_match_function, pair_features
+from .matching import (
+    FEATURES,
+    MatchFunction,
+    assign,
+    category_similarity,
+    colour_similarity,
+    load_match_function,
+    pair_features,
+    size_similarity,
+)
 from .scene import Anchor, Scene
 from .tracker import GATE_CHI2, AnchorTracker
 
@@ -119,6 +139,16 @@ class AnchorRecord:
         """Fuse the matched observation ``obs`` at time ``t``: update the tracker and the running category,
         colour, size and shape beliefs."""
         self.tracker.update(obs.position)
+        self._fuse_attributes(obs, t)
+
+    def relocate(self, obs: Observation, t: float, sigma_measure: float, sigma_accel: float) -> None:
+        """Re-acquire the anchor where ``obs`` shows its object now, far from where it was: its
+        filter starts again at the percept (the motion between is unknown), its fused attributes
+        and revisions are kept and ``obs`` is fused into them."""
+        self.tracker = AnchorTracker(obs.position, t, sigma_measure, sigma_accel)
+        self._fuse_attributes(obs, t)
+
+    def _fuse_attributes(self, obs: Observation, t: float) -> None:
         self.category_sum = self.category_sum + obs.category
         self.colour_hist = 0.7 * self.colour_hist + 0.3 * obs.colour_hist
         self.colour_sum = self.colour_sum + np.array([obs.colour.get(w, 0.0) for w in COLOUR_WORDS])
@@ -140,6 +170,7 @@ class StepResult:
     acquired: list[str] = field(default_factory=list)
     reacquired: list[str] = field(default_factory=list)
     retired: list[str] = field(default_factory=list)
+    relocated: list[str] = field(default_factory=list)  # re-acquired far from where they were (in reacquired too)
 
 
 class AnchoringSystem:
@@ -147,7 +178,8 @@ class AnchoringSystem:
 
     def __init__(self, categories: tuple[str, ...], match: MatchFunction | None = None, timeout: float = 3.0,
                  gate: float = GATE_CHI2, reach: float = 0.10, sigma_measure: float = 0.01, sigma_accel: float = 0.5,
-                 misses: int = 5):
+                 misses: int = 5, relocate_reach: float = 0.40, relocate_colour: float = 0.8,
+                 relocate_category: float = 0.3, relocate_size: float = 0.1):
         self.categories = tuple(categories)
         self.match = match if match is not None else load_match_function()
         self.timeout = float(timeout)
@@ -158,6 +190,10 @@ class AnchoringSystem:
         self.reach = float(reach)
         self.sigma_measure = sigma_measure
         self.sigma_accel = sigma_accel
+        self.relocate_reach = float(relocate_reach)
+        self.relocate_colour = float(relocate_colour)
+        self.relocate_category = float(relocate_category)
+        self.relocate_size = float(relocate_size)
         self.anchors: dict[str, AnchorRecord] = {}
         self.retired: dict[str, AnchorRecord] = {}
         self._counters: dict[str, int] = {}
@@ -226,18 +262,61 @@ class AnchoringSystem:
             result.assignment[j] = a.id
             result.reacquired.append(a.id)
             matched.add(j)
+        view = view if view is not None else getattr(observations, "view", None)
+        if oracle is None:
+            for i, j in self._relocations(observations, matched, t, view):
+                a = self.anchors[ids[i]]
+                a.relocate(observations[j], t, self.sigma_measure, self.sigma_accel)
+                result.assignment[j] = a.id
+                result.reacquired.append(a.id)
+                result.relocated.append(a.id)
+                matched.add(j)
         for j, o in enumerate(observations):
             if j not in matched and not (oracle is not None and oracle.get(j) is False):
                 a = self._acquire(o, t)
                 result.assignment[j] = a.id
                 result.acquired.append(a.id)
-        self._count_misses(t, view if view is not None else getattr(observations, "view", None))
+        self._count_misses(t, view)
         for aid in list(self.anchors):
             a = self.anchors[aid]
             if t - a.last_seen > self.timeout and a.missed >= self.misses:
                 self.retired[aid] = self.anchors.pop(aid)
                 result.retired.append(aid)
         return result
+
+    def _relocations(self, observations: list[Observation], matched: set[int], t: float,
+                     view) -> list[tuple[int, int]]:
+        """Pairs ``(anchor index, percept index)`` of objects seen again far from where their anchor
+        is (a rolled, pushed or knocked object; a place that ended elsewhere): the anchor is not
+        matched in this frame, its place is seen empty in it (``view``; no view, no relocation), and
+        a percept no anchor took looks like it — colour ``≥ relocate_colour`` (Bhattacharyya),
+        category similarity ``≥ relocate_category``, size similarity ``≥ relocate_size`` —, within
+        ``relocate_reach`` on the table. Among several, the pairs of largest summed similarity win
+        (the Hungarian assignment)."""
+        if view is None:
+            return []
+        ids = list(self.anchors)
+        free = [j for j in range(len(observations)) if j not in matched]
+        idle = [i for i, aid in enumerate(ids) if self.anchors[aid].last_seen < t]
+        if not free or not idle:
+            return []
+        idle = [i for i in idle if view.empty(self.anchors[ids[i]].position, self.anchors[ids[i]].extent)]
+        score = np.zeros((len(idle), len(free)))
+        for r, i in enumerate(idle):
+            a = self.anchors[ids[i]]
+            for c, j in enumerate(free):
+                o = observations[j]
+                if np.linalg.norm(o.position[:2] - a.position[:2]) > self.relocate_reach:
+                    continue
+                sims = (colour_similarity(a.colour_hist, o.colour_hist), category_similarity(a.perceptual, o.category),
+                        size_similarity(a.extent, o.extent))
+                if sims[0] >= self.relocate_colour and sims[1] >= self.relocate_category and \
+                        sims[2] >= self.relocate_size:
+                    score[r, c] = sum(sims)
+        if not score.any():
+            return []
+        rows, cols = linear_sum_assignment(-score)
+        return [(idle[r], free[c]) for r, c in zip(rows, cols) if score[r, c] > 0]
 
     def _count_misses(self, t: float, view) -> None:
         """A frame is a miss for an unmatched anchor when ``view`` shows its place empty (or there
