@@ -301,25 +301,31 @@ def test_a_bowl_on_the_cabinet_rests_on_its_top_a_sliver_supports_nothing():
     assert out[0] == (-1, 0.0) and out[2] == (-1, 0.0)
 
 
-def test_stacked_objects_stand_a_grid_layer_above_their_support():
+def test_stacked_objects_stand_where_the_grid_reads_on():
     """An object on a support is placed in the middle of the grid layer above its support's
     position (7.5 cm layers: the cabinet's centre 11.3 cm in layer 1, the bowl on it in layer 2,
-    a cup on that bowl in layer 3), whatever its metric centre; without a layer, or on the
-    table, positions are the geometry's centres; the geometry's centre of a stacked object is
-    half-way between its base and its top, and of one whose near part is hidden half its width
-    before its far edge."""
+    a cup on that bowl in layer 3), whatever its metric centre, and, on a support narrower than two
+    cells (the ramekin), at most a cell from it across the table (a bowl leaning 8.5 cm behind
+    the ramekin's centre, two 5 cm cells: the middle of the next cell); on the wide cabinet the
+    bowl keeps its cells; without a grid, or on the table, positions are the geometry's centres;
+    the geometry's centre of a stacked object is half-way between its base and its top, and of
+    one whose near part is hidden half its width before its far edge."""
     from types import SimpleNamespace
 
+    from reground_ppl.frame import DEFAULT_WORKSPACE, GridSpec
     from reground_ppl.perception.attributes import geometry
-    from reground_ppl.perception.libero import LIBERO_WORKSPACE
     from reground_ppl.perception.pipeline import stacked_positions
 
-    percepts = [SimpleNamespace(support=s) for s in (-1, 0, 1, -1)]
-    geoms = [SimpleNamespace(position=p) for p in ((0.2, 0.2, 0.113), (0.21, 0.25, 0.255), (0.2, 0.25, 0.29),
-                                                    (0.4, -0.2, 0.02))]
-    z = [p[2] for p in stacked_positions(percepts, geoms, LIBERO_WORKSPACE, 0.075)]
-    assert z == pytest.approx([0.113, 0.1875, 0.2625, 0.02])
-    assert [tuple(p) for p in stacked_positions(percepts, geoms, LIBERO_WORKSPACE, None)] == [g.position for g in geoms]
+    grid = GridSpec((16, 16, 4), DEFAULT_WORKSPACE)
+    percepts = [SimpleNamespace(support=s) for s in (-1, 0, 1, -1, -1, 4)]
+    geoms = [SimpleNamespace(position=p, width_y=w) for p, w in (
+        ((0.2, 0.2, 0.113), 0.3), ((0.21, 0.31, 0.255), 0.11), ((0.2, 0.32, 0.29), 0.08),
+        ((0.4, -0.2, 0.02), 0.1), ((0.444, -0.202, 0.021), 0.09), ((0.53, -0.224, 0.07), 0.11))]
+    out = stacked_positions(percepts, geoms, grid)
+    assert [p[2] for p in out] == pytest.approx([0.113, 0.1875, 0.2625, 0.02, 0.021, 0.1125])
+    assert out[1][:2] == pytest.approx((0.21, 0.31))  # two cells from the cabinet's centre: kept
+    assert out[5][:2] == pytest.approx((0.475, -0.224))  # the ramekin's cell 8, the bowl's 10 -> 9
+    assert [tuple(p) for p in stacked_positions(percepts, geoms, None)] == [g.position for g in geoms]
     pts = np.column_stack([_disc((0.2, 0.25), 0.05), np.linspace(0.23, 0.28, 400)])
     g = geometry(pts, base=0.226)
     assert g.position[2] == pytest.approx(0.5 * (0.226 + np.percentile(pts[:, 2], 98)))

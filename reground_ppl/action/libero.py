@@ -53,9 +53,10 @@ import cv2
 import numpy as np
 
 from ..anchoring.scene import Anchor
-from ..frame import Workspace
+from ..frame import GridSpec, Workspace
 from ..perception.attributes import geometry
 from ..perception.libero import BASE_X, LIBERO_WORKSPACE
+from ..perception.pipeline import stacked_positions
 from ..perception.stacked import segment_stacked
 from .robot import ActionResult
 
@@ -88,15 +89,20 @@ class GraspPlan:
     bottom_below: float  # how far the object's bottom is below the grasp point
 
 
-def plan_grasp(anchor: Anchor, points: np.ndarray | None = None, cloud: np.ndarray | None = None) -> GraspPlan:
+def plan_grasp(anchor: Anchor, points: np.ndarray | None = None, cloud: np.ndarray | None = None,
+               centre=None) -> GraspPlan:
     """The grasp for ``anchor`` (module docstring). ``points``: its percept's ``(N, 3)`` points
     (table ``x, y``, height above the table), when the arm's look found them: the top, the rim's
     radius and the narrow axis come from them; without them a 6 cm object of the anchor's height.
     ``cloud``: the rest of the look's points; of the candidate grasps (a rim's four sides, the
     side facing the table's middle line first; a top grasp across the narrow side, or across the
     long one where it fits the open fingers) the first whose fingers and hand come down clear of
-    them (:func:`grasp_clearance`) within 5 mm of the clearest."""
-    c = np.asarray(anchor.position, dtype=float)
+    them (:func:`grasp_clearance`) within 5 mm of the clearest. ``centre``: the object's centre
+    on the table as the look measured it (default the anchor's: a stacked object's anchor is
+    where the grid reads "on", not its centre)."""
+    c = np.asarray(anchor.position, dtype=float).copy()
+    if centre is not None:
+        c[:2] = np.asarray(centre, dtype=float)[:2]
     have = points is not None and len(points) > 10
     top = float(np.percentile(points[:, 2], 98)) if have else max(2.0 * c[2], 0.02)
     # its bottom: its lowest points (an object standing on a box or the cabinet is not on the table)
@@ -238,12 +244,14 @@ class LiberoArm:
     :param max_steps: the episode's step limit; a motion stops when it is spent.
     """
 
-    def __init__(self, world, workspace: Workspace = LIBERO_WORKSPACE):
+    def __init__(self, world, workspace: Workspace = LIBERO_WORKSPACE, grid: GridSpec | None = None):
         self.world = world
         self.workspace = workspace
+        self.grid = grid  # the perceiver's stack_grid: a look places stacked objects as perception does
         self.looks = 0
         self._grasp: GraspPlan | None = None
         self._cloud: np.ndarray | None = None  # the last look's points on the table (transits keep clear)
+        self._centre = None  # the last look's centre of the object it found (table frame)
         self.moves: list[tuple] = []  # (target, steps, final error) of each servo: the episode's record
 
     # --- proprioception -------------------------------------------------------------------------
@@ -301,17 +309,19 @@ class LiberoArm:
         return self.world.steps_left
 
     def look(self, anchor: Anchor, limit: float = 0.05) -> np.ndarray | None:
-        """The points of the percept nearest ``anchor`` on the table (within ``limit``), from a
-        fresh RGB-D frame of the world's camera (as the pybullet arm looks before it grasps)."""
+        """The points of the percept nearest ``anchor`` (within ``limit``; positions as perception
+        gives them, a stacked object's where the grid reads "on", :attr:`grid`), from a fresh RGB-D
+        frame of the world's camera (as the pybullet arm looks before it grasps); its measured centre
+        is kept for the grasp."""
         frame = self.world.render()
         self.looks += 1
         percepts, height, _ = segment_stacked(frame.rgb, frame.depth, frame.camera, self.workspace, seed=self.looks)
         best, dist, mask = None, limit, None
-        for pc in percepts:
-            c = geometry(pc.points, pc.base, pc.hidden).position
-            d = math.hypot(c[0] - anchor.position[0], c[1] - anchor.position[1])
+        geoms = [geometry(pc.points, pc.base, pc.hidden) for pc in percepts]
+        for pc, g, p in zip(percepts, geoms, stacked_positions(percepts, geoms, self.grid)):
+            d = float(np.linalg.norm(np.asarray(p) - np.asarray(anchor.position)))
             if d < dist:
-                best, dist, mask = pc.points, d, pc.mask
+                best, dist, mask, self._centre = pc.points, d, pc.mask, g.position
         self._cloud = self._scene_points(frame, height, mask)
         return best
 
@@ -437,9 +447,10 @@ class LiberoArm:
         """Grasp ``anchor``'s object (module docstring) and lift it :data:`APPROACH` (8 cm) (``missed``,
         the kind of a grasp that missed before, changes nothing: this arm plans its grasps itself)."""
         s0 = self.world.steps
+        self._centre = None
         if points is None:
             points = self.look(anchor)
-        plan = plan_grasp(anchor, points, self._cloud)
+        plan = plan_grasp(anchor, points, self._cloud, self._centre)
         x, y, z = plan.point
         above = (x, y, z + APPROACH)
         ok = self._transit(above, plan.yaw, tol=0.015, allowance=60, gripper=-1.0)

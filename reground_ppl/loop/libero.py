@@ -124,6 +124,7 @@ def episode(suite: str, task: int, init: int, condition: str = "oracle", frames:
     failed episode leaves there a PNG of the agentview frame it perceived beside its last one,
     named in the row's ``frame``."""
     from ..action.libero import LiberoArm
+    from ..frame import DEFAULT_WORKSPACE, GridSpec
     from ..perception.libero import LIBERO_WORKSPACE
     from ..perception.pipeline import Perceiver
     from ..perception.stacked import segment_stacked
@@ -133,12 +134,13 @@ def episode(suite: str, task: int, init: int, condition: str = "oracle", frames:
     world = _world(suite, task)
     world.reset(init)
     grounder, model = _resources()
-    arm = LiberoArm(world)
+    # a stacked object where the grid reads "on" its support (Perceiver's stack_grid): the grounder's
+    # grid over the scene's workspace
+    grid = GridSpec(tuple(grounder.shape), DEFAULT_WORKSPACE)
+    arm = LiberoArm(world, grid=grid)
     arm.park()
-    # a stacked object one grid layer above its support: the grid's "on" (Perceiver's stack_layer)
-    layer = (LIBERO_WORKSPACE.z[1] - LIBERO_WORKSPACE.z[0]) / grounder.shape[2]
     perceiver = Perceiver(model, camera=world.camera, workspace=LIBERO_WORKSPACE, segmenter=segment_stacked,
-                          stack_layer=layer)
+                          stack_grid=grid)
     loop = ClosedLoop(world, arm, perceiver, grounder, frames=1, seed=init)
     t_decide = time.perf_counter()
     loop.perceive()

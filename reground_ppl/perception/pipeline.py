@@ -25,7 +25,7 @@ from typing import Callable
 
 import numpy as np
 
-from ..frame import DEFAULT_WORKSPACE, Workspace
+from ..frame import DEFAULT_WORKSPACE, GridSpec, Workspace
 from .attributes import (
     Observation,
     colour_distribution,
@@ -100,22 +100,26 @@ class Perceiver:
     percepts are kept in. ``segmenter`` has :func:`~reground_ppl.perception.segment.segment`'s signature (LIBERO's
     stacked scenes: :func:`~reground_ppl.perception.stacked.segment_stacked`).
 
-    ``stack_layer`` (metres; ``None``: off): the grounding grid's layer height. An object the
-    segmenter saw standing on another (:attr:`~.segment.Percept.support`) is then placed in the
-    middle of the grid layer above its support's,
+    ``stack_grid`` (``None``: off): the grounding grid. An object the segmenter saw standing on
+    another (:attr:`~.segment.Percept.support`) is then anchored where the grid reads "on" (the
+    cell above the reference's, or a neighbour of it): in the middle of the layer above its
+    support's anchor,
 
     .. math:: z = z_0 + \\left(\\left\\lfloor \\frac{z_s - z_0}{L} \\right\\rfloor + 1.5\\right) L,
 
-    which is how the grid reads "on" (the cell above the reference's, or a neighbour of it): a bowl
-    on the 23 cm cabinet has its centre two layers above the cabinet's, a bowl resting off-centre
-    on a 4 cm ramekin in the ramekin's layer. Its metric centre stays in the observation's
-    :class:`~.attributes.Geometry`."""
+    and, on a support narrower than two cells across the view whose cell its centre lies farther from, in the
+    middle of the neighbouring cell toward it (along each table axis). A bowl on the 23 cm cabinet
+    has its centre two layers above the cabinet's; a bowl leaning on a 4 cm ramekin's far rim, 8 cm
+    behind the ramekin's centre, in the ramekin's layer two cells behind it. (On a wide support
+    the centre keeps its cells: a bowl at the back of the cabinet's top is not in its front
+    drawer.) Its metric centre stays in the observation's
+    :class:`~.attributes.Geometry` (the arm grasps at what its own look measures)."""
 
     model: PerceptionModel | None = None
     camera: Camera = DEFAULT_CAMERA
     workspace: Workspace = DEFAULT_WORKSPACE
     segmenter: Callable = segment
-    stack_layer: float | None = None
+    stack_grid: GridSpec | None = None
 
     def __post_init__(self) -> None:
         if self.model is None:
@@ -131,7 +135,7 @@ class Perceiver:
         if not percepts:
             return Percepts((), view)
         geoms = [geometry(pc.points, pc.base, pc.hidden) for pc in percepts]
-        positions = stacked_positions(percepts, geoms, self.workspace, self.stack_layer)
+        positions = stacked_positions(percepts, geoms, self.stack_grid)
         crops = np.stack([crop(rgb, height, pc) for pc in percepts])
         probs = model.predict(crops, np.stack([g.features() for g in geoms]))
         shapes = model.shapes
@@ -154,14 +158,14 @@ class Perceiver:
         return Percepts(out, view)
 
 
-def stacked_positions(percepts, geoms, workspace: Workspace, layer: float | None) -> list[np.ndarray]:
-    """The observations' positions (:class:`Perceiver`'s ``stack_layer``): each geometry's centre,
-    a stacked object's height set in the middle of the layer above its support's position (its
-    support's own support first)."""
-    out: list[np.ndarray | None] = [np.asarray(g.position, dtype=float) for g in geoms]
-    if not layer:
+def stacked_positions(percepts, geoms, grid: GridSpec | None) -> list[np.ndarray]:
+    """The observations' positions (:class:`Perceiver`'s ``stack_grid``): each geometry's centre;
+    a stacked object's in the layer above its support's position and, on a narrow support, at
+    most one cell from it across the table (its support's own support first)."""
+    out: list[np.ndarray] = [np.asarray(g.position, dtype=float) for g in geoms]
+    if grid is None:
         return out
-    z0, z1 = workspace.z
+    lo, hi, size = np.asarray(grid.workspace.lo), np.asarray(grid.workspace.hi), np.asarray(grid.cell_size)
     done: set[int] = set()
 
     def resolve(k: int, seen: frozenset) -> np.ndarray:
@@ -169,12 +173,17 @@ def stacked_positions(percepts, geoms, workspace: Workspace, layer: float | None
         if k in done or s < 0 or s >= len(percepts) or s in seen:
             done.add(k)
             return out[k]
-        zs = resolve(s, seen | {k})[2]
+        ref = np.floor((resolve(s, seen | {k}) - lo) / size)
+        cell = np.floor((out[k] - lo) / size)
         p = out[k].copy()
-        p[2] = min(z0 + (np.floor((zs - z0) / layer) + 1.5) * layer, z1 - 1e-6)
-        out[k] = p
+        small = geoms[s].width_y < 2 * min(size[0], size[1])  # a support narrower than two cells across the view
+        for a in (0, 1):  # across the table: the neighbouring cell toward it, where it lies farther
+            if small and abs(cell[a] - ref[a]) > 1:
+                p[a] = lo[a] + (ref[a] + np.sign(cell[a] - ref[a]) + 0.5) * size[a]
+        p[2] = lo[2] + (ref[2] + 1.5) * size[2]
+        out[k] = np.minimum(p, hi - 1e-6)
         done.add(k)
-        return p
+        return out[k]
 
     for k in range(len(percepts)):
         resolve(k, frozenset())
