@@ -355,3 +355,19 @@ def test_the_bowl_a_layer_above_the_cabinet_is_the_one_on_it(tmp_path, capsys):
                  "--json"]) == 0
     steps = json.loads(capsys.readouterr().out)["steps"]
     assert steps[0]["target"] == "bowl-1" and steps[1]["reference"] == "plate-1"
+
+
+def test_a_libero_pick_records_its_grasp_as_the_interface_says(spatial8):
+    """The loop's grasp retry reads the last attempt's grasp kind through ``grasp_kind``; LIBERO's
+    arm once recorded the bare kind, and the retry of its first missed grasp raised."""
+    from reground_ppl.action.interface import grasp_kind
+    from reground_ppl.action.libero import LiberoArm
+    from reground_ppl.anchoring.scene import Anchor
+
+    spatial8.reset(0)
+    arm = LiberoArm(spatial8)
+    arm.park()
+    res = arm.pick(Anchor(id="bowl-1", position=(0.45, -0.25, 0.02), labels={"bowl": 1.0}), [])
+    assert isinstance(res.detail["grasp"], dict), res.to_json()
+    assert grasp_kind(res.detail) in ("rim", "top"), res.to_json()
+    assert grasp_kind({}) is None and grasp_kind({"grasp": None}) is None

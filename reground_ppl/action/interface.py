@@ -16,7 +16,14 @@ if TYPE_CHECKING:
     from ..anchoring.scene import Anchor
     from .robot import ActionResult
 
-__all__ = ["Manipulator"]
+__all__ = ["Manipulator", "grasp_kind"]
+
+
+def grasp_kind(detail: dict) -> str | None:
+    """The kind of the grasp an action's ``detail`` records (``"rim"``, ``"across"`` …), or ``None``
+    when no grasp was planned."""
+    grasp = detail.get("grasp") or {}
+    return grasp.get("kind")
 
 
 @runtime_checkable
@@ -34,7 +41,9 @@ class Manipulator(Protocol):
 
     def pick(self, anchor: "Anchor", others: Sequence["Anchor"] = (), *, missed: str | None = None) -> "ActionResult":
         """Pick up the object anchored by ``anchor``; ``others`` are obstacles; ``missed``: the
-        kind of a grasp of it that missed before (a retry may grasp it otherwise)."""
+        kind of a grasp of it that missed before (a retry may grasp it otherwise). Where a grasp
+        was planned, the result's ``detail["grasp"]`` is a dict with at least its ``"kind"``
+        (:func:`grasp_kind` reads it)."""
         ...
 
     def place(self, position, others: Sequence["Anchor"] = (), *, relation: str | None = None,

@@ -457,14 +457,14 @@ class LiberoArm:
         ok = ok and self._go((x, y, z), plan.yaw, tol=0.008, allowance=30, gain=0.8, gripper=-1.0, stall=0.015)
         if not ok:
             return self._result("pick", False, "unreachable" if self.steps_left > 0 else "step limit", s0,
-                                {"grasp": plan.kind})
+                                {"grasp": {"kind": plan.kind}})
         self._gripper(1.0, 10)
         self._grasp = plan
         self._go((x, y, z + APPROACH), plan.yaw, tol=0.015, allowance=30, gripper=1.0, speed=CARRY_SPEED)
         if not self.holding:
             self._grasp = None
-            return self._result("pick", False, "missed", s0, {"grasp": plan.kind, "gap": self.finger_gap()})
-        return self._result("pick", True, None, s0, {"grasp": plan.kind, "gap": round(self.finger_gap(), 4)})
+            return self._result("pick", False, "missed", s0, {"grasp": {"kind": plan.kind}, "gap": self.finger_gap()})
+        return self._result("pick", True, None, s0, {"grasp": {"kind": plan.kind}, "gap": round(self.finger_gap(), 4)})
 
     def place(self, position, others: Sequence[Anchor] = (), *, relation: str | None = None,
               reference: Anchor | None = None, any_yaw: bool = False, budget: int | None = None,

@@ -12,6 +12,7 @@ from __future__ import annotations
 import math
 from dataclasses import replace
 
+from ..action.interface import grasp_kind
 from ..action.place import Disc
 from ..action.recover import (MAX_PICK_ATTEMPTS, PUT_DOWN_BUDGET, RECOVERY_BUDGET, RECOVERY_EDGE, TRY_BUDGET,
                               place_alternatives, put_down_points)
@@ -74,7 +75,7 @@ def retry_pick(loop, aid: str, anchors: dict, first: dict, record) -> dict:
         anchor = replace(anchors[aid], position=fresh[aid].position)
         others = [replace(a, position=fresh[i].position) if i in fresh else a
                   for i, a in anchors.items() if i != aid and i != loop.held]
-        res = loop.robot.pick(anchor, others, missed=(last.get("detail", {}).get("grasp") or {}).get("kind"))
+        res = loop.robot.pick(anchor, others, missed=grasp_kind(last.get("detail", {})))
         loop.t += float(res.seconds_simulated)
         loop._unparked = True
         if loop.robot.holding:
