@@ -171,9 +171,10 @@ N_CASES = 200
 
 
 def _close(a, b, path="") -> list[str]:
-    """Differences between two JSON documents beyond 1e-5 on numbers (others: equal)."""
+    """Differences between two JSON documents beyond 1e-5 on numbers (others: equal). A dict's keys
+    must match in order, but for equal numbers (a tie's order is float noise)."""
     if isinstance(a, dict) and isinstance(b, dict):
-        if list(a) != list(b):
+        if list(a) != list(b) and not (set(a) == set(b) and [a[k] for k in a] == [b[k] for k in b]):
             return [f"{path}: keys {list(a)} != {list(b)}"]
         return [d for k in a for d in _close(a[k], b[k], f"{path}.{k}")]
     if isinstance(a, list) and isinstance(b, list):

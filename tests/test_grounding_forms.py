@@ -89,7 +89,7 @@ def test_fast_likelihood_equals_the_plain_reference(name, which, request, untrai
         g64 = copy.deepcopy(g).double()
         g64.use_forms(copy.deepcopy(g.forms).double())
         with torch.no_grad():
-            logits = [lg for tree in g64.execute(smp.program, x) for lg in tree]
+            logits = [lg for tree in g64.execute(smp.program, x, lik.enc.alone()) for lg in tree]
         ref = torch.stack([log_q_dense(lg) if ok else torch.zeros(len(cfg), dtype=torch.float64)
                            for lg, ok in zip(logits, lik.counted)], 1)
         assert torch.allclose(lik.log_q(cfg), ref, atol=1e-8), smp.program.layout()

@@ -11,6 +11,10 @@ offsets between occupied cells), so a configuration costs table look-ups, an ``(
 per Shift, and — for an expression whose map is not zero off the occupied cells — a dense Shift by
 FFT (``numpy.fft``, exact linear convolution of size ``3W × 3H × 3L``).
 
+No object stands in a relation to itself: at an occupied cell that holds exactly one anchor
+(``e_m = 1``) a Shift's map is multiplied by ``D_m = 1 − e_m π_m``, ``π`` the reference's Locate
+softmax (:mod:`.likelihood`'s docstring has the formula).
+
 What is not here: the training graph, the dense executor, the plain reference path. Equality with
 the torch class (log-likelihoods, Locate referent shares, occupied mass) is tested on random
 scenes and programs (``tests/test_fast_relabel.py``).
@@ -164,6 +168,8 @@ class ArrayLikelihood:
         self.same_cell_pairs = [(i, j) for j in range(N) for i in range(j) if self.cells[i] == self.cells[j]]
         self.shared = bool(self.same_cell_pairs)
         self._cell_order = np.argsort(inverse, kind="stable")
+        # e_m: the occupied cells of exactly one anchor (no object in a relation to itself)
+        self.alone_occ = (np.bincount(inverse, minlength=M) == 1).astype(dt) if N else np.zeros(M, dt)
         self._onehot = np.zeros((N, M), dtype=dt)
         self._onehot[np.arange(N), inverse] = 1.0
         coords = np.stack(np.meshgrid(np.arange(W), np.arange(H), np.arange(L), indexing="ij"), -1).reshape(-1, 3)
@@ -326,7 +332,7 @@ class ArrayLikelihood:
         subs = [(prep, self._eval_ref(sub, ctx, log_qs)) for prep, sub in plan["relations"]]
         if plan["sparse"]:
             for prep, m in subs:
-                occ = occ * self._shift_at_occupied(prep, m)
+                occ = occ * self._shift_at_occupied(prep, m) * self._distinct_occ(m)
             if subs:
                 bg = np.zeros(B, dtype=self.dtype)
             out = _Sparse(occ, bg)
@@ -335,10 +341,28 @@ class ArrayLikelihood:
             full[:, self.occupied] = occ
             for prep, m in subs:
                 full = full * self._shift_full(prep, m)
+                full[:, self.occupied] *= self._distinct_occ(m)
             out = _Dense(full)
         log_qs[slot] = self._log_q(out)
         ctx["maps"][slot] = out
         return out
+
+    def _distinct_occ(self, m) -> np.ndarray:
+        """``D_m = 1 − e_m π_m`` at the occupied cells ``(B, M)``: the reference (map ``m``) is not the
+        candidate's own anchor."""
+        B = m.occ.shape[0] if isinstance(m, _Sparse) else m.full.shape[0]
+        null = np.full((B, 1), self.null, dtype=np.float64)
+        if isinstance(m, _Dense):
+            logits = self.scale * m.full.astype(np.float64)
+            occ = logits[:, self.occupied]
+            lse = _lse(np.concatenate([logits, null], axis=1))
+        else:
+            occ = self.scale * m.occ.astype(np.float64)
+            parts = [occ, null]
+            if self.n_empty:
+                parts.append((self.scale * m.bg.astype(np.float64) + math.log(self.n_empty))[:, None])
+            lse = _lse(np.concatenate(parts, axis=1))
+        return (1.0 - self.alone_occ * np.exp(occ - lse[:, None])).astype(self.dtype)
 
     def _log_q(self, m) -> np.ndarray:
         a = self.scale

@@ -801,10 +801,15 @@ def generate_batch(scenario: int, n: int, seed: int, constraints: Constraints | 
 
 class GridBuilder:
     """Worlds → grids ``(B, W, H, L, C)`` with grid.py's encoding (checked equal by the tests),
-    without going through scene validation (the training loop builds thousands a second)."""
+    without going through scene validation (the training loop builds thousands a second).
 
-    def __init__(self, spec: GridSpec | None = None, vocab: Vocabulary | None = None):
+    ``alone``: :meth:`sparse` marks the cells that hold exactly one object, where the executor lets
+    no object stand in a relation to itself (:mod:`.modules`) — as grounding a scene does. The
+    base grounder was trained without the mark (it changes only same-category and stacked worlds)."""
+
+    def __init__(self, spec: GridSpec | None = None, vocab: Vocabulary | None = None, alone: bool = False):
         self.vocab = vocab or vocabulary()
+        self.alone = bool(alone)
         self.spec = spec or GridSpec()
         v = self.vocab
         self.C = v.n_channels
@@ -857,12 +862,14 @@ class GridBuilder:
         M = max((len(s) for s in slots), default=0)
         M = max(M, 1)
         cells = torch.full((B, M), n_cells, dtype=torch.long)
+        alone = torch.zeros(B, M, dtype=torch.bool)
         empty = torch.zeros(B, dtype=torch.long)
         rows, chans, vals = [], [], []
         for b, (w, slot) in enumerate(zip(worlds, slots)):
             taken = sorted(slot)
             for m, c in enumerate(taken):
                 cells[b, m] = c
+                alone[b, m] = len(slot[c]) == 1
                 for n in slot[c]:
                     for ch, p in self.vector(w.objects[n]):
                         rows.append(b * M + m)
@@ -880,7 +887,7 @@ class GridBuilder:
             flat.scatter_reduce_(0, torch.tensor(rows) * self.C + torch.tensor(chans), torch.tensor(vals),
                                  reduce="amax", include_self=True)
         vec = flat.view(B * M, self.C)
-        return SparseGrids(vec.view(B, M, self.C), cells, empty, tuple(self.spec.shape))
+        return SparseGrids(vec.view(B, M, self.C), cells, empty, tuple(self.spec.shape), alone if self.alone else None)
 
 
 # --- English -------------------------------------------------------------------------------------------

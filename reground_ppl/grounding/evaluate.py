@@ -37,7 +37,7 @@ def _correct(trees) -> list[bool]:
 def evaluate(grounder: Grounder, scenarios=(1, 2, 3, 4, 5, 6), samples: int = 2000, seed: int = 7,
              parser: bool = True, progress: Callable[[int, int], None] | None = None) -> dict:
     """CONTRACT.md's ``eval --json`` document for ``samples`` fresh unconstrained worlds a scenario."""
-    builder = GridBuilder(grounder.spec, grounder.vocab)
+    builder = GridBuilder(grounder.spec, grounder.vocab, alone=True)  # as a scene is grounded
     parse = None
     if parser:
         try:
@@ -69,7 +69,7 @@ def evaluate_forms(grounder: Grounder, scenarios=None, samples: int = 2000, seed
     from .forms_data import FORM_SCENARIOS, generate_form_batch, render_form, runnable_scenarios
 
     scenarios = tuple(scenarios or runnable_scenarios(grounder.forms))
-    builder = GridBuilder(grounder.spec, grounder.vocab)
+    builder = GridBuilder(grounder.spec, grounder.vocab, alone=True)  # as a scene is grounded
     parse = None
     if parser:
         from ..language import parse_instruction as parse
@@ -109,7 +109,7 @@ def forms_calibration_report(grounder: Grounder, samples: int = 4000, seed: int 
     turn; half positive, half absent — a target changed to another category)."""
     from .forms_data import FORM_SCENARIOS, generate_form_batch, runnable_scenarios
 
-    builder = GridBuilder(grounder.spec, grounder.vocab)
+    builder = GridBuilder(grounder.spec, grounder.vocab, alone=True)  # as a scene is grounded
     per = max(samples // len(FORM_SCENARIOS), 1)
     run = runnable_scenarios(grounder.forms)
     data = [s for k, name in enumerate(FORM_SCENARIOS) if name in run
@@ -189,7 +189,7 @@ def auroc(score: torch.Tensor, y: torch.Tensor) -> float:
 def calibration_report(grounder: Grounder, samples: int = 4000, seed: int = 11, constrained: bool = False) -> dict:
     """ECE and AUROC of ``p(g | c, i)`` on held-out scenario-6 worlds (50 % positive, 25 % absent,
     25 % ambiguous), unconstrained unless ``constrained``."""
-    builder = GridBuilder(grounder.spec, grounder.vocab)
+    builder = GridBuilder(grounder.spec, grounder.vocab, alone=True)  # as a scene is grounded
     cons = getattr(grounder, "constraints", None) if constrained else None
     data = generate_batch(6, samples, seed, cons, negative_rate=0.5)
     z, y = calibration_features(grounder, data, builder)

@@ -34,7 +34,7 @@ from ..frame import GridSpec
 from ..language.program import Program, Ref, program_refs
 from ..vocabulary import Vocabulary, vocabulary
 from .forms import Forms, is_part, is_place, part_index, place_index, selector_kind, uses_forms
-from .modules import Detect, Locate, Shift
+from .modules import Detect, Locate, Shift, distinct_gate
 
 __all__ = ["RefBatch", "SparseGrids", "structure", "batch_refs", "Grounder", "program_refs"]
 
@@ -84,12 +84,23 @@ class SparseGrids:
     ``vectors[b, m]`` is the (union) channel vector of flat cell ``cells[b, m]``; padding rows have
     ``cells = n_cells`` and zero vectors. ``empty[b]`` is one unoccupied cell of grid ``b``. The
     executor evaluates the very same modules on this form (Detect per occupied cell, Shift by
-    :meth:`~.modules.Shift.sparse`); :meth:`dense` gives the ``(B, W, H, L, C)`` tensor."""
+    :meth:`~.modules.Shift.sparse`); :meth:`dense` gives the ``(B, W, H, L, C)`` tensor. ``alone[b, m]``
+    (optional): whether cell ``cells[b, m]`` holds exactly one anchor — there no object stands in a
+    relation to itself (:mod:`.modules`)."""
 
     vectors: torch.Tensor  # (B, M, C)
     cells: torch.Tensor  # (B, M) long
     empty: torch.Tensor  # (B,) long
     shape: tuple[int, int, int]
+    alone: torch.Tensor | None = None  # (B, M) bool
+
+    def alone_map(self) -> torch.Tensor | None:
+        """:attr:`alone` as a flat ``(B, n)`` float map over every cell (None when not given)."""
+        if self.alone is None:
+            return None
+        B = len(self)
+        out = torch.zeros(B, self.n_cells + 1, dtype=self.vectors.dtype)
+        return out.scatter(1, self.cells, self.alone.to(out.dtype))[:, :-1]
 
     @property
     def n_cells(self) -> int:
@@ -102,7 +113,8 @@ class SparseGrids:
 
     def rows(self, index: torch.Tensor) -> "SparseGrids":
         """The grids selected by ``index``."""
-        return SparseGrids(self.vectors[index], self.cells[index], self.empty[index], self.shape)
+        return SparseGrids(self.vectors[index], self.cells[index], self.empty[index], self.shape,
+                           None if self.alone is None else self.alone[index])
 
     def dense(self) -> torch.Tensor:
         """The grids as a dense ``(B, cells + 1, C)`` tensor (the last cell collects padding)."""
@@ -283,12 +295,19 @@ class Grounder(nn.Module):
         """A single Detect word's flat map ``(B, n)`` (``Detect[object]``, ``Detect[big]``)."""
         return self._detect(bank, x, torch.full((B,), word, dtype=torch.long))[0]
 
-    def attend(self, ref: RefBatch, x) -> tuple[torch.Tensor, list[torch.Tensor], bool]:
+    def attend(self, ref: RefBatch, x, alone: torch.Tensor | None = None) -> tuple[torch.Tensor, list[torch.Tensor], bool]:
         """The flat attention map ``(B, W·H·L)`` of an expression, its nested Locate logits, and
         whether the map is constant off the occupied cells (what the sparse Shift needs).
 
-        ``x``: dense grids ``(B, W, H, L, C)`` or :class:`SparseGrids` (the same numbers)."""
+        ``x``: dense grids ``(B, W, H, L, C)`` or :class:`SparseGrids` (the same numbers).
+        ``alone`` ``(B, W·H·L)``: 1 at the cells that hold exactly one anchor (for sparse grids,
+        their own :attr:`~SparseGrids.alone` when not given). There a relation never counts the
+        candidate itself as its reference: every relation map from a reference (a Shift, a Between,
+        a negation, the candidates of closest / farthest from X) is multiplied by the probability
+        that the candidate is not the reference (:func:`~.modules.distinct_gate`)."""
         B = ref.size
+        if alone is None and isinstance(x, SparseGrids):
+            alone = x.alone_map()
         if ref.place is not None:  # a place of the table: a learned region
             return self.forms.place(ref.place), [], False
         if ref.part is not None:  # a part of a whole: a learned region of the whole's map
@@ -297,7 +316,7 @@ class Grounder(nn.Module):
             if not getattr(forms, "has_parts", True):
                 raise ProgramError("the forms weights have no trained part module (they predate it): retrain them "
                                    "with `reground train --model forms`")
-            w, w_nested, _ = self.attend(whole, x)
+            w, w_nested, _ = self.attend(whole, x, alone)
             return forms.part(w, index), [self.locate(w)] + w_nested, False
         a, bg = self._detect(self.nouns, x, ref.noun)
         for k in range(ref.adjectives.shape[1]):
@@ -312,12 +331,15 @@ class Grounder(nn.Module):
             kind = ref.kinds[n] if ref.kinds else "shift"
             negated = kind.startswith("not-")
             base = kind[4:] if negated else kind
-            p, sub_nested, sub_const = self.attend(sub, x)
+            p, sub_nested, sub_const = self.attend(sub, x, alone)
             sub_logits = [self.locate(p)] + sub_nested
+            gate = None if base in ("place", "part") else self._distinct(p, alone)
             if base == "between":
-                p2, nested2, _ = self.attend(ref.seconds[n], x)
+                p2, nested2, _ = self.attend(ref.seconds[n], x, alone)
                 sub_logits += [self.locate(p2)] + nested2
                 s = self.forms.between(p, p2, float(self.locate.scale))
+                if gate is not None:
+                    gate = gate * self._distinct(p2, alone)
             elif base == "place":
                 objects = self._word_map(self.nouns, x, self.vocab.noun_names.index("object"), B)
                 s = self.forms.on_place(p, objects)
@@ -332,37 +354,49 @@ class Grounder(nn.Module):
                     s = self.shifts.sparse(p, x.cells, x.empty, prep)
             else:
                 s = self.shifts(p.reshape(B, *self.shape), prep, self.impl).reshape(B, -1)
-            if negated:
+            if negated:  # Not reads the relation map as trained; then the candidate is not the reference
                 s = self.forms.negate(s, base)
+            if gate is not None:  # the candidate is not its own reference
+                s = s * gate
             a = a * s
             nested.extend(sub_logits)
         if ref.selector is not None:
             kind, word, rank, sref = ref.selector
             pref = None
             if sref is not None:
-                pref, sub_nested, _ = self.attend(sref, x)
+                pref, sub_nested, _ = self.attend(sref, x, alone)
                 nested.extend([self.locate(pref)] + sub_nested)
+                gate = self._distinct(pref, alone)
+                if gate is not None:  # "the mug closest to the red mug" is another mug
+                    a = a * gate
             big = self._word_map(self.adjectives, x, self.vocab.adjective_names.index("big"), B) if kind == "size" else None
             a = self.forms.select(a, kind, word, rank, pref, big, float(self.locate.scale))
         const = bool((bg == 0).all()) or (not ref.relations and ref.selector is None)
         return a, nested, const
 
-    def _resolve(self, ref: RefBatch, x) -> tuple[list[torch.Tensor], bool]:
-        a, nested, const = self.attend(ref, x)
+    def _distinct(self, reference: torch.Tensor, alone: torch.Tensor | None) -> torch.Tensor | None:
+        return distinct_gate(reference, float(self.locate.scale), float(self.locate.null_logit), alone)
+
+    def _resolve(self, ref: RefBatch, x, alone: torch.Tensor | None = None) -> tuple[list[torch.Tensor], bool]:
+        a, nested, const = self.attend(ref, x, alone)
         return [self.locate(a)] + nested, const
 
-    def resolve(self, ref: RefBatch, x) -> list[torch.Tensor]:
-        """Locate logits ``(B, W·H·L + 1)`` of every expression of the tree, outermost first."""
-        return self._resolve(ref, x)[0]
+    def resolve(self, ref: RefBatch, x, alone: torch.Tensor | None = None) -> list[torch.Tensor]:
+        """Locate logits ``(B, W·H·L + 1)`` of every expression of the tree, outermost first
+        (``alone``: see :meth:`attend`)."""
+        return self._resolve(ref, x, alone)[0]
 
-    def execute(self, program: Program, x: torch.Tensor) -> list[list[torch.Tensor]]:
+    def execute(self, program: Program, x: torch.Tensor, alone: torch.Tensor | None = None) -> list[list[torch.Tensor]]:
         """Run one program on ``B`` grids ``(B, W, H, L, C)`` (or :class:`SparseGrids`): for each top-level expression (in
-        :func:`program_refs` order) the list of Locate logits of its tree."""
+        :func:`program_refs` order) the list of Locate logits of its tree. ``alone`` ``(B, W·H·L)``
+        or ``(W·H·L,)``: the cells holding exactly one anchor (:meth:`attend`)."""
         if isinstance(x, SparseGrids):
             B = len(x)
         elif x.dim() != 5 or tuple(x.shape[1:4]) != tuple(self.shape):
             raise ProgramError(f"grids must have shape (B, {', '.join(map(str, self.shape))}, C), got {tuple(x.shape)}")
         else:
             B = x.shape[0]
-        return [self.resolve(batch_refs([r], self.vocab).expand(B), x) for r in program_refs(program)]
+        if alone is not None:
+            alone = alone.reshape(-1, self.spec.n_cells).expand(B, -1).to(torch.get_default_dtype())
+        return [self.resolve(batch_refs([r], self.vocab).expand(B), x, alone) for r in program_refs(program)]
 

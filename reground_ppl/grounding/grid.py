@@ -53,6 +53,13 @@ class SceneEncoding:
         """The number of anchors encoded."""
         return len(self.ids)
 
+    def alone(self) -> torch.Tensor:
+        """``(n_cells,)`` float: 1 at the cells that hold exactly one anchor — where no object may
+        stand in a relation to itself (:mod:`.modules`)."""
+        counts = torch.bincount(self.cells, minlength=self.spec.n_cells) if len(self.cells) else \
+            torch.zeros(self.spec.n_cells, dtype=torch.long)
+        return (counts == 1).to(torch.get_default_dtype())
+
 
 def attribute_vector(anchor, vocab: Vocabulary) -> torch.Tensor:
     """An anchor's channels apart from its category: ``object``, colour, size and shape

@@ -57,7 +57,7 @@ def ground(grounder: Grounder, scene: Scene, program: Program, labels: Sequence[
     label_of = {a.id: vocab.noun_names[int(c)] for a, c in zip(scene.anchors, cfg)}
     with torch.no_grad():
         x = grids(enc, cfg.unsqueeze(0))
-        trees = grounder.execute(program, x)
+        trees = grounder.execute(program, x, enc.alone())
     cells = [int(c) for c in enc.cells]
     answers, all_log_q, part_cells = [], [], []
     coords = None

@@ -29,7 +29,21 @@ on every empty cell, so only the ``M`` occupied cells matter; a Shift from a map
 .. math:: (K ⊗ a)(c_m) = a_0 \, Σ_{c'} K(c_m − c') + Σ_{m'} (a_{m'} − a_0) K(c_m − c_{m'}),
 
 a ``(B, M) × (M, M)`` product. Expressions without that zero fall back to exact per-configuration
-maps over all cells (never to a full 155-channel grid pass). :meth:`GroundingLikelihood.log_prob_plain`
+maps over all cells (never to a full 155-channel grid pass).
+
+**No object stands in a relation to itself.** In the enumeration over labellings, a candidate
+referent at an occupied cell ``m`` that holds exactly one anchor ``i`` (``e_m = 1``) is that
+anchor; under a configuration the reference ``r`` is ``i`` with its Locate probability
+
+.. math:: π_m = \frac{e^{α a_{r,m}}}{Σ_{m'} e^{α a_{r,m'}} + n_\varnothing e^{α a_{r,0}} + e^{β}}
+
+(``n_∅`` empty cells at the background ``a_{r,0}``, ``β`` the null logit). Every relation map
+from ``r`` — the Shift ``y_m`` above, a Between, a negation, the candidates of closest / farthest
+from ``r`` — is multiplied at ``m`` by ``D_m = 1 − e_m π_m``, the probability that the reference is
+another object (:func:`~.modules.distinct_gate`): the reference distribution of candidate ``i``
+excludes ``i``. ``D = 1`` off the lone anchors' cells, so a relation map stays constant on the
+empty cells and the ``(M, M)`` product is untouched. :meth:`log_prob_plain` runs the executor with
+the same mask, so the two paths agree. :meth:`GroundingLikelihood.log_prob_plain`
 is the reference: one full grid and executor pass per configuration.
 """
 
@@ -48,7 +62,7 @@ from ..language.program import Program, Ref, referent_slots
 from .executor import Grounder, _relation_kind, program_refs
 from .forms import is_part, is_place, part_index, place_index, scored, selector_kind
 from .grid import encode_scene, grids
-from .modules import shift_conv
+from .modules import distinct_gate, shift_conv
 
 __all__ = ["GroundingLikelihood", "LOG_FLOOR", "resolution_feature", "calibrated_log_prob", "log_q_dense"]
 
@@ -167,6 +181,9 @@ class GroundingLikelihood:
         self.same_cell_pairs = [(i, j) for j in range(N) for i in range(j) if int(cells[i]) == int(cells[j])]
         self.shared = bool(self.same_cell_pairs)
         self._cell_order = torch.argsort(inverse)  # anchor of each occupied cell (one a cell)
+        # e: the cells of exactly one anchor, where no object stands in a relation to itself
+        self.alone_full = self.enc.alone().to(self.dtype)  # (n_cells,)
+        self.alone_occ = self.alone_full[uniq]  # (M,)
         # offsets between cells, as flat kernel indices
         coords = torch.stack(torch.meshgrid(torch.arange(W), torch.arange(H), torch.arange(L), indexing="ij"), -1).view(-1, 3)
         occ_xyz = coords[uniq]  # (M, 3)
@@ -289,7 +306,7 @@ class GroundingLikelihood:
         with torch.no_grad():
             for s in range(0, configs.shape[0], self.plain_chunk):
                 x = grids(self.enc, configs[s:s + self.plain_chunk]).to(self.dtype)
-                logits = [lg for tree in g.execute(self.program, x) for lg in tree]
+                logits = [lg for tree in g.execute(self.program, x, self.alone_full) for lg in tree]
                 log_q = torch.stack([log_q_dense(lg) if ok else torch.zeros(lg.shape[0], dtype=lg.dtype)
                                      for lg, ok in zip(logits, self.counted)], dim=1)
                 out.append(calibrated_log_prob(resolution_feature(log_q), g.calibration_for(self.program)))
@@ -402,7 +419,7 @@ class GroundingLikelihood:
             subs.append((prep, self._as_input(sub)))
         if plan["sparse"]:
             for prep, probs in subs:
-                occ = occ * self._shift_at_occupied(prep, probs)
+                occ = occ * self._shift_at_occupied(prep, probs) * self._distinct_occ(probs)
             if subs:
                 bg = torch.zeros(B, dtype=self.dtype)
             out: _Sparse | _Dense = _Sparse(occ, bg)
@@ -411,6 +428,7 @@ class GroundingLikelihood:
             full[:, self.occupied] = occ
             for prep, probs in subs:
                 full = full * self._shift_full(prep, probs)
+                full[:, self.occupied] *= self._distinct_occ(probs)
             out = _Dense(full)
         log_qs[slot] = self._log_q(out)
         if "maps" in ctx:  # referent_probabilities: keep this expression's map (walk order)
@@ -462,26 +480,35 @@ class GroundingLikelihood:
         for entry in plan["order"]:
             if entry[-1] == "shift":
                 prep, sub_plan, _ = entry
-                s = self._shift_full(prep, self._as_input(self._eval_ref(sub_plan, ctx, log_qs)))
+                probs = self._as_input(self._eval_ref(sub_plan, ctx, log_qs))
+                s = self._shift_full(prep, probs)
+                s[:, self.occupied] *= self._distinct_occ(probs)
             else:
                 kind, sub_plan, extra = entry
                 negated = kind.startswith("not-")
                 base = kind[4:] if negated else kind
                 sub = self._dense(self._eval_ref(sub_plan, ctx, log_qs))
+                gate = None if base in ("place", "part") else self._distinct(sub)
                 if base == "between":
-                    s = forms.between(sub, self._dense(self._eval_ref(extra, ctx, log_qs)), scale)
+                    second = self._dense(self._eval_ref(extra, ctx, log_qs))
+                    s = forms.between(sub, second, scale)
+                    gate = gate * self._distinct(second)
                 elif base == "place":
                     s = forms.on_place(sub, self._dense_word(plan["object"], ctx))
                 elif base == "part":
                     s = sub  # in / on a part: within its cells
                 else:
                     s = self._shift_full(extra, ("dense", sub))
-                if negated:
+                if negated:  # Not reads the relation map as trained; then the candidate is not the reference
                     s = forms.negate(s, base)
+                if gate is not None:  # the candidate is not its own reference
+                    s = s * gate
             full = full * s.to(self.dtype)
         if plan["selector"] is not None:
             kind, word, rank, sub_plan = plan["selector"]
             pref = None if sub_plan is None else self._dense(self._eval_ref(sub_plan, ctx, log_qs))
+            if pref is not None:  # "the mug closest to the red mug" is another mug
+                full = full * self._distinct(pref)
             big = self._dense_word(plan["big"], ctx) if kind == "size" else None
             full = forms.select(full, kind, torch.full((B,), word, dtype=torch.long),
                                 torch.full((B,), rank, dtype=torch.long), pref, big, scale).to(self.dtype)
@@ -490,6 +517,21 @@ class GroundingLikelihood:
         if "maps" in ctx:
             ctx["maps"][slot] = out
         return out
+
+    def _distinct(self, reference: torch.Tensor) -> torch.Tensor:
+        """``D = 1 − e π`` over every cell for a dense reference map (module docstring)."""
+        return distinct_gate(reference, self.scale, self.null, self.alone_full).to(self.dtype)
+
+    def _distinct_occ(self, probs) -> torch.Tensor:
+        """``D_m = 1 − e_m π_m`` at the occupied cells ``(B, M)`` for a Shift input (module docstring)."""
+        if probs[0] == "dense":
+            return self._distinct(probs[1])[:, self.occupied]
+        occ, bg = probs[1].double(), probs[2].double()  # in float64, as the numpy path
+        parts = [self.scale * occ, torch.full_like(occ[:, :1], self.null)]
+        if self.n_empty:
+            parts.append((self.scale * bg + math.log(self.n_empty)).unsqueeze(1))
+        lse = torch.logsumexp(torch.cat(parts, dim=1), dim=1, keepdim=True)
+        return (1.0 - self.alone_occ.double() * torch.exp(self.scale * occ - lse)).to(self.dtype)
 
     def _null(self, m: _Sparse | _Dense) -> torch.Tensor:
         """The null logit, one per configuration."""

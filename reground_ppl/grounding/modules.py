@@ -1,4 +1,4 @@
-"""The neural modules of the program executor (paper §2.2, "Program Executor", Eqs. 1–3).
+r"""The neural modules of the program executor (paper §2.2, "Program Executor", Eqs. 1–3).
 
 Every module works on a batch: a leading dimension ``B`` of grids ``x`` of shape ``(B, W, H, L, C)``
 or attention maps ``a`` of shape ``(B, W, H, L)``. A module *bank* holds one filter per word; each
@@ -18,6 +18,22 @@ sample of a batch names its word by index, so one call serves programs that diff
   ``(α · a, β)`` with a learned scale ``α > 0`` and null logit ``β``. The null class makes absence
   expressible; two equally good cells split the mass, which expresses ambiguity (the definite
   article's presupposition fails).
+* :func:`distinct_gate` — no object stands in a relation to itself. A cell ``c`` that holds exactly
+  one anchor (mask ``e_c = 1``) is that anchor's only witness; the reference is that anchor with
+  the probability ``π_c`` of the reference's own Locate, :math:`π = \mathrm{softmax}(α a_r, β)`
+  over the cells. A relation from the reference ``r`` holds at ``c`` only where the reference is
+  some *other* object, so every relation map — a Shift, a Between (one factor per reference), a
+  negation (after the Not module, which reads the relation map as trained), and the candidates of
+  closest / farthest from ``r`` — is multiplied by
+
+  .. math:: D_r(c) = 1 − e_c\, π_c ,
+
+  the probability, under the reference's distribution with the candidate's own anchor taken out,
+  that the candidate is not its reference: "the pot left of the violet pot" is never the violet
+  pot, whatever the kernel learned at offset 0 (the base grounder was trained without the gate:
+  its kernels reach about 0.5 there). A cell of several anchors keeps ``D = 1``: a bowl resting on
+  a flat plate shares the plate's cell, and the grid's union cannot tell them apart. Without a
+  mask (``e = 0``) every module is the paper's.
 
 Placement (the paper's *Position* module) is pure geometry: :mod:`.position`.
 """
@@ -31,7 +47,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-__all__ = ["Detect", "Shift", "Locate", "and_", "shift_conv", "kernel_box_sums"]
+__all__ = ["Detect", "Shift", "Locate", "and_", "shift_conv", "kernel_box_sums", "distinct_gate"]
 
 
 class Detect(nn.Module):
@@ -101,6 +117,19 @@ def shift_conv(a: torch.Tensor, kernels: torch.Tensor, impl: str = "fft") -> tor
         y = F.conv3d(a.unsqueeze(0), weight, padding=(W, H, L), groups=B)
         return y[0]
     raise ValueError(f"unknown Shift implementation {impl!r}")
+
+
+def distinct_gate(reference: torch.Tensor, scale: float, null: float, alone: torch.Tensor | None) -> torch.Tensor | None:
+    r"""``D(c) = 1 − e_c π_c`` (module docstring): the probability that a lone anchor at cell ``c``
+    is *not* the reference whose attention map is ``reference`` ``(B, n)``, with ``π`` its Locate
+    softmax over the cells and the null logit (``scale`` ``α``, ``null`` ``β``). ``alone`` ``(B, n)``
+    or ``(n,)``: the mask ``e``; None: no gate (None is returned)."""
+    if alone is None:
+        return None
+    r = reference.double()  # in float64 whatever the map's precision: every path gives one number
+    logits = torch.cat([scale * r, torch.full_like(r[:, :1], null)], dim=1)
+    pi = torch.softmax(logits, dim=1)[:, :-1]
+    return (1.0 - alone.double() * pi).to(reference.dtype)
 
 
 def kernel_box_sums(kernels: torch.Tensor, shape: tuple[int, int, int]) -> torch.Tensor:

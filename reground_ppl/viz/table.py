@@ -154,7 +154,7 @@ def locate_maps(grounder, scene: Scene, program: Program, labels: Sequence[str] 
     enc = encode_scene(scene, grounder.spec, grounder.vocab)
     cfg = label_indices(scene, names, grounder.vocab)
     with torch.no_grad():
-        trees = grounder.execute(program, grids(enc, cfg.unsqueeze(0)))
+        trees = grounder.execute(program, grids(enc, cfg.unsqueeze(0)), enc.alone())
     roles = []
     for s, step in enumerate(program.steps, 1):
         kinds = ["object"] if isinstance(step, Pick) else (["reference"] if len(step.refs()) == 1 else ["object", "reference"])
