@@ -235,7 +235,7 @@ def test_not_on_the_table_when_every_bowl_is(capsys, tmp_path):
 
 
 def test_what_still_cannot_execute():
-    for text, said in [("open the top drawer of the cabinet", "open"), ("put both moka pots on the stove", "count"),
+    for text, said in [("open the top drawer of the cabinet", "open"), ("pick up both moka pots", "at once"),
                        ("pick up the table", "the table as a referent")]:
         program = parse_instruction(text)
         assert said in unsupported(program)

@@ -138,21 +138,25 @@ def test_libero_forms_parse_as_meant():
 
 
 @needs_libero
-def test_every_instruction_executes_but_the_other_verbs_and_counts():
+def test_every_instruction_executes_but_the_other_verbs():
     """What the grounder cannot run is only what has no module: the verbs past pick and place
-    (open, close, turn on / off, push) and a count ("both moka pots"); the parts of a whole ("in the
-    top drawer of the cabinet", "in the back compartment of the caddy"), between, negation, the
-    selectors and the places of the table execute (docs/benchmarks/language.md has the counts)."""
+    (open, close, turn on / off, push); counts ("put both moka pots on the stove": one put per
+    object), the parts of a whole ("in the top drawer of the cabinet", "in the back compartment of
+    the caddy"), between, negation, the selectors and the places of the table execute
+    (docs/benchmarks/language.md has the counts)."""
     from reground_ppl.language.program import unsupported
 
-    faults, executes, total = [], 0, 0
+    faults, executes, total, counts = [], 0, 0, 0
     for suite in SUITES + PARAPHRASES:
         for name, language, _ in _tasks(suite):
             total += 1
-            why = unsupported(parse_instruction(language))
+            program = parse_instruction(language)
+            counts += any(r.count is not None for step in program.steps for ref in step.refs() for r in ref.walk())
+            why = unsupported(program)
             if why is None:
                 executes += 1
-            elif not why.startswith(("the action ", "a count ")):
+            elif not why.startswith("the action "):
                 faults.append(f"{name}: {language!r}: {why}")
     assert not faults, "\n".join(faults)
-    assert total == 170 and executes >= 136  # 103 / 130 and 33 / 40 when measured
+    assert counts >= 2  # "put both moka pots on the stove" (libero_10 and its paraphrase) executes
+    assert total == 170 and executes >= 138  # 104 / 130 and 34 / 40 when measured

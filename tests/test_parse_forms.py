@@ -74,7 +74,8 @@ CASES = [
      P(Pick(R("bowl", ("beside", R("plate")))), Place(IT, "on", R("box")))),
     ("put both the alphabet soup and the tomato sauce in the basket",
      P(Place(R("alphabet_soup"), "in", R("basket")), Place(R("tomato_sauce"), "in", R("basket")))),
-    ("put both moka pots on the stove", P(Place(R("moka_pot", count=2), "on", R("stove")))),
+    ("put both moka pots on the stove", P(Place(R("moka_pot", selector=S("leftmost", 1), count=2), "on", R("stove")),
+                                          Place(R("moka_pot", selector=S("leftmost", 2), count=2), "on", R("stove")))),
     ("put the yellow and white mug on the right plate",
      P(Place(R("mug", "white", "yellow"), "on", R("plate", selector=S("rightmost"))))),
     # other verbs

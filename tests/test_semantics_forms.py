@@ -125,7 +125,7 @@ def test_semantics_functions_directly():
 def test_the_grounder_says_what_it_cannot_do_yet(tmp_path):
     for text, said in [("open the top drawer of the cabinet", "open"),
                        ("pick up the top drawer of the cabinet", "a part"),
-                       ("put both moka pots on the stove", "count")]:
+                       ("pick up both moka pots", "at once")]:
         program = parse_instruction(text)
         assert said in unsupported(program)
         with pytest.raises(ProgramError, match="cannot execute"):

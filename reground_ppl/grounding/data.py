@@ -194,6 +194,8 @@ def resolve(world: World, ref: Ref, vocab: Vocabulary | None = None, _table=None
                 subc = [spec.unflat(c) for c in walk(rel.object)]
                 test = lambda t: any(holds(prep, (t[0] - s[0], t[1] - s[1], t[2] - s[2])) for s in subc)  # noqa: E731
             cand = [c for c in cand if test(spec.unflat(c)) != rel.negated]
+        if r.count is not None and len(cand) != r.count:  # exactly n, before a count's "k-th from the left"
+            cand = []
         if r.selector is not None:
             ref_cell = None
             if r.selector.reference is not None:
@@ -205,8 +207,6 @@ def resolve(world: World, ref: Ref, vocab: Vocabulary | None = None, _table=None
                 big = {spec.unflat(c) for c in cand if "big" in table[c][1]}
                 picked = select(r.selector.word, r.selector.rank, [spec.unflat(c) for c in cand], vocab, ref_cell, big)
                 cand = [spec.flat_index(t) for t in picked]
-        if r.count is not None and len(cand) != r.count:
-            cand = []
         out[slot] = frozenset(cand)
         return out[slot]
 

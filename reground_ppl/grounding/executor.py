@@ -58,6 +58,7 @@ class RefBatch:
     place: torch.Tensor | None = None  # (B,) region index (forms.PLACE_WORDS, WHOLE_TABLE)
     selector: tuple | None = None  # (kind, (B,) superlative index, (B,) rank, RefBatch | None)
     part: tuple | None = None  # ((B,) part index (forms.PART_WORDS), RefBatch of the whole)
+    count: int | None = None  # an expanded count's n: exactly n candidates (Forms.exactly)
 
     @property
     def size(self) -> int:
@@ -74,7 +75,7 @@ class RefBatch:
         return RefBatch(self.noun.expand(B), self.adjectives.expand(B, -1),
                         tuple((p.expand(B), r.expand(B)) for p, r in self.relations), self.kinds,
                         tuple(None if r is None else r.expand(B) for r in self.seconds),
-                        None if self.place is None else self.place.expand(B), sel, part)
+                        None if self.place is None else self.place.expand(B), sel, part, self.count)
 
 
 @dataclass(frozen=True)
@@ -156,6 +157,8 @@ def structure(ref: Ref) -> tuple:
     if ref.selector is not None:
         sref = ref.selector.reference
         out.append(("select", selector_kind(ref.selector.word), None if sref is None else structure(sref)))
+    if ref.count is not None:
+        out.append(("count", ref.count))
     return tuple(out)
 
 
@@ -217,7 +220,7 @@ def batch_refs(refs: Sequence[Ref], vocab: Vocabulary | None = None) -> RefBatch
                     None if sref[0] is None else batch_refs(sref, vocab))
     plain = all(k == "shift" for k in kinds)
     return RefBatch(noun, adj, tuple(relations), () if plain else tuple(kinds), () if plain else tuple(seconds),
-                    None, selector)
+                    None, selector, None, refs[0].count)
 
 
 _INDEX_CACHE: dict[str, tuple[dict[str, int], dict[str, int]]] = {}
@@ -370,7 +373,10 @@ class Grounder(nn.Module):
                 if gate is not None:  # "the mug closest to the red mug" is another mug
                     a = a * gate
             big = self._word_map(self.adjectives, x, self.vocab.adjective_names.index("big"), B) if kind == "size" else None
+            candidates = a
             a = self.forms.select(a, kind, word, rank, pref, big, float(self.locate.scale))
+            if ref.count is not None:  # one of exactly n (an expanded count)
+                a = a * self.forms.exactly(candidates, ref.count, float(self.locate.scale), float(self.locate.null_logit))
         const = bool((bg == 0).all()) or (not ref.relations and ref.selector is None)
         return a, nested, const
 

@@ -50,6 +50,16 @@ computes a form's rule itself.
   :func:`~.semantics.part_region`. A relation of support or containment to a part ("the bowl in the
   top layer of the cabinet") is the part's map itself; the others shift it like any map.
 
+* :meth:`Forms.exactly` — a count ("put both moka pots on the stove", expanded into one step per
+  object, the ``k``-th from the left: :func:`~reground_ppl.language.program.expand_counts`): *exactly
+  n* objects fit when the ``n``-th from the left is the first from the right. With the Locate
+  softmaxes ``π_L``, ``π_R`` of the two trained ordinal Selects of the candidate map ``a``,
+
+  .. math:: κ = Σ_c π_{L_n}(c)\, π_{R_1}(c),
+
+  near 1 for exactly ``n`` (the same cell) and near 0 for more (two different cells) or fewer (the
+  ``n``-th from the left has no referent); each step's map is multiplied by ``κ``. No new weights.
+
 A place of the table and a part are regions, not referents: their Locates contribute no factor
 to the likelihood (:func:`scored`); a part's whole is a referent and does.
 """
@@ -270,6 +280,20 @@ class Forms(nn.Module):
             beta_s, tau_s = self.size_gate[0].exp().to(a.dtype), self.size_gate[1].to(a.dtype)
             out = out * torch.sigmoid(beta_s * (behind - tau_s))
         return out
+
+    def exactly(self, a: torch.Tensor, n: int, locate_scale: float, null: float) -> torch.Tensor:
+        """``κ`` ``(B, 1)``: whether exactly ``n`` candidates of the map ``a`` ``(B, n_cells)`` fit — the
+        ``n``-th from the left is the first from the right (module docstring)."""
+        B = a.shape[0]
+        sups = self.vocab.superlative_names
+
+        def located(word: str, rank: int) -> torch.Tensor:
+            m = self.select(a, "axis", torch.full((B,), sups.index(word), dtype=torch.long),
+                            torch.full((B,), rank, dtype=torch.long), locate_scale=locate_scale)
+            logits = torch.cat([locate_scale * m, torch.full_like(m[:, :1], null)], dim=1)
+            return torch.softmax(logits, dim=1)[:, :-1]
+
+        return (located("leftmost", n) * located("rightmost", 1)).sum(1, keepdim=True)
 
     # --- places -----------------------------------------------------------------------------------------
     def place(self, index: torch.Tensor) -> torch.Tensor:

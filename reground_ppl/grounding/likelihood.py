@@ -273,7 +273,7 @@ class GroundingLikelihood:
             for r in ref.relations:
                 kind = _relation_kind(r, v)
                 order.append(relations.pop(0) + ("shift",) if kind == "shift" else forms.pop(0))
-            return {"words": words, "order": order, "selector": selector, "bg": bg, "forms": True,
+            return {"words": words, "order": order, "selector": selector, "bg": bg, "forms": True, "count": ref.count,
                     "object": self._detect("nouns", v.noun_names.index("object")),
                     "big": self._detect("adjectives", v.adjective_names.index("big"))}
         # sparse: the map is exactly 0 on empty cells (some relu(b) = 0), or constant (no relations)
@@ -510,8 +510,11 @@ class GroundingLikelihood:
             if pref is not None:  # "the mug closest to the red mug" is another mug
                 full = full * self._distinct(pref)
             big = self._dense_word(plan["big"], ctx) if kind == "size" else None
+            candidates = full
             full = forms.select(full, kind, torch.full((B,), word, dtype=torch.long),
                                 torch.full((B,), rank, dtype=torch.long), pref, big, scale).to(self.dtype)
+            if plan["count"] is not None:  # one of exactly n (an expanded count)
+                full = full * forms.exactly(candidates, plan["count"], scale, self.null).to(self.dtype)
         out = _Dense(full)
         log_qs[slot] = self._log_q(out)
         if "maps" in ctx:

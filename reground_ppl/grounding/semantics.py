@@ -27,7 +27,7 @@ kernel ``(2W+1, 2H+1, 2L+1)`` (offset ``d`` at index ``d + (W, H, L)``).
 
 **Forms past the paper's grammar** (``docs/guide/grammar.md``). They are the ground truth of
 the synthetic data's oracle (:func:`~.data.resolve`), which the trained modules of :mod:`.forms`
-learn; a count has no module yet (:func:`~reground_ppl.language.program.unsupported`). On a set
+learn (a count is executed by two of the ordinal Selects, :meth:`~.forms.Forms.exactly`). On a set
 ``S`` of candidate cells:
 
 ==================  ============================================================================
@@ -58,7 +58,7 @@ part of W           :func:`part_region`: a part is a region of its whole, never 
                     ``|dz| ≤ 1``. A relation of support or containment to a part ("in the top
                     drawer of the cabinet", "on the bottom shelf") holds in the part's cells;
                     the other relations hold from any of them
-both N              exactly two cells in ``S``
+both N              exactly two cells in ``S`` (checked before a count's "k-th from the left")
 ==================  ============================================================================
 """
 

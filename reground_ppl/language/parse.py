@@ -67,7 +67,7 @@ from .lexicon import (
     lexicon,
     nlp,
 )
-from .program import BETWEEN, IT, Operate, Pick, Place, Program, Ref, Relation, Selector, Step
+from .program import BETWEEN, IT, Operate, Pick, Place, Program, Ref, Relation, Selector, Step, expand_counts
 
 __all__ = ["MAX_LENGTH", "parse_instruction"]
 
@@ -318,7 +318,8 @@ class _Parser:
                     last_put = (self._put_phrase, self.i)
                     continue
                 raise self.fail_at(self.i, "a spatial relation, or 'and' / 'then' and a new action")
-        return Program(tuple(steps)).validate(self.vocab)
+        # "put both moka pots on the stove": one put step per object (program.expand_counts)
+        return expand_counts(Program(tuple(steps)).validate(self.vocab))
 
     _put_phrase: str | None = None
 

@@ -21,26 +21,28 @@ Forms past the paper's grammar (their grid semantics: ``docs/guide/grammar.md``)
 * a relation's negation ("the bowl that is not next to the plate") and ``between`` with two
   objects ("between the plate and the ramekin");
 * a part of a whole (``part_of``: "the top drawer of the cabinet": a region of the whole, its
-  selector saying which) and a count ("both moka pots");
+  selector saying which) and a count ("both moka pots"; :func:`expand_counts` makes a put of ``n``
+  objects ``n`` put steps, the ``k``-th over "the ``k``-th from the left of exactly ``n``");
 * an :class:`Operate` step: the other verbs LIBERO uses (open, close, turn on / off, push).
 
 The grounder executes the paper's forms and, with the trained modules of
 ``grounding/forms.py``, ``between``, negation, superlatives, ordinals, the places of the table and
-the parts of a whole; :func:`unsupported` names the first of the others a program uses (counts,
-the other verbs, nouns without a grid channel, a part as the object to move), so that grounding
+the parts of a whole and the expanded counts; :func:`unsupported` names the first of the others a
+program uses (a count that is not expanded, the other verbs, nouns without a grid channel, a part as the object to move), so that grounding
 says what it cannot do instead of guessing.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any, Iterator, Union
 
 from ..errors import ProgramError
 from ..vocabulary import Vocabulary, vocabulary
 
 __all__ = ["IT", "Ref", "Relation", "Selector", "Pick", "Place", "Operate", "Step", "Program", "program_refs",
-           "unsupported", "referent", "referent_slots", "is_region", "OPERATE_ACTIONS", "BETWEEN"]
+           "unsupported", "referent", "referent_slots", "is_region", "expand_counts", "COUNT_AXIS", "OPERATE_ACTIONS",
+           "BETWEEN"]
 
 IT = "it"  # the held / last picked object
 OPERATE_ACTIONS = ("open", "close", "turn_on", "turn_off", "push")
@@ -420,7 +422,7 @@ def _not_executable(ref: Ref, vocab: Vocabulary, place_ok: bool, part_ok: bool |
             return (f"the part {ref.selector.word!r}{'' if ref.selector.rank == 1 else f' #{ref.selector.rank}'} "
                     f"({said}): a part is the whole's top, bottom, middle, back, front, left or right")
         return _not_executable(ref.part_of, vocab, place_ok=False)
-    if ref.count is not None:
+    if ref.count is not None and not counted_one(ref):
         return f"a count ({ref.count} × {ref.noun!r})"
     if ref.noun not in set(vocab.noun_names):
         return f"the noun {ref.noun!r} (no grid channel: the vocabulary marks it parse-only)"
@@ -434,6 +436,36 @@ def _not_executable(ref: Ref, vocab: Vocabulary, place_ok: bool, part_ok: bool |
     return None
 
 
+COUNT_AXIS = ("leftmost", "rightmost")  # a count's objects one by one, and its check (expand_counts)
+
+
+def counted_one(ref: Ref) -> bool:
+    """Whether ``ref`` is one object of an expanded count: ``count = n`` with the selector
+    "the ``k``-th from the left" (``1 ≤ k ≤ n``), as :func:`expand_counts` writes it."""
+    sel = ref.selector
+    return (ref.count is not None and sel is not None and sel.word == COUNT_AXIS[0] and sel.reference is None
+            and 1 <= sel.rank <= ref.count)
+
+
+def expand_counts(program: Program) -> Program:
+    """A put of ``n`` objects ("put both moka pots on the stove": ``Count[2](Detect[moka_pot])``) as
+    ``n`` put steps, one object each: the ``k``-th step's object is the ``k``-th from the left of the
+    objects the expression describes, still marked ``count = n``. The grounder executes the mark as
+    *exactly n*: the ``n``-th from the left must be the first from the right (the trained ordinal
+    Selects, ``grounding/forms.py``: :meth:`~reground_ppl.grounding.forms.Forms.exactly`), so three
+    moka pots, or one, leave every step without a referent. A pick of a count, or a count with a
+    selector of its own, is left as it is (:func:`unsupported` names it)."""
+    steps: list = []
+    for step in program.steps:
+        obj = getattr(step, "object", None)
+        if isinstance(step, Place) and isinstance(obj, Ref) and obj.count is not None and obj.selector is None:
+            steps.extend(Place(replace(obj, selector=Selector(COUNT_AXIS[0], k)), step.relation, step.reference)
+                         for k in range(1, obj.count + 1))
+        else:
+            steps.append(step)
+    return Program(tuple(steps))
+
+
 def unsupported(program: Program, vocab: Vocabulary | None = None) -> str | None:
     """What of ``program`` the grounder cannot execute yet (the actions other than pick and place,
     a count, a noun without a grid channel, the table or a part of a whole as the object to move,
@@ -444,6 +476,9 @@ def unsupported(program: Program, vocab: Vocabulary | None = None) -> str | None
     for step in program.steps:
         if isinstance(step, Operate):
             return f"the action {step.action!r}"
+        if isinstance(step, Pick) and step.object.count is not None:
+            return (f"a pick of {step.object.count} objects at once ({step.object.count} × {step.object.noun!r}: the "
+                    f"arm holds one; say where to put them)")
         for ref in step.refs():
             dest = isinstance(step, Place) and ref is step.reference
             why = _not_executable(ref, vocab, place_ok=dest)

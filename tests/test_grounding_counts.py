@@ -1,0 +1,81 @@
+"""Counts ("put both moka pots on the stove"): one put step per object, each the k-th from the left
+of *exactly* n — two moka pots ground, three or one have no referent (never two of three)."""
+
+import pytest
+import torch
+
+from reground_ppl.anchoring.scene import parse_scene
+from reground_ppl.errors import ProgramError
+from reground_ppl.grounding.grid import label_indices
+from reground_ppl.grounding.ground import ground
+from reground_ppl.grounding.likelihood import GroundingLikelihood
+from reground_ppl.grounding.weights import load_grounder
+from reground_ppl.language import parse_instruction
+from reground_ppl.language.program import Place, Program, Ref, Selector, expand_counts, program_refs, unsupported
+from reground_ppl.reasoning.relabel import relabel
+from reground_ppl.vocabulary import vocabulary
+
+V = vocabulary()
+
+
+@pytest.fixture(scope="module")
+def g():
+    return load_grounder()
+
+
+def _pots(ys, x=0.40):
+    anchors = [{"id": f"moka_pot-{k + 1}", "position": [x, y, 0.06], "labels": {"moka_pot": 0.9}, "color": "gray"}
+               for k, y in enumerate(ys)]
+    anchors.append({"id": "stove-1", "position": [0.60, -0.25, 0.04], "labels": {"stove": 0.9}, "color": "black"})
+    return parse_scene({"anchors": anchors})
+
+
+BOTH = "put both moka pots on the stove"
+
+
+def test_both_parses_into_one_put_per_object():
+    p = parse_instruction(BOTH)
+    pot = Ref.make("moka_pot", count=2)
+    assert p == Program(tuple(Place(Ref.make("moka_pot", selector=Selector("leftmost", k), count=2), "on",
+                                    Ref.make("stove")) for k in (1, 2)))
+    assert expand_counts(Program((Place(pot, "on", Ref.make("stove")),))) == p
+    assert unsupported(p) is None and len(program_refs(p)) == 4
+    assert expand_counts(p) == p  # expanded once
+
+
+def test_a_pick_of_two_is_not_executed():
+    p = parse_instruction("pick up both mugs")
+    assert "at once" in unsupported(p)
+    with pytest.raises(ProgramError, match="at once"):
+        program_refs(p)
+
+
+def test_two_moka_pots_go_one_after_the_other(g):
+    scene = _pots([0.20, 0.00])
+    doc = ground(g, scene, parse_instruction(BOTH))
+    assert doc["grounded"] and [s["object"] for s in doc["steps"]] == ["moka_pot-1", "moka_pot-2"]
+    assert all(s["reference"] == "stove-1" and s["probability"] > 0.9 for s in doc["steps"])
+    result = relabel(scene, parse_instruction(BOTH), grounder=g)
+    assert [s["object"] for s in result.grounding["steps"]] == ["moka_pot-1", "moka_pot-2"]
+
+
+@pytest.mark.parametrize("ys", [[0.25, 0.10, -0.05], [0.10]])
+def test_three_or_one_moka_pot_is_no_referent(g, ys):
+    scene = _pots(ys)
+    doc = ground(g, scene, parse_instruction(BOTH))
+    assert doc["grounded"] is False and all(s["object"] is None for s in doc["steps"])
+    result = relabel(scene, parse_instruction(BOTH), grounder=g)
+    objects = [s["object"] for s in (result.grounding or {"steps": []})["steps"]]
+    assert all(o is None for o in objects) or result.clarification is not None
+
+
+def test_count_fast_path_equals_the_executor(g):
+    scene = _pots([0.25, 0.10, -0.05])
+    lik = GroundingLikelihood(g, scene, parse_instruction(BOTH), dtype=torch.float64)
+    pot, stove = V.noun_names.index("moka_pot"), V.noun_names.index("stove")
+    cfg = torch.tensor([[pot, pot, pot, stove], [pot, V.noun_names.index("mug"), pot, stove],
+                        [pot, V.noun_names.index("mug"), V.noun_names.index("mug"), stove]])
+    fast, plain = lik.log_prob(cfg), lik.log_prob_plain(cfg)
+    assert torch.allclose(fast, plain, atol=1e-6)
+    assert float(fast[1]) > -0.1 > float(fast[0]) and float(fast[2]) < -5  # only exactly two grounds
+    assert torch.equal(label_indices(scene, None, V), cfg[0])
