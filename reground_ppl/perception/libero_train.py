@@ -1,16 +1,23 @@
 r"""The LIBERO classifier's data and training: renders of scenes generated here from LIBERO's assets.
 
 No evaluated task's scene or init state is used. Each training scene is a BDDL problem written by
-:func:`scene_bddl` from a seed: a table (LIBERO's kitchen tabletop arena, with or without the
+:func:`scene_plan` from a seed: a table (LIBERO's kitchen tabletop arena, with or without the
 wooden cabinet and the flat stove) or LIBERO's floor, and 3–6 objects drawn from the assets of the
-standard suites (:data:`OBJECTS`), each in its own random cell, a bowl sometimes stacked on a box,
-a ramekin or a plate. The environment samples the objects' placements inside their cells
-(robosuite's placement initializer, seeded) and a few no-op steps let them settle; the camera is
-jittered (±2 cm, ±2°) and the lights' intensity (×0.6–1.3) and position are randomised before each
-render. Percepts are segmented by the same perception that runs at test time
-(:func:`~reground_ppl.perception.stacked.segment_stacked`) and labelled from the segmentation render — the simulator's
-mask is used here, to label training data, and nowhere at test time: a percept is kept when one
-object covers ≥ 80 % of its pixels and it covers ≥ 50 % of that object's visible pixels.
+standard suites (:data:`OBJECTS`; the black bowl five times as often as the others, the ramekin
+and the milk carton thrice, the basket twice), each in its own random cell; in seven scenes of ten with a bowl,
+the bowl rests on something: on the cookie box, a ramekin or the plate where the scene has them,
+or (twice as likely, the fixture added where the scene has none) on the cabinet's top, in its
+opened top drawer or on the stove's burner — set there after each reset, anywhere on the site
+(robosuite's sampler places nothing on a fixture's site before the fixture stands), and left to
+settle. The environment samples the objects' placements inside their cells (robosuite's placement
+initializer, seeded) and a few no-op steps let them settle; the camera is jittered (±2 cm, ±2°)
+and the lights' intensity (×0.6–1.3) and position are randomised before each render. Percepts are
+segmented by the same perception that runs at test time
+(:func:`~reground_ppl.perception.stacked.segment_stacked`, with each percept's support and base)
+and labelled from the segmentation render — the simulator's mask is used here, to label training
+data, and nowhere at test time: a percept is kept when one object covers ≥ 80 % of its pixels and
+it covers ≥ 50 % of that object's visible pixels, or when it is the largest part (≥ 25 %) of an
+object seen in parts (the stove's burner and panel, the basket's wall).
 
 Training (:func:`train_libero_classifier`) fits the same network as the pybullet classifier
 (:class:`~reground_ppl.perception.classifier.ClassifierNet`, :func:`~reground_ppl.perception.classifier.fit_network`) over LIBERO's categories
@@ -36,7 +43,7 @@ from .attributes import COLOUR_WORDS, colour_features, geometry, hsv_histogram
 from .libero import LIBERO_WORKSPACE, libero_category
 from .stacked import segment_stacked
 
-__all__ = ["OBJECTS", "CATEGORIES", "scene_bddl", "render_libero_dataset", "train_libero_classifier",
+__all__ = ["OBJECTS", "CATEGORIES", "scene_bddl", "scene_plan", "render_libero_dataset", "train_libero_classifier",
            "NAME_COLOURS", "COLOUR_STRENGTHS"]
 
 # the standard suites' movable objects (LIBERO asset names) and their category words
@@ -52,21 +59,44 @@ NAME_COLOURS = {"akita_black_bowl": "black", "plate": "white", "glazed_rim_porce
                 "milk": "white", "ketchup": "red", "wooden_cabinet": "brown", "flat_stove": "black"}
 COLOUR_STRENGTHS = (1e-2, 1e-3, 1e-4)
 _STACKS = ("cookies", "glazed_rim_porcelain_ramekin", "plate")
+# the fixtures' sites a bowl is set on after the reset (robosuite's sampler does not place an
+# object on a fixture's site before the fixture itself stands): the cabinet's top, its opened top
+# drawer, the stove's burner
+_FIXTURE_SITES = {"wooden_cabinet": ("wooden_cabinet_1_top_side", "wooden_cabinet_1_top_region"),
+                  "flat_stove": ("flat_stove_1_cook_region",)}
+# how often each object is drawn, relative: the bowl (stacked on every kind of support in the
+# benchmark) five times, the ramekin (a small bowl beside it) and the milk carton (a white box easily
+# taken for another) thrice, the basket twice
+_WEIGHTS = {"akita_black_bowl": 5.0, "glazed_rim_porcelain_ramekin": 3.0, "milk": 3.0, "basket": 2.0}
 
 
 def scene_bddl(seed: int) -> str:
-    """A random training scene as a BDDL problem (module docstring)."""
+    """A random training scene as a BDDL problem (module docstring; :func:`scene_plan`'s first part)."""
+    return scene_plan(seed)[0]
+
+
+def scene_plan(seed: int) -> tuple[str, str | None]:
+    """A random training scene: its BDDL problem and the fixture site (``None``: none) the bowl is
+    set on after each reset (module docstring)."""
     rng = np.random.default_rng(seed)
     floor = rng.random() < 0.3
     target = "floor" if floor else "main_table"
     fixtures = [] if floor else [f for f in FIXTURES if rng.random() < 0.5]
     n = int(rng.integers(3, 7))
-    names = list(rng.choice(OBJECTS, size=n, replace=False))
-    stack = None
-    if "akita_black_bowl" in names and rng.random() < 0.4:
-        under = [o for o in names if o in _STACKS]
+    weights = np.array([_WEIGHTS.get(o, 1.0) for o in OBJECTS])
+    names = list(rng.choice(OBJECTS, size=n, replace=False, p=weights / weights.sum()))
+    stack, site = None, None
+    if "akita_black_bowl" in names and rng.random() < 0.7:
+        under = [(None, o) for o in names if o in _STACKS]
+        if not floor:  # on a fixture twice as often, the fixture added where the scene has none
+            under += [(f, x) for f in FIXTURES for x in _FIXTURE_SITES[f]] * 2
         if under:
-            stack = str(rng.choice(under))
+            fixture, what = under[int(rng.integers(len(under)))]
+            if fixture is None:
+                stack = what
+            else:
+                site = what
+                fixtures = [f for f in FIXTURES if f in fixtures or f == fixture]
     # cells of 11 cm on the support's free part; one object a cell, its centre anywhere in ±2.5 cm
     xs = np.arange(-0.28, 0.17, 0.11) if not floor else np.arange(-0.22, 0.2, 0.11)
     ys = np.arange(-0.05 if "wooden_cabinet" in fixtures else -0.3, 0.34, 0.11)
@@ -84,11 +114,14 @@ def scene_bddl(seed: int) -> str:
         init.append(f"    (On {obj}_1 {target}_r{k})")
     if stack:
         init.append(f"    (On akita_black_bowl_1 {stack}_1)")
+    if site == "wooden_cabinet_1_top_region":
+        init.append("    (Open wooden_cabinet_1_top_region)")
     if "wooden_cabinet" in fixtures:
         regions.append("      (cabinet_region\n          (:target main_table)\n          (:ranges (\n"
                        "              (0.02 -0.28 0.04 -0.26)\n            )\n          )\n"
                        "          (:yaw_rotation (\n              (2.66 2.72)\n            )\n          )\n      )")
         init.append("    (On wooden_cabinet_1 main_table_cabinet_region)")
+        regions.append("      (top_region\n          (:target wooden_cabinet_1)\n      )")
     if "flat_stove" in fixtures:
         regions.append("      (stove_region\n          (:target main_table)\n          (:ranges (\n"
                        "              (-0.42 -0.15 -0.4 -0.13)\n            )\n          )\n      )")
@@ -101,8 +134,26 @@ def scene_bddl(seed: int) -> str:
         "    (:regions", *regions, "    )", "", "  (:fixtures", *fixture_lines, "  )", "",
         "  (:objects", *[f"    {o}_1 - {o}" for o in names], "  )", "",
         "  (:obj_of_interest", f"    {first}_1", "  )", "", "  (:init", *init, "  )", "",
-        "  (:goal", f"    (And (On {first}_1 {target}_r0))" if first in placed else f"    (And (On {first}_1 {stack}_1))",
-        "  )", ")", ""])
+        "  (:goal", f"    (And (On {placed[0]}_1 {target}_r0))",
+        "  )", ")", ""]), site
+
+
+def _set_on_site(world, site: str, rng: np.random.Generator, settle: int = 15) -> None:
+    """Training scenes only: move the bowl (its free joint) onto ``site`` of a fixture — anywhere
+    on the cabinet's top keeping 6 cm from its edges, inside the opened drawer, on the burner —
+    and let it settle with no-op steps."""
+    sim = world.env.sim
+    m = sim.model
+    sid = m.site_name2id(site)
+    centre, size = np.array(sim.data.site_xpos[sid]), np.array(m.site_size[sid])
+    xy = centre[:2] + rng.uniform(-1, 1, 2) * np.maximum(size[:2] - 0.06, 0.0)
+    z = centre[2] - 0.025 if size[2] > 0.02 else centre[2] + 0.02  # just above a drawer's floor, a surface
+    adr = m.get_joint_qpos_addr("akita_black_bowl_1_joint0")[0]
+    sim.data.qpos[adr: adr + 3] = (xy[0], xy[1], z)
+    sim.data.qvel[m.get_joint_qvel_addr("akita_black_bowl_1_joint0")[0]:][:6] = 0.0
+    sim.forward()
+    for _ in range(settle):
+        world.env.step(np.array([0, 0, 0, 0, 0, 0, -1.0]))
 
 
 def _jitter(world, rng: np.random.Generator) -> None:
@@ -129,10 +180,31 @@ def _jitter(world, rng: np.random.Generator) -> None:
     world.camera = world._camera()
 
 
+def _labels(percepts, truth: np.ndarray, share: float = 0.25) -> list[int | None]:
+    """Training labels only: each percept's object (:func:`~.classifier.labelled_object`: one
+    object ≥ 80 % of its pixels, and it ≥ 50 % of that object's), or, for an object seen in
+    parts (the stove's burner and panel, the basket's woven wall), its largest part when that
+    holds ≥ ``share`` of the object's pixels and is ≥ 80 % that object — as the benchmark's judge
+    matches an object to its largest percept."""
+    from .classifier import labelled_object
+
+    out = [labelled_object(pc, truth) for pc in percepts]
+    largest: dict[int, tuple[int, int]] = {}
+    for i, pc in enumerate(percepts):
+        ks, cs = np.unique(truth[pc.mask], return_counts=True)
+        k, c = int(ks[np.argmax(cs)]), int(cs.max())
+        if k >= 0 and c >= 0.8 * pc.area and c > largest.get(k, (-1, 0))[1]:
+            largest[k] = (i, c)
+    for k, (i, c) in largest.items():
+        if out[i] is None and c >= share * int((truth == k).sum()):
+            out[i] = k
+    return out
+
+
 def render_libero_dataset(seed: int, n_scenes: int, resets: int = 3, resolution: int = 256, log=None) -> dict:
     """``n_scenes`` generated scenes × ``resets`` random placements each, rendered, segmented and
     labelled (module docstring): crops, extents, histograms, labels and position errors."""
-    from .classifier import crop, labelled_object
+    from .classifier import crop
     from .libero import LiberoTask, LiberoWorld
 
     rng = np.random.default_rng(seed)
@@ -144,26 +216,29 @@ def render_libero_dataset(seed: int, n_scenes: int, resets: int = 3, resolution:
         for i in range(n_scenes):
             scene_seed = int(rng.integers(0, 2**31))
             path = Path(tmp) / f"scene_{scene_seed}.bddl"
-            path.write_text(scene_bddl(scene_seed))
+            bddl, site = scene_plan(scene_seed)
+            path.write_text(bddl)
             task = LiberoTask("generated", 0, path.stem, "a training scene", str(path), np.zeros((0, 0)))
             world = LiberoWorld(task, resolution=resolution, truth_masks=True, init=False)
             try:
                 for r in range(resets):
                     np.random.seed((scene_seed + r) % 2**32)  # robosuite's placement sampler draws from numpy's global state
                     world.reset_random()
+                    if site is not None:
+                        _set_on_site(world, site, rng)
                     _jitter(world, rng)
                     frame = world.render()
                     percepts, height, _ = segment_stacked(frame.rgb, frame.depth, frame.camera, LIBERO_WORKSPACE,
                                                           seed=scene_seed + r)
-                    for pc in percepts:
-                        k = labelled_object(pc, frame.truth)
+                    labels = _labels(percepts, frame.truth)
+                    for pc, k in zip(percepts, labels):
                         if k is None:
                             continue
                         t = frame.objects[k]
                         asset = t.id.rsplit("_", 1)[0]
                         if t.category not in cat_index:
                             continue
-                        g = geometry(pc.points)
+                        g = geometry(pc.points, pc.base, pc.hidden)
                         out["crops"].append(crop(frame.rgb, height, pc))
                         out["geo"].append(g.features())
                         out["hist"].append(hsv_histogram(pc.rgb))
