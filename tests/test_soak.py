@@ -87,7 +87,7 @@ def test_bench_soak_json(tmp_path, capsys):
     assert main(["bench", "soak", "--tables", "1", "--instructions", "2", "--seed", "3", "--out", str(out), "--json"]) == 0
     doc = json.loads(capsys.readouterr().out)
     for key in ("anchored", "lost_for_good", "id_switches", "retired_present", "duplicates", "rss_mb_max",
-                "object_steps", "seconds_per_instruction"):
+                "object_steps", "seconds_per_instruction", "cpu_seconds_per_instruction"):
         assert key in doc
     assert doc["tables"] == 1 and doc["instructions"] == 2
     assert json.loads((out / "summary.json").read_text())["object_steps"] == doc["object_steps"]

@@ -30,7 +30,8 @@ object's true centre and lists the true category among its top two labels. Figur
 - ``knocked``: objects no longer standing on the table (a physics outcome, not the anchors');
 - memory: the process's resident set size when the table is built, after the first instruction
   (which loads spaCy, the reasoning and the planner) and at the end (MB); ``rss_mb_growth_max`` is
-  the largest growth from the first instruction to the end; and seconds per instruction.
+  the largest growth from the first instruction to the end; and seconds per instruction, wall
+  and the process's CPU time (on a shared machine the wall seconds measure the load too).
 
 ``reground bench soak [--tables 10] [--first 0] [--instructions 100] [--seed 0] [--objects 8]
 [--workers 1] [--out DIR] [--json]``; a long run goes in chunks (``--tables 1 --first K``, one
@@ -112,6 +113,7 @@ class SoakTally:
     instructions: int = 0
     executed: int = 0
     seconds: float = 0.0
+    cpu_seconds: float = 0.0  # the process's CPU time over the instructions (a shared machine's load aside)
     first_unanchored: list = field(default_factory=list)  # (table, instruction k, category, reason)
     first_switches: list = field(default_factory=list)  # (table, instruction k, category, anchor before, after)
 
@@ -157,7 +159,7 @@ def soak_table(table_seed: int, instructions: int, objects: int = 8, radius: flo
         acquired: set[str] = set(assoc)  # objects perception has seen (an anchor to keep)
         lost: set[str] = set()
         per_step = []
-        start = time.perf_counter()
+        start, cpu0 = time.perf_counter(), time.process_time()
         for k in range(instructions):
             standing = _standing(loop)
             text = soak_instruction(rng, list(standing.values()), loop.held is not None)
@@ -219,6 +221,7 @@ def soak_table(table_seed: int, instructions: int, objects: int = 8, radius: flo
             if progress is not None:
                 progress(table_seed, k + 1, instructions)
         ty.seconds = time.perf_counter() - start
+        ty.cpu_seconds = time.process_time() - cpu0
         standing = _standing(loop)
         ty.knocked = objects - len(standing)
         ty.lost_for_good = sum(1 for oid in lost if oid in standing and assoc.get(oid) is None)
@@ -288,6 +291,7 @@ def summarise_soak(rows: list[dict], wall_seconds: float | None = None) -> dict:
         "phantoms": total.phantoms,
         "retired_present": total.retired_present, "lost_for_good": total.lost_for_good, "knocked": total.knocked,
         "seconds_per_instruction": total.seconds / max(total.instructions, 1),
+        "cpu_seconds_per_instruction": total.cpu_seconds / max(total.instructions, 1),
         "rss_mb_max": max((r["rss_mb_end"] for r in rows), default=None),
         "rss_mb_growth_max": max((r["rss_mb_end"] - r.get("rss_mb_after_first", r["rss_mb_start"]) for r in rows),
                                  default=None),
@@ -343,4 +347,5 @@ def table_figures(row: dict) -> dict:
             "anchored": row["anchored"] / max(row["object_steps"], 1), "lost_for_good": row["lost_for_good"],
             "id_switches": row["id_switches"], "retired_present": row["retired_present"],
             "rss_mb_start": row.get("rss_mb_after_first", row["rss_mb_start"]), "rss_mb_end": row["rss_mb_end"],
-            "seconds_per_instruction": row["seconds"] / max(row["instructions"], 1)}
+            "seconds_per_instruction": row["seconds"] / max(row["instructions"], 1),
+            "cpu_seconds_per_instruction": row.get("cpu_seconds", 0.0) / max(row["instructions"], 1)}
