@@ -134,6 +134,29 @@ def _standing(loop) -> dict[str, object]:
     return out
 
 
+def _unseen(loop, oid: str) -> str:
+    """Evaluation only: why the last frame's percepts do not show object ``oid`` — its visible
+    pixels, and the percept holding most of them (its anchor and the object's share of it)."""
+    frame = loop.last_frame
+    if frame is None:
+        return ""
+    k = next((i for i, o in enumerate(frame.objects) if o.id == oid), None)
+    if k is None:
+        return ""
+    mine = frame.truth == k
+    n = int(mine.sum())
+    if n == 0:
+        return " (not in view)"
+    best, share, owner = 0, 0.0, None
+    for o, aid in zip(loop.last_observations, loop.last_step.assignment if loop.last_step else []):
+        inside = int((mine & o.mask).sum())
+        if inside > best:
+            best, share, owner = inside, inside / max(int(o.mask.sum()), 1), aid
+    if owner is None:
+        return f" ({n} px in view, in no percept)"
+    return f" ({n} px in view, {best} of them in {owner}'s percept, {100 * share:.0f} % of it)"
+
+
 def _phantoms(loop, radius: float) -> int:
     """Live anchors, not held, with no object on the table (standing or knocked over) within
     ``2 · radius`` on the table plane: anchors kept for an object that is not there."""
@@ -195,14 +218,14 @@ def soak_table(table_seed: int, instructions: int, objects: int = 8, radius: flo
                 good = False
                 if now is None:
                     ty.no_anchor += 1
-                    reason = "no anchor"
+                    reason = "no anchor" + _unseen(loop, oid)
                 else:
                     a = alive[now]
                     d = float(np.linalg.norm(a.position - np.asarray(t.position)))
                     top2 = a.labels(2)
                     if d > radius:
                         ty.far += 1
-                        reason = f"{now} {100 * d:.1f} cm away"
+                        reason = f"{now} {100 * d:.1f} cm away" + (_unseen(loop, oid) if oid not in seen else "")
                     elif t.category not in top2:
                         ty.wrong_label += 1
                         reason = f"{now} labelled {'/'.join(top2)}"
