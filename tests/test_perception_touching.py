@@ -1,5 +1,6 @@
-"""Objects closer together than the scenes' spacing: separated by their colour edge; one object cut
-apart by a nearer one: joined (the robot puts things down where the scene generator never would)."""
+"""Objects closer together than the scenes' spacing: separated by their colour edge, or, of one
+colour, by the depth edge between two footprints; one object cut apart by a nearer one: joined (the
+robot puts things down where the scene generator never would)."""
 
 from __future__ import annotations
 
@@ -40,8 +41,11 @@ def _owners(percepts, frame) -> list[int | None]:
 def test_a_bottle_put_down_beside_a_ball_stays_two_percepts(touching):
     percepts, _, _ = segment(touching.rgb, touching.depth, touching.camera)
     assert sorted(_owners(percepts, touching)) == [0, 1]  # ball, bottle
-    # without the colour edge the footprints' 1.2 cm gap merges them into one percept
-    merged, _, _ = segment(touching.rgb, touching.depth, touching.camera, colour_min=0.0)
+    # either edge alone keeps them apart; without both the footprints' 1.2 cm gap merges them
+    for colour_min, apart in ((0.0, True), (0.5, False)):
+        percepts, _, _ = segment(touching.rgb, touching.depth, touching.camera, colour_min=colour_min, apart=apart)
+        assert sorted(_owners(percepts, touching)) == [0, 1]
+    merged, _, _ = segment(touching.rgb, touching.depth, touching.camera, colour_min=0.0, apart=False)
     assert len(merged) == 1
 
 
@@ -79,3 +83,44 @@ def test_a_plate_cut_in_two_by_a_bottle_in_front_is_one_percept():
     assert len(mine) == 1
     assert np.linalg.norm(mine[0].position - np.asarray(frame.objects[plate].position)) < 0.015
     assert len(obs) == len(frame.objects)
+
+
+def _side_by_side(a: tuple[str, str], b: tuple[str, str], gap: float = 0.008):
+    """Two objects of one colour side by side across the camera's view, ``gap`` metres apart."""
+    rng = np.random.default_rng(3)
+    first = make_object("sim-1", a[0], rng, color=a[1], size="small")
+    second = make_object("sim-2", b[0], rng, color=b[1], size="small")
+    with World(noise_seed=1) as w:
+        w.add(replace(first, x=0.35, y=0.0))
+        w.add(replace(second, x=0.35, y=first.radius + second.radius + gap))
+        w.settle()
+        return w.render()
+
+
+@pytest.mark.parametrize("a,b,gap", [
+    (("lemon", "yellow"), ("lemon", "yellow"), 0.002), (("cup", "yellow"), ("lemon", "yellow"), 0.005),
+    (("pot", "red"), ("toy", "red"), 0.005), (("can", "red"), ("can", "red"), 0.008),
+])
+def test_two_objects_of_one_colour_side_by_side_stay_two_percepts(a, b, gap):
+    frame = _side_by_side(a, b, gap)
+    percepts, _, _ = segment(frame.rgb, frame.depth, frame.camera)
+    assert sorted(_owners(percepts, frame)) == [0, 1]
+    # without the depth edge's footprints test their colours agree and they are merged into one
+    merged, _, _ = segment(frame.rgb, frame.depth, frame.camera, apart=False)
+    assert len(merged) == 1
+
+
+def test_the_parts_of_one_object_share_a_footprint_and_stay_one_percept():
+    """A bottle's top and foot on either side of the person's hand, a bowl's inside within its rim:
+    never two objects, whatever the depth step between them."""
+    from reground_ppl.perception.segment import _stand_apart
+
+    rng = np.random.default_rng(0)
+    foot = np.c_[rng.uniform(-0.03, 0.03, (300, 2)), rng.uniform(0.0, 0.06, 300)]
+    top = np.c_[rng.uniform(-0.02, 0.02, (300, 2)), rng.uniform(0.12, 0.18, 300)]
+    assert not _stand_apart(foot, top)  # the top does not reach the table
+    rim = np.c_[rng.uniform(-0.06, 0.06, (300, 2)), rng.uniform(0.0, 0.05, 300)]
+    inside = np.c_[rng.uniform(-0.04, 0.04, (300, 2)), rng.uniform(0.005, 0.01, 300)]
+    assert not _stand_apart(rim, inside)  # the inside lies within the rim's footprint
+    beside = np.c_[rng.uniform(0.065, 0.125, 300), rng.uniform(-0.03, 0.03, 300), rng.uniform(0.0, 0.05, 300)]
+    assert _stand_apart(rim, beside) and _stand_apart(beside, rim)  # two footprints side by side

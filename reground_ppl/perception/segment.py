@@ -138,7 +138,7 @@ def _cuts(points: np.ndarray, depth: np.ndarray, mask: np.ndarray, tau0: float, 
 
 def _merge_touching(groups: list[np.ndarray], flat_pts: np.ndarray, xy_gap: float = 0.025, part_gap: float = 0.03,
                     part_ratio: float = 0.34, colours: list[np.ndarray] | None = None,
-                    colour_min: float = 0.5) -> list[np.ndarray]:
+                    colour_min: float = 0.5, apart: bool = True) -> list[np.ndarray]:
     """Merge components that are parts of one object cut apart by a depth step.
 
     Two components whose points come within ``xy_gap`` of each other *on the table plane* may be
@@ -146,7 +146,9 @@ def _merge_touching(groups: list[np.ndarray], flat_pts: np.ndarray, xy_gap: floa
     part (under ``part_ratio`` of the other's pixels) within ``part_gap`` in 3-D may be one too: a
     mug's handle seen beside its body. Either merges only when the parts' colour histograms
     (``colours``, one per group) agree, ``Σ_b √(h_i(b) h_j(b)) ≥ colour_min``: two objects standing
-    close together (a bottle put down beside a ball) are separated by their colour edge.
+    close together (a bottle put down beside a ball) are separated by their colour edge; two of one
+    colour (two lemons side by side) by the depth edge between them when each stands on its own
+    footprint (:func:`_stand_apart`; ``apart``).
     """
     from scipy.spatial import cKDTree
 
@@ -164,15 +166,37 @@ def _merge_touching(groups: list[np.ndarray], flat_pts: np.ndarray, xy_gap: floa
             return False  # footprints' boxes apart: no point pair can be close
         if colours is not None and float(np.sum(np.sqrt(colours[i] * colours[j]))) < colour_min:
             return False  # a colour edge: two objects, however close
+        small = min(len(groups[i]), len(groups[j])) < part_ratio * max(len(groups[i]), len(groups[j]))
+        if apart and not small and _stand_apart(subs[i], subs[j]):
+            return False  # a depth edge between two objects of one colour, each on its own footprint
         d2, _ = trees2[i].query(subs[j][:, :2], distance_upper_bound=xy_gap)
         if np.isfinite(d2).any():
             return True
-        if min(len(groups[i]), len(groups[j])) < part_ratio * max(len(groups[i]), len(groups[j])):
+        if small:
             d3, _ = trees3[i].query(subs[j], distance_upper_bound=part_gap)
             return bool(np.isfinite(d3).any())
         return False
 
     return _join(groups, same)
+
+
+def _stand_apart(a: np.ndarray, b: np.ndarray, foot: float = 0.015, overlap: float = 0.2) -> bool:
+    """Two components' table-frame points (column 2: the height above the table) are two objects
+    standing side by side, not the parts of one: both reach down to the table (lowest point within
+    ``foot`` of it) and each one's footprint lies outside the other's — at most ``overlap`` of
+    either's points fall inside the other's convex hull on the table plane. The parts of one object
+    that a depth step cuts apart share a footprint (a bottle's top above its foot, the inside of a
+    bowl within its rim) or do not both reach the table (the top of a bottle above the hand)."""
+    from scipy.spatial import Delaunay, QhullError
+
+    if float(a[:, 2].min()) > foot or float(b[:, 2].min()) > foot:
+        return False
+    try:
+        inside_a = Delaunay(a[:, :2]).find_simplex(b[:, :2]) >= 0
+        inside_b = Delaunay(b[:, :2]).find_simplex(a[:, :2]) >= 0
+    except QhullError:  # a degenerate footprint (a sliver): no evidence either way
+        return False
+    return bool(inside_a.mean() <= overlap and inside_b.mean() <= overlap)
 
 
 def _join(groups: list[np.ndarray], same) -> list[np.ndarray]:
@@ -270,11 +294,12 @@ def above_table(depth: np.ndarray, camera: Camera, workspace: Workspace = DEFAUL
 
 def segment(rgb: np.ndarray, depth: np.ndarray, camera: Camera, workspace: Workspace = DEFAULT_WORKSPACE,
             seed: int = 0, min_area: int | None = None, tau0: float = 0.006, tau1: float = 0.008,
-            merge_gap: float = 0.025, colour_min: float = 0.5) -> tuple[list[Percept], np.ndarray, Plane]:
+            merge_gap: float = 0.025, colour_min: float = 0.5, apart: bool = True) -> tuple[list[Percept], np.ndarray, Plane]:
     """Percepts of one RGB-D frame: ``(percepts, height map (H, W), table plane)``.
 
     ``min_area`` (pixels, default scaled to 150 at 640 × 480) separates objects from fragments;
-    ``colour_min`` is the colour agreement two parts need to be merged into one percept (0: any).
+    ``colour_min`` is the colour agreement two parts need to be merged into one percept (0: any);
+    ``apart`` keeps two parts of one colour apart when each stands on its own footprint.
     """
     h, w = depth.shape
     if min_area is None:
@@ -288,7 +313,7 @@ def segment(rgb: np.ndarray, depth: np.ndarray, camera: Camera, workspace: Works
     big = [g for g in groups if len(g) >= min_area]
     flat_rgb = rgb.reshape(-1, 3)
     big = _merge_touching(big, flat_pts, merge_gap, colours=[hsv_histogram(flat_rgb[g]) for g in big],
-                          colour_min=colour_min)
+                          colour_min=colour_min, apart=apart)
     big = _merge_across_occluders(big, flat_pts, np.where(valid, depth, camera.far), [hsv_histogram(flat_rgb[g]) for g in big],
                                   colour_min=colour_min)
     small = [g for g in groups if 0 < len(g) < min_area]
