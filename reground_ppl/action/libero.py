@@ -60,7 +60,7 @@ from ..perception.pipeline import stacked_positions
 from ..perception.stacked import segment_stacked
 from .robot import ActionResult
 
-__all__ = ["LiberoArm", "GraspPlan", "plan_grasp", "pass_height", "body_obstacle", "grasp_clearance", "RIM_LABELS", "HAND_BODY", "PARK", "HAND_REACH", "CLEARANCE", "APPROACH"]
+__all__ = ["LiberoArm", "GraspPlan", "plan_grasp", "pass_height", "body_obstacle", "grasp_clearance", "held_offset", "RIM_LABELS", "HAND_BODY", "PARK", "HAND_REACH", "CLEARANCE", "APPROACH"]
 
 RIM_LABELS = frozenset({"bowl", "ramekin", "mug", "cup", "basket", "pot", "pan", "mixing_bowl"})
 PARK = (0.62, 0.0, 0.42)  # table frame: above the workspace's far half, above z = 0.3 (not perceived)
@@ -208,6 +208,15 @@ def body_obstacle(cloud: np.ndarray | None, xy, yaw: float) -> float:
     return float(cloud[under, 2].max()) if under.any() else 0.0
 
 
+def held_offset(offset, turn: float) -> np.ndarray:
+    """A held object's centre minus the hand's point (``offset``, ``(3,)``, table frame) after the
+    hand turns by ``turn`` (rad) about its downward axis: its ``x, y`` turned with it, its height
+    kept. The table frame is the world turned a half turn about z, so a turn is the same in both."""
+    c, s = math.cos(turn), math.sin(turn)
+    o = np.asarray(offset, dtype=float)
+    return np.array([c * o[0] - s * o[1], s * o[0] + c * o[1], o[2]])
+
+
 def _azimuth(p) -> float:
     """A table-frame point's bearing about the robot's base (world frame: the table frame turned a
     half turn, the base at ``x =`` :data:`~reground_ppl.perception.libero.BASE_X`)."""
@@ -250,6 +259,7 @@ class LiberoArm:
         self.grid = grid  # the perceiver's stack_grid: a look places stacked objects as perception does
         self.looks = 0
         self._grasp: GraspPlan | None = None
+        self._grasp_theta: float | None = None  # the hand's yaw (world frame) when the grasp closed
         self._cloud: np.ndarray | None = None  # the last look's points on the table (transits keep clear)
         self._centre = None  # the last look's centre of the object it found (table frame)
         self.moves: list[tuple] = []  # (target, steps, final error) of each servo: the episode's record
@@ -359,6 +369,21 @@ class LiberoArm:
                     return False
         return self._go(target, yaw, **servo)
 
+    def hand_yaw(self) -> float:
+        """The hand's yaw about the world's z (its x axis, the fingers' closing axis), from the joint state."""
+        _, R = self.hand()
+        return math.atan2(R[1, 0], R[0, 0])
+
+    def _wrist_margin(self, target, theta: float) -> float:
+        """The wrist's last joint's margin to its limits (rad; negative: past one) with the hand at
+        ``target`` (table frame) and yaw ``theta`` (world frame) (:meth:`_wrist_yaw`)."""
+        p0, _ = self.hand()
+        now = self.hand_yaw()
+        q7 = float(self.world.env.sim.data.qpos[self._robot._ref_joint_pos_indexes[-1]])
+        lo, hi = self.world.env.sim.model._model.jnt_range[self._robot._ref_joint_indexes[-1]]
+        turn = _azimuth(target) - _azimuth(p0)  # the base joint's turn, about the robot's base
+        return float(min(q7 + turn - (theta - now) - lo, hi - (q7 + turn - (theta - now))))
+
     def _wrist_yaw(self, target, yaw: float) -> tuple[float, float]:
         """The hand's yaw (world frame) for fingers closing along ``yaw`` (table frame) at
         ``target``, and the wrist's last joint's margin to its limits there (rad; negative: past a
@@ -369,30 +394,28 @@ class LiberoArm:
         hand's yaw is the base's angle minus the wrist's (plus a constant), and the base turns
         toward the target. A wrist driven against its limit leaves the controller's rotation
         unmet, and the operational-space controller then swings the whole arm."""
-        p0, R0 = self.hand()
-        now = math.atan2(R0[1, 0], R0[0, 0])
-        q7 = float(self.world.env.sim.data.qpos[self._robot._ref_joint_pos_indexes[-1]])
-        lo, hi = self.world.env.sim.model._model.jnt_range[self._robot._ref_joint_indexes[-1]]
-        turn = _azimuth(target) - _azimuth(p0)  # the base joint's turn, about the robot's base
+        now = self.hand_yaw()
         base = yaw + math.pi * round((now - yaw) / math.pi)
         options = sorted((base + k * math.pi for k in (-1, 0, 1)), key=lambda t: abs(t - now))
-        margins = [min(q7 + turn - (t - now) - lo, hi - (q7 + turn - (t - now))) for t in options]
+        margins = [self._wrist_margin(target, t) for t in options]
         # the nearest while it stays inside the limits (a half-turn flip of a held object on the way
         # down swings it off its place), else the nearest with 0.2 rad to spare, else the most inside
         k = 0 if margins[0] > 0.05 else next((i for i, m in enumerate(margins) if m > 0.2), int(np.argmax(margins)))
         return options[k], float(margins[k])
 
     def _go(self, target, yaw: float, tol: float = 0.01, allowance: int = 40, gain: float = 1.0,
-            gripper: float | None = None, speed: float = 1.0, stall: float = 0.0) -> bool:
+            gripper: float | None = None, speed: float = 1.0, stall: float = 0.0, theta: float | None = None) -> bool:
         """Servo the hand to ``target`` (table frame), its fingers closing along ``yaw`` (table
-        frame); True when reached."""
+        frame), or with ``theta`` the hand's yaw itself (world frame: a held object's offset from
+        the hand turns with it, and a half turn would put it on the other side); True when reached."""
         target = np.asarray(target, dtype=float)
         # the fingers close along the hand's x; the table frame is the world turned half a turn, which
         # the gripper's symmetry under a half turn absorbs: of the yaws equal to ``yaw`` under a half
         # turn, the nearest to the hand's that the wrist's last joint reaches: that joint turns the
         # hand about its downward axis and the base joint about the world's z, so the hand's yaw
         # is the base's angle minus the wrist's (plus a constant), and the base turns toward the target
-        theta, _ = self._wrist_yaw(target, yaw)
+        if theta is None:
+            theta, _ = self._wrist_yaw(target, yaw)
         R_goal = _down(theta)
         g = self.world.gripper if gripper is None else gripper
         trail: list[np.ndarray] = []
@@ -460,6 +483,7 @@ class LiberoArm:
                                 {"grasp": {"kind": plan.kind}})
         self._gripper(1.0, 10)
         self._grasp = plan
+        self._grasp_theta = self.hand_yaw()  # the held object's offset is the plan's at this hand yaw
         self._go((x, y, z + APPROACH), plan.yaw, tol=0.015, allowance=30, gripper=1.0, speed=CARRY_SPEED)
         if not self.holding:
             self._grasp = None
@@ -483,22 +507,22 @@ class LiberoArm:
             if relation in ("in", "inside"):
                 support *= 0.3  # into a basket: down to near its floor
         hz = support + 0.01 + plan.bottom_below  # the held object's bottom 1 cm above the support
-        yaw, offset, hz = self._place_pose(plan, target, hz)
+        theta, offset, hz = self._place_pose(plan, target, hz)
         # the hand goes where the object's centre lands at the target
         hx, hy = target[0] - offset[0], target[1] - offset[1]
         # the held object's radius about its centre: a rim-held bowl's is its rim's; a top-held object's half width
         radius = float(np.hypot(*plan.offset[:2])) + 0.01 if plan.kind == "rim" else 0.04
         # slowly (a rim-held bowl swings about the fingers' axis), then a pause for the swing to die down
-        ok = self._transit((hx, hy, max(hz, 0.0) + APPROACH), yaw, plan.bottom_below, offset, radius, tol=0.015,
-                           allowance=60, gripper=1.0, speed=TRANSIT_SPEED)
+        ok = self._transit((hx, hy, max(hz, 0.0) + APPROACH), theta, plan.bottom_below, offset, radius, tol=0.015,
+                           allowance=60, gripper=1.0, speed=TRANSIT_SPEED, theta=theta)
         self._gripper(1.0, 4)
-        ok = ok and self._go((hx, hy, hz), yaw, tol=0.01, allowance=30, gain=1.0, gripper=1.0, speed=CARRY_SPEED,
-                             stall=0.03)
+        ok = ok and self._go((hx, hy, hz), theta, tol=0.01, allowance=30, gain=1.0, gripper=1.0, speed=CARRY_SPEED,
+                             stall=0.03, theta=theta)
         if getattr(self, "debug", None) is not None:
             self.debug(self, (hx, hy, hz))
         self._gripper(-1.0, 8)
         self._grasp = None
-        self._go((hx, hy, hz + 0.08), yaw, tol=0.02, allowance=15, gripper=-1.0)
+        self._go((hx, hy, hz + 0.08), theta, tol=0.02, allowance=15, gripper=-1.0, theta=theta)
         if not ok:
             return self._result("place", False, "unreachable" if self.steps_left > 0 else "step limit", s0,
                                 {"place_position": [round(v, 4) for v in (target[0], target[1])]})
@@ -506,23 +530,28 @@ class LiberoArm:
                             {"place_position": [round(float(target[0]), 4), round(float(target[1]), 4), float(support)]})
 
     def _place_pose(self, plan: GraspPlan, target: np.ndarray, hz: float) -> tuple[float, np.ndarray, float]:
-        """The hand's yaw at the place, the held object's offset turned with it, and the hand's
-        height: of the grasp's yaw and a quarter turn either way (the wrist turns the object about
-        the hand), those the wrist reaches at the place (:meth:`_wrist_yaw`) first, then the one
+        """The hand's yaw at the place (world frame), the held object's offset from the hand there
+        and the hand's height. The offset turns with the hand: by :func:`held_offset` of the hand's
+        turn since the grasp closed (a rim-held bowl hangs on the side of the hand its wall was on,
+        so a half turn of the hand, equal for the fingers, is not equal for the bowl). Of the grasp's
+        yaw and a quarter turn either way (a half turn only where none of them is in the wrist's
+        reach), those the wrist reaches at the place (:meth:`_wrist_margin`) first, then the one
         whose hand body (:data:`HAND_BODY`) has least standing under it at the place; where
         something still stands under it, the object is let go above it."""
+        theta0 = self.hand_yaw() if self._grasp_theta is None else self._grasp_theta
         best = None
-        for turn in (0.0, 0.5 * math.pi, -0.5 * math.pi):
-            c, s = math.cos(turn), math.sin(turn)
-            off = np.array([c * plan.offset[0] - s * plan.offset[1], s * plan.offset[0] + c * plan.offset[1], plan.offset[2]])
-            yaw = plan.yaw + turn
-            over = body_obstacle(self._cloud, target[:2] - off[:2], yaw) - (hz + HAND_BODY[2])
-            wrist = self._wrist_yaw((target[0] - off[0], target[1] - off[1], hz), yaw)[1] > 0.2
+        for turn in (0.0, 0.5 * math.pi, -0.5 * math.pi, math.pi):
+            if turn == math.pi and best[3]:
+                break
+            theta = theta0 + turn
+            off = held_offset(plan.offset, turn)
+            over = body_obstacle(self._cloud, target[:2] - off[:2], theta) - (hz + HAND_BODY[2])
+            wrist = self._wrist_margin((target[0] - off[0], target[1] - off[1], hz), theta) > 0.2
             # a turn where the wrist reaches it, and only where it clears a centimetre more
             if best is None or (wrist, -over) > (best[3], -best[0] + 0.01):
-                best = (over, yaw, off, wrist)
-        over, yaw, off, _ = best
-        return yaw, off, hz + max(0.0, over + CLEARANCE / 3)
+                best = (over, theta, off, wrist)
+        over, theta, off, _ = best
+        return theta, off, hz + max(0.0, over + CLEARANCE / 3)
 
     def park(self) -> ActionResult:
         """Move the hand above the workspace's far half and above its top (out of perception's box).

@@ -1,0 +1,61 @@
+"""LIBERO's arm carrying a held object to its place: the object's offset from the hand turns with
+the hand's own yaw, so a rim-held bowl lands where the place aims it."""
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+
+@settings(max_examples=50, deadline=None)
+@given(st.floats(-0.1, 0.1), st.floats(-0.1, 0.1), st.floats(-0.05, 0.05), st.floats(-4.0, 4.0), st.floats(-4.0, 4.0))
+def test_a_held_offset_turns_with_the_hand(x, y, z, a, b):
+    from reground_ppl.action.libero import held_offset
+
+    o = np.array([x, y, z])
+    turned = held_offset(o, a)
+    assert np.linalg.norm(turned[:2]) == pytest.approx(np.hypot(x, y), abs=1e-12) and turned[2] == z
+    assert held_offset(turned, b) == pytest.approx(held_offset(o, a + b), abs=1e-12)
+    # a half turn of the hand puts the held object on its other side
+    assert held_offset(o, math.pi)[:2] == pytest.approx(-o[:2], abs=1e-12)
+
+
+@pytest.fixture
+def arm():
+    from reground_ppl.action.libero import LiberoArm
+    from reground_ppl.loop.libero import _world
+
+    world = _world("libero_spatial", 8)
+    world.reset(0)
+    return LiberoArm(world)
+
+
+@pytest.mark.parametrize("target", [(0.18, -0.19), (0.18, 0.19), (0.30, 0.0), (0.12, -0.25)])
+def test_the_place_aims_the_held_objects_centre_with_the_hands_own_yaw(arm, target):
+    """A bowl held by its rim hangs 4.2 cm to one side of the hand. Whatever yaw the place picks
+    (a quarter turn where the wrist needs it), the offset it aims with is the grasp's turned by
+    the hand's own turn from the yaw it had when the grasp closed — never a half turn off (which
+    puts the bowl 8 cm from the spot; libero_spatial task 2 lost 5 of 10 init states so)."""
+    from reground_ppl.action.libero import GraspPlan, held_offset
+
+    plan = GraspPlan("rim", (0.33, -0.04, 0.03), -0.5 * math.pi, (0.0, 0.042, -0.005), 0.05, 0.03)
+    arm._grasp, arm._grasp_theta = plan, arm.hand_yaw()
+    theta, off, _ = arm._place_pose(plan, np.array([*target, 0.01]), 0.06)
+    turn = theta - arm._grasp_theta
+    assert min(abs(turn), abs(abs(turn) - 0.5 * math.pi)) < 1e-9  # the grasp's yaw or a quarter turn
+    assert off == pytest.approx(held_offset(plan.offset, turn), abs=1e-9)
+    hand = np.array(target) - off[:2]
+    assert arm._wrist_margin((*hand, 0.06), theta) > 0.2
+
+
+@pytest.mark.slow
+def test_the_bowl_from_the_table_centre_lands_on_the_plate():
+    """libero_spatial task 2, init state 1, judged by the environment: the bowl is held by its far
+    rim and turned a quarter turn on the way; it lands on the plate (it landed 7.8 cm off, tipped
+    on the plate's rim, when the offset was turned by the fingers' yaw instead of the hand's)."""
+    from reground_ppl.loop.libero import episode
+
+    row = episode("libero_spatial", 2, 1, "oracle")
+    assert row["success"] and row["stage"] is None, row
