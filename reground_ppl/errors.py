@@ -249,6 +249,8 @@ class Errors:
     W035 = "classifier weights were trained for other colour words or histogram bins"
     W036 = "classifier weights {path!r} were trained on {crop}-pixel crops, not {expected}"
     W037 = "classifier weights {path!r} do not fit the network: {detail}"
+    W038 = ("{what} {path!r} were trained on other grid semantics ({theirs!r}, this build has {ours!r}: "
+            "grounding/semantics.py changed): retrain with `{command}`")
 
     # --- V: the vocabulary (vocabulary.py) ----------------------------------------------------
     V001 = "unknown noun {name!r}: not in the vocabulary"

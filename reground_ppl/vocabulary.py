@@ -34,6 +34,8 @@ class Noun:
     container: bool = False  # "from X" reads as "in X" (else "on X")
     place: bool = False  # names the table (the workspace) itself, never an anchor's label
     grid: bool = True  # has a grid channel (False: the parser reads it, the grounder is not trained for it)
+    half_width: float | None = None  # metres: how far a whole's parts reach (grounding/semantics.part_reach)
+    parts: tuple[str, ...] = ()  # the parts a whole of this category has ("the top drawer" alone: of a cabinet)
 
 
 @dataclass(frozen=True)
@@ -199,6 +201,10 @@ class Vocabulary:
         return tuple(b.name for b in self.adjectives if b.group == a.group)
 
     # --- canonical forms ----------------------------------------------------------------------
+    def wholes_of(self, part: str) -> tuple[str, ...]:
+        """The categories whose wholes have the part ``part`` (a canonical noun: "drawer" → cabinet)."""
+        return tuple(n.name for n in self.all_nouns if part in n.parts)
+
     def canonical_noun(self, text: str) -> str | None:
         """The canonical noun a spelling or alias ``text`` names, or None."""
         return _lookup(self)["noun"].get(_norm(text))
@@ -279,7 +285,8 @@ def _parse(doc: dict, digest: str) -> Vocabulary:
     try:
         every = tuple(
             Noun(n["name"], tuple(n.get("aliases", ())), n.get("wordnet"), bool(n.get("generic", False)),
-                 bool(n.get("container", False)), bool(n.get("place", False)), bool(n.get("grid", True)))
+                 bool(n.get("container", False)), bool(n.get("place", False)), bool(n.get("grid", True)),
+                 None if n.get("half_width") is None else float(n["half_width"]), tuple(n.get("parts", ())))
             for n in doc["nouns"]
         )
         nouns = tuple(n for n in every if n.grid)

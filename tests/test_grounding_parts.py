@@ -278,3 +278,59 @@ def test_the_loop_says_so_when_the_weights_lack_the_part_module(grounder):
     old.forms.has_parts = False
     assert "predate the part module" in _cannot_yet(program, old)
     assert _cannot_yet(parse_instruction("pick up the leftmost book"), old) is None
+
+
+# --- the whole's extent: how far its parts reach --------------------------------------------------------
+
+
+def test_a_whole_s_parts_reach_as_far_as_its_extent():
+    from reground_ppl.grounding.semantics import part_reach
+
+    assert (part_reach("caddy"), part_reach("cabinet"), part_reach("bowl"), part_reach(None)) == (3, 2, 1, 1)
+    assert part_region("leftmost", (0, 3, 0), 3) and not part_region("leftmost", (0, 3, 0), 1)
+    assert part_region("topmost", (2, -2, 1), 2) and not part_region("topmost", (3, 0, 1), 2)
+    assert part_region("backmost", (2, 1, 0), 3) and not part_region("backmost", (0, 1, 0), 3)
+    for w in PART_WORDS:
+        assert not part_region(w, (0, 4, 0), 3)  # outside the largest footprint
+
+
+WIDE = world(("caddy", (8, 8, 0)), ("mug", (8, 11, 0)), ("mug", (8, 5, 0)), ("mug", (13, 1, 0)))  # 15 cm out
+DRAWER = world(("cabinet", (8, 8, 1)), ("bowl", (10, 8, 3)), ("bowl", (3, 12, 0)))  # 10 cm off its centre
+SMALL = world(("box", (8, 8, 0)), ("mug", (8, 11, 0)), ("mug", (8, 5, 0)))
+
+
+@pytest.mark.parametrize("w, text, cell", [
+    (WIDE, "pick up the mug in the left compartment of the caddy", (8, 11, 0)),  # LIBERO's side compartment
+    (WIDE, "pick up the mug in the right compartment of the caddy", (8, 5, 0)),
+    (DRAWER, "pick up the bowl in the top drawer of the cabinet", (10, 8, 3)),  # LIBERO's drawer, 2 cells off
+])
+def test_parts_of_a_wide_whole_ground(grounder, w, text, cell):
+    assert _oracle(w, text) == {SPEC.flat_index(cell)}
+    doc = _ground(grounder, w, text)
+    scene = w.to_scene(seed=0)
+    assert doc["grounded"] and SPEC.cell_of(scene.anchor(doc["steps"][0]["target"]).position) == cell, doc
+
+
+def test_a_small_whole_s_parts_stay_within_a_cell(grounder):
+    text = "pick up the mug in the left compartment of the box"
+    assert _oracle(SMALL, text) == frozenset()
+    assert _ground(grounder, SMALL, text)["log_likelihood"] < -0.7
+
+
+# --- a part said without its whole ---------------------------------------------------------------------
+
+
+def test_a_part_without_its_whole_is_the_part_of_the_one_whole_that_has_it(grounder):
+    from reground_ppl.reasoning.relabel import relabel
+
+    text = "take the bowl from the top drawer"
+    rel = parse_instruction(text).steps[0].refs()[0].relations[0]
+    assert rel.object.part_of is not None and rel.object.part_of.noun == "cabinet"
+    assert _oracle(CABINET, text) == {SPEC.flat_index((8, 8, 3))}
+    doc = _ground(grounder, CABINET, text)
+    assert doc["grounded"] and SPEC.cell_of(CABINET.to_scene(seed=0).anchor(doc["steps"][0]["target"]).position) == (8, 8, 3)
+    two = world(("cabinet", (8, 8, 1)), ("bowl", (8, 8, 3)), ("cabinet", (3, 12, 1)), ("bowl", (3, 12, 3)))
+    result = relabel(two.to_scene(seed=0), parse_instruction(text), grounder=grounder)
+    assert result.clarification is not None or result.grounding["steps"][0]["target"] is None
+    none = world(("bowl", (8, 8, 0)), ("plate", (3, 3, 0)))
+    assert _ground(grounder, none, text)["grounded"] is False

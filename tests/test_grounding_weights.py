@@ -76,3 +76,24 @@ def test_pickled_code_is_refused(tmp_path):
     checksum_path(path).write_text(sha256_of(path.read_bytes()) + "  evil.pt\n")
     with pytest.raises(WeightsError, match="cannot be read"):
         load_grounder(path)
+
+
+def test_weights_trained_on_other_semantics_are_refused(tmp_path):
+    """The weights record a digest of grounding/semantics.py's truth tables; another one is refused
+    (a file without it predates the digest and is read as trained on the semantics it had then)."""
+    from reground_ppl.grounding.forms import Forms
+    from reground_ppl.grounding.forms_weights import load_forms, save_forms
+    from reground_ppl.grounding.semantics import LEGACY_RELATIONS_DIGEST, semantics_digest
+
+    assert semantics_digest("relations") == LEGACY_RELATIONS_DIGEST  # the shipped grounder's semantics
+    assert semantics_digest("forms") != semantics_digest("relations")
+    save_forms(Forms(), tmp_path / "f.safetensors")
+    assert load_forms(tmp_path / "f.safetensors").meta["semantics"] == semantics_digest("forms")
+    save_forms(Forms(), tmp_path / "old.safetensors", meta={"semantics": "0123456789abcdef"})
+    with pytest.raises(WeightsError, match="other grid semantics .*0123456789abcdef.*reground train --model forms"):
+        load_forms(tmp_path / "old.safetensors")
+    save_grounder(Grounder(), tmp_path / "g.pt", meta={"semantics": "fedcba9876543210"})
+    with pytest.raises(WeightsError, match="other grid semantics .*fedcba9876543210"):
+        load_grounder(tmp_path / "g.pt")
+    save_grounder(Grounder(), tmp_path / "legacy.pt")
+    load_grounder(tmp_path / "legacy.pt")  # no digest recorded: the legacy semantics, which are today's

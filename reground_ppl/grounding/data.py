@@ -51,7 +51,7 @@ from ..frame import GridSpec
 from ..language.program import IT, Pick, Place, Program, Ref, Relation
 from ..vocabulary import Vocabulary, vocabulary
 from .grid import unknown_attribute
-from .semantics import between, holds, part_region, select, table_place
+from .semantics import between, holds, part_reach, part_region, select, table_place
 
 __all__ = ["Obj", "World", "Sample", "Constraints", "generate", "generate_batch", "resolve", "render",
            "SCENARIOS", "SIZES", "MAX_OBJECTS", "N_DISTRACTORS", "GridBuilder"]
@@ -173,8 +173,9 @@ def resolve(world: World, ref: Ref, vocab: Vocabulary | None = None, _table=None
             W, H, L = spec.shape
             word = None if r.selector is None else r.selector.word
             wholes = [spec.unflat(c) for c in walk(r.part_of)]
+            reach = part_reach(r.part_of.noun, vocab)  # how far the whole's parts reach: its extent
             out[slot] = frozenset(spec.flat_index((i, j, k)) for i in range(W) for j in range(H) for k in range(L)
-                                  if any(part_region(word, (i - w[0], j - w[1], k - w[2])) for w in wholes))
+                                  if any(part_region(word, (i - w[0], j - w[1], k - w[2]), reach) for w in wholes))
             return out[slot]
         cand = [c for c, (cats, words) in table.items()
                 if (r.noun in generic or r.noun in cats) and all(a in words for a in r.adjectives)]

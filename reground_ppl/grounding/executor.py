@@ -180,7 +180,7 @@ def batch_refs(refs: Sequence[Ref], vocab: Vocabulary | None = None) -> RefBatch
                         (), place=place)
     if shape and shape[0] == "part":
         try:
-            index = torch.tensor([part_index(r) for r in refs], dtype=torch.long)
+            index = torch.tensor([part_index(r, vocab) for r in refs], dtype=torch.long)
         except ValueError as exc:
             raise ProgramError(f"program: {exc}") from None
         return RefBatch(torch.zeros(len(refs), dtype=torch.long), torch.full((len(refs), 0), -1, dtype=torch.long),

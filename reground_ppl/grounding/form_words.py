@@ -32,13 +32,17 @@ def is_part(ref: Ref) -> bool:
     return ref.part_of is not None
 
 
-def part_index(ref: Ref) -> int:
-    """The part module's index of a part expression (:data:`PART_WORDS`); ValueError for a selector
-    that names no part."""
+def part_index(ref: Ref, vocab: Vocabulary | None = None) -> int:
+    """The part module's kernel index of a part expression: its selector (:data:`PART_WORDS`) and
+    its whole's reach ``ρ`` (:func:`~.semantics.part_reach`), ``PART_WORDS.index(word) · PART_REACH
+    + ρ − 1``; ValueError for a selector that names no part."""
+    from .semantics import PART_REACH, part_reach
+
     word = None if ref.selector is None else ref.selector.word
     if word not in PART_WORDS or (ref.selector is not None and ref.selector.rank != 1):
         raise ValueError(f"{word!r} names no part of a whole")
-    return PART_WORDS.index(word)
+    reach = part_reach(None if ref.part_of is None else ref.part_of.noun, vocab)
+    return PART_WORDS.index(word) * PART_REACH + reach - 1
 
 
 def place_index(ref: Ref) -> int:

@@ -44,9 +44,11 @@ computes a form's rule itself.
   stacked on another rests on that object, not on the table.
 
 * :meth:`Forms.part` — a part of a whole ("the top drawer of the cabinet", "the back compartment
-  of the caddy"): a region of the whole's attention map, ``σ(b_w + K_w ⊗ a_W)`` with a learned
-  kernel ``K_w`` over the offsets ``|dx|, |dy| ≤ 1``, ``|dz| < L`` per part selector ``w``
-  (:data:`PART_WORDS`: top, bottom, middle, back, front, left, right, or none), trained on
+  of the caddy"): a region of the whole's attention map, ``σ(b_{w,ρ} + K_{w,ρ} ⊗ a_W)`` with a
+  learned kernel ``K_{w,ρ}`` over the offsets ``|dx|, |dy| ≤ 3``, ``|dz| < L`` per part selector
+  ``w`` (:data:`PART_WORDS`: top, bottom, middle, back, front, left, right, or none) and reach
+  ``ρ ∈ {1, 2, 3}`` of the whole's parts (:func:`~.semantics.part_reach`: the whole's extent — a
+  caddy's side compartments lie 3 cells from its centre), trained on
   :func:`~.semantics.part_region`. A relation of support or containment to a part ("the bowl in the
   top layer of the cabinet") is the part's map itself; the others shift it like any map.
 
@@ -73,6 +75,7 @@ import torch.nn.functional as F
 from torch import nn
 
 from ..vocabulary import Vocabulary, vocabulary
+from .semantics import PART_REACH
 from .form_words import (FAMILIES, PART_WORDS, PLACE_WORDS, TOP_K, WHOLE_TABLE, family, is_part, is_place,  # noqa: F401
                          part_index, place_index, scored, selector_kind, uses_forms)
 
@@ -142,9 +145,10 @@ class Forms(nn.Module):
         self.occupancy = nn.Parameter(torch.tensor([math.log(10.0), 0.5]))  # log γ, θ
         self.rest_kernel = nn.Parameter(0.01 * torch.randn(3, 3, 3, generator=g))
         self.rest_bias = nn.Parameter(torch.tensor(2.0))
-        # parts of a whole: a kernel over offsets (|dx|, |dy| ≤ 1, |dz| < L) per part selector
-        self.part_kernels = nn.Parameter(0.01 * torch.randn(len(PART_WORDS), 3, 3, 2 * L - 1, generator=g))
-        self.part_bias = nn.Parameter(torch.full((len(PART_WORDS),), -2.0))
+        # parts of a whole: a kernel over offsets (|dx|, |dy| ≤ R, |dz| < L) per part selector and reach
+        R, n = PART_REACH, len(PART_WORDS) * PART_REACH
+        self.part_kernels = nn.Parameter(0.01 * torch.randn(n, 2 * R + 1, 2 * R + 1, 2 * L - 1, generator=g))
+        self.part_bias = nn.Parameter(torch.full((n,), -2.0))
         self.has_parts = True
         # the likelihood's Platt scaling ``(a, b)`` per family of forms (:data:`FAMILIES`; fitted after training)
         self.register_buffer("calibration", torch.tensor([[1.0, 0.0]] * len(FAMILIES)))
@@ -314,12 +318,13 @@ class Forms(nn.Module):
 
     # --- parts of a whole ---------------------------------------------------------------------------------
     def part(self, whole: torch.Tensor, index: torch.Tensor) -> torch.Tensor:
-        """The part ``index`` ``(B,)`` (:data:`PART_WORDS`) of the whole whose attention map is
-        ``whole`` ``(B, n)``: ``σ(b_w + K_w ⊗ a)`` ``(B, n)`` in ``[0, 1]``, the kernel indexed by the
-        offset ``d = t − w`` from a whole's cell ``w`` to a part's cell ``t`` (:mod:`.modules`' Shift
-        convention)."""
+        """The part ``index`` ``(B,)`` (:func:`~.form_words.part_index`: selector and reach) of the
+        whole whose attention map is ``whole`` ``(B, n)``: ``σ(b + K ⊗ a)`` ``(B, n)`` in ``[0, 1]``, the
+        kernel indexed by the offset ``d = t − w`` from a whole's cell ``w`` to a part's cell ``t``
+        (:mod:`.modules`' Shift convention)."""
         W, H, L = self.shape
         B = whole.shape[0]
+        R = (self.part_kernels.shape[1] - 1) // 2
         k = self.part_kernels[index].to(whole.dtype).flip(1, 2, 3).unsqueeze(1)  # conv3d correlates
-        y = F.conv3d(whole.reshape(1, B, W, H, L), k, padding=(1, 1, L - 1), groups=B).reshape(B, -1)
+        y = F.conv3d(whole.reshape(1, B, W, H, L), k, padding=(R, R, L - 1), groups=B).reshape(B, -1)
         return torch.sigmoid(self.part_bias[index].to(whole.dtype).unsqueeze(1) + 10.0 * y)

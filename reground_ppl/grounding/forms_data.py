@@ -22,7 +22,9 @@ scenario        the target is
 ``part``        the one in (or on, or not in) a part of a whole: "the mug in the top drawer of
                 the cabinet", "the book in the back compartment of the caddy" — the others in
                 another part of the same whole or elsewhere; the whole at any layer, edge
-                columns included (a part's cells off the grid are no cells)
+                columns included (a part's cells off the grid are no cells); half of the wholes
+                are of a category whose parts reach past ±1 cell (cabinet, caddy, shelf,
+                microwave: :func:`~.semantics.part_reach`)
 ==============  ===========================================================================
 
 Variants: ``"positive"``, and ``"absent"`` (the target's category is changed to one the program
@@ -38,7 +40,7 @@ from ..frame import GridSpec
 from ..language.program import Pick, Program, Ref, Relation, Selector, BETWEEN
 from ..vocabulary import Vocabulary, vocabulary
 from .data import MAX_OBJECTS, Constraints, Obj, Sample, World, _Builder, _palette, _Retry, _targets
-from .semantics import PART_WORDS, between, holds, part_region, table_place
+from .semantics import PART_WORDS, between, holds, part_reach, part_region, table_place
 
 __all__ = ["FORM_SCENARIOS", "runnable_scenarios", "generate_form", "generate_form_batch", "render_form"]
 
@@ -213,16 +215,19 @@ def _build_part(rng: random.Random, b: _Builder, vocab: Vocabulary, T: str, tat:
     """The ``part`` scenario: a whole, its part (:func:`~.semantics.part_region`), the target in it
     (or, negated, out of it) and 1–2 same-category objects on the other side."""
     cats = b.pal.categories
-    Wc = rng.choice([c for c in cats if c != T])
+    wholes = [c for c in cats if c != T and part_reach(c, vocab) > 1]  # a cabinet, a caddy: parts past ±1 cell
+    Wc = rng.choice(wholes) if wholes and rng.random() < 0.5 else rng.choice([c for c in cats if c != T])
     word = rng.choice(PART_WORDS)
     lo, hi = {"topmost": (0, b.L - 2), "bottommost": (1, b.L - 1)}.get(word, (0, b.L - 1))
     wz = rng.randint(lo, hi)
     cw = b.column(Wc)
     b.add(Wc, b.attrs(Wc), (*cw, wz))
     whole = (*cw, wz)
-    foot = [(cw[0] + dx, cw[1] + dy, k) for dx in (-1, 0, 1) for dy in (-1, 0, 1) for k in range(b.L)
+    reach = part_reach(Wc, vocab)  # the whole's extent: how far its parts reach
+    span = range(-reach, reach + 1)
+    foot = [(cw[0] + dx, cw[1] + dy, k) for dx in span for dy in span for k in range(b.L)
             if 0 <= cw[0] + dx < b.W and 0 <= cw[1] + dy < b.H and (cw[0] + dx, cw[1] + dy, k) != whole]
-    inside = [c for c in foot if part_region(word, (c[0] - cw[0], c[1] - cw[1], c[2] - wz))]
+    inside = [c for c in foot if part_region(word, (c[0] - cw[0], c[1] - cw[1], c[2] - wz), reach)]
     other = [c for c in foot if c not in inside]
     negated = rng.random() < 0.15
     want, away = (other, inside) if negated else (inside, other)
@@ -238,7 +243,7 @@ def _build_part(rng: random.Random, b: _Builder, vocab: Vocabulary, T: str, tat:
                 continue
             c = rng.choice(opts)
         else:  # elsewhere on the table
-            col = b.column(T, lambda c: max(abs(c[0] - cw[0]), abs(c[1] - cw[1])) > 1)
+            col = b.column(T, lambda c: max(abs(c[0] - cw[0]), abs(c[1] - cw[1])) > reach)
             c = (*col, 0)
         used.add(c)
         b.add(T, _same(b, T, tat, rng), c)

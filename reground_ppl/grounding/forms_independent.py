@@ -26,8 +26,9 @@ form            the layout
                 the others out of it
 ``stack``       stacks two high (an object on a box, 7.5 cm up): the top one, the one on the
                 box, the one on the table
-``part``        a cabinet (its centre 11 cm up) with one object in a drawer and one in another
-                or beside it; a caddy with objects in two compartments
+``part``        a cabinet (its centre 11 cm up) with one object in a drawer — anywhere over the
+                cabinet's footprint, up to 7 cm off its centre — and one in another or beside it;
+                a caddy with objects in two compartments, 4–14.5 cm from its centre
 ``none``        an instruction that describes nothing: the third of two, the middle of two, "not
                 on the table" when every one is, between two things 5 cm apart, an empty drawer —
                 right when the grounding has no referent or ``p(g) < 1/2`` (relabelling asks or
@@ -51,7 +52,7 @@ from typing import Any, Callable
 from ..anchoring.scene import Scene, parse_scene
 from ..frame import GridSpec
 from ..vocabulary import Vocabulary, vocabulary
-from .semantics import between, holds, part_region, select, table_place
+from .semantics import between, holds, part_reach, part_region, select, table_place
 
 __all__ = ["FORMS", "NONE", "CLUTTER", "Case", "independent_scenes", "run_independent"]
 
@@ -291,11 +292,15 @@ def _case(form: str, rng: random.Random, vocab: Vocabulary) -> Case:
         w = L.add(whole, wx, wy, z)
         wc = L.cell(w)
         word, other = rng.sample(words, 2)
+        reach = part_reach(whole, vocab) * 0.05  # the whole's extent: a caddy's side compartments 5–15 cm out
 
         def into(side: str) -> tuple[float, float, float]:
-            if side in heights:
-                return wx, wy, heights[side]
-            d = {"backmost": (0.05, 0.0), "frontmost": (-0.05, 0.0), "leftmost": (0.0, 0.05), "rightmost": (0.0, -0.05)}
+            if side in heights:  # a drawer: anywhere over the cabinet's footprint
+                off = reach - 0.03
+                return wx + rng.uniform(-off, off), wy + rng.uniform(-off, off), heights[side]
+            out, across = rng.uniform(0.04, reach - 0.005), rng.uniform(-0.02, 0.02)
+            d = {"backmost": (out, across), "frontmost": (-out, across), "leftmost": (across, out),
+                 "rightmost": (across, -out)}
             dx, dy = d[side]
             return wx + dx, wy + dy, z
 
@@ -303,12 +308,13 @@ def _case(form: str, rng: random.Random, vocab: Vocabulary) -> Case:
         if rng.random() < 0.5:
             L.add(T, *into(other))
         else:
-            L.add(T, *L.spot(lambda x, y: max(abs(x - wx), abs(y - wy)) > 0.1))
+            L.add(T, *L.spot(lambda x, y: max(abs(x - wx), abs(y - wy)) > reach + 0.1))
         side = {"topmost": "top", "bottommost": "bottom", "backmost": "back", "frontmost": "front",
                 "leftmost": "left", "rightmost": "right"}[word]
         text = rng.choice((f"pick up the {T} in the {side} {noun} of the {whole}",
                            f"take the {T} from the {side} {noun} of the {whole}"))
-        picked = {c for c in L.cells_of(T).values() if part_region(word, tuple(p - q for p, q in zip(c, wc)))}
+        picked = {c for c in L.cells_of(T).values()
+                  if part_region(word, tuple(p - q for p, q in zip(c, wc)), part_reach(whole, vocab))}
     elif form == "none":
         return _no_referent(L, T, R, spacing, vocab)
     else:
@@ -365,7 +371,7 @@ def _no_referent(L: _Layout, T: str, R: str, spacing: float, vocab: Vocabulary) 
         L.add(T, wx, wy, 0.03)  # in the bottom drawer; the top one holds nothing
         text = f"pick up the {T} in the top drawer of the cabinet"
         picked = {c for c in L.cells_of(T).values()
-                  if part_region("topmost", tuple(p - q for p, q in zip(c, L.cell(w))))}
+                  if part_region("topmost", tuple(p - q for p, q in zip(c, L.cell(w))), part_reach("cabinet", vocab))}
     if len(picked) == 1:
         raise _Again
     return Case("none", L.doc(), text, NONE, kind)

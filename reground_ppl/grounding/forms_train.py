@@ -32,7 +32,7 @@ from .data import GridBuilder
 from .executor import Grounder
 from .forms import FAMILIES, PART_WORDS, PLACE_WORDS, Forms, family
 from .forms_data import FORM_SCENARIOS, generate_form_batch
-from .semantics import between, part_region, select, table_place
+from .semantics import PART_REACH, between, part_region, select, table_place
 from .train import accuracy, batch_loss, calibration_features, collate, fit_platt
 
 __all__ = ["FormsConfig", "train_forms", "region_targets", "part_targets", "part_loss", "pretrain_parts",
@@ -77,14 +77,18 @@ def region_targets(shape: tuple[int, int, int], vocab=None) -> torch.Tensor:
 
 
 def part_targets(layers: int) -> torch.Tensor:
-    """``(len(PART_WORDS), 3, 3, 2L − 1)``: 1 at the offsets ``d`` (index ``d + (1, 1, L − 1)``) that
-    lie in each part of a whole (:func:`~.semantics.part_region`)."""
-    out = torch.zeros(len(PART_WORDS), 3, 3, 2 * layers - 1)
+    """``(len(PART_WORDS) · R, 2R + 1, 2R + 1, 2L − 1)`` (``R = PART_REACH``): 1 at the offsets ``d``
+    (index ``d + (R, R, L − 1)``) that lie in each part of a whole of each reach ``ρ = 1..R``
+    (:func:`~.semantics.part_region`), in :func:`~.form_words.part_index` order."""
+    R = PART_REACH
+    out = torch.zeros(len(PART_WORDS) * R, 2 * R + 1, 2 * R + 1, 2 * layers - 1)
     for k, w in enumerate(PART_WORDS):
-        for dx in (-1, 0, 1):
-            for dy in (-1, 0, 1):
-                for dz in range(-layers + 1, layers):
-                    out[k, dx + 1, dy + 1, dz + layers - 1] = float(part_region(w, (dx, dy, dz)))
+        for reach in range(1, R + 1):
+            for dx in range(-R, R + 1):
+                for dy in range(-R, R + 1):
+                    for dz in range(-layers + 1, layers):
+                        out[k * R + reach - 1, dx + R, dy + R, dz + layers - 1] = float(
+                            part_region(w, (dx, dy, dz), reach))
     return out
 
 
@@ -291,7 +295,7 @@ def train_forms(grounder: Grounder, config: FormsConfig, log: Callable[[str], No
     for p in grounder.parameters():
         p.requires_grad_(False)
     constraints = getattr(grounder, "constraints", None)
-    builder = GridBuilder(grounder.spec, grounder.vocab)
+    builder = GridBuilder(grounder.spec, grounder.vocab, alone=True)  # no object in relation to itself, as grounding runs
     regions = region_targets(grounder.shape, grounder.vocab)
     parts = part_targets(grounder.shape[2])
     t0 = time.perf_counter()

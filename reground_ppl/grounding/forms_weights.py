@@ -23,6 +23,7 @@ from ..files import atomic_write, read_verified
 from ..resources import forms_weights
 from ..vocabulary import Vocabulary, vocabulary
 from .forms import PART_TENSORS, Forms
+from .semantics import semantics_digest
 from .weights import checksum_path, sha256_of
 
 __all__ = ["FORMS_FORMAT", "save_forms", "load_forms"]
@@ -36,7 +37,8 @@ def save_forms(forms: Forms, path: str | os.PathLike, meta: dict[str, Any] | Non
     from safetensors.torch import save
 
     tensors = {k: v.detach().float().contiguous().clone() for k, v in forms.state_dict().items()}
-    info = {"format": FORMS_FORMAT, "vocabulary": forms.vocab.digest, "shape": list(forms.shape), **(meta or {})}
+    info = {"format": FORMS_FORMAT, "vocabulary": forms.vocab.digest, "shape": list(forms.shape),
+            "semantics": semantics_digest("forms", forms.vocab, forms.shape), **(meta or {})}
     data = save(tensors, metadata={"meta": json.dumps(info, sort_keys=True)})
     digest = sha256_of(data)
     path = Path(path)
@@ -77,6 +79,10 @@ def _load(path: str, mtime: int, vocab: Vocabulary, shape: tuple[int, int, int],
     if meta.get("vocabulary") != vocab.digest:
         raise WeightsError(Errors.W013.format(what="forms weights", path=path, theirs=meta.get('vocabulary'),
                                                 ours=vocab.digest, command="reground train --model forms"))
+    ours = semantics_digest("forms", vocab, shape)
+    if meta.get("semantics", ours) != ours:  # a file without the digest predates it: read as it is
+        raise WeightsError(Errors.W038.format(what="forms weights", path=path, theirs=meta.get("semantics"), ours=ours,
+                                              command="reground train --model forms"))
     if tuple(meta.get("shape", ())) != tuple(shape):
         raise WeightsError(Errors.W015.format(what="forms weights", path=path, theirs=tuple(meta.get('shape', ())),
                                                 ours=tuple(shape)))

@@ -239,7 +239,7 @@ class GroundingLikelihood:
             return {"place": place_index(ref), "forms": True}
         if is_part(ref):  # a part of a whole: a learned region of the whole's map (forms.py)
             try:
-                index = part_index(ref)
+                index = part_index(ref, self.grounder.vocab)
             except ValueError as exc:
                 raise ProgramError(f"program: {exc}") from None
             return {"part": index, "whole": self._compile_ref(ref.part_of), "forms": True}

@@ -50,11 +50,14 @@ places of the       :func:`table_place`: the table's thirds — left side ``j �
 table               side ``j < ⌊H/3⌋``, front ``i < ⌊W/3⌋``, back ``i ≥ ⌈2W/3⌉``, center
                     both middle thirds; any layer
 part of W           :func:`part_region`: a part is a region of its whole, never an anchor (the
-                    perception sees a cabinet, not its drawers). With ``d = t − w`` from the
-                    whole's cell ``w``, inside its footprint ``max(|dx|, |dy|) ≤ 1``: the top
+                    perception sees a cabinet, not its drawers). The whole's reach
+                    ``ρ = clamp(round(h / 5 cm), 1, 3)`` cells (:func:`part_reach`; ``h`` the
+                    half-width of its category in the vocabulary, ``half_width``: a caddy's
+                    15 cm → 3, a cabinet's 10 cm → 2; 1 without one). With ``d = t − w`` from the
+                    whole's cell ``w``, inside its footprint ``max(|dx|, |dy|) ≤ ρ``: the top
                     part ``dz ≥ 1``, the bottom ``dz ≤ −1``, the middle ``dz = 0``; the back
-                    ``dx = +1``, the front ``dx = −1``, the left ``dy = +1``, the right
-                    ``dy = −1`` (each ``|dz| ≤ 1``); a part without a selector, the footprint at
+                    ``dx ≥ 1``, the front ``dx ≤ −1``, the left ``dy ≥ 1``, the right
+                    ``dy ≤ −1`` (each ``|dz| ≤ 1``); a part without a selector, the footprint at
                     ``|dz| ≤ 1``. A relation of support or containment to a part ("in the top
                     drawer of the cabinet", "on the bottom shelf") holds in the part's cells;
                     the other relations hold from any of them
@@ -72,14 +75,15 @@ from ..vocabulary import Preposition, Vocabulary, vocabulary
 if TYPE_CHECKING:
     import torch
 
-__all__ = ["holds", "region", "between", "select", "table_place", "part_of", "part_region", "PART_WORDS", "ADJACENT",
-           "NEAR", "FAR"]
+__all__ = ["holds", "region", "between", "select", "table_place", "part_of", "part_region", "part_reach", "PART_WORDS",
+           "PART_REACH", "ADJACENT", "NEAR", "FAR", "semantics_digest", "LEGACY_RELATIONS_DIGEST"]
 
 ADJACENT = 3  # cells (5 cm each on the default grid)
 NEAR = 4
 FAR = 6
 # The selectors a part takes ("the top drawer", "the back compartment"); None: the part without one.
 PART_WORDS = (None, "topmost", "bottommost", "middle", "leftmost", "rightmost", "frontmost", "backmost")
+PART_REACH = 3  # the largest reach of a whole's parts, in cells (a 30 cm caddy on 5 cm cells)
 
 
 def holds(prep: Preposition, d: tuple[int, int, int]) -> bool:
@@ -158,17 +162,35 @@ def between(t: Cell, a: Cell, b: Cell) -> bool:
     return abs(t[2] - z) <= 1.0
 
 
-def part_of(t: Cell, whole: Cell) -> bool:
-    """Whether a part at ``t`` belongs to the whole at ``whole``: inside its footprint, any height."""
-    return max(abs(t[0] - whole[0]), abs(t[1] - whole[1])) <= 1
+def part_reach(noun: str | None, vocab: Vocabulary | None = None, cell: float = 0.05) -> int:
+    """The reach ``ρ`` in cells of the parts of a whole of category ``noun``: its half-width in the
+    vocabulary (``half_width``, metres) over the cell size, rounded, within ``1..PART_REACH``; 1
+    for a category without one (or no noun)."""
+    if noun is None:
+        return 1
+    vocab = vocab or vocabulary()
+    try:
+        half = vocab.noun(noun).half_width
+    except Exception:  # noqa: BLE001 - an unknown noun is the validator's business
+        return 1
+    if half is None:
+        return 1
+    return max(1, min(PART_REACH, int(round(half / cell))))
 
 
-def part_region(word: str | None, d: Cell) -> bool:
+def part_of(t: Cell, whole: Cell, reach: int = 1) -> bool:
+    """Whether a part at ``t`` belongs to the whole at ``whole``: inside its footprint
+    (``reach`` cells, :func:`part_reach`), any height."""
+    return max(abs(t[0] - whole[0]), abs(t[1] - whole[1])) <= reach
+
+
+def part_region(word: str | None, d: Cell, reach: int = 1) -> bool:
     """Whether the cell at offset ``d`` from its whole's cell lies in the part that the selector
-    ``word`` names (:data:`PART_WORDS`; see the module's table): "the top drawer" is
-    ``part_region("topmost", d)``."""
+    ``word`` names (:data:`PART_WORDS`; see the module's table), for a whole whose parts reach
+    ``reach`` cells (:func:`part_reach`): "the top drawer of the cabinet" is
+    ``part_region("topmost", d, part_reach("cabinet"))``."""
     dx, dy, dz = d
-    if max(abs(dx), abs(dy)) > 1:
+    if max(abs(dx), abs(dy)) > reach:
         return False
     if word == "topmost":
         return dz >= 1
@@ -180,10 +202,55 @@ def part_region(word: str | None, d: Cell) -> bool:
         return False
     if word is None:
         return True
-    side = {"backmost": dx == 1, "frontmost": dx == -1, "leftmost": dy == 1, "rightmost": dy == -1}
+    side = {"backmost": dx >= 1, "frontmost": dx <= -1, "leftmost": dy >= 1, "rightmost": dy <= -1}
     if word not in side:
         raise ValueError(f"{word!r} names no part of a whole; one of {', '.join(w for w in PART_WORDS if w)}")
     return side[word]
+
+
+_DIGESTS: dict = {}
+
+
+def semantics_digest(kind: str = "forms", vocab: Vocabulary | None = None, shape: tuple[int, int, int] = (16, 16, 4)) -> str:
+    """A hash of the truth tables that trained weights learned, so that weights trained on other
+    semantics are refused (``forms_weights.load_forms``, ``weights.load_grounder``): ``"relations"``
+    — :func:`holds` of every preposition over the offsets ``|dx|, |dy| ≤ 8``, ``|dz| ≤ 3`` (the base
+    grounder's Shift kernels); ``"forms"`` — those, :func:`part_region` for every selector and reach,
+    :func:`table_place` of every place word, :func:`between` on a lattice of cells."""
+
+    vocab = vocab or vocabulary()
+    if kind not in ("relations", "forms"):
+        raise ValueError(f"kind must be 'relations' or 'forms', got {kind!r}")
+    key = (kind, vocab.digest, tuple(shape))
+    if key not in _DIGESTS:
+        _DIGESTS[key] = _truth_digest(kind, vocab, tuple(shape))
+    return _DIGESTS[key]
+
+
+def _truth_digest(kind: str, vocab: Vocabulary, shape: tuple[int, int, int]) -> str:
+    import hashlib
+
+    box = [(dx, dy, dz) for dx in range(-8, 9) for dy in range(-8, 9) for dz in range(-3, 4)]
+    h = hashlib.sha256()
+    for p in vocab.prepositions:
+        h.update(p.name.encode())
+        h.update(bytes(holds(p, d) for d in box))
+    if kind == "forms":
+        for reach in range(1, PART_REACH + 1):
+            for w in PART_WORDS:
+                h.update(bytes(part_region(w, d, reach) for d in box))
+        W, H, L = shape
+        for w in ("leftmost", "rightmost", "frontmost", "backmost", "middle"):
+            h.update(bytes(table_place(w, (i, j, 0), shape, vocab) for i in range(W) for j in range(H)))
+        lattice = [(i, j, k) for i in range(0, 9, 2) for j in range(0, 9, 2) for k in range(2)]
+        h.update(bytes(between(t, (0, 0, 0), (8, 4, 1)) for t in lattice))
+        h.update(bytes(between(t, (2, 8, 0), (6, 0, 0)) for t in lattice))
+    return h.hexdigest()[:16]
+
+
+# The relations digest of the grounder weights written before the digest was recorded with them
+# (models/grounder.pt d77eb09f…): a file without one is read as trained on these semantics.
+LEGACY_RELATIONS_DIGEST = "c2357491028e247a"
 
 
 def table_place(word: str, t: Cell, shape: tuple[int, int, int], vocab: Vocabulary | None = None) -> bool:

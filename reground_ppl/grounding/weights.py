@@ -33,6 +33,7 @@ from ..resources import grounder_weights
 from ..vocabulary import Vocabulary, vocabulary
 from .data import Constraints
 from .executor import Grounder
+from .semantics import LEGACY_RELATIONS_DIGEST, semantics_digest
 
 __all__ = ["FORMAT", "DEFAULT_WEIGHTS", "save_grounder", "export_arrays", "load_grounder", "checksum_path", "sha256_of"]
 
@@ -60,6 +61,9 @@ def save_grounder(grounder: Grounder, path: str | os.PathLike, constraints: Cons
         doc.update({k: v.to(torch.uint8) for k, v in constraints.tensors().items()})
     info = {"format": FORMAT, "vocabulary": grounder.vocab.digest, "grid": grounder.spec.to_json(),
             "constraints_seed": None if constraints is None else constraints.seed, **(meta or {})}
+    relations = semantics_digest("relations", grounder.vocab, grounder.spec.shape)
+    if relations != LEGACY_RELATIONS_DIGEST:  # a file without it was trained on the legacy semantics
+        info["semantics"] = relations
     doc["meta"] = json.dumps(info, sort_keys=True)
     buf = io.BytesIO()
     torch.save(doc, buf)
@@ -144,6 +148,10 @@ def _load(path: str, mtime: int, vocab: Vocabulary, spec: GridSpec, verify: bool
     shape = tuple(meta.get("grid", {}).get("shape", ()))
     if shape != tuple(spec.shape):
         raise WeightsError(Errors.W014.format(what="weights file", path=path, theirs=shape, ours=tuple(spec.shape)))
+    ours = semantics_digest("relations", vocab, spec.shape)
+    if meta.get("semantics", LEGACY_RELATIONS_DIGEST) != ours:
+        raise WeightsError(Errors.W038.format(what="weights", path=path, theirs=meta.get("semantics", LEGACY_RELATIONS_DIGEST),
+                                              ours=ours, command="reground train"))
     ws = meta["grid"].get("workspace", {})
     try:
         workspace = Workspace(**{k: tuple(float(x) for x in v) for k, v in ws.items()}) if ws else spec.workspace
