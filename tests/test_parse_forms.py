@@ -62,7 +62,9 @@ CASES = [
     ("pick up the bowl on the box", P(Pick(R("bowl", ("on", R("box")))))),
     ("lift the bowl from the box", P(Pick(R("bowl", ("on", R("box")))))),
     ("take the milk from the basket", P(Pick(R("milk", ("in", R("basket")))))),
-    ("take the bowl out of the top drawer", P(Pick(R("bowl", ("in", R("drawer", selector=S("topmost"))))))),
+    # a part said without its whole: the one category that has it (the vocabulary's "parts")
+    ("take the bowl out of the top drawer",
+     P(Pick(R("bowl", ("in", R("drawer", selector=S("topmost"), part_of=R("cabinet"))))))),
     ("put the ketchup into the basket", P(Place(R("ketchup"), "in", R("basket")))),
     ("put the bowl in the top drawer of the wooden cabinet",
      P(Place(R("bowl"), "in", R("drawer", selector=S("topmost"), part_of=R("cabinet"))))),
@@ -79,7 +81,7 @@ CASES = [
     ("put the yellow and white mug on the right plate",
      P(Place(R("mug", "white", "yellow"), "on", R("plate", selector=S("rightmost"))))),
     # other verbs
-    ("open the top drawer", P(Operate("open", R("drawer", selector=S("topmost"))))),
+    ("open the top drawer", P(Operate("open", R("drawer", selector=S("topmost"), part_of=R("cabinet"))))),
     ("close the microwave", P(Operate("close", R("microwave")))),
     ("switch the stove on", P(Operate("turn_on", R("stove")))),
     ("turn off the stove", P(Operate("turn_off", R("stove")))),

@@ -67,7 +67,7 @@ from .lexicon import (
     lexicon,
     nlp,
 )
-from .program import BETWEEN, IT, Operate, Pick, Place, Program, Ref, Relation, Selector, Step, expand_counts
+from .program import BETWEEN, IT, Operate, Pick, Place, Program, Ref, Relation, Selector, Step, attach_wholes, expand_counts
 
 __all__ = ["MAX_LENGTH", "parse_instruction"]
 
@@ -319,7 +319,8 @@ class _Parser:
                     continue
                 raise self.fail_at(self.i, "a spatial relation, or 'and' / 'then' and a new action")
         # "put both moka pots on the stove": one put step per object (program.expand_counts)
-        return expand_counts(Program(tuple(steps)).validate(self.vocab))
+        # "take the bowl from the top drawer": the drawer of the cabinet (program.attach_wholes)
+        return expand_counts(attach_wholes(Program(tuple(steps)).validate(self.vocab), self.vocab))
 
     _put_phrase: str | None = None
 

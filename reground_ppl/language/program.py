@@ -41,8 +41,8 @@ from ..errors import ProgramError
 from ..vocabulary import Vocabulary, vocabulary
 
 __all__ = ["IT", "Ref", "Relation", "Selector", "Pick", "Place", "Operate", "Step", "Program", "program_refs",
-           "unsupported", "referent", "referent_slots", "is_region", "expand_counts", "COUNT_AXIS", "OPERATE_ACTIONS",
-           "BETWEEN"]
+           "unsupported", "referent", "referent_slots", "is_region", "expand_counts", "attach_wholes", "COUNT_AXIS",
+           "OPERATE_ACTIONS", "BETWEEN"]
 
 IT = "it"  # the held / last picked object
 OPERATE_ACTIONS = ("open", "close", "turn_on", "turn_off", "push")
@@ -464,6 +464,44 @@ def expand_counts(program: Program) -> Program:
         else:
             steps.append(step)
     return Program(tuple(steps))
+
+
+def attach_wholes(program: Program, vocab: Vocabulary | None = None) -> Program:
+    """A part said without its whole ("take the bowl from the top drawer") as the part of the one
+    category whose wholes have it (the vocabulary's ``parts``: a drawer is a cabinet's), so that it
+    grounds as "the top drawer of the cabinet": one cabinet in the scene — its drawer; several — a
+    question which; none — no referent. Only a part with its side (``topmost`` …, the part words)
+    where a place is meant — a relation's object, a put's destination, an opened or closed thing —
+    is read so; "pick up the top drawer" keeps naming an anchor, and a part noun that several
+    categories have is left as it is."""
+    vocab = vocab or vocabulary()
+
+    def fix(ref: Ref, place: bool) -> Ref:
+        rels = tuple(replace(r, object=fix(r.object, True), second=None if r.second is None else fix(r.second, True))
+                     for r in ref.relations)
+        sel = ref.selector
+        if sel is not None and sel.reference is not None:
+            sel = replace(sel, reference=fix(sel.reference, False))
+        whole = None if ref.part_of is None else fix(ref.part_of, False)
+        if whole is None and place and sel is not None and sel.word in _PART_WORDS and sel.rank == 1 \
+                and sel.reference is None:
+            wholes = vocab.wholes_of(ref.noun)
+            if len(wholes) == 1:
+                whole = Ref.make(wholes[0])
+        return replace(ref, relations=rels, selector=sel, part_of=whole)
+
+    def fix_step(step):
+        if isinstance(step, Pick):
+            return Pick(fix(step.object, False))
+        if isinstance(step, Place):
+            return Place(step.object if isinstance(step.object, str) else fix(step.object, False), step.relation,
+                         fix(step.reference, True))
+        if isinstance(step, Operate):
+            return replace(step, object=step.object if isinstance(step.object, str) else fix(step.object, True),
+                           reference=None if step.reference is None else fix(step.reference, True))
+        return step
+
+    return Program(tuple(fix_step(s) for s in program.steps))
 
 
 def unsupported(program: Program, vocab: Vocabulary | None = None) -> str | None:
