@@ -54,8 +54,23 @@ def test_the_place_aims_the_held_objects_centre_with_the_hands_own_yaw(arm, targ
 def test_the_bowl_from_the_table_centre_lands_on_the_plate():
     """libero_spatial task 2, init state 1, judged by the environment: the bowl is held by its far
     rim and turned a quarter turn on the way; it lands on the plate (it landed 7.8 cm off, tipped
-    on the plate's rim, when the offset was turned by the fingers' yaw instead of the hand's)."""
+    on the plate's rim, when the offset was turned by the fingers' yaw instead of the hand's). The
+    arm, parked, sees it at its spot, its fingers empty."""
     from reground_ppl.loop.libero import episode
 
     row = episode("libero_spatial", 2, 1, "oracle")
     assert row["success"] and row["stage"] is None, row
+    assert row["actions"][-1]["sensed"] == {"fingers_empty": True, "seen_at_spot": True}, row
+
+
+def test_a_stopped_descent_counts_as_there_below_its_target_not_above_or_aside():
+    """libero_spatial task 3, init 7: the hand, reaching far for the bowl on the cookie box, stopped
+    9 mm below its grasp point and 13 mm short across (the controller's lag): there. Stopped by
+    contact 2 cm above it, or 2 cm aside: not."""
+    from reground_ppl.action.libero import stopped_near
+
+    grasp = (0.168, -0.002, 0.048)
+    assert stopped_near(grasp, (0.155, -0.002, 0.039), 0.015)
+    assert stopped_near(grasp, (0.168, -0.002, 0.060), 0.015)
+    assert not stopped_near(grasp, (0.168, -0.002, 0.068), 0.015)
+    assert not stopped_near(grasp, (0.148, -0.002, 0.048), 0.015)

@@ -60,7 +60,7 @@ from ..perception.pipeline import stacked_positions
 from ..perception.stacked import segment_stacked
 from .robot import ActionResult
 
-__all__ = ["LiberoArm", "GraspPlan", "plan_grasp", "pass_height", "body_obstacle", "grasp_clearance", "held_offset", "RIM_LABELS", "HAND_BODY", "PARK", "HAND_REACH", "CLEARANCE", "APPROACH"]
+__all__ = ["LiberoArm", "GraspPlan", "plan_grasp", "pass_height", "body_obstacle", "grasp_clearance", "held_offset", "stopped_near", "RIM_LABELS", "HAND_BODY", "PARK", "HAND_REACH", "CLEARANCE", "APPROACH"]
 
 RIM_LABELS = frozenset({"bowl", "ramekin", "mug", "cup", "basket", "pot", "pan", "mixing_bowl"})
 PARK = (0.62, 0.0, 0.42)  # table frame: above the workspace's far half, above z = 0.3 (not perceived)
@@ -206,6 +206,15 @@ def body_obstacle(cloud: np.ndarray | None, xy, yaw: float) -> float:
     across = d @ np.array([-math.sin(yaw), math.cos(yaw)])
     under = (np.abs(along) < HAND_BODY[0]) & (np.abs(across) < HAND_BODY[1])
     return float(cloud[under, 2].max()) if under.any() else 0.0
+
+
+def stopped_near(target, hand, stall: float) -> bool:
+    """Whether a descent that stopped with the hand at ``hand`` reached ``target`` (table frame):
+    within ``stall`` of it across the table and not stopped more than ``stall`` above it. Below it
+    counts as there: the arm's controller lags across on a long reach and sinks a little, and a
+    hand at or below a grasp's height has its fingers round the object."""
+    d = np.asarray(target, dtype=float) - np.asarray(hand, dtype=float)
+    return bool(-d[2] < stall and np.hypot(d[0], d[1]) < stall)
 
 
 def held_offset(offset, turn: float) -> np.ndarray:
@@ -437,7 +446,7 @@ class LiberoArm:
                 return True
             trail.append(p)
             if stall and len(trail) > 3 and np.linalg.norm(trail[-1] - trail[-4]) < 0.002:
-                return np.linalg.norm(err) < stall  # stopped by contact (a descent onto a support)
+                return stopped_near(target, p, stall)  # stopped (by contact: a descent onto a support)
             if len(trail) > 6 and np.linalg.norm(err) < 2 * tol and np.linalg.norm(trail[-1] - trail[-6]) < 0.003:
                 return True  # settled near enough: the rest of the allowance would buy millimetres
             d_world = np.array([-err[0], -err[1], err[2]])  # table → world directions
@@ -494,7 +503,9 @@ class LiberoArm:
               reference: Anchor | None = None, any_yaw: bool = False, budget: int | None = None,
               edge: float | None = None) -> ActionResult:
         """Lower the held object at ``position`` (``on`` a reference: onto its top) and let go (no spot
-        search: ``any_yaw``, the planning ``budget`` and the ``edge`` margin have nothing to bound)."""
+        search: ``any_yaw``, the planning ``budget`` and the ``edge`` margin have nothing to bound).
+        The result's ``spot`` is where the object's centre was aimed: the loop's next look confirms
+        the place there or takes it back."""
         s0 = self.world.steps
         plan = self._grasp
         if plan is None or not self.holding:
@@ -527,7 +538,8 @@ class LiberoArm:
             return self._result("place", False, "unreachable" if self.steps_left > 0 else "step limit", s0,
                                 {"place_position": [round(v, 4) for v in (target[0], target[1])]})
         return self._result("place", True, None, s0,
-                            {"place_position": [round(float(target[0]), 4), round(float(target[1]), 4), float(support)]})
+                            {"place_position": [round(float(target[0]), 4), round(float(target[1]), 4), float(support)],
+                             "spot": [round(float(target[0]), 4), round(float(target[1]), 4)]})
 
     def _place_pose(self, plan: GraspPlan, target: np.ndarray, hz: float) -> tuple[float, np.ndarray, float]:
         """The hand's yaw at the place (world frame), the held object's offset from the hand there

@@ -5,8 +5,10 @@ starts from the task's ``j``-th fixed init state (:class:`~reground_ppl.percepti
 the objects let settle for LIBERO's 10 no-op steps); the arm parks out of the camera's box; the
 :class:`~reground_ppl.loop.loop.ClosedLoop` perceives the agentview RGB-D frame, is told the task's instruction,
 reasons and acts with LIBERO's Panda through its own controller
-(:class:`~reground_ppl.action.libero.LiberoArm`) within the suite's step limit. Success is the
-environment's own goal check (``_check_success`` over the BDDL goal) at any step of the episode.
+(:class:`~reground_ppl.action.libero.LiberoArm`) within the suite's step limit, then parks and
+looks again: a place whose object is not seen at its spot is reported not done (the row's
+action says what the robot sensed). Success is the environment's own goal check
+(``_check_success`` over the BDDL goal) at any step of the episode.
 
 Conditions (as :mod:`reground_ppl.loop.bench`'s): ``full`` — the posterior with the perception's priors;
 ``perception_only`` — perception's top-1 labels, no relabelling; ``oracle`` — the true categories as
@@ -167,7 +169,9 @@ def episode(suite: str, task: int, init: int, condition: str = "oracle", frames:
         stage, row["error"] = "no_referent", str(err)
     decision = t_perceived + time.perf_counter() - t0_decide
     if report is not None:
-        loop.execute(report, perceive=False)
+        # then the arm parks and the loop looks again: a place whose object is not seen at its spot
+        # is not done (the robot's own sensing; the success is still the environment's to say)
+        loop.execute(report, perceive=True)
         stage = _stage(report, match, obj, ref)
     world.settle(0.5)
     success = bool(world.succeeded)
@@ -175,7 +179,8 @@ def episode(suite: str, task: int, init: int, condition: str = "oracle", frames:
         "success": success,
         "stage": None if success else stage or "goal",
         "program": getattr(report, "program", None),
-        "actions": [{"action": a["action"], "executed": a["executed"], "reason": a["reason"]}
+        "actions": [{"action": a["action"], "executed": a["executed"], "reason": a["reason"],
+                     **({"sensed": a["sensed"]} if a.get("sensed") else {})}
                     for a in (report.actions if report else [])],
         "steps": int(world.steps), "success_step": world.success_step, "max_steps": int(world.task.max_steps),
         "seconds": round(time.perf_counter() - t0, 2),
