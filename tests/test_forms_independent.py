@@ -33,6 +33,21 @@ def test_every_case_is_a_valid_scene_with_its_answer(form):
         assert program.steps[0].object.noun == case.expected.rsplit("-", 1)[0]
 
 
+def test_wide_wholes_keep_their_parts_on_the_table():
+    """A caddy's compartments reach 15 cm out: its centre stays that far from the table's edge, and
+    the parts' contents lie 4–14.5 cm out (compartments) or up to 7 cm off centre (drawers)."""
+    cases = independent_scenes("part", 200, 0)
+    offsets = []
+    for case in cases:
+        scene = parse_scene(case.scene)  # every position inside the workspace
+        whole = next(a for a in scene.anchors if a.top_label in ("caddy", "cabinet"))
+        target = scene.anchor(case.expected)
+        offsets.append((whole.top_label, max(abs(target.position[0] - whole.position[0]),
+                                             abs(target.position[1] - whole.position[1]))))
+    assert max(d for w, d in offsets if w == "caddy") > 0.12  # LIBERO's side compartments, 14.5 cm out
+    assert max(d for w, d in offsets if w == "cabinet") > 0.05  # a drawer's content off the cabinet's centre
+
+
 def test_the_generator_does_not_use_the_training_worlds():
     src = inspect.getsource(forms_independent)
     assert "forms_data" not in src.split('"""', 2)[2] and "_Builder" not in src

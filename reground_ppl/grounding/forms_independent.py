@@ -288,11 +288,11 @@ def _case(form: str, rng: random.Random, vocab: Vocabulary) -> Case:
             words = ("backmost", "frontmost", "leftmost", "rightmost")
             noun = "compartment"
             heights = {}
-        wx, wy = L.spot(lambda x, y: 0.1 < x < 0.7 and -0.3 < y < 0.3, 0.12)
+        reach = part_reach(whole, vocab) * 0.05  # the whole's extent: a caddy's side compartments 5–15 cm out
+        wx, wy = L.spot(lambda x, y: 0.03 + reach < x < 0.77 - reach and -0.37 + reach < y < 0.37 - reach, 0.12)
         w = L.add(whole, wx, wy, z)
         wc = L.cell(w)
         word, other = rng.sample(words, 2)
-        reach = part_reach(whole, vocab) * 0.05  # the whole's extent: a caddy's side compartments 5–15 cm out
 
         def into(side: str) -> tuple[float, float, float]:
             if side in heights:  # a drawer: anywhere over the cabinet's footprint
