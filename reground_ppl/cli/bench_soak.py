@@ -102,9 +102,13 @@ def _report(args: argparse.Namespace, summary: dict) -> int:
     for t in summary["per_table"]:
         print(f"  table {t['table_seed']}: {100 * t['anchored']:.2f} % of {t['object_steps']} object-steps, "
               f"lost for good {t['lost_for_good']}, id switches {t['id_switches']}, memory {t['rss_mb_start']:.0f} → "
-              f"{t['rss_mb_end']:.0f} MB, {t['seconds_per_instruction']:.2f} s per instruction "
-              f"({t['cpu_seconds_per_instruction']:.2f} s of CPU)")
+              f"{t['rss_mb_end']:.0f} MB, {t['seconds_per_instruction']:.2f} s per instruction"
+              + _cpu(t['cpu_seconds_per_instruction']))
     print(f"memory: max RSS {summary['rss_mb_max']:.0f} MB, largest growth after the first instruction "
-          f"{summary['rss_mb_growth_max']:.1f} MB; {summary['seconds_per_instruction']:.2f} s per instruction "
-          f"({summary['cpu_seconds_per_instruction']:.2f} s of CPU)")
+          f"{summary['rss_mb_growth_max']:.1f} MB; {summary['seconds_per_instruction']:.2f} s per instruction"
+          + _cpu(summary['cpu_seconds_per_instruction']))
     return 0
+
+
+def _cpu(seconds: float | None) -> str:
+    return "" if seconds is None else f" ({seconds:.2f} s of CPU)"

@@ -314,7 +314,8 @@ def summarise_soak(rows: list[dict], wall_seconds: float | None = None) -> dict:
         "phantoms": total.phantoms,
         "retired_present": total.retired_present, "lost_for_good": total.lost_for_good, "knocked": total.knocked,
         "seconds_per_instruction": total.seconds / max(total.instructions, 1),
-        "cpu_seconds_per_instruction": total.cpu_seconds / max(total.instructions, 1),
+        "cpu_seconds_per_instruction": total.cpu_seconds / max(total.instructions, 1)
+        if all("cpu_seconds" in r for r in rows) else None,  # rows written before it was measured: none
         "rss_mb_max": max((r["rss_mb_end"] for r in rows), default=None),
         "rss_mb_growth_max": max((r["rss_mb_end"] - r.get("rss_mb_after_first", r["rss_mb_start"]) for r in rows),
                                  default=None),
@@ -371,4 +372,5 @@ def table_figures(row: dict) -> dict:
             "id_switches": row["id_switches"], "retired_present": row["retired_present"],
             "rss_mb_start": row.get("rss_mb_after_first", row["rss_mb_start"]), "rss_mb_end": row["rss_mb_end"],
             "seconds_per_instruction": row["seconds"] / max(row["instructions"], 1),
-            "cpu_seconds_per_instruction": row.get("cpu_seconds", 0.0) / max(row["instructions"], 1)}
+            "cpu_seconds_per_instruction": row["cpu_seconds"] / max(row["instructions"], 1) if "cpu_seconds" in row
+            else None}
