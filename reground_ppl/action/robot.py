@@ -36,6 +36,7 @@ from .grasp import LEAN_SHARE, NECKED, Footprint, Grasp, footprint_of, is_lying,
     plan_grasp
 from .motion import Arm, CollisionChecker, Obstacle
 from .place import Disc, Hand, distance_to, free_spots, hand_clear, rect_of
+from .plan import HeldObject, PickPlan, PlacePlan, Refusal
 
 __all__ = ["ArmConfig", "ActionResult", "Robot", "PARK", "COMFORT_HANGING"]
 
@@ -167,17 +168,10 @@ class Robot:
         self.arm = Arm(world.client, config.base_position, quat, np.array(config.park))
         self.checker = CollisionChecker(config.base_position, quat)
         self.frame_callback: Callable[[], None] | None = None
-        self._grasp: Grasp | None = None
-        self._grasp_offset = 0.0  # grasp height above the held object's bottom
-        self._grasp_xy_offset = (0.0, 0.0)  # the held object's centre from the grasp point
-        self._held_height = 0.0
-        self._held_radius = 0.04  # generous (the collision checks of the carried object) …
-        self._held_extent = 0.04  # … and as the free-spot search spaces it from the others
-        self._held_round = False  # a round footprint (it may be set down at any yaw)
-        self._held_id: str | None = None  # the simulated object in the fingers (for reporting only)
+        self.held: HeldObject | None = None  # what the fingers hold, as the pick measured it
         self._looks = 0
-        self._tilt = 0.0  # the hand's lean at the grasp, kept until the release
-        self._roll = 0.0  # and its roll (a rim grasp on a sloping wall)
+        # the hand's lean (about its closing direction) and roll as the last pick or place left it
+        self._lean = (0.0, 0.0)
         self._seen: list[Obstacle] = []  # the obstacles of the last look (for the fold to the park)
         self._last_look: list | None = None  # the percepts of the last pick's look
         # IK from the comfortable posture is a pure function of its target (the solver's restarts are
@@ -203,8 +197,8 @@ class Robot:
         grasp point lowered to the middle of the object's height below it."""
         q = self.arm.joints()
         g = self.kin.fk(q).translation.copy()
-        if self._grasp is not None:
-            g[2] -= self._grasp_offset - 0.5 * self._held_height
+        if self.held is not None:
+            g[2] -= self.held.offset - 0.5 * self.held.height
         return g
 
     # --- perception for grasping --------------------------------------------------------------
@@ -356,23 +350,24 @@ class Robot:
         """Whether the held object (an upright cylinder of its footprint's radius and height, hanging
         from the grasp point by forward kinematics, ``slip`` lower) keeps ``margin`` from the
         obstacles and stays above the table along ``path``."""
-        if self._grasp is None:
+        held = self.held
+        if held is None:
             return True
-        ox, oy = self._grasp_xy_offset
-        r = self._held_radius
+        ox, oy = held.xy_offset
+        r = held.radius
         drop = 0.0
-        if self._grasp.kind in ("rim", "neck"):
+        if held.hanging:
             # held at its rim or neck it hangs tilted about the fingers (a mug ~35°, table 92: carried
             # as an upright cylinder its low side swept a pot over): the cylinder tilted by
             # HANG_TILT reaches this much lower and wider
-            drop, r = r * math.sin(HANG_TILT), r + self._held_height * math.sin(HANG_TILT)
+            drop, r = r * math.sin(HANG_TILT), r + held.height * math.sin(HANG_TILT)
         for q in path:
             M = self.kin.fk(q)
             t = M.translation
-            turn = _yaw_of(M) - self._grasp.yaw  # the offset turns with the hand
+            turn = _yaw_of(M) - held.grasp.yaw  # the offset turns with the hand
             c, s = math.cos(turn), math.sin(turn)
             cx, cy = t[0] + c * ox - s * oy, t[1] + s * ox + c * oy
-            bottom = t[2] - self._grasp_offset
+            bottom = t[2] - held.offset
             if bottom < 0.0:
                 return False
             bottom -= drop + slip
@@ -383,9 +378,9 @@ class Robot:
         return True
 
     def _level_line(self, q0: np.ndarray, a, b, y0: float, y1: float, tilt: float,
-                    obstacles: list[Obstacle]) -> tuple[list[np.ndarray], float] | None:
+                    obstacles: list[Obstacle], roll: float = 0.0) -> tuple[list[np.ndarray], float] | None:
         """A path (and its length) from ``q0`` (the hand at ``a``, yaw ``y0``) to ``b`` at yaw ``y1`` that keeps the
-        hand's lean (``tilt``, roll) as it is, turning only about the vertical: the straight line,
+        hand's lean (``tilt``, ``roll``) as it is, turning only about the vertical: the straight line,
         else round the hanging base (radius and angle about its axis interpolated: a line passing
         under it meets a singularity), the yaw turning evenly either way — the first that is clear
         (arm and carried object); else ``None``."""
@@ -405,7 +400,7 @@ class Robot:
                 path, q = [], q0
                 try:
                     for k, x in enumerate(points):
-                        q_next = self._ik(x, y0 + turn * float(u[k, 0]), q, tilt, self._roll)
+                        q_next = self._ik(x, y0 + turn * float(u[k, 0]), q, tilt, roll)
                         if np.max(np.abs(q_next - q)) > 0.35:
                             raise _Unreachable("the path passes a singularity")
                         path.append(q_next)
@@ -460,9 +455,11 @@ class Robot:
              lean_share: float = LEAN_SHARE, missed: str | None = None) -> ActionResult:
         """Pick up the object anchored by ``anchor`` (its position, its percept's footprint); see the module.
 
-        A rim grasp on a sloping wall that closes on nothing is tried once more with the fingers
-        upright (``lean_share = 0``), from a fresh look. ``missed``: the kind of a grasp of it that
-        closed on nothing before (:func:`~.grasp.plan_grasp`: after a rim, the body where it fits)."""
+        Look (the percept nearest the anchor), plan (:meth:`plan_pick`), carry the plan out
+        (:meth:`execute`). A rim grasp on a sloping wall that closes on nothing is tried once more
+        with the fingers upright (``lean_share = 0``), from a fresh look. ``missed``: the kind of a
+        grasp of it that closed on nothing before (:func:`~.grasp.plan_grasp`: after a rim, the
+        body where it fits)."""
         self._check_anchor(anchor, "anchor")
         others = [a for a in others if a.id != anchor.id]
         for a in others:
@@ -481,15 +478,43 @@ class Robot:
             footprint = self._match_by_points(anchor, footprints)
         if footprint is None:
             return self._result("pick", False, "missed", t0, {"why": "no percept within 6 cm of the anchor"})
-        label = anchor.top_label
+        plan = self.plan_pick(footprint, anchor.top_label, self._obstacles(others, self._match(others, footprints)),
+                              lean_share=lean_share, missed=missed)
+        if isinstance(plan, Refusal):
+            return self._result("pick", False, plan.reason, t0, plan.detail)
+        res = self.execute(plan, t0)
+        if res.reason == "missed" and plan.grasp.lean:
+            # the closing fingers may have pushed it: out of the camera's way, then the percept
+            # nearest where it stood
+            self.park()
+            seen = self.look()
+            fps = self._match([replace(anchor, position=(footprint.x, footprint.y, anchor.position[2]))], seen,
+                              limit=0.12)
+            detail = {k: v for k, v in res.detail.items() if k != "object"}
+            again = self.pick(anchor, others, footprint=fps[0], lean_share=0.0) if fps[0] is not None else \
+                self._result("pick", False, "missed", t0, {"why": "lost sight of it after a missed rim grasp"})
+            again.detail["first"] = {**detail, "reason": "missed"}
+            again.seconds_simulated = self.world.time - t0
+            return again
+        if res.reason == "missed":
+            return self._result("pick", False, "missed", t0, res.detail, obj=self._nearest_truth(anchor))
+        return res
+
+    def plan_pick(self, footprint: Footprint, label: str, obstacles: list[Obstacle], *,
+                  lean_share: float = LEAN_SHARE, missed: str | None = None) -> PickPlan | Refusal:
+        """The pick of the object seen as ``footprint`` and labelled ``label`` among ``obstacles``
+        (the others' collision cylinders): the grasp (:func:`~.grasp.plan_grasp`; a vessel's rim
+        round its rim circle where the front is blocked), then, for the grasp's yaws (a half turn;
+        a round body's eighth turns), the hand's leans (:data:`TILTS`) and two heights of the
+        pre-grasp, the first descent and approach that the arm reaches and that keep clear.
+        Moves nothing (it sets the collision checker's obstacles)."""
         bx, by = self.config.base_position[:2]
         grasp = plan_grasp(footprint, label, self.config.opening, towards=(bx, by),
                            prefer_yaw=self.config.park[6] - math.pi / 4, lean_share=lean_share,
                            tight=self.config.tight_clearance, missed=missed)
         detail = {"footprint": footprint.to_json()}
         if isinstance(grasp, str):
-            return self._result("pick", False, grasp, t0, detail)
-        obstacles = self._obstacles(others, self._match(others, footprints))
+            return Refusal(grasp, detail)
         if grasp.kind == "rim" and label == "mug" and footprint.rim is not None:
             # round the rim to where the hand (and the open fingers) clear the neighbours
             rims = mug_rim_grasps(footprint, self.config.park[6] - math.pi / 4)
@@ -499,6 +524,7 @@ class Robot:
         # a vessel's rim where the front one is blocked: round its rim circle (a wide bowl under the
         # hanging base: the forearm, reaching its front, met the bowl's own cylinder)
         candidates = [grasp] + _other_rims(footprint, label, grasp, self.config.park[6] - math.pi / 4)
+        plan = None
         for grasp in candidates:
             detail["grasp"] = grasp.to_json()
             # the object itself is in the way to the pre-grasp (a joint move from the park swept the
@@ -507,112 +533,115 @@ class Robot:
             self.checker.set_obstacles(obstacles + [Obstacle(footprint.x, footprint.y, footprint.extent,
                                                              footprint.height + 0.005)])
             self._seen = obstacles
-            g = np.array(grasp.position)
-            # lifted until the object's bottom clears its neighbours' tops (the transfer to the place
-            # spot rises further where it must): a low lift stays in reach under the hanging base
-            near = [o.height for o in obstacles
-                    if math.hypot(o.x - footprint.x, o.y - footprint.y) < o.radius + footprint.radius + NEAR]
-            low_z = float(g[2] + max(self.config.pregrasp, footprint.height - g[2] + 0.03))
-            lift_z = max(low_z, float(g[2] + max(near, default=0.0) + self.config.transfer_clearance))
-            # a parallel gripper grasps the same at yaw and yaw + π, and a round body at any yaw: try
-            # the alternatives in turn until one is reachable and clear; leaning only where straight
-            # down is out of reach
-            yaws = [grasp.yaw, grasp.yaw + math.pi]
-            if grasp.kind == "body" and footprint.long == footprint.short:
-                yaws += [grasp.yaw + a for a in (math.pi / 4, math.pi / 2, -math.pi / 4, 3 * math.pi / 4)]
-            # yaws where the hand and the open fingers clear the neighbours first (at a tall one's
-            # side the descending hand knocks it over), the others after: a grasp is not given up for it
-            yaws.sort(key=lambda a: not hand_clear(g[:2], a, float(g[2]), grasp.opening, obstacles))
-            plan, reason, why = None, "unreachable", ""
-            # the top of the vertical line (the constrained end under a hanging arm): high enough to
-            # clear the neighbours, else just above the object (the transfer then rises clear)
-            for tilt, pre_z in [(t, z) for z in sorted({lift_z, low_z}, reverse=True) for t in TILTS]:
-                for yaw in yaws:
-                    yaw = float((yaw + math.pi) % (2 * math.pi) - math.pi)
-                    pre = np.array([g[0], g[1], pre_z])
-                    try:
-                        # solve the top first and descend from it: descent and lift are one line, one branch
-                        q_pre = self._ik(pre, yaw, np.array(self.config.comfort), tilt, grasp.roll(yaw))
-                        down = self._line(pre, g, yaw, q_pre, tilt=tilt, roll=grasp.roll(yaw))
-                    except _Unreachable as exc:
-                        why = str(exc)
-                        continue
-                    if not (self.checker.clear_path(down, fingers_ok=True) and
-                            self.checker.clear_path(list(reversed(down[:-1]))[len(down) // 2:] + [q_pre], fingers_ok=True)):
-                        reason, why = "blocked", "the approach collides"
-                        continue
-                    approach = self._approach(pre, yaw, q_pre, tilt, grasp.roll(yaw), obstacles)
-                    if approach is None:
-                        reason, why = "blocked", "the approach collides"
-                        continue
-                    across, line, q_pre = approach
-                    if line:  # the descent starts where the line from above ended
-                        try:
-                            down = self._line(pre, g, yaw, q_pre, tilt=tilt, roll=grasp.roll(yaw))
-                        except _Unreachable as exc:
-                            why = str(exc)
-                            continue
-                        # another branch than the one checked above: checked again (table 117: its elbow,
-                        # lower, met a 25 cm bottle's top 14 cm off and knocked it over) — for contact
-                        # (table 106: the only descent to a ball passes 1–9 mm from a bottle's neck)
-                        if not self.checker.clear_path(down, fingers_ok=True, margin=0.0):
-                            reason, why = "blocked", "the approach collides"
-                            continue
-                    up = list(reversed(down[:-1])) + [q_pre]
-                    plan = (yaw, tilt, q_pre, down, up, pre, across, line)
-                    break
-                if plan is not None:
-                    break
+            plan, reason, why = self._pick_motion(grasp, footprint, obstacles)
             if plan is not None:
                 break
         self.checker.set_obstacles(obstacles)
         if plan is None:
-            return self._result("pick", False, reason, t0, {**detail, "why": why})
+            return Refusal(reason, {**detail, "why": why})
         yaw, tilt, q_pre, down, up, pre, across, line = plan
-        lift = pre
-        self._tilt = tilt
-        self._roll = grasp.roll(yaw)
-        detail["tilt"] = tilt
+        roll = grasp.roll(yaw)
         if yaw != grasp.yaw:
             grasp = replace(grasp, yaw=yaw)
             detail["grasp"] = grasp.to_json()
+        detail["tilt"] = tilt
+        return PickPlan(grasp, tilt, roll, footprint, pre, q_pre, tuple(across), tuple(line), tuple(down), tuple(up),
+                        tuple(obstacles), detail)
+
+    def _pick_motion(self, grasp: Grasp, footprint: Footprint, obstacles: list[Obstacle]):
+        """For one grasp: ``(motion, reason, why)``, the motion ``(yaw, tilt, q_pre, down, up,
+        pre, across, line)`` of the first yaw, lean and pre-grasp height that is reachable and
+        clear (else ``None`` and why not)."""
+        g = np.array(grasp.position)
+        # lifted until the object's bottom clears its neighbours' tops (the transfer to the place
+        # spot rises further where it must): a low lift stays in reach under the hanging base
+        near = [o.height for o in obstacles
+                if math.hypot(o.x - footprint.x, o.y - footprint.y) < o.radius + footprint.radius + NEAR]
+        low_z = float(g[2] + max(self.config.pregrasp, footprint.height - g[2] + 0.03))
+        lift_z = max(low_z, float(g[2] + max(near, default=0.0) + self.config.transfer_clearance))
+        # a parallel gripper grasps the same at yaw and yaw + π, and a round body at any yaw: try
+        # the alternatives in turn until one is reachable and clear; leaning only where straight
+        # down is out of reach
+        yaws = [grasp.yaw, grasp.yaw + math.pi]
+        if grasp.kind == "body" and footprint.long == footprint.short:
+            yaws += [grasp.yaw + a for a in (math.pi / 4, math.pi / 2, -math.pi / 4, 3 * math.pi / 4)]
+        # yaws where the hand and the open fingers clear the neighbours first (at a tall one's
+        # side the descending hand knocks it over), the others after: a grasp is not given up for it
+        yaws.sort(key=lambda a: not hand_clear(g[:2], a, float(g[2]), grasp.opening, obstacles))
+        reason, why = "unreachable", ""
+        # the top of the vertical line (the constrained end under a hanging arm): high enough to
+        # clear the neighbours, else just above the object (the transfer then rises clear)
+        for tilt, pre_z in [(t, z) for z in sorted({lift_z, low_z}, reverse=True) for t in TILTS]:
+            for yaw in yaws:
+                yaw = float((yaw + math.pi) % (2 * math.pi) - math.pi)
+                pre = np.array([g[0], g[1], pre_z])
+                try:
+                    # solve the top first and descend from it: descent and lift are one line, one branch
+                    q_pre = self._ik(pre, yaw, np.array(self.config.comfort), tilt, grasp.roll(yaw))
+                    down = self._line(pre, g, yaw, q_pre, tilt=tilt, roll=grasp.roll(yaw))
+                except _Unreachable as exc:
+                    why = str(exc)
+                    continue
+                if not (self.checker.clear_path(down, fingers_ok=True) and
+                        self.checker.clear_path(list(reversed(down[:-1]))[len(down) // 2:] + [q_pre], fingers_ok=True)):
+                    reason, why = "blocked", "the approach collides"
+                    continue
+                approach = self._approach(pre, yaw, q_pre, tilt, grasp.roll(yaw), obstacles)
+                if approach is None:
+                    reason, why = "blocked", "the approach collides"
+                    continue
+                across, line, q_pre = approach
+                if line:  # the descent starts where the line from above ended
+                    try:
+                        down = self._line(pre, g, yaw, q_pre, tilt=tilt, roll=grasp.roll(yaw))
+                    except _Unreachable as exc:
+                        why = str(exc)
+                        continue
+                    # another branch than the one checked above: checked again (table 117: its elbow,
+                    # lower, met a 25 cm bottle's top 14 cm off and knocked it over) — for contact
+                    # (table 106: the only descent to a ball passes 1–9 mm from a bottle's neck)
+                    if not self.checker.clear_path(down, fingers_ok=True, margin=0.0):
+                        reason, why = "blocked", "the approach collides"
+                        continue
+                up = list(reversed(down[:-1])) + [q_pre]
+                return (yaw, tilt, q_pre, down, up, pre, across, line), reason, why
+        return None, reason, why
+
+    def execute(self, plan: PickPlan | PlacePlan, t0: float | None = None) -> ActionResult:
+        """Carry a plan out (:meth:`plan_pick`, :meth:`plan_place`), reading the robot's own senses
+        on the way; ``t0``: the simulated time the action began (its look), default now."""
+        t0 = self.world.time if t0 is None else t0
+        if isinstance(plan, PickPlan):
+            return self._execute_pick(plan, t0)
+        if isinstance(plan, PlacePlan):
+            return self._execute_place(plan, t0)
+        raise ActionError(f"execute: expected a PickPlan or a PlacePlan, got {type(plan).__name__}")
+
+    def _execute_pick(self, plan: PickPlan, t0: float) -> ActionResult:
+        """Open, approach, descend (guarded: :meth:`_forced_open` backs off), close (force-limited),
+        lift; held when the fingers stay apart (``missed`` else)."""
+        grasp, pre, g = plan.grasp, plan.pre, plan.point
+        detail = dict(plan.detail)
+        self._lean = (plan.tilt, plan.roll)
         self.arm.gripper(self.world, grasp.opening, 40.0, 0.0)
-        self._go(across, 0.0)
-        detail["approach"] = "from above" if line else "joint move"
-        if line:  # down from high above to the pre-grasp
-            self._go(line, float(np.linalg.norm(self.kin.fk(across[-1]).translation - pre)))
+        self._go(plan.across, 0.0)
+        detail["approach"] = "from above" if plan.line else "joint move"
+        if plan.line:  # down from high above to the pre-grasp
+            self._go(plan.line, float(np.linalg.norm(self.kin.fk(plan.across[-1]).translation - pre)))
         self.arm.gripper(self.world, grasp.opening, 40.0, 0.2, self.frame_callback, least=0.0)
-        if self._go(down, float(np.linalg.norm(pre - g)), stop=self._forced_open):
-            return self._back_off(down, q_pre, pre, t0, detail)
+        if self._go(plan.down, float(np.linalg.norm(pre - g)), stop=self._forced_open):
+            return self._back_off(list(plan.down), plan.q_pre, pre, t0, detail)
         force = self.config.hanging_force if grasp.kind in ("rim", "neck") else self.config.finger_force
         self.arm.gripper(self.world, 0.0, force, 0.6, self.frame_callback, least=0.15)
-        self._grasp = grasp
-        self._grasp_offset = float(g[2])  # the object stood on the table: its bottom at z = 0
-        self._grasp_xy_offset = (footprint.x - float(g[0]), footprint.y - float(g[1]))
-        self._held_height = footprint.height
-        self._held_radius = footprint.radius
-        # round: its disc; elongated: the bounding disc (the extent falls short of its ends)
-        self._held_extent = footprint.extent if footprint.round_ else footprint.radius
-        self._held_round = footprint.round_
-        self._go(up, float(np.linalg.norm(lift - g)))
+        self.held = HeldObject.of(grasp, plan.footprint, plan.tilt, plan.roll)
+        self._go(plan.up, float(np.linalg.norm(pre - g)))
         detail["finger_width"] = round(self.arm.finger_width(), 4)
-        self._held_id = self._in_fingers()
+        self.held = replace(self.held, id=self._in_fingers())
         if not self.holding:
-            self._grasp = None
+            self.held = None
             if grasp.lean:
                 self.arm.gripper(self.world, self.config.opening, 40.0, 0.3, self.frame_callback)
-                # the closing fingers may have pushed it: out of the camera's way, then the percept
-                # nearest where it stood
-                self.park()
-                seen = self.look()
-                fps = self._match([replace(anchor, position=(footprint.x, footprint.y, anchor.position[2]))], seen,
-                                  limit=0.12)
-                again = self.pick(anchor, others, footprint=fps[0], lean_share=0.0) if fps[0] is not None else \
-                    self._result("pick", False, "missed", t0, {"why": "lost sight of it after a missed rim grasp"})
-                again.detail["first"] = {**detail, "reason": "missed"}
-                again.seconds_simulated = self.world.time - t0
-                return again
-            return self._result("pick", False, "missed", t0, detail, obj=self._nearest_truth(anchor))
+            return self._result("pick", False, "missed", t0, detail)
         return self._result("pick", True, None, t0, detail)
 
     def _back_off(self, down: list[np.ndarray], q_pre: np.ndarray, pre: np.ndarray, t0: float,
@@ -638,13 +667,14 @@ class Robot:
               edge: float = EDGE_MARGIN) -> ActionResult:
         """Put the held object down at (the nearest free spot to) ``position``; release, retreat.
 
-        ``any_yaw``: the hand may turn a quarter turn either way too (the object turns with it) —
-        a retry's other hand yaws, for an object whose turn about the vertical no one minds.
-        ``budget``: the most IK iterations the spot search may spend (``None``: unbounded); spent,
-        the place is refused (``blocked``). ``detail["planning"]`` records what it spent (IK
-        iterations and seconds). ``edge``: how far (m) the object's footprint keeps inside the
-        workspace's edge (negative: past it, onto the table top beyond, 5 cm in front and 10 cm
-        each side)."""
+        Look (parked: a fresh look; else the pick's), plan (:meth:`plan_place`), carry the plan
+        out (:meth:`execute`). ``any_yaw``: the hand may turn a quarter turn either way too (the
+        object turns with it) — a retry's other hand yaws, for an object whose turn about the
+        vertical no one minds. ``budget``: the most IK iterations the spot search may spend
+        (``None``: unbounded); spent, the place is refused (``blocked``). ``detail["planning"]``
+        records what it spent (IK iterations and seconds). ``edge``: how far (m) the object's
+        footprint keeps inside the workspace's edge (negative: past it, onto the table top beyond,
+        5 cm in front and 10 cm each side)."""
         pos = _finite_point(position, "place position")
         if not self.config.workspace.contains(pos.tolist()):
             raise ActionError(f"place position {pos.round(4).tolist()} is outside the workspace")
@@ -658,11 +688,11 @@ class Robot:
             if vocabulary().canonical_preposition(relation) is None:
                 raise ActionError(f"relation {relation!r} is not a preposition of the vocabulary")
             relation = vocabulary().canonical_preposition(relation)
-        if self._grasp is None:
+        if self.held is None:
             raise ActionError("place: the gripper holds nothing (pick first)")
         t0 = self.world.time
         if not self.holding:
-            self._grasp = None
+            self.held = None
             return self._result("place", False, "slipped", t0, {"finger_width": round(self.arm.finger_width(), 4)})
         # a fresh look with the arm parked out of view; else the arm (and what it holds) would be
         # percepts among the others: the look of the pick then, when it was parked (the robot has
@@ -670,7 +700,24 @@ class Robot:
         parked = float(np.max(np.abs(self.arm.joints() - np.array(self.config.park)))) < 0.05 or \
             float(np.linalg.norm(self.kin.fk(self.arm.joints()).translation - CARRY)) < 0.02
         footprints = self.look() if parked or self._last_look is None else self._last_look
-        others = [a for a in others if self._held_id is None or not _same(a, self.gripper_position())]
+        others = [a for a in others if self.held.id is None or not _same(a, self.gripper_position())]
+        plan = self.plan_place(pos, others, footprints, relation=relation, reference=reference, any_yaw=any_yaw,
+                               budget=budget, edge=edge, parked=parked)
+        if isinstance(plan, Refusal):
+            return self._result("place", False, plan.reason, t0, plan.detail)
+        return self.execute(plan, t0)
+
+    def plan_place(self, pos: np.ndarray, others: list[Anchor], footprints: list, *, relation: str | None = None,
+                   reference: Anchor | None = None, any_yaw: bool = False, budget: int | None = None,
+                   edge: float = EDGE_MARGIN, parked: bool = False) -> PlacePlan | Refusal:
+        """The place of the held object at (the nearest free spot to) ``pos`` among ``others``
+        seen as ``footprints``: the free spots that keep the relation (:func:`~.place.free_spots`,
+        the others' rectangles first, then their discs), a dozen at most, and at each the hand's
+        turns and leans until the descent, a transfer height and the move there are reachable and
+        keep the arm and the carried object clear; a rim- or neck-held object is then carried
+        across at the hand's lean where a path keeps it (:meth:`_level_line`). Moves nothing (it
+        sets the collision checker's obstacles); the search stops at ``budget`` IK iterations."""
+        held = self.held
         matched = self._match(others, footprints)  # once: the cylinders and the place's footprints
         obstacles = self._obstacles(others, matched)
         self.checker.set_obstacles(obstacles)
@@ -695,20 +742,20 @@ class Robot:
         elif onto:  # into it: onto its floor
             support_z = 0.01
         detail: dict = {"commanded": [round(float(v), 4) for v in pos]}
-        grasp = self._grasp
+        grasp = held.grasp
         yaw = grasp.yaw
         here = self.kin.fk(self.arm.joints()).translation
         q = self.arm.joints()
         tallest = max([o.height for o in obstacles] + [support_z])
         # transfer height: the held object's bottom clears the tallest obstacle on the way
-        hanging = grasp.kind in ("rim", "neck")
+        hanging = held.hanging
         g_z = support_z + (self.config.hanging_release_height if hanging else self.config.release_height) + \
-            self._grasp_offset
+            held.offset
         # (from high up — parked — the hand comes down to the transfer height in the joint move)
-        safe = max(min(here[2], MAX_TRANSFER), tallest + self.config.transfer_clearance + self._grasp_offset, g_z + 0.05)
+        safe = max(min(here[2], MAX_TRANSFER), tallest + self.config.transfer_clearance + held.offset, g_z + 0.05)
         # the lean the object was grasped with keeps it upright; another only where that one is out
         # of reach, and at most 0.1 rad off (it then tips back upright from 1 cm at the release)
-        tilts = [self._tilt] + [t for t in TILTS if t != self._tilt and abs(t - self._tilt) <= 0.1 + 1e-9]
+        tilts = [held.tilt] + [t for t in TILTS if t != held.tilt and abs(t - held.tilt) <= 0.1 + 1e-9]
         # open past the width the fingers hold (a percept seen in part plans too narrow an opening)
         release = min(self.config.opening, max(grasp.opening, self.arm.finger_width() + 0.02))
         # room for the hand and the open fingers beside the spot (a tall neighbour 7–13 cm off along
@@ -716,15 +763,15 @@ class Robot:
         # the support
         # a round body looks the same turned about its axis: the hand may set it down at any of four
         # yaws (the spot is then checked for the hand at each below), else at yaw or a half turn
-        spin = (grasp.kind == "body" and self._held_round) or any_yaw
+        spin = (grasp.kind == "body" and held.round_) or any_yaw
         turns = (0.0, math.pi, math.pi / 2, -math.pi / 2) if spin else (0.0, math.pi)
-        hand = None if onto or spin else Hand(yaw, g_z, release, tuple(self._grasp_xy_offset))
+        hand = None if onto or spin else Hand(yaw, g_z, release, tuple(held.xy_offset))
 
         def grasp_point(spot, turn: float) -> tuple[float, float, float]:
             # the grasp point sits ``offset`` from the object's centre (a rim grasp: at its wall),
             # turned with the hand
             c, s_ = math.cos(turn), math.sin(turn)
-            ox, oy = self._grasp_xy_offset
+            ox, oy = held.xy_offset
             y_t = float((yaw + turn + math.pi) % (2 * math.pi) - math.pi)
             return spot[0] - (c * ox - s_ * oy), spot[1] - (s_ * ox + c * oy), y_t
         plan = None
@@ -740,7 +787,7 @@ class Robot:
             models = [discs] + ([plain] if plain != discs else [])
             for discs in models:
                 n_spot = 0
-                for spot in free_spots(pos[:2], self._held_extent, discs, self.config.workspace, relation,
+                for spot in free_spots(pos[:2], held.extent, discs, self.config.workspace, relation,
                                        ref, gap=PLACE_GAP, margin=edge, support=ref if onto else None,
                                        hand=hand):
                     if spin and not onto and not any(hand_clear(gp[:2], gp[2], g_z, release, discs)
@@ -750,10 +797,10 @@ class Robot:
                     if n_spot > 12:
                         break
                     near = [o.height for o in obstacles
-                            if math.hypot(o.x - spot[0], o.y - spot[1]) < o.radius + self._held_radius + NEAR]
+                            if math.hypot(o.x - spot[0], o.y - spot[1]) < o.radius + held.radius + NEAR]
                     z_near = max(g_z + 0.05, max(near + [support_z], default=0.0) + self.config.transfer_clearance +
-                                 self._grasp_offset)
-                    tilt = self._tilt
+                                 held.offset)
+                    tilt = held.tilt
                     for turn, tilt in [(t, a) for a in tilts for t in turns]:
                         # the hand may turn: the object turns with it
                         gx, gy, y_t = grasp_point(spot, turn)
@@ -772,7 +819,7 @@ class Robot:
                                             for z_ in sorted({z_near, z_near + 0.05, z_near + 0.10, max(safe, z_near)})]:
                                 up = []
                                 try:
-                                    q_top = self._ik([gx, gy, z], y_t, np.array(self.config.comfort), tilt, self._roll)
+                                    q_top = self._ik([gx, gy, z], y_t, np.array(self.config.comfort), tilt, held.roll)
                                 except _Unreachable:
                                     continue
                                 for across in self._folds(q, q_top):
@@ -783,10 +830,10 @@ class Robot:
                                     break
                             for extra in ((0.0, 0.05, 0.10) if not found else ()):
                                 z = max(safe, z_near) + extra
-                                up = self._line(here, [here[0], here[1], z], yaw, q, tilt=self._tilt, roll=self._roll) \
+                                up = self._line(here, [here[0], here[1], z], yaw, q, tilt=held.tilt, roll=held.roll) \
                                     if z > here[2] + 1e-3 else []
                                 start = up[-1] if up else q
-                                q_top = self._ik([gx, gy, z], y_t, np.array(self.config.comfort), tilt, self._roll)
+                                q_top = self._ik([gx, gy, z], y_t, np.array(self.config.comfort), tilt, held.roll)
                                 across = self._joint_path(start, q_top)
                                 if self.checker.clear_path(up + across) and self._carried_clear(across, discs):
                                     found = True
@@ -794,7 +841,7 @@ class Robot:
                             if not found:
                                 why = "every transfer height is blocked"
                                 continue
-                            down = self._line([gx, gy, z], target, y_t, q_top, tilt=tilt, roll=self._roll)
+                            down = self._line([gx, gy, z], target, y_t, q_top, tilt=tilt, roll=held.roll)
                         except _Unreachable as exc:
                             why = f"unreachable: {exc}"
                             continue
@@ -813,12 +860,11 @@ class Robot:
                               "seconds": round(time.perf_counter() - planning, 2)}
         if plan is None:
             reason = "unreachable" if why.startswith("unreachable") else "blocked"
-            return self._result("place", False, reason, t0, {**detail, "why": why})
-        tilt0 = self._tilt
-        spot, target, z, up, across, down, retreat, self._tilt, turn = plan
+            return Refusal(reason, {**detail, "why": why})
+        spot, target, z, up, across, down, retreat, tilt, turn = plan
         detail["spot"] = [round(spot[0], 4), round(spot[1], 4)]
         length = float(np.hypot(target[0] - here[0], target[1] - here[1]))
-        if hanging and not parked and abs(self._tilt - tilt0) < 1e-9:
+        if hanging and not parked and abs(tilt - held.tilt) < 1e-9:
             # a rim- or neck-held object pivots about the finger pads: a joint move leaned the hand
             # 0.7–2 rad off its pointing on the way, a bowl swung 6 cm round in the fingers and
             # stayed so (held by the pads' friction) — across at the hand's lean where a path keeps
@@ -827,68 +873,82 @@ class Robot:
             # loop tables' vessels were then not put down (a mug lifted off again on the retreat)
             start = up[-1] if up else q
             gx, gy, y_t = grasp_point(spot, turn)
-            level = self._level_line(start, self.kin.fk(start).translation, (gx, gy, z), yaw, y_t, tilt0, discs)
+            level = self._level_line(start, self.kin.fk(start).translation, (gx, gy, z), yaw, y_t, held.tilt, discs,
+                                     roll=held.roll)
             if level is not None:
                 try:  # the descent from where the path ends (its last pose is solved afresh)
-                    d = self._line([gx, gy, z], target, y_t, level[0][-1], tilt=self._tilt, roll=self._roll)
+                    d = self._line([gx, gy, z], target, y_t, level[0][-1], tilt=tilt, roll=held.roll)
                     (across, length), down, retreat = level, d, list(reversed(d[:-1])) + [level[0][-1]]
                     detail["level_transfer"] = round(length, 3)
                 except _Unreachable:
                     pass
-        if up:
-            self._go(up, z - here[2])
-        self._go(across, length,
-                 self.config.neck_slowdown if grasp.kind == "neck" else 1.0)
+        return PlacePlan((float(spot[0]), float(spot[1])), target, float(z), float(g_z), here, tuple(up),
+                         tuple(across), length, tuple(down), tuple(retreat), tilt, release, support_z,
+                         tuple(obstacles), tuple(discs), detail)
+
+    def _execute_place(self, plan: PlacePlan, t0: float) -> ActionResult:
+        """Rise, across (slowly for a neck-held bottle), down, open (fully while a finger still
+        feels it; stepping back off it where one finger alone does), retreat; a retreat that still
+        feels the object closes on it again (:meth:`_close_again`)."""
+        held = self.held
+        grasp = held.grasp
+        detail = dict(plan.detail)
+        self.held = held = replace(held, tilt=plan.tilt)
+        self._lean = (held.tilt, held.roll)
+        z, g_z = plan.z, plan.g_z
+        if plan.up:
+            self._go(plan.up, z - plan.here[2])
+        self._go(plan.across, plan.length, self.config.neck_slowdown if grasp.kind == "neck" else 1.0)
         if not self.holding:
-            self._grasp = None
-            return self._result("place", False, "slipped", t0, detail, obj=self._held_id)
-        self._go(down, z - g_z)
-        self.arm.gripper(self.world, release, 40.0, 0.4, self.frame_callback, least=0.25)
+            self.held = None
+            return self._result("place", False, "slipped", t0, detail, obj=held.id)
+        self._go(plan.down, z - g_z)
+        self.arm.gripper(self.world, plan.release, 40.0, 0.4, self.frame_callback, least=0.25)
         if self._touching():
             # a finger still feels it (a vessel's wall leaning on the inner finger): lifted now,
             # the hand would carry it off or tip it over — open fully first
             self.arm.gripper(self.world, self.config.opening, 40.0, 0.4, self.frame_callback, least=0.1)
             detail["opened_fully"] = True
         touched = self._touching_fingers()
+        retreat = list(plan.retreat)
         if len(touched) == 1:
             # one finger still on it at the fingers' widest: the fingers, both pushing their force,
             # slid together along the closing axis with the object in the transfer until one met its
             # joint limit (table 280: a can 1.1 cm off the hand's centre); lifted so, that finger
             # drags the object's side up and tips it over — the hand first steps back from it
-            off = self._step_off(touched.pop(), z, discs)
+            off = self._step_off(touched.pop(), z, list(plan.discs))
             if off is not None:
                 self._go(off[0], STEP_OFF)
                 retreat = off[1]
             detail["stepped_off"] = off is not None
-        held = self._held_id
-        self._grasp = None
+        self.held = None
         # it stands there now: an obstacle for the way back up and the fold
-        self._seen = obstacles + [Obstacle(float(spot[0]), float(spot[1]), self._held_radius,
-                                           support_z + self._held_height + 0.005)]
+        obstacles = list(plan.obstacles)
+        self._seen = obstacles + [Obstacle(plan.spot[0], plan.spot[1], held.radius,
+                                           plan.support_z + held.height + 0.005)]
         self.checker.set_obstacles(self._seen)
         self._go(retreat, z - g_z)
         self.world.settle(1.0, callback=self.frame_callback)
         if self._touching():
-            return self._close_again(grasp, obstacles, t0, detail, held)
-        return self._result("place", True, None, t0, detail, obj=held)
+            return self._close_again(held, obstacles, t0, detail)
+        return self._result("place", True, None, t0, detail, obj=held.id)
 
-    def _close_again(self, grasp: Grasp, obstacles: list[Obstacle], t0: float, detail: dict,
-                     held: str | None) -> ActionResult:
+    def _close_again(self, held: HeldObject, obstacles: list[Obstacle], t0: float, detail: dict) -> ActionResult:
         """After a place's retreat a finger still touches the object: it came up on the open
         fingers (hanging on one, or pressed between them). The fingers close on it again: held, it
         is held as it was grasped (``still in the fingers``: the caller puts it down elsewhere);
         closing on nothing, it fell off them (``slipped``)."""
-        force = self.config.hanging_force if grasp.kind in ("rim", "neck") else self.config.finger_force
+        force = self.config.hanging_force if held.hanging else self.config.finger_force
         self.arm.gripper(self.world, 0.0, force, 0.6, self.frame_callback, least=0.15)
         detail = {**detail, "closed_again": True, "finger_width": round(self.arm.finger_width(), 4)}
         if self.holding:
-            self._grasp = grasp
+            self.held = held
             self._seen = obstacles
             self.checker.set_obstacles(obstacles)
-            return self._result("place", False, "still in the fingers", t0, detail, obj=held)
+            return self._result("place", False, "still in the fingers", t0, detail, obj=held.id)
         self.arm.gripper(self.world, self.config.opening, 40.0, 0.3, self.frame_callback)
         self.world.settle(1.0, callback=self.frame_callback)
-        return self._result("place", False, "slipped", t0, detail, obj=held)
+        return self._result("place", False, "slipped", t0, detail, obj=held.id)
 
     def park(self) -> ActionResult:
         """Fold the arm (with whatever it holds) up out of the camera's view: rise, then joint
@@ -910,7 +970,7 @@ class Robot:
             best = None
             for y in (yaw, yaw + math.pi):
                 try:
-                    c = self._ik(CARRY, y, np.array(self.config.comfort), self._tilt, self._roll)
+                    c = self._ik(CARRY, y, np.array(self.config.comfort), *self._lean)
                 except _Unreachable:
                     continue
                 low = min(self.kin.frames(c)[n].translation[2] for n in ("panda_link3", "panda_link4", "panda_link5"))
@@ -937,10 +997,10 @@ class Robot:
                 continue
             try:
                 if not joint_rise:
-                    rise = self._line(here, [here[0], here[1], z], yaw, q, tilt=self._tilt, roll=self._roll) \
+                    rise = self._line(here, [here[0], here[1], z], yaw, q, tilt=self._lean[0], roll=self._lean[1]) \
                         if z > here[2] + 1e-3 else []
                 else:
-                    q_up = self._ik([here[0], here[1], z], yaw, q, self._tilt, self._roll)
+                    q_up = self._ik([here[0], here[1], z], yaw, q, *self._lean)
                     if joint_rise is True and float(np.max(np.abs(q_up - q))) > MAX_JOINT_RISE:
                         continue
                     rise = self._joint_path(q, q_up)
@@ -976,7 +1036,7 @@ class Robot:
                             self.frame_callback, settle=0.15 if target is park else 0.0)
         return self._result("park", True, None, t0, {"rise_to": round(z, 3), "via": bool(via),
                                                      "checked_clear": bool(clear)},
-                            obj=self._held_id if self.holding else None)
+                            obj=self.held.id if self.holding and self.held is not None else None)
 
     # --- reporting (simulator truth: for checks and benchmarks, never for planning) ----------
     def _in_fingers(self) -> str | None:
@@ -1007,9 +1067,9 @@ class Robot:
         if not hand_clear(moved[:2], yaw, float(t[2]), self.config.opening, discs):
             return None
         try:
-            step = self._line(t, moved, yaw, q, step=0.005, tilt=self._tilt, roll=self._roll)
-            up = self._line(moved, [moved[0], moved[1], max(z, float(moved[2]))], yaw, step[-1], tilt=self._tilt,
-                            roll=self._roll)
+            step = self._line(t, moved, yaw, q, step=0.005, tilt=self._lean[0], roll=self._lean[1])
+            up = self._line(moved, [moved[0], moved[1], max(z, float(moved[2]))], yaw, step[-1], tilt=self._lean[0],
+                            roll=self._lean[1])
         except _Unreachable:
             return None
         return step, up
@@ -1035,7 +1095,7 @@ class Robot:
         return min(ids, key=lambda i: math.hypot(w.pose4(i)[0] - anchor.position[0], w.pose4(i)[1] - anchor.position[1]))
 
     def _result(self, action: str, ok: bool, reason, t0: float, detail: dict, obj: str | None = None) -> ActionResult:
-        oid = obj if obj is not None else (self._held_id if action == "pick" and ok else None)
+        oid = obj if obj is not None else (self.held.id if action == "pick" and ok and self.held is not None else None)
         pose = self.world.pose4(oid) if oid is not None and oid in self.world.objects else None
         if oid is not None:
             detail = {**detail, "object": oid}

@@ -466,7 +466,7 @@ class ClosedLoop:
     def _place(self, aid: str, step: dict, anchors: dict[str, Anchor]) -> dict:
         if step.get("position") is None:
             return _refused("place", aid, "no place position")
-        if self.robot._grasp is None:  # on the open fingers (a place's retreat lifted it): no grasp to place with
+        if not self.robot.holding and getattr(self.robot, "held", None) is None:  # the fingers hold nothing
             return _refused("place", aid, "it hangs on the open fingers")
         from ..action.recover import PLACE_BUDGET
 
