@@ -98,3 +98,31 @@ def test_bench_18_trials_grasp_and_place():
     out = run_trials(18, seed=5)
     assert out["grasp_success"] >= 0.75 and out["held_after_transfer"] >= 0.9
     assert out["place_error_median_m"] <= 0.02
+
+
+def test_a_clear_spot_is_near_the_reference_and_within_30_degrees_of_the_axis():
+    """The spots a place tries first (:func:`~reground_ppl.action.place.clearly_so`): a 3 cm
+    object in front of (−x) a 5 cm reference at the origin."""
+    from reground_ppl.action.place import CLEAR_GAP, CLEAR_MIN, CLEAR_NEXT, clearly_so, satisfies
+
+    ref = Disc(0.4, 0.0, 0.05)
+    r = 0.03
+    for gap in (CLEAR_MIN + 1e-6, 0.05, CLEAR_GAP - 1e-6):
+        d = r + ref.r + gap
+        assert clearly_so((ref.x - d, 0.0), "in front of", ref, r)
+        a = math.radians(29.0)  # within 30° of the axis
+        assert clearly_so((ref.x - d * math.cos(a), d * math.sin(a)), "in front of", ref, r)
+        a = math.radians(31.0)
+        assert not clearly_so((ref.x - d * math.cos(a), d * math.sin(a)), "in front of", ref, r)
+    for gap in (CLEAR_MIN - 0.005, CLEAR_GAP + 0.005):  # over the reference's disc, or across the table
+        assert not clearly_so((ref.x - (r + ref.r + gap), 0.0), "in front of", ref, r)
+    assert not clearly_so((ref.x + 0.12, 0.0), "in front of", ref, r)  # behind it
+    # every clear direction spot 4.5–23.5 cm out is one the place admits
+    for gap in (CLEAR_MIN + 1e-6, CLEAR_GAP - 1e-6):
+        d = r + ref.r + gap
+        assert satisfies((ref.x - d, 0.0), "in front of", ref, (ref.x - 0.1, 0.0))
+    for gap, ok in ((CLEAR_MIN + 1e-6, True), (CLEAR_NEXT - 1e-6, True), (CLEAR_NEXT + 0.005, False), (0.0, False)):
+        t = math.radians(70.0)
+        d = r + ref.r + gap
+        assert clearly_so((ref.x + d * math.cos(t), d * math.sin(t)), "next to", ref, r) is ok
+    assert clearly_so((0.9, 0.9), None, ref, r) and clearly_so((0.9, 0.9), "in front of", None, r)

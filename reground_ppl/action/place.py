@@ -51,7 +51,7 @@ from ..frame import DEFAULT_WORKSPACE, Workspace
 from ..vocabulary import vocabulary
 
 __all__ = ["Disc", "rect_of", "distance_to", "rect_distance", "Hand", "free_spot", "free_spots", "satisfies",
-           "in_direction", "hand_clear",
+           "in_direction", "hand_clear", "clearly_so", "CLEAR_ANGLE", "CLEAR_GAP", "CLEAR_MIN", "CLEAR_NEXT",
            "DIRECTION_BAND", "RELATION_MARGIN", "HAND_HALF_LONG", "HAND_HALF_WIDE", "HAND_BELOW",
            "FINGER_BEYOND", "FINGER_HALF_WIDE", "FINGER_BELOW", "FINGER_PREFERENCE"]
 
@@ -65,6 +65,13 @@ FINGER_BEYOND = 0.031  # a finger's outer face beyond half the opening (0.070 at
 FINGER_HALF_WIDE = 0.015
 FINGER_BELOW = 0.012  # the finger tips under the TCP
 FINGER_PREFERENCE = 0.05  # m from the commanded point within which clear fingers are preferred
+# a spot a person reads as in the relation without doubt (:func:`clearly_so`): within this angle
+# of a direction's axis, its footprint at most CLEAR_GAP from the reference's (next to / near:
+# CLEAR_NEXT)
+CLEAR_ANGLE = math.radians(30.0)
+CLEAR_GAP = 0.10
+CLEAR_MIN = 0.01
+CLEAR_NEXT = 0.05
 
 
 @dataclass(frozen=True)
@@ -167,6 +174,29 @@ def satisfies(spot, relation: str | None, reference: Disc | None, commanded,
         c = np.array([commanded[0] - reference.x, commanded[1] - reference.y])
         return math.hypot(*d) <= max(1.5 * float(np.linalg.norm(c)), reference.r + 0.10)
     return True  # support / containment: the commanded point is on or in the reference itself
+
+
+def clearly_so(spot, relation: str | None, reference: Disc | None, radius: float) -> bool:
+    """Whether a spot for an object of footprint radius ``radius`` stands in ``relation`` to
+    ``reference`` as a person reads it without doubt — the spots a place tries first (the others
+    that :func:`satisfies` admits follow): for a direction, within :data:`CLEAR_ANGLE` of its axis
+    (``c ≤ a·tan``) and the gap ``‖d‖ − r − r_ref`` between the footprints' bounding discs from
+    :data:`CLEAR_MIN` to :data:`CLEAR_GAP` (beside it, not over a long box's corner, nor across
+    the table); for "next to" / "near" from :data:`CLEAR_MIN` to :data:`CLEAR_NEXT`."""
+    if relation is None or reference is None:
+        return True
+    prep = vocabulary().preposition(relation)
+    d = (spot[0] - reference.x, spot[1] - reference.y)
+    gap = math.hypot(*d) - radius - reference.r
+    if prep.kind == "direction" and any(prep.direction[:2]):
+        ux, uy = float(prep.direction[0]), float(prep.direction[1])
+        n = math.hypot(ux, uy)
+        a = (d[0] * ux + d[1] * uy) / n
+        c = abs(d[0] * uy - d[1] * ux) / n
+        return a > 0 and c <= a * math.tan(CLEAR_ANGLE) and CLEAR_MIN <= gap <= CLEAR_GAP
+    if prep.kind in ("proximity", "adjacent"):
+        return CLEAR_MIN <= gap <= CLEAR_NEXT
+    return True
 
 
 def _box_distance(dx: float, dy: float, yaw: float, half_long: float, half_wide: float) -> float:

@@ -35,7 +35,7 @@ from .arm import ARM_DOF, ArmKinematics, top_down
 from .grasp import LEAN_SHARE, NECKED, Footprint, Grasp, footprint_of, is_lying, is_round, mug_rim_grasps, \
     plan_grasp
 from .motion import Arm, CollisionChecker, Obstacle
-from .place import Disc, Hand, distance_to, free_spots, hand_clear, rect_of
+from .place import Disc, Hand, clearly_so, distance_to, free_spots, hand_clear, rect_of
 from .plan import HeldObject, PickPlan, PlacePlan, Refusal
 
 __all__ = ["ArmConfig", "ActionResult", "Robot", "PARK", "COMFORT_HANGING"]
@@ -787,9 +787,13 @@ class Robot:
             models = [discs] + ([plain] if plain != discs else [])
             for discs in models:
                 n_spot = 0
-                for spot in free_spots(pos[:2], held.extent, discs, self.config.workspace, relation,
-                                       ref, gap=PLACE_GAP, margin=edge, support=ref if onto else None,
-                                       hand=hand):
+                spots = free_spots(pos[:2], held.extent, discs, self.config.workspace, relation,
+                                   ref, gap=PLACE_GAP, margin=edge, support=ref if onto else None, hand=hand)
+                if relation is not None and ref is not None and not onto:
+                    # the spots a person reads as in the relation without doubt first (stable: each
+                    # group nearest the commanded point first)
+                    spots = sorted(spots, key=lambda s_: not clearly_so(s_, relation, ref, held.radius))
+                for spot in spots:
                     if spin and not onto and not any(hand_clear(gp[:2], gp[2], g_z, release, discs)
                                                      for gp in (grasp_point(spot, t) for t in turns)):
                         continue
