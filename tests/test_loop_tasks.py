@@ -213,6 +213,26 @@ def test_chunks_merge_into_the_summary_of_the_whole(tmp_path, capsys):
     assert code == 2 and err.startswith("error:") and "two chunks" in err and not (tmp_path / "m2").exists()
 
 
+def test_merged_chunks_keep_their_task_set(tmp_path, capsys):
+    """Chunks of an independent-task run merge into an independent-task summary; chunks of two
+    task sets are refused."""
+    import json
+
+    from reground_ppl.loop.bench import write_results
+
+    for name, seeds, tasks in (("a", range(0, 3), "independent"), ("b", range(3, 6), "independent"),
+                               ("c", range(6, 9), "present")):
+        part = _fake_rows(seeds)
+        write_results(str(tmp_path / name), part, {**summarise(part, 10.0), "seed": 0, "first": seeds[0],
+                                                   "tasks": tasks})
+    assert main(["bench", "loop", "--merge", str(tmp_path / "a"), str(tmp_path / "b"), "--out",
+                 str(tmp_path / "m"), "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["tasks"] == "independent"
+    code = main(["bench", "loop", "--merge", str(tmp_path / "a"), str(tmp_path / "c"), "--out", str(tmp_path / "m2")])
+    err = capsys.readouterr().err
+    assert code == 2 and err.startswith("error:") and "task sets" in err and not (tmp_path / "m2").exists()
+
+
 @pytest.mark.parametrize("argv,needle", [
     (["bench", "loop", "--merge", "/nonexistent/chunk", "--out", "/tmp/x"], "/nonexistent/chunk"),
     (["bench", "loop", "--merge", "/tmp"], "--out"),

@@ -554,10 +554,13 @@ def merge_results(dirs: list[str]) -> tuple[list[dict], dict]:
             raise SimulationError(f"merge: {d}/rows.json: not a list of benchmark rows")
         chunks.append({"dir": os.path.basename(os.path.normpath(d)), "seed": info.get("seed"),
                        "first": info.get("first", 0), "tables": info.get("tables"),
-                       "wall_seconds": info.get("wall_seconds"), "workers": info.get("workers")})
+                       "wall_seconds": info.get("wall_seconds"), "workers": info.get("workers"),
+                       "tasks": info.get("tasks")})
         rows.extend(part)
     if len({c["seed"] for c in chunks}) > 1:
         raise SimulationError(f"merge: the chunks come from different run seeds {sorted({str(c['seed']) for c in chunks})}")
+    if len({c["tasks"] for c in chunks}) > 1:
+        raise SimulationError(f"merge: the chunks come from different task sets {sorted({str(c['tasks']) for c in chunks})}")
     seen: dict[tuple, str] = {}
     for r in rows:
         key = (r["table_seed"], r["condition"])
@@ -569,6 +572,8 @@ def merge_results(dirs: list[str]) -> tuple[list[dict], dict]:
     wall = sum(float(c["wall_seconds"] or 0.0) for c in chunks)
     summary = summarise(rows, wall)
     summary.update({"seed": chunks[0]["seed"] if chunks else None, "chunks": chunks})
+    if chunks and chunks[0]["tasks"] is not None:
+        summary["tasks"] = chunks[0]["tasks"]
     if len({c["workers"] for c in chunks}) == 1 and chunks[0]["workers"] is not None:
         summary["workers"] = chunks[0]["workers"]
     return rows, summary
