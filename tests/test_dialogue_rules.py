@@ -70,3 +70,18 @@ def test_pair_posterior_is_the_two_anchor_bayes_rule():
     assert pair_posterior({"p_acted": 0.78, "p_other": 0.22}) == pytest.approx(0.78 ** 2 / (0.78 ** 2 + 0.22 ** 2))
     assert pair_posterior({"p_acted": 0.5, "p_other": 0.5}) == pytest.approx(0.5)
     assert set(SCORES) >= {"share", "pair posterior"}
+
+
+def test_on_the_benchmarks_label_draw_no_score_asks_less_than_the_share():
+    """drawn_rows: the share is calibrated there (wrong actions ≈ Σ (1 − s), within 4 standard
+    errors), and the fewest questions a threshold on any other score can ask for a wrong-action
+    rate ≤ EPS (hindsight on 40,000 rows) are at least the share's, but for the sampling noise."""
+    from reground_ppl.loop.calibration import drawn_rows
+
+    rows = drawn_rows(40_000, seed=3)
+    expected = sum(1 - r["s"] for r in rows)
+    assert abs(sum(r["wrong"] for r in rows) - expected) < 4 * math.sqrt(expected)
+    fewest = {(r["score"], r["eps"]): r["hindsight_questions"] for r in compare_scores(rows[:300], rows)}
+    for (score, eps), q in fewest.items():
+        assert q >= fewest[("share", eps)] - 0.005, (score, eps)
+    assert fewest[("share", 0.01)] > 0.85  # a pair table's share stays below ~0.94: a low risk costs questions

@@ -40,7 +40,7 @@ from __future__ import annotations
 from typing import Any
 
 __all__ = ["table_row", "table_rows", "calibrate_loop", "SCORES", "share_score", "evidence_score", "margin_score",
-           "pair_posterior", "compare_scores", "COMPARE_EPS"]
+           "pair_posterior", "compare_scores", "COMPARE_EPS", "drawn_rows"]
 
 
 # --- act/ask scores compared (module docstring, "Which score") ---------------------------------------
@@ -121,6 +121,31 @@ def compare_scores(calibration: list[dict], test: list[dict], eps_grid=COMPARE_E
                         "questions": asked, "question_rate": asked / n if n else None,
                         "hindsight_questions": fewest / n if n else None})
     return out
+
+
+def drawn_rows(n: int, seed: int = 0) -> list[dict]:
+    r"""``n`` rows as pair tables give them when the share is the two-anchor rule
+    (:func:`pair_posterior`), drawn as the benchmark draws perception's labels
+    (:func:`~.dialogue_bench.uncertain_pair`): for the meant anchor and its rival each
+    :math:`p \sim U(` :data:`~.dialogue_bench.PAIR_CONFIDENCE` :math:`)` and the top label right with
+    probability :math:`p`. No table, no grounder: what any score can do on this distribution, with
+    as many tables as wanted (:func:`compare_scores`'s ``hindsight_questions`` on many rows is the
+    fewest questions a threshold on that score can ask there)."""
+    import numpy as np
+
+    from .dialogue_bench import PAIR_CONFIDENCE
+
+    rng = np.random.default_rng([int(seed), 22])
+    pm, po = rng.uniform(*PAIR_CONFIDENCE, n), rng.uniform(*PAIR_CONFIDENCE, n)
+    a_meant = np.where(rng.random(n) < pm, pm, 1.0 - pm)  # its N-probability: its top label is N iff right
+    a_rival = np.where(rng.random(n) < po, 1.0 - po, po)  # the rival's top label is N iff wrong
+    rows = []
+    for am, ar in zip(a_meant.tolist(), a_rival.tolist()):
+        right = pair_posterior({"p_acted": am, "p_other": ar}) >= 0.5
+        pc, pr = (am, ar) if right else (ar, am)
+        rows.append({"class": "contested", "acts": True, "forced_question": False, "wrong": not right,
+                     "p_acted": pc, "p_other": pr, "s": pair_posterior({"p_acted": pc, "p_other": pr})})
+    return rows
 
 
 def table_row(table_seed: int, frames: int = 3) -> dict | None:
