@@ -74,3 +74,15 @@ def test_a_stopped_descent_counts_as_there_below_its_target_not_above_or_aside()
     assert stopped_near(grasp, (0.168, -0.002, 0.060), 0.015)
     assert not stopped_near(grasp, (0.168, -0.002, 0.068), 0.015)
     assert not stopped_near(grasp, (0.148, -0.002, 0.048), 0.015)
+
+
+@pytest.mark.slow
+def test_a_grasp_yaw_recorded_across_pi_places_within_reach():
+    """libero_spatial task 2, init state 9: the yaw recorded when the grasp closed (−3.1414) and
+    the hand's at the place (+3.1408) lie on the two sides of ±π — one direction. Taken as
+    different, every quarter turn looked out of the wrist's range and the half turn put the hand
+    0.79 m out, unreachable; taken as one, the bowl lands on the plate."""
+    from reground_ppl.loop.libero import episode
+
+    row = episode("libero_spatial", 2, 9, "full")
+    assert row["success"] and row["stage"] is None, row

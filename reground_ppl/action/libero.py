@@ -550,7 +550,9 @@ class LiberoArm:
         reach), those the wrist reaches at the place (:meth:`_wrist_margin`) first, then the one
         whose hand body (:data:`HAND_BODY`) has least standing under it at the place; where
         something still stands under it, the object is let go above it."""
-        theta0 = self.hand_yaw() if self._grasp_theta is None else self._grasp_theta
+        now = self.hand_yaw()
+        theta0 = now if self._grasp_theta is None else self._grasp_theta
+        theta0 = now + (theta0 - now + math.pi) % (2 * math.pi) - math.pi  # the grasp's yaw, on the hand's side of ±π
         best = None
         for turn in (0.0, 0.5 * math.pi, -0.5 * math.pi, math.pi):
             if turn == math.pi and best[3]:
