@@ -33,19 +33,14 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     """Run the command on the parsed ``args``; returns the exit code."""
     from ..files import check_writable
-    from ..loop.bench import CONDITIONS, run_bench, summarise, write_results
+    from ..loop.bench import CONDITIONS, merge_results, run_bench, summarise, write_results
 
     if args.out is not None:
         check_writable(args.out, kind="dir")
     if args.merge is not None:
-        from ..errors import SimulationError
-        from ..loop.bench import merge_results
+        from ..loop.chunks import merge_into
 
-        if args.out is None:
-            raise SimulationError("merge: --out is required (where the merged results go)")
-        rows, summary = merge_results(args.merge)
-        write_results(args.out, rows, summary)
-        return _report(args, summary)
+        return _report(args, merge_into(args.merge, args.out, merge_results, write_results))
     conditions = CONDITIONS
     if args.conditions is not None:
         from ..errors import SimulationError

@@ -35,13 +35,9 @@ def run(args: argparse.Namespace) -> int:
     if args.out is not None:
         check_writable(args.out, kind="dir")
     if args.merge is not None:
-        from ..errors import SimulationError
+        from ..loop.chunks import merge_into
 
-        if args.out is None:
-            raise SimulationError("merge: --out is required (where the merged results go)")
-        rows, summary = merge_soak(args.merge)
-        _write(args.out, rows, summary)
-        return _report(args, summary)
+        return _report(args, merge_into(args.merge, args.out, merge_soak, _write))
     check_soak_args(args.tables, args.instructions, args.objects, args.workers, args.first)
     meta = {"seed": args.seed, "first": args.first, "instructions_per_table": args.instructions,
             "objects": args.objects, "workers": args.workers}

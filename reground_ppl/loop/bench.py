@@ -43,6 +43,7 @@ from typing import Callable, Iterable
 import numpy as np
 
 from ..errors import ParseError, SimulationError
+from .chunks import merge_chunks, read_chunk
 from .loop import replay_beliefs
 from .tasks import OFF_TABLE, Task, bench_table, knocked, make_task, satisfied, visible_ids
 
@@ -529,46 +530,17 @@ def write_results(out: str, rows: list[dict], summary: dict) -> list[str]:
     return [os.path.join(out, n) for n in ("rows.csv", "rows.json", "summary.json", "success.png")]
 
 
-def read_chunk(d: str, what: str) -> tuple[object, object]:
-    """A chunk's result folder ``d``: its ``rows.json`` and ``summary.json`` as read; a folder
-    without them, or not JSON, is a :class:`SimulationError` naming it (``what``: the command)."""
-    try:
-        with open(os.path.join(d, "rows.json"), encoding="utf-8") as f:
-            part = json.load(f)
-        with open(os.path.join(d, "summary.json"), encoding="utf-8") as f:
-            info = json.load(f)
-    except (OSError, ValueError) as exc:
-        raise SimulationError(f"merge: {d}: not a {what} result folder ({exc.__class__.__name__})") from None
-    return part, info
-
-
 def merge_results(dirs: list[str]) -> tuple[list[dict], dict]:
     """The rows and summary of one run from the result folders of its chunks (``--first``): rows
     in table order, the wall seconds summed, each chunk's tables and seconds listed. Chunks must
     be of one run seed and must not overlap."""
-    rows: list[dict] = []
-    chunks = []
-    for d in dirs:
-        part, info = read_chunk(d, "bench loop")
-        if not isinstance(part, list) or any(not isinstance(r, dict) or set(COLUMNS) - set(r) for r in part):
-            raise SimulationError(f"merge: {d}/rows.json: not a list of benchmark rows")
-        chunks.append({"dir": os.path.basename(os.path.normpath(d)), "seed": info.get("seed"),
-                       "first": info.get("first", 0), "tables": info.get("tables"),
-                       "wall_seconds": info.get("wall_seconds"), "workers": info.get("workers"),
-                       "tasks": info.get("tasks")})
-        rows.extend(part)
-    if len({c["seed"] for c in chunks}) > 1:
-        raise SimulationError(f"merge: the chunks come from different run seeds {sorted({str(c['seed']) for c in chunks})}")
-    if len({c["tasks"] for c in chunks}) > 1:
-        raise SimulationError(f"merge: the chunks come from different task sets {sorted({str(c['tasks']) for c in chunks})}")
-    seen: dict[tuple, str] = {}
-    for r in rows:
-        key = (r["table_seed"], r["condition"])
-        if key in seen:
-            raise SimulationError(f"merge: table {r['table_seed']} ({r['condition']}) is in two chunks")
-        seen[key] = r["condition"]
     order = {c: k for k, c in enumerate(CONDITIONS)}
-    rows.sort(key=lambda r: (r["table_seed"], order.get(r["condition"], len(order))))
+    rows, chunks = merge_chunks(
+        dirs, "bench loop", "benchmark rows", COLUMNS, ("seed", "first", "tables", "wall_seconds", "workers", "tasks"),
+        {"seed": "the chunks come from different run seeds {values}",
+         "tasks": "the chunks come from different task sets {values}"},
+        lambda r: (r["table_seed"], r["condition"]), lambda k: f"table {k[0]} ({k[1]})",
+        lambda r: (r["table_seed"], order.get(r["condition"], len(order))))
     wall = sum(float(c["wall_seconds"] or 0.0) for c in chunks)
     summary = summarise(rows, wall)
     summary.update({"seed": chunks[0]["seed"] if chunks else None, "chunks": chunks})

@@ -332,34 +332,18 @@ def merge_soak(dirs: list[str]) -> tuple[list[dict], dict]:
     """The rows and summary of one run from the result folders of its chunks (``rows.json`` and
     ``summary.json`` each): rows in table order, wall seconds summed, each chunk listed. Chunks
     must share the run seed, the instructions and the objects, and must not overlap."""
-    import os
+    from .chunks import merge_chunks
 
-    from .bench import read_chunk
-
-    rows: list[dict] = []
-    chunks = []
-    for d in dirs:
-        part, info = read_chunk(d, "bench soak")
-        fields = {"table_seed", "object_steps", "anchored", "instructions", "seconds", "lost_for_good", "id_switches",
-                  "retired_present", "rss_mb_start", "rss_mb_end"}
-        if not isinstance(part, list) or not isinstance(info, dict) or \
-                any(not isinstance(r, dict) or fields - set(r) for r in part):
-            raise SimulationError(f"merge: {d}/rows.json: not a list of soak rows")
-        chunks.append({"dir": os.path.basename(os.path.normpath(d)), "seed": info.get("seed"),
-                       "first": info.get("first", 0), "tables": info.get("tables"),
-                       "instructions_per_table": info.get("instructions_per_table"), "objects": info.get("objects"),
-                       "wall_seconds": info.get("wall_seconds")})
-        rows.extend(part)
-    for key in ("seed", "instructions_per_table", "objects"):
-        if len({str(c[key]) for c in chunks}) > 1:
-            raise SimulationError(f"merge: the chunks differ in {key} ({sorted({str(c[key]) for c in chunks})})")
-    seeds = [r["table_seed"] for r in rows]
-    twice = sorted({t for t in seeds if seeds.count(t) > 1})
-    if twice:
-        raise SimulationError(f"merge: table {twice[0]} is in two chunks")
-    rows.sort(key=lambda r: r["table_seed"])
+    same = ("seed", "instructions_per_table", "objects")
+    rows, chunks = merge_chunks(
+        dirs, "bench soak", "soak rows",
+        ("table_seed", "object_steps", "anchored", "instructions", "seconds", "lost_for_good", "id_switches",
+         "retired_present", "rss_mb_start", "rss_mb_end"),
+        ("seed", "first", "tables", "instructions_per_table", "objects", "wall_seconds"),
+        {k: f"the chunks differ in {k} ({{values}})" for k in same},
+        lambda r: r["table_seed"], lambda t: f"table {t}", lambda r: r["table_seed"])
     summary = summarise_soak(rows, sum(float(c["wall_seconds"] or 0.0) for c in chunks))
-    summary.update({k: chunks[0][k] for k in ("seed", "instructions_per_table", "objects")} if chunks else {})
+    summary.update({k: chunks[0][k] for k in same} if chunks else {})
     summary["chunks"] = chunks
     return rows, summary
 
