@@ -272,7 +272,7 @@ class Errors:
     # --- I: inference requests (reasoning/risk.py, model.py, importance.py, limits.py, exact.py, paper.py,
     # brute.py; viz/queries.py; cli/relabel.py)
     I001 = ("risk: {eps!r} is outside the calibrated range [{lo:.4g}, {hi:g}] ({n} calibration scenes "
-            "in the smallest class; reground calibrate rebuilds it)")
+            "in the smallest class; {command} rebuilds it)")
     I002 = "risk: {eps!r} allows no wrong action on the {n} scenes of class {cls}"
     I003 = "top-k: expected an integer >= 1, got {k!r}"
     I004 = "candidates: ids, labels and priors must have one entry per anchor"

@@ -245,6 +245,11 @@ def test_a_reply_that_fits_no_option_asks_again(grounder, text):
     question = d.pending
     r = d.reply(text)
     assert r.clarification == f"{text!r} fits none of them. {question}" and not d.exchanges[0].understood
+    # a second reply that fits none: the question is put again once, not after each earlier preamble
+    r = d.reply("the purple one")
+    assert r.clarification == f"'the purple one' fits none of them. {question}"
+    assert [e.question for e in d.exchanges] == [question, f"{text!r} fits none of them. {question}"]
+    assert d.reply("the one over on the left").clarification is None  # the third question, answered
 
 
 def _can_cup_scene(colours):

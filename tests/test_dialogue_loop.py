@@ -60,6 +60,10 @@ def test_a_new_instruction_drops_the_pending_question(resources):
     (["--answer", ""], "error: --answer 1: empty reply"),
     (["--answer", "the blue one", "--answer", "\x00"], "error: --answer 2: reply: invalid character U+0000"),
     (["--risk", "0.9"], "error: risk: 0.9 is outside the calibrated range"),
+    # within relabel's range (models/risk.json, from 0.00469), below the closed loop's own
+    (["--risk", "0.005"], "error: risk: 0.005 is outside the calibrated range [0.007472, 0.5] (307 calibration "
+                          "scenes in the smallest class; reground calibrate --loop rebuilds it)"),
+    (["--risk", "nan"], "error: risk: nan is outside the calibrated range"),
 ])
 def test_run_refuses_bad_answers_and_risks_before_building(capsys, args, message):
     from reground_ppl.cli import main
@@ -67,3 +71,40 @@ def test_run_refuses_bad_answers_and_risks_before_building(capsys, args, message
     assert main(["run", "--scene-seed", "0", "pick up the ball", *args]) == 2
     out, err = capsys.readouterr()
     assert err.startswith(message) and out == ""
+
+
+def test_a_session_asks_through_the_prompt(resources):
+    """``run`` on a terminal passes :func:`run_session` a prompt: no reply leaves the question and
+    nothing moves; a reply is heard, the step's document lists the exchange (question, reply,
+    posterior before / after) and the arm picks the left mug."""
+    from reground_ppl.loop.session import run_session
+
+    loop = _loop(twin_mugs(), 3, resources)
+    with loop:
+        asked = []
+        doc = run_session(loop, ["pick up the mug"], ask=lambda q: asked.append(q)).doc  # no reply: None
+        (step,) = doc["steps"]
+        assert asked == [step["clarification"]] and step["dialogue"] == [] and step["actions"] == []
+        left = max(step["relabel"]["options"], key=lambda i: loop.perceived_scene().anchor(i).position[1])
+        doc = run_session(loop, ["pick up the mug"], answers=[], ask=lambda q: asked.append(q) or "the left one").doc
+        (step,) = doc["steps"]
+        (e,) = step["dialogue"]
+        assert e["question"] == asked[-1] and e["answer"] == "the left one" and e["understood"]
+        assert e["posterior_after"][left] > 0.9 > e["posterior_before"][left]
+        assert step["clarification"] is None and loop.held == left and doc["unused_answers"] == []
+        json.dumps(doc, allow_nan=False)
+
+
+def test_the_terminal_prompt(monkeypatch, capsys):
+    """``run``'s prompt: the question on stderr (``--json`` stays one document on stdout); an empty
+    line or the end of input is no reply."""
+    import io
+
+    from reground_ppl.cli.run import _prompt
+
+    monkeypatch.setattr("sys.stdin", io.StringIO("the blue one\n  \n"))
+    assert _prompt("Do you mean the blue cup or the red cup?") == "the blue one"
+    assert _prompt("Do you mean the blue cup or the red cup?") is None
+    assert _prompt("Do you mean the blue cup or the red cup?") is None  # end of input
+    out, err = capsys.readouterr()
+    assert out == "" and err.count("robot: Do you mean the blue cup or the red cup?\nyou: ") == 3

@@ -76,20 +76,38 @@ def dialogue_factory():
 
 
 def test_fuzz_replies_through_a_dialogue(dialogue_factory):
+    """Up to three replies in a row: each is answered (a question again — put once, after at most
+    one preamble about the last reply —, a settled referent, "cannot tell") or refused."""
+    from hypothesis import strategies as st
+
+    from reground_ppl.reasoning.dialogue import _not_understood
+
     outcomes: Counter = Counter()
 
     @settings(max_examples=40, **SETTINGS)
-    @given(replies)
-    def check(text):
+    @given(st.lists(replies, min_size=1, max_size=3))
+    def check(texts):
         d = dialogue_factory()
-        try:
-            r = d.reply(text)
-        except ReplyError:
-            outcomes["error"] += 1
-            return
-        assert r.clarification is not None or r.extra["outcome"] in ("grounded", "cannot tell", "no referent")
-        json.dumps(d.to_json(), allow_nan=False)
-        outcomes["asked again" if r.clarification else r.extra["outcome"]] += 1
+        question = d.pending
+        for text in texts:
+            if d.pending is None:
+                with pytest.raises(ReplyError, match="no question is pending"):
+                    d.reply(text)
+                break
+            try:
+                r = d.reply(text)
+            except ReplyError:
+                outcomes["error"] += 1
+                continue
+            assert r.clarification is not None or r.extra["outcome"] in ("grounded", "cannot tell", "no referent")
+            e = d.exchanges[-1]
+            if r.clarification is not None and not e.understood:
+                options = len(r.extra.get("options") or ())
+                assert r.clarification == f"{_not_understood(e.reply, options)} {question}"
+            elif r.clarification is not None:
+                question = r.clarification  # an answer that asks again asks afresh
+            json.dumps(d.to_json(), allow_nan=False)
+            outcomes["asked again" if r.clarification else r.extra["outcome"]] += 1
 
     check()
     assert outcomes["asked again"] > 0

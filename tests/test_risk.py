@@ -131,10 +131,12 @@ def test_curve_counts():
     assert (a["wrong_actions"], a["questions"]) == (1, 1) and (b["wrong_actions"], b["questions"]) == (0, 2)
 
 
-def test_cli_risk_outside_the_range_exits_2():
+@pytest.mark.parametrize("eps", ["0.9", "0.004"])
+def test_cli_risk_outside_the_range_exits_2(eps):
     proc = subprocess.run([sys.executable, "-m", "reground_ppl", "relabel", os.path.join(DATA, "perceived_seed5.json"),
-                           "pick up the apple", "--risk", "0.9"], capture_output=True, text=True, timeout=120)
-    assert proc.returncode == 2 and proc.stderr.startswith("error: risk: 0.9 is outside the calibrated range")
+                           "pick up the apple", "--risk", eps], capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 2 and proc.stderr.startswith(f"error: risk: {eps} is outside the calibrated range")
+    assert proc.stderr.rstrip().endswith("reground calibrate rebuilds it)") and proc.stderr.count("\n") == 1
     assert not proc.stdout
 
 
@@ -180,3 +182,68 @@ def test_cli_calibrate_loop(tmp_path, capsys):
     assert doc["calibration"]["tables"] + doc["calibration"]["not_qualified"] == 2
     assert doc["classes"]["contested"]["n"] <= 2 and doc["test"]["seeds"] == [0, 0]
     assert load_calibration(str(out / "risk_loop.json")).n["clear"] == load_calibration().n["clear"]
+
+
+def _figure(text: str, value: float, percent: bool = True) -> bool:
+    """``text`` ("0.38", "10.9") is ``value`` (a rate; ``percent``: printed ×100) to its printed digits."""
+    digits = len(text.split(".")[1]) if "." in text else 0
+    return abs(float(text) - (100 * value if percent else value)) <= 0.5 * 10 ** -digits + 1e-9
+
+
+def _coverage_rows(page: str):
+    """(EPS or None for the fixed share, cells) of each coverage-table row on ``page``."""
+    import re
+
+    for line in page.splitlines():
+        cells = [c.strip() for c in line.strip().strip("|").split("|")] if line.startswith("| ") else []
+        if len(cells) in (4, 6) and (re.match(r"\d", cells[0]) or cells[0] == "fixed 2/3 share"):
+            yield (None if cells[0].startswith("fixed") else float(cells[0].split()[0])), cells
+
+
+@pytest.mark.parametrize("page", ["models/risk.md", "docs/benchmarks/dialogue.md"])
+def test_the_pages_state_the_shipped_calibrations(page):
+    """The card's checksums are the shipped sidecars'; every coverage row of the card and of the
+    benchmark page (4 cells: the loop's, 6: the generator's) is the shipped file's check."""
+    import re
+
+    root = models_dir().parent
+    text = (root / page).read_text(encoding="utf-8")
+    for name in ("risk", "risk_loop"):
+        line = (models_dir() / f"{name}.sha256").read_text().strip()
+        assert (f"`{line}`" if page.startswith("models") else f"`{line[:8]}…`") in text, name
+    files = {4: load_calibration(str(models_dir() / "risk_loop.json")), 6: load_calibration()}
+    seen = {4: 0, 6: 0}
+    for eps, cells in _coverage_rows(text):
+        checks = {r["eps"]: r for r in files[len(cells)].doc["coverage_check"] if r["rule"] != "fixed 2/3"}
+        checks[None] = next(r for r in files[len(cells)].doc["coverage_check"] if r["rule"] == "fixed 2/3")
+        r, tag = checks[eps], "" if len(cells) == 6 else "_contested"
+        wrong = cells[2]
+        rate, k, ub = re.match(r"([\d.]+) % \((\d+); ≤ ([\d.]+) %\)", wrong).groups()
+        assert _figure(rate, r["wrong_action_rate" + tag]) and int(k) == r["wrong_actions" + tag], (page, cells)
+        assert _figure(ub, r["wrong_action_upper95" + tag]), (page, cells)
+        assert _figure(cells[-1 if len(cells) == 4 else 4].split()[0], r["question_rate"]), (page, cells)
+        shares = cells[1].split(" / ")
+        assert _figure(shares[-1], r["threshold_contested"], percent=False), (page, cells)
+        if len(cells) == 6:
+            assert _figure(shares[0], r["threshold_clear"], percent=False)
+            c, kc, ubc = re.match(r"([\d.]+) % \((\d+); ≤ ([\d.]+) %\)", cells[3]).groups()
+            assert _figure(c, r["wrong_action_rate_contested"]) and int(kc) == r["wrong_actions_contested"]
+            assert _figure(ubc, r["wrong_action_upper95_contested"]) and _figure(cells[5].split()[0],
+                                                                                   r["question_rate_contested"])
+        seen[len(cells)] += 1
+    assert seen[4] >= 7 and seen[6] >= 7, seen
+
+
+def test_the_defaults_are_the_fixed_share():
+    """By default ``relabel`` (``models/risk.json``) and the closed loop (``models/risk_loop.json``:
+    ``run``, ``bench loop``, ``bench soak``, LIBERO) act and ask exactly where the fixed 2/3 share
+    did: every class's share is that share, so no benchmark that does not answer changes."""
+    from reground_ppl.reasoning.answer import CLARIFY_THRESHOLD
+    from reground_ppl.reasoning.risk import default_threshold, loop_threshold
+
+    assert FLOOR == CLARIFY_THRESHOLD == 2 / 3
+    for rule in (default_threshold(), loop_threshold()):
+        assert rule.thresholds == {"clear": CLARIFY_THRESHOLD, "contested": CLARIFY_THRESHOLD}
+    # the next risk down on either grid is the first to ask more
+    assert threshold_for(0.05).for_class("contested") > CLARIFY_THRESHOLD
+    assert loop_threshold(0.1).for_class("contested") > CLARIFY_THRESHOLD

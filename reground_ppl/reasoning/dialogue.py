@@ -385,6 +385,7 @@ class Dialogue:
         self.evidence: list[AnswerEvidence] = []
         self.exchanges: list[Exchange] = []
         self.questions = 1 if result.clarification else 0
+        self.question = result.clarification  # the question itself, without a misread reply's preamble
 
     @property
     def pending(self) -> str | None:
@@ -424,8 +425,10 @@ class Dialogue:
                 new = self._cannot_tell(new, "you said none of them, and I see no other {noun}")
             elif self.questions > self.max_questions:
                 new = self._cannot_tell(new)
-            elif not understood:
-                new = replace(new, clarification=_not_understood(reply, len(options)) + " " + question)
+            elif not understood:  # said again after what went wrong, once (not each earlier reply's preamble)
+                new = replace(new, clarification=_not_understood(reply, len(options)) + " " + self.question)
+            else:
+                self.question = new.clarification
         self.result = new
         return new
 

@@ -45,11 +45,12 @@ ones alike — not only over their mixture, where the many clear scenes would hi
 ones. The range's lower end is set by the smaller class.
 
 **A floor.** The shares the rule acts on are never below the fixed share 2/3 (:data:`FLOOR`): the
-generator's clear scenes hold almost no near-ambiguity (one wrong action in 489 calibration scenes
-at any threshold), so their calibrated threshold falls to 0 — yet a relation that two alike objects
-both satisfy (``tests/test_relabel_answers.py``'s two lemons, 0.60 / 0.40) is a real question the
-generator does not draw. Raising a threshold only lowers the loss, so the bound still holds; the
-price is that above the default risk the rule asks as the fixed share did.
+generator's clear scenes hold almost no near-ambiguity (two wrong actions in the 490 calibration
+scenes of ``models/risk.json``, both at a tie's share 0.5), so their calibrated threshold falls to
+0.5 or below — yet a relation that two alike objects both satisfy
+(``tests/test_relabel_answers.py``'s two lemons, 0.65 / 0.35) is a real question the generator
+does not draw. Raising a threshold only lowers the loss, so the bound still holds; the price is
+that above the default risk the rule asks as the fixed share did.
 
 The calibration file (``models/risk.json``, checksum ``models/risk.sha256``, card ``models/risk.md``)
 holds :math:`n`, the :math:`w_j`, the calibration and test seeds of the independent evaluation
@@ -215,7 +216,8 @@ class RiskCalibration:
         :raises InferenceError: ``eps`` outside the calibrated range."""
         lo, hi = self.eps_range
         if isinstance(eps, bool) or not isinstance(eps, (int, float)) or not math.isfinite(eps) or not lo <= eps <= hi:
-            raise InferenceError(Errors.I001.format(eps=eps, lo=lo, hi=hi, n=min(self.n.values())))
+            command = "reground calibrate --loop" if self.doc.get("domain") else "reground calibrate"
+            raise InferenceError(Errors.I001.format(eps=eps, lo=lo, hi=hi, n=min(self.n.values()), command=command))
         n, wrong = self.n[cls], self.wrong_shares[cls]
         k = allowed_wrong(n, eps, self.delta)
         if k < 0:  # pragma: no cover - the range's lower end is the smaller class's
