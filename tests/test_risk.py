@@ -247,3 +247,20 @@ def test_the_defaults_are_the_fixed_share():
     # the next risk down on either grid is the first to ask more
     assert threshold_for(0.05).for_class("contested") > CLARIFY_THRESHOLD
     assert loop_threshold(0.1).for_class("contested") > CLARIFY_THRESHOLD
+
+
+@pytest.mark.slow
+def test_bench_loop_rows_under_the_default_rule_are_the_fixed_shares(monkeypatch):
+    """``bench loop`` (present tasks, ``full``) under the loop's default rule and with the fixed 2/3
+    share in its place, on the same tables: the same rows but the seconds (docs/benchmarks/dialogue.md,
+    "Figures of the other benchmarks", measures 30 tables)."""
+    import reground_ppl.reasoning.risk as risk
+    from reground_ppl.loop.bench import run_bench
+    from reground_ppl.reasoning.answer import CLARIFY_THRESHOLD
+
+    def rows():
+        return [{k: v for k, v in r.items() if k != "seconds"} for r in run_bench(3, 0, 1, conditions=("full",))]
+
+    default = rows()
+    monkeypatch.setattr(risk, "loop_threshold", lambda eps=None: CLARIFY_THRESHOLD)
+    assert rows() == default and len(default) >= 2
