@@ -253,6 +253,32 @@ def test_a_bowl_on_the_stove_stands_on_its_burner_not_its_back_panel():
     assert _top_under(_disc((0.9, 0.9), 0.02), stove, h) == pytest.approx(np.percentile(h, 95))
 
 
+def test_a_sliver_of_the_near_carton_stays_with_it_not_with_the_can_behind():
+    """libero_object task 0, init state 1: the milk carton stands in front of the alphabet soup can
+    in the image; slivers of the carton's top, too small to be objects, border both. They join the
+    carton (beside them on the table), not the can 22 cm behind: the can's percept is the can's
+    pixels, centred within 1.5 cm of MuJoCo's box centre (it was 10 cm off, between the two, and
+    the grasp closed on nothing)."""
+    from reground_ppl.loop.libero import _world
+    from reground_ppl.perception.attributes import geometry
+    from reground_ppl.perception.libero import LIBERO_WORKSPACE
+    from reground_ppl.perception.pipeline import truth_of
+    from reground_ppl.perception.stacked import segment_stacked
+
+    world = _world("libero_object", 0)
+    world.reset(1)
+    frame = world.render()
+    percepts, _, _ = segment_stacked(frame.rgb, frame.depth, frame.camera, LIBERO_WORKSPACE, seed=1)
+    ids = [o.id for o in frame.objects]
+    soup = ids.index("alphabet_soup_1")
+    mine = [pc for pc in percepts if truth_of(pc.mask, frame.truth) == soup]
+    assert len(mine) == 1
+    pc = mine[0]
+    assert (frame.truth[pc.mask] == soup).mean() > 0.95
+    truth = np.asarray(frame.objects[soup].position)
+    assert np.hypot(*(np.asarray(geometry(pc.points, pc.base, pc.hidden).position[:2]) - truth[:2])) < 0.015
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("suite,task", [("libero_spatial", 0), ("libero_object", 7)])
 def test_episodes_that_perception_and_the_wrist_decide(suite, task):

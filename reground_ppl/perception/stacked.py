@@ -150,14 +150,23 @@ def _borders(labels: np.ndarray, n: int) -> np.ndarray:
     return counts + counts.T
 
 
+def _gap(xy, points: np.ndarray, most: int = 2000) -> float:
+    """The distance on the table from the point ``xy`` to the nearest of ``points`` ``(N, 2)``."""
+    if len(points) > most:
+        points = points[:: len(points) // most]
+    return float(np.min(np.hypot(points[:, 0] - xy[0], points[:, 1] - xy[1])))
+
+
 def segment_stacked(rgb: np.ndarray, depth: np.ndarray, camera: Camera, workspace: Workspace = DEFAULT_WORKSPACE,
                     seed: int = 0, min_area: int | None = None, tau0: float = 0.006, tau1: float = 0.008,
                     colour_cut: float = 28.0, colour_merge: float = 10.0, stack_gap: float = 0.012, grow: float = 1.35,
-                    exclude: np.ndarray | None = None) -> tuple[list[Percept], np.ndarray, Plane]:
+                    exclude: np.ndarray | None = None, join_gap: float = 0.03) -> tuple[list[Percept], np.ndarray, Plane]:
     """Percepts of one RGB-D frame: ``(percepts, height map (H, W), table plane)`` (module docstring).
 
     :param exclude: ``(H, W)`` bool pixels that are not objects whatever their height (the robot's
         own hand, from its kinematics).
+    :param join_gap: a fragment too small to be an object joins a bordering object only when its
+        median point on the table lies within this distance (m) of that object's points.
     """
     h, w = depth.shape
     if min_area is None:
@@ -219,13 +228,19 @@ def segment_stacked(rgb: np.ndarray, depth: np.ndarray, camera: Camera, workspac
     owner = np.full(n, -1)
     for k, m in enumerate(objects):
         owner[m] = k
-    # a fragment too small to be an object joins the object it borders most
+    # a fragment too small to be an object joins the object it borders most of those it lies
+    # beside on the table (a sliver of a near object at a far one's silhouette is not part of it)
+    object_xy = [flat_xy[np.concatenate([groups[k] for k in m])] for m in objects]
     for m in merged.values():
         if size[m].sum() >= min_area:
             continue
         b = border[m].sum(0)
         b[m] = 0
         b[owner < 0] = 0
+        here = np.median(flat_xy[np.concatenate([groups[k] for k in m])], axis=0)
+        for j in np.flatnonzero(b):
+            if _gap(here, object_xy[owner[j]]) > join_gap:
+                b[j] = 0
         if b.max() > 0:
             owner[m] = owner[int(np.argmax(b))]
     keep = np.full(labels.size, -1, dtype=np.int32)
