@@ -53,8 +53,8 @@ def _dialogue(grounder, scene, text, threshold=None):
     ("the leftmost", "select", "side", "left"),
     ("the black mug", "select", "noun", "mug"),
     ("not the red one", "select", "negated", True),
-    ("yeah, that one", "yes", "kind", "yes"),
-    ("nope", "no", "kind", "no"),
+    ("yeah, that is the one", "yes", "kind", "yes"),
+    ("nope, that is wrong", "no", "kind", "no"),
     ("neither of them", "none", "kind", "none"),
     ("none", "none", "kind", "none"),
     ("not one of these", "none", "kind", "none"),
@@ -135,10 +135,10 @@ def test_ordinal_side_and_unknown_replies(grounder):
     d, _ = _dialogue(grounder, scene, LEMONS)
     r = d.reply("hmm xyz")
     assert r.clarification.startswith("I did not understand 'hmm xyz'.") and not d.exchanges[0].understood
-    r = d.reply("the left one")
+    r = d.reply("the one to the left")
     assert r.clarification is None and r.grounding["steps"][0]["target"] == left
     with pytest.raises(ReplyError, match="no question is pending"):
-        d.reply("the first")
+        d.reply("the first of them")
 
 
 def test_neither_with_nothing_else_cannot_tell(grounder):
@@ -229,7 +229,7 @@ def test_one_answer_is_not_withheld_by_the_uniqueness_rule(grounder):
     scene = _pair_scene()
     d, lik = _dialogue(grounder, scene, "pick up the mug", threshold=0.9)  # a low stated risk asks
     assert d.pending is not None and set(d.result.extra["options"]) == {"pot-1", "mug-1"}
-    r = d.reply("the one over on the left")
+    r = d.reply("the one that is on the left")
     (e,) = d.exchanges
     brute = _brute(lik, Candidates.from_scene(scene, 2), 0, e.likelihood)
     for i, p in r.extra["referents"][0].items():
@@ -249,7 +249,7 @@ def test_a_reply_that_fits_no_option_asks_again(grounder, text):
     r = d.reply("the purple one")
     assert r.clarification == f"'the purple one' fits none of them. {question}"
     assert [e.question for e in d.exchanges] == [question, f"{text!r} fits none of them. {question}"]
-    assert d.reply("the one over on the left").clarification is None  # the third question, answered
+    assert d.reply("the one that is on the left").clarification is None  # the third question, answered
 
 
 def _can_cup_scene(colours):
@@ -262,7 +262,7 @@ def _can_cup_scene(colours):
 
 
 def test_a_colour_the_question_gave_one_option_is_read_as_that_option(grounder):
-    """"Do you mean the black can or the white cup?" — "that white one": the person re-uses the
+    """"Do you mean the black can or the white cup?" — "the white one there": the person re-uses the
     question's word, so the white cup is meant although perception gives the black can's colour as
     white at 0.15 (the prior share 0.89 for the black can); by perception alone the reply would
     leave the black can ahead (0.15 × 0.89 > 0.74 × 0.11)."""
@@ -272,7 +272,7 @@ def test_a_colour_the_question_gave_one_option_is_read_as_that_option(grounder):
 
     d, _ = _dialogue(grounder, scene, "pick up the can", threshold=RiskRule(0.01, {"clear": 2 / 3, "contested": 0.95}))
     assert d.pending == "Do you mean the black can or the white cup?"
-    r = d.reply("that white one")
+    r = d.reply("the white one there")
     assert r.clarification is None and r.grounding["steps"][0]["target"] == "can-1"
     c = compatibility(scene, parse_reply("white"), ["cup-1", "can-1"], "can")
     assert c["cup-1"] > 0.15 * c["can-1"]  # without the question: perception's colours only
@@ -289,3 +289,25 @@ def test_a_colour_the_question_did_not_use_is_read_by_perception(grounder):
     both = ["the white can", "the white cup"]
     assert compatibility(scene, parse_reply("white"), ["cup-1", "can-1"], "can", both) == \
         compatibility(scene, parse_reply("white"), ["cup-1", "can-1"], "can")
+
+
+def test_the_benchmarks_phrasings_are_not_the_parser_tests():
+    """The simulated person of ``bench dialogue`` speaks in phrasings written apart from the reply
+    parser's tests (issue 22): no phrasing of two words or more (formatted with every colour, side
+    and ordinal it may take) is a string of these tests (single words are the vocabulary itself)."""
+    import ast
+    import glob
+
+    from reground_ppl.loop.dialogue_bench import ORDINAL_WORDS, PHRASES
+    from reground_ppl.vocabulary import vocabulary
+
+    colours = [a.name for a in vocabulary().adjectives if a.kind == "colour"]
+    bank = {p.format(c=c, s=s, o=o).lower() for b in PHRASES.values() for p in b for c in colours
+            for s in ("left", "right", "front", "back") for o in ORDINAL_WORDS}
+    bank = {p for p in bank if len(p.split()) >= 2}
+    here = os.path.dirname(__file__)
+    strings = set()
+    for f in ["test_dialogue.py", "test_dialogue_loop.py", "test_fuzz_reply.py", "_fuzz.py"]:
+        tree = ast.parse(open(os.path.join(here, f), encoding="utf-8").read())
+        strings |= {n.value.lower() for n in ast.walk(tree) if isinstance(n, ast.Constant) and isinstance(n.value, str)}
+    assert len(bank) > 100 and not bank & strings, sorted(bank & strings)

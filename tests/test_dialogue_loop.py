@@ -27,16 +27,16 @@ def test_the_reply_settles_the_question_and_the_arm_acts(resources):
     loop = _loop(twin_mugs(), 3, resources)
     with loop:
         with pytest.raises(ReplyError, match="no question is pending"):
-            loop.tell(reply="the left one")
+            loop.tell(reply="the one to the left")
         r = loop.tell("pick up the mug")
         assert r.clarification is not None and loop.question == r.clarification and r.actions == []
         options = r.relabel["options"]
         left = max(options, key=lambda i: loop.perceived_scene().anchor(i).position[1])
-        r = loop.tell(reply="the left one")
+        r = loop.tell(reply="the one to the left")
         assert loop.question is None and r.clarification is None
         assert [a["anchor"] for a in r.actions if a["action"] == "pick"] == [left] and loop.held == left
         (e,) = r.dialogue
-        assert e["answer"] == "the left one" and e["posterior_after"][left] > 0.9
+        assert e["answer"] == "the one to the left" and e["posterior_after"][left] > 0.9
         json.dumps(r.to_json(), allow_nan=False)
 
 
@@ -52,7 +52,7 @@ def test_a_new_instruction_drops_the_pending_question(resources):
         assert r.answer.startswith("I cannot do that yet") and r.actions == []
         assert loop.question is None
         with pytest.raises(ReplyError, match="no question is pending"):
-            loop.tell(reply="the left one")
+            loop.tell(reply="the one to the left")
         assert loop.held is None
 
 
@@ -74,24 +74,32 @@ def test_run_refuses_bad_answers_and_risks_before_building(capsys, args, message
 
 
 def test_a_session_asks_through_the_prompt(resources):
-    """``run`` on a terminal passes :func:`run_session` a prompt: no reply leaves the question and
-    nothing moves; a reply is heard, the step's document lists the exchange (question, reply,
-    posterior before / after) and the arm picks the left mug."""
+    """``run`` on a terminal passes :func:`run_session` a prompt: a reply that fits no option is
+    said so and the question put again; no reply leaves it, and nothing moves. ``--answer`` replies
+    come first, in order (the prompt is not used while they last; the rest are ``unused_answers``);
+    the step's document lists each exchange (question, reply, posterior before / after)."""
     from reground_ppl.loop.session import run_session
 
     loop = _loop(twin_mugs(), 3, resources)
     with loop:
-        asked = []
-        doc = run_session(loop, ["pick up the mug"], ask=lambda q: asked.append(q)).doc  # no reply: None
-        (step,) = doc["steps"]
-        assert asked == [step["clarification"]] and step["dialogue"] == [] and step["actions"] == []
-        left = max(step["relabel"]["options"], key=lambda i: loop.perceived_scene().anchor(i).position[1])
-        doc = run_session(loop, ["pick up the mug"], answers=[], ask=lambda q: asked.append(q) or "the left one").doc
+        asked, said = [], iter(["the purple one"])  # both mugs are black; then no reply
+        doc = run_session(loop, ["pick up the mug"], ask=lambda q: asked.append(q) or next(said, None)).doc
         (step,) = doc["steps"]
         (e,) = step["dialogue"]
-        assert e["question"] == asked[-1] and e["answer"] == "the left one" and e["understood"]
+        assert e["answer"] == "the purple one" and not e["understood"] and e["question"] == asked[0]
+        assert asked == [asked[0], f"'the purple one' fits none of them. {asked[0]}"] == [asked[0], step["clarification"]]
+        assert step["actions"] == [] and loop.held is None
+        left = max(step["relabel"]["options"], key=lambda i: loop.perceived_scene().anchor(i).position[1])
+
+        def prompt(question):
+            raise AssertionError("the prompt is asked while --answer replies last")
+
+        doc = run_session(loop, ["pick up the mug"], answers=["the one to the left", "spare"], ask=prompt).doc
+        (step,) = doc["steps"]
+        (e,) = step["dialogue"]
+        assert e["answer"] == "the one to the left" and e["understood"]
         assert e["posterior_after"][left] > 0.9 > e["posterior_before"][left]
-        assert step["clarification"] is None and loop.held == left and doc["unused_answers"] == []
+        assert step["clarification"] is None and loop.held == left and doc["unused_answers"] == ["spare"]
         json.dumps(doc, allow_nan=False)
 
 
