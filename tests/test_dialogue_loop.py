@@ -116,3 +116,27 @@ def test_the_terminal_prompt(monkeypatch, capsys):
     assert _prompt("Do you mean the blue cup or the red cup?") is None  # end of input
     out, err = capsys.readouterr()
     assert out == "" and err.count("robot: Do you mean the blue cup or the red cup?\nyou: ") == 3
+
+
+def test_run_on_a_terminal_asks(monkeypatch, capsys):
+    """``reground run`` with standard input a terminal asks the question there (stderr) and hears
+    the typed reply: two yellow lemons on table seed 5, "pick up the lemon", "the one to the left"."""
+    import io
+
+    from reground_ppl.cli import main
+
+    class Terminal(io.StringIO):
+        def isatty(self) -> bool:
+            return True
+
+    monkeypatch.setattr("sys.stdin", Terminal("the one to the left\n"))
+    assert main(["run", "--scene-seed", "5", "pick up the lemon", "--json"]) == 0
+    out, err = capsys.readouterr()
+    doc = json.loads(out)
+    (step,) = doc["steps"]
+    (e,) = step["dialogue"]
+    assert err == f"robot: {e['question']}\nyou: " and e["question"].startswith("Do you mean")
+    assert e["answer"] == "the one to the left" and e["understood"] and step["clarification"] is None
+    y = {a["id"]: a["position"][1] for a in doc["initial_anchors"]}
+    left = max(e["posterior_before"].keys() - {"none"}, key=y.get)
+    assert [(a["action"], a["anchor"]) for a in step["actions"]] == [("pick", left)] and doc["held"] == left
