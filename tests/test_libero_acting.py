@@ -86,3 +86,33 @@ def test_a_grasp_yaw_recorded_across_pi_places_within_reach():
 
     row = episode("libero_spatial", 2, 9, "full")
     assert row["success"] and row["stage"] is None, row
+
+
+def _box(lo, hi, top, n=400, seed=0):
+    """Points of a box's top face ``(N, 3)``: ``x, y`` uniform in ``lo``–``hi``, at height ``top``."""
+    rng = np.random.default_rng(seed)
+    xy = rng.uniform(lo, hi, (n, 2))
+    return np.column_stack([xy, np.full(n, top)])
+
+
+def test_a_flat_box_with_a_can_beside_its_narrow_side_is_grasped_off_its_middle():
+    """libero_object task 1: the cream cheese (8.3 × 4.3 cm, 2 cm high) with the tomato sauce can
+    (7.6 cm high) 10 cm beyond its narrow side. Across the narrow side at the middle the hand's
+    body (20 cm along the fingers' axis) comes down on the can; the long side does not fit the open
+    fingers. The grasp moves along the long side, away from the can, the pads still on the box,
+    and the held offset records the shift; with nothing beside the box it stays in the middle."""
+    from reground_ppl.action.libero import PAD_HALF, grasp_clearance, plan_grasp
+    from reground_ppl.anchoring.scene import Anchor
+
+    box = _box((0.223, 0.081), (0.306, 0.124), 0.018)
+    can = _box((0.175, 0.165), (0.245, 0.235), 0.076, seed=1)
+    anchor = Anchor("cream_cheese-1", (0.2645, 0.1025, 0.009), {"cream_cheese": 1.0})
+    plan = plan_grasp(anchor, box, can)
+    assert plan.kind == "top" and grasp_clearance(can, plan) == 0.0
+    assert abs(math.sin(plan.yaw)) > 0.99  # the fingers close across the narrow side (along y)
+    assert plan.point[0] > 0.2645 + 0.005  # moved along the long side, away from the can
+    assert 0.223 < plan.point[0] - PAD_HALF and plan.point[0] + PAD_HALF < 0.306  # the pads on the box
+    centre = np.asarray(anchor.position[:2])
+    assert np.asarray(plan.point[:2]) + np.asarray(plan.offset[:2]) == pytest.approx(centre, abs=1e-9)
+    alone = plan_grasp(anchor, box, can[:0])
+    assert alone.point[:2] == pytest.approx(tuple(centre), abs=1e-9) and alone.offset[:2] == (0.0, 0.0)

@@ -19,7 +19,9 @@ Grasps (from the anchor's position, its label and its percept's footprint extent
 * **rim** for open vessels (bowl, ramekin, mug, basket, pot): the fingers straddle the wall at a
   rim point, closing radially, 2 cm below the rim;
 * **top** for everything else: the fingers straddle the object's centre across its narrow side
-  (or its long side, where that fits between them), ``min(2.5 cm, h/2)`` below its top;
+  (or its long side, where that fits between them), ``min(2.5 cm, h/2)`` below its top; where
+  the hand's body would come down on a neighbour, across the narrow side 1–3 cm off the middle
+  along the long side (the pads still on the object; the held offset records the shift);
 
 of the candidates, the first whose fingers and hand come down clear of what stands around
 (:func:`plan_grasp`, :func:`grasp_clearance`).
@@ -73,6 +75,7 @@ FINGER_OPEN = 0.039  # finger joint when open (m); the two fingers together span
 # the Panda hand's body around its site (m): half length along the fingers' axis, half width across,
 # its underside's height above the site (the fingers alone reach below)
 HAND_BODY = (0.11, 0.04, 0.031)
+PAD_HALF = 0.015  # half a finger pad's width across the fingers' axis (m)
 HAND_REACH = 0.12  # how far the hand's body reaches either side of its path (m)
 CLEARANCE = 0.03  # what a transit keeps above what stands beside and under it (m)
 
@@ -96,7 +99,8 @@ def plan_grasp(anchor: Anchor, points: np.ndarray | None = None, cloud: np.ndarr
     radius and the narrow axis come from them; without them a 6 cm object of the anchor's height.
     ``cloud``: the rest of the look's points; of the candidate grasps (a rim's four sides, the
     side facing the table's middle line first; a top grasp across the narrow side, or across the
-    long one where it fits the open fingers) the first whose fingers and hand come down clear of
+    long one where it fits the open fingers, then across the narrow side 1, 2 or 3 cm either way
+    along the long side while the pads stay on it) the first whose fingers and hand come down clear of
     them (:func:`grasp_clearance`) within 5 mm of the clearest. ``centre``: the object's centre
     on the table as the look measured it (default the anchor's: a stacked object's anchor is
     where the grid reads "on", not its centre)."""
@@ -126,6 +130,7 @@ def plan_grasp(anchor: Anchor, points: np.ndarray | None = None, cloud: np.ndarr
                                    top - bottom, z - bottom))
     else:
         closings, z = [-0.5 * math.pi], max(top - min(0.025, 0.5 * top), 0.01)
+        shifts: list[tuple[float, float]] = []
         if have:
             P = xy - xy.mean(0)
             _, V = np.linalg.eigh(P.T @ P)
@@ -134,9 +139,17 @@ def plan_grasp(anchor: Anchor, points: np.ndarray | None = None, cloud: np.ndarr
             lo, hi = np.percentile(P @ V[:, 1], [2, 98])
             if hi - lo < 2 * FINGER_OPEN - 0.01:  # the long side fits between the open fingers too
                 closings.append(minor + 0.5 * math.pi)
+            # across the narrow side off the middle, along the long side, the pads still on the object
+            reach = 0.5 * float(hi - lo) - PAD_HALF
+            shifts = [(minor, sign * d) for d in (0.01, 0.02, 0.03) if d <= reach for sign in (1.0, -1.0)]
         for closing in closings:
             closing = (closing + math.pi) % math.pi - math.pi  # in [−π, 0): a gripper is symmetric under π
             plans.append(GraspPlan("top", (c[0], c[1], z), closing, (0.0, 0.0, cz - z), top - bottom, z - bottom))
+        for closing, d in shifts:
+            u = (-math.sin(closing) * d, math.cos(closing) * d)  # along the long side
+            closing = (closing + math.pi) % math.pi - math.pi
+            plans.append(GraspPlan("top", (c[0] + u[0], c[1] + u[1], z), closing, (-u[0], -u[1], cz - z),
+                                   top - bottom, z - bottom))
     if cloud is None or len(plans) == 1:
         return plans[0]
     over = [grasp_clearance(cloud, p) for p in plans]
@@ -155,7 +168,7 @@ def grasp_clearance(cloud: np.ndarray | None, plan: GraspPlan) -> float:
     across = np.abs(d @ np.array([-math.sin(plan.yaw), math.cos(plan.yaw)]))
     z = plan.point[2]
     over = 0.0
-    fingers = (along > FINGER_OPEN - 0.004) & (along < 0.07) & (across < 0.015)
+    fingers = (along > FINGER_OPEN - 0.004) & (along < 0.07) & (across < PAD_HALF)
     if fingers.any():
         over = max(over, float(cloud[fingers, 2].max()) - (z - 0.012))
     body = (along < HAND_BODY[0]) & (across < HAND_BODY[1])
