@@ -80,6 +80,23 @@ def test_the_growth_is_capped_and_the_covariance_stays_positive_definite():
     assert not tr.gate([[0.4 + 0.4, 0.0, 0.05]])[0]
 
 
+@pytest.mark.parametrize("gap", [1.4, 5.0, 30.0])
+def test_the_cap_keeps_the_velocity_gain_of_the_uncapped_filter(gap):
+    """An object found 5 cm from where it was ``gap`` seconds ago moved 5 cm in that time: the
+    capped filter's velocity is the uncapped one's (≈ 2 · 5 cm / gap), and the next frame's
+    prediction stays by the percept (scaling the position rows alone made it 2 m/s and 40 cm)."""
+    capped, free = _static(), _static()
+    free.sigma_max = 10.0  # never reached: the textbook filter
+    for tr in (capped, free):
+        tr.predict(10.0 + gap)
+        tr.update([0.45, 0.0, 0.05])
+    assert np.sqrt(np.diag(capped.kf.P))[0] < np.sqrt(np.diag(free.kf.P))[0]  # the cap acted
+    assert capped.velocity[0] == pytest.approx(free.velocity[0], rel=0.1)
+    assert capped.velocity[0] < 0.2 / gap
+    capped.predict(10.0 + gap + 0.2)
+    assert abs(capped.position[0] - 0.45) < 0.015
+
+
 def test_process_noise_scales_with_sigma_accel():
     quiet, loud = _static(), _static()
     quiet.sigma_accel, loud.sigma_accel = 0.1, 1.0

@@ -16,7 +16,12 @@ runs, so ``P`` and hence the gate grow with the time since it was last seen: an 
 little away from where it vanished is still re-acquired. The growth is capped: a kitchen object
 does not wander off on its own, so each position standard deviation is limited to ``σ_max``
 (by the congruence ``P ← D P D`` with ``D`` diagonal, which keeps ``P`` positive definite) and an
-object reappearing across the table is a new percept, not the lost anchor.
+object reappearing across the table is a new percept, not the lost anchor. ``D`` scales an axis's
+position *and* velocity by the same ``s = σ_max / σ_p``, so the gain from a position innovation to
+the velocity, ``K_v ≈ P_{pv} / P_{pp}`` (``≈ 2/Δ`` after ``Δ`` unseen), is the one the uncapped
+filter has: an object found 5 cm from where it was 5 s ago moved 5 cm in 5 s. (Scaling the position
+alone would divide ``P_{pp}`` by ``s²`` and ``P_{pv}`` by ``s`` only, multiplying that gain by
+``1/s``: the 5 cm became a 2 m/s velocity and the next frame's prediction 40 cm off.)
 """
 
 from __future__ import annotations
@@ -60,8 +65,8 @@ class AnchorTracker:
         sd = np.sqrt(np.diag(self.kf.P))
         scale = np.ones(6)
         for i in (0, 2, 4):
-            if sd[i] > self.sigma_max:
-                scale[i] = self.sigma_max / sd[i]
+            if sd[i] > self.sigma_max:  # the axis's position and velocity rows together
+                scale[i] = scale[i + 1] = self.sigma_max / sd[i]
         if (scale < 1).any():
             self.kf.P = self.kf.P * np.outer(scale, scale)
         self.t = float(t)
