@@ -50,7 +50,7 @@ def test_a_short_session_keeps_every_anchor(session):
 def test_soak_ten_tables_of_a_hundred_instructions():
     from reground_ppl.loop.soak import run_soak
 
-    rows = run_soak(10, 100, seed=0, workers=2)
+    rows = run_soak(10, 100, seed=0, workers=1)  # one core: the machine is shared
     s = summarise_soak(rows)
     assert s["instructions"] >= 10 * 90  # a session ends early only when nothing can be named
     assert s["anchored"] >= 0.98, s["first_unanchored"]
