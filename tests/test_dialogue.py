@@ -311,3 +311,70 @@ def test_the_benchmarks_phrasings_are_not_the_parser_tests():
         tree = ast.parse(open(os.path.join(here, f), encoding="utf-8").read())
         strings |= {n.value.lower() for n in ast.walk(tree) if isinstance(n, ast.Constant) and isinstance(n.value, str)}
     assert len(bank) > 100 and not bank & strings, sorted(bank & strings)
+
+
+def _pair_variant(labels=None, colours=None, sizes=None):
+    """:func:`_pair_scene` with other labels, colours or perceived sizes on some anchors."""
+    labels, colours, sizes = labels or {}, colours or {}, sizes or {}
+    return parse_scene({"anchors": [{"id": a.id, "position": list(a.position), "labels": labels.get(a.id, dict(a.labels)),
+                                     "color": colours.get(a.id, a.attribute("color")),
+                                     **({"size": sizes[a.id]} if a.id in sizes else {})}
+                                    for a in _pair_scene().anchors]})
+
+
+@pytest.mark.parametrize("reply, scene, settles", [
+    ("the one to the left of the bowl", _pair_scene, True),   # a named neighbour: mug-1 lies left of bowl-1
+    ("it is the one right of that bowl", _pair_scene, True),  # the other side: pot-1
+    ("the small one, I think", lambda: _pair_variant(sizes={"pot-1": {"big": 0.9, "small": 0.1}, "mug-1": {"small": 0.85, "big": 0.15}}), False),
+])
+def test_a_size_or_neighbour_reply_is_bayes_over_labellings_and_referents(grounder, reply, scene, settles):
+    """A neighbour ("the one left of the bowl") and a size word ("the small one") enter as the
+    likelihood ``(1 − μ) c + μ``: the referent shares after the reply are brute-force Bayes over
+    labellings × referents (to 1e-4); the neighbour settles it (and relabels the anchor perceived as
+    a pot), the size word — perception 0.85 / 0.1 small — moves the share and asks again."""
+    scene = scene()
+    d, lik = _dialogue(grounder, scene, "pick up the mug", threshold=0.9)
+    assert set(d.result.extra["options"]) == {"pot-1", "mug-1"}
+    r = d.reply(reply)
+    (e,) = d.exchanges
+    meant = "pot-1" if "right" in reply else "mug-1"
+    assert e.understood and e.likelihood[meant] == pytest.approx(max(e.likelihood.values()))
+    brute = _brute(lik, Candidates.from_scene(scene, 2), 0, e.likelihood)
+    for i, p in r.extra["referents"][0].items():
+        assert p == pytest.approx(brute[i], abs=1e-4)
+    assert e.posterior_after[meant] > e.posterior_before[meant]
+    if settles:
+        assert r.clarification is None and r.grounding["steps"][0]["target"] == meant
+        assert r.map_configuration[meant] == "mug" and revise(scene, r).anchor(meant).top_label == "mug"
+    else:
+        assert r.clarification is not None and 0.5 < e.posterior_after[meant] < 0.9
+
+
+def _single_offer_scene():
+    return _pair_variant(labels={"pot-1": {"mug": 0.8, "pot": 0.2}, "mug-1": {"pot": 0.9, "mug": 0.1}},
+                         colours={"mug-1": "blue"})
+
+
+def test_yes_and_no_to_a_single_offer(grounder):
+    """One option below the stated risk's share is a yes/no question ("Do you mean the green
+    mug?"): "yes" settles it; "no" is Bayes with the misunderstanding μ (the offer keeps
+    0.97 · μ against the rival's 0.03) and the rival is asked about, relabelled as the mug; a
+    "yes" to a question of two options is answered "Which one?"."""
+    scene = _single_offer_scene()
+    d, _ = _dialogue(grounder, scene, "pick up the mug", threshold=0.99)
+    assert d.pending == "Do you mean the green mug?" and d.result.extra["options"] == ["pot-1"]
+    r = d.reply("yes, I do")
+    assert r.clarification is None and r.grounding["steps"][0]["target"] == "pot-1"
+    assert d.exchanges[0].likelihood == {"pot-1": pytest.approx(1.0), NONE: pytest.approx(MISUNDERSTANDING)}
+
+    d, lik = _dialogue(grounder, scene, "pick up the mug", threshold=0.99)
+    r = d.reply("no, I do not")
+    (e,) = d.exchanges
+    assert e.likelihood == {"pot-1": pytest.approx(MISUNDERSTANDING), NONE: pytest.approx(1.0)}
+    brute = _brute(lik, Candidates.from_scene(scene, 2), 0, e.likelihood)
+    for i, p in r.extra["referents"][0].items():
+        assert p == pytest.approx(brute[i], abs=1e-4)
+    assert brute["mug-1"] > 0.5 > brute["pot-1"] > 0.1 and r.map_configuration["mug-1"] == "mug"
+    assert r.clarification is not None and set(r.extra["options"]) == {"pot-1", "mug-1"}
+    r = d.reply("yes")
+    assert r.clarification.startswith("Which one? Do you mean")
