@@ -140,3 +140,25 @@ def test_run_on_a_terminal_asks(monkeypatch, capsys):
     y = {a["id"]: a["position"][1] for a in doc["initial_anchors"]}
     left = max(e["posterior_before"].keys() - {"none"}, key=y.get)
     assert [(a["action"], a["anchor"]) for a in step["actions"]] == [("pick", left)] and doc["held"] == left
+
+
+def test_run_says_each_exchange_and_the_unused_answers(monkeypatch, capsys):
+    """``reground run`` without ``--json`` prints each exchange as ``relabel`` does (the reply,
+    understood or not, the referent shares before -> after) and says an ``--answer`` that no question
+    took (a reply with no question pending is answered, not dropped in silence)."""
+    import io
+    import re
+
+    from reground_ppl.cli import main
+
+    monkeypatch.setattr("sys.stdin", io.StringIO(""))  # not a terminal: no prompt
+    assert main(["run", "--scene-seed", "5", "pick up the lemon", "--answer", "the one to the left",
+                 "--answer", "and the apple too"]) == 0
+    out, err = capsys.readouterr()
+    assert err == ""
+    m = re.search(r"  reply: 'the one to the left' \(understood; referent (lemon-\d) ([\d.]+), (lemon-\d) ([\d.]+), "
+                  r"none [\d.]+ -> (lemon-\d) ([\d.]+), (lemon-\d) ([\d.]+), none [\d.]+\)\n  acts: pick (lemon-\d) — done", out)
+    assert m, out
+    after = dict(zip(m.group(5, 7), map(float, m.group(6, 8))))
+    assert after[m.group(9)] > 0.9
+    assert out.rstrip().endswith("unused answer (no question pending): 'and the apple too'")

@@ -112,7 +112,10 @@ def print_anchors(rows: list[dict], indent: str = "  ") -> None:
 
 
 def print_session(doc: dict, title: str) -> None:
-    """Each step as a person reads it: anchors, parse, relabels, actions, what is held."""
+    """Each step as a person reads it: anchors, parse, relabels, questions and replies, actions,
+    what is held; the ``--answer`` replies no question took."""
+    from .relabel import _shares
+
     print(f"table ({title}): {len(doc['initial_anchors'])} anchors perceived")
     print_anchors(doc["initial_anchors"])
     for step in doc["steps"]:
@@ -127,8 +130,9 @@ def print_session(doc: dict, title: str) -> None:
             mark = f"relabelled {v['before']} → {v['after']}" if v["before"] != v["after"] else "revised"
             print(f"  {aid}: {mark} (posterior {post})")
         for e in step.get("dialogue", []):
-            print(f"  asked: {e['question']}\n  reply: {e['answer']!r}"
-                  f"{'' if e['understood'] else ' (not understood)'}")
+            print(f"  asked: {e['question']}\n  reply: {e['answer']!r} "
+                  f"({'understood' if e['understood'] else 'not understood'}; "
+                  f"referent {_shares(e['posterior_before'])} -> {_shares(e['posterior_after'])})")
         if step["clarification"]:
             print(f"  asks: {step['clarification']}  (nothing done)")
         elif step["answer"]:
@@ -138,6 +142,8 @@ def print_session(doc: dict, title: str) -> None:
             print(f"  acts: {a['action']} {a['anchor']} — {state} ({a['seconds_simulated']:.1f} s simulated)")
         print(f"  holding: {step['held'] or 'nothing'}; anchors now:")
         print_anchors(step["anchors"], "    ")
+    for text in doc.get("unused_answers", []):
+        print(f"\nunused answer (no question pending): {text!r}")
     if "truth" in doc:
         print("\ntruth (the simulator's final state):")
         for t in doc["truth"]:
