@@ -162,3 +162,26 @@ def test_run_says_each_exchange_and_the_unused_answers(monkeypatch, capsys):
     after = dict(zip(m.group(5, 7), map(float, m.group(6, 8))))
     assert after[m.group(9)] > 0.9
     assert out.rstrip().endswith("unused answer (no question pending): 'and the apple too'")
+
+
+def test_the_answer_relabels_the_loops_belief():
+    """The belief state keeps what the answer implied: on pair table 0 of ``bench dialogue`` the
+    meant can's anchor is perceived as a cup (0.70, can 0.30) beside a real cup (cup 0.78); "pick up
+    the can" asks, "the one on the right" picks the can, and the anchor is now a can (≥ 0.9), after
+    the arm has moved and the table been seen again."""
+    import torch
+
+    from reground_ppl.loop.dialogue_bench import pair_table
+
+    torch.set_num_threads(1)
+    loop, task, person = pair_table(0)
+    with loop:
+        meant = person.meant_anchor
+        before = loop.scene().anchor(meant).labels
+        assert max(before, key=before.get) == "cup" and before["can"] < 0.5
+        r = loop.tell(task.instructions[0])
+        assert r.clarification is not None and meant in r.relabel["options"]
+        r = loop.tell(reply="the one on the right")
+        assert r.clarification is None and loop.held == meant
+        assert r.revised[meant]["before"] == "cup" and r.revised[meant]["after"] == "can"
+        assert loop.scene().anchor(meant).labels["can"] > 0.9
