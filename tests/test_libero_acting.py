@@ -116,3 +116,28 @@ def test_a_flat_box_with_a_can_beside_its_narrow_side_is_grasped_off_its_middle(
     assert np.asarray(plan.point[:2]) + np.asarray(plan.offset[:2]) == pytest.approx(centre, abs=1e-9)
     alone = plan_grasp(anchor, box, can[:0])
     assert alone.point[:2] == pytest.approx(tuple(centre), abs=1e-9) and alone.offset[:2] == (0.0, 0.0)
+
+
+def test_a_flat_box_whose_shifted_grasps_all_meet_the_can_is_grasped_at_a_slant():
+    """libero_object task 1 init 1: the cream cheese seen 7.4 cm long (too long for the open
+    fingers), the tomato sauce can beside it. Every grasp across the narrow side, at the middle or
+    shifted 1–2 cm along the long side, brings the hand's body down on the can; across it at a
+    slant (the slanted chord still between the open fingers) the body turns away and clears it."""
+    from reground_ppl.action.libero import FINGER_OPEN, grasp_clearance, plan_grasp
+    from reground_ppl.anchoring.scene import Anchor
+
+    box = _box((0.213, 0.0815), (0.287, 0.1245), 0.018)
+    can = _box((0.176, 0.165), (0.242, 0.235), 0.083, seed=1)
+    anchor = Anchor("cream_cheese-1", (0.25, 0.103, 0.009), {"cream_cheese": 1.0})
+    plan = plan_grasp(anchor, box, can)
+    assert plan.kind == "top" and grasp_clearance(can, plan) == 0.0
+    across = abs(math.sin(plan.yaw))  # cos of the slant off the narrow side (along y)
+    assert 0.5 < across < 0.99  # slanted, not square
+    assert 0.043 / across < 2 * FINGER_OPEN - 0.01  # the slanted chord fits between the open fingers
+    assert plan.point[:2] == pytest.approx((0.25, 0.103), abs=1e-9)
+    # square across the narrow side, at the middle or shifted along it, the body meets the can
+    from dataclasses import replace
+
+    for dx in (0.0, 0.01, 0.02, -0.01, -0.02):
+        square = replace(plan, yaw=-0.5 * math.pi, point=(0.25 + dx, 0.103, plan.point[2]))
+        assert grasp_clearance(can, square) > 0.0

@@ -21,7 +21,9 @@ Grasps (from the anchor's position, its label and its percept's footprint extent
 * **top** for everything else: the fingers straddle the object's centre across its narrow side
   (or its long side, where that fits between them), ``min(2.5 cm, h/2)`` below its top; where
   the hand's body would come down on a neighbour, across the narrow side 1–3 cm off the middle
-  along the long side (the pads still on the object; the held offset records the shift);
+  along the long side (the pads still on the object; the held offset records the shift), or
+  across it at a slant of :data:`SLANTS` where the slanted chord still fits between the open
+  fingers (closing, they turn the object square to their pads; the hand's body turns away);
 
 of the candidates, the first whose fingers and hand come down clear of what stands around
 (:func:`plan_grasp`, :func:`grasp_clearance`).
@@ -62,7 +64,7 @@ from ..perception.pipeline import stacked_positions
 from ..perception.stacked import segment_stacked
 from .robot import ActionResult
 
-__all__ = ["LiberoArm", "GraspPlan", "plan_grasp", "pass_height", "body_obstacle", "grasp_clearance", "held_offset", "stopped_near", "RIM_LABELS", "HAND_BODY", "PARK", "HAND_REACH", "CLEARANCE", "APPROACH"]
+__all__ = ["LiberoArm", "GraspPlan", "plan_grasp", "pass_height", "body_obstacle", "grasp_clearance", "held_offset", "stopped_near", "RIM_LABELS", "HAND_BODY", "SLANTS", "PARK", "HAND_REACH", "CLEARANCE", "APPROACH"]
 
 RIM_LABELS = frozenset({"bowl", "ramekin", "mug", "cup", "basket", "pot", "pan", "mixing_bowl"})
 PARK = (0.62, 0.0, 0.42)  # table frame: above the workspace's far half, above z = 0.3 (not perceived)
@@ -76,6 +78,7 @@ FINGER_OPEN = 0.039  # finger joint when open (m); the two fingers together span
 # its underside's height above the site (the fingers alone reach below)
 HAND_BODY = (0.11, 0.04, 0.031)
 PAD_HALF = 0.015  # half a finger pad's width across the fingers' axis (m)
+SLANTS = (0.4, 0.7)  # a top grasp's slants off the narrow side (rad), where the hand's body needs them
 HAND_REACH = 0.12  # how far the hand's body reaches either side of its path (m)
 CLEARANCE = 0.03  # what a transit keeps above what stands beside and under it (m)
 
@@ -100,7 +103,8 @@ def plan_grasp(anchor: Anchor, points: np.ndarray | None = None, cloud: np.ndarr
     ``cloud``: the rest of the look's points; of the candidate grasps (a rim's four sides, the
     side facing the table's middle line first; a top grasp across the narrow side, or across the
     long one where it fits the open fingers, then across the narrow side 1, 2 or 3 cm either way
-    along the long side while the pads stay on it) the first whose fingers and hand come down clear of
+    along the long side while the pads stay on it, then across it at a slant, 0.4 or 0.7 rad
+    either way, where the chord ``w / cos a`` fits the open fingers) the first whose fingers and hand come down clear of
     them (:func:`grasp_clearance`) within 5 mm of the clearest. ``centre``: the object's centre
     on the table as the look measured it (default the anchor's: a stacked object's anchor is
     where the grid reads "on", not its centre)."""
@@ -142,6 +146,11 @@ def plan_grasp(anchor: Anchor, points: np.ndarray | None = None, cloud: np.ndarr
             # across the narrow side off the middle, along the long side, the pads still on the object
             reach = 0.5 * float(hi - lo) - PAD_HALF
             shifts = [(minor, sign * d) for d in (0.01, 0.02, 0.03) if d <= reach for sign in (1.0, -1.0)]
+            # across the narrow side at a slant, where the slanted chord still fits between the open
+            # fingers (closing, they turn the object square to their pads): the hand's body turns away
+            lo, hi = np.percentile(P @ V[:, 0], [2, 98])
+            shifts += [(minor + sign * a, 0.0) for a in SLANTS
+                       if (hi - lo) / math.cos(a) < 2 * FINGER_OPEN - 0.01 for sign in (1.0, -1.0)]
         for closing in closings:
             closing = (closing + math.pi) % math.pi - math.pi  # in [−π, 0): a gripper is symmetric under π
             plans.append(GraspPlan("top", (c[0], c[1], z), closing, (0.0, 0.0, cz - z), top - bottom, z - bottom))
