@@ -136,10 +136,10 @@ def test_readme_python_blocks_print_what_it_shows():
 def test_readme_command_table_names_real_commands():
     text = README.read_text(encoding="utf-8")
     table = text[text.index("## The commands"):text.index("## Headline figures")]
-    named = sorted(set(re.findall(r"^\| `reground (\w+)", table, re.M)) | set(re.findall(r"`bench (\w+)`", table)))
+    named = sorted(set(re.findall(r"^\| `reground (\w+)", table, re.M)) | set(re.findall(r"`(?:reground )?bench (\w+)`", table)))
     assert {"parse", "ground", "relabel", "perceive", "run", "demo", "train", "eval", "bench"} <= set(named)
     for word in named:
-        argv = ["bench", word, "--help"] if word in ("action", "loop") else [word, "--help"]
+        argv = ["bench", word, "--help"] if word in ("action", "loop", "dialogue", "soak") else [word, "--help"]
         assert reground(*argv).returncode == 0, word
 
 
