@@ -141,3 +141,31 @@ def test_a_flat_box_whose_shifted_grasps_all_meet_the_can_is_grasped_at_a_slant(
     for dx in (0.0, 0.01, 0.02, -0.01, -0.02):
         square = replace(plan, yaw=-0.5 * math.pi, point=(0.25 + dx, 0.103, plan.point[2]))
         assert grasp_clearance(can, square) > 0.0
+
+
+def test_a_bowl_leaning_on_a_narrower_support_is_aimed_by_its_foot():
+    """libero_spatial task 5: the bowl on the ramekin (8.9 cm across) lies 51° over, its centre
+    8.3 cm from the ramekin's; let go above the plate it settled onto its foot, 5.9 cm from where
+    its centre was aimed, and the goal (within 3 cm of the plate's centre) did not hold. Its foot
+    lies against the ramekin's wall on the bowl's side; the grasp's offset points there. A bowl
+    centred on a ramekin, or on a wider support (the plate, the cookie box's top under a bowl
+    centred on it), stands on it: no rest point."""
+    from reground_ppl.action.libero import LEAN_GAP, leaning_rest, plan_grasp
+    from reground_ppl.anchoring.scene import Anchor
+
+    ramekin, bowl = (0.447, -0.202), (0.530, -0.224)
+    foot = leaning_rest(bowl, 0.108, ramekin, 0.089)
+    u = (np.subtract(bowl, ramekin)) / np.linalg.norm(np.subtract(bowl, ramekin))
+    assert foot == pytest.approx(np.asarray(ramekin) + (0.0445 + LEAN_GAP) * u, abs=1e-12)
+    # within a centimetre of its foot in the simulator (its body's origin): (0.502, −0.210)
+    assert np.linalg.norm(foot - np.array([0.502, -0.210])) < 0.01
+    assert leaning_rest((0.46, -0.21), 0.108, ramekin, 0.089) is None  # centred on it: stands
+    assert leaning_rest(bowl, 0.108, ramekin, 0.138) is None  # a support wider than the bowl
+    # the plan's offset, turned with the hand, aims the foot
+    rim = _box((0.488, -0.265), (0.529, -0.177), 0.096)
+    anchor = Anchor("bowl-1", (0.475, -0.221, 0.112), {"bowl": 1.0})
+    plan = plan_grasp(anchor, rim, None, bowl, foot)
+    assert plan.kind == "rim"
+    assert np.add(plan.point[:2], plan.offset[:2]) == pytest.approx(foot, abs=1e-12)
+    plain = plan_grasp(anchor, rim, None, bowl)
+    assert np.add(plain.point[:2], plain.offset[:2]) == pytest.approx(bowl, abs=1e-12)

@@ -26,7 +26,9 @@ Grasps (from the anchor's position, its label and its percept's footprint extent
   fingers (closing, they turn the object square to their pads; the hand's body turns away);
 
 of the candidates, the first whose fingers and hand come down clear of what stands around
-(:func:`plan_grasp`, :func:`grasp_clearance`).
+(:func:`plan_grasp`, :func:`grasp_clearance`). An object the look sees leaning on a narrower
+support (a bowl over a ramekin's rim) is aimed by the foot it will settle onto when let go, not
+by its centre (:func:`leaning_rest`).
 
 A place lowers the held object's bottom to 1 cm above the target's top (``on``: the reference
 anchor's top; else the table) and opens.
@@ -50,7 +52,7 @@ environment's goal check.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Sequence
 
 import cv2
@@ -64,7 +66,7 @@ from ..perception.pipeline import stacked_positions
 from ..perception.stacked import segment_stacked
 from .robot import ActionResult
 
-__all__ = ["LiberoArm", "GraspPlan", "plan_grasp", "pass_height", "body_obstacle", "grasp_clearance", "held_offset", "stopped_near", "RIM_LABELS", "HAND_BODY", "SLANTS", "PARK", "HAND_REACH", "CLEARANCE", "APPROACH"]
+__all__ = ["LiberoArm", "GraspPlan", "plan_grasp", "pass_height", "body_obstacle", "grasp_clearance", "held_offset", "leaning_rest", "stopped_near", "RIM_LABELS", "HAND_BODY", "SLANTS", "PARK", "HAND_REACH", "CLEARANCE", "APPROACH"]
 
 RIM_LABELS = frozenset({"bowl", "ramekin", "mug", "cup", "basket", "pot", "pan", "mixing_bowl"})
 PARK = (0.62, 0.0, 0.42)  # table frame: above the workspace's far half, above z = 0.3 (not perceived)
@@ -78,6 +80,7 @@ FINGER_OPEN = 0.039  # finger joint when open (m); the two fingers together span
 # its underside's height above the site (the fingers alone reach below)
 HAND_BODY = (0.11, 0.04, 0.031)
 PAD_HALF = 0.015  # half a finger pad's width across the fingers' axis (m)
+LEAN_GAP = 0.01  # a leaning object's foot rests this far outside its support's wall (m)
 SLANTS = (0.4, 0.7)  # a top grasp's slants off the narrow side (rad), where the hand's body needs them
 HAND_REACH = 0.12  # how far the hand's body reaches either side of its path (m)
 CLEARANCE = 0.03  # what a transit keeps above what stands beside and under it (m)
@@ -96,7 +99,7 @@ class GraspPlan:
 
 
 def plan_grasp(anchor: Anchor, points: np.ndarray | None = None, cloud: np.ndarray | None = None,
-               centre=None) -> GraspPlan:
+               centre=None, rest=None) -> GraspPlan:
     """The grasp for ``anchor`` (module docstring). ``points``: its percept's ``(N, 3)`` points
     (table ``x, y``, height above the table), when the arm's look found them: the top, the rim's
     radius and the narrow axis come from them; without them a 6 cm object of the anchor's height.
@@ -107,7 +110,9 @@ def plan_grasp(anchor: Anchor, points: np.ndarray | None = None, cloud: np.ndarr
     either way, where the chord ``w / cos a`` fits the open fingers) the first whose fingers and hand come down clear of
     them (:func:`grasp_clearance`) within 5 mm of the clearest. ``centre``: the object's centre
     on the table as the look measured it (default the anchor's: a stacked object's anchor is
-    where the grid reads "on", not its centre)."""
+    where the grid reads "on", not its centre). ``rest``: where on the table the object comes to
+    rest when let go, where that is not its centre (:func:`leaning_rest`): the plan's offset
+    points there, so that a place aims it."""
     c = np.asarray(anchor.position, dtype=float).copy()
     if centre is not None:
         c[:2] = np.asarray(centre, dtype=float)[:2]
@@ -159,11 +164,34 @@ def plan_grasp(anchor: Anchor, points: np.ndarray | None = None, cloud: np.ndarr
             closing = (closing + math.pi) % math.pi - math.pi
             plans.append(GraspPlan("top", (c[0] + u[0], c[1] + u[1], z), closing, (-u[0], -u[1], cz - z),
                                    top - bottom, z - bottom))
+    if rest is not None:
+        plans = [replace(p, offset=(float(rest[0]) - p.point[0], float(rest[1]) - p.point[1], p.offset[2]))
+                 for p in plans]
     if cloud is None or len(plans) == 1:
         return plans[0]
     over = [grasp_clearance(cloud, p) for p in plans]
     best = min(over)
     return next(p for p, o in zip(plans, over) if o <= best + 0.005)
+
+
+def leaning_rest(centre, width: float, support_centre, support_width: float, gap: float = LEAN_GAP):
+    r"""Where an object seen on a narrower support comes to rest when let go, or None where it
+    stands on it. ``centre``, ``support_centre``: table ``x, y``; ``width``, ``support_width``:
+    their widths across the view. An object wider than its support whose centre lies beyond the
+    support's rim (``d > r_s``, ``d`` the centres' distance) cannot stand flat on it: it leans on
+    the support's rim, its foot on the support's far side from its centre, against the support's
+    wall, and when let go it settles onto that foot (libero_spatial task 5: the bowl on the
+    ramekin lies 51° over, its centre 8 cm from the ramekin's; it came to rest where its foot
+    was). The foot:
+
+    .. math:: f = s + (r_s + g)\,\frac{c - s}{\lVert c - s\rVert}
+
+    with ``g`` the gap of the foot outside the wall."""
+    c, sc = np.asarray(centre, dtype=float)[:2], np.asarray(support_centre, dtype=float)[:2]
+    rs, d = 0.5 * float(support_width), float(np.linalg.norm(c - sc))
+    if support_width >= width or d <= rs:
+        return None
+    return sc + (rs + gap) * (c - sc) / d
 
 
 def grasp_clearance(cloud: np.ndarray | None, plan: GraspPlan) -> float:
@@ -293,6 +321,7 @@ class LiberoArm:
         self._grasp_theta: float | None = None  # the hand's yaw (world frame) when the grasp closed
         self._cloud: np.ndarray | None = None  # the last look's points on the table (transits keep clear)
         self._centre = None  # the last look's centre of the object it found (table frame)
+        self._rest = None  # where that object comes to rest when let go, if not its centre (leaning_rest)
         self.moves: list[tuple] = []  # (target, steps, final error) of each servo: the episode's record
 
     # --- proprioception -------------------------------------------------------------------------
@@ -358,11 +387,15 @@ class LiberoArm:
         self.looks += 1
         percepts, height, _ = segment_stacked(frame.rgb, frame.depth, frame.camera, self.workspace, seed=self.looks)
         best, dist, mask = None, limit, None
+        self._rest = None
         geoms = [geometry(pc.points, pc.base, pc.hidden) for pc in percepts]
         for pc, g, p in zip(percepts, geoms, stacked_positions(percepts, geoms, self.grid)):
             d = float(np.linalg.norm(np.asarray(p) - np.asarray(anchor.position)))
             if d < dist:
                 best, dist, mask, self._centre = pc.points, d, pc.mask, g.position
+                s = getattr(pc, "support", -1)
+                self._rest = None if s is None or s < 0 else \
+                    leaning_rest(g.position, g.width_y, geoms[s].position, geoms[s].width_y)
         self._cloud = self._scene_points(frame, height, mask)
         return best
 
@@ -501,10 +534,10 @@ class LiberoArm:
         """Grasp ``anchor``'s object (module docstring) and lift it :data:`APPROACH` (8 cm) (``missed``,
         the kind of a grasp that missed before, changes nothing: this arm plans its grasps itself)."""
         s0 = self.world.steps
-        self._centre = None
+        self._centre = self._rest = None
         if points is None:
             points = self.look(anchor)
-        plan = plan_grasp(anchor, points, self._cloud, self._centre)
+        plan = plan_grasp(anchor, points, self._cloud, self._centre, self._rest)
         x, y, z = plan.point
         above = (x, y, z + APPROACH)
         ok = self._transit(above, plan.yaw, tol=0.015, allowance=60, gripper=-1.0)
