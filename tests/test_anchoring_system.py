@@ -291,3 +291,51 @@ def test_time_must_not_go_backwards():
     s.step([], 1.0)
     with pytest.raises(SceneError):
         s.step([], 0.5)
+
+
+# --- a partial view that the classifier names otherwise ----------------------------------------------
+
+
+def _cup_tracked(match=None):
+    """A yellow cup seen for five frames as a cup, a ball far from it."""
+    cup = (0.02, 0.02, 0.9, 0.04, 0.02)
+    s = AnchoringSystem(CATS, match=match)
+    for k in range(5):
+        s.step(_scene_obs(0.2 * k, mug_pos=(0.65, -0.18, 0.07), mug=cup), 0.2 * k)
+    return s
+
+
+def test_a_view_read_as_another_category_in_the_gate_keeps_the_anchor():
+    """Soak table 1: the cup, partly hidden behind the arm holding a bottle, read "can" 2 cm from
+    its anchor; the shipped match function (category similarity 0) refused it and a second anchor
+    ``can-1`` was acquired. Its place, colour and size say it is the cup."""
+    import copy
+
+    s = _cup_tracked()
+    can = (0.02, 0.02, 0.02, 0.92, 0.02)
+    t = 6.0  # after an action of five seconds
+    seen = _scene_obs(t, mug_pos=(0.652, -0.16, 0.07), mug=can)
+    before = copy.deepcopy(s)
+    for a in before.anchors.values():
+        a.tracker.predict(t)
+    ids, feats, d2, _ = before.similarities(seen)
+    assert before.match.probability(feats)[ids.index("cup-1"), 0] < s.match.threshold  # the matcher alone: a new anchor
+    assert d2[ids.index("cup-1"), 0] <= s.gate
+    r = s.step(seen, t)
+    assert r.assignment == ["cup-1", "ball-1"] and r.acquired == [] and r.kept == ["cup-1"]
+    cup = s.anchors["cup-1"]
+    assert cup.n_obs == 6 and list(cup.labels(2))[0] == "cup"  # one odd view moves the running mean little
+    assert np.linalg.norm(cup.position - (0.652, -0.16, 0.07)) < 0.02  # the filter updated towards it
+
+
+def test_another_colour_or_size_or_a_percept_outside_the_gate_is_a_new_anchor():
+    can = (0.02, 0.02, 0.02, 0.92, 0.02)
+    for change in ("colour", "size", "far"):
+        s = _cup_tracked()
+        seen = _scene_obs(6.0, mug_pos=(0.80, 0.10, 0.07) if change == "far" else (0.652, -0.16, 0.07), mug=can)
+        if change == "colour":
+            seen[0].colour_hist = np.roll(seen[0].colour_hist, 100)
+        if change == "size":
+            seen[0].extent = 0.2
+        r = s.step(seen, 6.0)
+        assert r.kept == [] and r.acquired == ["can-1"] and "cup-1" in s.anchors, change

@@ -19,6 +19,16 @@ by another object, covered by a neighbour's percept, or under the person's hand 
 an arm action that takes seconds between two frames is not either. Observations without a view
 (a plain list) count every unmatched frame as a miss.
 
+**A view that changes the label is not a new object.** An anchor the match function did not take in
+a frame keeps a percept that no anchor took when the percept lies inside its Kalman gate and its
+colour and size agree (thresholds ``relocate_colour``, ``relocate_size``), whatever the classifier
+says it is: the object partly hidden behind the arm or a held object reads "can" where the whole
+cup read "cup", and the learned match function, which weighs the category heavily, refuses the
+pair (soak table 1: a cup 2 cm from its anchor, category similarity 0, match probability 0.013, a
+second anchor ``can-1`` for two instructions). Where the object stands and what it looks like are
+the evidence that it is the same; the label it is fused with is a running mean, so a few odd
+views move it little.
+
 **Re-acquiring an object seen elsewhere.** An object can reappear far beyond its anchor's gate:
 a lemon that rolled off its place, a mug the arm pushed, an object set down where the release left
 it. A percept that no anchor matched is first offered to the anchors not matched in this frame
@@ -171,6 +181,7 @@ class StepResult:
     reacquired: list[str] = field(default_factory=list)
     retired: list[str] = field(default_factory=list)
     relocated: list[str] = field(default_factory=list)  # re-acquired far from where they were (in reacquired too)
+    kept: list[str] = field(default_factory=list)  # re-acquired in their gate despite the label (in reacquired too)
 
 
 class AnchoringSystem:
@@ -264,6 +275,13 @@ class AnchoringSystem:
             matched.add(j)
         view = view if view is not None else getattr(observations, "view", None)
         if oracle is None:
+            for i, j in self._continuations(observations, matched, t, d2):
+                a = self.anchors[ids[i]]
+                a.fuse(observations[j], t)
+                result.assignment[j] = a.id
+                result.reacquired.append(a.id)
+                result.kept.append(a.id)
+                matched.add(j)
             for i, j in self._relocations(observations, matched, t, view):
                 a = self.anchors[ids[i]]
                 a.relocate(observations[j], t, self.sigma_measure, self.sigma_accel)
@@ -283,6 +301,31 @@ class AnchoringSystem:
                 self.retired[aid] = self.anchors.pop(aid)
                 result.retired.append(aid)
         return result
+
+    def _look_alike(self, a: AnchorRecord, o: Observation) -> float:
+        """``colour + size`` similarity of anchor ``a`` and percept ``o`` when both pass their
+        thresholds (``relocate_colour``, ``relocate_size``), else 0."""
+        colour, size = colour_similarity(a.colour_hist, o.colour_hist), size_similarity(a.extent, o.extent)
+        return colour + size if colour >= self.relocate_colour and size >= self.relocate_size else 0.0
+
+    def _continuations(self, observations: list[Observation], matched: set[int], t: float,
+                       d2: np.ndarray) -> list[tuple[int, int]]:
+        """Pairs ``(anchor index, percept index)`` of an anchor not matched in this frame and a
+        percept no anchor took, inside the anchor's Kalman gate (``d2 ≤ gate``), of the anchor's
+        colour and size (:meth:`_look_alike`), whatever its category: a partial view that the
+        classifier names otherwise (the module docstring). Among several, the largest summed
+        similarity wins (the Hungarian assignment)."""
+        ids = list(self.anchors)
+        free = [j for j in range(len(observations)) if j not in matched]
+        idle = [i for i, aid in enumerate(ids) if self.anchors[aid].last_seen < t]
+        if not free or not idle:
+            return []
+        score = np.array([[self._look_alike(self.anchors[ids[i]], observations[j]) if d2[i, j] <= self.gate else 0.0
+                           for j in free] for i in idle])
+        if not score.any():
+            return []
+        rows, cols = linear_sum_assignment(-score)
+        return [(idle[r], free[c]) for r, c in zip(rows, cols) if score[r, c] > 0]
 
     def _relocations(self, observations: list[Observation], matched: set[int], t: float,
                      view) -> list[tuple[int, int]]:
