@@ -34,7 +34,7 @@ class Noun:
     container: bool = False  # "from X" reads as "in X" (else "on X")
     place: bool = False  # names the table (the workspace) itself, never an anchor's label
     grid: bool = True  # has a grid channel (False: the parser reads it, the grounder is not trained for it)
-    half_width: float | None = None  # metres: how far a whole's parts reach (grounding/semantics.part_reach)
+    half_width: float | None = None  # metres: how far a whole's parts and a container's inside reach (grounding/semantics)
     parts: tuple[str, ...] = ()  # the parts a whole of this category has ("the top drawer" alone: of a cabinet)
 
 
@@ -199,6 +199,14 @@ class Vocabulary:
         if a.group is None:
             return (a.name,)
         return tuple(b.name for b in self.adjectives if b.group == a.group)
+
+    def without_extents(self) -> "Vocabulary":
+        """This vocabulary with no noun's ``half_width``: every container is its cell column, as in
+        the paper's grammar (the base grounder's curriculum, :func:`~.grounding.train.train`, runs on
+        it; a container's extent is a form past that grammar, :func:`~.grounding.semantics.contains`).
+        The digest is unchanged: the extents decide no channel."""
+        return replace(self, nouns=tuple(replace(n, half_width=None) for n in self.nouns),
+                       extra_nouns=tuple(replace(n, half_width=None) for n in self.extra_nouns))
 
     # --- canonical forms ----------------------------------------------------------------------
     def wholes_of(self, part: str) -> tuple[str, ...]:

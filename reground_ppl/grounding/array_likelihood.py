@@ -122,9 +122,9 @@ class ArrayLikelihood:
         self.chunk = int(chunk)
         self.spec = GridSpec(arrays.shape, scene.workspace)
         self.refs = program_refs(program)
-        if any(uses_forms(r) for r in self.refs):
-            raise ProgramError("the numpy likelihood does not execute between, not, superlatives or places of the "
-                               "table: use GroundingLikelihood (torch)")
+        if any(uses_forms(r, self.vocab) for r in self.refs):
+            raise ProgramError("the numpy likelihood does not execute between, not, superlatives, places of the "
+                               "table, parts or containers with an extent: use GroundingLikelihood (torch)")
         self.n_nouns = len(self.vocab.nouns)
         cells, self.collisions = anchor_cells(scene, self.spec)
         self.cells = np.asarray(cells, dtype=np.int64)

@@ -51,7 +51,7 @@ from ..frame import GridSpec
 from ..language.program import IT, Pick, Place, Program, Ref, Relation
 from ..vocabulary import Vocabulary, vocabulary
 from .grid import unknown_attribute
-from .semantics import between, holds, part_reach, part_region, select, table_place
+from .semantics import between, container_reach, contains, holds, part_reach, part_region, select, table_place
 
 __all__ = ["Obj", "World", "Sample", "Constraints", "generate", "generate_batch", "resolve", "render",
            "SCENARIOS", "SIZES", "MAX_OBJECTS", "N_DISTRACTORS", "GridBuilder"]
@@ -190,6 +190,10 @@ def resolve(world: World, ref: Ref, vocab: Vocabulary | None = None, _table=None
             elif rel.object.part_of is not None and vocab.preposition(rel.preposition).kind in ("support", "containment"):
                 region = {spec.unflat(c) for c in walk(rel.object)}  # in / on a part: within its cells
                 test = lambda t: t in region  # noqa: E731
+            elif vocab.preposition(rel.preposition).kind == "containment" and container_reach(rel.object.noun, vocab):
+                reach = container_reach(rel.object.noun, vocab)  # in a container with an extent: its footprint
+                subc = [spec.unflat(c) for c in walk(rel.object)]
+                test = lambda t: any(contains((t[0] - s[0], t[1] - s[1], t[2] - s[2]), reach) for s in subc)  # noqa: E731
             else:
                 prep = vocab.preposition(rel.preposition)
                 subc = [spec.unflat(c) for c in walk(rel.object)]

@@ -33,7 +33,7 @@ from ..errors import ProgramError
 from ..frame import GridSpec
 from ..language.program import Program, Ref, program_refs
 from ..vocabulary import Vocabulary, vocabulary
-from .forms import Forms, is_part, is_place, part_index, place_index, selector_kind, uses_forms
+from .forms import Forms, contain_reach, is_part, is_place, part_index, place_index, selector_kind, uses_forms
 from .modules import Detect, Locate, Shift, distinct_gate
 
 __all__ = ["RefBatch", "SparseGrids", "structure", "batch_refs", "Grounder", "program_refs"]
@@ -45,8 +45,9 @@ class RefBatch:
 
     The forms past the paper's grammar (:mod:`.forms`) add: per relation its ``kind`` (``shift``,
     ``between`` or ``place`` — a relation to a place of the table —, prefixed ``not-`` when
-    negated; ``part`` — a relation of support or containment to a part of a whole) and, for
-    ``between``, the ``second`` object; ``place``: the region index when the expression names a
+    negated; ``part`` — a relation of support or containment to a part of a whole; ``contain`` —
+    in a container with an extent, whose relation tensor holds the container's reach ``ρ`` instead of
+    a preposition) and, for ``between``, the ``second`` object; ``place``: the region index when the expression names a
     place of the table; ``selector``: ``(kind, word, rank, reference)``; ``part``: ``((B,) part
     index, the whole)`` when the expression names a part of a whole."""
 
@@ -129,34 +130,38 @@ _HOLDS_IN_PART = ("support", "containment")  # "in / on the top drawer": within 
 
 
 def _relation_kind(rel, vocab: Vocabulary | None = None) -> str:
+    vocab = vocab or vocabulary()
     if rel.second is not None:
         base = "between"
-    elif is_place(rel.object):
+    elif is_place(rel.object, vocab):
         base = "place"
-    elif is_part(rel.object) and (vocab or vocabulary()).preposition(rel.preposition).kind in _HOLDS_IN_PART:
+    elif is_part(rel.object) and vocab.preposition(rel.preposition).kind in _HOLDS_IN_PART:
         base = "part"
+    elif contain_reach(rel, vocab):
+        base = "contain"
     else:
         base = "shift"
     return f"not-{base}" if rel.negated else base
 
 
-def structure(ref: Ref) -> tuple:
+def structure(ref: Ref, vocab: Vocabulary | None = None) -> tuple:
     """The shape of a relation tree: refs with equal structure batch together (a form past the
     paper's grammar is part of the shape: its kind, a selector's kind, a place)."""
-    if is_place(ref):
+    vocab = vocab or vocabulary()
+    if is_place(ref, vocab):
         return ("place",)
     if is_part(ref):
-        return ("part", structure(ref.part_of))
+        return ("part", structure(ref.part_of, vocab))
     out = []
     for r in ref.relations:
-        kind = _relation_kind(r)
+        kind = _relation_kind(r, vocab)
         if kind == "shift":
-            out.append(structure(r.object))
+            out.append(structure(r.object, vocab))
         else:
-            out.append((kind, structure(r.object), None if r.second is None else structure(r.second)))
+            out.append((kind, structure(r.object, vocab), None if r.second is None else structure(r.second, vocab)))
     if ref.selector is not None:
         sref = ref.selector.reference
-        out.append(("select", selector_kind(ref.selector.word), None if sref is None else structure(sref)))
+        out.append(("select", selector_kind(ref.selector.word, vocab), None if sref is None else structure(sref, vocab)))
     if ref.count is not None:
         out.append(("count", ref.count))
     return tuple(out)
@@ -167,8 +172,8 @@ def batch_refs(refs: Sequence[Ref], vocab: Vocabulary | None = None) -> RefBatch
     vocab = vocab or vocabulary()
     if not refs:
         raise ProgramError("no referring expressions to batch")
-    shape = structure(refs[0])
-    if any(structure(r) != shape for r in refs):
+    shape = structure(refs[0], vocab)
+    if any(structure(r, vocab) != shape for r in refs):
         raise ProgramError("expressions of different structure cannot share a batch")
     nouns, adjs = _indices(vocab)
     if shape == ("place",):
@@ -202,6 +207,8 @@ def batch_refs(refs: Sequence[Ref], vocab: Vocabulary | None = None) -> RefBatch
         kind = _relation_kind(refs[0].relations[k], vocab)
         if kind.endswith("between"):
             p = torch.zeros(len(refs), dtype=torch.long)
+        elif kind.endswith("contain"):  # the container's reach, not a preposition
+            p = torch.tensor([contain_reach(r.relations[k], vocab) for r in refs], dtype=torch.long)
         else:
             try:
                 p = torch.tensor([preps[r.relations[k].preposition] for r in refs], dtype=torch.long)
@@ -285,7 +292,7 @@ class Grounder(nn.Module):
         program's family of forms (fitted on the form scenarios, :meth:`~.forms.Forms.calibration_of`)
         when it uses a form past the paper's grammar, else the grounder's."""
         refs = [r for step in program.steps for r in step.refs()]
-        if any(uses_forms(r) for r in refs):
+        if any(uses_forms(r, self.vocab) for r in refs):
             return self.forms.calibration_of(refs)
         return self.calibration
 
@@ -337,7 +344,9 @@ class Grounder(nn.Module):
             p, sub_nested, sub_const = self.attend(sub, x, alone)
             sub_logits = [self.locate(p)] + sub_nested
             gate = None if base in ("place", "part") else self._distinct(p, alone)
-            if base == "between":
+            if base == "contain":  # in a container with an extent: within its footprint
+                s = self._contain(p, prep)
+            elif base == "between":
                 p2, nested2, _ = self.attend(ref.seconds[n], x, alone)
                 sub_logits += [self.locate(p2)] + nested2
                 s = self.forms.between(p, p2, float(self.locate.scale))
@@ -379,6 +388,13 @@ class Grounder(nn.Module):
                 a = a * self.forms.exactly(candidates, ref.count, float(self.locate.scale), float(self.locate.null_logit))
         const = bool((bg == 0).all()) or (not ref.relations and ref.selector is None)
         return a, nested, const
+
+    def _contain(self, container: torch.Tensor, reach: torch.Tensor) -> torch.Tensor:
+        forms = self.forms
+        if not getattr(forms, "has_contain", True):
+            raise ProgramError("the forms weights have no trained container module (they predate it): retrain "
+                               "them with `reground train --model forms`")
+        return forms.contain(container, reach)
 
     def _distinct(self, reference: torch.Tensor, alone: torch.Tensor | None) -> torch.Tensor | None:
         return distinct_gate(reference, float(self.locate.scale), float(self.locate.null_logit), alone)

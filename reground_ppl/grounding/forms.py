@@ -52,6 +52,16 @@ computes a form's rule itself.
   :func:`~.semantics.part_region`. A relation of support or containment to a part ("the bowl in the
   top layer of the cabinet") is the part's map itself; the others shift it like any map.
 
+* :meth:`Forms.contain` — "in / inside / into" a container with an extent ("the can in the
+  basket", "put the soup in the basket"): ``σ(b_ρ + K_ρ ⊗ a_C)`` over the container's attention map
+  ``a_C``, a learned kernel over the offsets ``|dx|, |dy| ≤ 3``, ``|dz| < L`` per reach
+  ``ρ ∈ {1, 2, 3}`` of the container's inside (:func:`~.semantics.container_reach`: its
+  half-width in the vocabulary — a basket's 8 cm → 2, a tray's 14 cm → 3), trained on
+  :func:`~.semantics.contains` (the footprint ``max(|dx|, |dy|) ≤ ρ`` at ``|dz| ≤ 1``). A
+  container without an extent keeps the base ``Shift[in]`` (its cell column). Like a Shift it is
+  a relation from a referent: the candidate is never its own container (the distinct gate), and
+  "not in the basket" negates it as a region.
+
 * :meth:`Forms.exactly` — a count ("put both moka pots on the stove", expanded into one step per
   object, the ``k``-th from the left: :func:`~reground_ppl.language.program.expand_counts`): *exactly
   n* objects fit when the ``n``-th from the left is the first from the right. With the Locate
@@ -76,15 +86,17 @@ from torch import nn
 
 from ..vocabulary import Vocabulary, vocabulary
 from .semantics import PART_REACH
-from .form_words import (FAMILIES, PART_WORDS, PLACE_WORDS, TOP_K, WHOLE_TABLE, family, is_part, is_place,  # noqa: F401
-                         part_index, place_index, scored, selector_kind, uses_forms)
+from .form_words import (FAMILIES, PART_WORDS, PLACE_WORDS, TOP_K, WHOLE_TABLE, contain_reach, family,  # noqa: F401
+                         is_part, is_place, part_index, place_index, scored, selector_kind, uses_forms)
 
-__all__ = ["Forms", "MLP", "PLACE_WORDS", "WHOLE_TABLE", "TOP_K", "PART_WORDS", "PART_TENSORS", "FAMILIES", "scored",
+__all__ = ["Forms", "MLP", "PLACE_WORDS", "WHOLE_TABLE", "TOP_K", "PART_WORDS", "PART_TENSORS", "CONTAIN_TENSORS",
+           "FAMILIES", "scored", "contain_reach",
            "is_place", "is_part", "uses_forms", "place_index", "part_index", "selector_kind", "family"]
 
 # The part module's tensors: a weights file written before it existed lacks them, and loads with
 # ``has_parts = False`` (grounding a part then says so).
 PART_TENSORS = ("part_kernels", "part_bias")
+CONTAIN_TENSORS = ("contain_kernels", "contain_bias")  # the container module's
 
 class MLP(nn.Module):
     """A small perceptron ``d_in → hidden → … → 1`` with SiLU units, applied to the last axis."""
@@ -150,6 +162,10 @@ class Forms(nn.Module):
         self.part_kernels = nn.Parameter(0.01 * torch.randn(n, 2 * R + 1, 2 * R + 1, 2 * L - 1, generator=g))
         self.part_bias = nn.Parameter(torch.full((n,), -2.0))
         self.has_parts = True
+        # in a container with an extent: a kernel over the same offsets per reach of its inside
+        self.contain_kernels = nn.Parameter(0.01 * torch.randn(R, 2 * R + 1, 2 * R + 1, 2 * L - 1, generator=g))
+        self.contain_bias = nn.Parameter(torch.full((R,), -2.0))
+        self.has_contain = True
         # the likelihood's Platt scaling ``(a, b)`` per family of forms (:data:`FAMILIES`; fitted after training)
         self.register_buffer("calibration", torch.tensor([[1.0, 0.0]] * len(FAMILIES)))
         xyz = torch.stack(torch.meshgrid(torch.arange(W), torch.arange(H), torch.arange(L), indexing="ij"), -1)
@@ -199,10 +215,10 @@ class Forms(nn.Module):
 
     # --- negation -----------------------------------------------------------------------------------
     def negate(self, s: torch.Tensor, kind: str = "shift") -> torch.Tensor:
-        """``Not(s)`` for a relation map ``s`` ``(B, n)`` (``kind``: shift, between, place or part — a
-        region map, negated as a place's) → ``[0, 1]``."""
+        """``Not(s)`` for a relation map ``s`` ``(B, n)`` (``kind``: shift, between, place, part or
+        contain — a region map, negated as a place's) → ``[0, 1]``."""
         net = {"shift": self.not_shift, "between": self.not_between, "place": self.not_place,
-               "part": self.not_place}[kind]
+               "part": self.not_place, "contain": self.not_place}[kind]
         top = s.max(dim=1, keepdim=True).values
         feats = torch.stack([s, s / (top + 1e-3)], -1)
         return torch.sigmoid(net(feats))
@@ -322,9 +338,19 @@ class Forms(nn.Module):
         whole whose attention map is ``whole`` ``(B, n)``: ``σ(b + K ⊗ a)`` ``(B, n)`` in ``[0, 1]``, the
         kernel indexed by the offset ``d = t − w`` from a whole's cell ``w`` to a part's cell ``t``
         (:mod:`.modules`' Shift convention)."""
+        return self._region(self.part_kernels, self.part_bias, whole, index)
+
+    def contain(self, container: torch.Tensor, reach: torch.Tensor) -> torch.Tensor:
+        """In the container whose attention map is ``container`` ``(B, n)``, of inside reach ``reach``
+        ``(B,)`` (cells, 1..3: :func:`~.semantics.container_reach`): ``σ(b_ρ + K_ρ ⊗ a)`` ``(B, n)`` in
+        ``[0, 1]``, the kernel indexed by the offset ``d = t − c`` from a container's cell ``c``."""
+        return self._region(self.contain_kernels, self.contain_bias, container, reach - 1)
+
+    def _region(self, kernels: torch.Tensor, bias: torch.Tensor, a: torch.Tensor, index: torch.Tensor) -> torch.Tensor:
+        """``σ(b_i + 10 K_i ⊗ a)`` per row of ``a`` ``(B, n)`` with kernel ``index`` ``(B,)``."""
         W, H, L = self.shape
-        B = whole.shape[0]
-        R = (self.part_kernels.shape[1] - 1) // 2
-        k = self.part_kernels[index].to(whole.dtype).flip(1, 2, 3).unsqueeze(1)  # conv3d correlates
-        y = F.conv3d(whole.reshape(1, B, W, H, L), k, padding=(R, R, L - 1), groups=B).reshape(B, -1)
-        return torch.sigmoid(self.part_bias[index].to(whole.dtype).unsqueeze(1) + 10.0 * y)
+        B = a.shape[0]
+        R = (kernels.shape[1] - 1) // 2
+        k = kernels[index].to(a.dtype).flip(1, 2, 3).unsqueeze(1)  # conv3d correlates
+        y = F.conv3d(a.reshape(1, B, W, H, L), k, padding=(R, R, L - 1), groups=B).reshape(B, -1)
+        return torch.sigmoid(bias[index].to(a.dtype).unsqueeze(1) + 10.0 * y)

@@ -25,6 +25,12 @@ scenario        the target is
                 columns included (a part's cells off the grid are no cells); half of the wholes
                 are of a category whose parts reach past ±1 cell (cabinet, caddy, shelf,
                 microwave: :func:`~.semantics.part_reach`)
+``contain``     the one in (or, negated, not in) a container: within its footprint
+                (:func:`~.semantics.contains`; a basket 2 cells, a tray 3, a bowl 1) at the
+                container's layer or one up or down, the others on its rim just outside
+                (one cell past the footprint), two layers up, or elsewhere; a fifth of the
+                targets rest on another object inside the container (a stack); 15 % of the
+                containers have no extent (their column: the base ``Shift[in]``)
 ==============  ===========================================================================
 
 Variants: ``"positive"``, and ``"absent"`` (the target's category is changed to one the program
@@ -40,17 +46,19 @@ from ..frame import GridSpec
 from ..language.program import Pick, Program, Ref, Relation, Selector, BETWEEN
 from ..vocabulary import Vocabulary, vocabulary
 from .data import MAX_OBJECTS, Constraints, Obj, Sample, World, _Builder, _palette, _Retry, _targets
-from .semantics import PART_WORDS, between, holds, part_reach, part_region, table_place
+from .semantics import PART_WORDS, between, container_reach, contains, holds, part_reach, part_region, table_place
 
 __all__ = ["FORM_SCENARIOS", "runnable_scenarios", "generate_form", "generate_form_batch", "render_form"]
 
-FORM_SCENARIOS = ("between", "not", "ordinal", "distance", "size", "middle", "place", "part")
+FORM_SCENARIOS = ("between", "not", "ordinal", "distance", "size", "middle", "place", "part", "contain")
 
 
 def runnable_scenarios(forms) -> tuple[str, ...]:
     """The scenarios a :class:`~.forms.Forms` instance can run: all, but ``part`` for weights that
-    predate the part module (``has_parts`` false)."""
-    return tuple(n for n in FORM_SCENARIOS if n != "part" or getattr(forms, "has_parts", True))
+    predate the part module (``has_parts`` false) and ``contain`` for those that predate the
+    container module (``has_contain`` false)."""
+    return tuple(n for n in FORM_SCENARIOS if (n != "part" or getattr(forms, "has_parts", True))
+                 and (n != "contain" or getattr(forms, "has_contain", True)))
 
 
 _AXES = ("leftmost", "rightmost", "frontmost", "backmost")
@@ -203,6 +211,8 @@ def _build(name: str, rng: random.Random, b: _Builder, vocab: Vocabulary) -> Ref
         return Ref.make(T, (), (Relation("on", table),), vocab)
     if name == "part":
         return _build_part(rng, b, vocab, T, tat)
+    if name == "contain":
+        return _build_contain(rng, b, vocab, T, tat)
     raise SimulationError(f"unknown form scenario {name!r}; one of {', '.join(FORM_SCENARIOS)}")
 
 
@@ -251,6 +261,59 @@ def _build_part(rng: random.Random, b: _Builder, vocab: Vocabulary, T: str, tat:
     prep = rng.choice(("in", "in", "inside", "on"))
     part = Ref(rng.choice(_PART_NOUNS[word]), (), (), None if word is None else Selector(word, 1), Ref.make(Wc))
     return Ref.make(T, (), (Relation(prep, part, negated),), vocab)
+
+
+POINT_CONTAINER_RATE = 0.15  # contain worlds whose container has no extent (its column: the base Shift[in])
+CONTAIN_STACK_RATE = 0.2  # contain worlds whose target rests on another object inside the container
+
+
+def _build_contain(rng: random.Random, b: _Builder, vocab: Vocabulary, T: str, tat: tuple) -> Ref:
+    """The ``contain`` scenario: a container, the target inside its footprint
+    (:func:`~.semantics.contains`) — or, negated, outside it — and 1–2 same-category objects on the
+    other side, most of them within a cell of the footprint's edge (the rim, just outside or just
+    inside) or two layers up."""
+    cats = b.pal.categories
+    extent = [c for c in cats if c != T and container_reach(c, vocab) >= 1]
+    point = [c for c in cats if c != T and container_reach(c, vocab) == 0]
+    C = rng.choice(point) if not extent or rng.random() < POINT_CONTAINER_RATE else rng.choice(extent)
+    reach = container_reach(C, vocab)
+    cz = rng.choice((0, 0, 1))
+    cc = b.column(C)
+    b.add(C, b.attrs(C), (*cc, cz))
+    span = range(-reach - 1, reach + 2)  # the footprint and its rim, one cell past it
+    near = [(cc[0] + dx, cc[1] + dy, k) for dx in span for dy in span for k in range(b.L)
+            if 0 <= cc[0] + dx < b.W and 0 <= cc[1] + dy < b.H]
+    inside = [c for c in near if contains((c[0] - cc[0], c[1] - cc[1], c[2] - cz), reach)]
+    outside = [c for c in near if c not in inside]
+    negated = rng.random() < 0.15
+    want, away = (outside, inside) if negated else (inside, outside)
+    want = [c for c in want if b.allowed_column(T, c[:2])]  # the container's own cell too: inside it
+    if not want:
+        raise _Retry
+    used = {(*cc, cz)}
+    t = rng.choice(want)
+    if not negated and rng.random() < CONTAIN_STACK_RATE and t[2] + 1 < b.L \
+            and contains((t[0] - cc[0], t[1] - cc[1], t[2] + 1 - cz), reach) and t != (*cc, cz):
+        S = rng.choice([c for c in cats if c not in (T, C)])  # the target rests on S, both inside
+        b.add(S, b.attrs(S), t)
+        used.add(t)
+        t = (t[0], t[1], t[2] + 1)
+    b.add(T, tat, t)
+    used.add(t)
+    for _ in range(rng.randint(1, 2)):
+        if rng.random() < 0.7:  # on the other side of the container's edge
+            opts = [c for c in away if c not in used and b.allowed_column(T, c[:2])]
+            if not opts:
+                continue
+            c = rng.choice(opts)
+        else:  # elsewhere on the table
+            col = b.column(T, lambda c: max(abs(c[0] - cc[0]), abs(c[1] - cc[1])) > reach + 1)
+            c = (*col, 0)
+        used.add(c)
+        b.add(T, _same(b, T, tat, rng), c)
+    _noise(b, rng, cats, {T, C}, 2)
+    prep = rng.choice(("in", "in", "inside"))
+    return Ref.make(T, (), (Relation(prep, Ref.make(C), negated),), vocab)
 
 
 def generate_form(name: str, rng: random.Random, constraints: Constraints | None = None, variant: str = "positive",

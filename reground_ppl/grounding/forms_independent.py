@@ -29,6 +29,14 @@ form            the layout
 ``part``        a cabinet (its centre 11 cm up) with one object in a drawer — anywhere over the
                 cabinet's footprint, up to 7 cm off its centre — and one in another or beside it;
                 a caddy with objects in two compartments, 4–14.5 cm from its centre
+``contain``     a container (a basket 16 cm wide, a tray 28 cm, a bowl 14 cm) with one object in it —
+                at its centre, anywhere over its footprint, at its rim, or stacked on a box
+                inside it — and a same-category object just outside its rim (5 cm past the
+                footprint's edge), stacked on a box outside, or elsewhere; "the X in / inside /
+                from the basket", "the X not in the basket"
+``into``        "put the X in the basket / tray / bowl" (the container empty, or holding one
+                thing): right when the place step's reference is the container and the spot
+                lies inside its footprint (:func:`~.semantics.contains` on the contract's grid)
 ``none``        an instruction that describes nothing: the third of two, the middle of two, "not
                 on the table" when every one is, between two things 5 cm apart, an empty drawer —
                 right when the grounding has no referent or ``p(g) < 1/2`` (relabelling asks or
@@ -52,11 +60,13 @@ from typing import Any, Callable
 from ..anchoring.scene import Scene, parse_scene
 from ..frame import GridSpec
 from ..vocabulary import Vocabulary, vocabulary
-from .semantics import between, holds, part_reach, part_region, select, table_place
+from .semantics import between, container_reach, contains, holds, part_reach, part_region, select, table_place
 
 __all__ = ["FORMS", "NONE", "CLUTTER", "Case", "independent_scenes", "run_independent"]
 
-FORMS = ("between", "not", "ordinal", "middle", "distance", "size", "place", "stack", "part", "none")
+FORMS = ("between", "not", "ordinal", "middle", "distance", "size", "place", "stack", "part", "contain", "into", "none")
+INSIDE = "inside"  # the expected answer of an "into" case: the place step puts the object in the container
+CONTAINERS = {"basket": 0.04, "tray": 0.02, "bowl": 0.03}  # a container's centre height (metres)
 NONE = "none"  # the expected answer of a "none" case: no referent
 # things a person puts on a table (all in the vocabulary); references are drawn from the same list
 THINGS = ("mug", "bowl", "cup", "apple", "can", "ball", "plate", "bottle", "book", "box", "banana", "ramekin")
@@ -315,6 +325,8 @@ def _case(form: str, rng: random.Random, vocab: Vocabulary) -> Case:
                            f"take the {T} from the {side} {noun} of the {whole}"))
         picked = {c for c in L.cells_of(T).values()
                   if part_region(word, tuple(p - q for p, q in zip(c, wc)), part_reach(whole, vocab))}
+    elif form in ("contain", "into"):
+        return _contained(form, L, T, vocab)
     elif form == "none":
         return _no_referent(L, T, R, spacing, vocab)
     else:
@@ -322,6 +334,62 @@ def _case(form: str, rng: random.Random, vocab: Vocabulary) -> Case:
     if _unique(picked, L.cells_of(T)) != target:
         raise _Again  # the semantics single out another object than the layout meant
     return Case(form, L.doc(), text, target, f"spacing {spacing:.2f} m")
+
+
+def _contained(form: str, L: _Layout, T: str, vocab: Vocabulary) -> Case:
+    """A container of one of three widths and things in it, at its rim, just outside it and
+    stacked (the module docstring's ``contain`` and ``into``)."""
+    rng = L.rng
+    C = rng.choice(sorted(CONTAINERS))
+    reach = container_reach(C, vocab)
+    cell = SPEC.cell_size[0]
+    margin = (reach + 2) * cell
+    cx, cy = L.spot(lambda x, y: margin < x < 0.8 - margin and -0.4 + margin < y < 0.4 - margin, 0.12)
+    c = L.add(C, cx, cy, CONTAINERS[C])
+    cc = L.cell(c)
+
+    def at(k: tuple[int, int], z: float = Z_TABLE) -> tuple[float, float, float]:
+        """The centre of the cell ``k`` cells from the container's, jittered by up to 1 cm."""
+        x, y, _ = SPEC.cell_center((cc[0] + k[0], cc[1] + k[1], 0))
+        return x + rng.uniform(-0.01, 0.01), y + rng.uniform(-0.01, 0.01), z
+
+    ring = lambda r: [(i, j) for i in range(-r, r + 1) for j in range(-r, r + 1) if max(abs(i), abs(j)) == r]  # noqa: E731
+    if form == "into":
+        if rng.random() < 0.5:
+            L.add(rng.choice([t for t in THINGS if t not in (T, C)]), *at((0, 0)))  # one thing in it already
+        obj = L.add(T, *L.spot(lambda x, y: max(abs(x - cx), abs(y - cy)) > margin + 0.05))
+        prep = rng.choice(("in", "into", "inside"))
+        text = rng.choice((f"put the {T} {prep} the {C}", f"pick up the {T} and place it {prep} the {C}"))
+        return Case(form, L.doc(), text, f"{INSIDE}:{c}:{reach}", f"{C} (reach {reach}), {obj}")
+    kind = rng.choice(("centre", "footprint", "rim", "stacked"))
+    k = {"centre": (0, 0), "rim": rng.choice(ring(reach)),
+         "footprint": rng.choice([(i, j) for i in range(-reach, reach + 1) for j in range(-reach, reach + 1)]),
+         "stacked": rng.choice([(i, j) for i in range(-reach, reach + 1) for j in range(-reach, reach + 1) if i or j])}[kind]
+    negated = rng.random() < 0.25
+    if kind == "stacked":
+        L.add("box", *at(k))
+        inside = L.add(T, *at(k, Z_STACKED))
+    else:
+        inside = L.add(T, *at(k))
+    other = rng.choice(("just outside", "stacked outside", "elsewhere"))
+    if other == "just outside":
+        outside = L.add(T, *at(rng.choice(ring(reach + 1))))
+    elif other == "stacked outside":
+        k2 = rng.choice(ring(reach + 2))
+        L.add("box", *at(k2))
+        outside = L.add(T, *at(k2, Z_STACKED))
+    else:
+        outside = L.add(T, *L.spot(lambda x, y: max(abs(x - cx), abs(y - cy)) > margin + 0.05))
+    if negated:
+        text, target = rng.choice((f"pick up the {T} that is not in the {C}", f"grab the {T} not inside the {C}")), outside
+    else:
+        text = rng.choice((f"pick up the {T} in the {C}", f"grab the {T} inside the {C}", f"take the {T} from the {C}",
+                           f"lift the {T} that is in the {C}"))
+        target = inside
+    picked = {t for t in L.cells_of(T).values() if contains(tuple(p - q for p, q in zip(t, cc)), reach) != negated}
+    if _unique(picked, L.cells_of(T)) != target:
+        raise _Again
+    return Case(form, L.doc(), text, target, f"{C} (reach {reach}), {kind}, the other {other}")
 
 
 CLUTTER = ("lemon", "spoon", "toy", "key", "egg", "jar", "pear", "fork")  # never named by an instruction
@@ -400,6 +468,20 @@ def independent_scenes(form: str, n: int, seed: int, vocab: Vocabulary | None = 
     return out
 
 
+def _put_inside(doc: dict, scene: Scene, expected: str) -> str:
+    """``expected`` (``inside:<container>:<reach>``) when the place step puts its object in the
+    container — its reference, and a spot whose cell lies in the footprint — else what it did."""
+    _, container, reach = expected.split(":")
+    place = doc["steps"][-1]
+    if place.get("action") != "place" or place.get("reference") != container or place.get("position") is None:
+        return f"placed {place.get('relation')} {place.get('reference')}"
+    spec = GridSpec(SPEC.shape, scene.workspace)
+    t, c = spec.cell_of(place["position"]), spec.cell_of(scene.anchor(container).position)
+    if not contains(tuple(p - q for p, q in zip(t, c)), int(reach)):
+        return f"placed at {place['position']} (cell {t}), off the {container}'s footprint around {c}"
+    return expected
+
+
 def run_independent(grounder, forms=FORMS, n: int = 50, seed: int = 0,
                     progress: Callable[[int, int], None] | None = None) -> dict:
     """Ground every case through the shipped path and report, per form, the share whose pick
@@ -413,6 +495,10 @@ def run_independent(grounder, forms=FORMS, n: int = 50, seed: int = 0,
     if "part" in forms and not has_parts:
         out["not_run"] = {"part": "the forms weights predate the part module"}
         forms = tuple(f for f in forms if f != "part")
+    if not getattr(grounder.forms, "has_contain", True) and {"contain", "into"} & set(forms):
+        out.setdefault("not_run", {}).update({f: "the forms weights predate the container module"
+                                              for f in ("contain", "into") if f in forms})
+        forms = tuple(f for f in forms if f not in ("contain", "into"))
     t0 = time.perf_counter()
     for k, form in enumerate(forms):
         cases = independent_scenes(form, n, seed, grounder.vocab)
@@ -424,6 +510,8 @@ def run_independent(grounder, forms=FORMS, n: int = 50, seed: int = 0,
             try:
                 doc = ground(grounder, scene, parse_instruction(case.instruction))
                 got = doc["steps"][0].get("target")
+                if case.expected.startswith(INSIDE + ":"):
+                    got = _put_inside(doc, scene, case.expected)
                 if case.expected == NONE and (not doc["grounded"] or doc["log_likelihood"] < math.log(0.5)):
                     got = NONE
             except RegroundError as exc:

@@ -7,8 +7,9 @@ pairs (:func:`pretrain_between`: the sharp edges of the segment's band). Then ea
 a share ``negative_rate`` absent), and the loss is the cross-entropy of every Locate of every
 expression tree against the oracle's answer (as :func:`~.train.batch_loss`: the one cell, the null
 class, or an even split over tied cells), plus the binary cross-entropy of each place's region map
-against :func:`~.semantics.table_place` over the table's columns and of each part's kernel (a whole
-of attention 1 seen through it, :func:`part_loss`) against :func:`~.semantics.part_region`. Adam with a cosine decay of
+against :func:`~.semantics.table_place` over the table's columns, of each part's kernel (a whole
+of attention 1 seen through it, :func:`part_loss`) against :func:`~.semantics.part_region` and of
+each container kernel (:func:`contain_loss`) against :func:`~.semantics.contains`. Adam with a cosine decay of
 the learning rate; every ``eval_every`` steps
 the accuracy on fresh *unconstrained* worlds of each scenario is recorded, and training stops when
 every scenario's moving accuracy reaches ``target`` (after ``min_steps``) or at ``max_steps``.
@@ -32,10 +33,11 @@ from .data import GridBuilder
 from .executor import Grounder
 from .forms import FAMILIES, PART_WORDS, PLACE_WORDS, Forms, family
 from .forms_data import FORM_SCENARIOS, generate_form_batch
-from .semantics import PART_REACH, between, part_region, select, table_place
+from .semantics import PART_REACH, between, contains, part_region, select, table_place
 from .train import accuracy, batch_loss, calibration_features, collate, fit_platt
 
 __all__ = ["FormsConfig", "train_forms", "region_targets", "part_targets", "part_loss", "pretrain_parts",
+           "contain_targets", "contain_loss",
            "pretrain_select", "pretrain_between"]
 
 NO_SIZE_RATE = 0.25  # Select pre-training: size maps whose candidates are all of one size (the answer: none)
@@ -92,23 +94,49 @@ def part_targets(layers: int) -> torch.Tensor:
     return out
 
 
+def contain_targets(layers: int) -> torch.Tensor:
+    """``(R, 2R + 1, 2R + 1, 2L − 1)`` (``R = PART_REACH``): 1 at the offsets ``d`` (index
+    ``d + (R, R, L − 1)``) inside a container of each reach ``ρ = 1..R``
+    (:func:`~.semantics.contains`)."""
+    R = PART_REACH
+    out = torch.zeros(R, 2 * R + 1, 2 * R + 1, 2 * layers - 1)
+    for reach in range(1, R + 1):
+        for dx in range(-R, R + 1):
+            for dy in range(-R, R + 1):
+                for dz in range(-layers + 1, layers):
+                    out[reach - 1, dx + R, dy + R, dz + layers - 1] = float(contains((dx, dy, dz), reach))
+    return out
+
+
+def _kernel_loss(kernels: torch.Tensor, bias: torch.Tensor, targets: torch.Tensor) -> torch.Tensor:
+    logits = bias.view(-1, 1, 1, 1) + 10.0 * kernels
+    inside = F.binary_cross_entropy_with_logits(logits, targets)
+    outside = F.binary_cross_entropy_with_logits(bias, torch.zeros_like(bias))
+    return inside + outside
+
+
 def part_loss(forms: Forms, targets: torch.Tensor) -> torch.Tensor:
     """The part module's region loss: the binary cross-entropy of a whole of attention 1 seen
     through each part's kernel, ``σ(b_w + 10 K_w[d])``, against ``targets`` (:func:`part_targets`),
     plus that of the offsets outside the kernel (``σ(b_w)``, never a part)."""
-    logits = forms.part_bias.view(-1, 1, 1, 1) + 10.0 * forms.part_kernels
-    inside = F.binary_cross_entropy_with_logits(logits, targets)
-    outside = F.binary_cross_entropy_with_logits(forms.part_bias, torch.zeros_like(forms.part_bias))
-    return inside + outside
+    return _kernel_loss(forms.part_kernels, forms.part_bias, targets)
+
+
+def contain_loss(forms: Forms, targets: torch.Tensor) -> torch.Tensor:
+    """The container module's region loss, as :func:`part_loss`: a container of attention 1 seen
+    through each reach's kernel against ``targets`` (:func:`contain_targets`)."""
+    return _kernel_loss(forms.contain_kernels, forms.contain_bias, targets)
 
 
 def pretrain_parts(forms: Forms, steps: int, lr: float = 5e-2) -> list[float]:
-    """Fit the part kernels to :func:`part_loss` alone (the end-to-end steps keep the term)."""
+    """Fit the part and the container kernels to :func:`part_loss` + :func:`contain_loss` alone (the
+    end-to-end steps keep both terms)."""
     targets = part_targets(forms.shape[2])
-    opt = torch.optim.Adam([forms.part_kernels, forms.part_bias], lr=lr)
+    inside = contain_targets(forms.shape[2])
+    opt = torch.optim.Adam([forms.part_kernels, forms.part_bias, forms.contain_kernels, forms.contain_bias], lr=lr)
     losses = []
     for _ in range(steps):
-        loss = part_loss(forms, targets)
+        loss = part_loss(forms, targets) + contain_loss(forms, inside)
         opt.zero_grad()
         loss.backward()
         opt.step()
@@ -298,6 +326,7 @@ def train_forms(grounder: Grounder, config: FormsConfig, log: Callable[[str], No
     builder = GridBuilder(grounder.spec, grounder.vocab, alone=True)  # no object in relation to itself, as grounding runs
     regions = region_targets(grounder.shape, grounder.vocab)
     parts = part_targets(grounder.shape[2])
+    inside = contain_targets(grounder.shape[2])
     t0 = time.perf_counter()
     pre_parts = pretrain_parts(forms, config.part_pretrain_steps)
     if log and pre_parts:
@@ -330,7 +359,7 @@ def train_forms(grounder: Grounder, config: FormsConfig, log: Callable[[str], No
             x, groups = collate(data, builder)
             loss = loss + batch_loss(grounder, x, groups)
         loss = loss / len(FORM_SCENARIOS) + F.binary_cross_entropy_with_logits(forms.regions, regions) \
-            + part_loss(forms, parts)
+            + part_loss(forms, parts) + contain_loss(forms, inside)
         opt.zero_grad()
         loss.backward()
         opt.step()

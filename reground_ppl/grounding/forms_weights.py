@@ -5,7 +5,9 @@ digest, the grid shape, the seed and the command that reproduces it) and a sidec
 ``forms.sha256``: a file whose checksum does not match is refused, as is one trained for another
 vocabulary or grid shape (:class:`~reground_ppl.errors.WeightsError`, one line naming the fault).
 A file written before the part module existed (no ``part_kernels`` / ``part_bias``) loads with
-``has_parts = False``: the other forms run, and grounding a part says that these weights lack it.
+``has_parts = False``: the other forms run, and grounding a part says that these weights lack it;
+likewise one without the container module (``contain_kernels`` / ``contain_bias``) loads with
+``has_contain = False``.
 """
 
 from __future__ import annotations
@@ -22,7 +24,7 @@ from ..errors import Errors, WeightsError
 from ..files import atomic_write, read_verified
 from ..resources import forms_weights
 from ..vocabulary import Vocabulary, vocabulary
-from .forms import PART_TENSORS, Forms
+from .forms import CONTAIN_TENSORS, PART_TENSORS, Forms
 from .semantics import semantics_digest
 from .weights import checksum_path, sha256_of
 
@@ -89,10 +91,16 @@ def _load(path: str, mtime: int, vocab: Vocabulary, shape: tuple[int, int, int],
     forms = Forms(vocab, shape)
     state = forms.state_dict()
     forms.has_parts = all(k in tensors for k in PART_TENSORS)
+    forms.has_contain = all(k in tensors for k in CONTAIN_TENSORS)
     for k in state:
         t = tensors.get(k)
         if t is None and k in PART_TENSORS and not forms.has_parts:
             continue  # a file from before the part module: parts are not grounded with it
+        if t is None and k in CONTAIN_TENSORS and not forms.has_contain:
+            continue  # a file from before the container module: a container's extent is not grounded with it
+        if k == "calibration" and t is not None and t.dim() == 2 and 0 < t.shape[0] < state[k].shape[0] \
+                and tuple(t.shape[1:]) == tuple(state[k].shape[1:]):
+            t = torch.cat([t, state[k][t.shape[0]:]])  # a file from before a family existed: that family unscaled
         if t is None or tuple(t.shape) != tuple(state[k].shape) or not bool(torch.isfinite(t).all()):
             raise WeightsError(Errors.W017.format(what="forms weights", path=path, key=k))
         state[k] = t.float()

@@ -60,7 +60,7 @@ from ..anchoring.scene import Scene
 from ..errors import GridError, ProgramError
 from ..language.program import Program, Ref, referent_slots
 from .executor import Grounder, _relation_kind, program_refs
-from .forms import is_part, is_place, part_index, place_index, scored, selector_kind
+from .forms import contain_reach, is_part, is_place, part_index, place_index, scored, selector_kind
 from .grid import encode_scene, grids
 from .modules import distinct_gate, shift_conv
 
@@ -254,6 +254,9 @@ class GroundingLikelihood:
             p = v.preposition_names.index(r.preposition)
             if kind == "shift":
                 relations.append((p, self._compile_ref(r.object)))
+            elif kind.endswith("contain"):  # in a container with an extent: its reach, not a Shift
+                forms.append((kind, self._compile_ref(r.object), contain_reach(r, v)))
+                continue
             else:
                 forms.append((kind, self._compile_ref(r.object), p))
             if not kind.endswith(("place", "part")):
@@ -497,6 +500,11 @@ class GroundingLikelihood:
                     s = forms.on_place(sub, self._dense_word(plan["object"], ctx))
                 elif base == "part":
                     s = sub  # in / on a part: within its cells
+                elif base == "contain":  # in a container with an extent: within its footprint
+                    if not getattr(forms, "has_contain", True):
+                        raise ProgramError("the forms weights have no trained container module (they predate it): "
+                                           "retrain them with `reground train --model forms`")
+                    s = forms.contain(sub, torch.full((B,), extra, dtype=torch.long))
                 else:
                     s = self._shift_full(extra, ("dense", sub))
                 if negated:  # Not reads the relation map as trained; then the candidate is not the reference

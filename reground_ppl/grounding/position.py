@@ -14,7 +14,10 @@ vocabulary and the grid meaning of :mod:`.semantics`:
 * ``distance``: the free spot of a 5 cm lattice that is farthest from the reference;
 * ``support`` and ``vertical`` upward: on top of the reference (its top taken as twice its centre
   height above the table); ``vertical`` downward: at the reference's footprint on the table;
-* ``containment``: at the reference's centre;
+* ``containment``: at the reference's centre; in a container with an extent (``reach ≥ 1`` cells,
+  :func:`~.semantics.container_reach`: "put the soup in the basket"), the free spot nearest its
+  centre within ``ρ · 2.5 cm`` of it (well inside its walls) whose cell lies in its footprint
+  (:func:`~.semantics.contains`) — the centre first, then rings every 1.25 cm;
 * in / on a part of a whole (:func:`place_in_part`): the whole's centre moved by the part's offset
   on the grid ("the back compartment": toward +x).
 
@@ -34,7 +37,7 @@ from ..anchoring.scene import Anchor, Scene
 from ..errors import ProgramError
 from ..frame import GridSpec
 from ..vocabulary import Vocabulary, vocabulary
-from .semantics import ADJACENT, holds
+from .semantics import ADJACENT, contains, holds
 
 __all__ = ["Placement", "place_position", "place_in_region", "place_in_part", "CLEARANCE"]
 
@@ -59,8 +62,9 @@ def _resting_height(obj: Anchor | None, scene: Scene) -> float:
 
 def place_position(scene: Scene, obj: str | None, relation: str, reference: str,
                    spec: GridSpec | None = None, vocab: Vocabulary | None = None,
-                   clearance: float = CLEARANCE) -> Placement:
-    """Where to put anchor ``obj`` (``None``: an unknown object) ``relation`` the anchor ``reference``."""
+                   clearance: float = CLEARANCE, reach: int = 0) -> Placement:
+    """Where to put anchor ``obj`` (``None``: an unknown object) ``relation`` the anchor ``reference``;
+    ``reach``: for a containment, the reach in cells of the container's inside (0: its centre)."""
     vocab = vocab or vocabulary()
     try:
         prep = vocab.preposition(relation)
@@ -86,6 +90,8 @@ def place_position(scene: Scene, obj: str | None, relation: str, reference: str,
     def related(p) -> bool:
         # the grid meaning of the relation (for a stack: the reference's column)
         t, r = spec.cell_of(p), spec.cell_of(ref.position)
+        if stack and reach > 0 and prep.kind == "containment":
+            return contains((t[0] - r[0], t[1] - r[1], t[2] - r[2]), reach)
         if stack:
             return t[:2] == r[:2]
         return holds(prep, (t[0] - r[0], t[1] - r[1], t[2] - r[2]))
@@ -149,7 +155,16 @@ def place_position(scene: Scene, obj: str | None, relation: str, reference: str,
         return choose([(rx, ry, min(top + h, ws.z[1]))])
     if prep.kind == "vertical":
         return choose([(rx, ry, z_table)])
-    return choose([(rx, ry, rz)])  # containment
+    if reach <= 0:
+        return choose([(rx, ry, rz)])  # containment in a container without an extent
+    cands = [(rx, ry, rz)]  # in a container with an extent: its centre, then rings well inside it
+    step, limit = 0.0125, reach * min(spec.cell_size[:2]) / 2
+    r = step
+    while r <= limit + 1e-9:
+        n = max(8, int(round(2 * math.pi * r / step)))
+        cands += [(rx + r * math.cos(2 * math.pi * k / n), ry + r * math.sin(2 * math.pi * k / n), rz) for k in range(n)]
+        r += step
+    return choose(cands)
 
 
 def _round(p) -> tuple[float, float, float]:

@@ -19,8 +19,20 @@ support         ``dx = dy = 0`` and ``dz ∈ {0, 1}``, or ``max(|dx|, |dy|) = 1`
                 or a neighbour of it when the object rests off the reference's centre)
 vertical        ``dx = dy = 0`` and ``dz·uz ≥ 1`` (above/over ``uz = +1``; under/below ``uz = −1``)
 containment     ``dx = dy = 0`` and ``dz ∈ {−1, 0}`` (in, inside: within the container's cell or
-                the one below its centre)
+                the one below its centre) — for a container without an extent; a container with
+                one (a basket, a tray, a cabinet) holds within its footprint: :func:`contains`
 ==============  ================================================================================
+
+**A container's extent.** "in" / "inside" / "into" a container whose category has a half-width in
+the vocabulary (``half_width``, metres) holds anywhere within its footprint, not only in its
+column: with ``d = t − c`` from the container's cell ``c`` and its reach
+``ρ = clamp(round(h / 5 cm), 0, 3)`` cells (:func:`container_reach`: a basket's 12 cm → 2, a tray's
+15 cm → 3, a bowl's 7 cm → 1; 0 — the column above — without a ``half_width``),
+:func:`contains` holds when ``max(|dx|, |dy|) ≤ ρ`` and ``|dz| ≤ 1`` (an object resting on
+another one inside the container is in it too; two layers up it is above it). This is the region
+of the container's parts without a selector (:func:`part_region` with ``word=None``), so "in the
+cabinet" and "in a drawer of the cabinet" name the same cells. As a destination ("put the soup in
+the basket") the object goes to a free spot inside the footprint (:mod:`.position`).
 
 :func:`region` gives the relation as a boolean map over kernel offsets, shaped like a Shift
 kernel ``(2W+1, 2H+1, 2L+1)`` (offset ``d`` at index ``d + (W, H, L)``).
@@ -76,7 +88,7 @@ if TYPE_CHECKING:
     import torch
 
 __all__ = ["holds", "region", "between", "select", "table_place", "part_of", "part_region", "part_reach", "PART_WORDS",
-           "PART_REACH", "ADJACENT", "NEAR", "FAR", "semantics_digest", "LEGACY_RELATIONS_DIGEST"]
+           "PART_REACH", "container_reach", "contains", "ADJACENT", "NEAR", "FAR", "semantics_digest", "LEGACY_RELATIONS_DIGEST"]
 
 ADJACENT = 3  # cells (5 cm each on the default grid)
 NEAR = 4
@@ -178,6 +190,33 @@ def part_reach(noun: str | None, vocab: Vocabulary | None = None, cell: float = 
     return max(1, min(PART_REACH, int(round(half / cell))))
 
 
+def container_reach(noun: str | None, vocab: Vocabulary | None = None, cell: float = 0.05) -> int:
+    """The reach ``ρ`` in cells of the inside of a container of category ``noun``: its half-width in
+    the vocabulary (``half_width``, metres) over the cell size, rounded, within ``0..PART_REACH``;
+    0 (the container's column: :func:`holds`' ``containment``) for a category without one."""
+    if noun is None:
+        return 0
+    vocab = vocab or vocabulary()
+    try:
+        half = vocab.noun(noun).half_width
+    except Exception:  # noqa: BLE001 - an unknown noun is the validator's business
+        return 0
+    if half is None:
+        return 0
+    return max(0, min(PART_REACH, int(round(half / cell))))
+
+
+def contains(d: Cell, reach: int) -> bool:
+    """Whether a target at offset ``d`` (cells) from a container's cell is in it, for a container
+    whose inside reaches ``reach`` cells (:func:`container_reach`): within its footprint
+    ``max(|dx|, |dy|) ≤ reach`` at ``|dz| ≤ 1``; ``reach = 0`` is the column rule of ``containment``
+    (``dx = dy = 0``, ``dz ∈ {−1, 0}``)."""
+    dx, dy, dz = d
+    if reach <= 0:
+        return dx == 0 and dy == 0 and dz in (-1, 0)
+    return max(abs(dx), abs(dy)) <= reach and abs(dz) <= 1
+
+
 def part_of(t: Cell, whole: Cell, reach: int = 1) -> bool:
     """Whether a part at ``t`` belongs to the whole at ``whole``: inside its footprint
     (``reach`` cells, :func:`part_reach`), any height."""
@@ -216,7 +255,8 @@ def semantics_digest(kind: str = "forms", vocab: Vocabulary | None = None, shape
     semantics are refused (``forms_weights.load_forms``, ``weights.load_grounder``): ``"relations"``
     — :func:`holds` of every preposition over the offsets ``|dx|, |dy| ≤ 8``, ``|dz| ≤ 3`` (the base
     grounder's Shift kernels); ``"forms"`` — those, :func:`part_region` for every selector and reach,
-    :func:`table_place` of every place word, :func:`between` on a lattice of cells."""
+    :func:`contains` for every reach, :func:`table_place` of every place word, :func:`between` on a
+    lattice of cells."""
 
     vocab = vocab or vocabulary()
     if kind not in ("relations", "forms"):
@@ -239,6 +279,7 @@ def _truth_digest(kind: str, vocab: Vocabulary, shape: tuple[int, int, int]) -> 
         for reach in range(1, PART_REACH + 1):
             for w in PART_WORDS:
                 h.update(bytes(part_region(w, d, reach) for d in box))
+            h.update(bytes(contains(d, reach) for d in box))
         W, H, L = shape
         for w in ("leftmost", "rightmost", "frontmost", "backmost", "middle"):
             h.update(bytes(table_place(w, (i, j, 0), shape, vocab) for i in range(W) for j in range(H)))

@@ -19,6 +19,7 @@ from ..frame import GridSpec
 from ..language.program import IT, Pick, Program, Ref, program_refs
 from ..vocabulary import Vocabulary
 from .form_words import is_part, is_place
+from .semantics import container_reach
 from .position import place_in_part, place_in_region, place_position
 
 __all__ = ["NodeAnswer", "assemble"]
@@ -100,7 +101,9 @@ def assemble(scene: Scene, program: Program, trees: Sequence[Sequence[NodeAnswer
             doc["position"] = list(placement.position)
             doc["fits"] = placement.fits
         elif ref_id is not None:
-            placement = place_position(scene, obj, step.relation, ref_id, spec, vocab)
+            reach = container_reach(step.reference.noun, vocab) if vocab.preposition(step.relation).kind == \
+                "containment" and not is_part(step.reference) else 0  # in a container with an extent
+            placement = place_position(scene, obj, step.relation, ref_id, spec, vocab, reach=reach)
             doc["position"] = list(placement.position)
             doc["fits"] = placement.fits
         grounded &= ok_obj and ok_ref and obj is not None and ref_id is not None

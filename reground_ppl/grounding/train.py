@@ -99,7 +99,7 @@ def collate(samples: list[Sample], builder: GridBuilder, dense: bool = False) ->
         t = 0
         for step in s.program.steps:
             for ref in step.refs():
-                g = groups.setdefault(structure(ref), {"refs": [], "rows": [], "targets": [], "trees": []})
+                g = groups.setdefault(structure(ref, builder.vocab), {"refs": [], "rows": [], "targets": [], "trees": []})
                 g["refs"].append(ref)
                 g["rows"].append(n)
                 g["targets"].append(s.targets[t])
@@ -289,7 +289,9 @@ def train(config: TrainConfig, progress: bool = True, log: Callable[[str], None]
 
     torch.set_num_threads(config.threads)
     torch.manual_seed(config.seed)
-    vocab = vocabulary()
+    # the paper's grammar: a container is its cell column (its extent is a form past it, trained with
+    # the forms' modules); the digest, and so the weights file, are those of the shipped vocabulary
+    vocab = vocabulary().without_extents()
     grounder = Grounder(vocab, seed=config.seed)
     constraints = Constraints.draw(config.seed)
     builder = GridBuilder(grounder.spec, vocab)
@@ -314,7 +316,7 @@ def train(config: TrainConfig, progress: bool = True, log: Callable[[str], None]
             step += 1
             samples = generate_batch(scenario, config.batch, seeds.getrandbits(62), constraints,
                                      negative_rate=config.negative_rate, far_rate=config.far_rate,
-                                     missing_rate=config.missing_rate, tie_rate=config.tie_rate)
+                                     missing_rate=config.missing_rate, tie_rate=config.tie_rate, vocab=vocab)
             x, groups = collate(samples, builder)
             loss = batch_loss(grounder, x, groups)
             opt.zero_grad()
@@ -329,7 +331,7 @@ def train(config: TrainConfig, progress: bool = True, log: Callable[[str], None]
             bar.update(1)
             if step % config.eval_every == 0:
                 grounder.eval()
-                test = generate_batch(scenario, config.eval_samples, seeds.getrandbits(62), None)
+                test = generate_batch(scenario, config.eval_samples, seeds.getrandbits(62), None, vocab=vocab)
                 err = 1.0 - accuracy(grounder, test, builder)
                 grounder.train()
                 errors.append(err)
@@ -353,10 +355,11 @@ def train(config: TrainConfig, progress: bool = True, log: Callable[[str], None]
     # Platt scaling on fresh constrained worlds: half positive, a quarter absent, a quarter ambiguous
     tc = time.perf_counter()
     cal = generate_batch(6, config.calibration_samples, seeds.getrandbits(62), constraints, negative_rate=0.5,
-                         missing_rate=config.missing_rate)
+                         missing_rate=config.missing_rate, vocab=vocab)
     z, y = calibration_features(grounder, cal, builder)
     a, b = fit_platt(z, y, loss=config.calibration_loss)
     grounder.calibration.copy_(torch.tensor([a, b]))
+    grounder.vocab = vocabulary()  # trained: it reads instructions with the shipped vocabulary
     record["calibration"] = {"a": a, "b": b, "samples": len(cal), "seconds": round(time.perf_counter() - tc, 1)}
     record["seconds"] = round(time.perf_counter() - t0, 1)
     grounder.constraints = constraints  # type: ignore[attr-defined]
