@@ -385,7 +385,8 @@ def train_forms(grounder: Grounder, config: FormsConfig, log: Callable[[str], No
     cal = [s for name in FORM_SCENARIOS
            for s in generate_form_batch(name, config.calibration_samples, seeds.getrandbits(62), constraints, 0.5)]
     z, y = calibration_features(grounder, cal, builder)
-    fam = torch.tensor([family([r for st in s.program.steps for r in st.refs()], grounder.vocab) for s in cal])
+    fams = [family([r for st in s.program.steps for r in st.refs()], grounder.vocab) for s in cal]
+    fam = torch.tensor([-1 if k is None else k for k in fams])  # a container without an extent: the base path's own
     record["calibration"] = {}
     for k, name in enumerate(FAMILIES):
         rows = fam == k

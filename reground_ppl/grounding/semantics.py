@@ -178,32 +178,29 @@ def part_reach(noun: str | None, vocab: Vocabulary | None = None, cell: float = 
     """The reach ``ρ`` in cells of the parts of a whole of category ``noun``: its half-width in the
     vocabulary (``half_width``, metres) over the cell size, rounded, within ``1..PART_REACH``; 1
     for a category without one (or no noun)."""
+    return _reach(noun, vocab, cell, 1)
+
+
+def _reach(noun: str | None, vocab: Vocabulary | None, cell: float, least: int) -> int:
+    """``clamp(round(half_width / cell), least, PART_REACH)`` for the category ``noun``; ``least``
+    without a noun, an entry or its half-width."""
     if noun is None:
-        return 1
+        return least
     vocab = vocab or vocabulary()
     try:
         half = vocab.noun(noun).half_width
     except Exception:  # noqa: BLE001 - an unknown noun is the validator's business
-        return 1
+        return least
     if half is None:
-        return 1
-    return max(1, min(PART_REACH, int(round(half / cell))))
+        return least
+    return max(least, min(PART_REACH, int(round(half / cell))))
 
 
 def container_reach(noun: str | None, vocab: Vocabulary | None = None, cell: float = 0.05) -> int:
     """The reach ``ρ`` in cells of the inside of a container of category ``noun``: its half-width in
     the vocabulary (``half_width``, metres) over the cell size, rounded, within ``0..PART_REACH``;
     0 (the container's column: :func:`holds`' ``containment``) for a category without one."""
-    if noun is None:
-        return 0
-    vocab = vocab or vocabulary()
-    try:
-        half = vocab.noun(noun).half_width
-    except Exception:  # noqa: BLE001 - an unknown noun is the validator's business
-        return 0
-    if half is None:
-        return 0
-    return max(0, min(PART_REACH, int(round(half / cell))))
+    return _reach(noun, vocab, cell, 0)
 
 
 def contains(d: Cell, reach: int) -> bool:
