@@ -25,6 +25,11 @@ def test_every_case_is_a_valid_scene_with_its_answer(form):
     for case in cases:
         scene = parse_scene(case.scene)
         program = parse_instruction(case.instruction)
+        if form == "into":  # a put in a container: the answer is where the place step puts it
+            _, container, reach = case.expected.split(":")
+            assert program.steps[-1].action == "place" and program.steps[-1].reference.noun == container.split("-")[0]
+            assert container in scene.ids and int(reach) >= 1
+            continue
         assert program.steps[0].action == "pick"
         if form == "none":
             assert case.expected == NONE
@@ -46,6 +51,28 @@ def test_wide_wholes_keep_their_parts_on_the_table():
                                              abs(target.position[1] - whole.position[1]))))
     assert max(d for w, d in offsets if w == "caddy") > 0.12  # LIBERO's side compartments, 14.5 cm out
     assert max(d for w, d in offsets if w == "cabinet") > 0.05  # a drawer's content off the cabinet's centre
+
+
+def test_containers_have_things_at_the_rim_just_outside_and_stacked():
+    """Baskets, trays and bowls (reaches 2, 3, 1) with the target at the centre, over the footprint,
+    at the rim or on a box inside; the other one a cell past the rim, on a box outside or away."""
+    from reground_ppl.grounding.semantics import container_reach, contains
+    from reground_ppl.frame import GridSpec
+
+    spec = GridSpec()
+    cases = independent_scenes("contain", 120, 0)
+    seen = set()
+    for case in cases:
+        scene = parse_scene(case.scene)
+        box = next(a for a in scene.anchors if a.top_label in ("basket", "tray", "bowl"))
+        c, reach = spec.cell_of(box.position), container_reach(box.top_label)
+        target = spec.cell_of(scene.anchor(case.expected).position)
+        inside = contains(tuple(p - q for p, q in zip(target, c)), reach)
+        assert inside != ("not" in case.instruction), case
+        seen.add((box.top_label, case.note.split(", ")[1], case.note.split(", ")[2]))
+    assert {w for w, _, _ in seen} == {"basket", "tray", "bowl"}
+    assert {k for _, k, _ in seen} == {"centre", "footprint", "rim", "stacked"}
+    assert {o for _, _, o in seen} == {"the other just outside", "the other stacked outside", "the other elsewhere"}
 
 
 def test_the_generator_does_not_use_the_training_worlds():
