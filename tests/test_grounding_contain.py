@@ -228,7 +228,7 @@ def test_put_it_in_the_basket_lands_inside_the_footprint(grounder):
         assert contains(tuple(p - q for p, q in zip(t, c)), 2), (busy, place)
         off = math.hypot(place["position"][0] - sc.anchor("basket-1").position[0],
                          place["position"][1] - sc.anchor("basket-1").position[1])
-        assert off <= 2 * CELL / 2 + 1e-6  # within ρ · 2.5 cm of the centre: inside the walls
+        assert off <= 2 * CELL / 2 + 2e-4  # within ρ · 2.5 cm of the centre (positions to 0.1 mm): inside the walls
         if not busy:
             assert off < 1e-3 and place["fits"]  # the centre, when free
         else:

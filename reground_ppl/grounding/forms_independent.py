@@ -35,8 +35,9 @@ form            the layout
                 footprint's edge), stacked on a box outside, or elsewhere; "the X in / inside /
                 from the basket", "the X not in the basket"
 ``into``        "put the X in the basket / tray / bowl" (the container empty, or holding one
-                thing): right when the place step's reference is the container and the spot
-                lies inside its footprint (:func:`~.semantics.contains` on the contract's grid)
+                thing at its centre, a basket or a tray): right when the place step's reference is the container, the
+                spot lies inside its footprint (:func:`~.semantics.contains` on the contract's
+                grid) and 4 cm or more from what is in it already (beside it, not onto it)
 ``none``        an instruction that describes nothing: the third of two, the middle of two, "not
                 on the table" when every one is, between two things 5 cm apart, an empty drawer —
                 right when the grounding has no referent or ``p(g) < 1/2`` (relabelling asks or
@@ -66,6 +67,7 @@ __all__ = ["FORMS", "NONE", "CLUTTER", "Case", "independent_scenes", "run_indepe
 
 FORMS = ("between", "not", "ordinal", "middle", "distance", "size", "place", "stack", "part", "contain", "into", "none")
 INSIDE = "inside"  # the expected answer of an "into" case: the place step puts the object in the container
+INTO_GAP = 0.04  # an "into" spot keeps this far (horizontally) from what is in the container already
 CONTAINERS = {"basket": 0.04, "tray": 0.02, "bowl": 0.03}  # a container's centre height (metres)
 NONE = "none"  # the expected answer of a "none" case: no referent
 # things a person puts on a table (all in the vocabulary); references are drawn from the same list
@@ -340,7 +342,7 @@ def _contained(form: str, L: _Layout, T: str, vocab: Vocabulary) -> Case:
     """A container of one of three widths and things in it, at its rim, just outside it and
     stacked (the module docstring's ``contain`` and ``into``)."""
     rng = L.rng
-    C = rng.choice(sorted(CONTAINERS))
+    C = rng.choice(sorted(c for c in CONTAINERS if c != T))  # a bowl is never in itself
     reach = container_reach(C, vocab)
     cell = SPEC.cell_size[0]
     margin = (reach + 2) * cell
@@ -355,8 +357,8 @@ def _contained(form: str, L: _Layout, T: str, vocab: Vocabulary) -> Case:
 
     ring = lambda r: [(i, j) for i in range(-r, r + 1) for j in range(-r, r + 1) if max(abs(i), abs(j)) == r]  # noqa: E731
     if form == "into":
-        if rng.random() < 0.5:
-            L.add(rng.choice([t for t in THINGS if t not in (T, C)]), *at((0, 0)))  # one thing in it already
+        if reach >= 2 and rng.random() < 0.5:  # one thing in it already (a bowl holds one)
+            L.add(rng.choice([t for t in THINGS if t not in (T, C)]), *at((0, 0)))
         obj = L.add(T, *L.spot(lambda x, y: max(abs(x - cx), abs(y - cy)) > margin + 0.05))
         prep = rng.choice(("in", "into", "inside"))
         text = rng.choice((f"put the {T} {prep} the {C}", f"pick up the {T} and place it {prep} the {C}"))
@@ -479,6 +481,10 @@ def _put_inside(doc: dict, scene: Scene, expected: str) -> str:
     t, c = spec.cell_of(place["position"]), spec.cell_of(scene.anchor(container).position)
     if not contains(tuple(p - q for p, q in zip(t, c)), int(reach)):
         return f"placed at {place['position']} (cell {t}), off the {container}'s footprint around {c}"
+    for a in scene.anchors:  # beside what is in it already, not onto it
+        if a.id not in (container, place.get("object")) and \
+                math.hypot(a.position[0] - place["position"][0], a.position[1] - place["position"][1]) < INTO_GAP:
+            return f"placed at {place['position']}, onto {a.id}"
     return expected
 
 
