@@ -52,6 +52,15 @@ CASES = [
     ("pick up the first can from the front", P(Pick(R("can", selector=S("frontmost"))))),
     ("pick up the last can from the front", P(Pick(R("can", selector=S("backmost"))))),
     ("pick up the middle mug", P(Pick(R("mug", selector=S("middle"))))),
+    # "near" / "far" before the noun select (nearest / farthest from the person), after it they relate
+    ("pick up the near mug", P(Pick(R("mug", selector=S("closest"))))),
+    ("pick up the far mug", P(Pick(R("mug", selector=S("farthest"))))),
+    ("pick up the near red mug", P(Pick(R("mug", "red", selector=S("closest"))))),
+    ("pick up the mug near the plate", P(Pick(R("mug", ("near", R("plate")))))),
+    ("pick up the mug near you", P(Pick(R("mug", selector=S("frontmost"))))),  # the person: front edge
+    ("pick up the one near me", P(Pick(R("object", selector=S("frontmost"))))),
+    ("pick up the mug far from you", P(Pick(R("mug", selector=S("backmost"))))),
+    ("put the mug near you", P(Place(R("mug"), "on", R("table", selector=S("frontmost"))))),
     # places of the table
     ("pick the bowl from table center", P(Pick(R("bowl", ("on", TABLE_MIDDLE))))),
     ("put the bowl in the middle of the table", P(Place(R("bowl"), "on", TABLE_MIDDLE))),
@@ -122,3 +131,20 @@ def test_mixtures_parse_or_say_why(pieces):
         assert str(exc) and "\n" not in str(exc)
         return
     assert Program.from_json(program.to_json()) == program
+
+
+def test_the_grammar_page_lists_every_spelling_of_the_superlatives_and_ordinals():
+    """docs/guide/grammar.md's tables name every superlative and ordinal of the vocabulary with all
+    its spellings (a word added to the vocabulary is documented with its grid semantics)."""
+    from pathlib import Path
+
+    from reground_ppl.vocabulary import vocabulary
+
+    page = (Path(__file__).resolve().parents[1] / "docs" / "guide" / "grammar.md").read_text()
+    rows = {line.split("|")[1].strip().strip("`"): line for line in page.splitlines() if line.startswith("| `")}
+    vocab = vocabulary()
+    for entry in (*vocab.superlatives, *vocab.ordinals):
+        assert entry.name in rows, entry.name
+        cells = [c.strip() for c in rows[entry.name].split("|")[-2].split(",")]
+        for alias in entry.aliases:
+            assert any(c == alias or c.startswith(alias + " (") for c in cells), (entry.name, alias)

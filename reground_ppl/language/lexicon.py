@@ -66,6 +66,7 @@ SOURCE_WORDS = ("from", "out of", "off")
 PART_WORD = "of"
 TO_WORDS = ("to", "towards", "toward")
 PLACE_PREPS = ("on", "at", "in", "to", "towards")  # "the book on the left", "the bowl at the front"
+PERSON_WORDS = ("you", "me")  # the person at the front edge: "the mug near you" = the frontmost
 SPLIT_VERBS = {"turn": "turn", "switch": "turn", "power": "turn"}  # "switch the stove on"
 SPLIT_PARTICLES = {"on": "turn_on", "off": "turn_off"}
 ORDINAL_FROM = ("from", "from the")

@@ -54,6 +54,7 @@ from .lexicon import (
     NOT_WORDS,
     PART_WORD,
     PARTICIPLES,
+    PERSON_WORDS,
     PICK_PARTICLES,
     PLACE_PARTICLES,
     PLACE_PREPS,
@@ -867,8 +868,8 @@ class _Parser:
             return sup, j - i, prep
         if kind == "size" or self.word(j) == PART_WORD or self.np_word_at(j):
             return None
-        if not prep and k < 3:
-            return None  # without a preposition only the "closest to you" forms
+        if not prep and k < 3 and self.word(j - 1) not in PERSON_WORDS:
+            return None  # without a preposition only the "closest to you" / "near you" forms
         return sup, j - i, prep
 
     def np_start_at(self, i: int) -> bool:
