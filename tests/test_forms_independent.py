@@ -168,3 +168,43 @@ def test_not_on_the_table_when_every_bowl_is(tmp_path, capsys):
     assert main(["relabel", scene, "pick up the bowl not on the table", "--json"]) == 0
     rel = json.loads(capsys.readouterr().out)
     assert rel["clarification"] is not None or rel["grounding"]["log_likelihood"] < -0.7, rel
+
+
+# --- "near" / "far" before a noun, and ties of a superlative or an ordinal --------------------------
+
+
+def test_the_near_mug_is_the_one_nearest_the_person(tmp_path, capsys):
+    """"the near mug" selects (closest to the person at the front edge, low x); "the far mug" the
+    backmost one; the person's side decides, not the plate."""
+    _grounder()
+    scene = _scene(tmp_path, ("mug-1", [0.20, 0.15, 0.04]), ("mug-2", [0.55, -0.10, 0.04]),
+                   ("plate-1", [0.60, 0.20, 0.01]))
+    for text, want in (("pick up the near mug", "mug-1"), ("pick up the far mug", "mug-2")):
+        assert main(["ground", scene, text, "--json"]) == 0
+        doc = json.loads(capsys.readouterr().out)
+        assert doc["grounded"] and doc["steps"][0]["target"] == want, (text, doc)
+
+
+TIED = (("mug-1", [0.30, 0.20, 0.04]), ("mug-2", [0.20, 0.00, 0.04]), ("mug-3", [0.50, 0.00, 0.04]),
+        ("plate-1", [0.65, 0.25, 0.01]))  # mug-2 and mug-3 level across the table, mug-1 left of both
+
+
+@pytest.mark.parametrize("scene_anchors, text", [
+    (TWO_MUGS, "pick up the near mug"),  # both mugs level along the depth: no nearest
+    (TWO_MUGS, "pick up the mug closest to you"),
+    (TIED, "pick up the second mug from the left"),  # two share the second rank
+    (TIED, "pick up the rightmost mug"),  # two share the first from the right
+], ids=["near-level", "closest-to-you-level", "second-tied", "rightmost-tied"])
+def test_a_tie_of_a_superlative_or_ordinal_is_a_question_or_no_referent(tmp_path, capsys, scene_anchors, text):
+    """Objects level along a superlative's axis share its rank (``semantics.select``): no one
+    referent, so grounding does not pick one with confidence and relabelling asks which (or says
+    nothing fits) — exit 0, never a traceback, never a confident pick."""
+    _grounder()
+    scene = _scene(tmp_path, *scene_anchors)
+    assert main(["ground", scene, text, "--json"]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    assert doc["grounded"] is False or doc["log_likelihood"] < -0.7, doc
+    assert main(["relabel", scene, text]) == 0
+    out, err = capsys.readouterr()
+    assert "Traceback" not in out + err
+    assert "Do you mean" in out or "no object fits" in out, out

@@ -26,8 +26,8 @@ containment     ``dx = dy = 0`` and ``dz ∈ {−1, 0}`` (in, inside: within the
 **A container's extent.** "in" / "inside" / "into" a container whose category has a half-width in
 the vocabulary (``half_width``, metres) holds anywhere within its footprint, not only in its
 column: with ``d = t − c`` from the container's cell ``c`` and its reach
-``ρ = clamp(round(h / 5 cm), 0, 3)`` cells (:func:`container_reach`: a basket's 12 cm → 2, a tray's
-15 cm → 3, a bowl's 7 cm → 1; 0 — the column above — without a ``half_width``),
+``ρ = clamp(round(h / 5 cm), 0, 3)`` cells (:func:`container_reach`: a basket's 8 cm → 2, a tray's
+14 cm → 3, a bowl's 7 cm → 1; 0 — the column above — without a ``half_width``),
 :func:`contains` holds when ``max(|dx|, |dy|) ≤ ρ`` and ``|dz| ≤ 1`` (an object resting on
 another one inside the container is in it too; two layers up it is above it). This is the region
 of the container's parts without a selector (:func:`part_region` with ``word=None``), so "in the
