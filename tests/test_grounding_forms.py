@@ -300,3 +300,24 @@ def test_eval_reports_every_form_scenario(grounder, capsys):
     assert doc["scenarios"] == {} and set(doc["forms"]["scenarios"]) == set(runnable_scenarios(grounder.forms))
     assert set(doc["forms"]["scenarios"]) | set(doc["forms"].get("not_run", {})) == set(FORM_SCENARIOS)
     assert all(r["samples"] == 4 and 0.0 <= r["accuracy"] <= 1.0 for r in doc["forms"]["scenarios"].values())
+
+
+def test_the_card_states_the_shipped_checksum_and_semantics():
+    """models/forms.md names the sha256 in models/forms.sha256 and the grid semantics' digest that
+    the shipped file records (a retrained file updates its card)."""
+    from pathlib import Path
+
+    from safetensors import safe_open
+
+    from reground_ppl.resources import forms_weights
+
+    src = forms_weights()
+    card = Path(__file__).resolve().parents[1] / "models" / "forms.md"
+    if not src.exists() or not card.exists():
+        pytest.skip("no shipped forms weights")
+    digest = src.with_suffix(".sha256").read_text().split()[0]
+    with safe_open(str(src), "pt") as f:
+        meta = json.loads(next(iter(f.metadata().values())))
+    text = card.read_text()
+    assert digest in text, "models/forms.md states another checksum"
+    assert meta["semantics"] in text, "models/forms.md states another semantics digest"
