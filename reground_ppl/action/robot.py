@@ -154,6 +154,43 @@ class _OutOfBudget(Exception):
     """The planning budget of an action (IK iterations) is spent."""
 
 
+@dataclass(frozen=True, eq=False)
+class _PlaceSetting:
+    """What a place is planned among (:meth:`Robot._place_setting`): the held object, the relation
+    and the reference's footprint (``onto``: the object goes onto or into it, at ``support_z``), the
+    others' collision cylinders, footprints (rectangles where elongated) and plain discs, where the
+    hand is (``here``, joints ``q``), the release height ``g_z`` of the grasp point, the lowest safe
+    transfer, the hand's leans, opening at the release, turns (``spin``: any quarter turn) and the
+    hand the free spots must clear (``None``: checked per turn)."""
+
+    held: HeldObject
+    relation: str | None
+    ref: Disc | None
+    onto: bool
+    support_z: float
+    obstacles: list[Obstacle]
+    discs: list[Disc]
+    plain: list[Disc]
+    here: np.ndarray
+    q: np.ndarray
+    g_z: float
+    safe: float
+    tilts: tuple[float, ...]
+    release: float
+    spin: bool
+    turns: tuple[float, ...]
+    hand: Hand | None
+
+    def grasp_point(self, spot, turn: float) -> tuple[float, float, float]:
+        """The grasp point and the hand's yaw for the object's centre at ``spot`` with the hand
+        turned ``turn``: it sits ``xy_offset`` from the object's centre (a rim grasp: at its wall),
+        turned with the hand."""
+        c, s_ = math.cos(turn), math.sin(turn)
+        ox, oy = self.held.xy_offset
+        y_t = float((self.held.grasp.yaw + turn + math.pi) % (2 * math.pi) - math.pi)
+        return spot[0] - (c * ox - s_ * oy), spot[1] - (s_ * ox + c * oy), y_t
+
+
 class Robot:
     """The Panda in ``world`` (same pybullet client), planned by pinocchio. See the module's text."""
 
@@ -711,12 +748,55 @@ class Robot:
                    reference: Anchor | None = None, any_yaw: bool = False, budget: int | None = None,
                    edge: float = EDGE_MARGIN, parked: bool = False) -> PlacePlan | Refusal:
         """The place of the held object at (the nearest free spot to) ``pos`` among ``others``
-        seen as ``footprints``: the free spots that keep the relation (:func:`~.place.free_spots`,
-        the others' rectangles first, then their discs), a dozen at most, and at each the hand's
-        turns and leans until the descent, a transfer height and the move there are reachable and
-        keep the arm and the carried object clear; a rim- or neck-held object is then carried
-        across at the hand's lean where a path keeps it (:meth:`_level_line`). Moves nothing (it
-        sets the collision checker's obstacles); the search stops at ``budget`` IK iterations."""
+        seen as ``footprints``, in three steps: what the place must keep clear of and where the
+        hand carries the object (:meth:`_place_setting`); the candidate spots in the order they
+        are tried — the free spots that keep the relation (:func:`~.place.free_spots`, the others'
+        rectangles first, then their discs), a dozen at most of each (:meth:`_place_candidates`);
+        at each, the hand's turns and leans until the descent, a transfer height and the move
+        there are reachable and keep the arm and the carried object clear (:meth:`_plan_at`). A
+        rim- or neck-held object is then carried across at the hand's lean where a path keeps it
+        (:meth:`_level_transfer`). Moves nothing (it sets the collision checker's obstacles); the
+        search stops at ``budget`` IK iterations."""
+        s = self._place_setting(pos, others, footprints, relation, reference, any_yaw)
+        detail: dict = {"commanded": [round(float(v), 4) for v in pos]}
+        plan = None
+        why = "no free spot within 20 cm"
+        # the search is bounded (``budget``: IK iterations, a deterministic stand-in for its seconds)
+        self.ik_iterations, self._ik_limit = 0, budget
+        planning = time.perf_counter()
+        discs = s.discs
+        try:
+            for spot, discs in self._place_candidates(s, pos, edge):
+                plan, why_here = self._plan_at(s, spot, discs)
+                why = why_here or why
+                if plan is not None:
+                    break
+        except _OutOfBudget:
+            plan, why = None, f"the planning budget is spent ({budget} IK iterations)"
+        finally:
+            self._ik_limit = None
+        detail["planning"] = {"ik_iterations": self.ik_iterations,
+                              "seconds": round(time.perf_counter() - planning, 2)}
+        if plan is None:
+            reason = "unreachable" if why.startswith("unreachable") else "blocked"
+            return Refusal(reason, {**detail, "why": why})
+        spot, target, z, up, across, down, retreat, tilt, turn = plan
+        detail["spot"] = [round(spot[0], 4), round(spot[1], 4)]
+        length = float(np.hypot(target[0] - s.here[0], target[1] - s.here[1]))
+        if s.held.hanging and not parked and abs(tilt - s.held.tilt) < 1e-9:
+            level = self._level_transfer(s, spot, turn, target, z, tilt, up, discs)
+            if level is not None:
+                (across, length), down, retreat = level
+                detail["level_transfer"] = round(length, 3)
+        return PlacePlan((float(spot[0]), float(spot[1])), target, float(z), float(s.g_z), s.here, tuple(up),
+                         tuple(across), length, tuple(down), tuple(retreat), tilt, s.release, s.support_z,
+                         tuple(s.obstacles), tuple(discs), detail)
+
+    def _place_setting(self, pos: np.ndarray, others: list[Anchor], footprints: list, relation: str | None,
+                       reference: Anchor | None, any_yaw: bool) -> "_PlaceSetting":
+        """What a place keeps clear of and how the hand carries the object there: the others'
+        collision cylinders and footprints, the reference's footprint and the support's height, the
+        release height and the lowest safe transfer, the hand's leans and turns and opening."""
         held = self.held
         matched = self._match(others, footprints)  # once: the cylinders and the place's footprints
         obstacles = self._obstacles(others, matched)
@@ -741,15 +821,11 @@ class Robot:
             support_z = rfp.height if rfp is not None else max(float(pos[2]), 0.0)
         elif onto:  # into it: onto its floor
             support_z = 0.01
-        detail: dict = {"commanded": [round(float(v), 4) for v in pos]}
         grasp = held.grasp
-        yaw = grasp.yaw
         here = self.kin.fk(self.arm.joints()).translation
-        q = self.arm.joints()
         tallest = max([o.height for o in obstacles] + [support_z])
         # transfer height: the held object's bottom clears the tallest obstacle on the way
-        hanging = held.hanging
-        g_z = support_z + (self.config.hanging_release_height if hanging else self.config.release_height) + \
+        g_z = support_z + (self.config.hanging_release_height if held.hanging else self.config.release_height) + \
             held.offset
         # (from high up — parked — the hand comes down to the transfer height in the joint move)
         safe = max(min(here[2], MAX_TRANSFER), tallest + self.config.transfer_clearance + held.offset, g_z + 0.05)
@@ -765,130 +841,112 @@ class Robot:
         # yaws (the spot is then checked for the hand at each below), else at yaw or a half turn
         spin = (grasp.kind == "body" and held.round_) or any_yaw
         turns = (0.0, math.pi, math.pi / 2, -math.pi / 2) if spin else (0.0, math.pi)
-        hand = None if onto or spin else Hand(yaw, g_z, release, tuple(held.xy_offset))
+        hand = None if onto or spin else Hand(grasp.yaw, g_z, release, tuple(held.xy_offset))
+        return _PlaceSetting(held, relation, ref, onto, support_z, obstacles, discs, plain, here, self.arm.joints(),
+                             g_z, safe, tuple(tilts), release, spin, turns, hand)
 
-        def grasp_point(spot, turn: float) -> tuple[float, float, float]:
-            # the grasp point sits ``offset`` from the object's centre (a rim grasp: at its wall),
-            # turned with the hand
-            c, s_ = math.cos(turn), math.sin(turn)
-            ox, oy = held.xy_offset
-            y_t = float((yaw + turn + math.pi) % (2 * math.pi) - math.pi)
-            return spot[0] - (c * ox - s_ * oy), spot[1] - (s_ * ox + c * oy), y_t
-        plan = None
-        why = "no free spot within 20 cm"
-        # the search is bounded (``budget``: IK iterations, a deterministic stand-in for its seconds)
-        self.ik_iterations, self._ik_limit = 0, budget
-        planning = time.perf_counter()
-        try:
-            # the nearest free spot that keeps the relation and that the arm reaches without collision
-            # a 2 cm gap between footprints: anchors' positions are ~1.5 cm off the truth at worst
-            # the rectangles first; where they leave no spot that works, the discs of the extents (the
-            # model before them: table 90's can between a box's corner and two plates found no spot)
-            models = [discs] + ([plain] if plain != discs else [])
-            for discs in models:
-                n_spot = 0
-                spots = free_spots(pos[:2], held.extent, discs, self.config.workspace, relation,
-                                   ref, gap=PLACE_GAP, margin=edge, support=ref if onto else None, hand=hand)
-                if relation is not None and ref is not None and not onto:
-                    # the spots a person reads as in the relation without doubt first (stable: each
-                    # group nearest the commanded point first)
-                    spots = sorted(spots, key=lambda s_: not clearly_so(s_, relation, ref, held.radius))
-                for spot in spots:
-                    if spin and not onto and not any(hand_clear(gp[:2], gp[2], g_z, release, discs)
-                                                     for gp in (grasp_point(spot, t) for t in turns)):
-                        continue
-                    n_spot += 1
-                    if n_spot > 12:
-                        break
-                    near = [o.height for o in obstacles
-                            if math.hypot(o.x - spot[0], o.y - spot[1]) < o.radius + held.radius + NEAR]
-                    z_near = max(g_z + 0.05, max(near + [support_z], default=0.0) + self.config.transfer_clearance +
-                                 held.offset)
-                    tilt = held.tilt
-                    for turn, tilt in [(t, a) for a in tilts for t in turns]:
-                        # the hand may turn: the object turns with it
-                        gx, gy, y_t = grasp_point(spot, turn)
-                        if not onto and not hand_clear((gx, gy), y_t, g_z, release, discs):
-                            why = "the hand would meet a neighbour"
-                            continue
-                        target = np.array([gx, gy, g_z])
-                        try:
-                            # straight across in one joint move to the top of the descent where nothing
-                            # (arm or carried object) meets an obstacle on the way — higher tops first
-                            # lift the dip of a joint move —, else rise first, then across
-                            # a body-held object first where, had it slid SLIP down in the fingers,
-                            # it would still keep clear
-                            found = False
-                            for slip, z in [(s_, z_) for s_ in ((SLIP, 0.0) if grasp.kind == "body" else (0.0,))
-                                            for z_ in sorted({z_near, z_near + 0.05, z_near + 0.10, max(safe, z_near)})]:
-                                up = []
-                                try:
-                                    q_top = self._ik([gx, gy, z], y_t, np.array(self.config.comfort), tilt, held.roll)
-                                except _Unreachable:
-                                    continue
-                                for across in self._folds(q, q_top):
-                                    if self.checker.clear_path(across) and self._carried_clear(across, discs, slip=slip):
-                                        found = True
-                                        break
-                                if found:
-                                    break
-                            for extra in ((0.0, 0.05, 0.10) if not found else ()):
-                                z = max(safe, z_near) + extra
-                                up = self._line(here, [here[0], here[1], z], yaw, q, tilt=held.tilt, roll=held.roll) \
-                                    if z > here[2] + 1e-3 else []
-                                start = up[-1] if up else q
-                                q_top = self._ik([gx, gy, z], y_t, np.array(self.config.comfort), tilt, held.roll)
-                                across = self._joint_path(start, q_top)
-                                if self.checker.clear_path(up + across) and self._carried_clear(across, discs):
-                                    found = True
-                                    break
-                            if not found:
-                                why = "every transfer height is blocked"
-                                continue
-                            down = self._line([gx, gy, z], target, y_t, q_top, tilt=tilt, roll=held.roll)
-                        except _Unreachable as exc:
-                            why = f"unreachable: {exc}"
-                            continue
-                        break
-                    else:
-                        continue
-                    plan = (spot, target, z, up, across, down, list(reversed(down[:-1])) + [q_top], tilt, turn)
+    def _place_candidates(self, s: "_PlaceSetting", pos: np.ndarray, edge: float):
+        """The candidate spots, in the order they are tried, each with the footprints it was found
+        among: the others' rectangles first; where they leave no spot that works, the discs of the
+        extents (the model before them: table 90's can between a box's corner and two plates found no
+        spot) — a 2 cm gap between footprints (anchors' positions are ~1.5 cm off the truth at
+        worst), a dozen spots at most of each model; the spots a person reads as in the relation
+        without doubt first (:func:`~.place.clearly_so`; stable: each group nearest the commanded
+        point first); a spot where no turn of the hand clears the neighbours is not counted."""
+        held = s.held
+        for discs in [s.discs] + ([s.plain] if s.plain != s.discs else []):
+            n_spot = 0
+            spots = free_spots(pos[:2], held.extent, discs, self.config.workspace, s.relation,
+                               s.ref, gap=PLACE_GAP, margin=edge, support=s.ref if s.onto else None, hand=s.hand)
+            if s.relation is not None and s.ref is not None and not s.onto:
+                spots = sorted(spots, key=lambda s_: not clearly_so(s_, s.relation, s.ref, held.radius))
+            for spot in spots:
+                if s.spin and not s.onto and not any(hand_clear(gp[:2], gp[2], s.g_z, s.release, discs)
+                                                     for gp in (s.grasp_point(spot, t) for t in s.turns)):
+                    continue
+                n_spot += 1
+                if n_spot > 12:
                     break
-                if plan is not None:
-                    break
-        except _OutOfBudget:
-            plan, why = None, f"the planning budget is spent ({budget} IK iterations)"
-        finally:
-            self._ik_limit = None
-        detail["planning"] = {"ik_iterations": self.ik_iterations,
-                              "seconds": round(time.perf_counter() - planning, 2)}
-        if plan is None:
-            reason = "unreachable" if why.startswith("unreachable") else "blocked"
-            return Refusal(reason, {**detail, "why": why})
-        spot, target, z, up, across, down, retreat, tilt, turn = plan
-        detail["spot"] = [round(spot[0], 4), round(spot[1], 4)]
-        length = float(np.hypot(target[0] - here[0], target[1] - here[1]))
-        if hanging and not parked and abs(tilt - held.tilt) < 1e-9:
-            # a rim- or neck-held object pivots about the finger pads: a joint move leaned the hand
-            # 0.7–2 rad off its pointing on the way, a bowl swung 6 cm round in the fingers and
-            # stayed so (held by the pads' friction) — across at the hand's lean where a path keeps
-            # it and is clear (at the plan's turn: the other one, tried too, put 2 of 3 down worse);
-            # straight from the pick's lift only: from the carry pose (the closed loop's) 5 of 45
-            # loop tables' vessels were then not put down (a mug lifted off again on the retreat)
-            start = up[-1] if up else q
-            gx, gy, y_t = grasp_point(spot, turn)
-            level = self._level_line(start, self.kin.fk(start).translation, (gx, gy, z), yaw, y_t, held.tilt, discs,
-                                     roll=held.roll)
-            if level is not None:
-                try:  # the descent from where the path ends (its last pose is solved afresh)
-                    d = self._line([gx, gy, z], target, y_t, level[0][-1], tilt=tilt, roll=held.roll)
-                    (across, length), down, retreat = level, d, list(reversed(d[:-1])) + [level[0][-1]]
-                    detail["level_transfer"] = round(length, 3)
-                except _Unreachable:
-                    pass
-        return PlacePlan((float(spot[0]), float(spot[1])), target, float(z), float(g_z), here, tuple(up),
-                         tuple(across), length, tuple(down), tuple(retreat), tilt, release, support_z,
-                         tuple(obstacles), tuple(discs), detail)
+                yield spot, discs
+
+    def _plan_at(self, s: "_PlaceSetting", spot, discs: list[Disc]):
+        """The place at ``spot`` among ``discs``: the first turn and lean of the hand for which the
+        release pose, a transfer height and the move there are reachable and clear — ``(plan,
+        why)``, the plan ``None`` with why not."""
+        held, grasp, yaw, q = s.held, s.held.grasp, s.held.grasp.yaw, s.q
+        why = None
+        near = [o.height for o in s.obstacles
+                if math.hypot(o.x - spot[0], o.y - spot[1]) < o.radius + held.radius + NEAR]
+        z_near = max(s.g_z + 0.05, max(near + [s.support_z], default=0.0) + self.config.transfer_clearance +
+                     held.offset)
+        tilt = held.tilt
+        for turn, tilt in [(t, a) for a in s.tilts for t in s.turns]:
+            # the hand may turn: the object turns with it
+            gx, gy, y_t = s.grasp_point(spot, turn)
+            if not s.onto and not hand_clear((gx, gy), y_t, s.g_z, s.release, discs):
+                why = "the hand would meet a neighbour"
+                continue
+            target = np.array([gx, gy, s.g_z])
+            try:
+                # straight across in one joint move to the top of the descent where nothing
+                # (arm or carried object) meets an obstacle on the way — higher tops first
+                # lift the dip of a joint move —, else rise first, then across
+                # a body-held object first where, had it slid SLIP down in the fingers,
+                # it would still keep clear
+                found = False
+                for slip, z in [(s_, z_) for s_ in ((SLIP, 0.0) if grasp.kind == "body" else (0.0,))
+                                for z_ in sorted({z_near, z_near + 0.05, z_near + 0.10, max(s.safe, z_near)})]:
+                    up = []
+                    try:
+                        q_top = self._ik([gx, gy, z], y_t, np.array(self.config.comfort), tilt, held.roll)
+                    except _Unreachable:
+                        continue
+                    for across in self._folds(q, q_top):
+                        if self.checker.clear_path(across) and self._carried_clear(across, discs, slip=slip):
+                            found = True
+                            break
+                    if found:
+                        break
+                for extra in ((0.0, 0.05, 0.10) if not found else ()):
+                    z = max(s.safe, z_near) + extra
+                    up = self._line(s.here, [s.here[0], s.here[1], z], yaw, q, tilt=held.tilt, roll=held.roll) \
+                        if z > s.here[2] + 1e-3 else []
+                    start = up[-1] if up else q
+                    q_top = self._ik([gx, gy, z], y_t, np.array(self.config.comfort), tilt, held.roll)
+                    across = self._joint_path(start, q_top)
+                    if self.checker.clear_path(up + across) and self._carried_clear(across, discs):
+                        found = True
+                        break
+                if not found:
+                    why = "every transfer height is blocked"
+                    continue
+                down = self._line([gx, gy, z], target, y_t, q_top, tilt=tilt, roll=held.roll)
+            except _Unreachable as exc:
+                why = f"unreachable: {exc}"
+                continue
+            return (spot, target, z, up, across, down, list(reversed(down[:-1])) + [q_top], tilt, turn), why
+        return None, why
+
+    def _level_transfer(self, s: "_PlaceSetting", spot, turn: float, target, z: float, tilt: float, up, discs):
+        """A rim- or neck-held object pivots about the finger pads: a joint move leaned the hand
+        0.7–2 rad off its pointing on the way, a bowl swung 6 cm round in the fingers and stayed so
+        (held by the pads' friction) — across at the hand's lean where a path keeps it and is clear
+        (at the plan's turn: the other one, tried too, put 2 of 3 down worse); straight from the
+        pick's lift only: from the carry pose (the closed loop's) 5 of 45 loop tables' vessels were
+        then not put down (a mug lifted off again on the retreat). ``((across, length), down,
+        retreat)``, or ``None`` where no such path is clear."""
+        held = s.held
+        start = up[-1] if up else s.q
+        gx, gy, y_t = s.grasp_point(spot, turn)
+        level = self._level_line(start, self.kin.fk(start).translation, (gx, gy, z), held.grasp.yaw, y_t, held.tilt,
+                                 discs, roll=held.roll)
+        if level is None:
+            return None
+        try:  # the descent from where the path ends (its last pose is solved afresh)
+            d = self._line([gx, gy, z], target, y_t, level[0][-1], tilt=tilt, roll=held.roll)
+        except _Unreachable:
+            return None
+        return level, d, list(reversed(d[:-1])) + [level[0][-1]]
 
     def _execute_place(self, plan: PlacePlan, t0: float) -> ActionResult:
         """Rise, across (slowly for a neck-held bottle), down, open (fully while a finger still
