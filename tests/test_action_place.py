@@ -126,3 +126,39 @@ def test_a_clear_spot_is_near_the_reference_and_within_30_degrees_of_the_axis():
         d = r + ref.r + gap
         assert clearly_so((ref.x + d * math.cos(t), d * math.sin(t)), "next to", ref, r) is ok
     assert clearly_so((0.9, 0.9), None, ref, r) and clearly_so((0.9, 0.9), "in front of", None, r)
+
+
+def test_spot_rank_tries_the_admitted_commanded_point_first_then_clear_spots_with_room():
+    """:func:`~reground_ppl.action.place.spot_rank` on a 3 cm object in front of (−x) a 5 cm
+    reference: the commanded point first where its disc keeps off the reference's (even at less
+    than :data:`CLEAR_MIN`, the showcase's ball), else ranked as any spot; clear spots with
+    :data:`CLEAR_ROOM` before the other clear ones, before the rest."""
+    from reground_ppl.action.place import CLEAR_MIN, CLEAR_ROOM, COMMANDED_MIN, clearly_so, spot_rank
+
+    ref = Disc(0.4, 0.0, 0.05)
+    r = 0.03
+
+    def at(gap, angle=0.0):
+        d = r + ref.r + gap
+        return (ref.x - d * math.cos(math.radians(angle)), d * math.sin(math.radians(angle)))
+
+    near = at(0.5 * (COMMANDED_MIN + CLEAR_MIN))  # off the disc, not clearly so
+    assert not clearly_so(near, "in front of", ref, r)
+    assert spot_rank(near, near, "in front of", ref, r) == 0
+    assert spot_rank(near, at(0.05), "in front of", ref, r) == 3  # not the commanded point
+    over = at(COMMANDED_MIN - 0.005)  # the commanded point over the reference's disc: ranked as any
+    assert spot_rank(over, over, "in front of", ref, r) == 3
+    assert spot_rank(at(CLEAR_ROOM + 0.005), near, "in front of", ref, r) == 1
+    assert spot_rank(at(0.5 * (CLEAR_MIN + CLEAR_ROOM)), near, "in front of", ref, r) == 2
+    assert spot_rank(at(0.05, 40.0), near, "in front of", ref, r) == 3  # 40° off the axis
+    ranks = [spot_rank(s, near, "in front of", ref, r) for s in (at(0.05, 40.0), at(0.02), at(0.05), near)]
+    assert sorted(ranks) == [0, 1, 2, 3]
+    assert spot_rank((0.9, 0.9), (0.1, 0.1), None, ref, r) == 0
+    # held hanging (a rim-held mug lands up to 2 cm off): the commanded point first only with the slack
+    from reground_ppl.action.place import HANGING_SLACK
+
+    close = at(COMMANDED_MIN + 0.5 * HANGING_SLACK)
+    assert spot_rank(close, close, "in front of", ref, r) == 0
+    assert spot_rank(close, close, "in front of", ref, r, HANGING_SLACK) > 0
+    roomy = at(COMMANDED_MIN + HANGING_SLACK + 0.001)
+    assert spot_rank(roomy, roomy, "in front of", ref, r, HANGING_SLACK) == 0

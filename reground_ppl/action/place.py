@@ -51,7 +51,7 @@ from ..frame import DEFAULT_WORKSPACE, Workspace
 from ..vocabulary import vocabulary
 
 __all__ = ["Disc", "rect_of", "distance_to", "rect_distance", "Hand", "free_spot", "free_spots", "satisfies",
-           "in_direction", "hand_clear", "clearly_so", "CLEAR_ANGLE", "CLEAR_GAP", "CLEAR_MIN", "CLEAR_NEXT",
+           "in_direction", "hand_clear", "clearly_so", "spot_rank", "CLEAR_ANGLE", "CLEAR_ROOM", "COMMANDED_MIN", "HANGING_SLACK", "CLEAR_GAP", "CLEAR_MIN", "CLEAR_NEXT",
            "DIRECTION_BAND", "RELATION_MARGIN", "HAND_HALF_LONG", "HAND_HALF_WIDE", "HAND_BELOW",
            "FINGER_BEYOND", "FINGER_HALF_WIDE", "FINGER_BELOW", "FINGER_PREFERENCE"]
 
@@ -72,6 +72,11 @@ CLEAR_ANGLE = math.radians(30.0)
 CLEAR_GAP = 0.10
 CLEAR_MIN = 0.01
 CLEAR_NEXT = 0.05
+CLEAR_ROOM = 0.03  # m between the discs of the spots clearly so that are tried first (:func:`spot_rank`)
+COMMANDED_MIN = 0.0  # m: the commanded point goes first where its disc keeps off the reference's
+# m: a rim-held mug pivots in the fingers and lands up to 2 cm off its spot (independent table
+# 515100048: 2.1 cm towards the reference, its disc then over the egg's)
+HANGING_SLACK = 0.02
 
 
 @dataclass(frozen=True)
@@ -197,6 +202,26 @@ def clearly_so(spot, relation: str | None, reference: Disc | None, radius: float
     if prep.kind in ("proximity", "adjacent"):
         return CLEAR_MIN <= gap <= CLEAR_NEXT
     return True
+
+
+def spot_rank(spot, commanded, relation: str | None, reference: Disc | None, radius: float,
+              slack: float = 0.0) -> int:
+    """The order a place tries the free spots in (lower first; the spots of one rank nearest the
+    commanded point first): 0 the commanded point itself, where it is free and its footprint's
+    bounding disc keeps :data:`COMMANDED_MIN` + ``slack`` off the reference's (``slack``: how far
+    off its spot the held object may land — :data:`HANGING_SLACK` for one held hanging by its
+    rim or neck); 1 a spot clearly so
+    (:func:`clearly_so`) with :data:`CLEAR_ROOM` between the discs — room for an object that rolls
+    or is set down ~2 cm off after the release (a lemon rolled 2.7 cm back towards a book, a
+    rim-held mug landed 2 cm off its spot); 2 the other spots clearly so; 3 the rest the place admits."""
+    if relation is None or reference is None:
+        return 0
+    gap = math.hypot(spot[0] - reference.x, spot[1] - reference.y) - radius - reference.r
+    if math.hypot(spot[0] - commanded[0], spot[1] - commanded[1]) < 1e-9 and gap >= COMMANDED_MIN + slack:
+        return 0
+    if not clearly_so(spot, relation, reference, radius):
+        return 3
+    return 1 if gap >= CLEAR_ROOM else 2
 
 
 def _box_distance(dx: float, dy: float, yaw: float, half_long: float, half_wide: float) -> float:

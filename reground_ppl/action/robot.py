@@ -35,7 +35,7 @@ from .arm import ARM_DOF, ArmKinematics, top_down
 from .grasp import LEAN_SHARE, NECKED, Footprint, Grasp, footprint_of, is_lying, is_round, mug_rim_grasps, \
     plan_grasp
 from .motion import Arm, CollisionChecker, Obstacle
-from .place import Disc, Hand, clearly_so, distance_to, free_spots, hand_clear, rect_of
+from .place import HANGING_SLACK, Disc, Hand, distance_to, free_spots, hand_clear, rect_of, spot_rank
 from .plan import HeldObject, PickPlan, PlacePlan, Refusal
 
 __all__ = ["ArmConfig", "ActionResult", "Robot", "PARK", "COMFORT_HANGING"]
@@ -608,7 +608,11 @@ class Robot:
         reason, why = "unreachable", ""
         # the top of the vertical line (the constrained end under a hanging arm): high enough to
         # clear the neighbours, else just above the object (the transfer then rises clear)
-        for tilt, pre_z in [(t, z) for z in sorted({lift_z, low_z}, reverse=True) for t in TILTS]:
+        # last, a pre-grasp half as high (just over the object's top): straight under the hanging
+        # base nothing above ~0.3 m is in reach, where a 25 cm bottle's neck put the pre-grasp
+        lowest = float(g[2] + max(0.5 * self.config.pregrasp, footprint.height - g[2] + 0.02))
+        heights = sorted({lift_z, low_z}, reverse=True) + ([lowest] if lowest < low_z - 1e-9 else [])
+        for tilt, pre_z in [(t, z) for z in heights for t in TILTS]:
             for yaw in yaws:
                 yaw = float((yaw + math.pi) % (2 * math.pi) - math.pi)
                 pre = np.array([g[0], g[1], pre_z])
@@ -798,7 +802,10 @@ class Robot:
         collision cylinders and footprints, the reference's footprint and the support's height, the
         release height and the lowest safe transfer, the hand's leans and turns and opening."""
         held = self.held
-        matched = self._match(others, footprints)  # once: the cylinders and the place's footprints
+        # once: the cylinders and the place's footprints; an anchor far from its percept's centre
+        # (a tall box's front face pulls it 6.4 cm towards the camera) by the percept its position
+        # lies in (independent table 515100040: the box was a 4 cm disc, the pot set against it)
+        matched = [fp or self._match_by_points(a, footprints) for a, fp in zip(others, self._match(others, footprints))]
         obstacles = self._obstacles(others, matched)
         self.checker.set_obstacles(obstacles)
         self._seen = obstacles
@@ -808,7 +815,7 @@ class Robot:
         ref = rfp = None
         support_z = 0.0
         if reference is not None:
-            rfp = self._match([reference], footprints)[0]
+            rfp = self._match([reference], footprints)[0] or self._match_by_points(reference, footprints)
             ref = Disc(rfp.x, rfp.y, rfp.radius) if rfp is not None else \
                 Disc(float(reference.position[0]), float(reference.position[1]), 0.04)
         kind = None
@@ -850,16 +857,18 @@ class Robot:
         among: the others' rectangles first; where they leave no spot that works, the discs of the
         extents (the model before them: table 90's can between a box's corner and two plates found no
         spot) — a 2 cm gap between footprints (anchors' positions are ~1.5 cm off the truth at
-        worst), a dozen spots at most of each model; the spots a person reads as in the relation
-        without doubt first (:func:`~.place.clearly_so`; stable: each group nearest the commanded
-        point first); a spot where no turn of the hand clears the neighbours is not counted."""
+        worst), a dozen spots at most of each model, in :func:`~.place.spot_rank`'s order (the
+        commanded point where it is admitted, then the spots a person reads as in the relation
+        without doubt; stable: each group nearest the commanded point first); a spot where no turn
+        of the hand clears the neighbours is not counted."""
         held = s.held
         for discs in [s.discs] + ([s.plain] if s.plain != s.discs else []):
             n_spot = 0
             spots = free_spots(pos[:2], held.extent, discs, self.config.workspace, s.relation,
                                s.ref, gap=PLACE_GAP, margin=edge, support=s.ref if s.onto else None, hand=s.hand)
             if s.relation is not None and s.ref is not None and not s.onto:
-                spots = sorted(spots, key=lambda s_: not clearly_so(s_, s.relation, s.ref, held.radius))
+                slack = HANGING_SLACK if held.hanging else 0.0
+                spots = sorted(spots, key=lambda s_: spot_rank(s_, pos[:2], s.relation, s.ref, held.radius, slack))
             for spot in spots:
                 if s.spin and not s.onto and not any(hand_clear(gp[:2], gp[2], s.g_z, s.release, discs)
                                                      for gp in (s.grasp_point(spot, t) for t in s.turns)):
@@ -907,16 +916,37 @@ class Robot:
                             break
                     if found:
                         break
-                for extra in ((0.0, 0.05, 0.10) if not found else ()):
-                    z = max(s.safe, z_near) + extra
-                    up = self._line(s.here, [s.here[0], s.here[1], z], yaw, q, tilt=held.tilt, roll=held.roll) \
-                        if z > s.here[2] + 1e-3 else []
-                    start = up[-1] if up else q
-                    q_top = self._ik([gx, gy, z], y_t, np.array(self.config.comfort), tilt, held.roll)
-                    across = self._joint_path(start, q_top)
-                    if self.checker.clear_path(up + across) and self._carried_clear(across, discs):
+                out_of_reach = None
+                try:
+                    for extra in ((0.0, 0.05, 0.10) if not found else ()):
+                        z = max(s.safe, z_near) + extra
+                        up = self._line(s.here, [s.here[0], s.here[1], z], yaw, q, tilt=held.tilt, roll=held.roll) \
+                            if z > s.here[2] + 1e-3 else []
+                        start = up[-1] if up else q
+                        q_top = self._ik([gx, gy, z], y_t, np.array(self.config.comfort), tilt, held.roll)
+                        across = self._joint_path(start, q_top)
+                        if self.checker.clear_path(up + across) and self._carried_clear(across, discs):
+                            found = True
+                            break
+                except _Unreachable as exc:
+                    out_of_reach = exc
+                # lower tops, where the object's bottom clears only what the move passes (checked):
+                # under the hanging base nothing above ~0.3 m is in reach, and a tall neighbour
+                # (or a neck-held bottle's own height) put every top above there
+                for slip, z in ([] if found else [(s_, z_) for s_ in ((SLIP, 0.0) if grasp.kind == "body" else (0.0,))
+                                                  for z_ in self._low_tops(s, z_near)]):
+                    up = []
+                    try:
+                        q_top = self._ik([gx, gy, z], y_t, np.array(self.config.comfort), tilt, held.roll)
+                    except _Unreachable:
+                        continue
+                    across = next((a for a in self._folds(q, q_top) if self.checker.clear_path(a) and
+                                   self._carried_clear(a, discs, slip=slip)), None)
+                    if across is not None:
                         found = True
                         break
+                if not found and out_of_reach is not None:
+                    raise out_of_reach
                 if not found:
                     why = "every transfer height is blocked"
                     continue
@@ -926,6 +956,12 @@ class Robot:
                 continue
             return (spot, target, z, up, across, down, list(reversed(down[:-1])) + [q_top], tilt, turn), why
         return None, why
+
+    @staticmethod
+    def _low_tops(s: "_PlaceSetting", z_near: float) -> list[float]:
+        """Tops of the descent below the usual ones (``z_near``: the neighbours' heights and the
+        transfer clearance over them), highest first: 15, 10 and 5 cm above the release."""
+        return [z for z in (s.g_z + 0.15, s.g_z + 0.10, s.g_z + 0.05) if z < z_near - 1e-9]
 
     def _level_transfer(self, s: "_PlaceSetting", spot, turn: float, target, z: float, tilt: float, up, discs):
         """A rim- or neck-held object pivots about the finger pads: a joint move leaned the hand
