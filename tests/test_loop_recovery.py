@@ -417,3 +417,20 @@ def test_a_ball_the_open_hand_cannot_hold_is_not_left_on_the_fingers(resources):
         assert r.answer == "I am not holding anything." and r.actions == []
         r = loop.tell("pick up the pot")
         assert r.actions[-1]["executed"] and r.held is not None and loop.robot.holding
+
+
+def test_a_place_beside_a_tall_bottle_under_the_base_comes_down_from_a_lower_top(resources):
+    """Independent table 424200041: "move the banana left of the bottle", the spots under the
+    hanging base where every top over the 20 cm bottle (≥ 0.33 m) is out of reach; a lower top
+    (checked: the move passes nothing) sets it down at the first try."""
+    from reground_ppl.action.place import Disc, satisfies
+    from reground_ppl.loop.independent import independent_table
+
+    loop = _loop(independent_table(424200041), 424200041, resources)
+    with loop:
+        r = loop.tell("move the banana left of the bottle")
+        banana, bottle = loop.world.pose4("sim-1"), loop.world.pose4("sim-4")
+    pick, place = r.actions
+    assert pick["executed"] and place["action"] == "place" and place["executed"] and "attempts" not in place
+    assert r.held is None and abs(banana[2]) < 0.02
+    assert satisfies(banana[:2], "left of", Disc(bottle[0], bottle[1], 0.04), banana[:2], margin=0.0)
