@@ -265,3 +265,38 @@ def test_a_knock_during_an_earlier_instruction_is_the_failing_stage():
     assert _stage(*args, [True]) == "disturbed"
     assert _stage(*args, [False]) == "clarification"
     assert _stage(*args) == "clarification"
+
+
+def test_the_judges_read_a_rolled_ball_by_its_centre():
+    """A ball resting on the table, rolled 70° about x: its frame (the bottom point, upright) reads
+    2.0 cm up and 2.7 cm aside; the judges' poses give its centre less its radius — on the table,
+    where it lies — and a box tipped onto its side still reads lifted (its frame is its base)."""
+    import types
+    from dataclasses import replace
+
+    import numpy as np
+
+    from reground_ppl.loop.bench import _poses
+    from reground_ppl.perception.sim import World, make_object, p
+
+    rng = np.random.default_rng(0)
+    with World() as w:
+        ball = replace(make_object("sim-1", "ball", rng), x=0.3, y=0.1, yaw=0.0)
+        box = replace(make_object("sim-2", "box", rng), x=0.5, y=-0.1, yaw=0.0)
+        for o in (ball, box):
+            w.add(o)
+        w.settle()
+        r = ball.geometry.radius
+        body = w.body("sim-1")
+        centre, _ = p.getBasePositionAndOrientation(body, physicsClientId=w.client)
+        p.resetBasePositionAndOrientation(body, centre, p.getQuaternionFromEuler([math.radians(70), 0, 0]),
+                                          physicsClientId=w.client)
+        hx, hy, hz = box.geometry.half_extents
+        p.resetBasePositionAndOrientation(w.body("sim-2"), [0.5, -0.1, hy + 0.001],
+                                          p.getQuaternionFromEuler([math.radians(90), 0, 0]), physicsClientId=w.client)
+        w.step(0.05)
+        frame = w.pose4("sim-1")
+        got = _poses(types.SimpleNamespace(world=w))
+    assert frame[2] > r * (1 - math.cos(math.radians(70))) - 0.003 and frame[2] > 0.015
+    assert abs(got["sim-1"][2]) < 0.003 and math.hypot(got["sim-1"][0] - centre[0], got["sim-1"][1] - centre[1]) < 0.003
+    assert got["sim-2"][2] > 0.02  # a box on its side: its base stands up

@@ -155,7 +155,21 @@ def _in_hand(loop, sid: str) -> bool:
 
 
 def _poses(loop) -> dict:
-    return {i: loop.world.pose4(i) for i in loop.world.objects}
+    """Each object's ``(x, y, z, yaw)`` as the judges read it: its frame (the footprint's centre,
+    at its base). A sphere's frame is its bottom point only while it has not rolled: rolled by θ,
+    that point turns up its side to r(1 − cos θ) and r·sin θ aside (present table 106: a ball set
+    down behind a bowl, rolled ~70°, read 2.1 cm "lifted" off the table it rests on) — a sphere is
+    given by its centre, less its radius in z."""
+    world, out = loop.world, {}
+    for i, obj in world.objects.items():
+        x, y, z, yaw = world.pose4(i)
+        if obj.geometry.kind == "sphere":
+            pos, R = world.pose(i)
+            r = float(obj.geometry.radius)
+            c = pos + R @ np.array([0.0, 0.0, r])
+            x, y, z = float(c[0]), float(c[1]), float(c[2]) - r
+        out[i] = (x, y, z, yaw)
+    return out
 
 
 def _replay(table_seed: int, objects, frames: int, history: list[str], condition: str, truth_cat: dict):
