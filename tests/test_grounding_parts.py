@@ -334,3 +334,23 @@ def test_a_part_without_its_whole_is_the_part_of_the_one_whole_that_has_it(groun
     assert result.clarification is not None or result.grounding["steps"][0]["target"] is None
     none = world(("bowl", (8, 8, 0)), ("plate", (3, 3, 0)))
     assert _ground(grounder, none, text)["grounded"] is False
+
+
+def test_a_part_noun_without_side_or_whole_names_an_anchor(grounder, tmp_path, capsys):
+    """"the drawer" alone (no side, no whole) stays a category: LIBERO writes "on the top of the
+    drawer" for the cabinet itself, so it is not read as a part of the cabinet. With no anchor
+    perceived as a drawer the answer is that nothing fits — exit 0, no traceback; with a side
+    ("the top drawer") it is the cabinet's drawer."""
+    assert parse_instruction("take the bowl from the drawer").steps[0].refs()[0].relations[0].object.part_of is None
+    assert parse_instruction("put the wine bottle on the top of the drawer").steps[0].reference.noun == "drawer"
+    scene = tmp_path / "cabinet.json"
+    scene.write_text(json.dumps({"anchors": [
+        {"id": "cabinet-1", "position": [0.45, 0.10, 0.11], "labels": {"cabinet": 0.9, "box": 0.1}},
+        {"id": "bowl-1", "position": [0.45, 0.10, 0.17], "labels": {"bowl": 0.9}},
+        {"id": "bowl-2", "position": [0.30, -0.20, 0.03], "labels": {"bowl": 0.9}}]}))
+    assert main(["relabel", str(scene), "take the bowl from the drawer"]) == 0
+    out, err = capsys.readouterr()
+    assert "no object fits 'the drawer'" in out and "Traceback" not in out + err
+    assert main(["ground", str(scene), "take the bowl from the top drawer", "--json"]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    assert doc["grounded"] and doc["steps"][0]["target"] == "bowl-1", doc
