@@ -142,7 +142,8 @@ def test_every_instruction_executes_but_the_other_verbs():
     """What the grounder cannot run is only what has no module: the verbs past pick and place
     (open, close, turn on / off, push); counts ("put both moka pots on the stove": one put per
     object), the parts of a whole ("in the top drawer of the cabinet", "in the back compartment of
-    the caddy"), between, negation, the selectors and the places of the table execute
+    the caddy"), the inside of a container ("in the basket"), between, negation, the selectors and
+    the places of the table execute
     (docs/benchmarks/language.md has the counts)."""
     from reground_ppl.language.program import unsupported
 

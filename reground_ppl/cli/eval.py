@@ -25,7 +25,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--calibration", action="store_true",
                    help="also report the likelihood's ECE / AUROC on held-out positive, absent and ambiguous worlds")
     p.add_argument("--forms", action="store_true",
-                   help="also evaluate the form scenarios (between, not, ordinal, distance, size, middle, place)")
+                   help="also evaluate the form scenarios (between, not, ordinal, distance, size, middle, place, part, "
+                        "contain)")
     p.add_argument("--only-forms", action="store_true", help="evaluate the form scenarios only (implies --forms)")
     p.add_argument("--json", action="store_true", help="print one JSON document")
 

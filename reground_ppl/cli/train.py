@@ -64,7 +64,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--model", choices=sorted(MODELS), default="grounder",
                    help="what to train: the grounder (default), the object classifier, the anchoring matcher, the "
                         "LIBERO classifier (renders of generated LIBERO scenes) or the forms' modules (between, not, "
-                        "superlatives, places of the table; on the frozen base grounder)")
+                        "superlatives, places of the table, parts of a whole, the inside of a container; on the frozen "
+                        "base grounder)")
     p.add_argument("--scenarios", type=scenario_range, default=(1, 2, 3, 4, 5, 6), metavar="RANGE",
                    help="curriculum scenarios, in order (default 1-6)")
     p.add_argument("--out", default=None, metavar="PATH",

@@ -508,8 +508,9 @@ def unsupported(program: Program, vocab: Vocabulary | None = None) -> str | None
     """What of ``program`` the grounder cannot execute yet (the actions other than pick and place,
     a count, a noun without a grid channel, the table or a part of a whole as the object to move,
     a part with modifiers), as a phrase for a message; None if all. ``between``, negation,
-    superlatives, ordinals, the places of the table and the parts of a whole ("in the top drawer of
-    the cabinet", as a relation's object or a destination) execute (``grounding/forms.py``)."""
+    superlatives, ordinals, the places of the table, the parts of a whole ("in the top drawer of
+    the cabinet", as a relation's object or a destination) and the inside of a container ("in the
+    basket") execute (``grounding/forms.py``)."""
     vocab = vocab or vocabulary()
     for step in program.steps:
         if isinstance(step, Operate):
@@ -563,7 +564,7 @@ def program_refs(program: Program) -> list[Ref]:
     if why is not None:
         raise ProgramError(f"the grounder cannot execute {why} yet: it grounds pick and place with nouns, adjectives, "
                            f"the vocabulary's spatial relations, between, not, superlatives, ordinals, the places "
-                           f"of the table and the parts of a whole")
+                           f"of the table, the parts of a whole and the inside of a container")
     out: list[Ref] = []
     for step in program.steps:
         out.extend(step.refs())
