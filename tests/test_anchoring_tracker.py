@@ -2,7 +2,9 @@
 
 The process noise ``Q(Δ) = σ_a² diag₃[[Δ⁴/4, Δ³/2], [Δ³/2, Δ²]]`` is what lets an anchor that goes
 unseen grow its uncertainty even after many static observations have shrunk its velocity
-variance: each test below fails with Q removed from :meth:`AnchorTracker.predict`.
+variance: with Q removed from :meth:`AnchorTracker.predict` (``Q = 0``) the textbook step, the
+growth of an unseen anchor, the cap's velocity gain (all three gaps), Q's scaling with ``σ_a`` and
+an object pushed 12 cm while hidden (kept only through the grown gate) fail: 7 tests.
 """
 
 from __future__ import annotations
@@ -151,6 +153,29 @@ def test_an_anchor_hidden_for_long_keeps_its_state_and_is_reacquired():
     assert "mug-1" in s.anchors and np.allclose(s.anchors["mug-1"].position, (0.3, 0.1, 0.05), atol=0.01)
     r = s.step(Percepts(_scene_obs(t + 0.2, mug_pos=(0.32, 0.11, 0.05)), View(cam, _table_depth(cam))), t + 0.2)
     assert r.assignment[0] == "mug-1" and r.acquired == []
+
+
+def test_an_object_pushed_while_hidden_is_reacquired_through_the_grown_gate():
+    """Under the hand for a 5 s action, the mug is pushed 12 cm: beyond the matcher's 10 cm reach,
+    its old place still hidden (no evidence to relocate). Only the gate that Q grew while the mug
+    was unseen admits the percept; with Q removed the gate stays ~5 cm and the mug is a new anchor."""
+    cam = DEFAULT_CAMERA
+    s = AnchoringSystem(CATS, match=HAND, timeout=2.0)
+    for k in range(50):  # ten seconds seen, static: the velocity variance settles at Q's level
+        s.step(Percepts(_scene_obs(0.2 * k), View(cam, _table_depth(cam))), 0.2 * k)
+    mug = s.anchors["mug-1"]
+    u, v = np.rint(cam.project(np.array([mug.position]))[0]).astype(int)
+    hidden = _table_depth(cam)
+    hidden[max(v - 40, 0): v + 40, max(u - 40, 0): u + 40] = 0.3  # the hand over the mug's place
+    t = 9.8 + 5.0
+    r = s.step(Percepts(_scene_obs(t)[1:], View(cam, hidden)), t)
+    assert r.retired == []
+    pushed = (0.42, 0.1, 0.05)
+    assert np.linalg.norm(np.subtract(pushed, mug.position)) > s.reach
+    t += 0.2
+    r = s.step(Percepts(_scene_obs(t, mug_pos=pushed), View(cam, hidden)), t)
+    assert r.assignment == ["mug-1", "ball-1"] and r.acquired == [] and r.relocated == []
+    assert np.linalg.norm(s.anchors["mug-1"].position - pushed) < 0.02
 
 
 def test_an_anchor_whose_place_is_seen_empty_is_retired_after_the_misses():
