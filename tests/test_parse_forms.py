@@ -67,6 +67,13 @@ CASES = [
     ("put the bowl on the left side of the table", P(Place(R("bowl"), "on", R("table", selector=S("leftmost"))))),
     ("put the bowl at the back of the table", P(Place(R("bowl"), "on", R("table", selector=S("backmost"))))),
     ("put the mug on the right", P(Place(R("mug"), "on", R("table", selector=S("rightmost"))))),
+    # "at" a place of the table is on it, as a destination and as a reference
+    ("put the mug at the table center", P(Place(R("mug"), "on", TABLE_MIDDLE))),
+    ("place the bowl at the center of the table", P(Place(R("bowl"), "on", TABLE_MIDDLE))),
+    ("put it at the left side of the table", P(Place(IT, "on", R("table", selector=S("leftmost"))))),
+    ("pick up the bowl at the table center", P(Pick(R("bowl", ("on", TABLE_MIDDLE))))),
+    ("pick up the mug not at the middle of the table",
+     P(Pick(R("mug", Relation("on", TABLE_MIDDLE, negated=True))))),
     # stacking, sources, containers, parts
     ("pick up the bowl on the box", P(Pick(R("bowl", ("on", R("box")))))),
     ("lift the bowl from the box", P(Pick(R("bowl", ("on", R("box")))))),
@@ -148,3 +155,11 @@ def test_the_grammar_page_lists_every_spelling_of_the_superlatives_and_ordinals(
         cells = [c.strip() for c in rows[entry.name].split("|")[-2].split(",")]
         for alias in entry.aliases:
             assert any(c == alias or c.startswith(alias + " (") for c in cells), (entry.name, alias)
+
+
+@pytest.mark.parametrize("text", ["put the mug at the plate", "pick up the bowl at the plate and put it on the box",
+                                  "put the mug at the", "pick up the bowl at"])
+def test_at_anything_but_a_place_of_the_table_is_refused(text):
+    """"at" is no relation of the vocabulary: only "at" a place of the table (on it) parses."""
+    with pytest.raises(ParseError, match="unexpected 'at'"):
+        parse_instruction(text)

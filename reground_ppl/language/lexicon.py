@@ -65,6 +65,7 @@ BETWEEN_WORDS = ("between", "in between")
 SOURCE_WORDS = ("from", "out of", "off")
 PART_WORD = "of"
 TO_WORDS = ("to", "towards", "toward")
+AT_WORD = "at"  # "put the mug at the table center": at a place of the table = on it
 PLACE_PREPS = ("on", "at", "in", "to", "towards")  # "the book on the left", "the bowl at the front"
 PERSON_WORDS = ("you", "me")  # the person at the front edge: "the mug near you" = the frontmost
 SPLIT_VERBS = {"turn": "turn", "switch": "turn", "power": "turn"}  # "switch the stove on"

@@ -45,6 +45,7 @@ from dataclasses import dataclass, field
 from ..errors import ParseError
 from ..vocabulary import Vocabulary, vocabulary
 from .lexicon import (
+    AT_WORD,
     BETWEEN_WORDS,
     BOTH,
     COLOUR_SUFFIXES,
@@ -842,7 +843,24 @@ class _Parser:
             node = self.noun_phrase("the destination")
             prep = "in" if self.vocab.noun(node.noun).container else "on"
             return _Item(kind, prep, node, (), self.context(save, self.i), negated)
+        if self.word() == AT_WORD and self.np_start_at(i + 1):
+            return self.at_place(kind, negated, save)
         return None
+
+    def at_place(self, kind: str, negated: bool, save: int) -> _Item | None:
+        """"at the table center", "at the left side of the table": "at" a place of the table is on
+        it (a reference or a destination); "at" anything else is no relation of the vocabulary, so
+        the position is restored and the caller says what it expected."""
+        i = self.i
+        self.i += 1
+        try:
+            node = self.noun_phrase("the place of the table")
+        except ParseError:
+            node = None
+        if node is None or node.noun not in _places(self.vocab):
+            self.i = i
+            return None
+        return _Item(kind, "on", node, (), self.context(save, self.i), negated)
 
     def place_phrase_at(self, i: int) -> tuple[str, int, str] | None:
         """"on the left", "at the front", "in the middle", "on the far left", "closest to you",
