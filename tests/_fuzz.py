@@ -67,12 +67,19 @@ def template(draw) -> str:
         draw(st.sampled_from(["", ".", "!", "?", " please", " then", ","]))
 
 
+CONTAINERS = ("basket", "tray", "bowl", "microwave", "mug")  # with an extent (a footprint) and without
+
+
 @st.composite
 def form_template(draw) -> str:
     """An instruction with the new forms — between (one reference or two), not, a superlative or
-    ordinal, a part of a whole, a source, a place of the table — then perturbed like :func:`template`."""
+    ordinal ("the near mug" included), a part of a whole, a source, a place of the table ("at the
+    table center"), the inside of a container, a count or a coordination of two objects — then
+    perturbed like :func:`template`."""
     noun = lambda: draw(st.sampled_from(NOUNS))  # noqa: E731
-    head = f"the {draw(st.sampled_from(['', *V.superlative_phrases(), *V.ordinal_phrases()]))} {noun()}"
+    head = draw(st.sampled_from([
+        f"the {draw(st.sampled_from(['', 'near', 'far', *V.superlative_phrases(), *V.ordinal_phrases()]))} {noun()}",
+        f"both {noun()}s", f"both the {noun()} and the {noun()}"]))
     mods = [
         f"between the {noun()}" + draw(st.sampled_from(["", f" and the {noun()}", " and"])),
         f"{draw(st.sampled_from(['not ', 'that is not ', '']))}{draw(st.sampled_from(PREPOSITIONS))} the {noun()}",
@@ -82,9 +89,15 @@ def form_template(draw) -> str:
         f"from the {draw(st.sampled_from(['left', 'right', 'front', 'back']))}",
         f"{draw(st.sampled_from(['on', 'at', 'from']))} the {draw(st.sampled_from(['left side of the', 'front of the', 'middle of the', '']))} table",
         f"closest to the {noun()}",
+        f"{draw(st.sampled_from(['in', 'into', 'inside', 'not in', 'from', 'out of']))} the "
+        f"{draw(st.sampled_from(CONTAINERS))}",
+        f"at the {draw(st.sampled_from(['table center', 'center of the table', 'left side of the table', noun()]))}",
     ]
+    put = draw(st.sampled_from(["", f" and put it on the {noun()}", " and put it in the back compartment of the caddy",
+                                f" and put it {draw(st.sampled_from(['in', 'into', 'inside']))} the "
+                                f"{draw(st.sampled_from(CONTAINERS))}", " and place on the table center"]))
     words = (f"{draw(st.sampled_from(VERBS))} {head} " + " ".join(draw(st.lists(st.sampled_from(mods), max_size=2)))
-             + draw(st.sampled_from(["", f" and put it on the {noun()}", " and put it in the back compartment of the caddy"]))).split()
+             + put).split()
     for _ in range(draw(st.integers(0, 2))):
         if words:
             i = draw(st.integers(0, len(words) - 1))

@@ -95,9 +95,11 @@ def test_fuzz_instructions_through_the_cli(capsys, monkeypatch, tmp_path):
 
 
 def test_fuzz_forms_through_ground(capsys, monkeypatch, tmp_path):
-    """Instructions with the new forms (:func:`_fuzz.form_template`) through `reground ground` on a
-    scene with a cabinet, a caddy and two mugs: exit 0 and one JSON document (grounded or not), or
-    one `error:` line and exit 2 — never a traceback (the executor's forms included)."""
+    """Instructions with the new forms (:func:`_fuzz.form_template`) through `reground ground` and
+    `reground relabel` on a scene with a cabinet, a caddy, a basket with a can in it and two mugs:
+    exit 0 and one JSON document (grounded or not), or one `error:` line and exit 2 — never a
+    traceback (the executor's forms, the container module and the posterior over labellings
+    included)."""
     from reground_ppl.errors import WeightsError
     from reground_ppl.grounding.weights import load_grounder
 
@@ -111,22 +113,27 @@ def test_fuzz_forms_through_ground(capsys, monkeypatch, tmp_path):
         {"id": "cabinet-1", "position": [0.45, 0.0, 0.11], "labels": {"cabinet": 1.0}},
         {"id": "caddy-1", "position": [0.2, -0.25, 0.04], "labels": {"caddy": 1.0}},
         {"id": "mug-1", "position": [0.3, 0.2, 0.04], "labels": {"mug": 0.7, "cup": 0.3}},
-        {"id": "mug-2", "position": [0.6, -0.2, 0.04], "labels": {"mug": 1.0}, "color": "red"}]}))
+        {"id": "mug-2", "position": [0.6, -0.2, 0.04], "labels": {"mug": 1.0}, "color": "red"},
+        {"id": "basket-1", "position": [0.3, -0.05, 0.03], "labels": {"basket": 0.8, "bowl": 0.2}},
+        {"id": "can-1", "position": [0.32, -0.03, 0.05], "labels": {"can": 0.6, "cup": 0.4}}]}))
     codes: Counter = Counter()
 
     @settings(max_examples=40, deadline=None, derandomize=True, database=None,
               suppress_health_check=[HealthCheck.too_slow, HealthCheck.filter_too_much])
     @given(form_template())
     def check(text):
-        capsys.readouterr()
-        code = main(["ground", str(scene), "--json", "--", text])
-        out, err = capsys.readouterr()
-        assert code in (0, 2), (code, text, err)
-        if code == 0:
-            assert isinstance(json.loads(out)["grounded"], bool) and err == ""
-        else:
-            assert out == "" and err.startswith("error: ") and err.count("\n") == 1, (text, err)
-        codes[code] += 1
+        for command in ("ground", "relabel"):
+            capsys.readouterr()
+            code = main([command, str(scene), "--json", "--", text])
+            out, err = capsys.readouterr()
+            assert code in (0, 2), (command, code, text, err)
+            if code == 0:
+                doc = json.loads(out)
+                assert isinstance((doc if command == "ground" else doc["grounding"] or {"grounded": False})["grounded"],
+                                  bool) and err == "", (command, text, err)
+            else:
+                assert out == "" and err.startswith("error: ") and err.count("\n") == 1, (command, text, err)
+            codes[command, code] += 1
 
     check()
-    assert sum(codes.values()) >= 40 and codes[0] >= 1, codes
+    assert sum(codes.values()) >= 80 and codes["ground", 0] >= 1 and codes["relabel", 0] >= 1, codes
