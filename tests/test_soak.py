@@ -58,6 +58,26 @@ def test_soak_ten_tables_of_a_hundred_instructions():
     assert s["rss_mb_growth_max"] < 200  # no leak over a hundred instructions
 
 
+def _row(seed, steps, anchored, far, wrong, none):
+    return {"table_seed": seed, "object_steps": steps, "anchored": anchored, "far": far, "wrong_label": wrong,
+            "no_anchor": none, "never_seen": 0, "id_switches": 0, "duplicates": 0, "phantoms": 3,
+            "retired_present": 0, "lost_for_good": 0, "knocked": 1, "instructions": 10, "executed": 7,
+            "seconds": 20.0, "cpu_seconds": 10.0, "first_unanchored": [], "first_switches": [],
+            "rss_mb_start": 700.0, "rss_mb_after_first": 710.0, "rss_mb_end": 712.0}
+
+
+def test_the_anchored_share_splits_into_within_the_radius_and_the_label():
+    rows = [_row(0, 100, 90, 6, 2, 2), _row(1, 50, 50, 0, 0, 0)]
+    s = summarise_soak(rows)
+    assert s["anchored"] == pytest.approx(140 / 150)
+    assert s["within_radius"] == pytest.approx(142 / 150)  # far and no anchor are outside
+    assert s["label_top2_within"] == pytest.approx(140 / 142)  # a wrong label only counts within
+    t0, t1 = s["per_table"]
+    assert (t0["within_radius"], t0["label_top2_within"]) == (pytest.approx(0.92), pytest.approx(90 / 92))
+    assert (t1["within_radius"], t1["label_top2_within"]) == (1.0, 1.0)
+    assert (t0["knocked"], t0["phantoms"], t0["executed"]) == (1, 3, 7)
+
+
 @pytest.mark.parametrize("argv", [
     ["--tables", "0"], ["--tables", "5000"], ["--instructions", "0"], ["--objects", "1"],
     ["--objects", "11"], ["--workers", "0"], ["--tables", "two"], ["--first", "-1"],

@@ -91,12 +91,15 @@ def _report(args: argparse.Namespace, summary: dict) -> int:
           + (f" ({len(summary['chunks'])} chunks merged)" if "chunks" in summary else f" with {args.workers} worker(s)"))
     print(f"anchored within {100 * summary['radius_m']:.0f} cm with the true label in the top 2: "
           f"{100 * summary['anchored']:.2f} % of {summary['object_steps']} object-steps "
-          f"(far {summary['far']}, wrong label {summary['wrong_label']}, no anchor {summary['no_anchor']})")
+          f"(far {summary['far']}, wrong label {summary['wrong_label']}, no anchor {summary['no_anchor']}); "
+          f"within {100 * summary['radius_m']:.0f} cm {100 * summary['within_radius']:.2f} %, of those the true label "
+          f"in the top 2 {100 * summary['label_top2_within']:.2f} %")
     print(f"anchors lost for good {summary['lost_for_good']}, retired while present {summary['retired_present']}, "
           f"id switches {summary['id_switches']}, duplicates {summary['duplicates']}, phantoms {summary['phantoms']}, "
           f"knocked {summary['knocked']}")
     for t in summary["per_table"]:
-        print(f"  table {t['table_seed']}: {100 * t['anchored']:.2f} % of {t['object_steps']} object-steps, "
+        print(f"  table {t['table_seed']}: {100 * t['anchored']:.2f} % of {t['object_steps']} object-steps "
+              f"(within {100 * t['within_radius']:.2f} %, label {100 * t['label_top2_within']:.2f} %), "
               f"lost for good {t['lost_for_good']}, id switches {t['id_switches']}, memory {t['rss_mb_start']:.0f} → "
               f"{t['rss_mb_end']:.0f} MB, {t['seconds_per_instruction']:.2f} s per instruction"
               + _cpu(t['cpu_seconds_per_instruction']))

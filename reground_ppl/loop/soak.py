@@ -309,6 +309,7 @@ def summarise_soak(rows: list[dict], wall_seconds: float | None = None) -> dict:
     return {
         "tables": len(rows), "instructions": total.instructions, "executed": total.executed,
         "object_steps": total.object_steps, "anchored": total.anchored / steps,
+        **_shares(total.far, total.wrong_label, total.no_anchor, total.object_steps),
         "anchored_count": total.anchored, "far": total.far, "wrong_label": total.wrong_label,
         "no_anchor": total.no_anchor, "never_seen": total.never_seen, "id_switches": total.id_switches, "duplicates": total.duplicates,
         "phantoms": total.phantoms,
@@ -348,11 +349,22 @@ def merge_soak(dirs: list[str]) -> tuple[list[dict], dict]:
     return rows, summary
 
 
+def _shares(far: int, wrong_label: int, no_anchor: int, steps: int) -> dict:
+    """The two halves of ``anchored``: the share of object-steps whose anchor lies within the radius
+    (``within_radius``), and of those the share listing the true category in its top two labels
+    (``label_top2_within``; the label of an anchor farther away is not scored)."""
+    within = steps - far - no_anchor
+    return {"within_radius": within / max(steps, 1), "label_top2_within": (within - wrong_label) / max(within, 1)}
+
+
 def table_figures(row: dict) -> dict:
-    """One session's figures (a row of the per-table table): anchored share, lost for good, ID
-    switches, memory after the first instruction and at the end, seconds per instruction."""
-    return {"table_seed": row["table_seed"], "instructions": row["instructions"], "object_steps": row["object_steps"],
-            "anchored": row["anchored"] / max(row["object_steps"], 1), "lost_for_good": row["lost_for_good"],
+    """One session's figures (a row of the per-table table): anchored share and its two halves
+    (:func:`_shares`), lost for good, ID switches, knocked over or off, memory after the first
+    instruction and at the end, seconds per instruction."""
+    return {"table_seed": row["table_seed"], "instructions": row["instructions"], "executed": row["executed"],
+            "object_steps": row["object_steps"], "anchored": row["anchored"] / max(row["object_steps"], 1),
+            **_shares(row["far"], row["wrong_label"], row["no_anchor"], row["object_steps"]),
+            "knocked": row["knocked"], "phantoms": row["phantoms"], "lost_for_good": row["lost_for_good"],
             "id_switches": row["id_switches"], "retired_present": row["retired_present"],
             "rss_mb_start": row.get("rss_mb_after_first", row["rss_mb_start"]), "rss_mb_end": row["rss_mb_end"],
             "seconds_per_instruction": row["seconds"] / max(row["instructions"], 1),
