@@ -1,6 +1,8 @@
 """Counts ("put both moka pots on the stove"): one put step per object, each the k-th from the left
 of *exactly* n — two moka pots ground, three or one have no referent (never two of three)."""
 
+import json
+
 import pytest
 import torch
 
@@ -23,11 +25,15 @@ def g():
     return load_grounder()
 
 
-def _pots(ys, x=0.40):
+def _pots_doc(xys) -> dict:
     anchors = [{"id": f"moka_pot-{k + 1}", "position": [x, y, 0.06], "labels": {"moka_pot": 0.9}, "color": "gray"}
-               for k, y in enumerate(ys)]
+               for k, (x, y) in enumerate(xys)]
     anchors.append({"id": "stove-1", "position": [0.60, -0.25, 0.04], "labels": {"stove": 0.9}, "color": "black"})
-    return parse_scene({"anchors": anchors})
+    return {"anchors": anchors}
+
+
+def _pots(ys, x=0.40):
+    return parse_scene(_pots_doc([(x, y) for y in ys]))
 
 
 BOTH = "put both moka pots on the stove"
@@ -79,3 +85,23 @@ def test_count_fast_path_equals_the_executor(g):
     assert torch.allclose(fast, plain, atol=1e-6)
     assert float(fast[1]) > -0.1 > float(fast[0]) and float(fast[2]) < -5  # only exactly two grounds
     assert torch.equal(label_indices(scene, None, V), cfg[0])
+
+
+def test_two_in_one_column_tie_and_have_no_referent(g):
+    """A count takes its objects from the left: two moka pots one behind the other (the same column
+    of cells) tie on "from the left", so neither step has a referent (docs/benchmarks/language.md,
+    known limits) — said, never guessed."""
+    doc = ground(g, parse_scene(_pots_doc([(0.20, 0.0), (0.45, 0.0)])), parse_instruction(BOTH))
+    assert doc["grounded"] is False and all(s["object"] is None for s in doc["steps"])
+
+
+def test_three_moka_pots_at_the_command_line(tmp_path, capsys):
+    """Three fit where "both" needs two: exit 0 and an answer that says so, no traceback."""
+    from reground_ppl.cli import main
+
+    path = tmp_path / "three.json"
+    path.write_text(json.dumps(_pots_doc([(0.40, 0.25), (0.40, 0.10), (0.40, -0.05)])))
+    assert main(["relabel", str(path), BOTH]) == 0
+    out, err = capsys.readouterr()
+    assert "no object fits 'the moka pot' as one of exactly 2, counted from the left" in out, out
+    assert "Traceback" not in out + err

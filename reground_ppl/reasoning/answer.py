@@ -288,8 +288,10 @@ def decide(scene: Scene, program: Program, post: Posterior, likelihood: Any = No
         refs = referent_shares(likelihood, post, program, seed)
         # mass columns are in walk order (nested after their parent): name the innermost failure,
         # the cause ("the ball in front of the spoon" fails because there is no spoon)
-        missing = likelihood.expressions[max(empty)].noun
-        what = f"'the {missing.replace('_', ' ')}'" if missing else "the instruction"
+        missing = likelihood.expressions[max(empty)]
+        what = f"'the {missing.noun.replace('_', ' ')}'" if missing.noun else "the instruction"
+        if getattr(missing, "count", None) is not None:  # "both moka pots" with three, or one, of them
+            what += f" as one of exactly {missing.count}, counted from the left,"
         return Decision("no referent", reason=f"no object fits {what} under any labelling (p = {map_lik:.3g})",
                         kept=tuple(ids), referents=refs, map_likelihood=map_lik)
     nouns = program_nouns(program)
