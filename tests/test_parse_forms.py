@@ -157,6 +157,34 @@ def test_the_grammar_page_lists_every_spelling_of_the_superlatives_and_ordinals(
             assert any(c == alias or c.startswith(alias + " (") for c in cells), (entry.name, alias)
 
 
+def test_the_grammar_page_lists_every_new_noun_descriptor_and_verb():
+    """docs/guide/grammar.md's "New words" tables name every noun past the paper's 101 (LIBERO's
+    objects and fixtures, the table) with its WordNet id, every spelling and what "from X" reads as
+    (in a container, else on), every descriptor with its spellings, and every verb phrase."""
+    import json
+    from pathlib import Path
+
+    from reground_ppl.vocabulary import vocabulary
+
+    root = Path(__file__).resolve().parents[1]
+    page = (root / "docs" / "guide" / "grammar.md").read_text()
+    rows = {line.split("|")[1].strip().strip("`"): [c.strip() for c in line.split("|")[2:-1]]
+            for line in page.splitlines() if line.startswith("| `")}
+    doc = json.loads((root / "reground_ppl" / "data" / "vocabulary.json").read_text())
+    new = [e for e in doc["nouns"] if e.get("source") == "libero" or e.get("place")]
+    assert len(new) == 27
+    for e in new:
+        wordnet, spellings, source = rows[e["name"]]
+        assert wordnet == (e["wordnet"] or "—"), e["name"]
+        assert [a.strip() for a in spellings.split(",")] == (e["aliases"] or ["—"]), e["name"]
+        assert source == ("in" if e.get("container") else "on"), e["name"]
+    for e in doc["descriptors"]:
+        spellings = rows[e["name"]][0]
+        assert [a.strip() for a in spellings.split(",")] == (e["aliases"] or ["—"]), e["name"]
+    for action, phrases in vocabulary().verbs:
+        assert [a.strip() for a in rows[action][0].split(",")] == list(phrases), action
+
+
 @pytest.mark.parametrize("text", ["put the mug at the plate", "pick up the bowl at the plate and put it on the box",
                                   "put the mug at the", "pick up the bowl at"])
 def test_at_anything_but_a_place_of_the_table_is_refused(text):
