@@ -277,3 +277,30 @@ def test_a_place_beside_a_tall_reference_leaves_it_standing():
     (row,) = rollout(27, ("oracle",))
     assert row["instructions"] == "put the orange right of the cup"
     assert row["success"] and row["stage"] is None, row
+
+
+def test_the_forms_in_the_closed_loop(resources):
+    """The forms act through the loop as through `ground`: "the near banana" (a superlative with the
+    person as reference) picks the banana nearer the front edge, and "on the left side of the
+    table" (a place of the table as a destination) sets it down in the table's left third; the
+    other objects stay put."""
+    from reground_ppl.frame import GridSpec
+    from reground_ppl.loop.tasks import scatter
+    from reground_ppl.perception.sim import make_object
+
+    rng = np.random.default_rng([7, 5])
+    objs = scatter([make_object("sim-1", "banana", rng), make_object("sim-2", "banana", rng),
+                    make_object("sim-3", "plate", rng), make_object("sim-4", "can", rng)], rng)
+    loop = _loop(objs, 7, resources)
+    with loop:
+        before = _poses(loop.world)
+        near = min(("sim-1", "sim-2"), key=lambda i: before[i][0])
+        r1 = loop.tell("pick up the near banana")
+        r2 = loop.tell("put it on the left side of the table")
+        after = _poses(loop.world)
+    assert [(a["action"], a["executed"], a["detail"]["object"]) for a in r1.actions + r2.actions] == \
+        [("pick", True, near), ("place", True, near)]
+    assert r1.clarification is None and r2.clarification is None and loop.held is None
+    spec = GridSpec()
+    assert spec.cell_of(after[near])[1] >= -(-2 * spec.shape[1] // 3)  # the left third: j ≥ ⌈2H/3⌉
+    assert all(np.linalg.norm(after[i] - before[i]) < 2e-3 for i in before if i != near)
