@@ -442,3 +442,42 @@ def test_a_place_beside_a_tall_bottle_under_the_base_comes_down_from_a_lower_top
     assert pick["executed"] and place["action"] == "place" and place["executed"] and "attempts" not in place
     assert r.held is None and abs(banana[2]) < 0.02
     assert satisfies(banana[:2], "left of", Disc(bottle[0], bottle[1], 0.04), banana[:2], margin=0.0)
+
+
+def test_an_object_under_the_parked_hand_is_no_held_object():
+    """The held object's anchor travels with the hand; an anchor standing on the table under the
+    parked hand (8 cm across, 40 cm below) is another object (an obstacle of the place)."""
+    from reground_ppl.action.grasp import Footprint, Grasp
+    from reground_ppl.action.plan import HeldObject
+    from reground_ppl.action.robot import _same
+    from reground_ppl.anchoring.scene import Anchor
+
+    fp = Footprint(0.2, -0.1, 0.0, 0.077, 0.077, 0.25)
+    held = HeldObject.of(Grasp((0.2, -0.1, 0.215), 0.0, 0.03, 0.07, "neck"), fp, 0.0, 0.0)
+    centre = np.array([0.672, 0.052, 0.546 - held.offset + 0.125])  # the park pose, the bottle in the hand
+    egg = Anchor("egg-1", (0.679, 0.006, 0.03), {"egg": 1.0})
+    carried = Anchor("bottle-1", (0.668, 0.05, float(centre[2]) - 0.01), {"bottle": 1.0})
+    assert not _same(egg, centre, held)
+    assert _same(carried, centre, held)
+
+
+def test_a_place_keeps_clear_of_an_object_under_the_parked_hand(resources):
+    """Independent table 424200092: "take the bottle", "move it behind the white egg". The brown
+    egg stands 4.5 cm across from the parked hand; taken for the held bottle's own anchor it was
+    left out of the place's obstacles, the 25 cm bottle was set down on it, fell, pushed both eggs
+    (5 and 12 cm) and rolled off the table. Now it is an obstacle: the bottle stands behind the
+    white egg and neither egg moves."""
+    from reground_ppl.loop.independent import MOVED, independent_table
+
+    loop = _loop(independent_table(424200092), 424200092, resources)
+    with loop:
+        eggs = {i: loop.world.pose4(i) for i in ("sim-5", "sim-6")}
+        loop.tell("take the bottle")
+        r = loop.tell("move it behind the white egg")
+        bottle, tilt = loop.world.pose4("sim-4"), loop.world.tilt("sim-4")
+        after = {i: loop.world.pose4(i) for i in eggs}
+    (place,) = r.actions
+    assert place["action"] == "place" and place["executed"] and r.held is None
+    assert abs(bottle[2]) < 0.02 and tilt < 0.2
+    assert bottle[0] > eggs["sim-5"][0] + 0.05  # behind the white egg
+    assert all(math.dist(after[i][:2], eggs[i][:2]) < MOVED for i in eggs)

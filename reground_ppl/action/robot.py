@@ -741,7 +741,7 @@ class Robot:
         parked = float(np.max(np.abs(self.arm.joints() - np.array(self.config.park)))) < 0.05 or \
             float(np.linalg.norm(self.kin.fk(self.arm.joints()).translation - CARRY)) < 0.02
         footprints = self.look() if parked or self._last_look is None else self._last_look
-        others = [a for a in others if self.held.id is None or not _same(a, self.gripper_position())]
+        others = [a for a in others if self.held.id is None or not _same(a, self.gripper_position(), self.held)]
         plan = self.plan_place(pos, others, footprints, relation=relation, reference=reference, any_yaw=any_yaw,
                                budget=budget, edge=edge, parked=parked)
         if isinstance(plan, Refusal):
@@ -1215,9 +1215,15 @@ def _other_rims(fp: Footprint, label: str, grasp: Grasp, prefer_yaw: float) -> l
     return out
 
 
-def _same(anchor: Anchor, held_at: np.ndarray) -> bool:
-    """The anchor of the held object (it travels with the hand): within 8 cm of it."""
-    return math.hypot(anchor.position[0] - held_at[0], anchor.position[1] - held_at[1]) < 0.08
+def _same(anchor: Anchor, held_at: np.ndarray, held: HeldObject) -> bool:
+    """The anchor of the held object (it travels with the hand): within 8 cm across of its
+    estimated centre ``held_at`` (:meth:`Robot.gripper_position`) and at its height (within
+    :math:`h/2` + 5 cm). Across only, an object standing on the table under the parked hand was
+    taken for it and left out of the place's obstacles (independent table 424200092: an egg 4.5 cm
+    across from the park pose, 40 cm below it; the bottle set down on it fell and rolled off the
+    table)."""
+    return (math.hypot(anchor.position[0] - held_at[0], anchor.position[1] - held_at[1]) < 0.08 and
+            abs(float(anchor.position[2]) - float(held_at[2])) < 0.5 * held.height + 0.05)
 
 
 def _yaw_of(M) -> float:
