@@ -235,6 +235,25 @@ def test_put_it_in_the_basket_lands_inside_the_footprint(grounder):
             assert off > 0.0
 
 
+def test_two_puts_into_one_basket_plan_around_each_other(grounder):
+    """"put both the alphabet soup and the tomato sauce in the basket": the second put is planned
+    with the soup where the first put leaves it (the basket's centre), so the sauce goes beside it,
+    inside the footprint — never onto the soup's spot."""
+    from reground_ppl.grounding.ground import ground
+
+    sc = scene(anchor("basket-1", *at(6, 6), 0.04), anchor("alphabet_soup-1", *at(12, 12), 0.04, "alphabet_soup"),
+               anchor("tomato_sauce-1", *at(12, 2), 0.04, "tomato_sauce"))
+    doc = ground(grounder, sc, parse_instruction("put both the alphabet soup and the tomato sauce in the basket"))
+    soup, sauce = doc["steps"]
+    assert doc["grounded"] and (soup["object"], sauce["object"]) == ("alphabet_soup-1", "tomato_sauce-1"), doc
+    centre = sc.anchor("basket-1").position
+    assert math.hypot(soup["position"][0] - centre[0], soup["position"][1] - centre[1]) < 1e-3
+    apart = math.hypot(sauce["position"][0] - soup["position"][0], sauce["position"][1] - soup["position"][1])
+    assert apart > 0.02, doc  # beside the soup (before: the same spot, "fits" true)
+    t, c = SPEC.cell_of(sauce["position"]), SPEC.cell_of(centre)
+    assert contains(tuple(p - q for p, q in zip(t, c)), 2)
+
+
 def test_place_position_without_an_extent_keeps_the_centre():
     from reground_ppl.grounding.position import place_position
 

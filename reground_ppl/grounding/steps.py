@@ -7,11 +7,14 @@ order, ``(best cell, p(best cell), p(null))`` from the Locate softmax. A node *h
 when ``p(best) > p(null)``; the expression's anchor is the one in its best cell (where two share
 it, the one ``own_score`` rates highest); a step's probability is the product of ``p(best)`` over
 its expressions' nodes. Picks hold their target; a place moves the object ("it": the last picked,
-else the held anchor) to :func:`~.position.place_position`.
+else the held anchor) to :func:`~.position.place_position`, and a later place in the same program
+plans around it there ("put both the soup and the sauce in the basket": the sauce beside the soup,
+not on its spot).
 """
 
 from __future__ import annotations
 
+from dataclasses import replace
 from typing import Callable, Sequence
 
 from ..anchoring.scene import Scene
@@ -68,6 +71,7 @@ def assemble(scene: Scene, program: Program, trees: Sequence[Sequence[NodeAnswer
 
     steps, grounded = [], True
     it = held if held is not None else scene.held
+    now = scene  # the scene as the steps so far leave it: a placed object stands where it was put
     r = iter(results)
     cells_of = iter(part_cells if part_cells is not None else [None] * len(results))
     for step in program.steps:
@@ -93,21 +97,29 @@ def assemble(scene: Scene, program: Program, trees: Sequence[Sequence[NodeAnswer
             doc["part"] = {"noun": step.reference.noun, "selector": None if sel is None else sel.word}
         if ref_id is not None and part_cell is not None and vocab.preposition(step.relation).kind in (
                 "support", "containment"):  # in / on a part of the whole
-            placement = place_in_part(scene, obj, ref_id, part_cell, doc["part"]["selector"], spec)
+            placement = place_in_part(now, obj, ref_id, part_cell, doc["part"]["selector"], spec)
             doc["position"] = list(placement.position)
             doc["fits"] = placement.fits
         elif ref_id == "table":  # a place of the table
-            placement = place_in_region(scene, obj, region_of(step.reference) if region_of else (), spec)
+            placement = place_in_region(now, obj, region_of(step.reference) if region_of else (), spec)
             doc["position"] = list(placement.position)
             doc["fits"] = placement.fits
         elif ref_id is not None:
             reach = container_reach(step.reference.noun, vocab) if vocab.preposition(step.relation).kind == \
                 "containment" and not is_part(step.reference) else 0  # in a container with an extent
-            placement = place_position(scene, obj, step.relation, ref_id, spec, vocab, reach=reach)
+            placement = place_position(now, obj, step.relation, ref_id, spec, vocab, reach=reach)
             doc["position"] = list(placement.position)
             doc["fits"] = placement.fits
         grounded &= ok_obj and ok_ref and obj is not None and ref_id is not None
         steps.append(doc)
+        if obj is not None and doc["position"] is not None:
+            now = _moved(now, obj, doc["position"])
         it = obj
     return {"instruction": instruction if instruction is not None else program.layout(), "steps": steps,
             "grounded": bool(grounded), "log_likelihood": round(float(log_likelihood), 6), "labels": labels}
+
+
+def _moved(scene: Scene, anchor_id: str, position) -> Scene:
+    """``scene`` with anchor ``anchor_id`` at ``position`` (where a place step puts it)."""
+    pos = tuple(float(v) for v in position)
+    return replace(scene, anchors=tuple(replace(a, position=pos) if a.id == anchor_id else a for a in scene.anchors))
