@@ -78,6 +78,12 @@ CASES = [
     ("pick up the bowl on the box", P(Pick(R("bowl", ("on", R("box")))))),
     ("lift the bowl from the box", P(Pick(R("bowl", ("on", R("box")))))),
     ("take the milk from the basket", P(Pick(R("milk", ("in", R("basket")))))),
+    ("pick up the bowl from the top of the cabinet", P(Pick(R("bowl", ("on top of", R("cabinet")))))),
+    ("take the bowl off the top of the box", P(Pick(R("bowl", ("on top of", R("box")))))),
+    ("lift the bowl from on top of the box and put it on the plate",
+     P(Pick(R("bowl", ("on top of", R("box")))), Place(IT, "on", R("plate")))),
+    ("put the soup and the ketchup in the basket",
+     P(Place(R("alphabet_soup"), "in", R("basket")), Place(R("ketchup"), "in", R("basket")))),
     # a part said without its whole: the one category that has it (the vocabulary's "parts")
     ("take the bowl out of the top drawer",
      P(Pick(R("bowl", ("in", R("drawer", selector=S("topmost"), part_of=R("cabinet"))))))),

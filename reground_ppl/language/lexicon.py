@@ -63,6 +63,7 @@ BOTH = "both"
 NOT_WORDS = ("not", "n't", "never")
 BETWEEN_WORDS = ("between", "in between")
 SOURCE_WORDS = ("from", "out of", "off")
+SOURCE_TOPS = ("the top of", "top of")  # "from the top of the cabinet": what rests on top of it
 PART_WORD = "of"
 TO_WORDS = ("to", "towards", "toward")
 AT_WORD = "at"  # "put the mug at the table center": at a place of the table = on it
@@ -341,7 +342,7 @@ def lexicon(vocab: Vocabulary) -> Lexicon:
     tables = [nouns, adjectives, prepositions, verbs, descriptors, superlatives, ordinals]
     function = (WRAPPERS, TRAILERS, SEPARATORS, DETERMINERS, IT_FORMS, INTENSIFIERS, COLOUR_SUFFIXES, REL_PRONOUNS,
                 REL_VERBS, PARTICIPLES, PICK_PARTICLES, PLACE_PARTICLES, (GENERIC_ONE,), (BOTH,), NOT_WORDS,
-                BETWEEN_WORDS, SOURCE_WORDS, (PART_WORD,), TO_WORDS, PLACE_PREPS, tuple(SPLIT_VERBS),
+                BETWEEN_WORDS, SOURCE_WORDS, SOURCE_TOPS, (PART_WORD,), TO_WORDS, PLACE_PREPS, tuple(SPLIT_VERBS),
                 tuple(SPLIT_PARTICLES), THEM_FORMS, ("side", "'s"))
     known = {w for t in tables for key in t for w in key} | {w for group in function for p in group for w in _toks(p)}
     return Lexicon(

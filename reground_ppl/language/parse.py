@@ -60,6 +60,7 @@ from .lexicon import (
     PLACE_PARTICLES,
     PLACE_PREPS,
     REL_PRONOUNS,
+    SOURCE_TOPS,
     SOURCE_WORDS,
     SPLIT_PARTICLES,
     SPLIT_VERBS,
@@ -829,6 +830,10 @@ class _Parser:
         ks = self.phrase_at(SOURCE_WORDS)
         if ks and self.match(self.lex.prepositions)[1] == 0:
             self.i += ks
+            top = self.source_top()
+            if top is not None:  # "from the top of the cabinet", "from on top of the box"
+                node = self.object_of(i, self.i - i)
+                return _Item("rel" if kind == "bare" else kind, top, node, (), self.context(save, self.i), negated)
             node = self.object_of(i, ks)
             # the object comes from the source: in it when it holds things, else on it
             prep = "in" if self.vocab.noun(node.noun).container else "on"
@@ -846,6 +851,16 @@ class _Parser:
         if self.word() == AT_WORD and self.np_start_at(i + 1):
             return self.at_place(kind, negated, save)
         return None
+
+    def source_top(self) -> str | None:
+        """After a source word: "the top of" or a support preposition ("on top of", "on") — the
+        support relation the object stands in (consumed), else None."""
+        k = self.phrase_at(SOURCE_TOPS)
+        prep, kp = self.match(self.lex.prepositions)
+        if not k and (prep is None or self.vocab.preposition(prep).kind != "support"):
+            return None
+        self.i += k or kp
+        return "on top of" if k else prep
 
     def at_place(self, kind: str, negated: bool, save: int) -> _Item | None:
         """"at the table center", "at the left side of the table": "at" a place of the table is on
