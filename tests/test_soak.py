@@ -44,6 +44,11 @@ def test_a_short_session_keeps_every_anchor(session):
     s = summarise_soak([row])
     assert s["tables"] == 1 and s["anchored"] == pytest.approx(row["anchored"] / row["object_steps"])
     assert set(SoakTally.__dataclass_fields__) <= set(row)
+    # every unanchored object-step is in one object's entry, with its first and last reason
+    missed = row["object_steps"] - row["anchored"]
+    assert sum(m[2] for m in row["unanchored_objects"]) == missed
+    assert all(m[0] == 4 and m[3] <= m[5] and m[4] and m[6] for m in row["unanchored_objects"])
+    assert sum(m[2] for m in s["unanchored_objects"]) == missed
 
 
 @pytest.mark.slow
@@ -76,6 +81,11 @@ def test_the_anchored_share_splits_into_within_the_radius_and_the_label():
     assert (t0["within_radius"], t0["label_top2_within"]) == (pytest.approx(0.92), pytest.approx(90 / 92))
     assert (t1["within_radius"], t1["label_top2_within"]) == (1.0, 1.0)
     assert (t0["knocked"], t0["phantoms"], t0["executed"]) == (1, 3, 7)
+    # the objects ever unanchored, most steps first, across tables (rows written before: none)
+    rows[0]["unanchored_objects"] = [[0, "cup", 2, 3, "cup-1 3.4 cm away", 4, "no anchor"],
+                                     [0, "lemon", 8, 1, "lemon-1 5.0 cm away", 9, "lemon-1 5.0 cm away"]]
+    rows[1]["unanchored_objects"] = [[1, "mug", 5, 2, "mug-1 labelled cup/can", 6, "no anchor"]]
+    assert [(m[0], m[2]) for m in summarise_soak(rows)["unanchored_objects"]] == [(0, 8), (1, 5), (0, 2)]
 
 
 @pytest.mark.parametrize("argv", [

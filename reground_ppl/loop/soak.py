@@ -28,6 +28,9 @@ object's true centre and lists the true category among its top two labels. Figur
 - ``never_seen``: object-steps of objects hidden from the camera since the start (table 7's duck
   behind a jar): no anchor was ever there to keep, so they are not object-steps;
 - ``knocked``: objects no longer standing on the table (a physics outcome, not the anchors');
+- ``unanchored_objects``: each object ever unanchored, with its count of unanchored object-steps and
+  the first and last instruction's reason (the anchor's distance, labels, or the object's pixels
+  in view and the percept they went to), so that a failure class is read off the rows;
 - memory: the process's resident set size when the table is built, after the first instruction
   (which loads spaCy, the reasoning and the planner) and at the end (MB); ``rss_mb_growth_max`` is
   the largest growth from the first instruction to the end; and seconds per instruction, wall
@@ -116,6 +119,8 @@ class SoakTally:
     cpu_seconds: float = 0.0  # the process's CPU time over the instructions (a shared machine's load aside)
     first_unanchored: list = field(default_factory=list)  # (table, instruction k, category, reason)
     first_switches: list = field(default_factory=list)  # (table, instruction k, category, anchor before, after)
+    # one entry an object ever unanchored: (table, category, object-steps unanchored, first k, its reason, last k, its reason)
+    unanchored_objects: list = field(default_factory=list)
 
     def add(self, other: "SoakTally") -> None:
         """Add ``other``'s counts into this tally, field by field (sessions summed into a run)."""
@@ -181,6 +186,7 @@ def soak_table(table_seed: int, instructions: int, objects: int = 8, radius: flo
         assoc: dict[str, str | None] = dict(truth_matching(loop))
         acquired: set[str] = set(assoc)  # objects perception has seen (an anchor to keep)
         lost: set[str] = set()
+        misses: dict[str, list] = {}  # object id → its unanchored_objects entry
         per_step = []
         start, cpu0 = time.perf_counter(), time.process_time()
         for k in range(instructions):
@@ -233,8 +239,12 @@ def soak_table(table_seed: int, instructions: int, objects: int = 8, radius: flo
                         good = True
                 if good:
                     ok += 1
-                elif len(ty.first_unanchored) < 10:
-                    ty.first_unanchored.append((table_seed, k + 1, t.category, reason))
+                else:
+                    if len(ty.first_unanchored) < 10:
+                        ty.first_unanchored.append((table_seed, k + 1, t.category, reason))
+                    m = misses.setdefault(oid, [table_seed, t.category, 0, k + 1, reason, k + 1, reason])
+                    m[2] += 1
+                    m[5:] = [k + 1, reason]
                 mine = {assoc.get(o) for o in standing}
                 ty.duplicates += sum(1 for aid, a in alive.items() if aid != now and aid not in mine
                                      and float(np.linalg.norm(a.position - np.asarray(t.position))) <= radius)
@@ -243,6 +253,7 @@ def soak_table(table_seed: int, instructions: int, objects: int = 8, radius: flo
             per_step.append(ok / max(counted, 1))
             if progress is not None:
                 progress(table_seed, k + 1, instructions)
+        ty.unanchored_objects = sorted(misses.values(), key=lambda m: -m[2])
         ty.seconds = time.perf_counter() - start
         ty.cpu_seconds = time.process_time() - cpu0
         standing = _standing(loop)
@@ -323,6 +334,7 @@ def summarise_soak(rows: list[dict], wall_seconds: float | None = None) -> dict:
         "worst_table": min(rows, key=lambda r: r["anchored"] / max(r["object_steps"], 1))["table_seed"] if rows else None,
         "first_unanchored": [list(x) for x in total.first_unanchored[:10]],
         "first_switches": [list(x) for x in total.first_switches[:10]],
+        "unanchored_objects": sorted((list(x) for x in total.unanchored_objects), key=lambda m: -m[2]),
         "wall_seconds": None if wall_seconds is None else round(wall_seconds, 1),
         "radius_m": RADIUS,
         "per_table": [table_figures(r) for r in rows],
