@@ -350,7 +350,14 @@ def test_a_part_noun_without_side_or_whole_names_an_anchor(grounder, tmp_path, c
         {"id": "bowl-2", "position": [0.30, -0.20, 0.03], "labels": {"bowl": 0.9}}]}))
     assert main(["relabel", str(scene), "take the bowl from the drawer"]) == 0
     out, err = capsys.readouterr()
-    assert "no object fits 'the drawer'" in out and "Traceback" not in out + err
+    assert "no object fits 'the drawer' (for a part of a cabinet, say 'the drawer of the cabinet')" in out
+    assert "Traceback" not in out + err
+    assert main(["ground", str(scene), "take the bowl from the drawer of the cabinet", "--json"]) == 0  # as hinted
+    doc = json.loads(capsys.readouterr().out)
+    assert doc["grounded"] and doc["steps"][0]["target"] == "bowl-1", doc
+    assert main(["relabel", str(scene), "pick up the drawer"]) == 0  # the object to move: no hint of a part
+    out = capsys.readouterr().out
+    assert "no object fits 'the drawer' under any labelling" in out, out
     assert main(["ground", str(scene), "take the bowl from the top drawer", "--json"]) == 0
     doc = json.loads(capsys.readouterr().out)
     assert doc["grounded"] and doc["steps"][0]["target"] == "bowl-1", doc

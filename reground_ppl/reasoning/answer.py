@@ -24,7 +24,7 @@ from dataclasses import dataclass, field, replace
 from typing import Any, Callable
 
 from ..anchoring.scene import Scene
-from ..language.program import Program, is_region, referent
+from ..language.program import Pick, Place, Program, is_region, referent
 from ..vocabulary import vocabulary
 from .result import Posterior
 
@@ -292,6 +292,9 @@ def decide(scene: Scene, program: Program, post: Posterior, likelihood: Any = No
         what = f"'the {missing.noun.replace('_', ' ')}'" if missing.noun else "the instruction"
         if getattr(missing, "count", None) is not None:  # "both moka pots" with three, or one, of them
             what += f" as one of exactly {missing.count}, counted from the left,"
+        moved = [st.object for st in program.steps if isinstance(st, (Pick, Place)) and not isinstance(st.object, str)]
+        if missing not in moved:  # a part is a place to put or take from, never the object to move
+            what += _part_hint(missing)
         return Decision("no referent", reason=f"no object fits {what} under any labelling (p = {map_lik:.3g})",
                         kept=tuple(ids), referents=refs, map_likelihood=map_lik)
     nouns = program_nouns(program)
@@ -501,3 +504,15 @@ def finish(scene: Scene, program: Program, cands: Any, post: Posterior, likeliho
         question, extra = None, {}
     return RelabelResult(instruction if instruction is not None else program.layout(), scene, program, post,
                          top_k, seconds, anchors, grounding, question, extra)
+
+
+def _part_hint(ref) -> str:
+    """For a part noun said alone ("the compartment": no side, no whole, so a category no anchor is
+    perceived as), how to say the part of a whole: " (a part: say 'the compartment of the caddy')"."""
+    if not ref.noun or ref.part_of is not None or ref.selector is not None:
+        return ""
+    wholes = vocabulary().wholes_of(ref.noun)
+    if not wholes:
+        return ""
+    noun, whole = ref.noun.replace("_", " "), wholes[0].replace("_", " ")
+    return f" (for a part of a {whole}, say 'the {noun} of the {whole}')"
