@@ -806,6 +806,11 @@ class _Parser:
         cabinet") and a bare destination ("to the box")."""
         i = self.i
         if not negated:
+            o, ko = self.match(self.lex.ordinals, i)
+            if o is not None and self.word(i + ko) in SOURCE_WORDS[:1]:  # "the mug second from the left"
+                self.i += ko
+                word, rank, _ = self.ordinal_tail(self.vocab.ordinal(o).rank, [], save)
+                return _Item("select", None, None, (), self.context(save, self.i), selector=(word, rank, None))
             place = self.place_phrase_at(i)
             if place is not None and place[1] > self.match(self.lex.prepositions, i)[1]:
                 word, k, prep = place
