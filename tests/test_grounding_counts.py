@@ -105,3 +105,17 @@ def test_three_moka_pots_at_the_command_line(tmp_path, capsys):
     out, err = capsys.readouterr()
     assert "no object fits 'the moka pot' as one of exactly 2, counted from the left" in out, out
     assert "Traceback" not in out + err
+
+
+def test_the_loop_says_a_count_needs_exactly_that_many(g):
+    """The closed loop's answer to a count without referents names the count (the grounding and the
+    program's layout as the loop has them); a missing destination names its relation."""
+    from reground_ppl.loop.loop import _no_referent
+
+    program = parse_instruction(BOTH)
+    doc = ground(g, _pots([0.25, 0.10, -0.05]), program)
+    assert _no_referent(doc, program.layout()) == \
+        "I see no such objects: that needs exactly 2 of them, counted from the left."
+    basket = parse_instruction("put the moka pot in the basket")
+    doc = ground(g, _pots([0.10]), basket)
+    assert _no_referent(doc, basket.layout()) == "I see no such object to put it in."

@@ -36,6 +36,7 @@ from.
 
 from __future__ import annotations
 
+import re
 from dataclasses import dataclass, field, replace
 from functools import lru_cache
 from typing import Any, Callable
@@ -554,8 +555,14 @@ def _puts_held(report: StepReport, held: str) -> bool:
 
 
 def _no_referent(grounding: dict | None, program: str | None = None) -> str:
+    """What the loop says when the instruction has no referent: the first step that lacks one, and
+    for a count ("put both moka pots on the stove", ``Count[2]`` in the program's layout) that it
+    needs exactly that many."""
     if not grounding:
         return "I cannot ground that instruction."
+    count = re.search(r"Count\[(\d+)\]", program or "")
+    if count and any(s.get("target" if s["action"] == "pick" else "object") is None for s in grounding.get("steps", [])):
+        return f"I see no such objects: that needs exactly {count.group(1)} of them, counted from the left."
     for step in grounding.get("steps", []):
         if step["action"] == "pick" and step.get("target") is None:
             return "I see no such object to pick up."
@@ -565,5 +572,5 @@ def _no_referent(grounding: dict | None, program: str | None = None) -> str:
                 return "I am not holding anything." if program is None or "](it," in program else \
                     "I see no such object to put there."
             if step.get("reference") is None:
-                return "I see no such object to put it next to."
+                return f"I see no such object to put it {step.get('relation') or 'next to'}."
     return "I cannot ground that instruction."
