@@ -34,9 +34,10 @@ class Asking:
         """The question awaiting a reply, if any."""
         return self.dialogue.pending if self.dialogue is not None else None
 
-    def reason(self, grounder, scene, program, instruction: str, method: str, seed: int):
-        """Relabel ``scene`` for ``program`` (:func:`~reground_ppl.reasoning.relabel.relabel`);
-        a question the answer asks becomes the pending one."""
+    def reason(self, grounder, scene, program, instruction: str, method: str, seed: int, top_k: int | None = None):
+        """Relabel ``scene`` for ``program`` (:func:`~reground_ppl.reasoning.relabel.relabel`, over
+        each anchor's ``top_k`` candidates: its default when None); a question the answer asks
+        becomes the pending one."""
         from ..grounding.likelihood import GroundingLikelihood
         from ..reasoning.dialogue import Dialogue
         from ..reasoning.relabel import relabel
@@ -47,9 +48,11 @@ class Asking:
 
             threshold = loop_threshold()
 
+        extra = {} if top_k is None else {"top_k": int(top_k)}
+
         def rerun(likelihood):
             return relabel(scene, program, likelihood, grounder=grounder, method=method, seed=seed,
-                           instruction=instruction, clarify_threshold=threshold)
+                           instruction=instruction, clarify_threshold=threshold, **extra)
 
         likelihood = GroundingLikelihood(grounder, scene, program, held=scene.held)
         result = rerun(likelihood)

@@ -36,12 +36,16 @@ from typing import Iterable
 
 from ..errors import ParseError, ProgramError, SimulationError
 
-__all__ = ["CONDITIONS", "STAGES", "episode", "task_rows", "check_conditions", "check_request", "run_libero",
+__all__ = ["CONDITIONS", "STAGES", "TOP_K", "episode", "task_rows", "check_conditions", "check_request", "run_libero",
            "summarise", "LIBERO_MODEL"]
 
 CONDITIONS = ("full", "perception_only", "oracle")
 STAGES = ("parse", "perception", "clarification", "no_referent", "wrong_referent", "grasp", "place", "goal")
 LIBERO_MODEL = "libero_classifier.safetensors"
+# the reasoning enumerates every candidate label the anchoring keeps (its rule lists 1–3): the
+# LIBERO classifier, less sure than the table's, often ranks the true category third (the milk:
+# ketchup 0.44, orange juice 0.15, milk 0.13), where two candidates would leave "the milk" no referent
+TOP_K = 3
 _CACHE: dict[str, object] = {}
 
 
@@ -143,7 +147,7 @@ def episode(suite: str, task: int, init: int, condition: str = "oracle", frames:
     arm.park()
     perceiver = Perceiver(model, camera=world.camera, workspace=LIBERO_WORKSPACE, segmenter=segment_stacked,
                           stack_grid=grid)
-    loop = ClosedLoop(world, arm, perceiver, grounder, frames=1, seed=init)
+    loop = ClosedLoop(world, arm, perceiver, grounder, frames=1, seed=init, top_k=TOP_K)
     t_decide = time.perf_counter()
     loop.perceive()
     # the judge's segmentation render (truth masks) is not the robot's: out of the decision's time

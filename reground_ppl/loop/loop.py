@@ -149,11 +149,14 @@ class ClosedLoop:
     :param seed: seeds the importance sampler when ``auto`` falls back to it.
     :param labeller: ``(loop, scene) → scene`` applied to the perceived scene before reasoning.
     :param threshold: the act/ask share (default: calibrated for the default risk, ``--risk``).
+    :param top_k: the candidate labels of each anchor the reasoning enumerates (default
+        :data:`~reground_ppl.reasoning.model.DEFAULT_TOP_K`; 3 keeps every candidate the anchoring's
+        rule lists).
     """
 
     def __init__(self, world, robot=None, perceiver=None, grounder=None, anchoring: AnchoringSystem | None = None,
                  mode: str = "full", frames: int = 3, seed: int = 0, labeller: Labeller | None = None,
-                 method: str | None = None, threshold: float | None = None):
+                 method: str | None = None, threshold: float | None = None, top_k: int | None = None):
         if mode not in MODES:
             raise SimulationError(f"mode: expected one of {', '.join(MODES)}, got {mode!r}")
         if not 1 <= int(frames) <= 50:
@@ -175,6 +178,9 @@ class ClosedLoop:
         self.grounder = grounder
         self.mode = mode
         self.method = method or ("paper" if mode == "paper_eq13" else "auto")  # the reasoning's inference
+        from ..reasoning.model import DEFAULT_TOP_K
+
+        self.top_k = DEFAULT_TOP_K if top_k is None else int(top_k)
         self.frames = int(frames)
         self.seed = int(seed)
         self.labeller = labeller
@@ -326,7 +332,8 @@ class ClosedLoop:
             if not grounding.get("grounded"):
                 report.answer = _no_referent(grounding, report.program)
         else:
-            self._take(report, self.asking.reason(self.grounder, scene, program, instruction, self.method, self.seed))
+            self._take(report, self.asking.reason(self.grounder, scene, program, instruction, self.method, self.seed,
+                                                  top_k=self.top_k))
         report.wall_seconds = time.perf_counter() - start
         report._scene = scene  # type: ignore[attr-defined]
         return report
