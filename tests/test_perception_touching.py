@@ -124,3 +124,49 @@ def test_the_parts_of_one_object_share_a_footprint_and_stay_one_percept():
     assert not _stand_apart(rim, inside)  # the inside lies within the rim's footprint
     beside = np.c_[rng.uniform(0.065, 0.125, 300), rng.uniform(-0.03, 0.03, 300), rng.uniform(0.0, 0.05, 300)]
     assert _stand_apart(rim, beside) and _stand_apart(beside, rim)  # two footprints side by side
+
+
+@pytest.mark.parametrize("a,b,other", [
+    ((86.3, -4.0, 83.0), (50.2, -3.0, 52.0), False),  # a yellow block's lit top and shaded side (ΔE 32)
+    ((56.9, -54.0, 45.0), (31.8, -34.0, 27.0), False),  # a green book's cover and edge (ΔE 28)
+    ((52.6, 31.2, -4.7), (42.4, 26.0, -4.0), False),  # a pink bowl's outside and inside
+    ((70.3, -2.5, 1.8), (40.0, -1.5, 1.0), False),  # a white egg and its shaded side: grey both
+    ((64.8, -7.5, 63.8), (57.3, -55.0, 42.3), True),  # soak table 2: a yellow lemon against a green plate
+    ((70.3, -2.5, 1.8), (64.8, -7.5, 63.8), True),  # a white egg against the lemon
+    ((55.0, 60.0, 45.0), (50.0, 50.0, 40.0), False),  # red and a darker red
+])
+def test_other_colour_is_another_hue_not_another_shade(a, b, other):
+    from reground_ppl.perception.segment import _other_colour
+
+    assert _other_colour(np.array(a), np.array(b)) is other
+    assert _other_colour(np.array(b), np.array(a)) is other
+
+
+def test_a_lemon_resting_against_a_plate_of_another_colour_is_its_own_percept():
+    """Soak table 2 (``random_scene(2, 8)``) after its 15th instruction: the yellow lemon, rolled,
+    rests behind the green plate's rim as the camera sees it; depth runs on across the contact,
+    so plate and lemon were one component and one percept ``plate-1`` (the lemon 9 % of it) for
+    the 86 instructions left, the lemon's anchor 3.3 cm off. The colour edge cuts them apart."""
+    import pybullet as p
+
+    poses = {  # the two bodies' base poses in that session (position, quaternion)
+        "sim-4": ((0.360787, -0.096755, 0.013146), (2e-06, 1e-06, 0.571657, 0.820493)),
+        "sim-6": ((0.541774, -0.129065, 0.039228), (-0.057884, 0.067783, 0.973216, -0.211909)),
+    }
+    perceiver = Perceiver()
+    with World(perceiver.camera, noise_seed=2) as w:
+        for o in random_scene(2, 8):
+            w.add(o)
+        for oid, (pos, quat) in poses.items():
+            p.resetBasePositionAndOrientation(w._bodies[oid], pos, quat, physicsClientId=w.client)
+        frame = w.render()
+    lemon, plate = (next(k for k, t in enumerate(frame.objects) if t.category == c) for c in ("lemon", "plate"))
+    merged, _, _ = segment(frame.rgb, frame.depth, frame.camera, split_colours=False)
+    assert lemon not in _owners(merged, frame) and len(merged) == len(frame.objects) - 1  # the lemon in the plate's
+    obs = perceiver.perceive(frame.rgb, frame.depth)
+    assert sorted(_owners(obs, frame)) == list(range(len(frame.objects)))  # every object its own percept
+    mine = next(o for o in obs if truth_of(o.mask, frame.truth) == lemon)
+    assert int(mine.mask.sum()) >= 0.9 * int((frame.truth == lemon).sum())
+    assert np.linalg.norm(mine.position - poses["sim-6"][0]) < 0.02  # its visible part: 1.5 cm off its centre
+    theirs = next(o for o in obs if truth_of(o.mask, frame.truth) == plate)
+    assert int((theirs.mask & (frame.truth == lemon)).sum()) <= 0.02 * int(theirs.mask.sum())  # none of the lemon

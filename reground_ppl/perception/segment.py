@@ -9,7 +9,10 @@
    footprint; points above the workspace (the person's hand) are not objects.
 4. **Percepts.** Neighbouring pixels belong together when their 3-D points are closer than
    ``τ(Z) = τ_0 + τ_1 Z``: a depth discontinuity separates an object from the one it occludes or
-   stands beside. Components closer than ``merge_gap`` on the table plane (a bottle cut in two by
+   stands beside. Where two objects of other colours touch with no depth step between them (a
+   lemon resting against a plate's rim), a component is cut at colour edges into its colours
+   (:func:`_split_colours`; shading keeps a hue, so one object lit two ways stays whole).
+   Components closer than ``merge_gap`` on the table plane (a bottle cut in two by
    the hand above it), or a small part within 3 cm in 3-D (a mug's handle), are one object and are
    merged — but only when their colours agree (Bhattacharyya coefficient of their HSV histograms
    ``≥ colour_min``): the robot puts objects down closer than the scenes' spacing, and a bottle set
@@ -31,7 +34,7 @@ from .attributes import hsv_histogram
 from .camera import Camera
 
 __all__ = ["Plane", "Percept", "fit_table_plane", "height_above", "object_mask", "above_table", "default_min_area",
-           "percepts_of", "segment"]
+           "percepts_of", "segment", "lab_image", "colour_cuts"]
 
 
 @dataclass(frozen=True)
@@ -134,6 +137,85 @@ def _cuts(points: np.ndarray, depth: np.ndarray, mask: np.ndarray, tau0: float, 
         cut[b] |= broken & far_b
         cut[a] |= broken & ~far_b
     return cut
+
+
+def lab_image(rgb: np.ndarray) -> np.ndarray:
+    """CIE L*a*b* of an ``(H, W, 3)`` uint8 RGB image: ``L* ∈ [0, 100]``, ``a*, b*`` centred on 0."""
+    lab = cv2.cvtColor(np.ascontiguousarray(rgb, dtype=np.uint8), cv2.COLOR_RGB2LAB).astype(np.float64)
+    lab[..., 0] *= 100.0 / 255.0  # opencv's 8-bit L* spans 0..255
+    lab[..., 1:] -= 128.0
+    return lab
+
+
+def colour_cuts(lab: np.ndarray, mask: np.ndarray, threshold: float) -> np.ndarray:
+    """Pixels on a colour edge: both 4-neighbours of a pair whose L*a*b* distance exceeds ``threshold``."""
+    cut = np.zeros(mask.shape, dtype=bool)
+    for a, b in (((slice(None, -1), slice(None)), (slice(1, None), slice(None))),
+                 ((slice(None), slice(None, -1)), (slice(None), slice(1, None)))):
+        d = np.linalg.norm(lab[b] - lab[a], axis=-1)
+        edge = (d > threshold) & mask[a] & mask[b]
+        cut[a] |= edge
+        cut[b] |= edge
+    return cut
+
+
+def _other_colour(a: np.ndarray, b: np.ndarray, hue_apart: float = 30.0, vivid: float = 0.25,
+                  grey: float = 0.15) -> bool:
+    """Two surfaces' mean L*a*b* colours are two objects' colours, not one colour lit two ways.
+    Shading scales a surface's lightness ``L*`` and chroma ``C* = |(a*, b*)|`` together and keeps its
+    hue angle ``atan2(b*, a*)``: a yellow block's lit top and shaded side, a green book's cover and
+    edge differ by ΔE 28–32 but by 1–2° of hue. So: both vivid (``C*/L* ≥ vivid``) and hues more than
+    ``hue_apart`` degrees apart (a yellow lemon, 97°, against a green plate, 142°), or one grey
+    (``C*/L* < grey``) and the other vivid enough for no shadow to make it so (``≥ 2 vivid``)."""
+    ca, cb = float(np.hypot(a[1], a[2])), float(np.hypot(b[1], b[2]))
+    ra, rb = ca / max(float(a[0]), 1.0), cb / max(float(b[0]), 1.0)
+    if min(ra, rb) < grey:
+        return bool(max(ra, rb) >= 2 * vivid)
+    if min(ra, rb) < vivid:
+        return False
+    dh = abs(float(np.degrees(np.arctan2(a[2], a[1]) - np.arctan2(b[2], b[1])))) % 360.0
+    return bool(min(dh, 360.0 - dh) > hue_apart)
+
+
+def _split_colours(groups: list[np.ndarray], lab: np.ndarray, edges: np.ndarray, min_area: int) -> list[np.ndarray]:
+    """Cut each component where two objects of other colours touch with no depth step between them
+    (a lemon resting against a plate's rim): its pixels off the colour edges ``edges`` fall into
+    pieces; pieces of one colour (:func:`_other_colour` false) are joined, and when two or more
+    colours of at least ``min_area`` pixels remain, every pixel of the component goes to the
+    colour whose piece is nearest in the image. A component of one colour stays whole."""
+    from scipy import ndimage
+
+    h, w = edges.shape
+    flat_lab, flat_edges = lab.reshape(-1, 3), edges.ravel()
+    out: list[np.ndarray] = []
+    for g in groups:
+        r, c = np.divmod(g, w)
+        r0, c0 = int(r.min()), int(c.min())
+        box = np.zeros((int(r.max()) - r0 + 1, int(c.max()) - c0 + 1), dtype=np.uint8)
+        keep = ~flat_edges[g]
+        box[r[keep] - r0, c[keep] - c0] = 1
+        k, lab_box = cv2.connectedComponents(box, connectivity=4)
+        piece = lab_box[r - r0, c - c0]
+        pieces = [g[keep & (piece == i)] for i in range(1, k)]
+        pieces = [p for p in pieces if len(p) >= min_area]
+        if len(pieces) < 2:
+            out.append(g)
+            continue
+        means = [flat_lab[p].mean(0) for p in pieces]
+        colours = _join([np.array([i]) for i in range(len(pieces))],
+                        lambda i, j: not _other_colour(means[i], means[j]))
+        if len(colours) < 2:
+            out.append(g)
+            continue
+        seed = np.zeros(box.shape, dtype=np.int32)
+        for n_, members in enumerate(colours, start=1):
+            for i in members:
+                pr, pc = np.divmod(pieces[int(i)], w)
+                seed[pr - r0, pc - c0] = n_
+        _, (nr, nc) = ndimage.distance_transform_edt(seed == 0, return_indices=True)
+        owner = seed[nr[r - r0, c - c0], nc[r - r0, c - c0]]
+        out.extend(g[owner == n_] for n_ in range(1, len(colours) + 1))
+    return out
 
 
 def _merge_touching(groups: list[np.ndarray], flat_pts: np.ndarray, xy_gap: float = 0.025, part_gap: float = 0.03,
@@ -294,12 +376,15 @@ def above_table(depth: np.ndarray, camera: Camera, workspace: Workspace = DEFAUL
 
 def segment(rgb: np.ndarray, depth: np.ndarray, camera: Camera, workspace: Workspace = DEFAULT_WORKSPACE,
             seed: int = 0, min_area: int | None = None, tau0: float = 0.006, tau1: float = 0.008,
-            merge_gap: float = 0.025, colour_min: float = 0.5, apart: bool = True) -> tuple[list[Percept], np.ndarray, Plane]:
+            merge_gap: float = 0.025, colour_min: float = 0.5, apart: bool = True, split_colours: bool = True,
+            colour_edge: float = 28.0) -> tuple[list[Percept], np.ndarray, Plane]:
     """Percepts of one RGB-D frame: ``(percepts, height map (H, W), table plane)``.
 
     ``min_area`` (pixels, default scaled to 150 at 640 × 480) separates objects from fragments;
     ``colour_min`` is the colour agreement two parts need to be merged into one percept (0: any);
-    ``apart`` keeps two parts of one colour apart when each stands on its own footprint.
+    ``apart`` keeps two parts of one colour apart when each stands on its own footprint;
+    ``split_colours`` cuts a component at colour edges (``L*a*b*`` ΔE over ``colour_edge``) where
+    two objects of other colours touch (:func:`_split_colours`).
     """
     h, w = depth.shape
     if min_area is None:
@@ -311,6 +396,9 @@ def segment(rgb: np.ndarray, depth: np.ndarray, camera: Camera, workspace: Works
     groups = _groups(labels + 1, n)[1:]
     flat_pts = pts.reshape(-1, 3)
     big = [g for g in groups if len(g) >= min_area]
+    if split_colours and big:
+        lab = lab_image(rgb)
+        big = _split_colours(big, lab, colour_cuts(lab, mask, colour_edge), min_area)
     flat_rgb = rgb.reshape(-1, 3)
     big = _merge_touching(big, flat_pts, merge_gap, colours=[hsv_histogram(flat_rgb[g]) for g in big],
                           colour_min=colour_min, apart=apart)

@@ -44,25 +44,13 @@ import numpy as np
 
 from ..frame import DEFAULT_WORKSPACE, Workspace
 from .camera import Camera
-from .segment import Percept, Plane, _cuts, _groups, above_table, default_min_area, percepts_of
+from .segment import Percept, Plane, _cuts, _groups, above_table, colour_cuts, default_min_area, lab_image, percepts_of
 
 __all__ = ["segment_stacked", "colour_cuts", "waist_cuts", "supports"]
 
 # neighbour offsets within three pixels (one direction each): fragments separated by a cut band (the
 # depth and colour cuts of a rim together, slivers too small to be fragments) still touch
 _OFFSETS = ((0, 1), (1, 0), (1, 1), (1, -1), (0, 2), (2, 0), (2, 2), (2, -2), (0, 3), (3, 0), (1, 3), (3, 1), (1, -3), (3, -1))
-
-
-def colour_cuts(lab: np.ndarray, mask: np.ndarray, threshold: float) -> np.ndarray:
-    """Pixels on a colour edge: both 4-neighbours of a pair whose L*a*b* distance exceeds ``threshold``."""
-    cut = np.zeros(mask.shape, dtype=bool)
-    for a, b in (((slice(None, -1), slice(None)), (slice(1, None), slice(None))),
-                 ((slice(None), slice(None, -1)), (slice(None), slice(1, None)))):
-        d = np.linalg.norm(lab[b] - lab[a], axis=-1)
-        edge = (d > threshold) & mask[a] & mask[b]
-        cut[a] |= edge
-        cut[b] |= edge
-    return cut
 
 
 def waist_cuts(labels: np.ndarray, n: int, ratio: float = 1.0 / 3.0, share: float = 0.2,
@@ -174,9 +162,7 @@ def segment_stacked(rgb: np.ndarray, depth: np.ndarray, camera: Camera, workspac
     valid, pts, plane, height, mask = above_table(depth, camera, workspace, seed)
     if exclude is not None:
         mask &= ~exclude
-    lab = cv2.cvtColor(np.ascontiguousarray(rgb, dtype=np.uint8), cv2.COLOR_RGB2LAB).astype(np.float64)
-    lab[..., 0] *= 100.0 / 255.0  # opencv's 8-bit L* spans 0..255
-    lab[..., 1:] -= 128.0
+    lab = lab_image(rgb)
     cut = _cuts(pts, depth, mask, tau0, tau1) | colour_cuts(lab, mask, colour_cut)
     n, labels = cv2.connectedComponents((mask & ~cut).astype(np.uint8), connectivity=4)
     labels = labels.astype(np.int32) - 1
