@@ -328,8 +328,39 @@ class Errors:
     M005 = "out: {path!r} exists and is not a directory"
     M006 = "out: the parent directory of {path!r} does not exist"
 
-    # --- L: instructions (cli/ground.py) ------------------------------------------------------
+    # --- L: instructions (cli/ground.py, language/parse.py) -----------------------------------
     L001 = "instruction: empty"
+    L002 = "instruction: invalid character U+{code:04X} (a lone surrogate, not text) at position {index}"
+    L003 = "instruction: invalid character U+{code:04X} at position {index}"
+    L004 = "instruction must be a string, got {got}"
+    L005 = "instruction is {length} characters long; the limit is {limit}"
+    L006 = "empty instruction: say what to do, e.g. 'pick up the red mug'"
+    L007 = "instruction ends early after {context!r}: expected {expected}"
+    L008 = "unknown {kind} {word!r} in {text!r}: it is not in the vocabulary"
+    L009 = "unexpected {word!r} after {context!r}: expected {expected}"
+    L010 = "dangling {context!r} at the end: expected another step after it"
+    L011 = "no action verb in {text!r}: start with e.g. 'pick up' or 'put'"
+    L012 = ("unknown action verb {word!r} in {text!r}: use a pick verb (e.g. 'pick up', 'grab') or a put "
+            "verb (e.g. 'put', 'place')")
+    L013 = ("no action verb in {text!r} (found {word!r} where the action should be): "
+            "start with e.g. 'pick up' or 'put'")
+    L014 = "'both' in {text!r} needs two objects ('both the soup and the sauce') or a plural ('both mugs')"
+    L015 = "cannot {phrase} {word!r} in {context!r}: name the object to pick (e.g. 'the red mug')"
+    L016 = "{phrase!r} without a destination in {context!r}: say where, e.g. 'on the plate'"
+    L017 = "'it' takes no description ({description!r}) in {context!r}"
+    L018 = ("placing {destination!r} is not supported yet in {context!r}: name one object to put it next to, "
+            "on, or in")
+    L019 = "a put step has one destination; {destination!r} and {other!r} are two in {context!r}"
+    L020 = "{context!r} has no noun: expected {expected} after it"
+    L021 = "{context!r}: say where to count from, e.g. 'the second mug from the left'"
+    L022 = ("{word!r} after {context!r} in {text!r}: 'it' can only be the object a put step places; name the "
+            "object instead")
+    L023 = "relation {context!r} has no object in {text!r}: say what it is relative to"
+    L024 = "'between' has no objects in {text!r}: say 'between the plate and the ramekin'"
+    L025 = ("'between' needs two objects in {text!r}, got one ({first!r}): "
+            "say 'between the plate and the ramekin'")
+    L026 = "{words!r} in {text!r} has nothing to join with 'and'"
+    L027 = "{words!r} in {text!r}: {target!r} already says which one"
 
     # --- R: replies (cli/relabel.py) ----------------------------------------------------------
     R001 = "--answer {n}: {reason}"

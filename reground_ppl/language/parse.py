@@ -42,7 +42,7 @@ import re
 import unicodedata
 from dataclasses import dataclass, field
 
-from ..errors import ParseError
+from ..errors import Errors, ParseError
 from ..vocabulary import Vocabulary, vocabulary
 from .lexicon import (
     AT_WORD,
@@ -193,10 +193,9 @@ def _check_characters(text: str) -> None:
     for i, ch in enumerate(text):
         cat = unicodedata.category(ch)
         if cat == "Cs":
-            raise ParseError(f"instruction: invalid character U+{ord(ch):04X} (a lone surrogate, not text) "
-                             f"at position {i}")
+            raise ParseError(Errors.L002.format(code=ord(ch), index=i))
         if (cat == "Cc" and not ch.isspace()) or cat == "Cn":
-            raise ParseError(f"instruction: invalid character U+{ord(ch):04X} at position {i}")
+            raise ParseError(Errors.L003.format(code=ord(ch), index=i))
 
 
 def parse_instruction(text: str, vocab: Vocabulary | None = None) -> Program:
@@ -212,13 +211,13 @@ def parse_instruction(text: str, vocab: Vocabulary | None = None) -> Program:
     """
     vocab = vocab or vocabulary()
     if not isinstance(text, str):
-        raise ParseError(f"instruction must be a string, got {type(text).__name__}")
+        raise ParseError(Errors.L004.format(got=type(text).__name__))
     if len(text) > MAX_LENGTH:
-        raise ParseError(f"instruction is {len(text)} characters long; the limit is {MAX_LENGTH}")
+        raise ParseError(Errors.L005.format(length=len(text), limit=MAX_LENGTH))
     _check_characters(text)
     norm = _possessives(_normalise(text), vocab)
     if not norm:
-        raise ParseError("empty instruction: say what to do, e.g. 'pick up the red mug'")
+        raise ParseError(Errors.L006.format())
     doc = nlp()(norm)
     toks = [_Tok(t.text, t.whitespace_, t.lemma_.lower(), t.tag_) for t in doc]
     return _Parser(toks, lexicon(vocab), vocab, norm).instruction()
@@ -289,12 +288,12 @@ class _Parser:
     def fail_at(self, i: int, expected: str) -> ParseError:
         """A ParseError naming the token at i (unknown word, or where it is not expected)."""
         if i >= self.n:
-            return ParseError(f"instruction ends early after {self.context(0)!r}: expected {expected}")
+            return ParseError(Errors.L007.format(context=self.context(0), expected=expected))
         w = self.t[i]
         if w not in self.lex.known_words and re.search(r"[a-z0-9]", w):
             kind = {"VB": "action verb", "NN": "noun", "JJ": "adjective"}.get(self.toks[i].tag[:2], "word")
-            return ParseError(f"unknown {kind} {w!r} in {self.text!r}: it is not in the vocabulary")
-        return ParseError(f"unexpected {w!r} after {self.context(0, i)!r}: expected {expected}")
+            return ParseError(Errors.L008.format(kind=kind, word=w, text=self.text))
+        return ParseError(Errors.L009.format(word=w, context=self.context(0, i), expected=expected))
 
     # --- instruction and steps -------------------------------------------------------------
     def instruction(self) -> Program:
@@ -315,7 +314,7 @@ class _Parser:
             self.skip_separators()
             self.skip_wrappers()
             if self.at_end():
-                raise ParseError(f"dangling {self.context(sep_at)!r} at the end: expected another step after it")
+                raise ParseError(Errors.L010.format(context=self.context(sep_at)))
             if self.verb_at(self.i)[0] is None and not self.split_verb_at(self.i):
                 if isinstance(steps[-1], Place) and self._put_phrase and self.np_start_at(self.i) and not self.it_at(self.i):
                     last_put = (self._put_phrase, self.i)
@@ -373,16 +372,14 @@ class _Parser:
             return [self.operate_step(None, self.t[start], start)]
         if verb is None:
             if self.at_end():
-                raise ParseError(f"no action verb in {self.text!r}: start with e.g. 'pick up' or 'put'")
+                raise ParseError(Errors.L011.format(text=self.text))
             w, tok = self.word(), self.toks[self.i]
             if tok.tag.startswith("VB") and w not in self.lex.known_words:
-                raise ParseError(f"unknown action verb {w!r} in {self.text!r}: use a pick verb (e.g. 'pick up', "
-                                 f"'grab') or a put verb (e.g. 'put', 'place')")
+                raise ParseError(Errors.L012.format(word=w, text=self.text))
             if w not in self.lex.known_words and re.search(r"[a-z]", w) and not any(
                     t.tag.startswith("VB") for t in self.toks[self.i:self.n]):
-                raise ParseError(f"no action verb in {self.text!r}: start with e.g. 'pick up' or 'put'")
-            raise ParseError(f"no action verb in {self.text!r} (found {w!r} where the action should be): "
-                             f"start with e.g. 'pick up' or 'put'")
+                raise ParseError(Errors.L011.format(text=self.text))
+            raise ParseError(Errors.L013.format(text=self.text, word=w))
         action, phrase = verb
         self.i += k
         self._put_phrase = None
@@ -407,8 +404,7 @@ class _Parser:
             self.i += 1
             out.append(self.noun_phrase(what))
         if head.both and len(out) == 1 and head.count is None:
-            raise ParseError(f"'both' in {self.text!r} needs two objects ('both the soup and the sauce') "
-                             f"or a plural ('both mugs')")
+            raise ParseError(Errors.L014.format(text=self.text))
         return out
 
     def coordinated_at(self, i: int) -> bool:
@@ -433,8 +429,8 @@ class _Parser:
     def pick_step(self, phrase: str, start: int) -> list[Step]:
         self.skip_particles(PICK_PARTICLES)
         if self.it_at(self.i):
-            raise ParseError(f"cannot {phrase} {self.word()!r} in {self.context(start, self.i + 1)!r}: "
-                             f"name the object to pick (e.g. 'the red mug')")
+            raise ParseError(Errors.L015.format(phrase=phrase, word=self.word(),
+                                                  context=self.context(start, self.i + 1)))
         heads = self.heads(f"the object to {phrase}")
         items = self.items(PICK_PARTICLES)
         heads[-1] = self.attach(heads[-1], items)
@@ -461,18 +457,16 @@ class _Parser:
         if not bare and not self.at_end() and self.match(self.lex.separators)[1] == 0 and self.verb_at(self.i)[0] is None:
             raise self.fail_at(self.i, f"a destination for {said!r}, e.g. 'on the plate' or 'next to the cup'")
         if not bare:
-            raise ParseError(f"{phrase!r} without a destination in {said!r}: say where, e.g. 'on the plate'")
+            raise ParseError(Errors.L016.format(phrase=phrase, context=said))
         d = bare[0] if heads is None else bare[-1]
         if heads is None and d > 0:
-            raise ParseError(f"'it' takes no description ({items[0].words!r}) in {said!r}")
+            raise ParseError(Errors.L017.format(description=items[0].words, context=said))
         dest = items[d]
         if dest.second is not None:
-            raise ParseError(f"placing {dest.words!r} is not supported yet in {said!r}: name one object to put it "
-                             f"next to, on, or in")
+            raise ParseError(Errors.L018.format(destination=dest.words, context=said))
         ref_items = items[d + 1:]
         if ref_items and ref_items[0].kind == "and":
-            raise ParseError(f"a put step has one destination; {dest.words!r} and {ref_items[0].words!r} "
-                             f"are two in {said!r}")
+            raise ParseError(Errors.L019.format(destination=dest.words, other=ref_items[0].words, context=said))
         prep, reference = _on_table(self.vocab, dest.preposition, self.attach(dest.node, ref_items))
         dest = _Item(dest.kind, prep, reference, dest.adjectives, dest.words)
         if heads is None:
@@ -540,7 +534,7 @@ class _Parser:
             items = items[:d]
         if head is None:
             if items:
-                raise ParseError(f"'it' takes no description ({items[0].words!r}) in {self.context(start, self.i)!r}")
+                raise ParseError(Errors.L017.format(description=items[0].words, context=self.context(start, self.i)))
             obj = IT
         else:
             head = self.attach(head, items)
@@ -602,8 +596,8 @@ class _Parser:
         while True:
             if self.at_end():
                 if self.i > start:
-                    raise ParseError(f"{self.context(start)!r} has no noun: expected {what} after it")
-                raise ParseError(f"instruction ends early after {self.context(0)!r}: expected {what}")
+                    raise ParseError(Errors.L020.format(context=self.context(start), expected=what))
+                raise ParseError(Errors.L007.format(context=self.context(0), expected=what))
             w = self.word()
             if w in INTENSIFIERS or (w == "," and adjs):
                 self.i += 1
@@ -710,8 +704,7 @@ class _Parser:
                 self.i += 1
             word = sup
         else:
-            raise ParseError(f"{self.context(start, self.i)!r}: say where to count from, e.g. "
-                             f"'the second mug from the left'")
+            raise ParseError(Errors.L021.format(context=self.context(start, self.i)))
         if rank < 0:
             sup = self.vocab.superlative(word)
             opposite = tuple(-d for d in sup.direction)
@@ -790,14 +783,13 @@ class _Parser:
             if self.last_operated is not None:
                 self.i += self.it_at(self.i)
                 return self.copy(self.last_operated)
-            raise ParseError(f"{self.word()!r} after {said!r} in {self.text!r}: "
-                             f"'it' can only be the object a put step places; name the object instead")
+            raise ParseError(Errors.L022.format(word=self.word(), context=said, text=self.text))
         bare_det = self.word() in DETERMINERS and self.i + 1 >= self.n
         ends = self.at_end() or self.match(self.lex.separators)[1] > 0 and not self.np_start_at(self.i)
         if ends and self.last_operated is not None:
             return self.copy(self.last_operated)
         if self.at_end() or bare_det or (self.word() in self.lex.known_words and not self.np_start_at(self.i)):
-            raise ParseError(f"relation {said!r} has no object in {self.text!r}: say what it is relative to")
+            raise ParseError(Errors.L023.format(context=said, text=self.text))
         return self.noun_phrase(f"the object of {said!r}")
 
     def special_item(self, kind: str, negated: bool, save: int) -> _Item | None:
@@ -824,11 +816,10 @@ class _Parser:
         if kb:
             self.i += kb
             if self.at_end() or not self.np_start_at(self.i):
-                raise ParseError(f"'between' has no objects in {self.text!r}: say 'between the plate and the ramekin'")
+                raise ParseError(Errors.L024.format(text=self.text))
             first = self.noun_phrase("the first object of 'between'")
             if self.word() != "and" or not self.np_start_at(self.i + 1):
-                raise ParseError(f"'between' needs two objects in {self.text!r}, got one ({first.words!r}): "
-                                 f"say 'between the plate and the ramekin'")
+                raise ParseError(Errors.L025.format(text=self.text, first=first.words))
             self.i += 1
             second = self.noun_phrase("the second object of 'between'")
             return _Item(kind, BETWEEN, first, (), self.context(save, self.i), negated, second)
@@ -941,7 +932,7 @@ class _Parser:
         for it in items:
             if it.kind in ("and", "and-attr"):
                 if prev is None:
-                    raise ParseError(f"{it.words!r} in {self.text!r} has nothing to join with 'and'")
+                    raise ParseError(Errors.L026.format(words=it.words, text=self.text))
                 target = prev
             else:
                 target = last
@@ -949,7 +940,7 @@ class _Parser:
                 target.adjectives.extend(it.adjectives)
             elif it.kind == "select":
                 if target.selector is not None:
-                    raise ParseError(f"{it.words!r} in {self.text!r}: {target.words!r} already says which one")
+                    raise ParseError(Errors.L027.format(words=it.words, text=self.text, target=target.words))
                 target.selector = it.selector
             elif it.kind == "part":
                 target.part_of = it.node
