@@ -481,3 +481,52 @@ def test_a_place_keeps_clear_of_an_object_under_the_parked_hand(resources):
     assert abs(bottle[2]) < 0.02 and tilt < 0.2
     assert bottle[0] > eggs["sim-5"][0] + 0.05  # behind the white egg
     assert all(math.dist(after[i][:2], eggs[i][:2]) < MOVED for i in eggs)
+
+
+def _wedge_table(world):
+    """A 7.5 cm-narrow, 10.8 cm-long lemon seen in part behind a book (its percept's rectangle
+    turned off the lemon's long axis): the open fingers meet a chord wider than the hand."""
+    from dataclasses import replace
+
+    from reground_ppl.loop.independent import narrowest
+    from reground_ppl.perception.sim import make_object
+
+    rng = np.random.default_rng([12, 93])
+    lemon = make_object("sim-1", "lemon", rng)
+    while narrowest(lemon.geometry.corners()) < 0.074:
+        lemon = make_object("sim-1", "lemon", rng)
+    x, y = float(rng.uniform(0.3, 0.6)), float(rng.uniform(-0.2, 0.2))
+    lemon = replace(lemon, x=x, y=y, yaw=float(rng.uniform(-math.pi, math.pi)))
+    other = make_object("sim-2", str(rng.choice(["box", "book", "jar", "mug"])), rng)
+    a, d = float(rng.uniform(-0.6, 0.6)), 0.11 + float(rng.uniform(0, 0.03))
+    world.add(lemon)
+    world.add(replace(other, x=x - d * math.cos(a), y=y - d * math.sin(a)))
+    world.settle()
+
+
+def test_a_lemon_that_comes_up_between_the_open_fingers_is_held_and_said_so(resources):
+    """The guarded descent stops (both open fingers on the lemon) and backs up, but the lemon
+    comes up wedged between them: the robot said ``too wide`` and held nothing while the lemon hung
+    25 cm up in its fingers (independent tables of seed 6161, measured). Backed up, a finger that
+    still feels it closes the fingers on it: held, a pick done, ``held`` the truth; and a place that
+    cannot free it from the fingers says so and still holds it — never a claim that it does not."""
+    from reground_ppl.action import Robot
+    from reground_ppl.loop.bench import _in_hand
+    from reground_ppl.loop.loop import ClosedLoop, arm_config
+    from reground_ppl.perception.sim import World
+
+    perceiver, _ = resources
+    world = World(perceiver.camera, noise_seed=12)
+    _wedge_table(world)
+    loop = ClosedLoop(world, Robot(world, arm_config(), seed=12), perceiver, None, seed=12)
+    with loop:
+        loop.perceive()
+        r = loop.tell("pick up the lemon")
+        (pick,) = r.actions
+        assert pick["executed"] and pick["detail"]["stopped_descent"] and pick["detail"]["wedged"]
+        assert r.held is not None and _in_hand(loop, "sim-1") and world.pose4("sim-1")[2] > 0.1
+        r = loop.tell("put it behind the book")
+        held_truth = _in_hand(loop, "sim-1")
+        assert (r.held is not None) == held_truth == loop.robot.holding
+        if held_truth:
+            assert r.actions[-1]["action"] == "put_down" and "still holding it" in r.actions[-1]["said"]

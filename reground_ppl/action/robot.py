@@ -671,7 +671,7 @@ class Robot:
             self._go(plan.line, float(np.linalg.norm(self.kin.fk(plan.across[-1]).translation - pre)))
         self.arm.gripper(self.world, grasp.opening, 40.0, 0.2, self.frame_callback, least=0.0)
         if self._go(plan.down, float(np.linalg.norm(pre - g)), stop=self._forced_open):
-            return self._back_off(list(plan.down), plan.q_pre, pre, t0, detail)
+            return self._back_off(plan, t0, detail)
         force = self.config.hanging_force if grasp.kind in ("rim", "neck") else self.config.finger_force
         self.arm.gripper(self.world, 0.0, force, 0.6, self.frame_callback, least=0.15)
         self.held = HeldObject.of(grasp, plan.footprint, plan.tilt, plan.roll)
@@ -685,23 +685,41 @@ class Robot:
             return self._result("pick", False, "missed", t0, detail)
         return self._result("pick", True, None, t0, detail)
 
-    def _back_off(self, down: list[np.ndarray], q_pre: np.ndarray, pre: np.ndarray, t0: float,
-                  detail: dict) -> ActionResult:
+    def _back_off(self, plan: PickPlan, t0: float, detail: dict) -> ActionResult:
         """The descent stopped with the open fingers pushed apart (:meth:`_forced_open`): a finger
         came down on the object's side or top (a percept seen in part measured it narrower, or off
         its centre). Pressed on down, the fingers wedge a wide object between them, and it stays
         there with the hand open (soak table 0: an 8.7 cm ball measured 7.3 cm across), or push a
         narrower one aside. Back up the checked descent to the pre-grasp, fingers open: ``too
-        wide`` where both fingers met it, else ``missed`` (the loop looks again and retries)."""
+        wide`` where both fingers met it, else ``missed`` (the loop looks again and retries).
+
+        Backed up, a finger that still feels it says it came up between the open fingers (a
+        10.8 cm lemon, 7.5 cm across its narrowest, its percept's rectangle turned off its long
+        axis: the chord across the fingers was wider than the hand): the fingers close on it — held,
+        it is a pick done (``wedged``; held as high in the fingers as where they met it); closing
+        on nothing, it fell off them: ``missed`` (looked at again)."""
+        down, q_pre, pre, grasp = list(plan.down), plan.q_pre, plan.pre, plan.grasp
         q = self.arm.joints()
+        met_z = float(self.kin.fk(q).translation[2])
         k = int(np.argmin([float(np.max(np.abs(w - q))) for w in down]))
         width, both = round(self.arm.finger_width(), 4), len(self._touching_fingers()) == 2
         up = list(reversed(down[:k])) + [q_pre]
         self._go(up, float(np.linalg.norm(self.kin.fk(q).translation - pre)))
         why = "both open fingers met its sides on the way down: wider than the open hand" if both else \
             "a finger met it on the way down: it is wider than the open hand there, or off the grasp"
-        return self._result("pick", False, "too wide" if both else "missed", t0,
-                            {**detail, "finger_width": width, "why": why, "stopped_descent": True})
+        detail = {**detail, "finger_width": width, "why": why, "stopped_descent": True}
+        if self._touching():
+            force = self.config.hanging_force if grasp.kind in ("rim", "neck") else self.config.finger_force
+            self.arm.gripper(self.world, 0.0, force, 0.6, self.frame_callback, least=0.15)
+            detail.update(wedged=True, finger_width=round(self.arm.finger_width(), 4))
+            if self.holding:
+                self.held = replace(HeldObject.of(grasp, plan.footprint, plan.tilt, plan.roll), offset=met_z,
+                                    id=self._in_fingers())
+                return self._result("pick", True, None, t0, detail)
+            self.arm.gripper(self.world, self.config.opening, 40.0, 0.3, self.frame_callback)
+            self.world.settle(1.0, callback=self.frame_callback)
+            return self._result("pick", False, "missed", t0, detail)
+        return self._result("pick", False, "too wide" if both else "missed", t0, detail)
 
     def place(self, position, others: list[Anchor] = (), *, relation: str | None = None,
               reference: Anchor | None = None, any_yaw: bool = False, budget: int | None = None,
