@@ -26,6 +26,7 @@ letter  exception                  faults
 ``R``   :class:`ReplyError`        replies to a question (``--answer``)
 ``E``   :class:`RegroundError`     the environment: variables such as ``REGROUND_THREADS``
 ``A``   :class:`ActionError`       action requests: trials and seeds of the arm's benchmark
+``N``   :class:`ProgramError`      module programs: unknown words, impossible shapes, the JSON form
 ======  =========================  ========================================================================
 
 A template's fields are its named placeholders (``{where}``, ``{count:,}``, ``{path!r}``: a
@@ -144,6 +145,7 @@ FAMILIES: dict[str, type[RegroundError]] = {
     "R": ReplyError,
     "E": RegroundError,
     "A": ActionError,
+    "N": ProgramError,
 }
 
 #: What a code looks like: a family letter and three digits.
@@ -372,6 +374,33 @@ class Errors:
     # --- A: action requests (cli/bench_action.py) ---------------------------------------------
     A001 = "trials: {n} is outside 1..{max}"
     A002 = "seed: {seed} must be non-negative"
+
+    # --- N: module programs (language/program.py) ---------------------------------------------
+    N001 = "program: no steps"
+    N002 = "program: unknown action {action!r}"
+    N003 = "program: a destination needs both 'relation' and 'reference'"
+    N004 = "program: unknown preposition {preposition!r}"
+    N005 = "program: the object must be a referring expression or 'it', got {got!r}"
+    N006 = "program: unknown noun {noun!r}"
+    N007 = "program: unknown adjective {adjective!r}"
+    N008 = "program: 'between' needs two objects"
+    N009 = "program: {preposition!r} takes one object"
+    N010 = "program: unknown selector {selector!r}"
+    N011 = "program: selector rank must be ≥ 1, got {rank}"
+    N012 = "program: a count must be ≥ 2, got {count}"
+    N013 = "{where}: expected a referring expression with a 'noun'"
+    N014 = "{where}: 'adjectives' and 'relations' must be lists"
+    N015 = "{where}.relations[{index}]: expected a preposition and an object"
+    N016 = "{where}.relations[{index}].objects: expected two objects"
+    N017 = "{where}.selector: expected a 'word' and an integer 'rank'"
+    N018 = "{where}.count: expected an integer"
+    N019 = "program: expected a list of steps"
+    N020 = "{where}: 'action' must be one of {choices}"
+    N021 = "{where}: a destination needs a 'relation'"
+    N022 = "{where}: a place step needs a 'relation'"
+    N023 = ("the grounder cannot execute {why} yet: it grounds pick and place with nouns, adjectives, the "
+            "vocabulary's spatial relations, between, not, superlatives, ordinals, the places of the table, "
+            "the parts of a whole and the inside of a container")
 
 
 def catalogue() -> dict[str, str]:

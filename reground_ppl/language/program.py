@@ -37,7 +37,7 @@ from __future__ import annotations
 from dataclasses import dataclass, replace
 from typing import Any, Iterator, Union
 
-from ..errors import ProgramError
+from ..errors import Errors, ProgramError
 from ..vocabulary import Vocabulary, vocabulary
 
 __all__ = ["IT", "Ref", "Relation", "Selector", "Pick", "Place", "Operate", "Step", "Program", "program_refs",
@@ -293,40 +293,40 @@ class Program:
         adjs, preps = set(vocab.adjective_names), set(vocab.preposition_names)
         sels = set(vocab.superlative_names)
         if not self.steps:
-            raise ProgramError("program: no steps")
+            raise ProgramError(Errors.N001.format())
         for step in self.steps:
             if isinstance(step, Operate):
                 if step.action not in OPERATE_ACTIONS:
-                    raise ProgramError(f"program: unknown action {step.action!r}")
+                    raise ProgramError(Errors.N002.format(action=step.action))
                 if (step.reference is None) != (step.relation is None):
-                    raise ProgramError("program: a destination needs both 'relation' and 'reference'")
+                    raise ProgramError(Errors.N003.format())
             if isinstance(step, (Place, Operate)):
                 if step.relation is not None and step.relation not in preps:
-                    raise ProgramError(f"program: unknown preposition {step.relation!r}")
+                    raise ProgramError(Errors.N004.format(preposition=step.relation))
                 if isinstance(step.object, str) and step.object != IT:
-                    raise ProgramError(f"program: the object must be a referring expression or 'it', got {step.object!r}")
+                    raise ProgramError(Errors.N005.format(got=step.object))
             for ref in step.refs():
                 for r in ref.walk():
                     if r.noun not in nouns:
-                        raise ProgramError(f"program: unknown noun {r.noun!r}")
+                        raise ProgramError(Errors.N006.format(noun=r.noun))
                     for a in r.adjectives:
                         if a not in adjs:
-                            raise ProgramError(f"program: unknown adjective {a!r}")
+                            raise ProgramError(Errors.N007.format(adjective=a))
                     for rel in r.relations:
                         if rel.preposition == BETWEEN:
                             if rel.second is None:
-                                raise ProgramError("program: 'between' needs two objects")
+                                raise ProgramError(Errors.N008.format())
                         elif rel.preposition not in preps:
-                            raise ProgramError(f"program: unknown preposition {rel.preposition!r}")
+                            raise ProgramError(Errors.N004.format(preposition=rel.preposition))
                         elif rel.second is not None:
-                            raise ProgramError(f"program: {rel.preposition!r} takes one object")
+                            raise ProgramError(Errors.N009.format(preposition=rel.preposition))
                     if r.selector is not None:
                         if r.selector.word not in sels:
-                            raise ProgramError(f"program: unknown selector {r.selector.word!r}")
+                            raise ProgramError(Errors.N010.format(selector=r.selector.word))
                         if r.selector.rank < 1:
-                            raise ProgramError(f"program: selector rank must be ≥ 1, got {r.selector.rank}")
+                            raise ProgramError(Errors.N011.format(rank=r.selector.rank))
                     if r.count is not None and r.count < 2:
-                        raise ProgramError(f"program: a count must be ≥ 2, got {r.count}")
+                        raise ProgramError(Errors.N012.format(count=r.count))
         return self
 
     @classmethod
@@ -336,20 +336,20 @@ class Program:
 
         def ref(doc: Any, where: str) -> Ref:
             if not isinstance(doc, dict) or not isinstance(doc.get("noun"), str):
-                raise ProgramError(f"{where}: expected a referring expression with a 'noun'")
+                raise ProgramError(Errors.N013.format(where=where))
             adjs = doc.get("adjectives", [])
             rels = doc.get("relations", [])
             if not isinstance(adjs, list) or not isinstance(rels, list):
-                raise ProgramError(f"{where}: 'adjectives' and 'relations' must be lists")
+                raise ProgramError(Errors.N014.format(where=where))
             relations = []
             for n, r in enumerate(rels):
                 if not isinstance(r, dict) or not isinstance(r.get("preposition"), str):
-                    raise ProgramError(f"{where}.relations[{n}]: expected a preposition and an object")
+                    raise ProgramError(Errors.N015.format(where=where, index=n))
                 objs = r.get("objects")
                 second = None
                 if objs is not None:
                     if not isinstance(objs, list) or len(objs) != 2:
-                        raise ProgramError(f"{where}.relations[{n}].objects: expected two objects")
+                        raise ProgramError(Errors.N016.format(where=where, index=n))
                     second = ref(objs[1], f"{where}.relations[{n}].objects[1]")
                 relations.append(Relation(r["preposition"], ref(r.get("object"), f"{where}.relations[{n}].object"),
                                           bool(r.get("negated", False)), second))
@@ -357,30 +357,30 @@ class Program:
             if doc.get("selector") is not None:
                 sel = doc["selector"]
                 if not isinstance(sel, dict) or not isinstance(sel.get("word"), str) or not isinstance(sel.get("rank", 1), int):
-                    raise ProgramError(f"{where}.selector: expected a 'word' and an integer 'rank'")
+                    raise ProgramError(Errors.N017.format(where=where))
                 sref = None if sel.get("reference") is None else ref(sel["reference"], f"{where}.selector.reference")
                 selector = Selector(sel["word"], sel.get("rank", 1), sref)
             part_of = None if doc.get("part_of") is None else ref(doc["part_of"], f"{where}.part_of")
             count = doc.get("count")
             if count is not None and (not isinstance(count, int) or isinstance(count, bool)):
-                raise ProgramError(f"{where}.count: expected an integer")
+                raise ProgramError(Errors.N018.format(where=where))
             return Ref.make(doc["noun"], adjs, relations, vocab, selector, part_of, count)
 
         if not isinstance(steps, list):
-            raise ProgramError("program: expected a list of steps")
+            raise ProgramError(Errors.N019.format())
         out: list[Step] = []
         actions = ("pick", "place", *OPERATE_ACTIONS)
         for n, s in enumerate(steps):
             where = f"steps[{n}]"
             if not isinstance(s, dict) or s.get("action") not in actions:
-                raise ProgramError(f"{where}: 'action' must be one of {', '.join(actions)}")
+                raise ProgramError(Errors.N020.format(where=where, choices=", ".join(actions)))
             if s["action"] in OPERATE_ACTIONS:
                 obj = s.get("object")
                 obj = obj if obj == IT else ref(obj, f"{where}.object")
                 dest = None if s.get("reference") is None else ref(s["reference"], f"{where}.reference")
                 rel = s.get("relation")
                 if dest is not None and not isinstance(rel, str):
-                    raise ProgramError(f"{where}: a destination needs a 'relation'")
+                    raise ProgramError(Errors.N021.format(where=where))
                 out.append(Operate(s["action"], obj, rel if dest is not None else None, dest))
             elif s["action"] == "pick":
                 out.append(Pick(ref(s.get("object"), f"{where}.object")))
@@ -388,7 +388,7 @@ class Program:
                 obj = s.get("object")
                 obj = obj if obj == IT else ref(obj, f"{where}.object")
                 if not isinstance(s.get("relation"), str):
-                    raise ProgramError(f"{where}: a place step needs a 'relation'")
+                    raise ProgramError(Errors.N022.format(where=where))
                 out.append(Place(obj, s["relation"], ref(s.get("reference"), f"{where}.reference")))
         return cls(tuple(out)).validate(vocab)
 
@@ -562,9 +562,7 @@ def program_refs(program: Program) -> list[Ref]:
     :raises ProgramError: for a program the grounder cannot execute (:func:`unsupported`)."""
     why = unsupported(program)
     if why is not None:
-        raise ProgramError(f"the grounder cannot execute {why} yet: it grounds pick and place with nouns, adjectives, "
-                           f"the vocabulary's spatial relations, between, not, superlatives, ordinals, the places "
-                           f"of the table, the parts of a whole and the inside of a container")
+        raise ProgramError(Errors.N023.format(why=why))
     out: list[Ref] = []
     for step in program.steps:
         out.extend(step.refs())
