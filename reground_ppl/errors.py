@@ -375,7 +375,7 @@ class Errors:
     A001 = "trials: {n} is outside 1..{max}"
     A002 = "seed: {seed} must be non-negative"
 
-    # --- N: module programs (language/program.py) ---------------------------------------------
+    # --- N: module programs (language/program.py, grounding/executor.py) ----------------------
     N001 = "program: no steps"
     N002 = "program: unknown action {action!r}"
     N003 = "program: a destination needs both 'relation' and 'reference'"
@@ -401,6 +401,13 @@ class Errors:
     N023 = ("the grounder cannot execute {why} yet: it grounds pick and place with nouns, adjectives, the "
             "vocabulary's spatial relations, between, not, superlatives, ordinals, the places of the table, "
             "the parts of a whole and the inside of a container")
+    N024 = "no referring expressions to batch"
+    N025 = "expressions of different structure cannot share a batch"
+    N026 = "program: that superlative names no place of the table"
+    N027 = "program: {reason}"
+    N028 = ("the forms weights have no trained {module} module (they predate it): retrain them with "
+            "`reground train --model forms`")
+    N029 = "grids must have shape (B, {shape}, C), got {got}"
 
 
 def catalogue() -> dict[str, str]:

@@ -29,7 +29,7 @@ from typing import Sequence
 import torch
 from torch import nn
 
-from ..errors import ProgramError
+from ..errors import Errors, ProgramError
 from ..frame import GridSpec
 from ..language.program import Program, Ref, program_refs
 from ..vocabulary import Vocabulary, vocabulary
@@ -171,35 +171,35 @@ def batch_refs(refs: Sequence[Ref], vocab: Vocabulary | None = None) -> RefBatch
     """Index a list of expressions of one :func:`structure`; unknown words → :class:`ProgramError`."""
     vocab = vocab or vocabulary()
     if not refs:
-        raise ProgramError("no referring expressions to batch")
+        raise ProgramError(Errors.N024.format())
     shape = structure(refs[0], vocab)
     if any(structure(r, vocab) != shape for r in refs):
-        raise ProgramError("expressions of different structure cannot share a batch")
+        raise ProgramError(Errors.N025.format())
     nouns, adjs = _indices(vocab)
     if shape == ("place",):
         try:
             place = torch.tensor([place_index(r) for r in refs], dtype=torch.long)
         except ValueError:
-            raise ProgramError("program: that superlative names no place of the table") from None
+            raise ProgramError(Errors.N026.format()) from None
         return RefBatch(torch.zeros(len(refs), dtype=torch.long), torch.full((len(refs), 0), -1, dtype=torch.long),
                         (), place=place)
     if shape and shape[0] == "part":
         try:
             index = torch.tensor([part_index(r, vocab) for r in refs], dtype=torch.long)
         except ValueError as exc:
-            raise ProgramError(f"program: {exc}") from None
+            raise ProgramError(Errors.N027.format(reason=exc)) from None
         return RefBatch(torch.zeros(len(refs), dtype=torch.long), torch.full((len(refs), 0), -1, dtype=torch.long),
                         (), part=(index, batch_refs([r.part_of for r in refs], vocab)))
     try:
         noun = torch.tensor([nouns[r.noun] for r in refs], dtype=torch.long)
     except KeyError as exc:
-        raise ProgramError(f"program: unknown noun {exc.args[0]!r}") from None
+        raise ProgramError(Errors.N006.format(noun=exc.args[0])) from None
     width = max(len(r.adjectives) for r in refs)
     adj = torch.full((len(refs), width), -1, dtype=torch.long)
     for n, r in enumerate(refs):
         for k, a in enumerate(r.adjectives):
             if a not in adjs:
-                raise ProgramError(f"program: unknown adjective {a!r}")
+                raise ProgramError(Errors.N007.format(adjective=a))
             adj[n, k] = adjs[a]
     preps = {p: i for i, p in enumerate(vocab.preposition_names)}
     relations, kinds, seconds = [], [], []
@@ -213,7 +213,7 @@ def batch_refs(refs: Sequence[Ref], vocab: Vocabulary | None = None) -> RefBatch
             try:
                 p = torch.tensor([preps[r.relations[k].preposition] for r in refs], dtype=torch.long)
             except KeyError as exc:
-                raise ProgramError(f"program: unknown preposition {exc.args[0]!r}") from None
+                raise ProgramError(Errors.N004.format(preposition=exc.args[0])) from None
         relations.append((p, batch_refs([r.relations[k].object for r in refs], vocab)))
         kinds.append(kind)
         seconds.append(batch_refs([r.relations[k].second for r in refs], vocab) if kind.endswith("between") else None)
@@ -324,8 +324,7 @@ class Grounder(nn.Module):
             index, whole = ref.part
             forms = self.forms
             if not getattr(forms, "has_parts", True):
-                raise ProgramError("the forms weights have no trained part module (they predate it): retrain them "
-                                   "with `reground train --model forms`")
+                raise ProgramError(Errors.N028.format(module="part"))
             w, w_nested, _ = self.attend(whole, x, alone)
             return forms.part(w, index), [self.locate(w)] + w_nested, False
         a, bg = self._detect(self.nouns, x, ref.noun)
@@ -392,8 +391,7 @@ class Grounder(nn.Module):
     def _contain(self, container: torch.Tensor, reach: torch.Tensor) -> torch.Tensor:
         forms = self.forms
         if not getattr(forms, "has_contain", True):
-            raise ProgramError("the forms weights have no trained container module (they predate it): retrain "
-                               "them with `reground train --model forms`")
+            raise ProgramError(Errors.N028.format(module="container"))
         return forms.contain(container, reach)
 
     def _distinct(self, reference: torch.Tensor, alone: torch.Tensor | None) -> torch.Tensor | None:
@@ -415,7 +413,7 @@ class Grounder(nn.Module):
         if isinstance(x, SparseGrids):
             B = len(x)
         elif x.dim() != 5 or tuple(x.shape[1:4]) != tuple(self.shape):
-            raise ProgramError(f"grids must have shape (B, {', '.join(map(str, self.shape))}, C), got {tuple(x.shape)}")
+            raise ProgramError(Errors.N029.format(shape=", ".join(map(str, self.shape)), got=tuple(x.shape)))
         else:
             B = x.shape[0]
         if alone is not None:
