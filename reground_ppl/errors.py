@@ -18,7 +18,7 @@ letter  exception                  faults
 ``F``   :class:`OutputError`       outputs: ``--out`` and the files written
 ``W``   :class:`WeightsError`      shipped files: weights, their arrays and checksums, calibrations, cards
 ``V``   :class:`VocabularyError`   the vocabulary: unknown words, a malformed vocabulary file
-``G``   :class:`GridError`         the grid and the table frame: an impossible workspace
+``G``   :class:`GridError`         the grid and the table frame: an impossible workspace, malformed label configurations
 ``I``   :class:`InferenceError`    inference requests: sizes, budgets, proposals, priors, a risk outside the calibration
 ``P``   :class:`PlotError`         plots (``viz``): no rows, a missing column, a project file not found
 ``M``   :class:`SimulationError`   simulation requests: objects, scene seeds, frames, ``--out`` of a perception run
@@ -268,8 +268,11 @@ class Errors:
     V011 = "vocabulary file {path!r} is not UTF-8 (byte offset {offset})"
     V012 = "vocabulary file {path!r} is not JSON: {detail}"
 
-    # --- G: the grid and the table frame (frame.py) -------------------------------------------
+    # --- G: the grid and the table frame (frame.py, grounding/likelihood.py) -----------------
     G001 = "workspace.{axis} must be two finite numbers lo < hi, got {bounds}"
+    G002 = "configurations must be a (B, {n}) tensor of noun indices, got {got}"
+    G003 = "configurations must hold integer noun indices, got {dtype}"
+    G004 = "configurations: noun indices must lie in 0..{high}"
 
     # --- I: inference requests (reasoning/risk.py, model.py, importance.py, limits.py, exact.py, paper.py,
     # brute.py; viz/queries.py; cli/relabel.py)
@@ -375,7 +378,7 @@ class Errors:
     A001 = "trials: {n} is outside 1..{max}"
     A002 = "seed: {seed} must be non-negative"
 
-    # --- N: module programs (language/program.py, grounding/executor.py) ----------------------
+    # --- N: module programs (language/program.py, grounding/executor.py, likelihood.py) -------
     N001 = "program: no steps"
     N002 = "program: unknown action {action!r}"
     N003 = "program: a destination needs both 'relation' and 'reference'"

@@ -28,7 +28,7 @@ CATALOGUED = ["anchoring/scene.py", "files.py", "frame.py", "vocabulary.py", "gr
               "reasoning/paper.py", "reasoning/brute.py", "reasoning/exact.py", "perception/requests.py",
               "cli/perceive.py", "cli/__init__.py", "cli/ground.py", "cli/relabel.py", "cli/bench_action.py",
               "reasoning/relabel.py", "language/parse.py", "language/program.py",
-              "grounding/executor.py"]
+              "grounding/executor.py", "grounding/likelihood.py"]
 EXCEPTIONS = {name for name in errors.__all__
               if isinstance(getattr(errors, name), type) and issubclass(getattr(errors, name), RegroundError)}
 

@@ -57,7 +57,7 @@ import torch
 import torch.nn.functional as F
 
 from ..anchoring.scene import Scene
-from ..errors import GridError, ProgramError
+from ..errors import Errors, GridError, ProgramError
 from ..language.program import Program, Ref, referent_slots
 from .executor import Grounder, _relation_kind, program_refs
 from .forms import contain_reach, is_part, is_place, part_index, place_index, scored, selector_kind
@@ -241,7 +241,7 @@ class GroundingLikelihood:
             try:
                 index = part_index(ref, self.grounder.vocab)
             except ValueError as exc:
-                raise ProgramError(f"program: {exc}") from None
+                raise ProgramError(Errors.N027.format(reason=exc)) from None
             return {"part": index, "whole": self._compile_ref(ref.part_of), "forms": True}
         words = [self._detect("nouns", v.noun_names.index(ref.noun))]
         words += [self._detect("adjectives", v.adjective_names.index(a)) for a in ref.adjectives]
@@ -287,12 +287,12 @@ class GroundingLikelihood:
     def _check(self, configs: torch.Tensor) -> torch.Tensor:
         if not isinstance(configs, torch.Tensor) or configs.dim() != 2 or configs.shape[1] != self.n_anchors:
             shape = tuple(configs.shape) if isinstance(configs, torch.Tensor) else type(configs).__name__
-            raise GridError(f"configurations must be a (B, {self.n_anchors}) tensor of noun indices, got {shape}")
+            raise GridError(Errors.G002.format(n=self.n_anchors, got=shape))
         if configs.dtype not in (torch.int64, torch.int32, torch.int16, torch.uint8):
-            raise GridError(f"configurations must hold integer noun indices, got {configs.dtype}")
+            raise GridError(Errors.G003.format(dtype=configs.dtype))
         configs = configs.long()
         if configs.numel() and (int(configs.min()) < 0 or int(configs.max()) >= self.n_nouns):
-            raise GridError(f"configurations: noun indices must lie in 0..{self.n_nouns - 1}")
+            raise GridError(Errors.G004.format(high=self.n_nouns - 1))
         return configs
 
     def log_prob(self, configs: torch.LongTensor) -> torch.Tensor:
@@ -466,8 +466,7 @@ class GroundingLikelihood:
             return out
         if "part" in plan:
             if not getattr(forms, "has_parts", True):
-                raise ProgramError("the forms weights have no trained part module (they predate it): retrain them "
-                                   "with `reground train --model forms`")
+                raise ProgramError(Errors.N028.format(module="part"))
             whole = self._dense(self._eval_ref(plan["whole"], ctx, log_qs))
             out = _Dense(forms.part(whole, torch.full((B,), plan["part"], dtype=torch.long)).to(self.dtype))
             log_qs[slot] = torch.zeros(B, dtype=self.dtype)  # a region, not a referent: no factor
@@ -502,8 +501,7 @@ class GroundingLikelihood:
                     s = sub  # in / on a part: within its cells
                 elif base == "contain":  # in a container with an extent: within its footprint
                     if not getattr(forms, "has_contain", True):
-                        raise ProgramError("the forms weights have no trained container module (they predate it): "
-                                           "retrain them with `reground train --model forms`")
+                        raise ProgramError(Errors.N028.format(module="container"))
                     s = forms.contain(sub, torch.full((B,), extra, dtype=torch.long))
                 else:
                     s = self._shift_full(extra, ("dense", sub))
