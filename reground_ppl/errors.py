@@ -22,11 +22,11 @@ letter  exception                  faults
 ``I``   :class:`InferenceError`    inference requests: sizes, budgets, proposals, priors, a risk outside the calibration
 ``P``   :class:`PlotError`         plots (``viz``): no rows, a missing column, a project file not found
 ``M``   :class:`SimulationError`   simulation requests: objects, scene seeds, frames, ``--out`` of a perception run
-``L``   :class:`ParseError`        instructions: an empty one
+``L``   :class:`ParseError`        instructions: empty, too long, bad characters, unknown words, unreadable phrases
 ``R``   :class:`ReplyError`        replies to a question (``--answer``)
 ``E``   :class:`RegroundError`     the environment: variables such as ``REGROUND_THREADS``
 ``A``   :class:`ActionError`       action requests: trials and seeds of the arm's benchmark
-``N``   :class:`ProgramError`      module programs: unknown words, impossible shapes, the JSON form
+``N``   :class:`ProgramError`      module programs: unknown words, impossible shapes, the JSON form, outdated forms weights
 ======  =========================  ========================================================================
 
 A template's fields are its named placeholders (``{where}``, ``{count:,}``, ``{path!r}``: a
@@ -45,7 +45,8 @@ the template as its value, and raise it as above. ``tests/test_errors_catalogue.
 every code is well formed and defined once, no two templates are the same text, every template
 formats with its fields, every code is raised somewhere with exactly those fields and by its
 family's exception, and that the catalogued modules pass no inline message to an exception. A
-new family is a new letter in :data:`FAMILIES` and a row in the table above.
+new family is a new letter in :data:`FAMILIES` and a row in the table above and in the user
+docs' (``docs/guide/limits.md``; the test checks the two tables agree).
 """
 
 from __future__ import annotations

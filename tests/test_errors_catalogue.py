@@ -4,12 +4,14 @@ Read from the source, not run: every code is well formed and defined once, no tw
 the same text, every template formats with its fields into one line, every code is raised
 somewhere (no dead entry) with exactly its fields and by its family's exception, and the
 catalogued modules (:data:`CATALOGUED`) hand no inline message (an f-string, a literal, a
-concatenation) to an exception any more.
+concatenation) to an exception any more. errors.py's table of families and docs/guide/limits.md's
+list :data:`FAMILIES`, the same rows.
 """
 
 from __future__ import annotations
 
 import ast
+import re
 import string
 from pathlib import Path
 
@@ -172,3 +174,26 @@ def test_catalogued_modules_pass_no_inline_message(module):
                 faults.append(f"{module}:{node.lineno}: {_exception_of(node)}({ast.unparse(arg)[:70]}) — "
                               f"catalogue it in reground_ppl/errors.py")
     assert not faults, "\n".join(faults)
+
+
+def _docstring_families() -> dict[str, tuple[str, str]]:
+    """errors.py's table: letter → (exception, what it covers)."""
+    rows = re.findall(r"^``([A-Z])``\s+:class:`(\w+)`\s+(.+)$", errors.__doc__, re.M)
+    return {letter: (exc, faults.strip()) for letter, exc, faults in rows}
+
+
+def test_docstring_table_lists_every_family():
+    table = _docstring_families()
+    assert list(table) == list(FAMILIES), "errors.py's table lists the families of FAMILIES, in its order"
+    assert {k: v[0] for k, v in table.items()} == {k: e.__name__ for k, e in FAMILIES.items()}
+
+
+def test_user_docs_list_every_family_as_the_docstring_does():
+    """docs/guide/limits.md's table of families is errors.py's: the same letters, exceptions and faults
+    (reST ``x`` is Markdown `x`; the scene row links the scene format page)."""
+    page = (PKG.parent / "docs" / "guide" / "limits.md").read_text(encoding="utf-8")
+    rows = re.findall(r"^\| `([A-Z])` \| \{class\}`~reground_ppl\.errors\.(\w+)` \| (.+) \|$", page, re.M)
+    docs = {letter: (exc, re.sub(r"\[([^]]+)\]\([^)]+\)", r"\1", faults)) for letter, exc, faults in rows}
+    expected = {letter: (exc, faults.replace("``", "`").replace('CONTRACT.md "Scene"', "scene format"))
+                for letter, (exc, faults) in _docstring_families().items()}
+    assert docs == expected
