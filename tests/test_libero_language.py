@@ -161,3 +161,17 @@ def test_every_instruction_executes_but_the_other_verbs():
     assert not faults, "\n".join(faults)
     assert counts >= 2  # "put both moka pots on the stove" (libero_10 and its paraphrase) executes
     assert total == 170 and executes >= 138  # 104 / 130 and 34 / 40 when measured
+
+
+def test_a_libero_pro_episode_is_told_its_bddl_files_instruction():
+    """LIBERO's suites keep the listed language (their protocol's); a LIBERO-PRO suite's episode is
+    told its BDDL file's ``(:language …)``, where a ``_lan`` paraphrase or a ``_task`` goal lives
+    (the listed language is the unperturbed task's)."""
+    from reground_ppl.perception.libero import _suite, load_task
+
+    for suite in ("libero_spatial", "libero_spatial_lan", "libero_object_task"):
+        for i in range(_suite(suite).n_tasks):
+            task, listed = load_task(suite, i), _suite(suite).get_task(i).language
+            bddl = re.search(r"\(:language\s+([^)]*)\)", Path(task.bddl_file).read_text()).group(1)
+            assert task.language == (listed if suite == "libero_spatial" else " ".join(bddl.split()))
+    assert load_task("libero_spatial_lan", 7).language != load_task("libero_spatial", 7).language

@@ -137,7 +137,21 @@ def load_task(suite: str, index: int) -> LiberoTask:
     t = s.get_task(int(index))
     path = os.path.join(get_libero_path("bddl_files"), t.problem_folder, t.bddl_file)
     inits = np.asarray(s.get_task_init_states(int(index)))
-    return LiberoTask(suite, int(index), t.name, t.language, path, inits)
+    return LiberoTask(suite, int(index), t.name, _instruction(suite, t.language, path), path, inits)
+
+
+def _instruction(suite: str, listed: str, bddl: str) -> str:
+    """The instruction an episode is told: LIBERO's own suites, the task's listed language (its
+    protocol's); a LIBERO-PRO suite, its BDDL file's ``(:language …)`` — where its perturbation
+    lives (a ``_lan`` paraphrase, a ``_task`` suite's new goal), the listed language being the
+    unperturbed task's."""
+    if suite in STEP_LIMITS:
+        return listed
+    import re
+
+    with open(bddl, encoding="utf-8") as f:
+        m = re.search(r"\(:language\s+([^)]*)\)", f.read())
+    return " ".join(m.group(1).split()) if m else listed
 
 
 def _support_height(model, data) -> float:
