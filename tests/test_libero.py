@@ -126,6 +126,22 @@ def test_bad_requests_are_one_error_line(argv, needle, capsys):
     assert out == "" and err.startswith("error:") and needle in err and err.count("\n") == 1
 
 
+def test_a_suite_whose_asset_is_not_installed_is_one_error_line(tmp_path, capsys):
+    """LIBERO-PRO 0.1.1's _with_red_box suites name custom_objects/red_box/red_box.xml, which its
+    asset packages do not ship: one error line naming the file, exit 2, nothing written."""
+    out_dir = tmp_path / "run"
+    with pytest.raises(SystemExit) as exc:
+        raise SystemExit(main(["bench", "libero", "--suite", "libero_spatial_with_red_box", "--tasks", "0",
+                               "--episodes", "1", "--conditions", "full", "--workers", "1", "--out", str(out_dir)]))
+    assert exc.value.code == 2
+    out, err = capsys.readouterr()
+    # robosuite's own import warnings ("No private macro file") may come first on a fresh process
+    ours = [line for line in err.splitlines() if not line.startswith("[robosuite WARNING]")]
+    assert out == "" and len(ours) == 1 and "Traceback" not in err
+    assert ours[0].startswith("error: libero_spatial_with_red_box task 0 cannot be built") and "red_box.xml" in ours[0]
+    assert not out_dir.exists()
+
+
 def test_waist_cut_splits_a_bowl_resting_in_a_ramekin_not_a_bottle():
     """An outline that narrows to a third and widens again (a bowl's foot in a ramekin of its
     colour) is cut at the waist; a bottle's neck (narrow above, wide below) and a plain box are not."""

@@ -188,8 +188,14 @@ class LiberoWorld:
         self.truth_masks = bool(truth_masks)
         # no camera observations: a step renders nothing (17 ms instead of 0.74 s); frames are
         # rendered only when perceiving
-        self.env = ControlEnv(bddl_file_name=task.bddl_file, use_camera_obs=False, has_offscreen_renderer=True,
-                              camera_names=[self.camera_name], hard_reset=False)
+        try:
+            self.env = ControlEnv(bddl_file_name=task.bddl_file, use_camera_obs=False, has_offscreen_renderer=True,
+                                  camera_names=[self.camera_name], hard_reset=False)
+        except FileNotFoundError as exc:
+            # a suite whose BDDL names an asset the installed packages lack (LIBERO-PRO 0.1.1's
+            # _with_red_box): say which, not a traceback from the XML reader
+            raise SimulationError(f"{task.suite} task {task.index} cannot be built: the installed LIBERO packages "
+                                  f"lack {exc.filename}") from None
         self.env.seed(0)
         self.steps = 0
         self.gripper = -1.0  # the last gripper command (−1 open, +1 closed): held while idle
