@@ -46,7 +46,7 @@ from ..frame import DEFAULT_WORKSPACE, Workspace
 from .camera import Camera
 from .segment import Percept, Plane, _cuts, _groups, above_table, colour_cuts, default_min_area, lab_image, percepts_of
 
-__all__ = ["segment_stacked", "colour_cuts", "waist_cuts", "supports"]
+__all__ = ["segment_stacked", "waist_cuts", "supports"]
 
 # neighbour offsets within three pixels (one direction each): fragments separated by a cut band (the
 # depth and colour cuts of a rim together, slivers too small to be fragments) still touch
